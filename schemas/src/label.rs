@@ -1,0 +1,192 @@
+//! Physics labels of a scenario (scene, target block), with the raw magnitudes behind them.
+
+use serde::{Deserialize, Serialize};
+
+use crate::ids::{SceneId, SceneKey};
+
+/// Extraction directions relative to the table (design §2); cameras look towards +y.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+pub enum Direction {
+    /// +z
+    #[serde(rename = "UP")]
+    Up,
+    /// +y, away from the cameras
+    #[serde(rename = "FW")]
+    Fw,
+    /// −y, towards the cameras
+    #[serde(rename = "BK")]
+    Bk,
+    /// −x
+    #[serde(rename = "LF")]
+    Lf,
+    /// +x
+    #[serde(rename = "RT")]
+    Rt,
+}
+
+impl Direction {
+    /// The five directions in their canonical order.
+    pub const ALL: [Direction; 5] = [
+        Direction::Up,
+        Direction::Fw,
+        Direction::Bk,
+        Direction::Lf,
+        Direction::Rt,
+    ];
+
+    /// Unit vector in the world frame.
+    pub fn unit(self) -> [f64; 3] {
+        match self {
+            Direction::Up => [0.0, 0.0, 1.0],
+            Direction::Fw => [0.0, 1.0, 0.0],
+            Direction::Bk => [0.0, -1.0, 0.0],
+            Direction::Lf => [-1.0, 0.0, 0.0],
+            Direction::Rt => [1.0, 0.0, 0.0],
+        }
+    }
+
+    /// Upper-case short name (`UP`, `FW`, ...).
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Direction::Up => "UP",
+            Direction::Fw => "FW",
+            Direction::Bk => "BK",
+            Direction::Lf => "LF",
+            Direction::Rt => "RT",
+        }
+    }
+}
+
+/// The three friction settings of thesis §3.2.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Friction {
+    /// Low friction (0.2 by default).
+    Low,
+    /// Medium friction (0.5 by default).
+    Medium,
+    /// High friction (0.8 by default).
+    High,
+}
+
+impl Friction {
+    /// The three settings in canonical order.
+    pub const ALL: [Friction; 3] = [Friction::Low, Friction::Medium, Friction::High];
+
+    /// Lower-case name.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Friction::Low => "low",
+            Friction::Medium => "medium",
+            Friction::High => "high",
+        }
+    }
+}
+
+/// Skill-agnostic label: what happens when the target is deleted (thesis §4.1.2).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AgnosticLabel {
+    /// True when no other block moved beyond the thresholds.
+    pub stable: bool,
+    /// Largest displacement of any corner of any other block during the window (m).
+    pub max_corner_displacement_m: f64,
+    /// Largest change of any other block's linear velocity during the window (m/s).
+    pub peak_dv_mps: f64,
+    /// Indices of the blocks that moved beyond a threshold: the effect mask's ground truth.
+    pub effect: Vec<u32>,
+}
+
+/// Outcome of one extraction (direction × friction).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ExtractionOutcome {
+    /// Friction setting used.
+    pub friction: Friction,
+    /// Friction coefficient used.
+    pub mu: f64,
+    /// True when no other block's position changed beyond the threshold.
+    pub safe: bool,
+    /// Largest final displacement of any corner of any other block (m).
+    pub max_displacement_m: f64,
+    /// Indices of the blocks disturbed by the extraction.
+    pub effect: Vec<u32>,
+}
+
+/// Skill-specific labels for one direction.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DirectionLabel {
+    /// Extraction direction.
+    pub direction: Direction,
+    /// One outcome per friction setting, in [`Friction::ALL`] order.
+    pub outcomes: Vec<ExtractionOutcome>,
+    /// Mean of the binary labels under a uniform friction prior (1 = safe), thesis eq. 3.8.
+    pub continuous: f64,
+}
+
+/// Skill-specific labels for all five directions.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SkillLabels {
+    /// One entry per direction, in [`Direction::ALL`] order.
+    pub directions: Vec<DirectionLabel>,
+}
+
+impl SkillLabels {
+    /// The label for one direction.
+    pub fn get(&self, direction: Direction) -> Option<&DirectionLabel> {
+        self.directions.iter().find(|d| d.direction == direction)
+    }
+}
+
+/// All labels of one scenario: the unit the dataset is made of.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ScenarioLabel {
+    /// Scene the scenario belongs to.
+    pub scene: SceneId,
+    /// How the scene was generated.
+    pub key: SceneKey,
+    /// Name from the scene file, if any.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub name: Option<String>,
+    /// Index of the target block in the scene's block list.
+    pub target: u32,
+    /// Number of blocks in the scene.
+    pub num_blocks: u32,
+    /// Skill-agnostic (deletion) label.
+    pub agnostic: AgnosticLabel,
+    /// Skill-specific labels, when computed for this scenario.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub skill: Option<SkillLabels>,
+}
+
+/// Why a scene was not labelled. Rejected scenes are counted and reported, never dropped silently.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "reason", rename_all = "snake_case")]
+pub enum RejectReason {
+    /// Still moving when the settle time ran out.
+    NotSettled {
+        /// Largest linear speed at the end (m/s).
+        max_speed_mps: f64,
+        /// Largest angular speed at the end (rad/s).
+        max_spin_radps: f64,
+    },
+    /// Settled, but far from the generated pose.
+    Drifted {
+        /// Largest corner displacement from the generated pose (m).
+        max_drift_m: f64,
+    },
+    /// Clutter: every dropped block ended off the table or in motion.
+    NoBlocks,
+    /// The simulation produced non-finite or exploding values.
+    PhysicsBlowUp,
+}
+
+impl RejectReason {
+    /// Short name for tables.
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            RejectReason::NotSettled { .. } => "not_settled",
+            RejectReason::Drifted { .. } => "drifted",
+            RejectReason::NoBlocks => "no_blocks",
+            RejectReason::PhysicsBlowUp => "physics_blow_up",
+        }
+    }
+}

@@ -1,0 +1,41 @@
+//! `farm bench physics`: the physics benchmark (numbers recorded in docs/benchmarks.md).
+
+use clap::{Args, ValueEnum};
+
+/// Arguments of `farm bench`.
+#[derive(Debug, Args)]
+pub struct BenchArgs {
+    /// Which stage to measure.
+    #[arg(value_enum)]
+    stage: Stage,
+    /// Generated Jenga scenes to time deletion labelling over.
+    #[arg(long, default_value_t = 40)]
+    scenes: u32,
+    /// Targets to time the 15 extractions on.
+    #[arg(long, default_value_t = 6)]
+    targets: u32,
+    /// Print the results as JSON instead of a table.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum Stage {
+    /// Rapier stepping, settling, deletion and extraction labels.
+    Physics,
+}
+
+/// Runs the benchmark on one thread.
+pub fn run(args: BenchArgs) -> anyhow::Result<()> {
+    match args.stage {
+        Stage::Physics => {
+            let r = farm_worker::bench::physics(args.scenes, args.targets);
+            if args.json {
+                println!("{}", serde_json::to_string_pretty(&r)?);
+            } else {
+                print!("{}", r.table());
+            }
+        }
+    }
+    Ok(())
+}

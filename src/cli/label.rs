@@ -1,0 +1,228 @@
+//! `farm label`: generate (or read) scenes, label them, write JSON Lines and a summary.
+
+use std::io::Write;
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::Context;
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+
+use farm_worker::scenes::explicit::load_scene_file;
+use farm_worker::spec::SceneSource;
+use farm_worker::{run_scenes, GenSpec, Preset, SceneOutcome, SkillMode, Summary, WorkerError};
+
+use super::InputError;
+
+/// Arguments of `farm label`.
+#[derive(Debug, Args)]
+pub struct LabelArgs {
+    /// Preset to generate: smoke, demo or thesis (default demo, unless --scenes is given).
+    #[arg(long, conflicts_with = "scenes")]
+    preset: Option<String>,
+    /// Label explicit scenes from a JSON scene file instead of generating them.
+    #[arg(long, value_name = "FILE.json")]
+    scenes: Option<PathBuf>,
+    /// Job seed; every random draw derives from it and the scene's key.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Tower scenes per block count (overrides the preset).
+    #[arg(long, value_name = "N")]
+    towers: Option<u32>,
+    /// Clutter scenes per block count (overrides the preset).
+    #[arg(long, value_name = "N")]
+    clutter: Option<u32>,
+    /// Jenga scenes per layer count (overrides the preset).
+    #[arg(long, value_name = "N")]
+    jenga: Option<u32>,
+    /// Also compute skill-specific labels (5 directions × 3 frictions).
+    #[arg(long)]
+    skill_specific: bool,
+    /// With --skill-specific: only for scenarios whose deletion is stable (thesis §4.2.2).
+    #[arg(long, requires = "skill_specific")]
+    skill_stable_only: bool,
+    /// With --skill-specific: only scenes with ordinal below N per type and parameter
+    /// (the thesis preset uses 50, i.e. 200 scenes per type); `0` means every scene.
+    #[arg(long, value_name = "N", requires = "skill_specific")]
+    skill_scenes_per_param: Option<u32>,
+    /// σ of Jenga position jitter (m), the thesis' noise option.
+    #[arg(long, value_name = "M")]
+    jenga_jitter: Option<f64>,
+    /// Relative σ of Clutter dimension jitter, the thesis' noise option.
+    #[arg(long, value_name = "R")]
+    clutter_size_jitter: Option<f64>,
+    /// Write one JSON record per scenario here (written whole, then renamed into place).
+    #[arg(long, value_name = "FILE")]
+    out: Option<PathBuf>,
+    /// Write the summary as JSON here.
+    #[arg(long, value_name = "FILE")]
+    summary: Option<PathBuf>,
+    /// Labelling threads (default: all cores).
+    #[arg(long, value_name = "N")]
+    threads: Option<usize>,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+}
+
+fn build_spec(args: &LabelArgs) -> anyhow::Result<(GenSpec, Vec<SceneSource>)> {
+    let preset = match (&args.preset, &args.scenes) {
+        (Some(name), _) => Preset::from_name(name)?,
+        (None, Some(_)) => Preset::Smoke,
+        (None, None) => Preset::Demo,
+    };
+    let mut spec = preset.spec();
+    spec.seed = args.seed;
+    if let Some(n) = args.towers {
+        spec.tower.scenes_per_param = n;
+    }
+    if let Some(n) = args.clutter {
+        spec.clutter.scenes_per_param = n;
+    }
+    if let Some(n) = args.jenga {
+        spec.jenga.scenes_per_param = n;
+    }
+    if let Some(j) = args.jenga_jitter {
+        spec.noise.jenga_position_jitter_m = j;
+    }
+    if let Some(j) = args.clutter_size_jitter {
+        spec.noise.clutter_size_jitter = j;
+    }
+    if let Some(n) = args.skill_scenes_per_param {
+        spec.skill_scenes_per_param = (n > 0).then_some(n);
+    }
+    spec.label.skill_mode = match (args.skill_specific, args.skill_stable_only) {
+        (false, _) => SkillMode::Off,
+        (true, false) => SkillMode::All,
+        (true, true) => SkillMode::AgnosticStable,
+    };
+    spec.validate()?;
+    let sources = match &args.scenes {
+        Some(path) => {
+            if args.towers.is_some() || args.clutter.is_some() || args.jenga.is_some() {
+                return Err(InputError(
+                    "--towers/--clutter/--jenga count generated scenes; they cannot be used with --scenes".into(),
+                )
+                .into());
+            }
+            load_scene_file(path, 0)?
+                .into_iter()
+                .map(SceneSource::Explicit)
+                .collect()
+        }
+        None => spec.scenes(),
+    };
+    Ok((spec, sources))
+}
+
+/// Runs `farm label`.
+pub fn run(args: LabelArgs) -> anyhow::Result<()> {
+    let (spec, sources) = build_spec(&args)?;
+    let threads = args
+        .threads
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+        .max(1);
+
+    // Records go to a temporary file beside the target and are renamed into place only when
+    // the run succeeds: a failed or interrupted run never leaves a half file under the name.
+    let mut writer = match &args.out {
+        Some(path) => Some(TempOut::create(path)?),
+        None => None,
+    };
+    let bar = if args.quiet {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new(sources.len() as u64)
+    };
+    bar.set_style(
+        ProgressStyle::with_template("{bar:40} {pos}/{len} scenes {per_sec} eta {eta}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    let started = Instant::now();
+    let mut summary = Summary::default();
+    let skill_on = spec.label.skill_mode != SkillMode::Off;
+    run_scenes(&spec, &sources, skill_on, threads, |outcome| -> anyhow::Result<()> {
+        summary.add(&outcome);
+        if let Some(w) = writer.as_mut() {
+            if let SceneOutcome::Labelled { scenarios, .. } = &outcome {
+                for s in scenarios {
+                    serde_json::to_writer(&mut w.file, s)?;
+                    w.file.write_all(b"\n")?;
+                }
+            }
+        }
+        if let SceneOutcome::Rejected { id, key, reason } = &outcome {
+            tracing::info!(scene = id.0, kind = %key.kind, param = key.param, ordinal = key.ordinal, reason = reason.as_str(), "scene rejected");
+        }
+        bar.inc(1);
+        Ok(())
+    })?;
+    bar.finish_and_clear();
+    summary.elapsed_s = started.elapsed().as_secs_f64();
+    if let Some(w) = writer.as_mut() {
+        w.commit()?;
+    }
+    if let Some(path) = &args.summary {
+        let text = serde_json::to_string_pretty(&summary)?;
+        std::fs::write(path, text).map_err(|source| WorkerError::Io {
+            path: path.display().to_string(),
+            source,
+        })?;
+    }
+    print!("{}", summary.table());
+    if let Some(path) = &args.out {
+        println!("labels: {}", path.display());
+    }
+    Ok(())
+}
+
+/// A file written under a temporary name and renamed over the target on success.
+struct TempOut {
+    file: std::io::BufWriter<std::fs::File>,
+    tmp: PathBuf,
+    dest: PathBuf,
+    committed: bool,
+}
+
+impl TempOut {
+    fn create(dest: &std::path::Path) -> anyhow::Result<Self> {
+        let name = dest
+            .file_name()
+            .ok_or_else(|| InputError(format!("--out {}: expected a file name", dest.display())))?;
+        let mut tmp_name = std::ffi::OsString::from(".");
+        tmp_name.push(name);
+        tmp_name.push(format!(".tmp-{}", std::process::id()));
+        let tmp = dest.with_file_name(tmp_name);
+        let file = std::fs::File::create(&tmp).map_err(|source| WorkerError::Io {
+            path: tmp.display().to_string(),
+            source,
+        })?;
+        Ok(TempOut {
+            file: std::io::BufWriter::new(file),
+            tmp,
+            dest: dest.to_path_buf(),
+            committed: false,
+        })
+    }
+
+    fn commit(&mut self) -> anyhow::Result<()> {
+        self.file
+            .flush()
+            .and_then(|()| self.file.get_ref().sync_all())
+            .with_context(|| format!("cannot write {}", self.tmp.display()))?;
+        std::fs::rename(&self.tmp, &self.dest).map_err(|source| WorkerError::Io {
+            path: self.dest.display().to_string(),
+            source,
+        })?;
+        self.committed = true;
+        Ok(())
+    }
+}
+
+impl Drop for TempOut {
+    fn drop(&mut self) {
+        if !self.committed {
+            let _ = std::fs::remove_file(&self.tmp);
+        }
+    }
+}

@@ -1,0 +1,45 @@
+//! Subcommands and the mapping from errors to exit codes (2 = bad input, 1 = anything else).
+
+mod bench;
+mod label;
+
+use clap::{Parser, Subcommand};
+
+/// Training-data farm for robot physics-intuition models.
+#[derive(Debug, Parser)]
+#[command(name = "farm", version, about)]
+pub struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Generate scenes and label every scenario in Rapier (physics only).
+    Label(label::LabelArgs),
+    /// Measure the speed of the pipeline's stages.
+    Bench(bench::BenchArgs),
+}
+
+/// Runs the parsed command.
+pub fn run(cli: Cli) -> anyhow::Result<()> {
+    match cli.command {
+        Command::Label(args) => label::run(args),
+        Command::Bench(args) => bench::run(args),
+    }
+}
+
+/// Exit status for an error: 2 when the user's input was at fault.
+pub fn exit_code(e: &anyhow::Error) -> u8 {
+    match e.downcast_ref::<farm_worker::WorkerError>() {
+        Some(w) if w.is_input_error() => 2,
+        Some(_) => 1,
+        None if e.downcast_ref::<InputError>().is_some() => 2,
+        None => 1,
+    }
+}
+
+/// A usage error found by the CLI itself (conflicting or missing options).
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct InputError(pub String);

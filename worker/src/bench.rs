@@ -1,0 +1,142 @@
+//! The physics benchmark behind `farm bench physics`: one thread, real scenes, wall-clock time.
+
+use std::time::Instant;
+
+use serde::Serialize;
+
+use farm_schemas::{Direction, Friction, Scene, SceneId, SceneKey, SceneKind};
+
+use crate::config::{LabelConfig, PhysicsConfig};
+use crate::label::{label_scene, skill_labels, SceneOutcome};
+use crate::physics::{settle, SettleOutcome, SimWorld};
+use crate::rng::Stream;
+use crate::scenes::{self, jenga};
+use crate::spec::NoiseConfig;
+
+/// Benchmark results (single thread).
+#[derive(Debug, Clone, Serialize)]
+pub struct PhysicsBench {
+    /// Mean wall time of one step of an awake 24-block tower (µs).
+    pub step_us_24_blocks: f64,
+    /// Build + settle of a full 8-layer (24-block) tower (ms).
+    pub settle_ms_24_blocks: f64,
+    /// Fork of a settled 24-block world (µs).
+    pub fork_us_24_blocks: f64,
+    /// Generated Jenga scenes labelled (deletion only).
+    pub jenga_scenes: u32,
+    /// Their scenarios.
+    pub jenga_scenarios: u64,
+    /// Wall time per deletion scenario, settling included (ms).
+    pub deletion_ms: f64,
+    /// Deletion scenarios per second on one core.
+    pub deletion_per_s: f64,
+    /// Wall time for all 15 extractions of one target (ms), 8-layer tower.
+    pub extraction15_ms: f64,
+}
+
+impl PhysicsBench {
+    /// Human-readable table.
+    pub fn table(&self) -> String {
+        format!(
+            "step (24 blocks, awake)        {:>9.1} µs\n\
+             settle (24-block tower)        {:>9.1} ms\n\
+             fork settled world (24 blocks) {:>9.1} µs\n\
+             deletion scenario (Jenga)      {:>9.2} ms  = {:.0} scenarios/s/core over {} scenes, {} scenarios\n\
+             15 extractions of one target   {:>9.1} ms\n",
+            self.step_us_24_blocks,
+            self.settle_ms_24_blocks,
+            self.fork_us_24_blocks,
+            self.deletion_ms,
+            self.deletion_per_s,
+            self.jenga_scenes,
+            self.jenga_scenarios,
+            self.extraction15_ms
+        )
+    }
+}
+
+fn full_tower() -> Scene {
+    Scene {
+        id: SceneId(0),
+        key: SceneKey {
+            kind: SceneKind::Jenga,
+            param: 8,
+            ordinal: 0,
+        },
+        name: None,
+        blocks: jenga::build(&[0b111; 8], 0, 0.0, &mut Stream::from_words(&[0])),
+    }
+}
+
+/// Runs the physics benchmark: `scenes` generated Jenga scenes (5–8 layers) for deletion
+/// labels, and `targets` targets of a full tower for the 15 extractions.
+pub fn physics(scenes: u32, targets: u32) -> PhysicsBench {
+    let p = PhysicsConfig::default();
+    let l = LabelConfig::default();
+    let tower = full_tower();
+
+    let t = Instant::now();
+    let mut settled = SimWorld::build(&tower, &p);
+    let steps = match settle(&mut settled, &p) {
+        SettleOutcome::Settled { steps, .. } => steps,
+        SettleOutcome::Rejected(_) => 0,
+    };
+    let settle_ms = t.elapsed().as_secs_f64() * 1e3;
+
+    // Step cost while every body is awake: a fresh tower's first 240 steps.
+    let mut fresh = SimWorld::build(&tower, &p);
+    let t = Instant::now();
+    let n_steps = 240;
+    for _ in 0..n_steps {
+        fresh.step();
+    }
+    let step_us = t.elapsed().as_secs_f64() * 1e6 / f64::from(n_steps);
+
+    let t = Instant::now();
+    let forks = 200;
+    for _ in 0..forks {
+        std::hint::black_box(settled.fork());
+    }
+    let fork_us = t.elapsed().as_secs_f64() * 1e6 / f64::from(forks);
+
+    let noise = NoiseConfig::default();
+    let mut scenarios = 0u64;
+    let t = Instant::now();
+    for k in 0..scenes {
+        let key = SceneKey {
+            kind: SceneKind::Jenga,
+            param: 5 + k % 4,
+            ordinal: k / 4,
+        };
+        let Ok(scene) = scenes::generate(0, SceneId(u64::from(k)), key, &noise, &p) else {
+            continue;
+        };
+        if let SceneOutcome::Labelled { scenarios: s, .. } = label_scene(&scene, &p, &l, false) {
+            scenarios += s.len() as u64;
+        }
+    }
+    let deletion_s = t.elapsed().as_secs_f64();
+
+    let t = Instant::now();
+    let mut done = 0u32;
+    for k in 0..targets {
+        let target = (k as usize * 7) % tower.blocks.len();
+        if skill_labels(&settled, target, &p, &l).is_some() {
+            done += 1;
+        }
+    }
+    let extraction15_ms = t.elapsed().as_secs_f64() * 1e3 / f64::from(done.max(1));
+    debug_assert!(steps > 0);
+    let _ = (Direction::ALL, Friction::ALL);
+
+    PhysicsBench {
+        step_us_24_blocks: step_us,
+        settle_ms_24_blocks: settle_ms,
+        fork_us_24_blocks: fork_us,
+        jenga_scenes: scenes,
+        jenga_scenarios: scenarios,
+        deletion_ms: deletion_s * 1e3 / scenarios.max(1) as f64,
+        deletion_per_s: scenarios as f64 / deletion_s.max(1e-9),
+        extraction15_ms,
+    }
+}

@@ -1,0 +1,223 @@
+//! Every physics and labelling constant, in one place, each with the measurement behind it.
+//!
+//! Measurements: rapier3d 0.36.1 (`enhanced-determinism`), 2-core machine; see
+//! `docs/physics.md` and `farm bench physics` for how they were taken.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Result, WorkerError};
+use farm_schemas::Friction;
+
+/// Rapier world settings shared by settling, deletion and extraction.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PhysicsConfig {
+    /// Time step (s). 1/240 with the softness below keeps an 8-layer Jenga tower within 0.6 mm of
+    /// its built height; Rapier's default (1/60, 30 Hz contacts) sinks it ≈7 mm, which drowns the
+    /// 5 mm label threshold. Stiffer contacts at a larger step creep and jitter.
+    pub dt_s: f64,
+    /// Solver iterations per step. 4 suffice at 1/240 s (8 were needed at 300 Hz contacts).
+    pub solver_iterations: usize,
+    /// Contact spring frequency between dynamic bodies (Hz). 100 Hz: 0.6 mm sink, µm drift.
+    pub contact_hz: f64,
+    /// Contact spring frequency against the fixed table (Hz): twice the block-block value, as
+    /// Rapier does by default, so piles do not push into the floor.
+    pub static_contact_hz: f64,
+    /// Contact damping ratio. ζ = 10 (Rapier's default) keeps stacks from wedging and creeping.
+    pub contact_damping: f64,
+    /// Gravity (m/s², acting along −z).
+    pub gravity_mps2: f64,
+    /// Half side of the square physics table (m). Large enough that a collapsing 8-layer tower's
+    /// blocks stay on it instead of falling away (a falling block would read as a huge "disturbance"
+    /// long after the event, and costs steps); scenes are generated in the central 0.4 m.
+    pub table_half_extent_m: f64,
+    /// Block friction for settling and deletion labels when a block sets none (medium, thesis).
+    pub default_friction: f64,
+    /// Restitution of every contact: wooden blocks barely bounce and bounces only add settle time.
+    pub restitution: f64,
+    /// Settled when every block is below this speed (m/s) ...
+    pub settle_speed_mps: f64,
+    /// ... and below this spin (rad/s), for `settle_window_s`, or every block sleeps.
+    pub settle_spin_radps: f64,
+    /// How long the speeds must stay below the settle thresholds (s).
+    pub settle_window_s: f64,
+    /// Simulate at least this long before testing for rest (s): at t = 0 every speed is zero.
+    pub settle_min_s: f64,
+    /// Give up settling after this long (s); generated towers sleep by ≈2 s.
+    pub settle_max_s: f64,
+    /// Reject a scene whose settled pose is farther than this from its generated pose (m, max
+    /// corner displacement): it is not the scene that was asked for.
+    pub settle_max_drift_m: f64,
+    /// Any speed above this (m/s) is a numerical blow-up, not physics (a 1 m fall gives 4.4 m/s).
+    pub blow_up_speed_mps: f64,
+}
+
+impl Default for PhysicsConfig {
+    fn default() -> Self {
+        PhysicsConfig {
+            dt_s: 1.0 / 240.0,
+            solver_iterations: 4,
+            contact_hz: 100.0,
+            static_contact_hz: 200.0,
+            contact_damping: 10.0,
+            gravity_mps2: 9.81,
+            table_half_extent_m: 1.0,
+            default_friction: 0.5,
+            restitution: 0.0,
+            settle_speed_mps: 1e-3,
+            settle_spin_radps: 1e-2,
+            settle_window_s: 0.1,
+            settle_min_s: 0.25,
+            settle_max_s: 4.0,
+            settle_max_drift_m: 0.005,
+            blow_up_speed_mps: 50.0,
+        }
+    }
+}
+
+/// Which scenarios get skill-specific (directional) labels.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum SkillMode {
+    /// None: deletion labels only.
+    #[default]
+    Off,
+    /// Every scenario of the selected scenes.
+    All,
+    /// Only scenarios whose deletion label is stable (thesis §4.2.2 trains directions on those).
+    AgnosticStable,
+}
+
+/// Label thresholds, durations and frictions; defaults are the thesis' values.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LabelConfig {
+    /// Deletion window (s), thesis §4.1.2. Labels read the peak over the window, not its end:
+    /// fallen blocks are often at rest again by 0.25 s.
+    pub agnostic_duration_s: f64,
+    /// Deletion: a block is disturbed above this max corner displacement (m). Measured: stable
+    /// deletions ≤ 1.4 mm, unstable ≥ 15.8 mm; 5 mm sits in the gap with margin both ways.
+    pub displacement_threshold_m: f64,
+    /// Deletion: a block is disturbed above this peak |Δv| (m/s). Measured: stable ≤ 0.025,
+    /// unstable ≥ 0.16; 0.08 sits in the gap.
+    pub velocity_threshold_mps: f64,
+    /// Extraction distance (m), thesis §4.1.2.
+    pub extraction_distance_m: f64,
+    /// Extraction acceleration from rest (m/s²): 0.1 m/s² covers exactly 0.2 m in 2 s, the
+    /// consistent reading of the thesis' "0.2 m ... 0.1 m/s² ... in 2 seconds".
+    pub extraction_accel_mps2: f64,
+    /// Extraction: another block is disturbed above this final corner displacement (m).
+    /// Measured: safe extractions ≤ 2.7 mm, unsafe ≥ 8 mm.
+    pub extraction_threshold_m: f64,
+    /// Friction coefficients for the low / medium / high settings.
+    pub frictions: [f64; 3],
+    /// Which scenarios get skill-specific labels.
+    pub skill_mode: SkillMode,
+}
+
+impl Default for LabelConfig {
+    fn default() -> Self {
+        LabelConfig {
+            agnostic_duration_s: 0.25,
+            displacement_threshold_m: 0.005,
+            velocity_threshold_mps: 0.08,
+            extraction_distance_m: 0.2,
+            extraction_accel_mps2: 0.1,
+            extraction_threshold_m: 0.005,
+            frictions: [0.2, 0.5, 0.8],
+            skill_mode: SkillMode::Off,
+        }
+    }
+}
+
+impl LabelConfig {
+    /// Friction coefficient of a setting.
+    pub fn mu(&self, f: Friction) -> f64 {
+        match f {
+            Friction::Low => self.frictions[0],
+            Friction::Medium => self.frictions[1],
+            Friction::High => self.frictions[2],
+        }
+    }
+
+    /// Time to cover the extraction distance from rest at the configured acceleration (s).
+    pub fn extraction_duration_s(&self) -> f64 {
+        (2.0 * self.extraction_distance_m / self.extraction_accel_mps2).sqrt()
+    }
+
+    /// Checks every field; errors name the field.
+    pub fn validate(&self) -> Result<()> {
+        positive("label.agnostic_duration_s", self.agnostic_duration_s)?;
+        positive("label.displacement_threshold_m", self.displacement_threshold_m)?;
+        positive("label.velocity_threshold_mps", self.velocity_threshold_mps)?;
+        positive("label.extraction_distance_m", self.extraction_distance_m)?;
+        positive("label.extraction_accel_mps2", self.extraction_accel_mps2)?;
+        positive("label.extraction_threshold_m", self.extraction_threshold_m)?;
+        for (i, f) in self.frictions.iter().enumerate() {
+            if !f.is_finite() || *f < 0.0 {
+                return Err(WorkerError::config(
+                    &format!("label.frictions[{i}]"),
+                    format!("expected a friction coefficient >= 0, got {f}"),
+                ));
+            }
+        }
+        if self.extraction_duration_s() > 30.0 {
+            return Err(WorkerError::config(
+                "label.extraction_accel_mps2",
+                "extraction would take more than 30 s of simulated time",
+            ));
+        }
+        Ok(())
+    }
+}
+
+impl PhysicsConfig {
+    /// Checks every field; errors name the field.
+    pub fn validate(&self) -> Result<()> {
+        positive("physics.dt_s", self.dt_s)?;
+        if self.dt_s > 0.02 {
+            return Err(WorkerError::config("physics.dt_s", "expected at most 0.02 s"));
+        }
+        if self.solver_iterations == 0 || self.solver_iterations > 64 {
+            return Err(WorkerError::config(
+                "physics.solver_iterations",
+                "expected 1..=64",
+            ));
+        }
+        positive("physics.contact_hz", self.contact_hz)?;
+        positive("physics.static_contact_hz", self.static_contact_hz)?;
+        positive("physics.contact_damping", self.contact_damping)?;
+        positive("physics.table_half_extent_m", self.table_half_extent_m)?;
+        positive("physics.settle_speed_mps", self.settle_speed_mps)?;
+        positive("physics.settle_spin_radps", self.settle_spin_radps)?;
+        positive("physics.settle_max_s", self.settle_max_s)?;
+        positive("physics.settle_max_drift_m", self.settle_max_drift_m)?;
+        positive("physics.blow_up_speed_mps", self.blow_up_speed_mps)?;
+        if !self.gravity_mps2.is_finite() || self.gravity_mps2 < 0.0 {
+            return Err(WorkerError::config("physics.gravity_mps2", "expected >= 0"));
+        }
+        if !(0.0..=10.0).contains(&self.default_friction) {
+            return Err(WorkerError::config(
+                "physics.default_friction",
+                "expected a friction coefficient in [0, 10]",
+            ));
+        }
+        if !(0.0..=1.0).contains(&self.restitution) {
+            return Err(WorkerError::config("physics.restitution", "expected [0, 1]"));
+        }
+        Ok(())
+    }
+
+    /// Number of steps covering `seconds`.
+    pub fn steps_for(&self, seconds: f64) -> usize {
+        (seconds / self.dt_s).round().max(1.0) as usize
+    }
+}
+
+fn positive(field: &str, v: f64) -> Result<()> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(WorkerError::config(field, format!("expected a positive number, got {v}")))
+    }
+}

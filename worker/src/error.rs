@@ -1,0 +1,56 @@
+//! The worker crate's error type.
+
+use farm_schemas::SchemaError;
+
+/// Errors from scene generation and labelling.
+#[derive(Debug, thiserror::Error)]
+pub enum WorkerError {
+    /// A scene file or scene is malformed (names the field).
+    #[error(transparent)]
+    Schema(#[from] SchemaError),
+    /// An explicit scene is physically impossible (names the blocks).
+    #[error("{path}: {field}: {message}")]
+    Geometry {
+        /// The scene file.
+        path: String,
+        /// The JSON path of the offending scene or block.
+        field: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// A generation or labelling setting is out of range (names the setting).
+    #[error("invalid setting {field}: {message}")]
+    Config {
+        /// The setting, e.g. `label.agnostic_duration_s`.
+        field: String,
+        /// What was expected.
+        message: String,
+    },
+    /// Writing output failed.
+    #[error("cannot write {path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// The underlying error.
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+impl WorkerError {
+    /// True for errors caused by the user's input (exit code 2), false for environment failures.
+    pub fn is_input_error(&self) -> bool {
+        !matches!(self, WorkerError::Io { .. })
+            && !matches!(self, WorkerError::Schema(SchemaError::Io { .. }))
+    }
+
+    pub(crate) fn config(field: &str, message: impl Into<String>) -> Self {
+        WorkerError::Config {
+            field: field.to_string(),
+            message: message.into(),
+        }
+    }
+}
+
+/// Result alias for the worker crate.
+pub type Result<T> = std::result::Result<T, WorkerError>;

@@ -1,0 +1,162 @@
+//! Labelling one scene: generate (or take) it, settle it once, then run every scenario's
+//! deletion and, when asked, the 5 × 3 extractions on forks of the settled world.
+
+use farm_schemas::{
+    DirectionLabel, Direction, ExtractionOutcome, Friction, RejectReason, ScenarioLabel, Scene,
+    SceneId, SceneKey, SkillLabels,
+};
+
+use crate::config::{LabelConfig, PhysicsConfig, SkillMode};
+use crate::physics::{delete_and_measure, extract_and_measure, settle, SettleOutcome, SimWorld};
+use crate::scenes;
+use crate::spec::{GenSpec, SceneSource};
+
+/// What became of one scene.
+#[derive(Debug, Clone, PartialEq)]
+pub enum SceneOutcome {
+    /// Settled and labelled.
+    Labelled {
+        /// The scene at its settled pose (what renderers draw).
+        scene: Scene,
+        /// Steps the settle took.
+        settle_steps: usize,
+        /// One label per block, in block order.
+        scenarios: Vec<ScenarioLabel>,
+    },
+    /// Rejected, with the reason.
+    Rejected {
+        /// Scene id.
+        id: SceneId,
+        /// Scene key.
+        key: SceneKey,
+        /// Why.
+        reason: RejectReason,
+    },
+}
+
+impl SceneOutcome {
+    /// The scene's id.
+    pub fn id(&self) -> SceneId {
+        match self {
+            SceneOutcome::Labelled { scene, .. } => scene.id,
+            SceneOutcome::Rejected { id, .. } => *id,
+        }
+    }
+
+    /// The scene's key.
+    pub fn key(&self) -> SceneKey {
+        match self {
+            SceneOutcome::Labelled { scene, .. } => scene.key,
+            SceneOutcome::Rejected { key, .. } => *key,
+        }
+    }
+}
+
+/// Labels one scene of a job; a pure function of the spec and the source.
+pub fn label_source(spec: &GenSpec, source: &SceneSource, skill_on: bool) -> SceneOutcome {
+    let scene = match source {
+        SceneSource::Generated(id, key) => {
+            match scenes::generate(spec.seed, *id, *key, &spec.noise, &spec.physics) {
+                Ok(s) => s,
+                Err(reason) => {
+                    return SceneOutcome::Rejected {
+                        id: *id,
+                        key: *key,
+                        reason,
+                    }
+                }
+            }
+        }
+        SceneSource::Explicit(s) => s.clone(),
+    };
+    let skill = skill_on && spec.skill_selected(scene.key);
+    label_scene(&scene, &spec.physics, &spec.label, skill)
+}
+
+/// Settles `scene` and labels every scenario. `skill` turns on the directional labels (subject
+/// to `label.skill_mode`).
+pub fn label_scene(
+    scene: &Scene,
+    physics: &PhysicsConfig,
+    label: &LabelConfig,
+    skill: bool,
+) -> SceneOutcome {
+    let rejected = |reason| SceneOutcome::Rejected {
+        id: scene.id,
+        key: scene.key,
+        reason,
+    };
+    let mut sim = SimWorld::build(scene, physics);
+    let settle_steps = match settle(&mut sim, physics) {
+        SettleOutcome::Settled { steps, .. } => steps,
+        SettleOutcome::Rejected(reason) => return rejected(reason),
+    };
+    let mut scenarios = Vec::with_capacity(scene.blocks.len());
+    for target in 0..scene.blocks.len() {
+        let Some(agnostic) = delete_and_measure(&sim, target, physics, label) else {
+            return rejected(RejectReason::PhysicsBlowUp);
+        };
+        let wanted = match label.skill_mode {
+            SkillMode::Off => false,
+            SkillMode::All => skill,
+            SkillMode::AgnosticStable => skill && agnostic.stable,
+        };
+        let skill_labels = if wanted {
+            match skill_labels(&sim, target, physics, label) {
+                Some(s) => Some(s),
+                None => return rejected(RejectReason::PhysicsBlowUp),
+            }
+        } else {
+            None
+        };
+        scenarios.push(ScenarioLabel {
+            scene: scene.id,
+            key: scene.key,
+            name: scene.name.clone(),
+            target: target as u32,
+            num_blocks: scene.blocks.len() as u32,
+            agnostic,
+            skill: skill_labels,
+        });
+    }
+    SceneOutcome::Labelled {
+        scene: Scene {
+            blocks: sim.blocks_at_current_pose(&scene.blocks),
+            ..scene.clone()
+        },
+        settle_steps,
+        scenarios,
+    }
+}
+
+/// The 5 directions × 3 frictions for one target.
+pub fn skill_labels(
+    settled: &SimWorld,
+    target: usize,
+    physics: &PhysicsConfig,
+    label: &LabelConfig,
+) -> Option<SkillLabels> {
+    let mut directions = Vec::with_capacity(Direction::ALL.len());
+    for direction in Direction::ALL {
+        let mut outcomes = Vec::with_capacity(Friction::ALL.len());
+        for friction in Friction::ALL {
+            let mu = label.mu(friction);
+            let m = extract_and_measure(settled, target, direction, mu, physics, label)?;
+            outcomes.push(ExtractionOutcome {
+                friction,
+                mu,
+                safe: m.effect.is_empty(),
+                max_displacement_m: m.max_displacement_m,
+                effect: m.effect,
+            });
+        }
+        let continuous =
+            outcomes.iter().filter(|o| o.safe).count() as f64 / outcomes.len() as f64;
+        directions.push(DirectionLabel {
+            direction,
+            outcomes,
+            continuous,
+        });
+    }
+    Some(SkillLabels { directions })
+}

@@ -1,0 +1,54 @@
+//! Skill-agnostic labels: delete the target and watch the rest for a short window (thesis §4.1.2).
+
+use farm_schemas::AgnosticLabel;
+
+use super::settle::max_speeds;
+use super::world::{max_corner_distance, SimWorld};
+use crate::config::{LabelConfig, PhysicsConfig};
+
+/// Deletes `target` from a fork of the settled world and measures, for every other block, the
+/// largest corner displacement and the largest velocity change over the window. Peaks, not
+/// end-of-window values: a toppled block is often at rest again by 0.25 s.
+///
+/// Returns `None` if the simulation blew up (non-finite or absurd speeds).
+pub fn delete_and_measure(
+    settled: &SimWorld,
+    target: usize,
+    physics: &PhysicsConfig,
+    label: &LabelConfig,
+) -> Option<AgnosticLabel> {
+    debug_assert!(target < settled.len());
+    let mut sim = settled.fork();
+    let others: Vec<usize> = (0..sim.len()).filter(|&i| i != target && sim.has(i)).collect();
+    let start: Vec<_> = others.iter().map(|&i| sim.corners(i)).collect();
+    let v0: Vec<_> = others.iter().map(|&i| sim.linvel(i)).collect();
+    sim.remove(target);
+
+    let mut disp = vec![0.0f64; others.len()];
+    let mut dv = vec![0.0f64; others.len()];
+    for _ in 0..physics.steps_for(label.agnostic_duration_s) {
+        sim.step();
+        let (lin, _) = max_speeds(&sim)?;
+        if lin > physics.blow_up_speed_mps {
+            return None;
+        }
+        for (k, &i) in others.iter().enumerate() {
+            disp[k] = disp[k].max(max_corner_distance(&start[k], &sim.corners(i)));
+            dv[k] = dv[k].max(f64::from((sim.linvel(i) - v0[k]).length()));
+        }
+    }
+    let effect: Vec<u32> = others
+        .iter()
+        .enumerate()
+        .filter(|&(k, _)| {
+            disp[k] > label.displacement_threshold_m || dv[k] > label.velocity_threshold_mps
+        })
+        .map(|(_, &i)| i as u32)
+        .collect();
+    Some(AgnosticLabel {
+        stable: effect.is_empty(),
+        max_corner_displacement_m: disp.iter().copied().fold(0.0, f64::max),
+        peak_dv_mps: dv.iter().copied().fold(0.0, f64::max),
+        effect,
+    })
+}

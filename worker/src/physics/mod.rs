@@ -1,0 +1,12 @@
+//! Rapier physics: building a world from a scene, settling it, and the deletion and extraction
+//! experiments that produce labels.
+
+pub mod agnostic;
+pub mod extract;
+pub mod settle;
+pub mod world;
+
+pub use agnostic::delete_and_measure;
+pub use extract::extract_and_measure;
+pub use settle::{settle, SettleOutcome};
+pub use world::SimWorld;

@@ -1,0 +1,143 @@
+//! Per-kind statistics of a labelling run: what `farm label` prints and writes as JSON.
+
+use std::collections::BTreeMap;
+
+use serde::{Deserialize, Serialize};
+
+use farm_schemas::{Direction, SceneKind};
+
+use crate::label::SceneOutcome;
+
+/// Statistics for one scene kind.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct KindStats {
+    /// Scenes attempted.
+    pub scenes: u64,
+    /// Scenes rejected, by reason.
+    pub rejected: BTreeMap<String, u64>,
+    /// Scenarios labelled.
+    pub scenarios: u64,
+    /// Scenarios whose deletion is stable.
+    pub stable: u64,
+    /// Scenarios with skill-specific labels.
+    pub skill_scenarios: u64,
+    /// Per direction: scenarios safe under each friction (low, medium, high).
+    pub safe_by_friction: BTreeMap<String, [u64; 3]>,
+    /// Per direction: sum of continuous labels (divide by `skill_scenarios` for the mean).
+    pub continuous_sum: BTreeMap<String, f64>,
+}
+
+impl KindStats {
+    /// Fraction of scenarios that are stable.
+    pub fn stable_fraction(&self) -> f64 {
+        ratio(self.stable, self.scenarios)
+    }
+
+    /// Total rejected scenes.
+    pub fn rejected_total(&self) -> u64 {
+        self.rejected.values().sum()
+    }
+
+    /// Mean continuous label (fraction of safe extractions over the three frictions).
+    pub fn safe_fraction(&self, d: Direction) -> Option<f64> {
+        (self.skill_scenarios > 0).then(|| {
+            self.continuous_sum.get(d.as_str()).copied().unwrap_or(0.0) / self.skill_scenarios as f64
+        })
+    }
+}
+
+fn ratio(a: u64, b: u64) -> f64 {
+    if b == 0 {
+        0.0
+    } else {
+        a as f64 / b as f64
+    }
+}
+
+/// Statistics for a whole run.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Summary {
+    /// Per kind, by name.
+    pub kinds: BTreeMap<String, KindStats>,
+    /// Wall-clock seconds (0 until the run ends).
+    pub elapsed_s: f64,
+}
+
+impl Summary {
+    /// Adds one scene's outcome.
+    pub fn add(&mut self, outcome: &SceneOutcome) {
+        let kind = outcome.key().kind;
+        let k = self.kinds.entry(kind.as_str().to_string()).or_default();
+        k.scenes += 1;
+        match outcome {
+            SceneOutcome::Rejected { reason, .. } => {
+                *k.rejected.entry(reason.as_str().to_string()).or_default() += 1;
+            }
+            SceneOutcome::Labelled { scenarios, .. } => {
+                for s in scenarios {
+                    k.scenarios += 1;
+                    k.stable += u64::from(s.agnostic.stable);
+                    let Some(skill) = &s.skill else { continue };
+                    k.skill_scenarios += 1;
+                    for d in &skill.directions {
+                        let name = d.direction.as_str().to_string();
+                        let counts = k.safe_by_friction.entry(name.clone()).or_default();
+                        for (i, o) in d.outcomes.iter().enumerate().take(3) {
+                            counts[i] += u64::from(o.safe);
+                        }
+                        *k.continuous_sum.entry(name).or_default() += d.continuous;
+                    }
+                }
+            }
+        }
+    }
+
+    /// Total scenarios.
+    pub fn scenarios(&self) -> u64 {
+        self.kinds.values().map(|k| k.scenarios).sum()
+    }
+
+    /// The human-readable table.
+    pub fn table(&self) -> String {
+        use std::fmt::Write;
+        let mut out = String::new();
+        let _ = writeln!(
+            out,
+            "{:<9} {:>7} {:>8} {:>9} {:>7}  {:>5} {:>5} {:>5} {:>5} {:>5}",
+            "type", "scenes", "rejected", "scenarios", "stable", "UP", "FW", "BK", "LF", "RT"
+        );
+        for kind in SceneKind::ALL {
+            let Some(k) = self.kinds.get(kind.as_str()) else { continue };
+            let _ = write!(
+                out,
+                "{:<9} {:>7} {:>8} {:>9} {:>6.1}%",
+                kind.as_str(),
+                k.scenes,
+                k.rejected_total(),
+                k.scenarios,
+                100.0 * k.stable_fraction()
+            );
+            for d in Direction::ALL {
+                match k.safe_fraction(d) {
+                    Some(f) => {
+                        let _ = write!(out, " {:>5.2}", f);
+                    }
+                    None => out.push_str("     -"),
+                }
+            }
+            out.push('\n');
+            for (reason, n) in &k.rejected {
+                let _ = writeln!(out, "          rejected {n} × {reason}");
+            }
+        }
+        let rate = if self.elapsed_s > 0.0 { self.scenarios() as f64 / self.elapsed_s } else { 0.0 };
+        let _ = writeln!(
+            out,
+            "{} scenarios in {:.1} s: {:.1} scenarios/s (direction columns: mean safe fraction over low/medium/high friction)",
+            self.scenarios(),
+            self.elapsed_s,
+            rate
+        );
+        out
+    }
+}
