@@ -7,7 +7,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Result, SchemaError};
-use crate::scene::Block;
+use crate::scene::{Block, SceneKind};
 
 /// Largest accepted deviation of a quaternion's norm from 1.
 const QUATERNION_NORM_TOLERANCE: f64 = 1e-3;
@@ -30,6 +30,10 @@ pub struct FileScene {
     /// Optional name, carried into the labels.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub name: Option<String>,
+    /// What kind of arrangement this is (`tower`, `clutter`, `jenga`; default `explicit`), so
+    /// reconstructed real scenes are reported beside generated ones of their kind.
+    #[serde(default, rename = "type", skip_serializing_if = "Option::is_none")]
+    pub kind: Option<SceneKind>,
     /// The blocks.
     pub blocks: Vec<Block>,
 }
@@ -42,7 +46,11 @@ pub fn parse_scene_file(path: &str, text: &str) -> Result<SceneFile> {
         let inner = e.into_inner();
         SchemaError::Parse {
             path: path.to_string(),
-            field: if field == "." { "(top level)".to_string() } else { field },
+            field: if field == "." {
+                "(top level)".to_string()
+            } else {
+                field
+            },
             message: inner.to_string(),
         }
     })?;
@@ -177,5 +185,12 @@ mod tests {
         let text = GOOD.replace("\"size\"", "\"colour\":1,\"size\"");
         let e = parse_scene_file("x.json", &text).unwrap_err().to_string();
         assert!(e.contains("colour"), "{e}");
+    }
+
+    #[test]
+    fn names_an_unknown_scene_type() {
+        let text = GOOD.replace("\"name\":\"a\"", "\"name\":\"a\",\"type\":\"pyramid\"");
+        let e = parse_scene_file("x.json", &text).unwrap_err().to_string();
+        assert!(e.contains("scenes[0].type") && e.contains("pyramid"), "{e}");
     }
 }

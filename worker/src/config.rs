@@ -148,7 +148,10 @@ impl LabelConfig {
     /// Checks every field; errors name the field.
     pub fn validate(&self) -> Result<()> {
         positive("label.agnostic_duration_s", self.agnostic_duration_s)?;
-        positive("label.displacement_threshold_m", self.displacement_threshold_m)?;
+        positive(
+            "label.displacement_threshold_m",
+            self.displacement_threshold_m,
+        )?;
         positive("label.velocity_threshold_mps", self.velocity_threshold_mps)?;
         positive("label.extraction_distance_m", self.extraction_distance_m)?;
         positive("label.extraction_accel_mps2", self.extraction_accel_mps2)?;
@@ -176,7 +179,10 @@ impl PhysicsConfig {
     pub fn validate(&self) -> Result<()> {
         positive("physics.dt_s", self.dt_s)?;
         if self.dt_s > 0.02 {
-            return Err(WorkerError::config("physics.dt_s", "expected at most 0.02 s"));
+            return Err(WorkerError::config(
+                "physics.dt_s",
+                "expected at most 0.02 s",
+            ));
         }
         if self.solver_iterations == 0 || self.solver_iterations > 64 {
             return Err(WorkerError::config(
@@ -203,7 +209,10 @@ impl PhysicsConfig {
             ));
         }
         if !(0.0..=1.0).contains(&self.restitution) {
-            return Err(WorkerError::config("physics.restitution", "expected [0, 1]"));
+            return Err(WorkerError::config(
+                "physics.restitution",
+                "expected [0, 1]",
+            ));
         }
         Ok(())
     }
@@ -218,6 +227,9 @@ fn positive(field: &str, v: f64) -> Result<()> {
     if v.is_finite() && v > 0.0 {
         Ok(())
     } else {
-        Err(WorkerError::config(field, format!("expected a positive number, got {v}")))
+        Err(WorkerError::config(
+            field,
+            format!("expected a positive number, got {v}"),
+        ))
     }
 }

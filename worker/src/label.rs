@@ -2,7 +2,7 @@
 //! deletion and, when asked, the 5 × 3 extractions on forks of the settled world.
 
 use farm_schemas::{
-    DirectionLabel, Direction, ExtractionOutcome, Friction, RejectReason, ScenarioLabel, Scene,
+    Direction, DirectionLabel, ExtractionOutcome, Friction, RejectReason, ScenarioLabel, Scene,
     SceneId, SceneKey, SkillLabels,
 };
 
@@ -150,8 +150,7 @@ pub fn skill_labels(
                 effect: m.effect,
             });
         }
-        let continuous =
-            outcomes.iter().filter(|o| o.safe).count() as f64 / outcomes.len() as f64;
+        let continuous = outcomes.iter().filter(|o| o.safe).count() as f64 / outcomes.len() as f64;
         directions.push(DirectionLabel {
             direction,
             outcomes,

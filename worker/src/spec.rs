@@ -153,7 +153,11 @@ impl GenSpec {
     pub fn validate(&self) -> Result<()> {
         self.physics.validate()?;
         self.label.validate()?;
-        let limits = [("tower", &self.tower, 1, 12), ("clutter", &self.clutter, 1, 12), ("jenga", &self.jenga, 1, 24)];
+        let limits = [
+            ("tower", &self.tower, 1, 12),
+            ("clutter", &self.clutter, 1, 12),
+            ("jenga", &self.jenga, 1, 24),
+        ];
         for (name, kind, lo, hi) in limits {
             for (i, p) in kind.params.iter().enumerate() {
                 if !(lo..=hi).contains(p) {
@@ -165,7 +169,9 @@ impl GenSpec {
             }
         }
         let n = &self.noise;
-        if !n.jenga_position_jitter_m.is_finite() || !(0.0..=0.01).contains(&n.jenga_position_jitter_m) {
+        if !n.jenga_position_jitter_m.is_finite()
+            || !(0.0..=0.01).contains(&n.jenga_position_jitter_m)
+        {
             return Err(WorkerError::config(
                 "noise.jenga_position_jitter_m",
                 "expected 0..=0.01 m",
@@ -191,7 +197,14 @@ impl GenSpec {
             for &param in &spec.params {
                 for ordinal in 0..spec.scenes_per_param {
                     let id = SceneId(out.len() as u64);
-                    out.push(SceneSource::Generated(id, SceneKey { kind, param, ordinal }));
+                    out.push(SceneSource::Generated(
+                        id,
+                        SceneKey {
+                            kind,
+                            param,
+                            ordinal,
+                        },
+                    ));
                 }
             }
         }

@@ -41,7 +41,8 @@ impl KindStats {
     /// Mean continuous label (fraction of safe extractions over the three frictions).
     pub fn safe_fraction(&self, d: Direction) -> Option<f64> {
         (self.skill_scenarios > 0).then(|| {
-            self.continuous_sum.get(d.as_str()).copied().unwrap_or(0.0) / self.skill_scenarios as f64
+            self.continuous_sum.get(d.as_str()).copied().unwrap_or(0.0)
+                / self.skill_scenarios as f64
         })
     }
 }
@@ -107,7 +108,9 @@ impl Summary {
             "type", "scenes", "rejected", "scenarios", "stable", "UP", "FW", "BK", "LF", "RT"
         );
         for kind in SceneKind::ALL {
-            let Some(k) = self.kinds.get(kind.as_str()) else { continue };
+            let Some(k) = self.kinds.get(kind.as_str()) else {
+                continue;
+            };
             let _ = write!(
                 out,
                 "{:<9} {:>7} {:>8} {:>9} {:>6.1}%",
@@ -130,7 +133,11 @@ impl Summary {
                 let _ = writeln!(out, "          rejected {n} × {reason}");
             }
         }
-        let rate = if self.elapsed_s > 0.0 { self.scenarios() as f64 / self.elapsed_s } else { 0.0 };
+        let rate = if self.elapsed_s > 0.0 {
+            self.scenarios() as f64 / self.elapsed_s
+        } else {
+            0.0
+        };
         let _ = writeln!(
             out,
             "{} scenarios in {:.1} s: {:.1} scenarios/s (direction columns: mean safe fraction over low/medium/high friction)",

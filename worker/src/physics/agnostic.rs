@@ -19,7 +19,9 @@ pub fn delete_and_measure(
 ) -> Option<AgnosticLabel> {
     debug_assert!(target < settled.len());
     let mut sim = settled.fork();
-    let others: Vec<usize> = (0..sim.len()).filter(|&i| i != target && sim.has(i)).collect();
+    let others: Vec<usize> = (0..sim.len())
+        .filter(|&i| i != target && sim.has(i))
+        .collect();
     let start: Vec<_> = others.iter().map(|&i| sim.corners(i)).collect();
     let v0: Vec<_> = others.iter().map(|&i| sim.linvel(i)).collect();
     sim.remove(target);

@@ -51,7 +51,9 @@ pub fn extract_and_measure(
     debug_assert!(target < settled.len());
     let mut sim = settled.fork();
     sim.set_friction(mu);
-    let others: Vec<usize> = (0..sim.len()).filter(|&i| i != target && sim.has(i)).collect();
+    let others: Vec<usize> = (0..sim.len())
+        .filter(|&i| i != target && sim.has(i))
+        .collect();
     let start: Vec<_> = others.iter().map(|&i| sim.corners(i)).collect();
 
     let handle = sim.bodies[target];

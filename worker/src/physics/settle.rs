@@ -74,7 +74,9 @@ pub fn settle(sim: &mut SimWorld, cfg: &PhysicsConfig) -> SettleOutcome {
                 .filter_map(|(i, c)| c.as_ref().map(|c| max_corner_distance(c, &sim.corners(i))))
                 .fold(0.0, f64::max);
             if drift_m > cfg.settle_max_drift_m {
-                return SettleOutcome::Rejected(RejectReason::Drifted { max_drift_m: drift_m });
+                return SettleOutcome::Rejected(RejectReason::Drifted {
+                    max_drift_m: drift_m,
+                });
             }
             return SettleOutcome::Settled {
                 steps: step,

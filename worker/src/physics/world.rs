@@ -81,9 +81,10 @@ impl SimWorld {
         .mass(block.mass_kg() as f32)
         .friction(block.friction.unwrap_or(cfg.default_friction) as f32)
         .restitution(cfg.restitution as f32);
-        let (h, _) = self
-            .world
-            .insert(RigidBodyBuilder::dynamic().pose(block_pose(block)), collider);
+        let (h, _) = self.world.insert(
+            RigidBodyBuilder::dynamic().pose(block_pose(block)),
+            collider,
+        );
         self.bodies.push(h);
         self.corners_local.push(local_corners(s));
     }
@@ -189,7 +190,12 @@ impl SimWorld {
                 let t = pose.translation;
                 Block {
                     position: [f64::from(t.x), f64::from(t.y), f64::from(t.z)],
-                    quaternion: [f64::from(q.w), f64::from(q.x), f64::from(q.y), f64::from(q.z)],
+                    quaternion: [
+                        f64::from(q.w),
+                        f64::from(q.x),
+                        f64::from(q.y),
+                        f64::from(q.z),
+                    ],
                     ..b.clone()
                 }
             })

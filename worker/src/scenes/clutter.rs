@@ -42,8 +42,10 @@ pub fn generate(
         let mut size = JENGA_BLOCK_SIZE;
         if size_jitter > 0.0 {
             for s in &mut size {
-                let r = (noise.normal() * size_jitter)
-                    .clamp(-SIZE_JITTER_CLIP * size_jitter, SIZE_JITTER_CLIP * size_jitter);
+                let r = (noise.normal() * size_jitter).clamp(
+                    -SIZE_JITTER_CLIP * size_jitter,
+                    SIZE_JITTER_CLIP * size_jitter,
+                );
                 *s *= 1.0 + r.max(-0.5);
             }
         }
@@ -51,7 +53,12 @@ pub fn generate(
         let y = rng.range(-DROP_SPREAD_M, DROP_SPREAD_M);
         let q = rng.unit_quaternion();
         let top = (0..sim.len())
-            .map(|i| sim.corners(i).iter().map(|c| f64::from(c.z)).fold(0.0, f64::max))
+            .map(|i| {
+                sim.corners(i)
+                    .iter()
+                    .map(|c| f64::from(c.z))
+                    .fold(0.0, f64::max)
+            })
             .fold(0.0, f64::max);
         let radius = 0.5 * (size[0] * size[0] + size[1] * size[1] + size[2] * size[2]).sqrt();
         let z = top + radius + rng.range(DROP_CLEARANCE_M.0, DROP_CLEARANCE_M.1);

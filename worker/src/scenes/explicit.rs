@@ -33,7 +33,7 @@ pub fn parse_scenes(path: &str, text: &str, first_id: u64) -> Result<Vec<Scene>>
         let scene = Scene {
             id: SceneId(first_id + s as u64),
             key: SceneKey {
-                kind: SceneKind::Explicit,
+                kind: fs.kind.unwrap_or(SceneKind::Explicit),
                 param: fs.blocks.len() as u32,
                 ordinal: s as u32,
             },
@@ -71,9 +71,8 @@ fn check_geometry(path: &str, s: usize, scene: &Scene) -> Result<()> {
     for a in 0..scene.blocks.len() {
         for b in a + 1..scene.blocks.len() {
             let (ba, bb) = (&scene.blocks[a], &scene.blocks[b]);
-            let half = |s: [f64; 3]| {
-                Cuboid::new(Vector::new(s[0] as f32, s[1] as f32, s[2] as f32) * 0.5)
-            };
+            let half =
+                |s: [f64; 3]| Cuboid::new(Vector::new(s[0] as f32, s[1] as f32, s[2] as f32) * 0.5);
             let contact = query::contact(
                 &block_pose(ba),
                 &half(ba.size),

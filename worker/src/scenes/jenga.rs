@@ -39,7 +39,12 @@ pub fn build(patterns: &[u8], quarter_turns: u64, jitter_m: f64, noise: &mut Str
     let mut blocks = Vec::new();
     for (layer, &mask) in patterns.iter().enumerate() {
         // Even layers run along the tower's x axis, odd ones along its y axis.
-        let yaw = base_yaw + if layer % 2 == 0 { 0.0 } else { std::f64::consts::FRAC_PI_2 };
+        let yaw = base_yaw
+            + if layer % 2 == 0 {
+                0.0
+            } else {
+                std::f64::consts::FRAC_PI_2
+            };
         let (c, s) = (yaw.cos(), yaw.sin());
         for slot in 0..3u8 {
             if mask & (1 << slot) == 0 {

@@ -6,7 +6,7 @@ pub mod explicit;
 pub mod jenga;
 pub mod tower;
 
-use farm_schemas::{Block, Scene, SceneId, SceneKey, SceneKind, RejectReason};
+use farm_schemas::{Block, RejectReason, Scene, SceneId, SceneKey, SceneKind};
 
 use crate::config::PhysicsConfig;
 use crate::spec::NoiseConfig;

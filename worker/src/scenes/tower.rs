@@ -45,7 +45,9 @@ pub fn generate(seed: u64, key: SceneKey) -> Vec<Block> {
         rng.range(-SCENE_AREA_HALF_M * 0.75, SCENE_AREA_HALF_M * 0.75),
     ];
     let axes: Vec<u64> = (0..n).map(|_| rng.below(3)).collect();
-    let yaws: Vec<f64> = (0..n).map(|_| rng.range(0.0, std::f64::consts::TAU)).collect();
+    let yaws: Vec<f64> = (0..n)
+        .map(|_| rng.range(0.0, std::f64::consts::TAU))
+        .collect();
 
     let mut xy = vec![base; n];
     let mut ok = false;
@@ -70,22 +72,34 @@ pub fn generate(seed: u64, key: SceneKey) -> Vec<Block> {
     for k in 0..n {
         let (rest, height) = resting_face(axes[k]);
         let q = quat_mul(yaw_quaternion(yaws[k]), rest);
-        blocks.push(block(JENGA_BLOCK_SIZE, [xy[k][0], xy[k][1], z + height / 2.0], q));
+        blocks.push(block(
+            JENGA_BLOCK_SIZE,
+            [xy[k][0], xy[k][1], z + height / 2.0],
+            q,
+        ));
         z += height;
     }
     blocks
 }
 
-/// Every block's top face holds the centre of mass of everything above it, with margin.
+/// Every contact between consecutive blocks holds the centre of mass of everything above it,
+/// with margin: the combined centre of blocks k.. must lie inside the top face of block k − 1 and
+/// inside the bottom face of block k (the contact patch is their intersection; both convex).
 fn supported(xy: &[[f64; 2]], axes: &[u64], yaws: &[f64]) -> bool {
+    let inside = |c: [f64; 2], k: usize| {
+        let (dx, dy) = (c[0] - xy[k][0], c[1] - xy[k][1]);
+        let (cs, sn) = (yaws[k].cos(), yaws[k].sin());
+        let (u, v) = (cs * dx + sn * dy, -sn * dx + cs * dy);
+        let (hu, hv) = footprint(axes[k]);
+        u.abs() <= hu - SUPPORT_MARGIN_M && v.abs() <= hv - SUPPORT_MARGIN_M
+    };
     // Equal masses: the centre of mass of blocks k.. is the mean of their centres.
     (1..xy.len()).all(|k| {
         let m = (xy.len() - k) as f64;
-        let cx = xy[k..].iter().map(|p| p[0]).sum::<f64>() / m - xy[k - 1][0];
-        let cy = xy[k..].iter().map(|p| p[1]).sum::<f64>() / m - xy[k - 1][1];
-        let (c, s) = (yaws[k - 1].cos(), yaws[k - 1].sin());
-        let (u, v) = (c * cx + s * cy, -s * cx + c * cy);
-        let (hu, hv) = footprint(axes[k - 1]);
-        u.abs() <= hu - SUPPORT_MARGIN_M && v.abs() <= hv - SUPPORT_MARGIN_M
+        let c = [
+            xy[k..].iter().map(|p| p[0]).sum::<f64>() / m,
+            xy[k..].iter().map(|p| p[1]).sum::<f64>() / m,
+        ];
+        inside(c, k - 1) && inside(c, k)
     })
 }

@@ -1,0 +1,192 @@
+//! `farm label` as a user runs it: real processes, real files.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn farm(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_farm"))
+        .args(args)
+        .output()
+        .expect("run farm")
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// Runs `farm label` on a scene file with `text` and expects exit 2 with `needle` in stderr.
+fn bad_scene_file(text: &str, needle: &str) {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("scenes.json");
+    std::fs::write(&path, text).unwrap();
+    let out = dir.path().join("labels.jsonl");
+    let o = farm(&[
+        "label",
+        "--quiet",
+        "--scenes",
+        path.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "stderr: {err}");
+    assert!(err.contains(needle), "expected `{needle}` in: {err}");
+    assert!(
+        err.contains("scenes.json"),
+        "error must name the file: {err}"
+    );
+    assert!(!err.contains("panicked"), "{err}");
+    assert!(!out.exists(), "nothing may be written on bad input");
+    assert_eq!(
+        std::fs::read_dir(dir.path()).unwrap().count(),
+        1,
+        "no stray files"
+    );
+}
+
+const BLOCK: &str =
+    r#"{"size":[0.075,0.025,0.015],"position":[0,0,0.0075],"quaternion":[1,0,0,0]}"#;
+
+fn file_with(block: &str) -> String {
+    format!(r#"{{"scenes":[{{"name":"s","blocks":[{BLOCK},{block}]}}]}}"#)
+}
+
+#[test]
+fn malformed_json_is_refused() {
+    bad_scene_file(r#"{"scenes":[{"blocks":[{"size":[0.075,"#, "EOF");
+}
+
+#[test]
+fn zero_and_negative_sizes_are_refused() {
+    let zero = r#"{"size":[0.075,0.0,0.015],"position":[0,0,0.0225],"quaternion":[1,0,0,0]}"#;
+    bad_scene_file(&file_with(zero), "scenes[0].blocks[1].size[1]");
+    let neg = r#"{"size":[-0.075,0.025,0.015],"position":[0,0,0.0225],"quaternion":[1,0,0,0]}"#;
+    bad_scene_file(&file_with(neg), "scenes[0].blocks[1].size[0]");
+}
+
+#[test]
+fn nan_poses_are_refused() {
+    // JSON has no NaN; writers that emit one produce `NaN` or a string.
+    let literal =
+        r#"{"size":[0.075,0.025,0.015],"position":[0,NaN,0.0225],"quaternion":[1,0,0,0]}"#;
+    bad_scene_file(&file_with(literal), "scenes[0].blocks[1].position");
+    let string =
+        r#"{"size":[0.075,0.025,0.015],"position":[0,"NaN",0.0225],"quaternion":[1,0,0,0]}"#;
+    bad_scene_file(&file_with(string), "scenes[0].blocks[1].position[1]");
+    let overflow =
+        r#"{"size":[0.075,0.025,0.015],"position":[0,0,0.0225],"quaternion":[1e999,0,0,0]}"#;
+    bad_scene_file(&file_with(overflow), "scenes[0].blocks[1].quaternion");
+}
+
+#[test]
+fn interpenetrating_blocks_are_refused() {
+    let inside = r#"{"size":[0.075,0.025,0.015],"position":[0.01,0,0.012],"quaternion":[1,0,0,0]}"#;
+    bad_scene_file(&file_with(inside), "interpenetrate");
+    let below = r#"{"size":[0.075,0.025,0.015],"position":[0.2,0,0.0],"quaternion":[1,0,0,0]}"#;
+    bad_scene_file(&file_with(below), "below the table");
+}
+
+#[test]
+fn unknown_scene_type_and_preset_are_refused() {
+    let text = format!(r#"{{"scenes":[{{"type":"pyramid","blocks":[{BLOCK}]}}]}}"#);
+    bad_scene_file(&text, "scenes[0].type");
+    let o = farm(&["label", "--preset", "huge", "--quiet"]);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("unknown preset `huge`") && err.contains("smoke, demo, thesis"),
+        "{err}"
+    );
+}
+
+#[test]
+fn a_missing_scene_file_is_an_error_naming_it() {
+    let o = farm(&["label", "--quiet", "--scenes", "/nonexistent/scenes.json"]);
+    let err = stderr(&o);
+    assert_ne!(o.status.code(), Some(0));
+    assert!(err.contains("/nonexistent/scenes.json"), "{err}");
+}
+
+fn label_to(dir: &Path, name: &str, extra: &[&str]) -> Vec<u8> {
+    let out = dir.join(name);
+    let mut args = vec![
+        "label",
+        "--preset",
+        "smoke",
+        "--quiet",
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    args.extend_from_slice(extra);
+    let o = farm(&args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    std::fs::read(out).unwrap()
+}
+
+#[test]
+fn same_spec_and_seed_give_byte_identical_output() {
+    let dir = tempfile::tempdir().unwrap();
+    let a = label_to(dir.path(), "a.jsonl", &["--seed", "7", "--threads", "1"]);
+    let b = label_to(dir.path(), "b.jsonl", &["--seed", "7", "--threads", "2"]);
+    let c = label_to(dir.path(), "c.jsonl", &["--seed", "8", "--threads", "2"]);
+    assert!(!a.is_empty());
+    assert_eq!(a, b, "output depends on the thread count");
+    assert_ne!(a, c, "the seed has no effect");
+    // One record per scenario, each a complete label.
+    let text = String::from_utf8(a).unwrap();
+    for line in text.lines() {
+        let v: serde_json::Value = serde_json::from_str(line).unwrap();
+        assert!(v["agnostic"]["stable"].is_boolean(), "{line}");
+        assert!(
+            v["agnostic"]["max_corner_displacement_m"].is_number(),
+            "{line}"
+        );
+        assert!(v["agnostic"]["peak_dv_mps"].is_number(), "{line}");
+    }
+}
+
+#[test]
+fn explicit_scene_file_is_labelled_and_summarised() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("scenes.json");
+    // A two-block tower reconstructed "by hand": the top is removable, the bottom is not.
+    let text = r#"{"scenes":[{"name":"two","type":"tower","blocks":[
+        {"size":[0.075,0.025,0.015],"position":[0,0,0.0075],"quaternion":[1,0,0,0]},
+        {"size":[0.075,0.025,0.015],"position":[0,0,0.0225],"quaternion":[1,0,0,0],"mass":0.02,"friction":0.6}]}]}"#;
+    std::fs::write(&path, text).unwrap();
+    let out = dir.path().join("labels.jsonl");
+    let summary = dir.path().join("summary.json");
+    let o = farm(&[
+        "label",
+        "--quiet",
+        "--scenes",
+        path.to_str().unwrap(),
+        "--skill-specific",
+        "--out",
+        out.to_str().unwrap(),
+        "--summary",
+        summary.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        stdout.contains("tower") && stdout.contains("scenarios/s"),
+        "{stdout}"
+    );
+    let lines: Vec<serde_json::Value> = std::fs::read_to_string(&out)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(lines.len(), 2);
+    assert_eq!(lines[0]["name"], "two");
+    assert_eq!(lines[0]["agnostic"]["stable"], false);
+    assert_eq!(lines[0]["agnostic"]["effect"], serde_json::json!([1]));
+    assert_eq!(lines[1]["agnostic"]["stable"], true);
+    assert_eq!(lines[1]["skill"]["directions"][0]["direction"], "UP");
+    assert_eq!(lines[1]["skill"]["directions"][0]["continuous"], 1.0);
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(summary).unwrap()).unwrap();
+    assert_eq!(s["kinds"]["tower"]["scenarios"], 2);
+    assert_eq!(s["kinds"]["tower"]["stable"], 1);
+}
