@@ -64,3 +64,39 @@ fn middle_block_of_a_full_layer_slides_out_along_its_axis_only() {
     // Lifting it lifts the two layers above.
     assert_eq!(skill.get(Direction::Up).unwrap().continuous, 0.0);
 }
+
+/// Which frictions (low, medium, high) leave a pull of the middle block of `layer` safe.
+fn safe_along(patterns: &[u8], layer: usize, direction: Direction) -> Vec<bool> {
+    let s = tower(patterns);
+    let target = block_index(patterns, layer, 1);
+    let l = &labels(&s, true)[target];
+    let dl = l.skill.as_ref().unwrap().get(direction).unwrap().clone();
+    eprintln!("{dl:?}");
+    dl.outcomes.iter().map(|o| o.safe).collect()
+}
+
+#[test]
+fn lightly_and_heavily_loaded_middle_blocks_slide_out_along_their_axis() {
+    // Under the whole tower: safe at every friction.
+    assert_eq!(safe_along(&[0b111; 8], 0, Direction::Lf), [true; 3]);
+    // Under only the top layer (the load a rotation-locked or kinematic target drags along),
+    // and in a two-layer tower: safe at low and medium friction. At high friction Rapier's
+    // solver still drags the light top layer (documented limit, docs/physics.md).
+    assert_eq!(safe_along(&[0b111; 8], 6, Direction::Rt)[..2], [true; 2]);
+    assert_eq!(safe_along(&[0b111; 2], 0, Direction::Rt)[..2], [true; 2]);
+}
+
+#[test]
+fn top_block_of_a_stack_slides_off_without_striking_it() {
+    let s = stack(3);
+    let l = &labels(&s, true)[2];
+    let skill = l.skill.as_ref().unwrap();
+    for d in Direction::ALL {
+        assert_eq!(
+            skill.get(d).unwrap().continuous,
+            1.0,
+            "{d:?}: {:?}",
+            skill.get(d)
+        );
+    }
+}

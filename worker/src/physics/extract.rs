@@ -9,6 +9,13 @@ use super::settle::max_speeds;
 use super::world::{max_corner_distance, SimWorld};
 use crate::config::{LabelConfig, PhysicsConfig};
 
+/// Angular damping (1/s) of the pulled block: a compliant wrist. The block must be able to tilt
+/// by micro-radians so loads on it equalise (a rotation-locked target drags the layer above),
+/// but not swing or tumble once it slides off its support. Measured on the extraction cases of
+/// docs/physics.md: 5 → the top layer is still dragged 139 mm when the middle block under it
+/// is pulled; 50 → 5.1 mm; 100–1000 → 2.3–2.5 mm; every other case is unchanged from 50 to 1000.
+pub const TARGET_ANGULAR_DAMPING: f32 = 100.0;
+
 /// What one extraction did to the other blocks.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ExtractionMeasure {
@@ -29,15 +36,22 @@ fn motion_axis(direction: Direction) -> JointAxesMask {
 
 /// Moves `target` along `direction` under friction `mu` on a fork of the settled world.
 ///
-/// The target stays dynamic, with gravity cancelled ("cancelling out all forces", thesis §3.2),
-/// and is tied to a collider-less kinematic "hand" that follows x(t) = ½at² by a joint that
-/// locks only the motion axis: along the pull the robot is unstoppable (a pinned block lifts
-/// the tower above it), across it the block keeps its natural share of the load. Measured on a
-/// full 8-layer tower at medium friction (docs/physics.md): locking all six axes (or using a
-/// kinematic target) makes the target act as infinite mass in the contact solve and drags the
-/// whole tower above a bottom-middle block 26–36 mm when it is pulled along its long axis; with
-/// the single-axis joint the rest moves 0.12 mm. A velocity-reset target without a joint was
-/// tried too: it cannot lift what sits on it (0.5 mm of travel under seven layers).
+/// The target stays a dynamic body tied to a collider-less kinematic "hand" that follows
+/// x(t) = ½at² by a joint that locks only the motion axis: along the pull the robot is
+/// unstoppable (a pinned block lifts the tower above it), across it the block keeps its natural
+/// share of the load, and its spin is damped ([`TARGET_ANGULAR_DAMPING`]). While it touches
+/// anything it feels gravity, so it sits at its natural height; once it touches nothing its
+/// gravity is cancelled and its off-axis velocity zeroed, so a block pulled off a tower does not
+/// fall back onto it ("cancelling out all forces", thesis §3.2).
+///
+/// Known limit (docs/physics.md): at high friction (µ = 0.8) a lightly loaded layer — only the
+/// top layer above the pulled block — is still dragged 31–143 mm; at µ ≤ 0.5 it moves ≤ 2.3 mm.
+///
+/// Why not simpler (measured, docs/physics.md): a kinematic target, or one held on all six axes
+/// or on all rotations, acts as infinite mass in the contact solve and drags the layers above a
+/// block pulled along its own axis (26–220 mm); cancelling gravity from the start lifts the
+/// target off its neighbours' height and a 2-layer tower's top layer rides along (132 mm);
+/// without the damping a block pulled off a tower top tips over the edge and strikes it.
 ///
 /// Returns `None` if the simulation blew up.
 pub fn extract_and_measure(
@@ -58,7 +72,8 @@ pub fn extract_and_measure(
 
     let handle = sim.bodies[target];
     let p0 = sim.pose(target);
-    sim.world.bodies[handle].set_gravity_scale(0.0, true);
+    sim.world.bodies[handle].set_angular_damping(TARGET_ANGULAR_DAMPING);
+    let collider = sim.world.bodies[handle].colliders().first().copied();
     // The hand has no rotation, so the joint frame is the world's axes; the target's frame is
     // given relative to its own rotation so the two coincide at the start.
     let hand = sim.world.insert_body(
@@ -73,6 +88,7 @@ pub fn extract_and_measure(
     let dir = Vector::new(dx as f32, dy as f32, dz as f32);
     let dt = physics.dt_s;
     let steps = physics.steps_for(label.extraction_duration_s());
+    let mut floating = false;
     for k in 1..=steps {
         let t = k as f64 * dt;
         let s = (0.5 * label.extraction_accel_mps2 * t * t).min(label.extraction_distance_m);
@@ -83,6 +99,20 @@ pub fn extract_and_measure(
         let (lin, _) = max_speeds(&sim)?;
         if lin > physics.blow_up_speed_mps {
             return None;
+        }
+        if !floating && k > 1 {
+            let touching = collider.is_some_and(|c| {
+                sim.world
+                    .contact_pairs_with(c)
+                    .any(|p| p.has_any_active_contact())
+            });
+            if !touching {
+                floating = true;
+                let body = &mut sim.world.bodies[handle];
+                body.set_gravity_scale(0.0, true);
+                let v = body.linvel();
+                body.set_linvel(dir * v.dot(dir), true);
+            }
         }
     }
     let mut max_displacement_m = 0.0f64;
