@@ -1,17 +1,59 @@
 #!/usr/bin/env bash
-# Idempotent set-up of what the farm needs beyond the Rust toolchain. Safe to run repeatedly.
-# Today the physics stage needs nothing native; the rendering stage adds OSMesa/EGL and the
-# MuJoCo library here.
+# Idempotent set-up of everything the farm needs beyond the Rust toolchain; safe to re-run.
+#   - Debian packages: a C toolchain, OSMesa (CPU rendering), Mesa EGL (surfaceless rendering).
+#   - The MuJoCo 3.17.0 shared library, taken from the PyPI wheel into .cache/mujoco/lib
+#     (the build finds it through .cargo/config.toml; binaries carry an rpath to it).
 set -euo pipefail
+root="$(cd "$(dirname "$0")/.." && pwd)"
+MUJOCO_VERSION=3.17.0
+lib_dir="$root/.cache/mujoco/lib"
+
+say() { echo "setup: $*" >&2; }
+
 if ! command -v cargo >/dev/null 2>&1; then
-  echo "error: cargo not found; install the Rust toolchain (https://rustup.rs) and re-run" >&2
+  say "error: cargo not found; install the Rust toolchain (https://rustup.rs) and re-run"
   exit 1
 fi
-if ! command -v cc >/dev/null 2>&1; then
-  if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then
-    apt-get update -qq && apt-get install -y -qq build-essential >/dev/null
-  else
-    echo "error: no C compiler (cc); install build-essential and re-run" >&2
+
+# Debian packages, installed only when one is missing.
+pkgs=(build-essential pkg-config libosmesa6-dev libegl-dev libegl-mesa0 python3 python3-pip)
+missing=()
+for p in "${pkgs[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if [ ${#missing[@]} -gt 0 ]; then
+  if [ "$(id -u)" != 0 ] || ! command -v apt-get >/dev/null 2>&1; then
+    say "error: missing packages: ${missing[*]}; install them (apt-get install ${missing[*]}) and re-run"
     exit 1
   fi
+  say "installing ${missing[*]}"
+  export DEBIAN_FRONTEND=noninteractive
+  apt-get update -qq
+  apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
 fi
+
+# MuJoCo from the PyPI wheel: only the shared library is used (it needs libc/libm/libdl only).
+if [ ! -f "$lib_dir/libmujoco.so.$MUJOCO_VERSION" ]; then
+  py=$(command -v python3)
+  tmp=$(mktemp -d)
+  trap 'rm -rf "$tmp"' EXIT
+  say "fetching mujoco==$MUJOCO_VERSION from PyPI"
+  "$py" -m pip download --quiet --no-deps --only-binary=:all: -d "$tmp" "mujoco==$MUJOCO_VERSION" \
+    || { say "error: could not download the mujoco==$MUJOCO_VERSION wheel from PyPI"; exit 1; }
+  wheel=$(ls "$tmp"/mujoco-*.whl)
+  mkdir -p "$lib_dir"
+  "$py" - "$wheel" "$lib_dir" "$MUJOCO_VERSION" <<'PY'
+import sys, zipfile, os
+wheel, out, ver = sys.argv[1:]
+name = f"mujoco/libmujoco.so.{ver}"
+with zipfile.ZipFile(wheel) as z:
+    data = z.read(name)
+tmp = os.path.join(out, f".libmujoco.so.{ver}.part")
+with open(tmp, "wb") as f:
+    f.write(data)
+os.chmod(tmp, 0o755)
+os.replace(tmp, os.path.join(out, f"libmujoco.so.{ver}"))
+PY
+fi
+ln -sf "libmujoco.so.$MUJOCO_VERSION" "$lib_dir/libmujoco.so"
+say "ok: MuJoCo $MUJOCO_VERSION in $lib_dir, OSMesa and EGL installed"
