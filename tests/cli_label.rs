@@ -190,3 +190,28 @@ fn explicit_scene_file_is_labelled_and_summarised() {
     assert_eq!(s["kinds"]["tower"]["scenarios"], 2);
     assert_eq!(s["kinds"]["tower"]["stable"], 1);
 }
+
+#[test]
+fn out_directories_are_created() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("new/sub/labels.jsonl");
+    let summary = dir.path().join("other/summary.json");
+    let o = farm(&[
+        "label",
+        "--preset",
+        "smoke",
+        "--quiet",
+        "--towers",
+        "1",
+        "--clutter",
+        "0",
+        "--jenga",
+        "0",
+        "--out",
+        out.to_str().unwrap(),
+        "--summary",
+        summary.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(out.is_file() && summary.is_file());
+}

@@ -14,13 +14,13 @@ use farm_worker::{run_scenes, GenSpec, Preset, SceneOutcome, SkillMode, Summary,
 
 use super::InputError;
 
-/// Arguments of `farm label`.
+/// Which scenes a command works on: a preset (with overrides) or a scene file.
 #[derive(Debug, Args)]
-pub struct LabelArgs {
+pub struct SceneArgs {
     /// Preset to generate: smoke, demo or thesis (default demo, unless --scenes is given).
     #[arg(long, conflicts_with = "scenes")]
     preset: Option<String>,
-    /// Label explicit scenes from a JSON scene file instead of generating them.
+    /// Use explicit scenes from a JSON scene file instead of generating them.
     #[arg(long, value_name = "FILE.json")]
     scenes: Option<PathBuf>,
     /// Job seed; every random draw derives from it and the scene's key.
@@ -35,6 +35,19 @@ pub struct LabelArgs {
     /// Jenga scenes per layer count (overrides the preset).
     #[arg(long, value_name = "N")]
     jenga: Option<u32>,
+    /// σ of Jenga position jitter (m), the thesis' noise option.
+    #[arg(long, value_name = "M")]
+    jenga_jitter: Option<f64>,
+    /// Relative σ of Clutter dimension jitter, the thesis' noise option.
+    #[arg(long, value_name = "R")]
+    clutter_size_jitter: Option<f64>,
+}
+
+/// Arguments of `farm label`.
+#[derive(Debug, Args)]
+pub struct LabelArgs {
+    #[command(flatten)]
+    scene: SceneArgs,
     /// Also compute skill-specific labels (5 directions × 3 frictions).
     #[arg(long)]
     skill_specific: bool,
@@ -45,12 +58,6 @@ pub struct LabelArgs {
     /// (the thesis preset uses 50, i.e. 200 scenes per type); `0` means every scene.
     #[arg(long, value_name = "N", requires = "skill_specific")]
     skill_scenes_per_param: Option<u32>,
-    /// σ of Jenga position jitter (m), the thesis' noise option.
-    #[arg(long, value_name = "M")]
-    jenga_jitter: Option<f64>,
-    /// Relative σ of Clutter dimension jitter, the thesis' noise option.
-    #[arg(long, value_name = "R")]
-    clutter_size_jitter: Option<f64>,
     /// Write one JSON record per scenario here (written whole, then renamed into place).
     #[arg(long, value_name = "FILE")]
     out: Option<PathBuf>,
@@ -65,7 +72,8 @@ pub struct LabelArgs {
     quiet: bool,
 }
 
-fn build_spec(args: &LabelArgs) -> anyhow::Result<(GenSpec, Vec<SceneSource>)> {
+/// Builds the job spec and its scenes from the scene-selection arguments.
+pub fn build_spec(args: &SceneArgs) -> anyhow::Result<(GenSpec, Vec<SceneSource>)> {
     let preset = match (&args.preset, &args.scenes) {
         (Some(name), _) => Preset::from_name(name)?,
         (None, Some(_)) => Preset::Smoke,
@@ -88,14 +96,6 @@ fn build_spec(args: &LabelArgs) -> anyhow::Result<(GenSpec, Vec<SceneSource>)> {
     if let Some(j) = args.clutter_size_jitter {
         spec.noise.clutter_size_jitter = j;
     }
-    if let Some(n) = args.skill_scenes_per_param {
-        spec.skill_scenes_per_param = (n > 0).then_some(n);
-    }
-    spec.label.skill_mode = match (args.skill_specific, args.skill_stable_only) {
-        (false, _) => SkillMode::Off,
-        (true, false) => SkillMode::All,
-        (true, true) => SkillMode::AgnosticStable,
-    };
     spec.validate()?;
     let sources = match &args.scenes {
         Some(path) => {
@@ -117,7 +117,15 @@ fn build_spec(args: &LabelArgs) -> anyhow::Result<(GenSpec, Vec<SceneSource>)> {
 
 /// Runs `farm label`.
 pub fn run(args: LabelArgs) -> anyhow::Result<()> {
-    let (spec, sources) = build_spec(&args)?;
+    let (mut spec, sources) = build_spec(&args.scene)?;
+    if let Some(n) = args.skill_scenes_per_param {
+        spec.skill_scenes_per_param = (n > 0).then_some(n);
+    }
+    spec.label.skill_mode = match (args.skill_specific, args.skill_stable_only) {
+        (false, _) => SkillMode::Off,
+        (true, false) => SkillMode::All,
+        (true, true) => SkillMode::AgnosticStable,
+    };
     let threads = args
         .threads
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
@@ -169,6 +177,12 @@ pub fn run(args: LabelArgs) -> anyhow::Result<()> {
         w.commit()?;
     }
     if let Some(path) = &args.summary {
+        if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+            std::fs::create_dir_all(parent).map_err(|source| WorkerError::Io {
+                path: parent.display().to_string(),
+                source,
+            })?;
+        }
         let text = serde_json::to_string_pretty(&summary)?;
         std::fs::write(path, text).map_err(|source| WorkerError::Io {
             path: path.display().to_string(),
@@ -199,6 +213,12 @@ impl TempOut {
         tmp_name.push(name);
         tmp_name.push(format!(".tmp-{}", std::process::id()));
         let tmp = dest.with_file_name(tmp_name);
+        if let Some(parent) = dest.parent().filter(|p| !p.as_os_str().is_empty()) {
+            std::fs::create_dir_all(parent).map_err(|source| WorkerError::Io {
+                path: parent.display().to_string(),
+                source,
+            })?;
+        }
         let file = std::fs::File::create(&tmp).map_err(|source| WorkerError::Io {
             path: tmp.display().to_string(),
             source,

@@ -2,6 +2,7 @@
 
 mod bench;
 mod label;
+mod render;
 
 use clap::{Parser, Subcommand};
 
@@ -17,6 +18,8 @@ pub struct Cli {
 enum Command {
     /// Generate scenes and label every scenario in Rapier (physics only).
     Label(label::LabelArgs),
+    /// Label scenes, render every scenario in MuJoCo and write PNG contact sheets.
+    Render(render::RenderArgs),
     /// Measure the speed of the pipeline's stages.
     Bench(bench::BenchArgs),
 }
@@ -25,12 +28,19 @@ enum Command {
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Label(args) => label::run(args),
+        Command::Render(args) => render::run(args),
         Command::Bench(args) => bench::run(args),
     }
 }
 
 /// Exit status for an error: 2 when the user's input was at fault.
 pub fn exit_code(e: &anyhow::Error) -> u8 {
+    if let Some(r) = e.downcast_ref::<farm_worker::render::RenderError>() {
+        return match r {
+            farm_worker::render::RenderError::Config { .. } => 2,
+            _ => 1,
+        };
+    }
     match e.downcast_ref::<farm_worker::WorkerError>() {
         Some(w) if w.is_input_error() => 2,
         Some(_) => 1,

@@ -27,7 +27,7 @@ pub enum WorkerError {
         message: String,
     },
     /// Writing output failed.
-    #[error("cannot write {path}: {source}")]
+    #[error("cannot write {path}")]
     Io {
         /// The file.
         path: String,

@@ -1,0 +1,108 @@
+//! `farm render`: label scenes, render every scenario and write PNG contact sheets.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use clap::Args;
+
+use farm_worker::render::{sheet, Backend, RenderConfig, Renderer};
+use farm_worker::{label_source, SceneOutcome, WorkerError};
+
+use super::label::{build_spec, SceneArgs};
+
+/// Arguments of `farm render`.
+#[derive(Debug, Args)]
+pub struct RenderArgs {
+    #[command(flatten)]
+    scene: SceneArgs,
+    /// Directory for the contact sheets (created if missing).
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// Render at most this many scenes (every scenario of each).
+    #[arg(long, default_value_t = 6)]
+    limit: usize,
+    /// OpenGL backend: osmesa (CPU) or egl.
+    #[arg(long, default_value = "osmesa")]
+    backend: String,
+    /// Views per scene (default 5, 3 for Jenga).
+    #[arg(long)]
+    views: Option<u32>,
+    /// Image width and height (px).
+    #[arg(long, default_value_t = 224)]
+    size: u32,
+    /// Shadow map size (texels).
+    #[arg(long, default_value_t = 1024)]
+    shadow_size: u32,
+    /// σ of per-scene camera jitter (m).
+    #[arg(long, default_value_t = 0.0)]
+    camera_jitter: f64,
+    /// σ of depth noise (m).
+    #[arg(long, default_value_t = 0.0)]
+    depth_noise: f64,
+}
+
+/// Runs `farm render`.
+pub fn run(args: RenderArgs) -> anyhow::Result<()> {
+    let (spec, sources) = build_spec(&args.scene)?;
+    let cfg = RenderConfig {
+        backend: Backend::from_name(&args.backend)?,
+        width: args.size,
+        height: args.size,
+        views: args.views,
+        shadow_size: args.shadow_size,
+        camera_jitter_m: args.camera_jitter,
+        depth_noise_m: args.depth_noise,
+        ..RenderConfig::default()
+    };
+    cfg.validate()?;
+    std::fs::create_dir_all(&args.out).map_err(|source| WorkerError::Io {
+        path: args.out.display().to_string(),
+        source,
+    })?;
+    let renderer = Renderer::new(cfg.clone())?;
+    let started = Instant::now();
+    let (mut sheets, mut scenes, mut frames) = (0usize, 0usize, 0usize);
+    for source in sources.iter().take(args.limit) {
+        let SceneOutcome::Labelled {
+            scene, scenarios, ..
+        } = label_source(&spec, source, false)
+        else {
+            eprintln!("scene {} rejected by physics; skipped", source.id().0);
+            continue;
+        };
+        let mut sr = renderer.scene(spec.seed, &scene)?;
+        scenes += 1;
+        for s in &scenarios {
+            let images = sr.scenario(s.target);
+            frames += images.rgb.len();
+            let (px, w, h) = sheet::compose(
+                &sr.views,
+                &images,
+                s.target,
+                &s.agnostic.effect,
+                cfg.width as usize,
+                cfg.height as usize,
+            );
+            let name = format!(
+                "scene{:05}-{}{}-target{:02}.png",
+                scene.id.0, scene.key.kind, scene.key.param, s.target
+            );
+            let path = args.out.join(&name);
+            let tmp = args.out.join(format!(".{name}.tmp"));
+            let write = std::fs::File::create(&tmp)
+                .and_then(|f| sheet::write_png(std::io::BufWriter::new(f), &px, w, h))
+                .and_then(|()| std::fs::rename(&tmp, &path));
+            write.map_err(|source| WorkerError::Io {
+                path: path.display().to_string(),
+                source,
+            })?;
+            sheets += 1;
+        }
+    }
+    let secs = started.elapsed().as_secs_f64();
+    println!(
+        "{sheets} contact sheets ({scenes} scenes, {frames} RGB frames) in {secs:.1} s: {}",
+        args.out.display()
+    );
+    Ok(())
+}

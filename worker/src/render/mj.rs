@@ -1,0 +1,273 @@
+//! A compiled MuJoCo model of one scene with its visualisation state and two render contexts
+//! (multisampled for RGB, single-sampled for segmentation and depth). All unsafe FFI lives here.
+
+use std::ffi::{CStr, CString};
+use std::mem::MaybeUninit;
+
+use mujoco_rs::mujoco_c as c;
+
+use super::{RenderError, Result};
+
+/// MuJoCo state for one scene. Must be used on the thread whose GL context is current.
+pub struct MjScene {
+    pub(crate) model: *mut c::mjModel,
+    data: *mut c::mjData,
+    scn: Box<c::mjvScene>,
+    opt: Box<c::mjvOption>,
+    pert: Box<c::mjvPerturb>,
+    con_rgb: Box<c::mjrContext>,
+    con_seg: Box<c::mjrContext>,
+    width: i32,
+    height: i32,
+}
+
+fn boxed<T>(init: unsafe extern "C" fn(*mut T)) -> Box<T> {
+    let mut b: Box<MaybeUninit<T>> = Box::new(MaybeUninit::uninit());
+    // SAFETY: MuJoCo's mj*_default* functions initialise every field of the struct.
+    unsafe {
+        init(b.as_mut_ptr());
+        Box::from_raw(Box::into_raw(b).cast::<T>())
+    }
+}
+
+impl MjScene {
+    /// Compiles `xml` and creates render contexts for `width` × `height`.
+    pub fn new(xml: &str, width: u32, height: u32, msaa: u32) -> Result<Self> {
+        let xml_c = CString::new(xml).map_err(|_| RenderError::Model("NUL byte in MJCF".into()))?;
+        let mut err = [0 as std::os::raw::c_char; 1024];
+        // SAFETY: valid NUL-terminated XML and error buffer; pointers checked for null.
+        unsafe {
+            let spec = c::mj_parseXMLString(
+                xml_c.as_ptr(),
+                std::ptr::null(),
+                err.as_mut_ptr(),
+                err.len() as i32,
+            );
+            if spec.is_null() {
+                let msg = CStr::from_ptr(err.as_ptr()).to_string_lossy().into_owned();
+                return Err(RenderError::Model(msg));
+            }
+            let model = c::mj_compile(spec, std::ptr::null());
+            c::mj_deleteSpec(spec);
+            if model.is_null() {
+                return Err(RenderError::Model(
+                    "MuJoCo could not compile the scene".into(),
+                ));
+            }
+            let data = c::mj_makeData(model);
+            if data.is_null() {
+                c::mj_deleteModel(model);
+                return Err(RenderError::Model("mj_makeData failed".into()));
+            }
+            c::mj_forward(model, data);
+
+            let mut scn = boxed(c::mjv_defaultScene);
+            c::mjv_makeScene(model, &mut *scn, 2000);
+            let opt = boxed(c::mjv_defaultOption);
+            let pert = boxed(c::mjv_defaultPerturb);
+
+            // Segmentation must not be multisampled: resolving MSAA blends the id colours at
+            // silhouettes into other (valid-looking) ids, and depth from a multisampled buffer is
+            // wrong there by up to 0.2 m (design §5).
+            (*model).vis.quality.offsamples = 0;
+            let mut con_seg = boxed(c::mjr_defaultContext);
+            c::mjr_makeContext(model, &mut *con_seg, 0);
+            (*model).vis.quality.offsamples = msaa as i32;
+            let mut con_rgb = boxed(c::mjr_defaultContext);
+            c::mjr_makeContext(model, &mut *con_rgb, 0);
+            if con_rgb.offWidth < width as i32 || con_rgb.offHeight < height as i32 {
+                let (w, h) = (con_rgb.offWidth, con_rgb.offHeight);
+                let s = MjScene {
+                    model,
+                    data,
+                    scn,
+                    opt,
+                    pert,
+                    con_rgb,
+                    con_seg,
+                    width: 0,
+                    height: 0,
+                };
+                drop(s);
+                return Err(RenderError::Config {
+                    field: "render.width/height".into(),
+                    message: format!("{width}x{height} exceeds the off-screen buffer {w}x{h}"),
+                });
+            }
+            Ok(MjScene {
+                model,
+                data,
+                scn,
+                opt,
+                pert,
+                con_rgb,
+                con_seg,
+                width: width as i32,
+                height: height as i32,
+            })
+        }
+    }
+
+    fn viewport(&self) -> c::mjrRect {
+        c::mjrRect {
+            left: 0,
+            bottom: 0,
+            width: self.width,
+            height: self.height,
+        }
+    }
+
+    fn update(&mut self, camera: usize) {
+        let mut cam: c::mjvCamera = unsafe {
+            let mut cam = MaybeUninit::uninit();
+            c::mjv_defaultCamera(cam.as_mut_ptr());
+            cam.assume_init()
+        };
+        cam.type_ = c::mjtCamera_::mjCAMERA_FIXED as i32;
+        cam.fixedcamid = camera as i32;
+        // SAFETY: model, data, option, perturbation and scene are valid and owned by self.
+        unsafe {
+            c::mjv_updateScene(
+                self.model,
+                self.data,
+                &*self.opt,
+                &*self.pert,
+                &mut cam,
+                c::mjtCatBit_::mjCAT_ALL as i32,
+                &mut *self.scn,
+            );
+        }
+    }
+
+    /// RGB pass from `camera`: `width × height × 3` bytes, top row first.
+    pub fn render_rgb(&mut self, camera: usize, shadows: bool) -> Vec<u8> {
+        self.update(camera);
+        self.scn.flags[c::mjtRndFlag_::mjRND_SEGMENT as usize] = 0;
+        self.scn.flags[c::mjtRndFlag_::mjRND_IDCOLOR as usize] = 0;
+        self.scn.flags[c::mjtRndFlag_::mjRND_SHADOW as usize] = u8::from(shadows);
+        let mut rgb = vec![0u8; (self.width * self.height * 3) as usize];
+        // SAFETY: the buffer holds width × height × 3 bytes, as mjr_readPixels writes.
+        unsafe {
+            c::mjr_setBuffer(
+                c::mjtFramebuffer_::mjFB_OFFSCREEN as i32,
+                &mut *self.con_rgb,
+            );
+            c::mjr_render(self.viewport(), &mut *self.scn, &*self.con_rgb);
+            c::mjr_readPixels(
+                rgb.as_mut_ptr(),
+                std::ptr::null_mut(),
+                self.viewport(),
+                &*self.con_rgb,
+            );
+        }
+        flip_rows(&mut rgb, self.width as usize * 3);
+        rgb
+    }
+
+    /// Segmentation pass from `camera`: per pixel the geom id (−1 = background) and the raw
+    /// depth-buffer value, top row first.
+    pub fn render_ids(&mut self, camera: usize) -> (Vec<i32>, Vec<f32>) {
+        self.update(camera);
+        self.scn.flags[c::mjtRndFlag_::mjRND_SEGMENT as usize] = 1;
+        self.scn.flags[c::mjtRndFlag_::mjRND_IDCOLOR as usize] = 1;
+        let n = (self.width * self.height) as usize;
+        let mut rgb = vec![0u8; n * 3];
+        let mut depth = vec![0f32; n];
+        // SAFETY: buffers sized as mjr_readPixels writes; scn.geoms has scn.ngeom entries.
+        let ids = unsafe {
+            c::mjr_setBuffer(
+                c::mjtFramebuffer_::mjFB_OFFSCREEN as i32,
+                &mut *self.con_seg,
+            );
+            c::mjr_render(self.viewport(), &mut *self.scn, &*self.con_seg);
+            c::mjr_readPixels(
+                rgb.as_mut_ptr(),
+                depth.as_mut_ptr(),
+                self.viewport(),
+                &*self.con_seg,
+            );
+            let geoms = std::slice::from_raw_parts(self.scn.geoms, self.scn.ngeom.max(0) as usize);
+            rgb.chunks_exact(3)
+                .map(|p| {
+                    let id = i32::from(p[0]) | (i32::from(p[1]) << 8) | (i32::from(p[2]) << 16);
+                    match geoms.get((id - 1).max(0) as usize) {
+                        Some(g) if id > 0 && g.objtype == c::mjtObj::mjOBJ_GEOM as i32 => g.objid,
+                        _ => -1,
+                    }
+                })
+                .collect::<Vec<i32>>()
+        };
+        let mut ids = ids;
+        flip_rows(&mut ids, self.width as usize);
+        flip_rows(&mut depth, self.width as usize);
+        (ids, depth)
+    }
+
+    /// Near and far clipping distances (m) used by the depth buffer.
+    pub fn clip_planes(&self) -> (f64, f64) {
+        // SAFETY: model is valid.
+        unsafe {
+            let m = &*self.model;
+            let extent = m.stat.extent;
+            (
+                f64::from(m.vis.map.znear) * extent,
+                f64::from(m.vis.map.zfar) * extent,
+            )
+        }
+    }
+
+    /// Distance along a ray to the first geom hit (m), or `None`.
+    pub fn ray(&self, from: [f64; 3], dir: [f64; 3]) -> Option<(f64, i32)> {
+        let mut geom = -1;
+        // SAFETY: model and data valid; arrays of 3 doubles.
+        let d = unsafe {
+            c::mj_ray(
+                self.model,
+                self.data,
+                &from,
+                &dir,
+                std::ptr::null(),
+                true,
+                -1,
+                &mut geom,
+                std::ptr::null_mut(),
+            )
+        };
+        (d >= 0.0).then_some((d, geom))
+    }
+
+    /// Uploads texture `texid` after its data changed.
+    pub fn upload_texture(&self, texid: i32) {
+        // SAFETY: texid is within the model; both contexts belong to this model.
+        unsafe {
+            c::mjr_uploadTexture(self.model, &*self.con_rgb, texid);
+        }
+    }
+
+    /// Recomputes derived positions after light or camera changes.
+    pub fn forward(&mut self) {
+        // SAFETY: model and data valid.
+        unsafe { c::mj_forward(self.model, self.data) }
+    }
+}
+
+fn flip_rows<T: Copy>(buf: &mut [T], row: usize) {
+    let rows = buf.len() / row;
+    for r in 0..rows / 2 {
+        let (top, bottom) = buf.split_at_mut((rows - 1 - r) * row);
+        top[r * row..(r + 1) * row].swap_with_slice(&mut bottom[..row]);
+    }
+}
+
+impl Drop for MjScene {
+    fn drop(&mut self) {
+        // SAFETY: each object was created once by MuJoCo and is freed once here.
+        unsafe {
+            c::mjr_freeContext(&mut *self.con_rgb);
+            c::mjr_freeContext(&mut *self.con_seg);
+            c::mjv_freeScene(&mut *self.scn);
+            c::mj_deleteData(self.data);
+            c::mj_deleteModel(self.model);
+        }
+    }
+}

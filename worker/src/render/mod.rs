@@ -1,0 +1,357 @@
+//! Rendering in MuJoCo (thesis §4.1.2 "Generating images", design §5): RGB per scenario under
+//! domain randomisation, and per scene and view one segmentation pass that gives instance ids
+//! and metric depth. OSMesa on CPU, EGL on GPU nodes.
+
+pub mod cameras;
+pub mod gl;
+mod mj;
+pub mod mjcf;
+pub mod randomize;
+pub mod sheet;
+
+use serde::{Deserialize, Serialize};
+
+use farm_schemas::{Scene, SceneKind};
+
+pub use cameras::{CameraPose, Intrinsics};
+pub use gl::Backend;
+pub use randomize::Randomization;
+
+use crate::rng::Stream;
+
+/// Errors from rendering.
+#[derive(Debug, thiserror::Error)]
+pub enum RenderError {
+    /// A render setting is out of range (names the setting).
+    #[error("invalid setting {field}: {message}")]
+    Config {
+        /// The setting.
+        field: String,
+        /// What was expected.
+        message: String,
+    },
+    /// The OpenGL backend could not be started.
+    #[error("render backend: {0}")]
+    Backend(String),
+    /// MuJoCo could not build the scene.
+    #[error("cannot build the scene in MuJoCo: {0}")]
+    Model(String),
+}
+
+/// Result alias for rendering.
+pub type Result<T> = std::result::Result<T, RenderError>;
+
+/// Camera rig and image settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RenderConfig {
+    /// OpenGL implementation.
+    pub backend: Backend,
+    /// Image width (px); 224 as in the thesis.
+    pub width: u32,
+    /// Image height (px).
+    pub height: u32,
+    /// Views per scene; `None` = 5, or 3 for Jenga (thesis §4.1.2).
+    pub views: Option<u32>,
+    /// Camera distance from the scene centre (m).
+    pub radius_m: f64,
+    /// Camera elevation above the table plane (degrees).
+    pub elevation_deg: f64,
+    /// Azimuth range the views are spread over, centred on −y (degrees).
+    pub azimuth_span_deg: f64,
+    /// Vertical field of view (degrees).
+    pub fovy_deg: f64,
+    /// Shadow map size (texels). Shadows dominate cost: 4096 ≈ 15 fps, 1024 ≈ 100–150 fps on
+    /// llvmpipe (design §5); 1024 keeps soft, visible contact shadows.
+    pub shadow_size: u32,
+    /// Draw shadows in the RGB pass.
+    pub shadows: bool,
+    /// MSAA samples of the RGB pass (the segmentation pass never multisamples).
+    pub msaa_samples: u32,
+    /// σ of per-scene camera position jitter (m); 0 = off.
+    pub camera_jitter_m: f64,
+    /// σ of Gaussian depth noise (m) added to stored depth; 0 = off.
+    pub depth_noise_m: f64,
+}
+
+impl Default for RenderConfig {
+    fn default() -> Self {
+        RenderConfig {
+            backend: Backend::Osmesa,
+            width: 224,
+            height: 224,
+            views: None,
+            radius_m: 0.32,
+            elevation_deg: 35.0,
+            azimuth_span_deg: 100.0,
+            fovy_deg: 45.0,
+            shadow_size: 1024,
+            shadows: true,
+            msaa_samples: 4,
+            camera_jitter_m: 0.0,
+            depth_noise_m: 0.0,
+        }
+    }
+}
+
+/// Largest accepted image side (px): MuJoCo's off-screen buffer is sized from the model, and
+/// llvmpipe's maximum texture size is 16384.
+pub const MAX_IMAGE_SIDE: u32 = 4096;
+
+impl RenderConfig {
+    /// Views for a scene of this kind.
+    pub fn views_for(&self, kind: SceneKind) -> u32 {
+        self.views
+            .unwrap_or(if kind == SceneKind::Jenga { 3 } else { 5 })
+    }
+
+    /// Checks every field; errors name the field.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |field: &str, message: String| {
+            Err(RenderError::Config {
+                field: format!("render.{field}"),
+                message,
+            })
+        };
+        for (field, v) in [("width", self.width), ("height", self.height)] {
+            if v == 0 || v > MAX_IMAGE_SIDE {
+                return bad(field, format!("expected 1..={MAX_IMAGE_SIDE} px, got {v}"));
+            }
+        }
+        if let Some(v) = self.views {
+            if v == 0 || v > 32 {
+                return bad("views", format!("expected 1..=32 views, got {v}"));
+            }
+        }
+        if !(self.radius_m.is_finite() && self.radius_m > 0.05) {
+            return bad(
+                "radius_m",
+                format!("expected > 0.05 m, got {}", self.radius_m),
+            );
+        }
+        if !(self.elevation_deg.is_finite() && (0.0..=89.0).contains(&self.elevation_deg)) {
+            return bad(
+                "elevation_deg",
+                format!("expected 0..=89, got {}", self.elevation_deg),
+            );
+        }
+        if !(self.azimuth_span_deg.is_finite() && (0.0..=180.0).contains(&self.azimuth_span_deg)) {
+            return bad(
+                "azimuth_span_deg",
+                format!(
+                    "expected 0..=180 (cameras stay on the −y side), got {}",
+                    self.azimuth_span_deg
+                ),
+            );
+        }
+        if !(self.fovy_deg.is_finite() && (5.0..=120.0).contains(&self.fovy_deg)) {
+            return bad(
+                "fovy_deg",
+                format!("expected 5..=120, got {}", self.fovy_deg),
+            );
+        }
+        if !(64..=8192).contains(&self.shadow_size) {
+            return bad(
+                "shadow_size",
+                format!("expected 64..=8192, got {}", self.shadow_size),
+            );
+        }
+        if self.msaa_samples > 16 {
+            return bad(
+                "msaa_samples",
+                format!("expected 0..=16, got {}", self.msaa_samples),
+            );
+        }
+        if !(self.camera_jitter_m.is_finite() && (0.0..=0.05).contains(&self.camera_jitter_m)) {
+            return bad("camera_jitter_m", "expected 0..=0.05 m".into());
+        }
+        if !(self.depth_noise_m.is_finite() && (0.0..=0.05).contains(&self.depth_noise_m)) {
+            return bad("depth_noise_m", "expected 0..=0.05 m".into());
+        }
+        Ok(())
+    }
+}
+
+/// What one view of a scene shows regardless of randomisation.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ViewGeometry {
+    /// The camera.
+    pub camera: CameraPose,
+    /// Its intrinsics.
+    pub intrinsics: Intrinsics,
+    /// Instance segmentation, row-major from the top: 0 = background/table, k + 1 = block k.
+    pub segmentation: Vec<u8>,
+    /// Depth along the optical axis (m), row-major from the top.
+    pub depth: Vec<f32>,
+}
+
+/// One scenario's RGB images, one per view.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ScenarioImages {
+    /// The randomisation used.
+    pub randomization: Randomization,
+    /// RGB8 images, row-major from the top, one per view.
+    pub rgb: Vec<Vec<u8>>,
+}
+
+/// A GL context on this thread plus the settings; renders any number of scenes.
+pub struct Renderer {
+    cfg: RenderConfig,
+    _gl: gl::GlContext,
+}
+
+impl Renderer {
+    /// Validates `cfg` and starts the backend on this thread.
+    pub fn new(cfg: RenderConfig) -> Result<Self> {
+        cfg.validate()?;
+        let gl = gl::GlContext::new(cfg.backend, cfg.width, cfg.height)?;
+        Ok(Renderer { cfg, _gl: gl })
+    }
+
+    /// The settings.
+    pub fn config(&self) -> &RenderConfig {
+        &self.cfg
+    }
+
+    /// Builds `scene` in MuJoCo and renders its segmentation and depth from every view.
+    pub fn scene(&self, seed: u64, scene: &Scene) -> Result<SceneRender<'_>> {
+        if scene.blocks.len() > 254 {
+            return Err(RenderError::Model(format!(
+                "{} blocks: instance masks hold at most 254",
+                scene.blocks.len()
+            )));
+        }
+        let cfg = &self.cfg;
+        let views = cfg.views_for(scene.key.kind);
+        let mut jitter = (cfg.camera_jitter_m > 0.0).then(|| {
+            Stream::from_words(&[
+                seed,
+                scene.key.kind as u64,
+                u64::from(scene.key.param),
+                u64::from(scene.key.ordinal),
+                4,
+            ])
+        });
+        let cams = cameras::rig(scene, views, cfg, jitter.as_mut());
+        let xml = mjcf::build(scene, &cams, cfg, cfg.msaa_samples);
+        let mut mj = mj::MjScene::new(&xml, cfg.width, cfg.height, cfg.msaa_samples)?;
+        let (near, far) = mj.clip_planes();
+        let mut views_out = Vec::with_capacity(cams.len());
+        for (v, cam) in cams.iter().enumerate() {
+            let (ids, raw) = mj.render_ids(v);
+            let segmentation = ids
+                .iter()
+                .map(|&g| {
+                    let k = g - mjcf::FIRST_BLOCK_GEOM as i32;
+                    if g >= 0 && k >= 0 && (k as usize) < scene.blocks.len() {
+                        (k + 1) as u8
+                    } else {
+                        0
+                    }
+                })
+                .collect();
+            let mut noise = (cfg.depth_noise_m > 0.0).then(|| {
+                Stream::from_words(&[
+                    seed,
+                    scene.key.kind as u64,
+                    u64::from(scene.key.param),
+                    u64::from(scene.key.ordinal),
+                    5,
+                    v as u64,
+                ])
+            });
+            let depth = raw
+                .iter()
+                .map(|&z| {
+                    let d = linear_depth(f64::from(z), near, far);
+                    let n = noise
+                        .as_mut()
+                        .map_or(0.0, |s| s.normal() * cfg.depth_noise_m);
+                    (d + n) as f32
+                })
+                .collect();
+            views_out.push(ViewGeometry {
+                camera: cam.clone(),
+                intrinsics: cam.intrinsics(cfg.width, cfg.height),
+                segmentation,
+                depth,
+            });
+        }
+        Ok(SceneRender {
+            mj,
+            seed,
+            scene: scene.clone(),
+            views: views_out,
+            shadows: cfg.shadows,
+            _r: std::marker::PhantomData,
+        })
+    }
+}
+
+/// Converts a depth-buffer value in [0, 1] to distance along the optical axis (m), for
+/// MuJoCo's perspective projection with clip planes `near`, `far`.
+pub fn linear_depth(z: f64, near: f64, far: f64) -> f64 {
+    near / (1.0 - z * (1.0 - near / far))
+}
+
+/// One scene built in MuJoCo, with its per-view geometry; renders scenarios.
+pub struct SceneRender<'r> {
+    mj: mj::MjScene,
+    seed: u64,
+    scene: Scene,
+    /// Per-view camera, segmentation and depth.
+    pub views: Vec<ViewGeometry>,
+    shadows: bool,
+    #[allow(dead_code)]
+    _r: std::marker::PhantomData<&'r Renderer>,
+}
+
+impl SceneRender<'_> {
+    /// Renders scenario `target` from every view under its randomisation.
+    pub fn scenario(&mut self, target: u32) -> ScenarioImages {
+        let randomization =
+            Randomization::draw(self.seed, self.scene.key, target, self.scene.blocks.len());
+        self.render_with(randomization)
+    }
+
+    /// Renders every view under an explicit randomisation.
+    pub fn render_with(&mut self, randomization: Randomization) -> ScenarioImages {
+        randomization.apply(&mut self.mj);
+        let rgb = (0..self.views.len())
+            .map(|v| self.mj.render_rgb(v, self.shadows))
+            .collect();
+        ScenarioImages { randomization, rgb }
+    }
+
+    /// Distance along a ray to the first geom, and the geom (for tests against depth).
+    pub fn ray(&self, from: [f64; 3], dir: [f64; 3]) -> Option<(f64, i32)> {
+        self.mj.ray(from, dir)
+    }
+
+    /// The scene rendered.
+    pub fn scene(&self) -> &Scene {
+        &self.scene
+    }
+}
+
+/// Pixels of view `v` showing block `target` (the target mask: 255 where the target is).
+pub fn target_mask(view: &ViewGeometry, target: u32) -> Vec<u8> {
+    view.segmentation
+        .iter()
+        .map(|&s| if u32::from(s) == target + 1 { 255 } else { 0 })
+        .collect()
+}
+
+/// Pixels showing any block of `effect` (the effect mask).
+pub fn effect_mask(view: &ViewGeometry, effect: &[u32]) -> Vec<u8> {
+    view.segmentation
+        .iter()
+        .map(|&s| {
+            if s > 0 && effect.contains(&(u32::from(s) - 1)) {
+                255
+            } else {
+                0
+            }
+        })
+        .collect()
+}
