@@ -235,50 +235,10 @@ impl Renderer {
         let cams = cameras::rig(scene, views, cfg, jitter.as_mut());
         let xml = mjcf::build(scene, &cams, cfg, cfg.msaa_samples);
         let mut mj = mj::MjScene::new(&xml, cfg.width, cfg.height, cfg.msaa_samples)?;
-        let (near, far) = mj.clip_planes();
-        let mut views_out = Vec::with_capacity(cams.len());
-        for (v, cam) in cams.iter().enumerate() {
-            let (ids, raw) = mj.render_ids(v);
-            let segmentation = ids
-                .iter()
-                .map(|&g| {
-                    let k = g - mjcf::FIRST_BLOCK_GEOM as i32;
-                    if g >= 0 && k >= 0 && (k as usize) < scene.blocks.len() {
-                        (k + 1) as u8
-                    } else {
-                        0
-                    }
-                })
-                .collect();
-            let mut noise = (cfg.depth_noise_m > 0.0).then(|| {
-                Stream::from_words(&[
-                    seed,
-                    scene.key.kind as u64,
-                    u64::from(scene.key.param),
-                    u64::from(scene.key.ordinal),
-                    5,
-                    v as u64,
-                ])
-            });
-            let depth = raw
-                .iter()
-                .map(|&z| {
-                    let d = linear_depth(f64::from(z), near, far);
-                    let n = noise
-                        .as_mut()
-                        .map_or(0.0, |s| s.normal() * cfg.depth_noise_m);
-                    (d + n) as f32
-                })
-                .collect();
-            views_out.push(ViewGeometry {
-                camera: cam.clone(),
-                intrinsics: cam.intrinsics(cfg.width, cfg.height),
-                segmentation,
-                depth,
-            });
-        }
+        let views_out = geometry(&mut mj, &cams, cfg, seed, scene);
         Ok(SceneRender {
             mj,
+            cfg: cfg.clone(),
             seed,
             scene: scene.clone(),
             views: views_out,
@@ -286,6 +246,57 @@ impl Renderer {
             _r: std::marker::PhantomData,
         })
     }
+}
+
+/// Renders segmentation and depth from every camera of a compiled scene.
+fn geometry(
+    mj: &mut mj::MjScene,
+    cams: &[CameraPose],
+    cfg: &RenderConfig,
+    seed: u64,
+    scene: &Scene,
+) -> Vec<ViewGeometry> {
+    let (near, far) = mj.clip_planes();
+    let mut views_out = Vec::with_capacity(cams.len());
+    for (v, cam) in cams.iter().enumerate() {
+        let (ids, raw) = mj.render_ids(v);
+        let segmentation = ids
+            .iter()
+            .map(|&g| {
+                let k = g - mjcf::FIRST_BLOCK_GEOM as i32;
+                if g >= 0 && k >= 0 && (k as usize) < scene.blocks.len() {
+                    (k + 1) as u8
+                } else {
+                    0
+                }
+            })
+            .collect();
+        let mut noise = (cfg.depth_noise_m > 0.0).then(|| {
+            Stream::from_words(&[
+                seed,
+                scene.key.kind as u64,
+                u64::from(scene.key.param),
+                u64::from(scene.key.ordinal),
+                5,
+                v as u64,
+            ])
+        });
+        let depth = raw
+            .iter()
+            .map(|&z| {
+                let d = linear_depth(f64::from(z), near, far);
+                let n = noise.as_mut().map_or(0.0, |s| s.normal() * cfg.depth_noise_m);
+                (d + n) as f32
+            })
+            .collect();
+        views_out.push(ViewGeometry {
+            camera: cam.clone(),
+            intrinsics: cam.intrinsics(cfg.width, cfg.height),
+            segmentation,
+            depth,
+        });
+    }
+    views_out
 }
 
 /// Converts a depth-buffer value in [0, 1] to distance along the optical axis (m), for
@@ -297,6 +308,7 @@ pub fn linear_depth(z: f64, near: f64, far: f64) -> f64 {
 /// One scene built in MuJoCo, with its per-view geometry; renders scenarios.
 pub struct SceneRender<'r> {
     mj: mj::MjScene,
+    cfg: RenderConfig,
     seed: u64,
     scene: Scene,
     /// Per-view camera, segmentation and depth.
@@ -321,6 +333,13 @@ impl SceneRender<'_> {
             .map(|v| self.mj.render_rgb(v, self.shadows))
             .collect();
         ScenarioImages { randomization, rgb }
+    }
+
+    /// Renders segmentation and depth again with the model as it is now (after a scenario's
+    /// randomisation): the same as `views` unless randomisation leaked into geometry.
+    pub fn render_geometry(&mut self) -> Vec<ViewGeometry> {
+        let cams: Vec<CameraPose> = self.views.iter().map(|v| v.camera.clone()).collect();
+        geometry(&mut self.mj, &cams, &self.cfg, self.seed, &self.scene)
     }
 
     /// Distance along a ray to the first geom, and the geom (for tests against depth).
