@@ -11,13 +11,26 @@ fn farm(args: &[&str]) -> Output {
 
 fn render(dir: &std::path::Path, backend: &str) -> Vec<(String, Vec<u8>)> {
     let o = farm(&[
-        "render", "--preset", "smoke", "--limit", "3", "--backend", backend, "--out", dir.to_str().unwrap(),
+        "render",
+        "--preset",
+        "smoke",
+        "--limit",
+        "3",
+        "--backend",
+        backend,
+        "--out",
+        dir.to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let mut files: Vec<_> = std::fs::read_dir(dir)
         .unwrap()
         .map(|e| e.unwrap().path())
-        .map(|p| (p.file_name().unwrap().to_string_lossy().into_owned(), std::fs::read(&p).unwrap()))
+        .map(|p| {
+            (
+                p.file_name().unwrap().to_string_lossy().into_owned(),
+                std::fs::read(&p).unwrap(),
+            )
+        })
         .collect();
     files.sort();
     files
@@ -29,7 +42,9 @@ fn osmesa_and_egl_render_identical_sheets() {
     let osmesa = render(&dir.path().join("osmesa"), "osmesa");
     let egl = render(&dir.path().join("egl"), "egl");
     assert!(!osmesa.is_empty());
-    assert!(osmesa.iter().all(|(n, b)| n.ends_with(".png") && b.starts_with(b"\x89PNG")));
+    assert!(osmesa
+        .iter()
+        .all(|(n, b)| n.ends_with(".png") && b.starts_with(b"\x89PNG")));
     assert_eq!(osmesa.len(), egl.len());
     for (a, b) in osmesa.iter().zip(&egl) {
         assert_eq!(a.0, b.0);

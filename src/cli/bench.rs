@@ -14,6 +14,18 @@ pub struct BenchArgs {
     /// Targets to time the 15 extractions on.
     #[arg(long, default_value_t = 6)]
     targets: u32,
+    /// Frames per measurement (render).
+    #[arg(long, default_value_t = 200)]
+    frames: usize,
+    /// Render backend (render).
+    #[arg(long, default_value = "osmesa")]
+    backend: String,
+    /// Shadow map size (render).
+    #[arg(long, default_value_t = 512)]
+    shadow_size: u32,
+    /// MSAA samples of the RGB pass (render).
+    #[arg(long, default_value_t = 0)]
+    msaa: u32,
     /// Print the results as JSON instead of a table.
     #[arg(long)]
     json: bool,
@@ -23,6 +35,8 @@ pub struct BenchArgs {
 enum Stage {
     /// Rapier stepping, settling, deletion and extraction labels.
     Physics,
+    /// MuJoCo RGB and segmentation passes against the bare render loop.
+    Render,
 }
 
 /// Runs the benchmark on one thread.
@@ -30,6 +44,20 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     match args.stage {
         Stage::Physics => {
             let r = farm_worker::bench::physics(args.scenes, args.targets);
+            if args.json {
+                println!("{}", serde_json::to_string_pretty(&r)?);
+            } else {
+                print!("{}", r.table());
+            }
+        }
+        Stage::Render => {
+            let cfg = farm_worker::render::RenderConfig {
+                backend: farm_worker::render::Backend::from_name(&args.backend)?,
+                shadow_size: args.shadow_size,
+                msaa_samples: args.msaa,
+                ..Default::default()
+            };
+            let r = farm_worker::render::bench::render(cfg, args.frames.max(10))?;
             if args.json {
                 println!("{}", serde_json::to_string_pretty(&r)?);
             } else {

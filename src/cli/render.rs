@@ -31,7 +31,7 @@ pub struct RenderArgs {
     #[arg(long, default_value_t = 224)]
     size: u32,
     /// Shadow map size (texels).
-    #[arg(long, default_value_t = 1024)]
+    #[arg(long, default_value_t = 512)]
     shadow_size: u32,
     /// σ of per-scene camera jitter (m).
     #[arg(long, default_value_t = 0.0)]

@@ -203,6 +203,33 @@ impl MjScene {
         (ids, depth)
     }
 
+    /// The CPU limit for the benchmark: `n` bare `mjr_render` + `mjr_readPixels` calls of the
+    /// RGB pass from `camera` into one reused buffer, after a single scene update.
+    pub fn bare_rgb_loop(&mut self, camera: usize, shadows: bool, n: usize) {
+        self.update(camera);
+        self.scn.flags[c::mjtRndFlag_::mjRND_SEGMENT as usize] = 0;
+        self.scn.flags[c::mjtRndFlag_::mjRND_IDCOLOR as usize] = 0;
+        self.scn.flags[c::mjtRndFlag_::mjRND_SHADOW as usize] = u8::from(shadows);
+        let mut rgb = vec![0u8; (self.width * self.height * 3) as usize];
+        // SAFETY: as in render_rgb.
+        unsafe {
+            c::mjr_setBuffer(
+                c::mjtFramebuffer_::mjFB_OFFSCREEN as i32,
+                &mut *self.con_rgb,
+            );
+            for _ in 0..n {
+                c::mjr_render(self.viewport(), &mut *self.scn, &*self.con_rgb);
+                c::mjr_readPixels(
+                    rgb.as_mut_ptr(),
+                    std::ptr::null_mut(),
+                    self.viewport(),
+                    &*self.con_rgb,
+                );
+            }
+        }
+        std::hint::black_box(&rgb);
+    }
+
     /// Near and far clipping distances (m) used by the depth buffer.
     pub fn clip_planes(&self) -> (f64, f64) {
         // SAFETY: model is valid.

@@ -11,7 +11,7 @@ use super::RenderConfig;
 /// rig, so no background shows behind the scene.
 pub const TABLE_HALF_M: f64 = 1.0;
 /// Side of the procedural table texture (texels).
-pub const TEXTURE_SIZE: usize = 256;
+pub const TEXTURE_SIZE: usize = 128;
 /// Lights in the model; randomisation switches 1..=LIGHTS of them on.
 pub const LIGHTS: usize = 3;
 

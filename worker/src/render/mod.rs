@@ -2,6 +2,7 @@
 //! domain randomisation, and per scene and view one segmentation pass that gives instance ids
 //! and metric depth. OSMesa on CPU, EGL on GPU nodes.
 
+pub mod bench;
 pub mod cameras;
 pub mod gl;
 mod mj;
@@ -61,12 +62,14 @@ pub struct RenderConfig {
     pub azimuth_span_deg: f64,
     /// Vertical field of view (degrees).
     pub fovy_deg: f64,
-    /// Shadow map size (texels). Shadows dominate cost: 4096 ≈ 15 fps, 1024 ≈ 100–150 fps on
-    /// llvmpipe (design §5); 1024 keeps soft, visible contact shadows.
+    /// Shadow map size (texels). Shadows dominate cost on llvmpipe (design §5: 4096 ≈ 15 fps);
+    /// measured with `farm bench render` (docs/benchmarks.md): 1024 ≈ 120–140 fps, a 5-view
+    /// scenario ≈ 40 ms; 512 ≈ 190–205 fps, ≈ 22 ms, with shadows still visible.
     pub shadow_size: u32,
     /// Draw shadows in the RGB pass.
     pub shadows: bool,
-    /// MSAA samples of the RGB pass (the segmentation pass never multisamples).
+    /// MSAA samples of the RGB pass (the segmentation pass never multisamples). Off by default:
+    /// 4× costs ≈ 25 % of the frame rate on llvmpipe (measured 99 vs 131 fps at 1024 shadows).
     pub msaa_samples: u32,
     /// σ of per-scene camera position jitter (m); 0 = off.
     pub camera_jitter_m: f64,
@@ -85,9 +88,9 @@ impl Default for RenderConfig {
             elevation_deg: 35.0,
             azimuth_span_deg: 100.0,
             fovy_deg: 45.0,
-            shadow_size: 1024,
+            shadow_size: 512,
             shadows: true,
-            msaa_samples: 4,
+            msaa_samples: 0,
             camera_jitter_m: 0.0,
             depth_noise_m: 0.0,
         }
@@ -285,7 +288,9 @@ fn geometry(
             .iter()
             .map(|&z| {
                 let d = linear_depth(f64::from(z), near, far);
-                let n = noise.as_mut().map_or(0.0, |s| s.normal() * cfg.depth_noise_m);
+                let n = noise
+                    .as_mut()
+                    .map_or(0.0, |s| s.normal() * cfg.depth_noise_m);
                 (d + n) as f32
             })
             .collect();
@@ -340,6 +345,22 @@ impl SceneRender<'_> {
     pub fn render_geometry(&mut self) -> Vec<ViewGeometry> {
         let cams: Vec<CameraPose> = self.views.iter().map(|v| v.camera.clone()).collect();
         geometry(&mut self.mj, &cams, &self.cfg, self.seed, &self.scene)
+    }
+
+    /// Benchmark helper: applies scenario `target`'s randomisation without rendering.
+    pub fn randomize_only(&mut self, target: u32) {
+        Randomization::draw(self.seed, self.scene.key, target, self.scene.blocks.len())
+            .apply(&mut self.mj);
+    }
+
+    /// Benchmark helper: `n` bare render + read-back calls of the RGB pass from view 0.
+    pub fn bare_rgb_loop(&mut self, n: usize) {
+        self.mj.bare_rgb_loop(0, self.shadows, n);
+    }
+
+    /// Benchmark helper: one RGB frame from `view` with the current randomisation.
+    pub fn rgb_frame(&mut self, view: usize) -> Vec<u8> {
+        self.mj.render_rgb(view, self.shadows)
     }
 
     /// Distance along a ray to the first geom, and the geom (for tests against depth).
