@@ -42,9 +42,16 @@ fn osmesa_and_egl_render_identical_sheets() {
     let osmesa = render(&dir.path().join("osmesa"), "osmesa");
     let egl = render(&dir.path().join("egl"), "egl");
     assert!(!osmesa.is_empty());
-    assert!(osmesa
-        .iter()
-        .all(|(n, b)| n.ends_with(".png") && b.starts_with(b"\x89PNG")));
+    let pngs: Vec<_> = osmesa.iter().filter(|(n, _)| n.ends_with(".png")).collect();
+    assert!(!pngs.is_empty() && pngs.iter().all(|(_, b)| b.starts_with(b"\x89PNG")));
+    let (_, json) = osmesa.iter().find(|(n, _)| n.ends_with(".json")).unwrap();
+    let meta: serde_json::Value = serde_json::from_slice(json).unwrap();
+    assert!(meta["randomization"]["block_rgba"].is_array(), "{meta}");
+    assert!(meta["cameras"][0]["intrinsics"]["fx"].is_number(), "{meta}");
+    assert!(
+        meta["scenario"]["agnostic"]["stable"].is_boolean(),
+        "{meta}"
+    );
     assert_eq!(osmesa.len(), egl.len());
     for (a, b) in osmesa.iter().zip(&egl) {
         assert_eq!(a.0, b.0);

@@ -96,6 +96,31 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
                 path: path.display().to_string(),
                 source,
             })?;
+            // What the sheet shows, as data: labels, randomisation, cameras.
+            let cams: Vec<_> = sr
+                .views
+                .iter()
+                .map(|v| {
+                    serde_json::json!({
+                        "intrinsics": v.intrinsics,
+                        "world_from_camera": v.camera.world_from_camera(),
+                    })
+                })
+                .collect();
+            let meta = serde_json::json!({
+                "scenario": s,
+                "randomization": images.randomization,
+                "cameras": cams,
+                "width": cfg.width,
+                "height": cfg.height,
+            });
+            let json_path = path.with_extension("json");
+            std::fs::write(&json_path, serde_json::to_vec_pretty(&meta)?).map_err(|source| {
+                WorkerError::Io {
+                    path: json_path.display().to_string(),
+                    source,
+                }
+            })?;
             sheets += 1;
         }
     }

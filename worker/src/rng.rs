@@ -11,6 +11,12 @@ pub enum Purpose {
     Layout = 1,
     /// Noise options (position / dimension jitter).
     Noise = 2,
+    /// Render randomisation of a scenario (colours, texture, lights).
+    Render = 3,
+    /// Per-scene camera jitter.
+    CameraJitter = 4,
+    /// Per-view depth noise.
+    DepthNoise = 5,
 }
 
 /// SplitMix64 finaliser: a bijective 64-bit mixer with full avalanche.
@@ -39,13 +45,20 @@ impl Stream {
 
     /// The stream for one scene and purpose.
     pub fn for_scene(seed: u64, key: SceneKey, purpose: Purpose) -> Self {
-        Self::from_words(&[
+        Self::for_scene_with(seed, key, purpose as u64, &[])
+    }
+
+    /// A stream for one scene, a purpose word and further words (target, view, ...).
+    pub fn for_scene_with(seed: u64, key: SceneKey, purpose: u64, extra: &[u64]) -> Self {
+        let mut words = vec![
             seed,
             key.kind as u64,
             u64::from(key.param),
             u64::from(key.ordinal),
-            purpose as u64,
-        ])
+            purpose,
+        ];
+        words.extend_from_slice(extra);
+        Self::from_words(&words)
     }
 
     /// Next 64 random bits.

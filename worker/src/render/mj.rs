@@ -139,12 +139,16 @@ impl MjScene {
         }
     }
 
-    /// RGB pass from `camera`: `width × height × 3` bytes, top row first.
-    pub fn render_rgb(&mut self, camera: usize, shadows: bool) -> Vec<u8> {
+    fn prepare_rgb(&mut self, camera: usize, shadows: bool) {
         self.update(camera);
         self.scn.flags[c::mjtRndFlag_::mjRND_SEGMENT as usize] = 0;
         self.scn.flags[c::mjtRndFlag_::mjRND_IDCOLOR as usize] = 0;
         self.scn.flags[c::mjtRndFlag_::mjRND_SHADOW as usize] = u8::from(shadows);
+    }
+
+    /// RGB pass from `camera`: `width × height × 3` bytes, top row first.
+    pub fn render_rgb(&mut self, camera: usize, shadows: bool) -> Vec<u8> {
+        self.prepare_rgb(camera, shadows);
         let mut rgb = vec![0u8; (self.width * self.height * 3) as usize];
         // SAFETY: the buffer holds width × height × 3 bytes, as mjr_readPixels writes.
         unsafe {
@@ -206,10 +210,7 @@ impl MjScene {
     /// The CPU limit for the benchmark: `n` bare `mjr_render` + `mjr_readPixels` calls of the
     /// RGB pass from `camera` into one reused buffer, after a single scene update.
     pub fn bare_rgb_loop(&mut self, camera: usize, shadows: bool, n: usize) {
-        self.update(camera);
-        self.scn.flags[c::mjtRndFlag_::mjRND_SEGMENT as usize] = 0;
-        self.scn.flags[c::mjtRndFlag_::mjRND_IDCOLOR as usize] = 0;
-        self.scn.flags[c::mjtRndFlag_::mjRND_SHADOW as usize] = u8::from(shadows);
+        self.prepare_rgb(camera, shadows);
         let mut rgb = vec![0u8; (self.width * self.height * 3) as usize];
         // SAFETY: as in render_rgb.
         unsafe {

@@ -18,7 +18,7 @@ pub use cameras::{CameraPose, Intrinsics};
 pub use gl::Backend;
 pub use randomize::Randomization;
 
-use crate::rng::Stream;
+use crate::rng::{Purpose, Stream};
 
 /// Errors from rendering.
 #[derive(Debug, thiserror::Error)]
@@ -226,15 +226,8 @@ impl Renderer {
         }
         let cfg = &self.cfg;
         let views = cfg.views_for(scene.key.kind);
-        let mut jitter = (cfg.camera_jitter_m > 0.0).then(|| {
-            Stream::from_words(&[
-                seed,
-                scene.key.kind as u64,
-                u64::from(scene.key.param),
-                u64::from(scene.key.ordinal),
-                4,
-            ])
-        });
+        let mut jitter = (cfg.camera_jitter_m > 0.0)
+            .then(|| Stream::for_scene_with(seed, scene.key, Purpose::CameraJitter as u64, &[]));
         let cams = cameras::rig(scene, views, cfg, jitter.as_mut());
         let xml = mjcf::build(scene, &cams, cfg, cfg.msaa_samples);
         let mut mj = mj::MjScene::new(&xml, cfg.width, cfg.height, cfg.msaa_samples)?;
@@ -275,14 +268,7 @@ fn geometry(
             })
             .collect();
         let mut noise = (cfg.depth_noise_m > 0.0).then(|| {
-            Stream::from_words(&[
-                seed,
-                scene.key.kind as u64,
-                u64::from(scene.key.param),
-                u64::from(scene.key.ordinal),
-                5,
-                v as u64,
-            ])
+            Stream::for_scene_with(seed, scene.key, Purpose::DepthNoise as u64, &[v as u64])
         });
         let depth = raw
             .iter()

@@ -8,10 +8,7 @@ use farm_schemas::SceneKey;
 
 use super::mj::MjScene;
 use super::mjcf::{FIRST_BLOCK_GEOM, LIGHTS, TEXTURE_SIZE};
-use crate::rng::Stream;
-
-/// Purpose word of render randomisation streams (physics streams use 1 and 2).
-const PURPOSE_RENDER: u64 = 3;
+use crate::rng::{Purpose, Stream};
 
 /// Procedural table texture families.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -67,14 +64,7 @@ fn hsv(h: f64, s: f64, v: f64) -> [f32; 3] {
 impl Randomization {
     /// Draws the randomisation of scenario `target` of a scene.
     pub fn draw(seed: u64, key: SceneKey, target: u32, blocks: usize) -> Self {
-        let mut s = Stream::from_words(&[
-            seed,
-            key.kind as u64,
-            u64::from(key.param),
-            u64::from(key.ordinal),
-            PURPOSE_RENDER,
-            u64::from(target),
-        ]);
+        let mut s = Stream::for_scene_with(seed, key, Purpose::Render as u64, &[u64::from(target)]);
         let block_rgba = (0..blocks)
             .map(|_| {
                 let [r, g, b] = hsv(s.uniform(), s.range(0.45, 1.0), s.range(0.45, 1.0));
