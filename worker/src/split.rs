@@ -1,0 +1,432 @@
+//! The split planner (design §7, thesis Table 4.1): a pure function from label records to a
+//! scene-disjoint train/val/test assignment whose splits each keep the stable fraction of the
+//! whole, with optional 50/50 balancing. Scenes, not scenarios, are split: a scene's scenarios
+//! share its images, so splitting them would leak.
+
+use std::collections::BTreeMap;
+
+use serde::{Deserialize, Serialize};
+
+use farm_schemas::SceneId;
+
+use crate::error::{Result, WorkerError};
+use crate::rng::Stream;
+
+/// The three splits.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Split {
+    /// Training.
+    Train,
+    /// Validation.
+    Val,
+    /// Test.
+    Test,
+}
+
+impl Split {
+    /// All splits in order.
+    pub const ALL: [Split; 3] = [Split::Train, Split::Val, Split::Test];
+
+    /// Lower-case name.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Split::Train => "train",
+            Split::Val => "val",
+            Split::Test => "test",
+        }
+    }
+}
+
+/// Class balancing after splitting.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Balance {
+    /// Keep every scenario.
+    #[default]
+    None,
+    /// Downsample the majority class of each split to 50/50 (thesis Table 4.1).
+    Equal,
+}
+
+/// Split settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SplitConfig {
+    /// Fractions of scenes for train, val, test; must sum to 1.
+    pub fractions: [f64; 3],
+    /// Largest accepted gap between a split's stable fraction and the whole's (percentage points).
+    pub tolerance_pp: f64,
+    /// Class balancing.
+    pub balance: Balance,
+}
+
+impl Default for SplitConfig {
+    fn default() -> Self {
+        SplitConfig {
+            fractions: [0.70, 0.15, 0.15],
+            tolerance_pp: 1.0,
+            balance: Balance::None,
+        }
+    }
+}
+
+impl SplitConfig {
+    /// Checks the fields; errors name the field.
+    pub fn validate(&self) -> Result<()> {
+        let sum: f64 = self.fractions.iter().sum();
+        if self.fractions.iter().any(|f| !f.is_finite() || *f < 0.0) || (sum - 1.0).abs() > 1e-9 {
+            return Err(WorkerError::config(
+                "split.fractions",
+                format!(
+                    "expected three non-negative fractions summing to 1, got {:?}",
+                    self.fractions
+                ),
+            ));
+        }
+        if !(self.tolerance_pp.is_finite() && self.tolerance_pp >= 0.0) {
+            return Err(WorkerError::config("split.tolerance_pp", "expected >= 0"));
+        }
+        Ok(())
+    }
+}
+
+/// One labelled scenario, as the planner sees it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ScenarioClass {
+    /// Its scene.
+    pub scene: SceneId,
+    /// Its target block.
+    pub target: u32,
+    /// Whether its deletion is stable.
+    pub stable: bool,
+}
+
+/// Counts of one split.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct SplitStats {
+    /// Scenes.
+    pub scenes: u64,
+    /// Scenarios kept.
+    pub scenarios: u64,
+    /// Stable scenarios kept.
+    pub stable: u64,
+    /// Scenarios dropped by balancing.
+    pub dropped: u64,
+}
+
+impl SplitStats {
+    /// Stable fraction of the kept scenarios (0 for an empty split).
+    pub fn stable_fraction(&self) -> f64 {
+        if self.scenarios == 0 {
+            0.0
+        } else {
+            self.stable as f64 / self.scenarios as f64
+        }
+    }
+}
+
+/// The planner's result.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SplitPlan {
+    /// Split of every scene.
+    pub scenes: BTreeMap<SceneId, Split>,
+    /// Scenarios kept, per split, in (scene, target) order.
+    pub kept: BTreeMap<Split, Vec<(SceneId, u32)>>,
+    /// Scenarios dropped by balancing.
+    pub dropped: Vec<(SceneId, u32)>,
+    /// Per-split counts (train, val, test).
+    pub stats: [SplitStats; 3],
+    /// Stable fraction of all scenarios before balancing.
+    pub overall_stable_fraction: f64,
+    /// Largest gap between a non-empty split's stable fraction and the whole's, before
+    /// balancing (percentage points).
+    pub max_gap_pp: f64,
+}
+
+/// Scene quotas by largest remainder, so they sum to `n` and train is never empty when n ≥ 1.
+fn quotas(n: usize, fractions: [f64; 3]) -> [usize; 3] {
+    let raw: Vec<f64> = fractions.iter().map(|f| f * n as f64).collect();
+    let mut q: [usize; 3] = [raw[0] as usize, raw[1] as usize, raw[2] as usize];
+    let mut order: Vec<usize> = (0..3).collect();
+    order.sort_by(|&a, &b| {
+        (raw[b] - raw[b].floor())
+            .total_cmp(&(raw[a] - raw[a].floor()))
+            .then(a.cmp(&b))
+    });
+    let mut left = n - q.iter().sum::<usize>();
+    for &i in order.iter().cycle().take(3 * 3) {
+        if left == 0 {
+            break;
+        }
+        q[i] += 1;
+        left -= 1;
+    }
+    if n > 0 && q[0] == 0 {
+        let donor = if q[1] >= q[2] { 1 } else { 2 };
+        q[donor] -= 1;
+        q[0] += 1;
+    }
+    q
+}
+
+/// Plans the splits. Deterministic in `seed` and the input set (not its order).
+pub fn plan(seed: u64, scenarios: &[ScenarioClass], cfg: &SplitConfig) -> Result<SplitPlan> {
+    cfg.validate()?;
+    // Per scene: (stable, total).
+    let mut per_scene: BTreeMap<SceneId, (u64, u64)> = BTreeMap::new();
+    for s in scenarios {
+        let e = per_scene.entry(s.scene).or_default();
+        e.0 += u64::from(s.stable);
+        e.1 += 1;
+    }
+    // Seeded order: a hash of (seed, scene), independent of the input order.
+    let mut order: Vec<(u64, SceneId)> = per_scene
+        .keys()
+        .map(|&id| (Stream::from_words(&[seed, id.0, 0x5e1]).next_u64(), id))
+        .collect();
+    order.sort();
+    let q = quotas(order.len(), cfg.fractions);
+    let mut members: [Vec<SceneId>; 3] = [Vec::new(), Vec::new(), Vec::new()];
+    for (i, (_, id)) in order.iter().enumerate() {
+        let s = if i < q[0] {
+            0
+        } else if i < q[0] + q[1] {
+            1
+        } else {
+            2
+        };
+        members[s].push(*id);
+    }
+    let total_stable: u64 = per_scene.values().map(|v| v.0).sum();
+    let total: u64 = per_scene.values().map(|v| v.1).sum();
+    let overall = if total == 0 {
+        0.0
+    } else {
+        total_stable as f64 / total as f64
+    };
+
+    // Local search: swap single scenes between splits while the worst gap shrinks.
+    let mut counts: [(i64, i64); 3] = [(0, 0); 3];
+    for s in 0..3 {
+        for id in &members[s] {
+            let (st, n) = per_scene[id];
+            counts[s].0 += st as i64;
+            counts[s].1 += n as i64;
+        }
+    }
+    let gap = |c: &[(i64, i64); 3]| -> f64 {
+        c.iter()
+            .filter(|(_, n)| *n > 0)
+            .map(|(st, n)| (*st as f64 / *n as f64 - overall).abs())
+            .fold(0.0, f64::max)
+    };
+    let tol = cfg.tolerance_pp / 100.0;
+    for _ in 0..500 {
+        let current = gap(&counts);
+        if current <= tol {
+            break;
+        }
+        let mut best: Option<(f64, usize, usize, usize, usize)> = None;
+        for a in 0..3 {
+            for b in a + 1..3 {
+                for (ia, ida) in members[a].iter().enumerate() {
+                    let (sa, na) = per_scene[ida];
+                    for (ib, idb) in members[b].iter().enumerate() {
+                        let (sb, nb) = per_scene[idb];
+                        if sa * nb == sb * na && na == nb {
+                            continue;
+                        }
+                        let mut c = counts;
+                        c[a].0 += sb as i64 - sa as i64;
+                        c[a].1 += nb as i64 - na as i64;
+                        c[b].0 += sa as i64 - sb as i64;
+                        c[b].1 += na as i64 - nb as i64;
+                        let g = gap(&c);
+                        if g < current - 1e-12 && best.is_none_or(|(bg, ..)| g < bg) {
+                            best = Some((g, a, ia, b, ib));
+                        }
+                    }
+                }
+            }
+        }
+        let Some((_, a, ia, b, ib)) = best else { break };
+        let (ida, idb) = (members[a][ia], members[b][ib]);
+        let ((sa, na), (sb, nb)) = (per_scene[&ida], per_scene[&idb]);
+        counts[a].0 += sb as i64 - sa as i64;
+        counts[a].1 += nb as i64 - na as i64;
+        counts[b].0 += sa as i64 - sb as i64;
+        counts[b].1 += na as i64 - nb as i64;
+        members[a][ia] = idb;
+        members[b][ib] = ida;
+    }
+    let max_gap_pp = 100.0 * gap(&counts);
+
+    let mut scenes = BTreeMap::new();
+    for (s, list) in members.iter().enumerate() {
+        for id in list {
+            scenes.insert(*id, Split::ALL[s]);
+        }
+    }
+    let mut by_split: BTreeMap<Split, Vec<ScenarioClass>> = BTreeMap::new();
+    let mut sorted: Vec<ScenarioClass> = scenarios.to_vec();
+    sorted.sort_by_key(|s| (s.scene, s.target));
+    sorted.dedup_by_key(|s| (s.scene, s.target));
+    for s in sorted {
+        by_split.entry(scenes[&s.scene]).or_default().push(s);
+    }
+    let mut kept = BTreeMap::new();
+    let mut dropped = Vec::new();
+    let mut stats = [SplitStats::default(); 3];
+    for (i, split) in Split::ALL.iter().enumerate() {
+        let list = by_split.remove(split).unwrap_or_default();
+        stats[i].scenes = members[i].len() as u64;
+        let mut keep: Vec<ScenarioClass> = list.clone();
+        if cfg.balance == Balance::Equal {
+            let n_stable = list.iter().filter(|s| s.stable).count();
+            let n = n_stable.min(list.len() - n_stable);
+            let mut pick = |want: bool| -> Vec<ScenarioClass> {
+                let mut class: Vec<(u64, ScenarioClass)> = list
+                    .iter()
+                    .filter(|s| s.stable == want)
+                    .map(|s| {
+                        (
+                            Stream::from_words(&[seed, s.scene.0, u64::from(s.target), 0xba1])
+                                .next_u64(),
+                            *s,
+                        )
+                    })
+                    .collect();
+                class.sort_by_key(|(h, s)| (*h, s.scene, s.target));
+                for (_, s) in &class[n..] {
+                    dropped.push((s.scene, s.target));
+                }
+                class[..n].iter().map(|(_, s)| *s).collect()
+            };
+            let mut k = pick(true);
+            k.extend(pick(false));
+            k.sort_by_key(|s| (s.scene, s.target));
+            keep = k;
+            stats[i].dropped = (list.len() - keep.len()) as u64;
+        }
+        stats[i].scenarios = keep.len() as u64;
+        stats[i].stable = keep.iter().filter(|s| s.stable).count() as u64;
+        kept.insert(*split, keep.iter().map(|s| (s.scene, s.target)).collect());
+    }
+    dropped.sort();
+    Ok(SplitPlan {
+        scenes,
+        kept,
+        dropped,
+        stats,
+        overall_stable_fraction: overall,
+        max_gap_pp,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Synthetic labels: `n` scenes of 2–20 scenarios, stable with probability `p`.
+    fn synthetic(n: u64, p: f64, seed: u64) -> Vec<ScenarioClass> {
+        let mut s = Stream::from_words(&[seed]);
+        let mut out = Vec::new();
+        for scene in 0..n {
+            let k = 2 + s.below(19) as u32;
+            for target in 0..k {
+                out.push(ScenarioClass {
+                    scene: SceneId(scene),
+                    target,
+                    stable: s.uniform() < p,
+                });
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn splits_are_scene_disjoint_proportioned_and_stratified() {
+        let data = synthetic(2000, 0.57, 1);
+        let plan = plan(7, &data, &SplitConfig::default()).unwrap();
+        assert_eq!(plan.scenes.len(), 2000);
+        let per: Vec<u64> = plan.stats.iter().map(|s| s.scenes).collect();
+        assert_eq!(per, vec![1400, 300, 300]);
+        for st in &plan.stats {
+            let gap = (st.stable_fraction() - plan.overall_stable_fraction).abs() * 100.0;
+            assert!(gap <= 1.0, "gap {gap} pp");
+        }
+        // Every scenario is kept in exactly the split of its scene.
+        let mut seen = std::collections::BTreeSet::new();
+        for (split, list) in &plan.kept {
+            for (scene, target) in list {
+                assert_eq!(plan.scenes[scene], *split);
+                assert!(seen.insert((*scene, *target)));
+            }
+        }
+        assert_eq!(seen.len(), data.len());
+    }
+
+    #[test]
+    fn plans_are_deterministic_and_independent_of_input_order() {
+        let data = synthetic(300, 0.4, 2);
+        let mut rev = data.clone();
+        rev.reverse();
+        let a = plan(3, &data, &SplitConfig::default()).unwrap();
+        let b = plan(3, &rev, &SplitConfig::default()).unwrap();
+        let c = plan(4, &data, &SplitConfig::default()).unwrap();
+        assert_eq!(a, b);
+        assert_ne!(a.scenes, c.scenes);
+    }
+
+    #[test]
+    fn equal_balance_is_exactly_half_and_reports_drops() {
+        let data = synthetic(500, 0.7, 3);
+        let cfg = SplitConfig {
+            balance: Balance::Equal,
+            ..Default::default()
+        };
+        let plan = plan(5, &data, &cfg).unwrap();
+        let mut dropped = 0;
+        for st in &plan.stats {
+            assert_eq!(st.stable * 2, st.scenarios, "{st:?}");
+            dropped += st.dropped;
+        }
+        assert_eq!(dropped as usize, plan.dropped.len());
+        let kept: usize = plan.kept.values().map(Vec::len).sum();
+        assert_eq!(kept + plan.dropped.len(), data.len());
+    }
+
+    #[test]
+    fn tiny_inputs_are_sensible() {
+        let one = [ScenarioClass {
+            scene: SceneId(9),
+            target: 0,
+            stable: true,
+        }];
+        let p = plan(1, &one, &SplitConfig::default()).unwrap();
+        assert_eq!(p.scenes[&SceneId(9)], Split::Train);
+        assert_eq!(p.stats[0].scenarios, 1);
+        let eq = plan(
+            1,
+            &one,
+            &SplitConfig {
+                balance: Balance::Equal,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        assert_eq!(eq.stats[0].scenarios, 0);
+        assert_eq!(eq.dropped, vec![(SceneId(9), 0)]);
+        let empty = plan(1, &[], &SplitConfig::default()).unwrap();
+        assert!(empty.scenes.is_empty());
+        let bad = SplitConfig {
+            fractions: [0.5, 0.5, 0.5],
+            ..Default::default()
+        };
+        assert!(plan(1, &one, &bad)
+            .unwrap_err()
+            .to_string()
+            .contains("split.fractions"));
+    }
+}
