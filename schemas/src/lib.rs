@@ -4,9 +4,11 @@
 //! these one-to-one onto protobuf messages, so fields are flat, named in snake_case, use SI units
 //! and avoid Rust-only shapes (no tuples, no untagged enums).
 
+pub mod convert;
 pub mod error;
 pub mod ids;
 pub mod label;
+pub mod pb;
 pub mod scene;
 pub mod scene_file;
 

@@ -1,0 +1,29 @@
+//! Compiles `proto/` with protox (pure Rust, no system protoc) into Rust types and a
+//! FileDescriptorSet that shards embed so any MCAP reader can decode them.
+
+use std::path::PathBuf;
+
+fn main() {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../proto");
+    let files = [
+        "farm/v1/scenario.proto",
+        "foxglove/RawImage.proto",
+        "foxglove/SceneUpdate.proto",
+    ];
+    for f in &files {
+        println!("cargo:rerun-if-changed={}", root.join(f).display());
+    }
+    let fds = match protox::compile(files, [&root]) {
+        Ok(fds) => fds,
+        Err(e) => {
+            eprintln!("error: cannot compile proto/: {e:?}");
+            std::process::exit(1);
+        }
+    };
+    let out = PathBuf::from(std::env::var_os("OUT_DIR").expect("cargo sets OUT_DIR"));
+    let bytes = prost::Message::encode_to_vec(&fds);
+    std::fs::write(out.join("descriptor_set.bin"), bytes).expect("write descriptor set");
+    prost_build::Config::new()
+        .compile_fds(fds)
+        .expect("generate Rust code from the descriptor set");
+}

@@ -1,0 +1,298 @@
+//! Between the Rust label types and the protobuf messages shards carry. Decoding validates
+//! enums and array lengths and names the field at fault.
+
+use crate::error::{Result, SchemaError};
+use crate::label::{
+    AgnosticLabel, Direction, DirectionLabel, ExtractionOutcome, Friction, ScenarioLabel,
+    SkillLabels,
+};
+use crate::pb::farm as pb;
+use crate::scene::{Block, Scene, SceneKind};
+use crate::{SceneId, SceneKey};
+
+fn kind_to_pb(k: SceneKind) -> pb::SceneKind {
+    match k {
+        SceneKind::Tower => pb::SceneKind::Tower,
+        SceneKind::Clutter => pb::SceneKind::Clutter,
+        SceneKind::Jenga => pb::SceneKind::Jenga,
+        SceneKind::Explicit => pb::SceneKind::Explicit,
+    }
+}
+
+fn direction_to_pb(d: Direction) -> pb::Direction {
+    match d {
+        Direction::Up => pb::Direction::Up,
+        Direction::Fw => pb::Direction::Fw,
+        Direction::Bk => pb::Direction::Bk,
+        Direction::Lf => pb::Direction::Lf,
+        Direction::Rt => pb::Direction::Rt,
+    }
+}
+
+fn friction_to_pb(f: Friction) -> pb::Friction {
+    match f {
+        Friction::Low => pb::Friction::Low,
+        Friction::Medium => pb::Friction::Medium,
+        Friction::High => pb::Friction::High,
+    }
+}
+
+/// The scenario message for `label` of `scene` (render fields left empty for the writer).
+pub fn scenario_to_pb(label: &ScenarioLabel, scene: &Scene) -> pb::Scenario {
+    pb::Scenario {
+        scene_id: label.scene.0,
+        key: Some(pb::SceneKey {
+            kind: kind_to_pb(label.key.kind) as i32,
+            param: label.key.param,
+            ordinal: label.key.ordinal,
+        }),
+        name: label.name.clone().unwrap_or_default(),
+        target: label.target,
+        blocks: scene
+            .blocks
+            .iter()
+            .map(|b| pb::Block {
+                size: b.size.to_vec(),
+                position: b.position.to_vec(),
+                quaternion: b.quaternion.to_vec(),
+                mass_kg: b.mass_kg(),
+                friction: b.friction.unwrap_or(0.0),
+            })
+            .collect(),
+        agnostic: Some(pb::AgnosticLabel {
+            stable: label.agnostic.stable,
+            max_corner_displacement_m: label.agnostic.max_corner_displacement_m,
+            peak_dv_mps: label.agnostic.peak_dv_mps,
+            effect: label.agnostic.effect.clone(),
+        }),
+        directions: label
+            .skill
+            .iter()
+            .flat_map(|s| &s.directions)
+            .map(|d| pb::DirectionLabel {
+                direction: direction_to_pb(d.direction) as i32,
+                outcomes: d
+                    .outcomes
+                    .iter()
+                    .map(|o| pb::ExtractionOutcome {
+                        friction: friction_to_pb(o.friction) as i32,
+                        mu: o.mu,
+                        safe: o.safe,
+                        max_displacement_m: o.max_displacement_m,
+                        effect: o.effect.clone(),
+                    })
+                    .collect(),
+                continuous: d.continuous,
+            })
+            .collect(),
+        ..Default::default()
+    }
+}
+
+fn bad(source: &str, field: &str, message: String) -> SchemaError {
+    SchemaError::Invalid {
+        path: source.to_string(),
+        field: field.to_string(),
+        message,
+    }
+}
+
+fn array<const N: usize>(source: &str, field: &str, v: &[f64]) -> Result<[f64; N]> {
+    v.try_into().map_err(|_| {
+        bad(
+            source,
+            field,
+            format!("expected {N} numbers, got {}", v.len()),
+        )
+    })
+}
+
+/// The label and scene blocks carried by a scenario message; `source` names the shard.
+pub fn scenario_from_pb(source: &str, m: &pb::Scenario) -> Result<(ScenarioLabel, Vec<Block>)> {
+    let key = m
+        .key
+        .as_ref()
+        .ok_or_else(|| bad(source, "key", "missing".into()))?;
+    let kind = match pb::SceneKind::try_from(key.kind) {
+        Ok(pb::SceneKind::Tower) => SceneKind::Tower,
+        Ok(pb::SceneKind::Clutter) => SceneKind::Clutter,
+        Ok(pb::SceneKind::Jenga) => SceneKind::Jenga,
+        Ok(pb::SceneKind::Explicit) => SceneKind::Explicit,
+        _ => {
+            return Err(bad(
+                source,
+                "key.kind",
+                format!("unknown scene kind {}", key.kind),
+            ))
+        }
+    };
+    let mut blocks = Vec::with_capacity(m.blocks.len());
+    for (i, b) in m.blocks.iter().enumerate() {
+        blocks.push(Block {
+            size: array(source, &format!("blocks[{i}].size"), &b.size)?,
+            position: array(source, &format!("blocks[{i}].position"), &b.position)?,
+            quaternion: array(source, &format!("blocks[{i}].quaternion"), &b.quaternion)?,
+            mass: Some(b.mass_kg),
+            friction: (b.friction > 0.0).then_some(b.friction),
+        });
+    }
+    let a = m
+        .agnostic
+        .as_ref()
+        .ok_or_else(|| bad(source, "agnostic", "missing".into()))?;
+    let mut directions = Vec::with_capacity(m.directions.len());
+    for (i, d) in m.directions.iter().enumerate() {
+        let direction = match pb::Direction::try_from(d.direction) {
+            Ok(pb::Direction::Up) => Direction::Up,
+            Ok(pb::Direction::Fw) => Direction::Fw,
+            Ok(pb::Direction::Bk) => Direction::Bk,
+            Ok(pb::Direction::Lf) => Direction::Lf,
+            Ok(pb::Direction::Rt) => Direction::Rt,
+            _ => {
+                return Err(bad(
+                    source,
+                    &format!("directions[{i}].direction"),
+                    format!("unknown direction {}", d.direction),
+                ))
+            }
+        };
+        let mut outcomes = Vec::with_capacity(d.outcomes.len());
+        for (j, o) in d.outcomes.iter().enumerate() {
+            let friction = match pb::Friction::try_from(o.friction) {
+                Ok(pb::Friction::Low) => Friction::Low,
+                Ok(pb::Friction::Medium) => Friction::Medium,
+                Ok(pb::Friction::High) => Friction::High,
+                _ => {
+                    return Err(bad(
+                        source,
+                        &format!("directions[{i}].outcomes[{j}].friction"),
+                        format!("unknown friction {}", o.friction),
+                    ))
+                }
+            };
+            outcomes.push(ExtractionOutcome {
+                friction,
+                mu: o.mu,
+                safe: o.safe,
+                max_displacement_m: o.max_displacement_m,
+                effect: o.effect.clone(),
+            });
+        }
+        directions.push(DirectionLabel {
+            direction,
+            outcomes,
+            continuous: d.continuous,
+        });
+    }
+    let label = ScenarioLabel {
+        scene: SceneId(m.scene_id),
+        key: SceneKey {
+            kind,
+            param: key.param,
+            ordinal: key.ordinal,
+        },
+        name: (!m.name.is_empty()).then(|| m.name.clone()),
+        target: m.target,
+        num_blocks: m.blocks.len() as u32,
+        agnostic: AgnosticLabel {
+            stable: a.stable,
+            max_corner_displacement_m: a.max_corner_displacement_m,
+            peak_dv_mps: a.peak_dv_mps,
+            effect: a.effect.clone(),
+        },
+        skill: (!directions.is_empty()).then_some(SkillLabels { directions }),
+    };
+    if label.target as usize >= blocks.len() {
+        return Err(bad(
+            source,
+            "target",
+            format!("block {} of {}", label.target, blocks.len()),
+        ));
+    }
+    Ok((label, blocks))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use prost::Message;
+
+    #[test]
+    fn labels_round_trip_through_protobuf() {
+        let scene = Scene {
+            id: SceneId(4),
+            key: SceneKey {
+                kind: SceneKind::Jenga,
+                param: 5,
+                ordinal: 2,
+            },
+            name: Some("n".into()),
+            blocks: vec![
+                Block {
+                    size: [0.075, 0.025, 0.015],
+                    position: [0.0, 0.0, 0.0075],
+                    quaternion: [1.0, 0.0, 0.0, 0.0],
+                    mass: Some(0.014),
+                    friction: None,
+                },
+                Block {
+                    size: [0.075, 0.025, 0.015],
+                    position: [0.0, 0.0, 0.0225],
+                    quaternion: [0.0, 0.0, 0.0, 1.0],
+                    mass: Some(0.02),
+                    friction: Some(0.6),
+                },
+            ],
+        };
+        let label = ScenarioLabel {
+            scene: scene.id,
+            key: scene.key,
+            name: scene.name.clone(),
+            target: 0,
+            num_blocks: 2,
+            agnostic: AgnosticLabel {
+                stable: false,
+                max_corner_displacement_m: 0.015,
+                peak_dv_mps: 0.2,
+                effect: vec![1],
+            },
+            skill: Some(SkillLabels {
+                directions: Direction::ALL
+                    .iter()
+                    .map(|&direction| DirectionLabel {
+                        direction,
+                        outcomes: Friction::ALL
+                            .iter()
+                            .map(|&friction| ExtractionOutcome {
+                                friction,
+                                mu: 0.5,
+                                safe: friction == Friction::Low,
+                                max_displacement_m: 0.01,
+                                effect: vec![1],
+                            })
+                            .collect(),
+                        continuous: 1.0 / 3.0,
+                    })
+                    .collect(),
+            }),
+        };
+        let bytes = scenario_to_pb(&label, &scene).encode_to_vec();
+        let (back, blocks) =
+            scenario_from_pb("x.mcap", &pb::Scenario::decode(bytes.as_slice()).unwrap()).unwrap();
+        assert_eq!(back, label);
+        assert_eq!(blocks, scene.blocks);
+    }
+
+    #[test]
+    fn bad_messages_name_the_field() {
+        let m = pb::Scenario {
+            key: Some(pb::SceneKey {
+                kind: 42,
+                ..Default::default()
+            }),
+            ..Default::default()
+        };
+        let e = scenario_from_pb("s.mcap", &m).unwrap_err().to_string();
+        assert!(e.contains("s.mcap") && e.contains("key.kind"), "{e}");
+    }
+}
