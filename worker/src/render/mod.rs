@@ -178,6 +178,10 @@ impl RenderConfig {
 /// What one view of a scene shows regardless of randomisation.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ViewGeometry {
+    /// Image width (px).
+    pub width: u32,
+    /// Image height (px).
+    pub height: u32,
     /// The camera.
     pub camera: CameraPose,
     /// Its intrinsics.
@@ -281,6 +285,8 @@ fn geometry(
             })
             .collect();
         views_out.push(ViewGeometry {
+            width: cfg.width,
+            height: cfg.height,
             camera: cam.clone(),
             intrinsics: cam.intrinsics(cfg.width, cfg.height),
             segmentation,
