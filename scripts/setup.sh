@@ -16,7 +16,7 @@ if ! command -v cargo >/dev/null 2>&1; then
 fi
 
 # Debian packages, installed only when one is missing.
-pkgs=(build-essential pkg-config libosmesa6-dev libegl-dev libegl-mesa0 python3 python3-pip)
+pkgs=(build-essential pkg-config libosmesa6-dev libegl-dev libegl-mesa0 python3 python3-pip python3-venv)
 missing=()
 for p in "${pkgs[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
@@ -56,4 +56,15 @@ os.replace(tmp, os.path.join(out, f"libmujoco.so.{ver}"))
 PY
 fi
 ln -sf "libmujoco.so.$MUJOCO_VERSION" "$lib_dir/libmujoco.so"
-say "ok: MuJoCo $MUJOCO_VERSION in $lib_dir, OSMesa and EGL installed"
+
+# Python interop venv: the standard MCAP tools the tests decode shards with (no code of ours).
+venv="$root/.cache/pyvenv"
+if [ ! -x "$venv/bin/python" ] || ! "$venv/bin/python" -c "import mcap_protobuf.decoder, zstandard" 2>/dev/null; then
+  say "creating $venv with mcap, mcap-protobuf-support"
+  python3 -m venv "$venv" \
+    || { say "error: python3 -m venv failed; install python3-venv and re-run"; exit 1; }
+  "$venv/bin/python" -m pip install --quiet --disable-pip-version-check \
+    "mcap==1.6.0" "mcap-protobuf-support==0.6.0" "zstandard" "lz4" \
+    || { say "error: pip could not install mcap / mcap-protobuf-support from PyPI"; exit 1; }
+fi
+say "ok: MuJoCo $MUJOCO_VERSION in $lib_dir, OSMesa and EGL, Python MCAP tools in $venv"

@@ -118,3 +118,63 @@ fn damaged_shards_are_refused_naming_the_file() {
         .to_string();
     assert!(e.contains("flipped.mcap"), "{e}");
 }
+
+#[test]
+fn python_mcap_tools_decode_a_shard() {
+    let python = Path::new(env!("CARGO_MANIFEST_DIR")).join("../.cache/pyvenv/bin/python");
+    assert!(
+        python.exists(),
+        "run `bash scripts/setup.sh` first: it creates {}",
+        python.display()
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("interop.mcap");
+    let written = write(&path, 2);
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/python/read_shard.py");
+    let o = std::process::Command::new(&python)
+        .arg(&script)
+        .arg(&path)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let scenarios = v["scenarios"].as_array().unwrap();
+    assert_eq!(scenarios.len(), written.len());
+    for (s, (label, blocks, rgb, _, _)) in scenarios.iter().zip(&written) {
+        assert_eq!(s["scene_id"], label.scene.0);
+        assert_eq!(s["target"], label.target);
+        assert_eq!(s["stable"], label.agnostic.stable);
+        assert_eq!(s["effect"], serde_json::json!(label.agnostic.effect));
+        assert_eq!(
+            s["max_corner_displacement_m"].as_f64().unwrap(),
+            label.agnostic.max_corner_displacement_m
+        );
+        assert_eq!(s["blocks"], blocks.len());
+        assert_eq!(s["cameras"], rgb.len());
+        assert_eq!(s["split"], Split::Train as i32);
+    }
+    let schemas: Vec<&str> = v["schemas"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s.as_str().unwrap())
+        .collect();
+    assert_eq!(
+        schemas,
+        [
+            "farm.v1.Scenario",
+            "foxglove.RawImage",
+            "foxglove.SceneUpdate"
+        ]
+    );
+    let rgb0 = &v["images"]["/cam0/rgb"];
+    assert_eq!(rgb0["encoding"], "rgb8");
+    assert_eq!(rgb0["bytes"], 224 * 224 * 3);
+    assert_eq!(v["images"]["/cam0/depth"]["encoding"], "32FC1");
+    assert_eq!(v["images"]["/cam0/segmentation"]["encoding"], "mono8");
+    assert_eq!(v["scene_updates"], written.len());
+    assert!(v["metadata"]["farm"]["job_spec"]
+        .as_str()
+        .unwrap()
+        .contains("\"seed\":9"));
+}
