@@ -72,6 +72,13 @@ pub struct LabelArgs {
     quiet: bool,
 }
 
+impl SceneArgs {
+    /// Whether explicit scenes were given.
+    pub fn has_scene_file(&self) -> bool {
+        self.scenes.is_some()
+    }
+}
+
 /// Builds the job spec and its scenes from the scene-selection arguments.
 pub fn build_spec(args: &SceneArgs) -> anyhow::Result<(GenSpec, Vec<SceneSource>)> {
     let preset = match (&args.preset, &args.scenes) {

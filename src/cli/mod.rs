@@ -1,6 +1,7 @@
 //! Subcommands and the mapping from errors to exit codes (2 = bad input, 1 = anything else).
 
 mod bench;
+mod dataset;
 mod label;
 mod render;
 
@@ -20,6 +21,10 @@ enum Command {
     Label(label::LabelArgs),
     /// Label scenes, render every scenario in MuJoCo and write PNG contact sheets.
     Render(render::RenderArgs),
+    /// Generate a whole dataset in this process: labels, splits, rendered MCAP shards, manifest.
+    Generate(dataset::GenerateArgs),
+    /// Show what a dataset or shard holds and verify its checksums and content.
+    Inspect(dataset::InspectArgs),
     /// Measure the speed of the pipeline's stages.
     Bench(bench::BenchArgs),
 }
@@ -29,6 +34,8 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Label(args) => label::run(args),
         Command::Render(args) => render::run(args),
+        Command::Generate(args) => dataset::generate(args),
+        Command::Inspect(args) => dataset::inspect(args),
         Command::Bench(args) => bench::run(args),
     }
 }

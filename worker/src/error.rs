@@ -26,6 +26,12 @@ pub enum WorkerError {
         /// What was expected.
         message: String,
     },
+    /// Rendering failed.
+    #[error(transparent)]
+    Render(#[from] crate::render::RenderError),
+    /// Writing or reading a shard failed.
+    #[error(transparent)]
+    Shard(#[from] crate::shard::ShardError),
     /// Writing output failed.
     #[error("cannot write {path}")]
     Io {
@@ -40,8 +46,12 @@ pub enum WorkerError {
 impl WorkerError {
     /// True for errors caused by the user's input (exit code 2), false for environment failures.
     pub fn is_input_error(&self) -> bool {
-        !matches!(self, WorkerError::Io { .. })
-            && !matches!(self, WorkerError::Schema(SchemaError::Io { .. }))
+        match self {
+            WorkerError::Io { .. } | WorkerError::Schema(SchemaError::Io { .. }) => false,
+            WorkerError::Render(r) => matches!(r, crate::render::RenderError::Config { .. }),
+            WorkerError::Shard(_) => false,
+            _ => true,
+        }
     }
 
     pub(crate) fn config(field: &str, message: impl Into<String>) -> Self {

@@ -21,6 +21,7 @@ pub use summary::Summary;
 
 /// Version of the generator and labeller; goes into every output so data can be traced.
 pub const GENERATOR_VERSION: &str = env!("CARGO_PKG_VERSION");
+pub mod dataset;
 pub mod render;
 pub mod shard;
 pub mod split;

@@ -1,0 +1,172 @@
+//! `farm generate` (a whole dataset in this process) and `farm inspect` (what a dataset or
+//! shard holds, with checksum verification).
+
+use std::path::{Path, PathBuf};
+
+use clap::Args;
+
+use farm_worker::dataset::{self, sha256_file, DatasetConfig, Manifest};
+use farm_worker::render::{Backend, RenderConfig};
+use farm_worker::shard::read_shard;
+use farm_worker::split::{Balance, SplitConfig};
+
+use super::label::{build_spec, SceneArgs};
+use super::InputError;
+
+/// Arguments of `farm generate`.
+#[derive(Debug, Args)]
+pub struct GenerateArgs {
+    #[command(flatten)]
+    scene: SceneArgs,
+    /// Output directory (must not hold a finished dataset).
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// `none` or `equal` (50/50 per split by downsampling the majority class).
+    #[arg(long, default_value = "none")]
+    balance: String,
+    /// Scenarios per shard.
+    #[arg(long, default_value_t = 256)]
+    scenarios_per_shard: usize,
+    /// Render backend: osmesa or egl.
+    #[arg(long, default_value = "osmesa")]
+    backend: String,
+    /// Labelling threads (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+}
+
+/// Runs `farm generate`.
+pub fn generate(args: GenerateArgs) -> anyhow::Result<()> {
+    let (spec, _) = build_spec(&args.scene)?;
+    if args.scene_file_given() {
+        return Err(InputError(
+            "farm generate builds generated scenes; --scenes is for farm label / render".into(),
+        )
+        .into());
+    }
+    let balance = match args.balance.as_str() {
+        "none" => Balance::None,
+        "equal" => Balance::Equal,
+        other => {
+            return Err(InputError(format!(
+                "--balance: unknown `{other}`; expected none or equal"
+            ))
+            .into())
+        }
+    };
+    let cfg = DatasetConfig {
+        render: RenderConfig {
+            backend: Backend::from_name(&args.backend)?,
+            ..RenderConfig::default()
+        },
+        split: SplitConfig {
+            balance,
+            ..SplitConfig::default()
+        },
+        scenarios_per_shard: args.scenarios_per_shard,
+        threads: args
+            .threads
+            .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())),
+    };
+    let started = std::time::Instant::now();
+    let m = dataset::build(&spec, &cfg, &args.out)?;
+    print_manifest(&m);
+    println!(
+        "{} scenarios in {:.1} s: {}",
+        m.total_scenarios,
+        started.elapsed().as_secs_f64(),
+        args.out.display()
+    );
+    Ok(())
+}
+
+impl GenerateArgs {
+    fn scene_file_given(&self) -> bool {
+        self.scene.has_scene_file()
+    }
+}
+
+fn print_manifest(m: &Manifest) {
+    println!(
+        "{:<6} {:>7} {:>10} {:>8} {:>7} {:>11}",
+        "split", "scenes", "scenarios", "stable", "shards", "bytes/scen"
+    );
+    for (name, s) in &m.splits {
+        let bytes: u64 = s.shards.iter().map(|x| x.bytes).sum();
+        let frac = if s.scenarios > 0 {
+            100.0 * s.positives as f64 / s.scenarios as f64
+        } else {
+            0.0
+        };
+        println!(
+            "{:<6} {:>7} {:>10} {:>7.1}% {:>7} {:>11}",
+            name,
+            s.scenes,
+            s.scenarios,
+            frac,
+            s.shards.len(),
+            bytes.checked_div(s.scenarios).unwrap_or(0)
+        );
+    }
+}
+
+/// Arguments of `farm inspect`.
+#[derive(Debug, Args)]
+pub struct InspectArgs {
+    /// A dataset directory or one shard (.mcap).
+    path: PathBuf,
+}
+
+/// Runs `farm inspect`: every shard is read whole (CRCs checked) and its checksum compared.
+pub fn inspect(args: InspectArgs) -> anyhow::Result<()> {
+    if args.path.is_file() {
+        let samples = read_shard(&args.path)?;
+        let stable = samples.iter().filter(|s| s.label.agnostic.stable).count();
+        println!(
+            "{}: {} scenarios, {} stable, readable",
+            args.path.display(),
+            samples.len(),
+            stable
+        );
+        return Ok(());
+    }
+    let m = Manifest::read(&args.path)?;
+    print_manifest(&m);
+    let mut bad = Vec::new();
+    for s in m.splits.values() {
+        for shard in &s.shards {
+            let p: PathBuf = Path::new(&args.path).join(&shard.path);
+            let sum = sha256_file(&p).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;
+            if sum != shard.sha256 {
+                bad.push(format!(
+                    "{}: sha256 {sum} does not match the manifest's {}",
+                    p.display(),
+                    shard.sha256
+                ));
+                continue;
+            }
+            match read_shard(&p) {
+                Ok(samples) if samples.len() as u64 == shard.scenarios => {}
+                Ok(samples) => bad.push(format!(
+                    "{}: {} scenarios, manifest says {}",
+                    p.display(),
+                    samples.len(),
+                    shard.scenarios
+                )),
+                Err(e) => bad.push(e.to_string()),
+            }
+        }
+    }
+    if bad.is_empty() {
+        println!(
+            "all {} shards verified (sha256 and content)",
+            m.splits.values().map(|s| s.shards.len()).sum::<usize>()
+        );
+        Ok(())
+    } else {
+        for b in &bad {
+            eprintln!("damaged: {b}");
+        }
+        Err(anyhow::anyhow!("{} damaged shard(s)", bad.len()))
+    }
+}

@@ -1,0 +1,110 @@
+//! `farm generate` and `farm inspect` as a user runs them: a real dataset of the smoke preset.
+
+use std::collections::BTreeMap;
+use std::process::{Command, Output};
+
+use farm_worker::dataset::Manifest;
+use farm_worker::shard::read_shard;
+
+fn farm(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_farm"))
+        .args(args)
+        .output()
+        .expect("run farm")
+}
+
+fn text(o: &Output) -> String {
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+#[test]
+fn a_generated_dataset_is_complete_disjoint_and_verifiable() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("ds");
+    let o = farm(&[
+        "generate",
+        "--preset",
+        "smoke",
+        "--seed",
+        "3",
+        "--scenarios-per-shard",
+        "8",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let m = Manifest::read(&out).unwrap();
+
+    let mut scene_split: BTreeMap<u64, String> = BTreeMap::new();
+    let mut total = 0u64;
+    for (name, split) in &m.splits {
+        let mut n = 0;
+        for shard in &split.shards {
+            let samples = read_shard(&out.join(&shard.path)).unwrap();
+            assert_eq!(samples.len() as u64, shard.scenarios);
+            assert_eq!(
+                samples.iter().filter(|s| s.label.agnostic.stable).count() as u64,
+                shard.positives
+            );
+            for s in &samples {
+                let prev = scene_split.insert(s.label.scene.0, name.clone());
+                assert!(
+                    prev.is_none() || prev.as_ref() == Some(name),
+                    "scene {} in two splits",
+                    s.label.scene.0
+                );
+                assert_eq!(s.views.len(), s.message.cameras.len());
+            }
+            n += samples.len() as u64;
+        }
+        assert_eq!(n, split.scenarios);
+        total += n;
+    }
+    assert_eq!(total, m.total_scenarios);
+    assert!(
+        m.splits["train"].shards.len() >= 2,
+        "shards should roll over at 8 scenarios"
+    );
+
+    let o = farm(&["inspect", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains("verified"), "{}", text(&o));
+
+    // A second run into the same directory is refused; nothing is overwritten.
+    let before = std::fs::read(out.join("manifest.json")).unwrap();
+    let o = farm(&[
+        "generate",
+        "--preset",
+        "smoke",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert_eq!(std::fs::read(out.join("manifest.json")).unwrap(), before);
+
+    // A flipped byte is found and the file named.
+    let shard = out.join(&m.splits["train"].shards[0].path);
+    let mut bytes = std::fs::read(&shard).unwrap();
+    let i = bytes.len() / 2;
+    bytes[i] ^= 0x01;
+    std::fs::write(&shard, bytes).unwrap();
+    let o = farm(&["inspect", out.to_str().unwrap()]);
+    assert!(!o.status.success());
+    assert!(
+        text(&o).contains(&m.splits["train"].shards[0].path),
+        "{}",
+        text(&o)
+    );
+}
+
+#[test]
+fn a_directory_without_a_manifest_is_an_unfinished_dataset() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = farm(&["inspect", dir.path().to_str().unwrap()]);
+    assert!(!o.status.success());
+    assert!(text(&o).contains("unfinished dataset"), "{}", text(&o));
+}
