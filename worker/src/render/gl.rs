@@ -282,6 +282,8 @@ impl Drop for GlContext {
                     terminate,
                 } => {
                     destroy(*display, *ctx);
+                    // The display is shared by every context of the process (EGL returns the
+                    // same handle), so it is not terminated here: other threads may render.
                     let _ = terminate;
                 }
             }
