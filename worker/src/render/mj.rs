@@ -75,26 +75,9 @@ impl MjScene {
             (*model).vis.quality.offsamples = msaa as i32;
             let mut con_rgb = boxed(c::mjr_defaultContext);
             c::mjr_makeContext(model, &mut *con_rgb, 0);
-            if con_rgb.offWidth < width as i32 || con_rgb.offHeight < height as i32 {
-                let (w, h) = (con_rgb.offWidth, con_rgb.offHeight);
-                let s = MjScene {
-                    model,
-                    data,
-                    scn,
-                    opt,
-                    pert,
-                    con_rgb,
-                    con_seg,
-                    width: 0,
-                    height: 0,
-                };
-                drop(s);
-                return Err(RenderError::Config {
-                    field: "render.width/height".into(),
-                    message: format!("{width}x{height} exceeds the off-screen buffer {w}x{h}"),
-                });
-            }
-            Ok(MjScene {
+            let (off_w, off_h) = (con_rgb.offWidth, con_rgb.offHeight);
+            // Built first so that Drop frees everything on the error path too.
+            let scene = MjScene {
                 model,
                 data,
                 scn,
@@ -104,7 +87,16 @@ impl MjScene {
                 con_seg,
                 width: width as i32,
                 height: height as i32,
-            })
+            };
+            if off_w < width as i32 || off_h < height as i32 {
+                return Err(RenderError::Config {
+                    field: "render.width/height".into(),
+                    message: format!(
+                        "{width}x{height} exceeds the off-screen buffer {off_w}x{off_h}"
+                    ),
+                });
+            }
+            Ok(scene)
         }
     }
 
