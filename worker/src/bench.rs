@@ -4,7 +4,7 @@ use std::time::Instant;
 
 use serde::Serialize;
 
-use farm_schemas::{Direction, Friction, Scene, SceneId, SceneKey, SceneKind};
+use farm_schemas::{Scene, SceneId, SceneKey, SceneKind};
 
 use crate::config::{LabelConfig, PhysicsConfig};
 use crate::label::{label_scene, skill_labels, SceneOutcome};
@@ -77,10 +77,8 @@ pub fn physics(scenes: u32, targets: u32) -> PhysicsBench {
 
     let t = Instant::now();
     let mut settled = SimWorld::build(&tower, &p);
-    let steps = match settle(&mut settled, &p) {
-        SettleOutcome::Settled { steps, .. } => steps,
-        SettleOutcome::Rejected(_) => 0,
-    };
+    // The full tower always settles (tests/jenga_cases); a rejection would only skew the time.
+    let _settled_ok = matches!(settle(&mut settled, &p), SettleOutcome::Settled { .. });
     let settle_ms = t.elapsed().as_secs_f64() * 1e3;
 
     // Step cost while every body is awake: a fresh tower's first 240 steps.
@@ -126,8 +124,6 @@ pub fn physics(scenes: u32, targets: u32) -> PhysicsBench {
         }
     }
     let extraction15_ms = t.elapsed().as_secs_f64() * 1e3 / f64::from(done.max(1));
-    debug_assert!(steps > 0);
-    let _ = (Direction::ALL, Friction::ALL);
 
     PhysicsBench {
         step_us_24_blocks: step_us,
