@@ -37,6 +37,8 @@ enum Stage {
     Physics,
     /// MuJoCo RGB and segmentation passes against the bare render loop.
     Render,
+    /// RGB storage: raw + zstd (as in shards) against PNG, by size and speed.
+    Encode,
 }
 
 /// Runs the benchmark on one thread.
@@ -49,6 +51,10 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             } else {
                 print!("{}", r.table());
             }
+        }
+        Stage::Encode => {
+            let r = farm_worker::render::encode_bench::encode(Default::default(), 8)?;
+            println!("{}", serde_json::to_string_pretty(&r)?);
         }
         Stage::Render => {
             let cfg = farm_worker::render::RenderConfig {

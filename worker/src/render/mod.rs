@@ -4,6 +4,7 @@
 
 pub mod bench;
 pub mod cameras;
+pub mod encode_bench;
 pub mod gl;
 mod mj;
 pub mod mjcf;

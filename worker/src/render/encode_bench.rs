@@ -1,0 +1,96 @@
+//! `farm bench encode`: how to store RGB frames — raw rgb8 in zstd chunks (what shards do) or
+//! PNG — measured on real renders by size and decode speed.
+
+use std::time::Instant;
+
+use serde::Serialize;
+
+use super::{RenderConfig, Renderer, Result};
+use crate::spec::Preset;
+use crate::{label_source, SceneOutcome};
+
+/// Results per encoding.
+#[derive(Debug, Clone, Serialize)]
+pub struct EncodeBench {
+    /// RGB frames measured.
+    pub frames: usize,
+    /// Raw bytes per frame.
+    pub raw_bytes: f64,
+    /// zstd level 3 (the MCAP writer's default): bytes per frame.
+    pub zstd_bytes: f64,
+    /// zstd decode MB/s of raw pixels.
+    pub zstd_decode_mbps: f64,
+    /// zstd encode MB/s of raw pixels.
+    pub zstd_encode_mbps: f64,
+    /// PNG (default filter and compression): bytes per frame.
+    pub png_bytes: f64,
+    /// PNG decode MB/s of raw pixels.
+    pub png_decode_mbps: f64,
+    /// PNG encode MB/s of raw pixels.
+    pub png_encode_mbps: f64,
+}
+
+/// Renders the demo preset's first scenes and measures both encodings on their RGB frames.
+pub fn encode(cfg: RenderConfig, scenes: usize) -> Result<EncodeBench> {
+    let spec = Preset::Demo.spec();
+    let renderer = Renderer::new(cfg.clone())?;
+    let mut frames: Vec<Vec<u8>> = Vec::new();
+    for src in spec.scenes().iter().step_by(7).take(scenes) {
+        if let SceneOutcome::Labelled {
+            scene, scenarios, ..
+        } = label_source(&spec, src, false)
+        {
+            let mut sr = renderer.scene(spec.seed, &scene)?;
+            for s in scenarios.iter().take(2) {
+                frames.extend(sr.scenario(s.target).rgb);
+            }
+        }
+    }
+    let (w, h) = (cfg.width, cfg.height);
+    let raw: usize = frames.iter().map(Vec::len).sum();
+    let mb = raw as f64 / 1e6;
+
+    let t = Instant::now();
+    let z: Vec<Vec<u8>> = frames
+        .iter()
+        .map(|f| zstd::bulk::compress(f, 3).unwrap_or_default())
+        .collect();
+    let z_enc = t.elapsed().as_secs_f64();
+    let t = Instant::now();
+    for (c, f) in z.iter().zip(&frames) {
+        std::hint::black_box(zstd::bulk::decompress(c, f.len()).unwrap_or_default());
+    }
+    let z_dec = t.elapsed().as_secs_f64();
+
+    let t = Instant::now();
+    let p: Vec<Vec<u8>> = frames
+        .iter()
+        .map(|f| {
+            let mut out = Vec::new();
+            let _ = super::sheet::write_png(&mut out, f, w as usize, h as usize);
+            out
+        })
+        .collect();
+    let p_enc = t.elapsed().as_secs_f64();
+    let t = Instant::now();
+    for c in &p {
+        let dec = png::Decoder::new(std::io::Cursor::new(c.as_slice()));
+        if let Ok(mut r) = dec.read_info() {
+            let mut buf = vec![0u8; r.output_buffer_size()];
+            let _ = r.next_frame(&mut buf);
+            std::hint::black_box(&buf);
+        }
+    }
+    let p_dec = t.elapsed().as_secs_f64();
+    let n = frames.len().max(1) as f64;
+    Ok(EncodeBench {
+        frames: frames.len(),
+        raw_bytes: raw as f64 / n,
+        zstd_bytes: z.iter().map(Vec::len).sum::<usize>() as f64 / n,
+        zstd_decode_mbps: mb / z_dec,
+        zstd_encode_mbps: mb / z_enc,
+        png_bytes: p.iter().map(Vec::len).sum::<usize>() as f64 / n,
+        png_decode_mbps: mb / p_dec,
+        png_encode_mbps: mb / p_enc,
+    })
+}
