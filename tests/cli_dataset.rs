@@ -74,6 +74,23 @@ fn a_generated_dataset_is_complete_disjoint_and_verifiable() {
     assert!(o.status.success(), "{}", text(&o));
     assert!(text(&o).contains("verified"), "{}", text(&o));
 
+    // Looking inside a shard: one contact sheet per scenario.
+    let sheets = dir.path().join("sheets");
+    let shard0 = out.join(&m.splits["train"].shards[0].path);
+    let o = farm(&[
+        "export-png",
+        shard0.to_str().unwrap(),
+        "--out",
+        sheets.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let pngs: Vec<_> = std::fs::read_dir(&sheets)
+        .unwrap()
+        .map(|e| std::fs::read(e.unwrap().path()).unwrap())
+        .collect();
+    assert_eq!(pngs.len() as u64, m.splits["train"].shards[0].scenarios);
+    assert!(pngs.iter().all(|p| p.starts_with(b"\x89PNG")));
+
     // A second run into the same directory is refused; nothing is overwritten.
     let before = std::fs::read(out.join("manifest.json")).unwrap();
     let o = farm(&[

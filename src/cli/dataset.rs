@@ -170,3 +170,46 @@ pub fn inspect(args: InspectArgs) -> anyhow::Result<()> {
         Err(anyhow::anyhow!("{} damaged shard(s)", bad.len()))
     }
 }
+
+/// Arguments of `farm export-png`.
+#[derive(Debug, Args)]
+pub struct ExportPngArgs {
+    /// The shard to look into.
+    shard: PathBuf,
+    /// Directory for one contact sheet per scenario (created if missing).
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+}
+
+/// Runs `farm export-png`: the same contact sheets as `farm render`, decoded from a shard.
+pub fn export_png(args: ExportPngArgs) -> anyhow::Result<()> {
+    use farm_worker::render::sheet;
+    let samples = read_shard(&args.shard)?;
+    std::fs::create_dir_all(&args.out)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", args.out.display()))?;
+    for (k, s) in samples.iter().enumerate() {
+        let views: Vec<sheet::SheetView<'_>> = s
+            .views
+            .iter()
+            .map(|v| sheet::SheetView {
+                rgb: &v.rgb,
+                depth: &v.depth,
+                segmentation: &v.segmentation,
+            })
+            .collect();
+        let (w, h) = s
+            .views
+            .first()
+            .map_or((0, 0), |v| (v.width as usize, v.height as usize));
+        let (px, sw, shh) = sheet::compose(&views, s.label.target, &s.label.agnostic.effect, w, h);
+        let path = args.out.join(format!(
+            "{k:05}-scene{:05}-target{:02}.png",
+            s.label.scene.0, s.label.target
+        ));
+        std::fs::File::create(&path)
+            .and_then(|f| sheet::write_png(std::io::BufWriter::new(f), &px, sw, shh))
+            .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    }
+    println!("{} contact sheets: {}", samples.len(), args.out.display());
+    Ok(())
+}

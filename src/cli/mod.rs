@@ -25,6 +25,8 @@ enum Command {
     Generate(dataset::GenerateArgs),
     /// Show what a dataset or shard holds and verify its checksums and content.
     Inspect(dataset::InspectArgs),
+    /// Write a shard's scenarios as PNG contact sheets.
+    ExportPng(dataset::ExportPngArgs),
     /// Measure the speed of the pipeline's stages.
     Bench(bench::BenchArgs),
 }
@@ -36,6 +38,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Render(args) => render::run(args),
         Command::Generate(args) => dataset::generate(args),
         Command::Inspect(args) => dataset::inspect(args),
+        Command::ExportPng(args) => dataset::export_png(args),
         Command::Bench(args) => bench::run(args),
     }
 }

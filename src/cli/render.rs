@@ -75,9 +75,18 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
         for s in &scenarios {
             let images = sr.scenario(s.target);
             frames += images.rgb.len();
+            let views: Vec<sheet::SheetView<'_>> = sr
+                .views
+                .iter()
+                .zip(&images.rgb)
+                .map(|(v, rgb)| sheet::SheetView {
+                    rgb,
+                    depth: &v.depth,
+                    segmentation: &v.segmentation,
+                })
+                .collect();
             let (px, w, h) = sheet::compose(
-                &sr.views,
-                &images,
+                &views,
                 s.target,
                 &s.agnostic.effect,
                 cfg.width as usize,

@@ -120,7 +120,7 @@ fn segmentation_depth_and_masks_match_the_geometry() {
             let seen = sr
                 .views
                 .iter()
-                .any(|v| target_mask(v, l.target).contains(&255));
+                .any(|v| target_mask(&v.segmentation, l.target).contains(&255));
             assert!(
                 seen,
                 "target {} of {} not visible in any view",

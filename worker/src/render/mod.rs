@@ -367,17 +367,17 @@ impl SceneRender<'_> {
     }
 }
 
-/// Pixels of view `v` showing block `target` (the target mask: 255 where the target is).
-pub fn target_mask(view: &ViewGeometry, target: u32) -> Vec<u8> {
-    view.segmentation
+/// The target mask of a view's segmentation: 255 where block `target` is.
+pub fn target_mask(segmentation: &[u8], target: u32) -> Vec<u8> {
+    segmentation
         .iter()
         .map(|&s| if u32::from(s) == target + 1 { 255 } else { 0 })
         .collect()
 }
 
-/// Pixels showing any block of `effect` (the effect mask).
-pub fn effect_mask(view: &ViewGeometry, effect: &[u32]) -> Vec<u8> {
-    view.segmentation
+/// The effect mask of a view's segmentation: 255 where any block of `effect` is.
+pub fn effect_mask(segmentation: &[u8], effect: &[u32]) -> Vec<u8> {
+    segmentation
         .iter()
         .map(|&s| {
             if s > 0 && effect.contains(&(u32::from(s) - 1)) {

@@ -3,7 +3,18 @@
 
 use std::io::Write;
 
-use super::{effect_mask, target_mask, ScenarioImages, ViewGeometry};
+use super::{effect_mask, target_mask};
+
+/// One view's images as the sheet needs them.
+#[derive(Debug, Clone, Copy)]
+pub struct SheetView<'a> {
+    /// rgb8, row-major from the top.
+    pub rgb: &'a [u8],
+    /// Metres.
+    pub depth: &'a [f32],
+    /// 0 = background, k + 1 = block k.
+    pub segmentation: &'a [u8],
+}
 
 /// Gap between panels (px).
 const GAP: usize = 2;
@@ -29,8 +40,7 @@ fn palette(k: u8) -> [u8; 3] {
 
 /// The sheet as RGB8 pixels and its size.
 pub fn compose(
-    views: &[ViewGeometry],
-    images: &ScenarioImages,
+    views: &[SheetView<'_>],
     target: u32,
     effect: &[u32],
     width: usize,
@@ -48,8 +58,8 @@ pub fn compose(
             .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &d| {
                 (a.min(d), b.max(d))
             });
-        let tmask = target_mask(view, target);
-        let emask = effect_mask(view, effect);
+        let tmask = target_mask(view.segmentation, target);
+        let emask = effect_mask(view.segmentation, effect);
         for y in 0..height {
             for x in 0..width {
                 let i = y * width + x;
@@ -59,7 +69,7 @@ pub fn compose(
                 } else {
                     0
                 };
-                let rgb = &images.rgb[v][3 * i..3 * i + 3];
+                let rgb = &view.rgb[3 * i..3 * i + 3];
                 let panels: [[u8; 3]; 5] = [
                     [rgb[0], rgb[1], rgb[2]],
                     [g, g, g],
