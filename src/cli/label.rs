@@ -155,29 +155,22 @@ pub fn run(args: LabelArgs) -> anyhow::Result<()> {
     );
     let started = Instant::now();
     let mut summary = Summary::default();
-    let skill_on = spec.label.skill_mode != SkillMode::Off;
-    run_scenes(
-        &spec,
-        &sources,
-        skill_on,
-        threads,
-        |outcome| -> anyhow::Result<()> {
-            summary.add(&outcome);
-            if let Some(w) = writer.as_mut() {
-                if let SceneOutcome::Labelled { scenarios, .. } = &outcome {
-                    for s in scenarios {
-                        serde_json::to_writer(&mut w.file, s)?;
-                        w.file.write_all(b"\n")?;
-                    }
+    run_scenes(&spec, &sources, threads, |outcome| -> anyhow::Result<()> {
+        summary.add(&outcome);
+        if let Some(w) = writer.as_mut() {
+            if let SceneOutcome::Labelled { scenarios, .. } = &outcome {
+                for s in scenarios {
+                    serde_json::to_writer(&mut w.file, s)?;
+                    w.file.write_all(b"\n")?;
                 }
             }
-            if let SceneOutcome::Rejected { id, key, reason } = &outcome {
-                tracing::info!(scene = id.0, kind = %key.kind, param = key.param, ordinal = key.ordinal, reason = ?reason, "scene rejected");
-            }
-            bar.inc(1);
-            Ok(())
-        },
-    )?;
+        }
+        if let SceneOutcome::Rejected { id, key, reason } = &outcome {
+            tracing::info!(scene = id.0, kind = %key.kind, param = key.param, ordinal = key.ordinal, reason = ?reason, "scene rejected");
+        }
+        bar.inc(1);
+        Ok(())
+    })?;
     bar.finish_and_clear();
     summary.elapsed_s = started.elapsed().as_secs_f64();
     if let Some(w) = writer.as_mut() {

@@ -65,7 +65,7 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
     for source in sources.iter().take(args.limit) {
         let SceneOutcome::Labelled {
             scene, scenarios, ..
-        } = label_source(&spec, source, false)
+        } = label_source(&spec, source)
         else {
             eprintln!("scene {} rejected by physics; skipped", source.id().0);
             continue;

@@ -52,8 +52,9 @@ impl SceneOutcome {
     }
 }
 
-/// Labels one scene of a job; a pure function of the spec and the source.
-pub fn label_source(spec: &GenSpec, source: &SceneSource, skill_on: bool) -> SceneOutcome {
+/// Labels one scene of a job; a pure function of the spec and the source. Skill-specific labels
+/// follow `spec.label.skill_mode` and `spec.skill_scenes_per_param`.
+pub fn label_source(spec: &GenSpec, source: &SceneSource) -> SceneOutcome {
     let scene = match source {
         SceneSource::Generated(id, key) => {
             match scenes::generate(spec.seed, *id, *key, &spec.noise, &spec.physics) {
@@ -69,7 +70,7 @@ pub fn label_source(spec: &GenSpec, source: &SceneSource, skill_on: bool) -> Sce
         }
         SceneSource::Explicit(s) => s.clone(),
     };
-    let skill = skill_on && spec.skill_selected(scene.key);
+    let skill = spec.skill_selected(scene.key);
     label_scene(&scene, &spec.physics, &spec.label, skill)
 }
 

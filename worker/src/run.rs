@@ -13,7 +13,6 @@ use crate::spec::{GenSpec, SceneSource};
 pub fn run_scenes<E>(
     spec: &GenSpec,
     sources: &[SceneSource],
-    skill_on: bool,
     threads: usize,
     mut sink: impl FnMut(SceneOutcome) -> Result<(), E>,
 ) -> Result<(), E> {
@@ -31,7 +30,7 @@ pub fn run_scenes<E>(
                 }
                 let i = next.fetch_add(1, Ordering::Relaxed);
                 let Some(source) = sources.get(i) else { break };
-                if tx.send((i, label_source(spec, source, skill_on))).is_err() {
+                if tx.send((i, label_source(spec, source))).is_err() {
                     break;
                 }
             });

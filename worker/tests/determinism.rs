@@ -12,7 +12,7 @@ fn labels_by_key(
     // Reverse the order: results must not depend on it either.
     sources.reverse();
     let mut out = Vec::new();
-    run_scenes(spec, &sources, true, threads, |o| -> Result<(), ()> {
+    run_scenes(spec, &sources, threads, |o| -> Result<(), ()> {
         if let SceneOutcome::Labelled {
             scene,
             mut scenarios,

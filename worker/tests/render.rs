@@ -11,7 +11,7 @@ fn scenes() -> (GenSpec, Vec<(Scene, Vec<ScenarioLabel>)>) {
     let out = spec
         .scenes()
         .iter()
-        .filter_map(|src| match label_source(&spec, src, false) {
+        .filter_map(|src| match label_source(&spec, src) {
             SceneOutcome::Labelled {
                 scene, scenarios, ..
             } => Some((scene, scenarios)),

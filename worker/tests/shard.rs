@@ -31,7 +31,7 @@ fn write(path: &Path, n: usize) -> Vec<Written> {
     for src in spec.scenes().iter().take(n) {
         let SceneOutcome::Labelled {
             scene, scenarios, ..
-        } = label_source(&spec, src, false)
+        } = label_source(&spec, src)
         else {
             continue;
         };

@@ -17,7 +17,7 @@ fn only_the_top_block_of_a_tower_is_removable() {
     assert_eq!(sources.len(), 540);
 
     let (mut towers, mut rejected, mut scenarios, mut correct) = (0, 0, 0, 0);
-    run_scenes(&spec, &sources, false, 2, |o| -> Result<(), ()> {
+    run_scenes(&spec, &sources, 2, |o| -> Result<(), ()> {
         match o {
             SceneOutcome::Labelled { scenarios: s, .. } => {
                 towers += 1;

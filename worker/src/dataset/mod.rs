@@ -75,8 +75,7 @@ pub fn build(spec: &GenSpec, cfg: &DatasetConfig, out: &Path) -> Result<Manifest
     let sources = spec.scenes();
     let mut summary = Summary::default();
     let mut scenes: BTreeMap<SceneId, (Scene, Vec<ScenarioLabel>)> = BTreeMap::new();
-    let skill_on = spec.label.skill_mode != crate::config::SkillMode::Off;
-    run_scenes(spec, &sources, skill_on, cfg.threads, |o| -> Result<()> {
+    run_scenes(spec, &sources, cfg.threads, |o| -> Result<()> {
         summary.add(&o);
         if let SceneOutcome::Labelled {
             scene, scenarios, ..

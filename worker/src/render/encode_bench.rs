@@ -38,7 +38,7 @@ pub fn encode(cfg: RenderConfig, scenes: usize) -> Result<EncodeBench> {
     for src in spec.scenes().iter().step_by(7).take(scenes) {
         if let SceneOutcome::Labelled {
             scene, scenarios, ..
-        } = label_source(&spec, src, false)
+        } = label_source(&spec, src)
         {
             let mut sr = renderer.scene(spec.seed, &scene)?;
             for s in scenarios.iter().take(2) {
