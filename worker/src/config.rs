@@ -43,7 +43,8 @@ pub struct PhysicsConfig {
     pub settle_window_s: f64,
     /// Simulate at least this long before testing for rest (s): at t = 0 every speed is zero.
     pub settle_min_s: f64,
-    /// Give up settling after this long (s); generated towers sleep by ≈2 s.
+    /// Give up settling after this long (s). Generous: a full 8-layer tower is calm after the
+    /// 0.25 s minimum; only 0.05 % of thesis-preset scenes hit this limit.
     pub settle_max_s: f64,
     /// Reject a scene whose settled pose is farther than this from its generated pose (m, max
     /// corner displacement): it is not the scene that was asked for.
@@ -95,11 +96,12 @@ pub struct LabelConfig {
     /// Deletion window (s), thesis §4.1.2. Labels read the peak over the window, not its end:
     /// fallen blocks are often at rest again by 0.25 s.
     pub agnostic_duration_s: f64,
-    /// Deletion: a block is disturbed above this max corner displacement (m). Measured: stable
-    /// deletions ≤ 1.4 mm, unstable ≥ 15.8 mm; 5 mm sits in the gap with margin both ways.
+    /// Deletion: a block is disturbed above this max corner displacement (m). Measured here: all
+    /// 24 deletions of a full 8-layer tower ≤ 1.62 mm; the unstable hand-built cases ≥ 3× this
+    /// (worker/tests/jenga_cases.rs); 3.1 % of thesis-preset Jenga deletions fall within 3×.
     pub displacement_threshold_m: f64,
-    /// Deletion: a block is disturbed above this peak |Δv| (m/s). Measured: stable ≤ 0.025,
-    /// unstable ≥ 0.16; 0.08 sits in the gap.
+    /// Deletion: a block is disturbed above this peak |Δv| (m/s). Measured here: full-tower
+    /// deletions ≤ 0.029 m/s; unstable hand-built cases ≥ 3×.
     pub velocity_threshold_mps: f64,
     /// Extraction distance (m), thesis §4.1.2.
     pub extraction_distance_m: f64,
@@ -107,7 +109,8 @@ pub struct LabelConfig {
     /// consistent reading of the thesis' "0.2 m ... 0.1 m/s² ... in 2 seconds".
     pub extraction_accel_mps2: f64,
     /// Extraction: another block is disturbed above this final corner displacement (m).
-    /// Measured: safe extractions ≤ 2.7 mm, unsafe ≥ 8 mm.
+    /// Measured (examples/extraction_cases.rs, docs/physics.md): safe cases ≤ 2.3 mm at
+    /// µ ≤ 0.5, unsafe cases ≥ 200 mm.
     pub extraction_threshold_m: f64,
     /// Friction coefficients for the low / medium / high settings.
     pub frictions: [f64; 3],
