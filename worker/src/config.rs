@@ -44,7 +44,7 @@ pub struct PhysicsConfig {
     /// Simulate at least this long before testing for rest (s): at t = 0 every speed is zero.
     pub settle_min_s: f64,
     /// Give up settling after this long (s). Generous: a full 8-layer tower is calm after the
-    /// 0.25 s minimum; only 0.05 % of thesis-preset scenes hit this limit.
+    /// 0.25 s minimum; 1 of the 6000 thesis-preset scenes hit this limit.
     pub settle_max_s: f64,
     /// Reject a scene whose settled pose is farther than this from its generated pose (m, max
     /// corner displacement): it is not the scene that was asked for.
