@@ -5,9 +5,9 @@ use std::path::{Path, PathBuf};
 
 use clap::Args;
 
-use farm_worker::dataset::{self, sha256_file, DatasetConfig, Manifest};
+use farm_dataset::{read_shard, Manifest, ShardFile};
+use farm_worker::dataset::{self, DatasetConfig};
 use farm_worker::render::{Backend, RenderConfig};
-use farm_worker::shard::read_shard;
 use farm_worker::split::{Balance, SplitConfig};
 
 use super::label::{build_spec, SceneArgs};
@@ -24,9 +24,12 @@ pub struct GenerateArgs {
     /// `none` or `equal` (50/50 per split by downsampling the majority class).
     #[arg(long, default_value = "none")]
     balance: String,
-    /// Scenarios per shard.
+    /// Most scenarios per shard.
     #[arg(long, default_value_t = 256)]
     scenarios_per_shard: usize,
+    /// Target shard size in MiB (a shard closes at the first scenario past it).
+    #[arg(long, default_value_t = 128)]
+    shard_mib: u64,
     /// Render backend: osmesa or egl.
     #[arg(long, default_value = "osmesa")]
     backend: String,
@@ -64,6 +67,7 @@ pub fn generate(args: GenerateArgs) -> anyhow::Result<()> {
             ..SplitConfig::default()
         },
         scenarios_per_shard: args.scenarios_per_shard,
+        shard_target_bytes: args.shard_mib.saturating_mul(1 << 20),
         threads: args
             .threads
             .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())),
@@ -136,16 +140,8 @@ pub fn inspect(args: InspectArgs) -> anyhow::Result<()> {
     for s in m.splits.values() {
         for shard in &s.shards {
             let p: PathBuf = Path::new(&args.path).join(&shard.path);
-            let sum = sha256_file(&p).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;
-            if sum != shard.sha256 {
-                bad.push(format!(
-                    "{}: sha256 {sum} does not match the manifest's {}",
-                    p.display(),
-                    shard.sha256
-                ));
-                continue;
-            }
-            match read_shard(&p) {
+            let read = ShardFile::open(&p, Some(&shard.sha256)).and_then(|f| f.samples());
+            match read {
                 Ok(samples) if samples.len() as u64 == shard.scenarios => {}
                 Ok(samples) => bad.push(format!(
                     "{}: {} scenarios, manifest says {}",

@@ -31,7 +31,7 @@ pub enum WorkerError {
     Render(#[from] crate::render::RenderError),
     /// Writing or reading a shard failed.
     #[error(transparent)]
-    Shard(#[from] crate::shard::ShardError),
+    Shard(#[from] farm_dataset::DatasetError),
     /// Writing output failed.
     #[error("cannot write {path}")]
     Io {

@@ -8,12 +8,10 @@ pub mod manifest;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use sha2::Digest;
-
 use farm_schemas::pb::farm::Split as PbSplit;
 use farm_schemas::{ScenarioLabel, Scene, SceneId};
 
-pub use manifest::{Manifest, ShardEntry, SplitEntry, MANIFEST_NAME};
+pub use farm_dataset::{sha256_file, Manifest, ShardEntry, SplitEntry, MANIFEST_NAME};
 
 use crate::error::{Result, WorkerError};
 use crate::label::SceneOutcome;
@@ -31,8 +29,11 @@ pub struct DatasetConfig {
     pub render: RenderConfig,
     /// Split settings.
     pub split: SplitConfig,
-    /// Scenarios per shard (the last shard of a split holds the rest).
+    /// Most scenarios per shard (the last shard of a split holds the rest).
     pub scenarios_per_shard: usize,
+    /// Target shard size: a shard closes at the first scenario boundary once its file reaches
+    /// this many bytes (overshooting by at most one compressed chunk and the summary).
+    pub shard_target_bytes: u64,
     /// Labelling threads.
     pub threads: usize,
 }
@@ -50,13 +51,6 @@ fn pb_split(s: Split) -> PbSplit {
         Split::Val => PbSplit::Val,
         Split::Test => PbSplit::Test,
     }
-}
-
-/// Hex SHA-256 of a file.
-pub fn sha256_file(path: &Path) -> std::io::Result<String> {
-    let bytes = std::fs::read(path)?;
-    let digest = sha2::Sha256::digest(&bytes);
-    Ok(digest.iter().map(|b| format!("{b:02x}")).collect())
 }
 
 /// Builds the dataset for `spec` under `out`. Refuses an `out` that already holds a manifest.
@@ -127,12 +121,22 @@ pub fn build(spec: &GenSpec, cfg: &DatasetConfig, out: &Path) -> Result<Manifest
                         .display()
                         .to_string(),
                     bytes: info.bytes,
-                    sha256: sha256_file(&dest).map_err(io(&dest))?,
+                    sha256: sha256_file(&dest)?,
                     scenarios: info.scenarios,
                     positives: info.positives,
                 });
                 Ok(())
             };
+        // Scenes go into shards in a seeded random order (each scene's scenarios stay together,
+        // sharing one render set-up): shards then mix scene types, so a reader's shuffle window
+        // of a few shards already sees the whole distribution.
+        let mut by_scene: Vec<(SceneId, Vec<u32>)> = by_scene.into_iter().collect();
+        by_scene.sort_by_key(|(id, _)| {
+            (
+                crate::rng::Stream::from_words(&[spec.seed, id.0, 0x5a4d]).next_u64(),
+                *id,
+            )
+        });
         for (scene_id, targets) in by_scene {
             let Some((scene, labels)) = scenes.get(&scene_id) else {
                 continue;
@@ -174,7 +178,10 @@ pub fn build(spec: &GenSpec, cfg: &DatasetConfig, out: &Path) -> Result<Manifest
                     )?;
                 }
                 in_shard += 1;
-                if in_shard >= cfg.scenarios_per_shard.max(1) {
+                let full = writer
+                    .as_ref()
+                    .is_some_and(|(w, ..)| w.bytes_on_disk() >= cfg.shard_target_bytes.max(1));
+                if in_shard >= cfg.scenarios_per_shard.max(1) || full {
                     if let Some(w) = writer.take() {
                         finish(w, &mut shards)?;
                     }
@@ -196,7 +203,13 @@ pub fn build(spec: &GenSpec, cfg: &DatasetConfig, out: &Path) -> Result<Manifest
             },
         );
     }
-    let manifest = Manifest::new(spec_json, splits, &summary, split_plan.max_gap_pp);
+    let manifest = manifest::assemble(
+        &spec_json,
+        splits,
+        &summary,
+        split_plan.max_gap_pp,
+        Vec::new(),
+    );
     manifest.write_atomically(out)?;
     Ok(manifest)
 }

@@ -11,8 +11,9 @@ use farm_schemas::convert::scenario_to_pb;
 use farm_schemas::pb::{self, farm as fpb, foxglove as fox};
 use farm_schemas::{ScenarioLabel, Scene};
 
-use super::{Result, ShardError, BLOCKS_TOPIC, METADATA_NAME, SCENARIO_TOPIC};
+use super::{Result, ShardError};
 use crate::render::{ScenarioImages, ViewGeometry};
+use farm_dataset::layout::{BLOCKS_TOPIC, METADATA_NAME, SCENARIO_TOPIC, STEP_NS};
 
 /// Uncompressed bytes per MCAP chunk: big enough for zstd to find redundancy across a few
 /// scenarios, small enough that a reader decompresses one chunk at a time in bounded memory.
@@ -164,7 +165,7 @@ impl ShardWriter {
         }
         // The timeline position is the scenario's index in the shard: deterministic, and a
         // viewer steps through scenarios one by one.
-        let time = self.scenarios * 1_000_000_000;
+        let time = self.scenarios * STEP_NS;
         let mut msg = scenario_to_pb(label, scene);
         msg.split = split as i32;
         msg.job_seed = job_seed;
@@ -236,6 +237,17 @@ impl ShardWriter {
         self.scenarios += 1;
         self.positives += u64::from(stable);
         Ok(())
+    }
+
+    /// Scenarios written so far.
+    pub fn scenarios(&self) -> u64 {
+        self.scenarios
+    }
+
+    /// Bytes on disk so far: lags the data by at most one open chunk ([`CHUNK_BYTES`] before
+    /// compression), which is how far a size-targeted shard overshoots.
+    pub fn bytes_on_disk(&self) -> u64 {
+        std::fs::metadata(&self.path).map_or(0, |m| m.len())
     }
 
     /// Writes the summary and footer and flushes to disk; errors are reported, not swallowed.

@@ -1,0 +1,68 @@
+//! The dataset crate's error type: every variant names the file at fault.
+
+/// Errors from reading or writing shards and manifests.
+#[derive(Debug, thiserror::Error)]
+pub enum DatasetError {
+    /// I/O on a file failed.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// The cause.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The MCAP layer refused the data (truncated, corrupt, bad CRC...).
+    #[error("{path}: not a readable MCAP shard: {message}")]
+    Mcap {
+        /// The shard.
+        path: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// A scenario message holds invalid values (names the field).
+    #[error(transparent)]
+    Schema(#[from] farm_schemas::SchemaError),
+    /// A message did not decode or is inconsistent.
+    #[error("{path}: {message}")]
+    Content {
+        /// The shard.
+        path: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// The file's SHA-256 is not the manifest's.
+    #[error("{path}: sha256 {actual} does not match the manifest's {expected}")]
+    Checksum {
+        /// The shard.
+        path: String,
+        /// What the manifest says.
+        expected: String,
+        /// What the file hashes to.
+        actual: String,
+    },
+    /// The directory has no manifest: generation did not complete.
+    #[error("{dir}: no manifest.json: an unfinished dataset (generation did not complete)")]
+    Unfinished {
+        /// The dataset directory.
+        dir: String,
+    },
+    /// The manifest (or a request against it) is malformed.
+    #[error("{path}: {message}")]
+    Manifest {
+        /// The manifest file (or the argument at fault).
+        path: String,
+        /// What is wrong.
+        message: String,
+    },
+}
+
+/// Result alias for the dataset crate.
+pub type Result<T> = std::result::Result<T, DatasetError>;
+
+pub(crate) fn io(path: &std::path::Path) -> impl Fn(std::io::Error) -> DatasetError + '_ {
+    move |source| DatasetError::Io {
+        path: path.display().to_string(),
+        source,
+    }
+}

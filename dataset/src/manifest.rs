@@ -1,0 +1,239 @@
+//! `manifest.json`: what a finished dataset holds. Written last and atomically; a directory
+//! without one is an unfinished dataset.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{io, DatasetError, Result};
+
+/// File name of the manifest in a dataset directory.
+pub const MANIFEST_NAME: &str = "manifest.json";
+/// Version of the manifest layout.
+pub const FORMAT_VERSION: u32 = 1;
+
+/// One shard.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ShardEntry {
+    /// Path relative to the dataset directory.
+    pub path: String,
+    /// File size.
+    pub bytes: u64,
+    /// Hex SHA-256 of the file.
+    pub sha256: String,
+    /// Scenarios in it.
+    pub scenarios: u64,
+    /// Stable scenarios in it.
+    pub positives: u64,
+}
+
+/// One split.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SplitEntry {
+    /// Scenes assigned to the split.
+    pub scenes: u64,
+    /// Scenarios kept.
+    pub scenarios: u64,
+    /// Of which stable.
+    pub positives: u64,
+    /// Scenarios dropped by `balance = "equal"`.
+    pub dropped_by_balance: u64,
+    /// The shards, in order.
+    pub shards: Vec<ShardEntry>,
+}
+
+/// The manifest.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Manifest {
+    /// Manifest layout version.
+    pub format_version: u32,
+    /// `farm` version that generated the data.
+    pub generator_version: String,
+    /// Scenario schema version.
+    pub schema_version: u32,
+    /// The job spec, as JSON.
+    pub job_spec: serde_json::Value,
+    /// Splits by name (`train`, `val`, `test`).
+    pub splits: BTreeMap<String, SplitEntry>,
+    /// Scenes attempted, rejected (by reason) and scenarios labelled, per scene type.
+    pub labelling: serde_json::Value,
+    /// Largest gap between a split's stable fraction and the whole's (percentage points).
+    pub max_stable_gap_pp: f64,
+    /// Scenarios over all splits.
+    pub total_scenarios: u64,
+    /// Stable scenarios over all splits.
+    pub total_positives: u64,
+    /// Tasks the job gave up on (quarantined), with why; empty for a complete dataset.
+    #[serde(default)]
+    pub quarantined: Vec<String>,
+}
+
+impl Manifest {
+    /// Writes `dir/manifest.json` through a temporary file, an fsync and a rename.
+    pub fn write_atomically(&self, dir: &Path) -> Result<()> {
+        let dest = dir.join(MANIFEST_NAME);
+        let tmp = dir.join(format!(".{MANIFEST_NAME}.tmp"));
+        let text = serde_json::to_vec_pretty(self).map_err(|e| DatasetError::Manifest {
+            path: dest.display().to_string(),
+            message: e.to_string(),
+        })?;
+        {
+            use std::io::Write;
+            let mut f = std::fs::File::create(&tmp).map_err(io(&tmp))?;
+            f.write_all(&text).map_err(io(&tmp))?;
+            f.sync_all().map_err(io(&tmp))?;
+        }
+        std::fs::rename(&tmp, &dest).map_err(io(&dest))
+    }
+
+    /// Reads a dataset's manifest; a directory without one is an unfinished dataset.
+    pub fn read(dir: &Path) -> Result<Self> {
+        let path = dir.join(MANIFEST_NAME);
+        let text = std::fs::read_to_string(&path).map_err(|source| {
+            if source.kind() == std::io::ErrorKind::NotFound {
+                DatasetError::Unfinished {
+                    dir: dir.display().to_string(),
+                }
+            } else {
+                io(&path)(source)
+            }
+        })?;
+        let m: Manifest = serde_json::from_str(&text).map_err(|e| DatasetError::Manifest {
+            path: path.display().to_string(),
+            message: e.to_string(),
+        })?;
+        m.validate(&path)?;
+        Ok(m)
+    }
+
+    /// Totals agree with the splits, and no shard path leaves the dataset directory.
+    fn validate(&self, path: &Path) -> Result<()> {
+        let bad = |message: String| DatasetError::Manifest {
+            path: path.display().to_string(),
+            message,
+        };
+        if self.format_version != FORMAT_VERSION {
+            return Err(bad(format!(
+                "format_version {} is not the supported {FORMAT_VERSION}",
+                self.format_version
+            )));
+        }
+        for (name, s) in &self.splits {
+            let n: u64 = s.shards.iter().map(|x| x.scenarios).sum();
+            let p: u64 = s.shards.iter().map(|x| x.positives).sum();
+            if n != s.scenarios || p != s.positives {
+                return Err(bad(format!(
+                    "splits.{name}: shards hold {n} scenarios / {p} stable, the split says {} / {}",
+                    s.scenarios, s.positives
+                )));
+            }
+            for (i, sh) in s.shards.iter().enumerate() {
+                let rel = Path::new(&sh.path);
+                let escapes = rel.is_absolute()
+                    || rel
+                        .components()
+                        .any(|c| !matches!(c, std::path::Component::Normal(_)));
+                if escapes {
+                    return Err(bad(format!(
+                        "splits.{name}.shards[{i}].path {:?}: expected a relative path inside the dataset",
+                        sh.path
+                    )));
+                }
+                if sh.positives > sh.scenarios {
+                    return Err(bad(format!(
+                        "splits.{name}.shards[{i}]: {} stable of {} scenarios",
+                        sh.positives, sh.scenarios
+                    )));
+                }
+            }
+        }
+        let n: u64 = self.splits.values().map(|s| s.scenarios).sum();
+        if n != self.total_scenarios {
+            return Err(bad(format!(
+                "total_scenarios {} but the splits hold {n}",
+                self.total_scenarios
+            )));
+        }
+        Ok(())
+    }
+
+    /// A split by name, or an error listing the ones there are.
+    pub fn split(&self, name: &str) -> Result<&SplitEntry> {
+        self.splits.get(name).ok_or_else(|| DatasetError::Manifest {
+            path: "split".into(),
+            message: format!(
+                "no split {name:?}; the dataset has {:?}",
+                self.splits.keys().collect::<Vec<_>>()
+            ),
+        })
+    }
+
+    /// Where a shard of this dataset lies.
+    pub fn shard_path(dir: &Path, entry: &ShardEntry) -> PathBuf {
+        dir.join(&entry.path)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn manifest(path: &str, scenarios: u64) -> Manifest {
+        let shard = ShardEntry {
+            path: path.into(),
+            bytes: 10,
+            sha256: "00".into(),
+            scenarios,
+            positives: 1,
+        };
+        Manifest {
+            format_version: FORMAT_VERSION,
+            generator_version: "0".into(),
+            schema_version: 1,
+            job_spec: serde_json::Value::Null,
+            splits: BTreeMap::from([(
+                "train".to_string(),
+                SplitEntry {
+                    scenes: 1,
+                    scenarios: 2,
+                    positives: 1,
+                    dropped_by_balance: 0,
+                    shards: vec![shard],
+                },
+            )]),
+            labelling: serde_json::Value::Null,
+            max_stable_gap_pp: 0.0,
+            total_scenarios: 2,
+            total_positives: 1,
+            quarantined: Vec::new(),
+        }
+    }
+
+    #[test]
+    fn manifests_round_trip_and_bad_ones_name_the_field() {
+        let dir = tempfile::tempdir().unwrap();
+        let e = Manifest::read(dir.path()).unwrap_err().to_string();
+        assert!(e.contains("unfinished"), "{e}");
+        let good = manifest("train/shard-00000.mcap", 2);
+        good.write_atomically(dir.path()).unwrap();
+        assert_eq!(Manifest::read(dir.path()).unwrap(), good);
+        for (m, field) in [
+            (manifest("../escape.mcap", 2), "splits.train.shards[0].path"),
+            (manifest("/abs.mcap", 2), "splits.train.shards[0].path"),
+            (manifest("train/a.mcap", 3), "splits.train"),
+        ] {
+            m.write_atomically(dir.path()).unwrap();
+            let e = Manifest::read(dir.path()).unwrap_err().to_string();
+            assert!(e.contains(field), "{e}");
+        }
+        std::fs::write(dir.path().join(MANIFEST_NAME), b"{\"format_version\": 1}").unwrap();
+        let e = Manifest::read(dir.path()).unwrap_err().to_string();
+        assert!(
+            e.contains("manifest.json") && e.contains("missing field"),
+            "{e}"
+        );
+    }
+}

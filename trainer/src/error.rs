@@ -1,0 +1,42 @@
+//! The trainer crate's error type.
+
+/// Errors from reading a dataset for training.
+#[derive(Debug, thiserror::Error)]
+pub enum TrainerError {
+    /// The dataset or one of its shards is unreadable, damaged or unfinished (names the file).
+    #[error(transparent)]
+    Dataset(#[from] farm_dataset::DatasetError),
+    /// A loader setting or resume state is unusable (names the field).
+    #[error("invalid {field}: {message}")]
+    Config {
+        /// The setting, e.g. `rank`.
+        field: String,
+        /// What was expected.
+        message: String,
+    },
+    /// A shard holds a different number of scenarios than the manifest says.
+    #[error("{path}: {found} scenarios, the manifest says {expected}")]
+    Count {
+        /// The shard.
+        path: String,
+        /// What the manifest says.
+        expected: u64,
+        /// What the shard holds.
+        found: u64,
+    },
+    /// The background prefetch thread stopped unexpectedly.
+    #[error("prefetch thread stopped: {0}")]
+    Prefetch(String),
+}
+
+impl TrainerError {
+    pub(crate) fn config(field: &str, message: impl Into<String>) -> Self {
+        TrainerError::Config {
+            field: field.into(),
+            message: message.into(),
+        }
+    }
+}
+
+/// Result alias for the trainer crate.
+pub type Result<T> = std::result::Result<T, TrainerError>;

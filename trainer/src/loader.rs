@@ -1,0 +1,355 @@
+//! The streaming reader: a split of a dataset directory as an iterator of [`Sample`]s.
+//!
+//! The epoch's order comes from [`EpochPlan`] (index arithmetic only). A background thread
+//! loads the next window's shards — in parallel on `threads` threads, each shard verified whole
+//! before any of its scenarios is used — and decodes only this rank's scenarios; the consumer
+//! turns them into tensors. Results are placed by global position, so neither the thread count
+//! nor the world size changes what a position holds. Memory: the window being consumed plus the
+//! one being prepared (a rendezvous channel), each holding `(buffer + largest shard) / world`
+//! decoded scenarios, plus one raw shard per loading thread — independent of the shard count.
+
+use std::collections::{BTreeMap, VecDeque};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::mpsc;
+
+use serde::{Deserialize, Serialize};
+
+use farm_dataset::{Manifest, ShardEntry, ShardFile, ShardSample};
+
+use crate::error::{Result, TrainerError};
+use crate::order::{EpochPlan, Partition};
+use crate::tensor::{from_shard_sample, Sample};
+
+/// How to read.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct LoaderConfig {
+    /// `train`, `val` or `test`.
+    pub split: String,
+    /// Shuffle seed (the order of epoch `e` depends on seed and `e` only).
+    pub seed: u64,
+    /// Shuffle window in scenarios (rounded up to whole shards).
+    pub buffer: u64,
+    /// This reader's rank.
+    pub rank: u64,
+    /// Number of readers.
+    pub world: u64,
+    /// Shard-loading threads.
+    pub threads: usize,
+    /// Check every shard's SHA-256 against the manifest before using it.
+    pub verify_sha256: bool,
+}
+
+impl Default for LoaderConfig {
+    fn default() -> Self {
+        LoaderConfig {
+            split: "train".into(),
+            seed: 0,
+            buffer: 256,
+            rank: 0,
+            world: 1,
+            threads: 1,
+            verify_sha256: false,
+        }
+    }
+}
+
+/// Where a reader stands: small, serialisable, enough to resume exactly.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct LoaderState {
+    /// The split read.
+    pub split: String,
+    /// The shuffle seed.
+    pub seed: u64,
+    /// The shuffle window.
+    pub buffer: u64,
+    /// This reader's rank.
+    pub rank: u64,
+    /// Number of readers.
+    pub world: u64,
+    /// The epoch.
+    pub epoch: u64,
+    /// Samples this rank has already yielded in the epoch.
+    pub consumed: u64,
+}
+
+/// An open split.
+#[derive(Debug, Clone)]
+pub struct Loader {
+    dir: PathBuf,
+    shards: Vec<ShardEntry>,
+    counts: Vec<u64>,
+    cfg: LoaderConfig,
+    part: Partition,
+}
+
+impl Loader {
+    /// Opens split `cfg.split` of the dataset in `dir` (refuses an unfinished dataset).
+    pub fn open(dir: &Path, cfg: LoaderConfig) -> Result<Self> {
+        let part = Partition::new(cfg.rank, cfg.world)?;
+        if cfg.threads == 0 {
+            return Err(TrainerError::config("threads", "expected at least 1"));
+        }
+        if cfg.buffer == 0 {
+            return Err(TrainerError::config(
+                "buffer",
+                "expected at least 1 scenario",
+            ));
+        }
+        let manifest = Manifest::read(dir)?;
+        let shards = manifest.split(&cfg.split)?.shards.clone();
+        let counts = shards.iter().map(|s| s.scenarios).collect();
+        Ok(Loader {
+            dir: dir.to_path_buf(),
+            shards,
+            counts,
+            cfg,
+            part,
+        })
+    }
+
+    /// Scenarios in the split.
+    pub fn total(&self) -> u64 {
+        self.counts.iter().sum()
+    }
+
+    /// Samples this rank yields per epoch (`total / world`; see [`crate::order`] for the rest).
+    pub fn per_rank(&self) -> u64 {
+        self.part.per_rank(self.total())
+    }
+
+    /// The plan of epoch `epoch`.
+    pub fn plan(&self, epoch: u64) -> EpochPlan {
+        EpochPlan::new(&self.counts, self.cfg.seed, epoch, self.cfg.buffer)
+    }
+
+    /// Streams epoch `epoch` from its start.
+    pub fn epoch(&self, epoch: u64) -> Result<EpochIter> {
+        self.resume(&LoaderState {
+            split: self.cfg.split.clone(),
+            seed: self.cfg.seed,
+            buffer: self.cfg.buffer,
+            rank: self.cfg.rank,
+            world: self.cfg.world,
+            epoch,
+            consumed: 0,
+        })
+    }
+
+    /// Streams the rest of the epoch a state was saved in.
+    pub fn resume(&self, state: &LoaderState) -> Result<EpochIter> {
+        let c = &self.cfg;
+        let mismatch = [
+            ("split", state.split != c.split),
+            ("seed", state.seed != c.seed),
+            ("buffer", state.buffer != c.buffer),
+            ("rank", state.rank != c.rank),
+            ("world", state.world != c.world),
+        ];
+        if let Some((field, _)) = mismatch.iter().find(|(_, m)| *m) {
+            return Err(TrainerError::config(
+                &format!("state.{field}"),
+                "the saved state was taken with a different loader setting",
+            ));
+        }
+        let per_rank = self.per_rank();
+        if state.consumed > per_rank {
+            return Err(TrainerError::config(
+                "state.consumed",
+                format!("{} is past the epoch's {per_rank} samples", state.consumed),
+            ));
+        }
+        let plan = self.plan(state.epoch);
+        let (tx, rx) = mpsc::sync_channel(0);
+        let job = Prefetch {
+            dir: self.dir.clone(),
+            shards: self.shards.clone(),
+            plan,
+            part: self.part,
+            from: self.part.global(state.consumed),
+            limit: per_rank * self.part.world,
+            threads: self.cfg.threads,
+            verify: self.cfg.verify_sha256,
+        };
+        std::thread::Builder::new()
+            .name("farm-prefetch".into())
+            .spawn(move || job.run(&tx))
+            .map_err(|e| TrainerError::Prefetch(e.to_string()))?;
+        Ok(EpochIter {
+            rx,
+            current: VecDeque::new(),
+            state: state.clone(),
+            per_rank,
+            failed: false,
+        })
+    }
+}
+
+/// One decoded scenario waiting to become tensors.
+struct Ready {
+    global: u64,
+    shard: String,
+    index: u64,
+    sample: ShardSample,
+}
+
+/// One epoch of one rank; see [`Loader::epoch`].
+pub struct EpochIter {
+    rx: mpsc::Receiver<Result<Vec<Ready>>>,
+    current: VecDeque<Ready>,
+    state: LoaderState,
+    per_rank: u64,
+    failed: bool,
+}
+
+impl EpochIter {
+    /// The state after the last sample yielded: resume from it to get exactly the rest.
+    pub fn state(&self) -> LoaderState {
+        self.state.clone()
+    }
+
+    /// Samples left in this epoch for this rank.
+    pub fn remaining(&self) -> u64 {
+        self.per_rank - self.state.consumed
+    }
+}
+
+impl Iterator for EpochIter {
+    type Item = Result<Sample>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        if self.failed || self.state.consumed >= self.per_rank {
+            return None;
+        }
+        while self.current.is_empty() {
+            match self.rx.recv() {
+                Ok(Ok(batch)) => self.current = batch.into(),
+                Ok(Err(e)) => {
+                    self.failed = true;
+                    return Some(Err(e));
+                }
+                Err(_) => {
+                    self.failed = true;
+                    return Some(Err(TrainerError::Prefetch(format!(
+                        "ended after {} of {} samples",
+                        self.state.consumed, self.per_rank
+                    ))));
+                }
+            }
+        }
+        let r = self.current.pop_front()?;
+        debug_assert_eq!(
+            r.global,
+            self.state.consumed * self.state.world + self.state.rank
+        );
+        self.state.consumed += 1;
+        Some(Ok(from_shard_sample(
+            &r.sample, r.global, &r.shard, r.index,
+        )))
+    }
+}
+
+/// The background half: loads windows in order and hands them over one at a time.
+struct Prefetch {
+    dir: PathBuf,
+    shards: Vec<ShardEntry>,
+    plan: EpochPlan,
+    part: Partition,
+    /// First global position to deliver.
+    from: u64,
+    /// Positions at or past this are the dropped remainder.
+    limit: u64,
+    threads: usize,
+    verify: bool,
+}
+
+impl Prefetch {
+    fn run(&self, tx: &mpsc::SyncSender<Result<Vec<Ready>>>) {
+        let Some(first) = self.plan.window_of(self.from) else {
+            return;
+        };
+        for w in first..self.plan.windows().len() {
+            let batch = self.window(w);
+            let stop = batch.is_err();
+            if tx.send(batch).is_err() || stop {
+                return; // the consumer hung up, or was told of the error
+            }
+        }
+    }
+
+    /// This rank's scenarios of window `w`, ordered by global position.
+    fn window(&self, w: usize) -> Result<Vec<Ready>> {
+        let win = &self.plan.windows()[w];
+        let items = self.plan.window_items(w);
+        // shard → (index in shard → global position), only for positions this rank delivers.
+        let mut wanted: BTreeMap<usize, BTreeMap<u64, u64>> = BTreeMap::new();
+        for (i, item) in items.iter().enumerate() {
+            let p = win.start + i as u64;
+            if p >= self.from && p < self.limit && p % self.part.world == self.part.rank {
+                wanted.entry(item.shard).or_default().insert(item.index, p);
+            }
+        }
+        let jobs: Vec<(usize, BTreeMap<u64, u64>)> = wanted.into_iter().collect();
+        let next = AtomicUsize::new(0);
+        let results: Vec<Result<Vec<Ready>>> = std::thread::scope(|scope| {
+            let handles: Vec<_> = (0..self.threads.min(jobs.len()).max(1))
+                .map(|_| {
+                    scope.spawn(|| {
+                        let mut out = Vec::new();
+                        loop {
+                            let j = next.fetch_add(1, Ordering::Relaxed);
+                            let Some((shard, want)) = jobs.get(j) else {
+                                return Ok(out);
+                            };
+                            out.extend(self.load(*shard, want)?);
+                        }
+                    })
+                })
+                .collect();
+            handles
+                .into_iter()
+                .map(|h| {
+                    h.join().unwrap_or_else(|_| {
+                        Err(TrainerError::Prefetch("loader thread panicked".into()))
+                    })
+                })
+                .collect()
+        });
+        let mut all = Vec::new();
+        for r in results {
+            all.extend(r?);
+        }
+        all.sort_by_key(|r| r.global);
+        Ok(all)
+    }
+
+    /// Reads one shard whole (verified) and decodes the wanted scenarios.
+    fn load(&self, shard: usize, want: &BTreeMap<u64, u64>) -> Result<Vec<Ready>> {
+        let entry = &self.shards[shard];
+        let path = Manifest::shard_path(&self.dir, entry);
+        let sha = self.verify.then_some(entry.sha256.as_str());
+        let file = ShardFile::open(&path, sha)?;
+        let mut out = Vec::with_capacity(want.len());
+        let mut count = 0u64;
+        for step in file.steps()? {
+            let step = step?;
+            count += 1;
+            if let Some(&global) = want.get(&step.index) {
+                out.push(Ready {
+                    global,
+                    shard: entry.path.clone(),
+                    index: step.index,
+                    sample: step.decode(file.path())?,
+                });
+            }
+        }
+        if count != entry.scenarios {
+            return Err(TrainerError::Count {
+                path: file.path().to_string(),
+                expected: entry.scenarios,
+                found: count,
+            });
+        }
+        Ok(out)
+    }
+}
