@@ -1,4 +1,7 @@
-//! `farm bench physics`: the physics benchmark (numbers recorded in docs/benchmarks.md).
+//! `farm bench physics|render|encode|write|read`: the benchmarks whose numbers are recorded in
+//! docs/benchmarks.md.
+
+use std::path::PathBuf;
 
 use clap::{Args, ValueEnum};
 
@@ -26,6 +29,21 @@ pub struct BenchArgs {
     /// MSAA samples of the RGB pass (render).
     #[arg(long, default_value_t = 0)]
     msaa: u32,
+    /// Dataset directory to read (read).
+    #[arg(long, value_name = "DIR")]
+    data: Option<PathBuf>,
+    /// Split to read (read).
+    #[arg(long, default_value = "train")]
+    split: String,
+    /// Shuffle window in scenarios (read).
+    #[arg(long, default_value_t = 64)]
+    buffer: u64,
+    /// List every shard this many times (read; for memory against shard count).
+    #[arg(long, default_value_t = 1)]
+    repeat: usize,
+    /// Scenarios per pass (write).
+    #[arg(long, default_value_t = 48)]
+    samples: usize,
     /// Print the results as JSON instead of a table.
     #[arg(long)]
     json: bool,
@@ -39,6 +57,10 @@ enum Stage {
     Render,
     /// RGB storage: raw + zstd (as in shards) against PNG, by size and speed.
     Encode,
+    /// Shard writing on real renders (rendering not timed).
+    Write,
+    /// Dataset reading: decode and the trainer's loader, with peak memory.
+    Read,
 }
 
 /// Runs the benchmark on one thread.
@@ -54,6 +76,25 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         }
         Stage::Encode => {
             let r = farm_worker::render::encode_bench::encode(Default::default(), 8)?;
+            println!("{}", serde_json::to_string_pretty(&r)?);
+        }
+        Stage::Write => {
+            let dir = tempfile::tempdir()?;
+            let r = farm_worker::shard::bench::write(dir.path(), args.samples, 5)?;
+            println!("{}", serde_json::to_string_pretty(&r)?);
+        }
+        Stage::Read => {
+            let data = args.data.ok_or_else(|| {
+                super::InputError("farm bench read: --data DIR is required".into())
+            })?;
+            let tmp = tempfile::tempdir()?;
+            let dir = if args.repeat > 1 {
+                farm_trainer::bench::replicate(&data, args.repeat, tmp.path())?;
+                tmp.path().to_path_buf()
+            } else {
+                data
+            };
+            let r = farm_trainer::bench::read(&dir, &args.split, args.buffer)?;
             println!("{}", serde_json::to_string_pretty(&r)?);
         }
         Stage::Render => {

@@ -51,6 +51,20 @@ pub fn exit_code(e: &anyhow::Error) -> u8 {
             _ => 1,
         };
     }
+    if let Some(d) = e.downcast_ref::<farm_dataset::DatasetError>() {
+        return if matches!(d, farm_dataset::DatasetError::Io { .. }) {
+            1
+        } else {
+            2
+        };
+    }
+    if let Some(t) = e.downcast_ref::<farm_trainer::TrainerError>() {
+        return match t {
+            farm_trainer::TrainerError::Prefetch(_) => 1,
+            farm_trainer::TrainerError::Dataset(farm_dataset::DatasetError::Io { .. }) => 1,
+            _ => 2,
+        };
+    }
     match e.downcast_ref::<farm_worker::WorkerError>() {
         Some(w) if w.is_input_error() => 2,
         Some(_) => 1,

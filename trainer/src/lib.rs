@@ -2,6 +2,7 @@
 //! a split of MCAP shards into RGB-D-M tensors per view (thesis Fig. 3.1) with labels, shuffled
 //! per epoch from a seed, partitioned across ranks, resumable mid-epoch, with bounded memory.
 
+pub mod bench;
 pub mod error;
 pub mod loader;
 pub mod order;
