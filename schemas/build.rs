@@ -26,4 +26,25 @@ fn main() {
     prost_build::Config::new()
         .compile_fds(fds)
         .expect("generate Rust code from the descriptor set");
+    rpc(&root);
 }
+
+/// The coordinator service, compiled apart so shards embed only the data schemas.
+#[cfg(feature = "rpc")]
+fn rpc(root: &std::path::Path) {
+    let file = "farm/coordinator/v1/coordinator.proto";
+    println!("cargo:rerun-if-changed={}", root.join(file).display());
+    let fds = match protox::compile([file], [root]) {
+        Ok(fds) => fds,
+        Err(e) => {
+            eprintln!("error: cannot compile {file}: {e:?}");
+            std::process::exit(1);
+        }
+    };
+    tonic_prost_build::configure()
+        .compile_fds(fds)
+        .expect("generate the gRPC service from the descriptor set");
+}
+
+#[cfg(not(feature = "rpc"))]
+fn rpc(_: &std::path::Path) {}

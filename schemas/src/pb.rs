@@ -12,6 +12,17 @@ pub mod foxglove {
     include!(concat!(env!("OUT_DIR"), "/foxglove.rs"));
 }
 
+/// The coordinator's gRPC service (`farm.coordinator.v1`), with client and server stubs.
+#[cfg(feature = "rpc")]
+#[allow(clippy::all, missing_docs)]
+pub mod rpc {
+    include!(concat!(env!("OUT_DIR"), "/farm.coordinator.v1.rs"));
+}
+
+/// Version of the worker–coordinator protocol, checked at registration; bumped on any
+/// incompatible change of the service or its JSON task documents.
+pub const PROTOCOL_VERSION: u32 = 1;
+
 /// FileDescriptorSet of every file in `proto/` and its imports, protobuf-encoded: what an MCAP
 /// schema record with encoding `protobuf` carries.
 pub const DESCRIPTOR_SET: &[u8] = include_bytes!(concat!(env!("OUT_DIR"), "/descriptor_set.bin"));

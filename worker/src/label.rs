@@ -11,8 +11,9 @@ use crate::physics::{delete_and_measure, extract_and_measure, settle, SettleOutc
 use crate::scenes;
 use crate::spec::{GenSpec, SceneSource};
 
-/// What became of one scene.
-#[derive(Debug, Clone, PartialEq)]
+/// What became of one scene (the compact label record phase 1 sends to the coordinator).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(tag = "outcome", rename_all = "snake_case")]
 pub enum SceneOutcome {
     /// Settled and labelled.
     Labelled {

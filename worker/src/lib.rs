@@ -11,6 +11,7 @@ pub mod run;
 pub mod scenes;
 pub mod spec;
 pub mod summary;
+pub mod task_doc;
 
 pub use config::{LabelConfig, PhysicsConfig, SkillMode};
 pub use error::{Result, WorkerError};

@@ -1,12 +1,15 @@
-//! A whole dataset on one machine: label every scene, plan scene-disjoint splits, render the
-//! kept scenarios into MCAP shards per split, and write `manifest.json` last, atomically. The
-//! coordinator runs the same phases across workers; this is the single-process path and the
-//! reference its output is compared with.
+//! A dataset's phases as plain functions, shared by the single-process build (`farm generate`)
+//! and the coordinator (design §1): label every scene, plan scene-disjoint splits, cut the kept
+//! scenarios into shard tasks with fixed scenario lists ([`plan_shards`]), render and write each
+//! shard ([`write_shard`]), and assemble `manifest.json` last. Because a shard's content is fixed
+//! by the plan, the same spec gives byte-identical shards whoever writes them.
 
 pub mod manifest;
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
 
 use farm_schemas::pb::farm::Split as PbSplit;
 use farm_schemas::{ScenarioLabel, Scene, SceneId};
@@ -19,8 +22,13 @@ use crate::render::{RenderConfig, Renderer};
 use crate::run::run_scenes;
 use crate::shard::ShardWriter;
 use crate::spec::GenSpec;
-use crate::split::{plan, ScenarioClass, Split, SplitConfig};
+use crate::split::{plan, ScenarioClass, Split, SplitConfig, SplitPlan};
 use crate::summary::Summary;
+
+/// Estimated bytes on disk per view of a scenario, for turning a byte target into a scenario
+/// count before anything is rendered (shard contents are fixed at planning time). Measured on
+/// the demo preset: 190–300 kB per 3–5-view scenario, ≈ 60 kB per view (docs/benchmarks.md).
+pub const EST_BYTES_PER_VIEW: u64 = 60_000;
 
 /// Dataset settings beyond the generation spec.
 #[derive(Debug, Clone, PartialEq)]
@@ -31,11 +39,42 @@ pub struct DatasetConfig {
     pub split: SplitConfig,
     /// Most scenarios per shard (the last shard of a split holds the rest).
     pub scenarios_per_shard: usize,
-    /// Target shard size: a shard closes at the first scenario boundary once its file reaches
-    /// this many bytes (overshooting by at most one compressed chunk and the summary).
+    /// Target shard size: shards hold at most `target / (views × EST_BYTES_PER_VIEW)` scenarios.
     pub shard_target_bytes: u64,
     /// Labelling threads.
     pub threads: usize,
+}
+
+/// Settled scenes with their labels, by id.
+pub type LabelledScenes = BTreeMap<SceneId, (Scene, Vec<ScenarioLabel>)>;
+
+/// One scene's part of a shard: the settled scene and the kept scenarios' labels, in order.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ShardScene {
+    /// The settled scene.
+    pub scene: Scene,
+    /// Its kept scenarios.
+    pub labels: Vec<ScenarioLabel>,
+}
+
+/// One shard to write: a phase-2 task.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ShardTask {
+    /// The split.
+    pub split: Split,
+    /// Shard number within the split.
+    pub index: u32,
+    /// Path relative to the dataset root, e.g. `train/shard-00003.mcap`.
+    pub path: String,
+    /// The scenes, in writing order.
+    pub scenes: Vec<ShardScene>,
+}
+
+impl ShardTask {
+    /// Scenarios in the shard.
+    pub fn scenarios(&self) -> usize {
+        self.scenes.iter().map(|s| s.labels.len()).sum()
+    }
 }
 
 fn io(path: &Path) -> impl Fn(std::io::Error) -> WorkerError + '_ {
@@ -53,7 +92,199 @@ fn pb_split(s: Split) -> PbSplit {
     }
 }
 
-/// Builds the dataset for `spec` under `out`. Refuses an `out` that already holds a manifest.
+/// The scenario classes the split planner works on.
+pub fn classes(scenes: &LabelledScenes) -> Vec<ScenarioClass> {
+    scenes
+        .values()
+        .flat_map(|(_, ls)| {
+            ls.iter().map(|l| ScenarioClass {
+                scene: l.scene,
+                target: l.target,
+                stable: l.agnostic.stable,
+            })
+        })
+        .collect()
+}
+
+/// Cuts each split's kept scenarios into shard tasks. Scenes enter shards in a seeded random
+/// order (each scene's scenarios stay together, sharing one render set-up), so shards mix scene
+/// types and a reader's shuffle window of a few shards already sees the whole distribution.
+pub fn plan_shards(
+    seed: u64,
+    scenes: &LabelledScenes,
+    split_plan: &SplitPlan,
+    cfg: &DatasetConfig,
+) -> Vec<ShardTask> {
+    let mut tasks = Vec::new();
+    for split in Split::ALL {
+        let kept = split_plan.kept.get(&split).cloned().unwrap_or_default();
+        let mut by_scene: BTreeMap<SceneId, Vec<u32>> = BTreeMap::new();
+        for (scene, target) in kept {
+            by_scene.entry(scene).or_default().push(target);
+        }
+        let mut order: Vec<(SceneId, Vec<u32>)> = by_scene.into_iter().collect();
+        order.sort_by_key(|(id, _)| {
+            (
+                crate::rng::Stream::from_words(&[seed, id.0, 0x5a4d]).next_u64(),
+                *id,
+            )
+        });
+        let mut index = 0u32;
+        let mut cur: Vec<ShardScene> = Vec::new();
+        let mut in_shard = 0usize;
+        let mut cap = usize::MAX;
+        let mut flush = |cur: &mut Vec<ShardScene>, index: &mut u32| {
+            if cur.is_empty() {
+                return;
+            }
+            tasks.push(ShardTask {
+                split,
+                index: *index,
+                path: format!("{}/shard-{:05}.mcap", split.as_str(), *index),
+                scenes: std::mem::take(cur),
+            });
+            *index += 1;
+        };
+        for (id, targets) in order {
+            let Some((scene, labels)) = scenes.get(&id) else {
+                continue;
+            };
+            let views = u64::from(cfg.render.views_for(scene.key.kind).max(1));
+            let by_bytes = cfg.shard_target_bytes / (views * EST_BYTES_PER_VIEW);
+            cap = cap.min((by_bytes as usize).max(1)).min(cfg.scenarios_per_shard.max(1));
+            let mut part = ShardScene {
+                scene: scene.clone(),
+                labels: Vec::new(),
+            };
+            for t in targets {
+                let Some(l) = labels.iter().find(|l| l.target == t) else {
+                    continue;
+                };
+                part.labels.push(l.clone());
+                in_shard += 1;
+                if in_shard >= cap {
+                    cur.push(std::mem::replace(
+                        &mut part,
+                        ShardScene {
+                            scene: scene.clone(),
+                            labels: Vec::new(),
+                        },
+                    ));
+                    flush(&mut cur, &mut index);
+                    in_shard = 0;
+                    cap = usize::MAX;
+                }
+            }
+            if !part.labels.is_empty() {
+                cur.push(part);
+            }
+        }
+        flush(&mut cur, &mut index);
+    }
+    tasks
+}
+
+/// The metadata record every shard of a job carries.
+pub fn shard_metadata(spec_json: &str, split: Split) -> BTreeMap<String, String> {
+    BTreeMap::from([
+        ("job_spec".to_string(), spec_json.to_string()),
+        (
+            "generator_version".to_string(),
+            crate::GENERATOR_VERSION.to_string(),
+        ),
+        (
+            "schema_version".to_string(),
+            farm_schemas::SCHEMA_VERSION.to_string(),
+        ),
+        ("split".to_string(), split.as_str().to_string()),
+    ])
+}
+
+/// Renders and writes one shard task to `tmp` (finished and synced, not yet published).
+pub fn write_shard(
+    spec: &GenSpec,
+    spec_json: &str,
+    renderer: &Renderer,
+    task: &ShardTask,
+    tmp: &Path,
+) -> Result<crate::shard::ShardInfo> {
+    let mut w = ShardWriter::create(tmp, shard_metadata(spec_json, task.split))?;
+    for part in &task.scenes {
+        let mut sr = renderer.scene(spec.seed, &part.scene)?;
+        for label in &part.labels {
+            let images = sr.scenario(label.target);
+            w.write(
+                label,
+                &part.scene,
+                pb_split(task.split),
+                spec.seed,
+                &sr.views,
+                &images,
+            )?;
+        }
+    }
+    Ok(w.finish()?)
+}
+
+/// The temporary name a shard is written under before it is published.
+pub fn temp_name(out: &Path, task_path: &str, tag: &str) -> PathBuf {
+    let dest = out.join(task_path);
+    let name = dest
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    dest.with_file_name(format!(".{name}.{tag}.tmp"))
+}
+
+/// The split entries of the manifest from the shards that were published.
+pub fn split_entries(split_plan: &SplitPlan, shards: &[(Split, ShardEntry)]) -> BTreeMap<String, SplitEntry> {
+    let mut out = BTreeMap::new();
+    for (i, split) in Split::ALL.iter().enumerate() {
+        let mine: Vec<ShardEntry> = shards
+            .iter()
+            .filter(|(s, _)| s == split)
+            .map(|(_, e)| e.clone())
+            .collect();
+        let st = split_plan.stats[i];
+        out.insert(
+            split.as_str().to_string(),
+            SplitEntry {
+                scenes: st.scenes,
+                scenarios: mine.iter().map(|s| s.scenarios).sum(),
+                positives: mine.iter().map(|s| s.positives).sum(),
+                dropped_by_balance: st.dropped,
+                shards: mine,
+            },
+        );
+    }
+    out
+}
+
+/// Labels every scene of `spec` on `threads` threads: the scenes and the statistics.
+pub fn label_all(spec: &GenSpec, threads: usize) -> Result<(LabelledScenes, Summary)> {
+    let sources = spec.scenes();
+    let mut summary = Summary::default();
+    let mut scenes = LabelledScenes::new();
+    run_scenes(spec, &sources, threads, |o| -> Result<()> {
+        summary.add(&o);
+        if let SceneOutcome::Labelled {
+            scene, scenarios, ..
+        } = o
+        {
+            scenes.insert(scene.id, (scene, scenarios));
+        }
+        Ok(())
+    })?;
+    Ok((scenes, summary))
+}
+
+/// The job spec as shards and the manifest record it.
+pub fn spec_json(spec: &GenSpec) -> Result<String> {
+    serde_json::to_string(spec).map_err(|e| WorkerError::config("spec", e.to_string()))
+}
+
+/// Builds the dataset for `spec` under `out` in this process. Refuses an `out` that already
+/// holds a manifest.
 pub fn build(spec: &GenSpec, cfg: &DatasetConfig, out: &Path) -> Result<Manifest> {
     spec.validate()?;
     cfg.split.validate()?;
@@ -64,152 +295,36 @@ pub fn build(spec: &GenSpec, cfg: &DatasetConfig, out: &Path) -> Result<Manifest
         ));
     }
     std::fs::create_dir_all(out).map_err(io(out))?;
-
-    // Phase 1: physics labels for every scene.
-    let sources = spec.scenes();
-    let mut summary = Summary::default();
-    let mut scenes: BTreeMap<SceneId, (Scene, Vec<ScenarioLabel>)> = BTreeMap::new();
-    run_scenes(spec, &sources, cfg.threads, |o| -> Result<()> {
-        summary.add(&o);
-        if let SceneOutcome::Labelled {
-            scene, scenarios, ..
-        } = o
-        {
-            scenes.insert(scene.id, (scene, scenarios));
-        }
-        Ok(())
-    })?;
-
-    // Plan: scene-disjoint stratified splits.
-    let classes: Vec<ScenarioClass> = scenes
-        .values()
-        .flat_map(|(_, ls)| {
-            ls.iter().map(|l| ScenarioClass {
-                scene: l.scene,
-                target: l.target,
-                stable: l.agnostic.stable,
-            })
-        })
-        .collect();
-    let split_plan = plan(spec.seed, &classes, &cfg.split)?;
-
-    // Phase 2: render and write shards, each under a temporary name, renamed when finished.
+    let (scenes, summary) = label_all(spec, cfg.threads)?;
+    let split_plan = plan(spec.seed, &classes(&scenes), &cfg.split)?;
+    let tasks = plan_shards(spec.seed, &scenes, &split_plan, cfg);
     let renderer = Renderer::new(cfg.render.clone())?;
-    let spec_json =
-        serde_json::to_string(spec).map_err(|e| WorkerError::config("spec", e.to_string()))?;
-    let mut splits = BTreeMap::new();
-    for (i, split) in Split::ALL.iter().enumerate() {
+    let spec_json = spec_json(spec)?;
+    for split in Split::ALL {
         let dir = out.join(split.as_str());
         std::fs::create_dir_all(&dir).map_err(io(&dir))?;
-        let kept = split_plan.kept.get(split).cloned().unwrap_or_default();
-        let mut by_scene: BTreeMap<SceneId, Vec<u32>> = BTreeMap::new();
-        for (scene, target) in kept {
-            by_scene.entry(scene).or_default().push(target);
-        }
-        let mut shards = Vec::new();
-        let mut writer: Option<(ShardWriter, PathBuf, PathBuf)> = None;
-        let mut in_shard = 0usize;
-        let finish =
-            |w: (ShardWriter, PathBuf, PathBuf), shards: &mut Vec<ShardEntry>| -> Result<()> {
-                let (w, tmp, dest) = w;
-                let info = w.finish()?;
-                std::fs::rename(&tmp, &dest).map_err(io(&dest))?;
-                shards.push(ShardEntry {
-                    path: dest
-                        .strip_prefix(out)
-                        .unwrap_or(&dest)
-                        .display()
-                        .to_string(),
-                    bytes: info.bytes,
-                    sha256: sha256_file(&dest)?,
-                    scenarios: info.scenarios,
-                    positives: info.positives,
-                });
-                Ok(())
-            };
-        // Scenes go into shards in a seeded random order (each scene's scenarios stay together,
-        // sharing one render set-up): shards then mix scene types, so a reader's shuffle window
-        // of a few shards already sees the whole distribution.
-        let mut by_scene: Vec<(SceneId, Vec<u32>)> = by_scene.into_iter().collect();
-        by_scene.sort_by_key(|(id, _)| {
-            (
-                crate::rng::Stream::from_words(&[spec.seed, id.0, 0x5a4d]).next_u64(),
-                *id,
-            )
-        });
-        for (scene_id, targets) in by_scene {
-            let Some((scene, labels)) = scenes.get(&scene_id) else {
-                continue;
-            };
-            let mut sr = renderer.scene(spec.seed, scene)?;
-            for t in targets {
-                let Some(label) = labels.iter().find(|l| l.target == t) else {
-                    continue;
-                };
-                if writer.is_none() {
-                    let name = format!("shard-{:05}.mcap", shards.len());
-                    let dest = dir.join(&name);
-                    let tmp = dir.join(format!(".{name}.tmp"));
-                    let meta = BTreeMap::from([
-                        ("job_spec".to_string(), spec_json.clone()),
-                        (
-                            "generator_version".to_string(),
-                            crate::GENERATOR_VERSION.to_string(),
-                        ),
-                        (
-                            "schema_version".to_string(),
-                            farm_schemas::SCHEMA_VERSION.to_string(),
-                        ),
-                        ("split".to_string(), split.as_str().to_string()),
-                    ]);
-                    let w = ShardWriter::create(&tmp, meta)?;
-                    writer = Some((w, tmp, dest));
-                    in_shard = 0;
-                }
-                let images = sr.scenario(t);
-                if let Some((w, ..)) = writer.as_mut() {
-                    w.write(
-                        label,
-                        scene,
-                        pb_split(*split),
-                        spec.seed,
-                        &sr.views,
-                        &images,
-                    )?;
-                }
-                in_shard += 1;
-                let full = writer
-                    .as_ref()
-                    .is_some_and(|(w, ..)| w.bytes_on_disk() >= cfg.shard_target_bytes.max(1));
-                if in_shard >= cfg.scenarios_per_shard.max(1) || full {
-                    if let Some(w) = writer.take() {
-                        finish(w, &mut shards)?;
-                    }
-                }
-            }
-        }
-        if let Some(w) = writer.take() {
-            finish(w, &mut shards)?;
-        }
-        let st = split_plan.stats[i];
-        splits.insert(
-            split.as_str().to_string(),
-            SplitEntry {
-                scenes: st.scenes,
-                scenarios: shards.iter().map(|s| s.scenarios).sum(),
-                positives: shards.iter().map(|s| s.positives).sum(),
-                dropped_by_balance: st.dropped,
-                shards,
-            },
-        );
     }
-    let manifest = manifest::assemble(
-        &spec_json,
-        splits,
-        &summary,
-        split_plan.max_gap_pp,
-        Vec::new(),
-    );
+    let mut published = Vec::new();
+    for task in &tasks {
+        let tmp = temp_name(out, &task.path, "local");
+        let dest = out.join(&task.path);
+        let info = write_shard(spec, &spec_json, &renderer, task, &tmp)?;
+        let sha256 = sha256_file(&tmp)?;
+        std::fs::rename(&tmp, &dest).map_err(io(&dest))?;
+        published.push((
+            task.split,
+            ShardEntry {
+                path: task.path.clone(),
+                bytes: info.bytes,
+                sha256,
+                scenarios: info.scenarios,
+                positives: info.positives,
+            },
+        ));
+    }
+    let splits = split_entries(&split_plan, &published);
+    let manifest =
+        manifest::assemble(&spec_json, splits, &summary, split_plan.max_gap_pp, Vec::new());
     manifest.write_atomically(out)?;
     Ok(manifest)
 }

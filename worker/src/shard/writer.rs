@@ -239,17 +239,6 @@ impl ShardWriter {
         Ok(())
     }
 
-    /// Scenarios written so far.
-    pub fn scenarios(&self) -> u64 {
-        self.scenarios
-    }
-
-    /// Bytes on disk so far: lags the data by at most one open chunk ([`CHUNK_BYTES`] before
-    /// compression), which is how far a size-targeted shard overshoots.
-    pub fn bytes_on_disk(&self) -> u64 {
-        std::fs::metadata(&self.path).map_or(0, |m| m.len())
-    }
-
     /// Writes the summary and footer and flushes to disk; errors are reported, not swallowed.
     pub fn finish(mut self) -> Result<ShardInfo> {
         self.w.finish().map_err(|e| mcap_err(&self.path, e))?;

@@ -1,0 +1,69 @@
+//! The coordinator crate's error type.
+
+/// Errors from job specs, job state and the state store.
+#[derive(Debug, thiserror::Error)]
+pub enum CoordError {
+    /// The job spec is invalid (names the field).
+    #[error("{path}: {field}: {message}")]
+    Spec {
+        /// The spec file (or `<request>`).
+        path: String,
+        /// The offending key, e.g. `shards.scenarios_per_shard`.
+        field: String,
+        /// What was expected.
+        message: String,
+    },
+    /// A request names something that does not exist or is malformed (names the field).
+    #[error("invalid request: {field}: {message}")]
+    Request {
+        /// The field.
+        field: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// The durable state could not be read or written.
+    #[error("state store {path}: {message}")]
+    Store {
+        /// The database file.
+        path: String,
+        /// What failed.
+        message: String,
+    },
+    /// Filesystem work on the job's output failed.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// The cause.
+        #[source]
+        source: std::io::Error,
+    },
+    /// Planning or assembling the dataset failed.
+    #[error(transparent)]
+    Worker(#[from] farm_worker::WorkerError),
+    /// Reading back a dataset artefact failed.
+    #[error(transparent)]
+    Dataset(#[from] farm_dataset::DatasetError),
+    /// The server could not start (bind, TLS material).
+    #[error("server: {0}")]
+    Server(String),
+}
+
+impl CoordError {
+    pub(crate) fn request(field: &str, message: impl Into<String>) -> Self {
+        CoordError::Request {
+            field: field.into(),
+            message: message.into(),
+        }
+    }
+
+    pub(crate) fn io(path: &std::path::Path) -> impl Fn(std::io::Error) -> CoordError + '_ {
+        move |source| CoordError::Io {
+            path: path.display().to_string(),
+            source,
+        }
+    }
+}
+
+/// Result alias for the coordinator crate.
+pub type Result<T> = std::result::Result<T, CoordError>;

@@ -1,0 +1,319 @@
+//! Job specs: the TOML an operator submits, validated in full — every key known, every value in
+//! range, the output writable — before any work starts. Errors name the key.
+//!
+//! ```toml
+//! out = "out/demo"          # dataset root (created; must not hold a finished dataset)
+//! preset = "demo"           # smoke | demo | thesis: the generation spec to start from
+//! seed = 7                  # job seed (overrides the preset's)
+//! [generation]              # optional overrides of the preset, e.g.
+//! jenga = { params = [5, 6], scenes_per_param = 100 }
+//! [render]                  # renderer settings (backend = "osmesa" | "egl", views, ...)
+//! [split]                   # fractions = [0.7, 0.15, 0.15], balance = "none" | "equal"
+//! [shards]                  # scenarios_per_shard = 256, target_mib = 128
+//! [tasks]                   # scenes_per_task = 4, lease_s = 120, max_failures = 3
+//! ```
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use farm_worker::dataset::DatasetConfig;
+use farm_worker::render::RenderConfig;
+use farm_worker::split::SplitConfig;
+use farm_worker::{GenSpec, Preset};
+
+use crate::error::{CoordError, Result};
+
+/// Shard settings.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ShardSettings {
+    /// Most scenarios per shard.
+    pub scenarios_per_shard: u32,
+    /// Target shard size (MiB).
+    pub target_mib: u64,
+}
+
+impl Default for ShardSettings {
+    fn default() -> Self {
+        ShardSettings {
+            scenarios_per_shard: 256,
+            target_mib: 128,
+        }
+    }
+}
+
+/// Task and lease settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TaskSettings {
+    /// Scenes per phase-1 (label) task.
+    pub scenes_per_task: u32,
+    /// Lease length without a heartbeat (s).
+    pub lease_s: f64,
+    /// Failures (errors or expired leases) after which a task is quarantined.
+    pub max_failures: u32,
+}
+
+impl Default for TaskSettings {
+    fn default() -> Self {
+        TaskSettings {
+            scenes_per_task: 4,
+            lease_s: 60.0,
+            max_failures: 3,
+        }
+    }
+}
+
+/// The file as written.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawSpec {
+    out: PathBuf,
+    #[serde(default)]
+    preset: Option<String>,
+    #[serde(default)]
+    seed: Option<u64>,
+    #[serde(default)]
+    generation: Option<toml::Table>,
+    #[serde(default)]
+    render: RenderConfig,
+    #[serde(default)]
+    split: SplitConfig,
+    #[serde(default)]
+    shards: ShardSettings,
+    #[serde(default)]
+    tasks: TaskSettings,
+}
+
+/// A validated job spec.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct JobSpec {
+    /// Dataset root.
+    pub out: PathBuf,
+    /// What to generate and label.
+    pub generation: GenSpec,
+    /// Renderer settings.
+    pub render: RenderConfig,
+    /// Split settings.
+    pub split: SplitConfig,
+    /// Shard settings.
+    pub shards: ShardSettings,
+    /// Task settings.
+    pub tasks: TaskSettings,
+}
+
+fn spec_err(path: &str, field: &str, message: impl Into<String>) -> CoordError {
+    CoordError::Spec {
+        path: path.into(),
+        field: field.into(),
+        message: message.into(),
+    }
+}
+
+impl JobSpec {
+    /// Parses and validates TOML text; `path` names it in errors. Does not touch the disk.
+    pub fn parse(path: &str, text: &str) -> Result<Self> {
+        let de = toml::Deserializer::parse(text)
+            .map_err(|e| spec_err(path, "<toml>", e.message().to_string()))?;
+        let raw: RawSpec = serde_path_to_error::deserialize(de).map_err(|e| {
+            let field = e.path().to_string();
+            spec_err(path, &field, e.inner().message().to_string())
+        })?;
+        let preset = Preset::from_name(raw.preset.as_deref().unwrap_or("demo"))
+            .map_err(|e| spec_err(path, "preset", e.to_string()))?;
+        let mut generation = preset.spec();
+        if let Some(over) = raw.generation {
+            let mut base = serde_json::to_value(&generation)
+                .map_err(|e| spec_err(path, "generation", e.to_string()))?;
+            let over = serde_json::to_value(over)
+                .map_err(|e| spec_err(path, "generation", e.to_string()))?;
+            merge(&mut base, over);
+            generation = serde_path_to_error::deserialize(base).map_err(|e| {
+                spec_err(path, &format!("generation.{}", e.path()), e.inner().to_string())
+            })?;
+        }
+        if let Some(seed) = raw.seed {
+            generation.seed = seed;
+        }
+        generation
+            .validate()
+            .map_err(|e| spec_err(path, "generation", e.to_string()))?;
+        raw.render
+            .validate()
+            .map_err(|e| spec_err(path, "render", e.to_string()))?;
+        raw.split
+            .validate()
+            .map_err(|e| spec_err(path, "split", e.to_string()))?;
+        if raw.shards.scenarios_per_shard == 0 {
+            return Err(spec_err(path, "shards.scenarios_per_shard", "expected at least 1"));
+        }
+        if raw.shards.target_mib == 0 {
+            return Err(spec_err(path, "shards.target_mib", "expected at least 1"));
+        }
+        if raw.tasks.scenes_per_task == 0 {
+            return Err(spec_err(path, "tasks.scenes_per_task", "expected at least 1"));
+        }
+        if !(raw.tasks.lease_s.is_finite() && raw.tasks.lease_s >= 0.1) {
+            return Err(spec_err(path, "tasks.lease_s", "expected at least 0.1 s"));
+        }
+        if raw.tasks.max_failures == 0 {
+            return Err(spec_err(path, "tasks.max_failures", "expected at least 1"));
+        }
+        if raw.out.as_os_str().is_empty() {
+            return Err(spec_err(path, "out", "expected a directory"));
+        }
+        Ok(JobSpec {
+            out: raw.out,
+            generation,
+            render: raw.render,
+            split: raw.split,
+            shards: raw.shards,
+            tasks: raw.tasks,
+        })
+    }
+
+    /// Reads and validates a spec file.
+    pub fn read(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(CoordError::io(path))?;
+        Self::parse(&path.display().to_string(), &text)
+    }
+
+    /// The spec of a preset writing to `out`.
+    pub fn preset(name: &str, out: &Path) -> Result<Self> {
+        let text = format!(
+            "out = {}\npreset = {}\n",
+            toml_string(&out.display().to_string()),
+            toml_string(name)
+        );
+        Self::parse("<preset>", &text)
+    }
+
+    /// The spec as TOML (what the state store records).
+    pub fn to_toml(&self) -> Result<String> {
+        let out = toml_string(&self.out.display().to_string());
+        let rest = Generated {
+            generation: &self.generation,
+            render: &self.render,
+            split: &self.split,
+            shards: &self.shards,
+            tasks: &self.tasks,
+        };
+        let body = toml::to_string(&rest).map_err(|e| spec_err("<spec>", "<toml>", e.to_string()))?;
+        Ok(format!("out = {out}\n{body}"))
+    }
+
+    /// Checks the output can be written (creates it) and holds no finished dataset.
+    pub fn check_output(&self) -> Result<()> {
+        let out = &self.out;
+        std::fs::create_dir_all(out)
+            .map_err(|e| spec_err("<spec>", "out", format!("{}: cannot create: {e}", out.display())))?;
+        if out.join(farm_dataset::MANIFEST_NAME).exists() {
+            return Err(spec_err(
+                "<spec>",
+                "out",
+                format!("{} already holds a finished dataset", out.display()),
+            ));
+        }
+        let probe = out.join(".farm-write-probe");
+        std::fs::write(&probe, b"")
+            .map_err(|e| spec_err("<spec>", "out", format!("{}: not writable: {e}", out.display())))?;
+        let _ = std::fs::remove_file(&probe);
+        Ok(())
+    }
+
+    /// The dataset settings the shared planning functions take.
+    pub fn dataset_config(&self) -> DatasetConfig {
+        DatasetConfig {
+            render: self.render.clone(),
+            split: self.split.clone(),
+            scenarios_per_shard: self.shards.scenarios_per_shard as usize,
+            shard_target_bytes: self.shards.target_mib.saturating_mul(1 << 20),
+            threads: 1,
+        }
+    }
+}
+
+#[derive(Serialize)]
+struct Generated<'a> {
+    generation: &'a GenSpec,
+    render: &'a RenderConfig,
+    split: &'a SplitConfig,
+    shards: &'a ShardSettings,
+    tasks: &'a TaskSettings,
+}
+
+fn toml_string(s: &str) -> String {
+    toml::Value::String(s.to_string()).to_string()
+}
+
+/// Overlays `over` onto `base`, table by table.
+fn merge(base: &mut serde_json::Value, over: serde_json::Value) {
+    match (base, over) {
+        (serde_json::Value::Object(b), serde_json::Value::Object(o)) => {
+            for (k, v) in o {
+                match b.get_mut(&k) {
+                    Some(slot) if slot.is_object() && v.is_object() => merge(slot, v),
+                    _ => {
+                        b.insert(k, v);
+                    }
+                }
+            }
+        }
+        (b, o) => *b = o,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn err(text: &str) -> String {
+        JobSpec::parse("job.toml", text).unwrap_err().to_string()
+    }
+
+    #[test]
+    fn presets_and_overrides_parse() {
+        let s = JobSpec::parse(
+            "job.toml",
+            "out = \"/tmp/x\"\npreset = \"smoke\"\nseed = 9\n[generation]\njenga = { params = [6], scenes_per_param = 2 }\n[split]\nbalance = \"equal\"\n",
+        )
+        .unwrap();
+        assert_eq!(s.generation.seed, 9);
+        assert_eq!(s.generation.jenga.params, vec![6]);
+        assert_eq!(s.generation.tower, Preset::Smoke.spec().tower);
+        let again = JobSpec::parse("again", &s.to_toml().unwrap()).unwrap();
+        assert_eq!(again, s);
+    }
+
+    #[test]
+    fn bad_specs_name_the_field() {
+        let cases = [
+            ("out = \"x\"\nbogus = 1\n", "bogus"),
+            ("out = \"x\"\n[generation]\npyramid = { params = [1], scenes_per_param = 1 }\n", "pyramid"),
+            ("out = \"x\"\n[generation.tower]\nscenes_per_param = -3\nparams = [1]\n", "generation.tower.scenes_per_param"),
+            ("out = \"x\"\n[split]\nfractions = [0.9, 0.2, 0.1]\n", "split"),
+            ("out = \"x\"\n[shards]\nscenarios_per_shard = 0\n", "shards.scenarios_per_shard"),
+            ("out = \"x\"\npreset = \"huge\"\n", "preset"),
+            ("preset = \"demo\"\n", "out"),
+            ("out = \"x\"\n[tasks]\nlease_s = -1.0\n", "tasks.lease_s"),
+            ("out = [", "<toml>"),
+        ];
+        for (text, field) in cases {
+            let e = err(text);
+            assert!(e.starts_with("job.toml: ") && e.contains(field), "{text:?}: {e}");
+        }
+    }
+
+    #[test]
+    fn an_unwritable_output_is_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let file = dir.path().join("a-file");
+        std::fs::write(&file, b"").unwrap();
+        let s = JobSpec::preset("smoke", &file.join("sub")).unwrap();
+        let e = s.check_output().unwrap_err().to_string();
+        assert!(e.contains("out") && e.contains("cannot create"), "{e}");
+        let s = JobSpec::preset("smoke", &dir.path().join("ok")).unwrap();
+        s.check_output().unwrap();
+    }
+}

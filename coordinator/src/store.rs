@@ -1,0 +1,224 @@
+//! Durable job state in SQLite (WAL): jobs, the outcome of every settled task (done with its
+//! result, or quarantined with its error), failure counts, and the coordinator's generation.
+//! Leases are not stored: a restarted coordinator bumps its generation, which makes every lease
+//! issued before the crash stale, and re-leases whatever was not committed. Committed tasks are
+//! never redone.
+
+use std::path::{Path, PathBuf};
+
+use rusqlite::{params, Connection, OptionalExtension};
+
+use crate::error::{CoordError, Result};
+
+/// A recorded job.
+#[derive(Debug, Clone, PartialEq)]
+pub struct JobRow {
+    /// Its id.
+    pub id: u64,
+    /// The spec, as TOML.
+    pub spec_toml: String,
+    /// Its output root.
+    pub out: String,
+    /// `running`, `finished`, `failed` or `cancelled`.
+    pub state: String,
+    /// Why it failed.
+    pub error: String,
+}
+
+/// A recorded task outcome.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TaskRow {
+    /// The task.
+    pub task: u64,
+    /// `done`, `quarantined` or `pending` (failures counted, not settled).
+    pub state: String,
+    /// Failures so far.
+    pub failures: u32,
+    /// The result document (done).
+    pub result: Vec<u8>,
+    /// The last error.
+    pub error: String,
+}
+
+/// The state database.
+#[derive(Debug)]
+pub struct Store {
+    conn: Connection,
+    path: PathBuf,
+}
+
+impl Store {
+    /// Opens (creating) `dir/coordinator.sqlite`.
+    pub fn open(dir: &Path) -> Result<Self> {
+        std::fs::create_dir_all(dir).map_err(CoordError::io(dir))?;
+        let path = dir.join("coordinator.sqlite");
+        let conn = Connection::open(&path).map_err(|e| store_err(&path, e))?;
+        let s = Store { conn, path };
+        // WAL + NORMAL: a commit is durable against a process crash (the case that matters
+        // for a killed coordinator); an OS crash may lose the last commits, which are redone.
+        s.conn
+            .execute_batch(
+                "PRAGMA journal_mode = WAL;
+                 PRAGMA synchronous = NORMAL;
+                 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
+                 CREATE TABLE IF NOT EXISTS jobs (
+                    id INTEGER PRIMARY KEY, spec_toml TEXT NOT NULL, out TEXT NOT NULL,
+                    state TEXT NOT NULL, error TEXT NOT NULL DEFAULT '');
+                 CREATE TABLE IF NOT EXISTS tasks (
+                    job INTEGER NOT NULL, task INTEGER NOT NULL, state TEXT NOT NULL,
+                    failures INTEGER NOT NULL, result BLOB NOT NULL, error TEXT NOT NULL,
+                    PRIMARY KEY (job, task));",
+            )
+            .map_err(|e| s.err(e))?;
+        Ok(s)
+    }
+
+    fn err(&self, e: rusqlite::Error) -> CoordError {
+        store_err(&self.path, e)
+    }
+
+    /// Increments and returns the generation (once per coordinator start).
+    pub fn bump_generation(&self) -> Result<u64> {
+        let cur: Option<String> = self
+            .conn
+            .query_row("SELECT value FROM meta WHERE key = 'generation'", [], |r| r.get(0))
+            .optional()
+            .map_err(|e| self.err(e))?;
+        let next = cur.and_then(|v| v.parse::<u64>().ok()).unwrap_or(0) + 1;
+        self.conn
+            .execute(
+                "INSERT INTO meta (key, value) VALUES ('generation', ?1)
+                 ON CONFLICT(key) DO UPDATE SET value = excluded.value",
+                params![next.to_string()],
+            )
+            .map_err(|e| self.err(e))?;
+        Ok(next)
+    }
+
+    /// Records a new job; returns its id.
+    pub fn insert_job(&self, spec_toml: &str, out: &str) -> Result<u64> {
+        self.conn
+            .execute(
+                "INSERT INTO jobs (spec_toml, out, state) VALUES (?1, ?2, 'running')",
+                params![spec_toml, out],
+            )
+            .map_err(|e| self.err(e))?;
+        Ok(self.conn.last_insert_rowid() as u64)
+    }
+
+    /// Every job.
+    pub fn jobs(&self) -> Result<Vec<JobRow>> {
+        let mut st = self
+            .conn
+            .prepare("SELECT id, spec_toml, out, state, error FROM jobs ORDER BY id")
+            .map_err(|e| self.err(e))?;
+        let rows = st
+            .query_map([], |r| {
+                Ok(JobRow {
+                    id: r.get::<_, i64>(0)? as u64,
+                    spec_toml: r.get(1)?,
+                    out: r.get(2)?,
+                    state: r.get(3)?,
+                    error: r.get(4)?,
+                })
+            })
+            .map_err(|e| self.err(e))?;
+        rows.collect::<rusqlite::Result<Vec<_>>>()
+            .map_err(|e| self.err(e))
+    }
+
+    /// Sets a job's state.
+    pub fn set_job_state(&self, job: u64, state: &str, error: &str) -> Result<()> {
+        self.conn
+            .execute(
+                "UPDATE jobs SET state = ?2, error = ?3 WHERE id = ?1",
+                params![job as i64, state, error],
+            )
+            .map_err(|e| self.err(e))?;
+        Ok(())
+    }
+
+    /// Records a task's state (upsert).
+    pub fn put_task(&self, job: u64, row: &TaskRow) -> Result<()> {
+        self.conn
+            .execute(
+                "INSERT INTO tasks (job, task, state, failures, result, error)
+                 VALUES (?1, ?2, ?3, ?4, ?5, ?6)
+                 ON CONFLICT(job, task) DO UPDATE SET state = excluded.state,
+                   failures = excluded.failures, result = excluded.result, error = excluded.error",
+                params![
+                    job as i64,
+                    row.task as i64,
+                    row.state,
+                    row.failures,
+                    row.result,
+                    row.error
+                ],
+            )
+            .map_err(|e| self.err(e))?;
+        Ok(())
+    }
+
+    /// A job's recorded tasks.
+    pub fn tasks(&self, job: u64) -> Result<Vec<TaskRow>> {
+        let mut st = self
+            .conn
+            .prepare(
+                "SELECT task, state, failures, result, error FROM tasks WHERE job = ?1 ORDER BY task",
+            )
+            .map_err(|e| self.err(e))?;
+        let rows = st
+            .query_map(params![job as i64], |r| {
+                Ok(TaskRow {
+                    task: r.get::<_, i64>(0)? as u64,
+                    state: r.get(1)?,
+                    failures: r.get(2)?,
+                    result: r.get(3)?,
+                    error: r.get(4)?,
+                })
+            })
+            .map_err(|e| self.err(e))?;
+        rows.collect::<rusqlite::Result<Vec<_>>>()
+            .map_err(|e| self.err(e))
+    }
+}
+
+fn store_err(path: &Path, e: rusqlite::Error) -> CoordError {
+    CoordError::Store {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn state_survives_reopening() {
+        let dir = tempfile::tempdir().unwrap();
+        {
+            let s = Store::open(dir.path()).unwrap();
+            assert_eq!(s.bump_generation().unwrap(), 1);
+            let j = s.insert_job("out = \"x\"", "x").unwrap();
+            s.put_task(
+                j,
+                &TaskRow {
+                    task: 3,
+                    state: "done".into(),
+                    failures: 1,
+                    result: b"{}".to_vec(),
+                    error: String::new(),
+                },
+            )
+            .unwrap();
+        }
+        let s = Store::open(dir.path()).unwrap();
+        assert_eq!(s.bump_generation().unwrap(), 2);
+        let jobs = s.jobs().unwrap();
+        assert_eq!(jobs.len(), 1);
+        let t = s.tasks(jobs[0].id).unwrap();
+        assert_eq!(t.len(), 1);
+        assert_eq!((t[0].task, t[0].state.as_str(), t[0].failures), (3, "done", 1));
+    }
+}

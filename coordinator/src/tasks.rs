@@ -1,0 +1,393 @@
+//! Leases as plain code: a table of tasks, each pending, leased (to a worker, with a fencing
+//! token and a deadline), done or quarantined. No tonic, no SQLite, no wall clock — every call
+//! takes `now` in milliseconds, so tests drive expiry with a fake clock.
+//!
+//! Fencing: a [`LeaseId`] is unique for the coordinator's lifetime and its *generation* (bumped
+//! on every restart, kept in the state store), so a completion for any lease but the task's
+//! current one — an expired lease, a reassigned one, one issued before a crash — is refused.
+
+use std::collections::BTreeMap;
+
+use serde::{Deserialize, Serialize};
+
+/// A task of a job.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+pub struct TaskId(pub u64);
+
+/// A registered worker.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+pub struct WorkerId(pub u64);
+
+/// A lease's fencing token (the `attempt` on the wire).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+pub struct LeaseId(pub u64);
+
+/// Where a task stands.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum TaskState {
+    /// Waiting for a worker.
+    Pending,
+    /// Held by a worker until `deadline_ms` unless extended.
+    Leased {
+        /// The holder.
+        worker: WorkerId,
+        /// The fencing token.
+        lease: LeaseId,
+        /// Expiry.
+        deadline_ms: u64,
+    },
+    /// Finished and committed.
+    Done,
+    /// Given up after repeated failures.
+    Quarantined {
+        /// The last error.
+        error: String,
+    },
+}
+
+/// One task.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Task {
+    /// Its id.
+    pub id: TaskId,
+    /// Its state.
+    pub state: TaskState,
+    /// Failures so far (errors and expired leases; hand-backs do not count).
+    pub failures: u32,
+    /// The last failure's message.
+    pub last_error: Option<String>,
+}
+
+/// Why a lease operation was refused.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum Refusal {
+    /// No such task.
+    #[error("unknown task {0}")]
+    UnknownTask(u64),
+    /// The lease is not the task's current one (expired, reassigned, or from before a restart).
+    #[error("stale lease {given} for task {task}: the task is no longer held by it")]
+    Stale {
+        /// The task.
+        task: u64,
+        /// The token presented.
+        given: u64,
+    },
+    /// The job was cancelled.
+    #[error("job cancelled")]
+    Cancelled,
+}
+
+/// What a failure did.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum FailOutcome {
+    /// Back in the queue.
+    Requeued,
+    /// Quarantined: the job goes on without it.
+    Quarantined,
+}
+
+/// A granted lease.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Grant {
+    /// The task.
+    pub task: TaskId,
+    /// Its fencing token.
+    pub lease: LeaseId,
+    /// Expiry unless extended.
+    pub deadline_ms: u64,
+}
+
+/// The lease table of one job.
+#[derive(Debug, Clone)]
+pub struct TaskTable {
+    tasks: BTreeMap<TaskId, Task>,
+    generation: u64,
+    next_lease: u64,
+    lease_ms: u64,
+    max_failures: u32,
+    cancelled: bool,
+}
+
+impl TaskTable {
+    /// An empty table; `generation` is the coordinator's restart count.
+    pub fn new(generation: u64, lease_ms: u64, max_failures: u32) -> Self {
+        debug_assert!(max_failures >= 1);
+        TaskTable {
+            tasks: BTreeMap::new(),
+            generation,
+            next_lease: 0,
+            lease_ms,
+            max_failures,
+            cancelled: false,
+        }
+    }
+
+    /// Adds a task in the given state (pending for new work; done or quarantined on recovery).
+    pub fn insert(&mut self, id: TaskId, state: TaskState, failures: u32) {
+        self.tasks.insert(
+            id,
+            Task {
+                id,
+                state,
+                failures,
+                last_error: None,
+            },
+        );
+    }
+
+    /// A task.
+    pub fn get(&self, id: TaskId) -> Option<&Task> {
+        self.tasks.get(&id)
+    }
+
+    /// Every task, by id.
+    pub fn tasks(&self) -> impl Iterator<Item = &Task> {
+        self.tasks.values()
+    }
+
+    /// True once cancelled.
+    pub fn is_cancelled(&self) -> bool {
+        self.cancelled
+    }
+
+    /// Requeues (or quarantines) every lease past its deadline; returns the tasks affected.
+    pub fn expire(&mut self, now_ms: u64) -> Vec<(TaskId, FailOutcome)> {
+        let expired: Vec<TaskId> = self
+            .tasks
+            .values()
+            .filter(|t| matches!(t.state, TaskState::Leased { deadline_ms, .. } if deadline_ms <= now_ms))
+            .map(|t| t.id)
+            .collect();
+        expired
+            .into_iter()
+            .map(|id| (id, self.count_failure(id, "lease expired".into())))
+            .collect()
+    }
+
+    fn count_failure(&mut self, id: TaskId, error: String) -> FailOutcome {
+        let max = self.max_failures;
+        let Some(t) = self.tasks.get_mut(&id) else {
+            return FailOutcome::Requeued;
+        };
+        t.failures += 1;
+        t.last_error = Some(error.clone());
+        if t.failures >= max {
+            t.state = TaskState::Quarantined { error };
+            FailOutcome::Quarantined
+        } else {
+            t.state = TaskState::Pending;
+            FailOutcome::Requeued
+        }
+    }
+
+    /// Leases the first pending task to `worker` (expiring overdue leases first).
+    pub fn lease(&mut self, worker: WorkerId, now_ms: u64) -> Option<Grant> {
+        if self.cancelled {
+            return None;
+        }
+        self.expire(now_ms);
+        let t = self
+            .tasks
+            .values_mut()
+            .find(|t| t.state == TaskState::Pending)?;
+        self.next_lease += 1;
+        let lease = LeaseId((self.generation << 40) | self.next_lease);
+        let deadline_ms = now_ms + self.lease_ms;
+        t.state = TaskState::Leased {
+            worker,
+            lease,
+            deadline_ms,
+        };
+        Some(Grant {
+            task: t.id,
+            lease,
+            deadline_ms,
+        })
+    }
+
+    /// Checks that `lease` is `task`'s current, unexpired lease.
+    pub fn check(&self, task: TaskId, lease: LeaseId, now_ms: u64) -> Result<(), Refusal> {
+        if self.cancelled {
+            return Err(Refusal::Cancelled);
+        }
+        let t = self
+            .tasks
+            .get(&task)
+            .ok_or(Refusal::UnknownTask(task.0))?;
+        match t.state {
+            TaskState::Leased {
+                lease: l,
+                deadline_ms,
+                ..
+            } if l == lease && deadline_ms > now_ms => Ok(()),
+            _ => Err(Refusal::Stale {
+                task: task.0,
+                given: lease.0,
+            }),
+        }
+    }
+
+    /// Extends a lease; returns the new deadline.
+    pub fn heartbeat(&mut self, task: TaskId, lease: LeaseId, now_ms: u64) -> Result<u64, Refusal> {
+        self.check(task, lease, now_ms)?;
+        let new_deadline = now_ms + self.lease_ms;
+        if let Some(Task {
+            state: TaskState::Leased { deadline_ms, .. },
+            ..
+        }) = self.tasks.get_mut(&task)
+        {
+            *deadline_ms = new_deadline;
+        }
+        Ok(new_deadline)
+    }
+
+    /// Commits a completion (after [`TaskTable::check`] and publishing succeeded).
+    pub fn complete(&mut self, task: TaskId, lease: LeaseId, now_ms: u64) -> Result<(), Refusal> {
+        self.check(task, lease, now_ms)?;
+        if let Some(t) = self.tasks.get_mut(&task) {
+            t.state = TaskState::Done;
+        }
+        Ok(())
+    }
+
+    /// A failure report; `handed_back` (a worker shutting down) requeues without counting.
+    pub fn fail(
+        &mut self,
+        task: TaskId,
+        lease: LeaseId,
+        error: &str,
+        handed_back: bool,
+        now_ms: u64,
+    ) -> Result<FailOutcome, Refusal> {
+        self.check(task, lease, now_ms)?;
+        if handed_back {
+            if let Some(t) = self.tasks.get_mut(&task) {
+                t.state = TaskState::Pending;
+            }
+            return Ok(FailOutcome::Requeued);
+        }
+        Ok(self.count_failure(task, error.to_string()))
+    }
+
+    /// Stops leasing; current leases are refused from now on.
+    pub fn cancel(&mut self) {
+        self.cancelled = true;
+    }
+
+    /// Counts: (total, done, leased, quarantined).
+    pub fn counts(&self) -> (u64, u64, u64, u64) {
+        let mut c = (self.tasks.len() as u64, 0, 0, 0);
+        for t in self.tasks.values() {
+            match t.state {
+                TaskState::Done => c.1 += 1,
+                TaskState::Leased { .. } => c.2 += 1,
+                TaskState::Quarantined { .. } => c.3 += 1,
+                TaskState::Pending => {}
+            }
+        }
+        c
+    }
+
+    /// True when every task is done or quarantined.
+    pub fn settled(&self) -> bool {
+        self.tasks
+            .values()
+            .all(|t| matches!(t.state, TaskState::Done | TaskState::Quarantined { .. }))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::clock::{Clock, FakeClock};
+
+    fn table(n: u64) -> TaskTable {
+        let mut t = TaskTable::new(1, 1000, 3);
+        for i in 0..n {
+            t.insert(TaskId(i), TaskState::Pending, 0);
+        }
+        t
+    }
+
+    const W1: WorkerId = WorkerId(1);
+    const W2: WorkerId = WorkerId(2);
+
+    #[test]
+    fn an_expired_lease_is_requeued_and_its_late_completion_refused() {
+        let clock = FakeClock::default();
+        let mut t = table(1);
+        let g = t.lease(W1, clock.now_ms()).unwrap();
+        assert_eq!(t.lease(W2, clock.now_ms()), None, "one task, already leased");
+        clock.advance(999);
+        t.heartbeat(g.task, g.lease, clock.now_ms()).unwrap();
+        clock.advance(999);
+        assert!(t.lease(W2, clock.now_ms()).is_none(), "heartbeat extended it");
+        clock.advance(2);
+        let g2 = t.lease(W2, clock.now_ms()).expect("expired lease requeued");
+        assert_eq!(g2.task, g.task);
+        assert_ne!(g2.lease, g.lease);
+        assert_eq!(t.get(g.task).unwrap().failures, 1);
+        let late = t.complete(g.task, g.lease, clock.now_ms());
+        assert!(matches!(late, Err(Refusal::Stale { .. })), "{late:?}");
+        t.complete(g2.task, g2.lease, clock.now_ms()).unwrap();
+        assert!(t.settled());
+        // Completing twice is refused too: the task is no longer leased.
+        assert!(t.complete(g2.task, g2.lease, clock.now_ms()).is_err());
+    }
+
+    #[test]
+    fn a_task_that_keeps_failing_is_quarantined_and_the_rest_goes_on() {
+        let clock = FakeClock::default();
+        let mut t = table(2);
+        for round in 1..=3 {
+            let g = t.lease(W1, clock.now_ms()).unwrap();
+            assert_eq!(g.task, TaskId(0));
+            let out = t.fail(g.task, g.lease, "boom", false, clock.now_ms()).unwrap();
+            let want = if round < 3 { FailOutcome::Requeued } else { FailOutcome::Quarantined };
+            assert_eq!(out, want);
+        }
+        let g = t.lease(W1, clock.now_ms()).unwrap();
+        assert_eq!(g.task, TaskId(1), "the quarantined task is not leased again");
+        // A hand-back does not count as a failure.
+        t.fail(g.task, g.lease, "shutdown", true, clock.now_ms()).unwrap();
+        assert_eq!(t.get(TaskId(1)).unwrap().failures, 0);
+        let g = t.lease(W2, clock.now_ms()).unwrap();
+        t.complete(g.task, g.lease, clock.now_ms()).unwrap();
+        assert!(t.settled());
+        assert_eq!(t.counts(), (2, 1, 0, 1));
+        // Expiry counts too: a worker that dies on a task every time gets it quarantined.
+        let mut t = table(1);
+        for _ in 0..3 {
+            assert!(t.lease(W1, clock.now_ms()).is_some());
+            clock.advance(1001);
+        }
+        t.expire(clock.now_ms());
+        assert!(matches!(t.get(TaskId(0)).unwrap().state, TaskState::Quarantined { .. }));
+    }
+
+    #[test]
+    fn cancel_stops_leasing_and_refuses_completions() {
+        let clock = FakeClock::default();
+        let mut t = table(3);
+        let g = t.lease(W1, clock.now_ms()).unwrap();
+        t.cancel();
+        assert!(t.lease(W2, clock.now_ms()).is_none());
+        assert_eq!(t.complete(g.task, g.lease, clock.now_ms()), Err(Refusal::Cancelled));
+        assert!(t.heartbeat(g.task, g.lease, clock.now_ms()).is_err());
+    }
+
+    #[test]
+    fn leases_from_an_earlier_generation_are_stale() {
+        let clock = FakeClock::default();
+        let mut before = table(1);
+        let g = before.lease(W1, clock.now_ms()).unwrap();
+        // The coordinator restarts: generation 2, same task, recovered as pending.
+        let mut after = TaskTable::new(2, 1000, 3);
+        after.insert(TaskId(0), TaskState::Pending, 0);
+        let g2 = after.lease(W2, clock.now_ms()).unwrap();
+        assert_ne!(g.lease, g2.lease);
+        assert!(after.complete(g.task, g.lease, clock.now_ms()).is_err());
+        after.complete(g2.task, g2.lease, clock.now_ms()).unwrap();
+        assert!(after.complete(TaskId(9), g2.lease, 0).is_err());
+    }
+}

@@ -1,0 +1,111 @@
+//! The JSON documents a coordinator and its workers exchange inside the gRPC messages (design
+//! §1), and running them: a label task (a range of a job's scenes → label records) and a shard
+//! task (a fixed scenario list → one shard under a temporary name). Both are pure functions of
+//! the document, so any worker, any attempt, gives the same bytes.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::dataset::{spec_json, write_shard, ShardTask};
+use crate::error::{Result, WorkerError};
+use crate::label::SceneOutcome;
+use crate::render::{RenderConfig, Renderer};
+use crate::run::run_scenes;
+use crate::spec::GenSpec;
+
+/// A task as leased.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum TaskDoc {
+    /// Phase 1: label scenes `first .. first + count` of the job.
+    Label {
+        /// The job's generation spec.
+        generation: GenSpec,
+        /// First scene index.
+        first: u64,
+        /// Number of scenes.
+        count: u64,
+    },
+    /// Phase 2: render and write one shard.
+    Shard {
+        /// The job's generation spec (seed, and the metadata shards record).
+        generation: GenSpec,
+        /// Renderer settings.
+        render: RenderConfig,
+        /// Where to write the shard until the coordinator publishes it.
+        tmp: PathBuf,
+        /// The scenarios.
+        task: ShardTask,
+    },
+}
+
+/// A phase-1 result: one record per scene of the range, in scene order.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LabelResult {
+    /// The outcomes.
+    pub outcomes: Vec<SceneOutcome>,
+}
+
+/// A phase-2 result: what was written under the temporary name.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ShardResult {
+    /// File size.
+    pub bytes: u64,
+    /// Hex SHA-256.
+    pub sha256: String,
+    /// Scenarios written.
+    pub scenarios: u64,
+    /// Of which stable.
+    pub positives: u64,
+}
+
+/// Labels a task's scenes on `threads` threads.
+pub fn run_label(generation: &GenSpec, first: u64, count: u64, threads: usize) -> Result<LabelResult> {
+    generation.validate()?;
+    let all = generation.scenes();
+    let lo = usize::try_from(first).unwrap_or(usize::MAX).min(all.len());
+    let hi = usize::try_from(first.saturating_add(count))
+        .unwrap_or(usize::MAX)
+        .min(all.len());
+    if lo >= hi || hi - lo != count as usize {
+        return Err(WorkerError::config(
+            "task.first",
+            format!(
+                "scenes {first}..{} are outside the job's {} scenes",
+                first.saturating_add(count),
+                all.len()
+            ),
+        ));
+    }
+    let mut outcomes = Vec::with_capacity(hi - lo);
+    run_scenes(generation, &all[lo..hi], threads, |o| -> Result<()> {
+        outcomes.push(o);
+        Ok(())
+    })?;
+    Ok(LabelResult { outcomes })
+}
+
+/// Renders and writes a shard task to `tmp` (created parent directories, synced file).
+pub fn run_shard(
+    generation: &GenSpec,
+    renderer: &Renderer,
+    tmp: &Path,
+    task: &ShardTask,
+) -> Result<ShardResult> {
+    if let Some(dir) = tmp.parent() {
+        std::fs::create_dir_all(dir).map_err(|source| WorkerError::Io {
+            path: dir.display().to_string(),
+            source,
+        })?;
+    }
+    let info = write_shard(generation, &spec_json(generation)?, renderer, task, tmp)?;
+    Ok(ShardResult {
+        bytes: info.bytes,
+        sha256: farm_dataset::sha256_file(tmp)?,
+        scenarios: info.scenarios,
+        positives: info.positives,
+    })
+}
