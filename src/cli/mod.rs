@@ -1,6 +1,7 @@
 //! Subcommands and the mapping from errors to exit codes (2 = bad input, 1 = anything else).
 
 mod bench;
+mod cluster;
 mod dataset;
 mod label;
 mod render;
@@ -29,6 +30,18 @@ enum Command {
     ExportPng(dataset::ExportPngArgs),
     /// Measure the speed of the pipeline's stages.
     Bench(bench::BenchArgs),
+    /// Run a whole job on this machine: a coordinator and N worker processes.
+    Local(cluster::LocalArgs),
+    /// Serve jobs to workers over gRPC.
+    Coordinator(cluster::CoordinatorArgs),
+    /// Pull tasks from a coordinator and run them.
+    Worker(cluster::WorkerArgs),
+    /// Submit a job spec (TOML) to a coordinator.
+    Submit(cluster::SubmitArgs),
+    /// Show a job's progress.
+    Status(cluster::StatusArgs),
+    /// Cancel a job.
+    Cancel(cluster::CancelArgs),
 }
 
 /// Runs the parsed command.
@@ -40,6 +53,12 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Inspect(args) => dataset::inspect(args),
         Command::ExportPng(args) => dataset::export_png(args),
         Command::Bench(args) => bench::run(args),
+        Command::Local(args) => cluster::local(args),
+        Command::Coordinator(args) => cluster::coordinator(args),
+        Command::Worker(args) => cluster::worker(args),
+        Command::Submit(args) => cluster::submit(args),
+        Command::Status(args) => cluster::status(args),
+        Command::Cancel(args) => cluster::cancel(args),
     }
 }
 

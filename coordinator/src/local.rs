@@ -1,0 +1,185 @@
+//! `farm local`: a coordinator in this process and N worker processes on this machine, talking
+//! real gRPC over loopback with a fresh token; progress through a callback; on a stop request
+//! (Ctrl-C) the workers hand their leases back and the job can be resumed from `<out>/.farm`.
+
+use std::path::PathBuf;
+use std::process::Stdio;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use tokio::process::{Child, Command};
+use tracing::info;
+
+use farm_dataset::Manifest;
+
+use crate::core::{Coordinator, StatusView};
+use crate::error::{CoordError, Result};
+use crate::server::{start, ServerConfig};
+use crate::spec::JobSpec;
+
+/// How to run a local job.
+#[derive(Debug, Clone)]
+pub struct LocalConfig {
+    /// The job.
+    pub spec: JobSpec,
+    /// Worker processes.
+    pub workers: usize,
+    /// Threads per worker for label tasks.
+    pub threads: usize,
+    /// Continue the unfinished job recorded in `<out>/.farm`.
+    pub resume: bool,
+    /// The `farm` executable the workers run (`farm worker ...`).
+    pub exe: PathBuf,
+}
+
+/// How a local job ended.
+#[derive(Debug)]
+pub enum LocalOutcome {
+    /// The dataset is complete.
+    Finished {
+        /// Its manifest.
+        manifest: Box<Manifest>,
+        /// Wall time.
+        elapsed: Duration,
+        /// Seconds per phase.
+        phases: Vec<(String, f64)>,
+    },
+    /// Stopped on request; resumable.
+    Interrupted,
+    /// The job failed.
+    Failed(String),
+}
+
+fn lock(c: &Arc<Mutex<Coordinator>>) -> Result<std::sync::MutexGuard<'_, Coordinator>> {
+    c.lock()
+        .map_err(|_| CoordError::Server("coordinator state poisoned".into()))
+}
+
+fn random_token() -> String {
+    let mut b = [0u8; 16];
+    if let Ok(mut f) = std::fs::File::open("/dev/urandom") {
+        use std::io::Read;
+        let _ = f.read_exact(&mut b);
+    }
+    if b == [0; 16] {
+        let t = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_nanos());
+        b = t.to_le_bytes();
+    }
+    b.iter().map(|x| format!("{x:02x}")).collect()
+}
+
+fn terminate(children: &mut [Child]) {
+    for c in children.iter_mut() {
+        if let Some(pid) = c.id() {
+            // SIGTERM: a worker hands its lease back and exits.
+            unsafe_kill(pid as i32);
+        }
+    }
+}
+
+#[allow(unsafe_code)]
+fn unsafe_kill(pid: i32) {
+    // SAFETY: kill(2) with a child's pid and SIGTERM has no memory effects on this process.
+    unsafe {
+        libc::kill(pid, libc::SIGTERM);
+    }
+}
+
+/// Runs the job; `progress` sees the status about four times a second; the job stops cleanly
+/// when `stop` resolves.
+pub async fn run_local(
+    cfg: LocalConfig,
+    mut progress: impl FnMut(&StatusView),
+    stop: impl std::future::Future<Output = ()>,
+) -> Result<LocalOutcome> {
+    let started = Instant::now();
+    let state_dir = cfg.spec.out.join(".farm");
+    let token = random_token();
+    let server = start(ServerConfig {
+        listen: "127.0.0.1:0".parse().map_err(|_| CoordError::Server("addr".into()))?,
+        state_dir,
+        token: Some(token.clone()),
+        tls: None,
+        metrics: None,
+        insecure: false,
+    })
+    .await?;
+    let core: Arc<Mutex<Coordinator>> = server.core.clone();
+    let submitted = {
+        let mut c = lock(&core)?;
+        c.submit(cfg.spec.clone(), cfg.resume)
+    };
+    let (job, resumed) = match submitted {
+        Ok(x) => x,
+        Err(CoordError::Spec { field, message, .. }) if field == "out" && message.contains("unfinished") => {
+            server.stop().await?;
+            return Err(CoordError::Spec {
+                path: "--out".into(),
+                field: "out".into(),
+                message: format!("{message}: pass --resume"),
+            });
+        }
+        Err(e) => {
+            server.stop().await?;
+            return Err(e);
+        }
+    };
+    info!(job, resumed, addr = %server.addr, "local job");
+    let endpoint = format!("http://{}", server.addr);
+    let mut children = Vec::new();
+    for k in 0..cfg.workers.max(1) {
+        let child = Command::new(&cfg.exe)
+            .args([
+                "worker",
+                "--coordinator",
+                &endpoint,
+                "--threads",
+                &cfg.threads.max(1).to_string(),
+                "--name",
+                &format!("local-{k}"),
+            ])
+            .env("FARM_TOKEN", &token)
+            .stdin(Stdio::null())
+            .kill_on_drop(true)
+            .spawn()
+            .map_err(|e| CoordError::Server(format!("cannot start {}: {e}", cfg.exe.display())))?;
+        children.push(child);
+    }
+    tokio::pin!(stop);
+    let mut interrupted = false;
+    let final_state = loop {
+        let v = lock(&core)?.status(job)?;
+        progress(&v);
+        if matches!(v.state.as_str(), "finished" | "failed" | "cancelled") {
+            break v;
+        }
+        tokio::select! {
+            _ = tokio::time::sleep(Duration::from_millis(250)) => {}
+            _ = &mut stop => { interrupted = true; break v; }
+        }
+    };
+    terminate(&mut children);
+    for c in children.iter_mut() {
+        let _ = tokio::time::timeout(Duration::from_secs(20), c.wait()).await;
+        let _ = c.start_kill();
+    }
+    let phases = {
+        let v = lock(&core)?.status(job)?;
+        v.phases.iter().map(|p| (p.name.clone(), p.elapsed_s)).collect()
+    };
+    server.stop().await?;
+    if interrupted {
+        return Ok(LocalOutcome::Interrupted);
+    }
+    match final_state.state.as_str() {
+        "finished" => Ok(LocalOutcome::Finished {
+            manifest: Box::new(Manifest::read(&cfg.spec.out)?),
+            elapsed: started.elapsed(),
+            phases,
+        }),
+        "cancelled" => Ok(LocalOutcome::Failed("cancelled".into())),
+        _ => Ok(LocalOutcome::Failed(final_state.error)),
+    }
+}

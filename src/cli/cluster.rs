@@ -1,0 +1,495 @@
+//! `farm coordinator`, `farm worker`, `farm submit`, `farm status`, `farm cancel` and
+//! `farm local`: typed arguments, a tokio runtime, and calls into `farm-coordinator`.
+
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::time::Duration;
+
+use clap::Args;
+use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
+
+use farm_coordinator::agent::{self, AgentConfig};
+use farm_coordinator::client::{connect, ClientConfig};
+use farm_coordinator::core::StatusView;
+use farm_coordinator::local::{run_local, LocalConfig, LocalOutcome};
+use farm_coordinator::server::{start, ServerConfig, TlsFiles};
+use farm_coordinator::spec::JobSpec;
+use farm_schemas::pb::rpc;
+
+use super::InputError;
+
+fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
+    Ok(tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()?)
+}
+
+/// The token: `--token-file`, else `$FARM_TOKEN` (never a command-line value: it would show in `ps`).
+fn token(file: &Option<PathBuf>) -> anyhow::Result<Option<String>> {
+    if let Some(f) = file {
+        let t = std::fs::read_to_string(f).map_err(|e| anyhow::anyhow!("{}: {e}", f.display()))?;
+        return Ok(Some(t.trim().to_string()));
+    }
+    Ok(std::env::var("FARM_TOKEN").ok().filter(|t| !t.is_empty()))
+}
+
+/// How to reach a coordinator.
+#[derive(Debug, Args)]
+pub struct Connect {
+    /// Coordinator address, e.g. http://10.0.0.5:7070 (https:// with --ca).
+    #[arg(long, env = "FARM_COORDINATOR", default_value = "http://127.0.0.1:7070")]
+    coordinator: String,
+    /// File holding the bearer token (default: $FARM_TOKEN).
+    #[arg(long, value_name = "FILE")]
+    token_file: Option<PathBuf>,
+    /// CA certificate (PEM) for a TLS coordinator.
+    #[arg(long, value_name = "PEM")]
+    ca: Option<PathBuf>,
+}
+
+impl Connect {
+    fn config(&self) -> anyhow::Result<ClientConfig> {
+        Ok(ClientConfig {
+            endpoint: self.coordinator.clone(),
+            token: token(&self.token_file)?,
+            ca: self.ca.clone(),
+        })
+    }
+}
+
+/// Arguments of `farm coordinator`.
+#[derive(Debug, Args)]
+pub struct CoordinatorArgs {
+    /// gRPC address.
+    #[arg(long, default_value = "127.0.0.1:7070")]
+    listen: SocketAddr,
+    /// Directory of the durable state (SQLite).
+    #[arg(long, value_name = "DIR", default_value = "farm-state")]
+    state: PathBuf,
+    /// Prometheus /metrics address.
+    #[arg(long)]
+    metrics: Option<SocketAddr>,
+    /// File holding the bearer token (default: $FARM_TOKEN).
+    #[arg(long, value_name = "FILE")]
+    token_file: Option<PathBuf>,
+    /// TLS certificate chain (PEM); with --tls-key.
+    #[arg(long, requires = "tls_key")]
+    tls_cert: Option<PathBuf>,
+    /// TLS private key (PEM).
+    #[arg(long, requires = "tls_cert")]
+    tls_key: Option<PathBuf>,
+    /// Allow a non-loopback address without a token.
+    #[arg(long)]
+    insecure: bool,
+}
+
+/// Runs `farm coordinator` until SIGINT or SIGTERM.
+pub fn coordinator(args: CoordinatorArgs) -> anyhow::Result<()> {
+    let cfg = ServerConfig {
+        listen: args.listen,
+        state_dir: args.state,
+        token: token(&args.token_file)?,
+        tls: match (args.tls_cert, args.tls_key) {
+            (Some(cert), Some(key)) => Some(TlsFiles { cert, key }),
+            _ => None,
+        },
+        metrics: args.metrics,
+        insecure: args.insecure,
+    };
+    runtime()?.block_on(async move {
+        let server = start(cfg).await?;
+        eprintln!("coordinator listening on {}", server.addr);
+        if let Some(m) = server.metrics_addr {
+            eprintln!("metrics on http://{m}/metrics");
+        }
+        shutdown_signal().await;
+        server.stop().await?;
+        Ok(())
+    })
+}
+
+async fn shutdown_signal() {
+    use tokio::signal::unix::{signal, SignalKind};
+    let mut term = match signal(SignalKind::terminate()) {
+        Ok(s) => s,
+        Err(_) => {
+            let _ = tokio::signal::ctrl_c().await;
+            return;
+        }
+    };
+    tokio::select! {
+        _ = tokio::signal::ctrl_c() => {}
+        _ = term.recv() => {}
+    }
+}
+
+/// Arguments of `farm worker`.
+#[derive(Debug, Args)]
+pub struct WorkerArgs {
+    #[command(flatten)]
+    connect: Connect,
+    /// Threads for label tasks.
+    #[arg(long, default_value_t = 1)]
+    threads: usize,
+    /// Name in the coordinator's logs.
+    #[arg(long)]
+    name: Option<String>,
+    /// Exit after the coordinator has been unreachable this many seconds.
+    #[arg(long, default_value_t = 60)]
+    give_up_s: u64,
+}
+
+/// Runs `farm worker` until SIGTERM/SIGINT (its lease is handed back).
+pub fn worker(args: WorkerArgs) -> anyhow::Result<()> {
+    let cfg = AgentConfig {
+        client: args.connect.config()?,
+        name: args
+            .name
+            .unwrap_or_else(|| format!("worker-{}", std::process::id())),
+        threads: args.threads.max(1),
+        give_up_after: Duration::from_secs(args.give_up_s),
+    };
+    runtime()?.block_on(async move {
+        let (tx, rx) = tokio::sync::watch::channel(false);
+        tokio::spawn(async move {
+            shutdown_signal().await;
+            let _ = tx.send(true);
+        });
+        let stats = agent::run(cfg, rx).await?;
+        eprintln!(
+            "worker stopped: {} completed, {} refused, {} failed, {} handed back",
+            stats.completed, stats.refused, stats.failed, stats.handed_back
+        );
+        Ok(())
+    })
+}
+
+/// Arguments of `farm submit`.
+#[derive(Debug, Args)]
+pub struct SubmitArgs {
+    /// The job spec (TOML).
+    job: PathBuf,
+    #[command(flatten)]
+    connect: Connect,
+    /// Continue an unfinished job for the same output.
+    #[arg(long)]
+    resume: bool,
+}
+
+/// Runs `farm submit`: validates locally first, then submits.
+pub fn submit(args: SubmitArgs) -> anyhow::Result<()> {
+    let text = std::fs::read_to_string(&args.job)
+        .map_err(|e| InputError(format!("{}: {e}", args.job.display())))?;
+    JobSpec::parse(&args.job.display().to_string(), &text).map_err(|e| InputError(e.to_string()))?;
+    runtime()?.block_on(async move {
+        let mut c = connect(&args.connect.config()?).await?;
+        let r = c
+            .submit(rpc::SubmitRequest {
+                spec_toml: text,
+                resume: args.resume,
+            })
+            .await
+            .map_err(rpc_err)?
+            .into_inner();
+        println!(
+            "job {} {}",
+            r.job_id,
+            if r.resumed { "resumed" } else { "submitted" }
+        );
+        Ok(())
+    })
+}
+
+fn rpc_err(s: tonic::Status) -> anyhow::Error {
+    if s.code() == tonic::Code::InvalidArgument {
+        InputError(s.message().to_string()).into()
+    } else {
+        anyhow::anyhow!("{:?}: {}", s.code(), s.message())
+    }
+}
+
+/// Arguments of `farm status`.
+#[derive(Debug, Args)]
+pub struct StatusArgs {
+    /// The job.
+    #[arg(default_value_t = 1)]
+    job: u64,
+    #[command(flatten)]
+    connect: Connect,
+    /// Keep watching until the job ends.
+    #[arg(long)]
+    watch: bool,
+}
+
+fn pb_view(s: rpc::JobStatus) -> StatusView {
+    StatusView {
+        job: s.job_id,
+        state: s.state,
+        error: s.error,
+        phases: s
+            .phases
+            .into_iter()
+            .map(|p| farm_coordinator::job::PhaseView {
+                name: p.name,
+                total: p.total,
+                done: p.done,
+                running: p.running,
+                quarantined: p.quarantined,
+                elapsed_s: p.elapsed_s,
+            })
+            .collect(),
+        workers: s.workers,
+        out: s.out,
+        summary_json: s.summary_json,
+    }
+}
+
+/// Runs `farm status`.
+pub fn status(args: StatusArgs) -> anyhow::Result<()> {
+    runtime()?.block_on(async move {
+        let mut c = connect(&args.connect.config()?).await?;
+        if !args.watch {
+            let s = pb_view(
+                c.status(rpc::StatusRequest { job_id: args.job })
+                    .await
+                    .map_err(rpc_err)?
+                    .into_inner(),
+            );
+            print_status(&s);
+            return Ok(());
+        }
+        let mut stream = c
+            .watch(rpc::WatchRequest {
+                job_id: args.job,
+                interval_ms: 250,
+            })
+            .await
+            .map_err(rpc_err)?
+            .into_inner();
+        let bars = Bars::new();
+        while let Some(s) = stream.message().await.map_err(rpc_err)? {
+            bars.update(&pb_view(s));
+        }
+        Ok(())
+    })
+}
+
+fn print_status(s: &StatusView) {
+    println!("job {}: {} ({} workers) → {}", s.job, s.state, s.workers, s.out);
+    for p in &s.phases {
+        println!(
+            "  {:<6} {:>6}/{:<6} done, {} running, {} quarantined, {:.1} s",
+            p.name, p.done, p.total, p.running, p.quarantined, p.elapsed_s
+        );
+    }
+    if !s.error.is_empty() {
+        println!("  error: {}", s.error);
+    }
+}
+
+/// Arguments of `farm cancel`.
+#[derive(Debug, Args)]
+pub struct CancelArgs {
+    /// The job.
+    job: u64,
+    #[command(flatten)]
+    connect: Connect,
+}
+
+/// Runs `farm cancel`.
+pub fn cancel(args: CancelArgs) -> anyhow::Result<()> {
+    runtime()?.block_on(async move {
+        let mut c = connect(&args.connect.config()?).await?;
+        let r = c
+            .cancel(rpc::CancelRequest { job_id: args.job })
+            .await
+            .map_err(rpc_err)?
+            .into_inner();
+        println!(
+            "job {} {}",
+            args.job,
+            if r.cancelled { "cancelled" } else { "already over" }
+        );
+        Ok(())
+    })
+}
+
+/// Progress bars per phase, with rate and ETA.
+struct Bars {
+    _multi: MultiProgress,
+    label: ProgressBar,
+    shard: ProgressBar,
+}
+
+impl Bars {
+    fn new() -> Self {
+        let multi = MultiProgress::new();
+        let style = ProgressStyle::with_template(
+            "{prefix:>7} [{bar:30}] {pos}/{len} tasks {per_sec} eta {eta} {msg}",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar())
+        .progress_chars("=> ");
+        let label = multi.add(ProgressBar::new(0).with_style(style.clone()).with_prefix("label"));
+        let shard = multi.add(ProgressBar::new(0).with_style(style).with_prefix("render"));
+        Bars {
+            _multi: multi,
+            label,
+            shard,
+        }
+    }
+
+    fn update(&self, s: &StatusView) {
+        for (p, bar) in s.phases.iter().zip([&self.label, &self.shard]) {
+            bar.set_length(p.total);
+            bar.set_position(p.done);
+            bar.set_message(format!(
+                "{} running, {} quarantined, {} workers",
+                p.running, p.quarantined, s.workers
+            ));
+        }
+        if matches!(s.state.as_str(), "finished" | "failed" | "cancelled") {
+            self.label.finish();
+            self.shard.finish();
+        }
+    }
+}
+
+/// Arguments of `farm local`.
+#[derive(Debug, Args)]
+pub struct LocalArgs {
+    /// Preset job: smoke, demo or thesis.
+    #[arg(long, conflicts_with = "job")]
+    preset: Option<String>,
+    /// A job spec (TOML) instead of a preset.
+    #[arg(long, value_name = "JOB.toml")]
+    job: Option<PathBuf>,
+    /// Output directory (overrides the spec's `out`).
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+    /// Job seed (overrides the spec's).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Worker processes (default: one per core).
+    #[arg(long)]
+    workers: Option<usize>,
+    /// Threads per worker for label tasks.
+    #[arg(long, default_value_t = 1)]
+    threads: usize,
+    /// Continue the unfinished job recorded in the output directory.
+    #[arg(long)]
+    resume: bool,
+    /// Print the final summary as JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Runs `farm local`.
+pub fn local(args: LocalArgs) -> anyhow::Result<()> {
+    let mut spec = match (&args.job, &args.preset) {
+        (Some(file), _) => JobSpec::read(file).map_err(|e| InputError(e.to_string()))?,
+        (None, preset) => {
+            let out = args
+                .out
+                .clone()
+                .ok_or_else(|| InputError("farm local --preset needs --out DIR".into()))?;
+            JobSpec::preset(preset.as_deref().unwrap_or("demo"), &out)
+                .map_err(|e| InputError(e.to_string()))?
+        }
+    };
+    if let Some(out) = &args.out {
+        spec.out = out.clone();
+    }
+    if let Some(seed) = args.seed {
+        spec.generation.seed = seed;
+    }
+    let workers = args
+        .workers
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    if workers == 0 || workers > 256 {
+        return Err(InputError("--workers: expected 1 to 256".into()).into());
+    }
+    let out = spec.out.clone();
+    let cfg = LocalConfig {
+        spec,
+        workers,
+        threads: args.threads,
+        resume: args.resume,
+        exe: std::env::current_exe()?,
+    };
+    let bars = Bars::new();
+    let outcome = runtime()?
+        .block_on(run_local(cfg, |s| bars.update(s), async {
+            let _ = tokio::signal::ctrl_c().await;
+        }))
+        .map_err(|e| match e {
+            farm_coordinator::CoordError::Spec { .. } => InputError(e.to_string()).into(),
+            e => anyhow::Error::from(e),
+        })?;
+    drop(bars);
+    match outcome {
+        LocalOutcome::Finished {
+            manifest,
+            elapsed,
+            phases,
+        } => {
+            if args.json {
+                println!("{}", serde_json::to_string_pretty(&*manifest)?);
+                return Ok(());
+            }
+            print_summary(&manifest, elapsed, &phases, &out);
+            Ok(())
+        }
+        LocalOutcome::Interrupted => {
+            eprintln!(
+                "stopped: leases handed back, nothing half-published; finish with the same command and --resume"
+            );
+            Err(anyhow::anyhow!("interrupted"))
+        }
+        LocalOutcome::Failed(e) => Err(anyhow::anyhow!("job failed: {e}")),
+    }
+}
+
+fn print_summary(m: &farm_dataset::Manifest, elapsed: Duration, phases: &[(String, f64)], out: &std::path::Path) {
+    let scenes: u64 = m
+        .labelling
+        .get("kinds")
+        .and_then(|k| k.as_object())
+        .map_or(0, |k| k.values().filter_map(|v| v.get("scenes")?.as_u64()).sum());
+    println!(
+        "{:<6} {:>7} {:>10} {:>8} {:>7} {:>11}",
+        "split", "scenes", "scenarios", "stable", "shards", "bytes/scen"
+    );
+    for (name, s) in &m.splits {
+        let bytes: u64 = s.shards.iter().map(|x| x.bytes).sum();
+        let frac = if s.scenarios > 0 {
+            100.0 * s.positives as f64 / s.scenarios as f64
+        } else {
+            0.0
+        };
+        println!(
+            "{:<6} {:>7} {:>10} {:>7.1}% {:>7} {:>11}",
+            name,
+            s.scenes,
+            s.scenarios,
+            frac,
+            s.shards.len(),
+            bytes.checked_div(s.scenarios).unwrap_or(0)
+        );
+    }
+    let secs = elapsed.as_secs_f64();
+    let phase_text: Vec<String> = phases.iter().map(|(n, s)| format!("{n} {s:.1} s")).collect();
+    println!(
+        "{scenes} scenes, {} scenarios in {secs:.1} s ({:.1} scenarios/s; {})",
+        m.total_scenarios,
+        m.total_scenarios as f64 / secs.max(1e-9),
+        phase_text.join(", ")
+    );
+    if !m.quarantined.is_empty() {
+        println!("quarantined ({}):", m.quarantined.len());
+        for q in &m.quarantined {
+            println!("  {q}");
+        }
+    }
+    println!("dataset: {}", out.display());
+}
