@@ -44,7 +44,10 @@ pub struct AgentStats {
     pub handed_back: u64,
 }
 
-type Job = (TaskDoc, oneshot::Sender<std::result::Result<Vec<u8>, String>>);
+type Job = (
+    TaskDoc,
+    oneshot::Sender<std::result::Result<Vec<u8>, String>>,
+);
 
 /// The executor thread: owns the renderer, runs one task at a time.
 fn executor(threads: usize) -> std_mpsc::Sender<Job> {
@@ -128,7 +131,10 @@ async fn register(client: &mut Client, cfg: &AgentConfig) -> Result<(u64, Durati
         .map_err(|s| CoordError::Server(format!("register: {}", s.message())))?
         .into_inner();
     info!(worker = reg.worker_id, name = %cfg.name, "registered");
-    Ok((reg.worker_id, Duration::from_millis(reg.heartbeat_ms.clamp(100, 60_000))))
+    Ok((
+        reg.worker_id,
+        Duration::from_millis(reg.heartbeat_ms.clamp(100, 60_000)),
+    ))
 }
 
 /// Runs until `stop` turns true or the coordinator stays unreachable for `give_up_after`.
@@ -150,7 +156,17 @@ pub async fn run(cfg: AgentConfig, mut stop: watch::Receiver<bool>) -> Result<Ag
             Ok(r) => {
                 unreachable_since = None;
                 if let Some(l) = r.into_inner().lease {
-                    if !one_task(&mut client, worker_id, beat, &exec, &mut stop, l, &mut stats).await {
+                    if !one_task(
+                        &mut client,
+                        worker_id,
+                        beat,
+                        &exec,
+                        &mut stop,
+                        l,
+                        &mut stats,
+                    )
+                    .await
+                    {
                         return Ok(stats);
                     }
                 }
@@ -197,7 +213,9 @@ async fn one_task(
         Ok(d) => d,
         Err(e) => {
             stats.failed += 1;
-            let _ = client.fail(fail(format!("task document: {e}"), false)).await;
+            let _ = client
+                .fail(fail(format!("task document: {e}"), false))
+                .await;
             return true;
         }
     };

@@ -116,7 +116,12 @@ impl Coordinator {
             let rows = store.tasks(row.id)?;
             let committed = rows.iter().filter(|r| r.state == "done").count();
             let job = Job::new(row.id, spec, generation, &rows, now)?;
-            info!(job = row.id, committed, state = job.state.name(), "resumed job");
+            info!(
+                job = row.id,
+                committed,
+                state = job.state.name(),
+                "resumed job"
+            );
             jobs.insert(row.id, job);
         }
         let mut c = Coordinator {
@@ -157,7 +162,10 @@ impl Coordinator {
             ));
         }
         if name.len() > 256 || threads > 4096 {
-            return Err(CoordError::request("name", "expected a name of at most 256 bytes and at most 4096 threads"));
+            return Err(CoordError::request(
+                "name",
+                "expected a name of at most 256 bytes and at most 4096 threads",
+            ));
         }
         self.next_worker += 1;
         let id = WorkerId(self.next_worker);
@@ -183,7 +191,10 @@ impl Coordinator {
             }
             None => Err(CoordError::request(
                 "worker_id",
-                format!("unknown worker {} (register first; the coordinator may have restarted)", worker.0),
+                format!(
+                    "unknown worker {} (register first; the coordinator may have restarted)",
+                    worker.0
+                ),
             )),
         }
     }
@@ -211,7 +222,9 @@ impl Coordinator {
         }
         spec.check_output()?;
         let toml = spec.to_toml()?;
-        let id = self.store.insert_job(&toml, &spec.out.display().to_string())?;
+        let id = self
+            .store
+            .insert_job(&toml, &spec.out.display().to_string())?;
         let job = Job::new(id, spec, self.generation, &[], self.now())?;
         info!(job = id, out = %job.spec.out.display(), tasks = job.table.counts().0, "job submitted");
         self.jobs.insert(id, job);
@@ -306,11 +319,18 @@ impl Coordinator {
         self.jobs
             .values_mut()
             .find(|j| j.table.get(task).is_some() && !j.state.is_terminal())
-            .ok_or_else(|| CoordError::request("task_id", format!("no running job has task {}", task.0)))
+            .ok_or_else(|| {
+                CoordError::request("task_id", format!("no running job has task {}", task.0))
+            })
     }
 
     /// Extends a lease; `Ok(None)` tells the worker to stop.
-    pub fn heartbeat(&mut self, worker: WorkerId, task: TaskId, lease: LeaseId) -> Result<Option<u64>> {
+    pub fn heartbeat(
+        &mut self,
+        worker: WorkerId,
+        task: TaskId,
+        lease: LeaseId,
+    ) -> Result<Option<u64>> {
         self.seen(worker)?;
         let now = self.now();
         let Ok(job) = self.find_task(task) else {
@@ -367,7 +387,14 @@ impl Coordinator {
     }
 
     /// A failure report or a hand-back.
-    pub fn fail(&mut self, worker: WorkerId, task: TaskId, lease: LeaseId, error: &str, handed_back: bool) -> Result<()> {
+    pub fn fail(
+        &mut self,
+        worker: WorkerId,
+        task: TaskId,
+        lease: LeaseId,
+        error: &str,
+        handed_back: bool,
+    ) -> Result<()> {
         self.seen(worker)?;
         let now = self.now();
         let Ok(job) = self.find_task(task) else {
@@ -432,7 +459,14 @@ impl Coordinator {
             .values()
             .map(|j| {
                 let (total, done, leased, q) = j.table.counts();
-                (j.id, j.state.name(), total - done - leased - q, leased, done, q)
+                (
+                    j.id,
+                    j.state.name(),
+                    total - done - leased - q,
+                    leased,
+                    done,
+                    q,
+                )
             })
             .collect()
     }

@@ -30,13 +30,12 @@ pub enum CoordError {
         message: String,
     },
     /// Filesystem work on the job's output failed.
-    #[error("{path}: {source}")]
+    #[error("{path}: {cause}")]
     Io {
         /// The file.
         path: String,
-        /// The cause.
-        #[source]
-        source: std::io::Error,
+        /// The cause (in the message, not the chain: it would print twice).
+        cause: std::io::Error,
     },
     /// Planning or assembling the dataset failed.
     #[error(transparent)]
@@ -58,9 +57,9 @@ impl CoordError {
     }
 
     pub(crate) fn io(path: &std::path::Path) -> impl Fn(std::io::Error) -> CoordError + '_ {
-        move |source| CoordError::Io {
+        move |cause| CoordError::Io {
             path: path.display().to_string(),
-            source,
+            cause,
         }
     }
 }

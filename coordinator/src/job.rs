@@ -47,7 +47,10 @@ impl JobState {
 
     /// True when no more work will happen.
     pub fn is_terminal(&self) -> bool {
-        matches!(self, JobState::Finished | JobState::Failed(_) | JobState::Cancelled)
+        matches!(
+            self,
+            JobState::Finished | JobState::Failed(_) | JobState::Cancelled
+        )
     }
 }
 
@@ -99,7 +102,13 @@ const SHARD_TASK_BASE: u64 = 1 << 32;
 
 impl Job {
     /// A new job, or one rebuilt from its committed task rows.
-    pub fn new(id: u64, spec: JobSpec, generation: u64, rows: &[TaskRow], now_ms: u64) -> Result<Self> {
+    pub fn new(
+        id: u64,
+        spec: JobSpec,
+        generation: u64,
+        rows: &[TaskRow],
+        now_ms: u64,
+    ) -> Result<Self> {
         let lease_ms = (spec.tasks.lease_s * 1000.0) as u64;
         let mut job = Job {
             id,
@@ -130,7 +139,12 @@ impl Job {
         }
         job.advance(now_ms)?;
         if job.state == JobState::Rendering {
-            let ids: Vec<TaskId> = job.work.keys().filter(|t| t.0 >= SHARD_TASK_BASE).copied().collect();
+            let ids: Vec<TaskId> = job
+                .work
+                .keys()
+                .filter(|t| t.0 >= SHARD_TASK_BASE)
+                .copied()
+                .collect();
             for id in ids {
                 job.restore(id, rows.get(&id.0).copied())?;
             }
@@ -182,7 +196,8 @@ impl Job {
             },
         };
         let is_label = matches!(work, Work::Label { .. });
-        let bytes = serde_json::to_vec(&doc).map_err(|e| CoordError::request("payload", e.to_string()))?;
+        let bytes =
+            serde_json::to_vec(&doc).map_err(|e| CoordError::request("payload", e.to_string()))?;
         Ok((is_label, bytes))
     }
 
@@ -217,7 +232,10 @@ impl Job {
                     let e: ShardEntry = serde_json::from_slice(result)
                         .map_err(|e| bad(format!("not a shard entry: {e}")))?;
                     if e.path != task.path {
-                        return Err(bad(format!("recorded shard {} is not {}", e.path, task.path)));
+                        return Err(bad(format!(
+                            "recorded shard {} is not {}",
+                            e.path, task.path
+                        )));
                     }
                     e
                 };
@@ -235,8 +253,9 @@ impl Job {
         let stored = match self.work.get(&id) {
             Some(Work::Shard(task)) => {
                 let task = (**task).clone();
-                let r: ShardResult = serde_json::from_slice(result)
-                    .map_err(|e| CoordError::request("result", format!("not a shard result: {e}")))?;
+                let r: ShardResult = serde_json::from_slice(result).map_err(|e| {
+                    CoordError::request("result", format!("not a shard result: {e}"))
+                })?;
                 let entry = self.publish_shard(&task, lease, &r)?;
                 let bytes = serde_json::to_vec(&entry)
                     .map_err(|e| CoordError::request("result", e.to_string()))?;
@@ -257,16 +276,28 @@ impl Job {
         })
     }
 
-    fn publish_shard(&self, task: &ShardTask, lease: LeaseId, r: &ShardResult) -> Result<ShardEntry> {
+    fn publish_shard(
+        &self,
+        task: &ShardTask,
+        lease: LeaseId,
+        r: &ShardResult,
+    ) -> Result<ShardEntry> {
         let tmp = self.temp_path(task, lease);
         let bad = |m: String| CoordError::request("result", format!("{}: {m}", tmp.display()));
         let meta = std::fs::metadata(&tmp).map_err(|e| bad(format!("not found: {e}")))?;
         if meta.len() != r.bytes {
-            return Err(bad(format!("{} bytes on disk, the worker reports {}", meta.len(), r.bytes)));
+            return Err(bad(format!(
+                "{} bytes on disk, the worker reports {}",
+                meta.len(),
+                r.bytes
+            )));
         }
         let sha = sha256_file(&tmp)?;
         if sha != r.sha256 {
-            return Err(bad(format!("sha256 {sha}, the worker reports {}", r.sha256)));
+            return Err(bad(format!(
+                "sha256 {sha}, the worker reports {}",
+                r.sha256
+            )));
         }
         if r.scenarios != task.scenarios() as u64 {
             return Err(bad(format!(
@@ -315,7 +346,10 @@ impl Job {
         for outcomes in self.outcomes.values() {
             for o in outcomes {
                 summary.add(o);
-                if let SceneOutcome::Labelled { scene, scenarios, .. } = o {
+                if let SceneOutcome::Labelled {
+                    scene, scenarios, ..
+                } = o
+                {
                     scenes.insert(scene.id, (scene.clone(), scenarios.clone()));
                 }
             }
@@ -374,7 +408,13 @@ impl Job {
         }
         let splits = ds::split_entries(split_plan, &shards);
         let spec_json = ds::spec_json(&self.spec.generation)?;
-        let m = assemble(&spec_json, splits, &summary, split_plan.max_gap_pp, self.quarantined());
+        let m = assemble(
+            &spec_json,
+            splits,
+            &summary,
+            split_plan.max_gap_pp,
+            self.quarantined(),
+        );
         // Temporary files of abandoned attempts (killed or partitioned workers) go before the
         // dataset is declared finished; none was ever visible under a final name.
         for split in Split::ALL {
@@ -398,7 +438,11 @@ impl Job {
                 name: (*name).into(),
                 ..PhaseView::default()
             };
-            for t in self.table.tasks().filter(|t| (t.id.0 >= SHARD_TASK_BASE) == (k == 1)) {
+            for t in self
+                .table
+                .tasks()
+                .filter(|t| (t.id.0 >= SHARD_TASK_BASE) == (k == 1))
+            {
                 v.total += 1;
                 match t.state {
                     TaskState::Done => v.done += 1,

@@ -95,10 +95,13 @@ pub async fn run_local(
     stop: impl std::future::Future<Output = ()>,
 ) -> Result<LocalOutcome> {
     let started = Instant::now();
+    cfg.spec.check_output()?;
     let state_dir = cfg.spec.out.join(".farm");
     let token = random_token();
     let server = start(ServerConfig {
-        listen: "127.0.0.1:0".parse().map_err(|_| CoordError::Server("addr".into()))?,
+        listen: "127.0.0.1:0"
+            .parse()
+            .map_err(|_| CoordError::Server("addr".into()))?,
         state_dir,
         token: Some(token.clone()),
         tls: None,
@@ -113,7 +116,9 @@ pub async fn run_local(
     };
     let (job, resumed) = match submitted {
         Ok(x) => x,
-        Err(CoordError::Spec { field, message, .. }) if field == "out" && message.contains("unfinished") => {
+        Err(CoordError::Spec { field, message, .. })
+            if field == "out" && message.contains("unfinished") =>
+        {
             server.stop().await?;
             return Err(CoordError::Spec {
                 path: "--out".into(),
@@ -130,6 +135,8 @@ pub async fn run_local(
     let endpoint = format!("http://{}", server.addr);
     let mut children = Vec::new();
     for k in 0..cfg.workers.max(1) {
+        let log_path = cfg.spec.out.join(".farm").join(format!("worker-{k}.log"));
+        let log = std::fs::File::create(&log_path).map_err(CoordError::io(&log_path))?;
         let child = Command::new(&cfg.exe)
             .args([
                 "worker",
@@ -142,6 +149,8 @@ pub async fn run_local(
             ])
             .env("FARM_TOKEN", &token)
             .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(log)
             .kill_on_drop(true)
             .spawn()
             .map_err(|e| CoordError::Server(format!("cannot start {}: {e}", cfg.exe.display())))?;
@@ -167,7 +176,10 @@ pub async fn run_local(
     }
     let phases = {
         let v = lock(&core)?.status(job)?;
-        v.phases.iter().map(|p| (p.name.clone(), p.elapsed_s)).collect()
+        v.phases
+            .iter()
+            .map(|p| (p.name.clone(), p.elapsed_s))
+            .collect()
     };
     server.stop().await?;
     if interrupted {

@@ -88,9 +88,19 @@ fn check_token(token: &Option<String>, req: &Request<()>) -> std::result::Result
         .and_then(|v| v.strip_prefix("Bearer "));
     // Constant-time comparison: the token is a secret.
     match given {
-        Some(g) if g.len() == want.len() && g.bytes().zip(want.bytes()).fold(0u8, |a, (x, y)| a | (x ^ y)) == 0 => Ok(()),
+        Some(g)
+            if g.len() == want.len()
+                && g.bytes()
+                    .zip(want.bytes())
+                    .fold(0u8, |a, (x, y)| a | (x ^ y))
+                    == 0 =>
+        {
+            Ok(())
+        }
         Some(_) => Err(Status::unauthenticated("wrong token")),
-        None => Err(Status::unauthenticated("missing authorization: Bearer <token>")),
+        None => Err(Status::unauthenticated(
+            "missing authorization: Bearer <token>",
+        )),
     }
 }
 
@@ -121,14 +131,13 @@ pub async fn start_with_clock(cfg: ServerConfig, clock: Arc<dyn Clock>) -> Resul
     let server = CoordinatorServer::new(Service::new(core.clone(), notify.clone()))
         .max_decoding_message_size(MAX_MESSAGE_BYTES)
         .max_encoding_message_size(MAX_MESSAGE_BYTES);
-    let svc = tonic::service::interceptor::InterceptedService::new(server, move |req: Request<()>| {
-        check_token(&token, &req)?;
-        Ok(req)
-    });
+    let svc =
+        tonic::service::interceptor::InterceptedService::new(server, move |req: Request<()>| {
+            check_token(&token, &req)?;
+            Ok(req)
+        });
     let (reporter, health) = tonic_health::server::health_reporter();
-    reporter
-        .set_serving::<CoordinatorServer<Service>>()
-        .await;
+    reporter.set_serving::<CoordinatorServer<Service>>().await;
 
     let mut builder = Server::builder();
     if let Some(tls) = &cfg.tls {
@@ -189,23 +198,60 @@ pub fn metrics_text(c: &Coordinator) -> String {
     let k = &c.counters;
     let mut s = String::new();
     let mut counter = |name: &str, help: &str, v: u64| {
-        s.push_str(&format!("# HELP farm_{name} {help}\n# TYPE farm_{name} counter\nfarm_{name} {v}\n"));
+        s.push_str(&format!(
+            "# HELP farm_{name} {help}\n# TYPE farm_{name} counter\nfarm_{name} {v}\n"
+        ));
     };
     counter("leases_total", "Leases granted.", k.leases);
-    counter("completions_total", "Task completions committed.", k.completed);
-    counter("completions_refused_total", "Completions refused (stale lease or bad result).", k.refused);
-    counter("task_failures_total", "Task failures reported by workers.", k.failures);
+    counter(
+        "completions_total",
+        "Task completions committed.",
+        k.completed,
+    );
+    counter(
+        "completions_refused_total",
+        "Completions refused (stale lease or bad result).",
+        k.refused,
+    );
+    counter(
+        "task_failures_total",
+        "Task failures reported by workers.",
+        k.failures,
+    );
     counter("leases_expired_total", "Leases that expired.", k.expired);
-    counter("leases_handed_back_total", "Leases handed back by stopping workers.", k.handed_back);
-    counter("tasks_quarantined_total", "Tasks quarantined after repeated failures.", k.quarantined);
-    counter("workers_registered_total", "Worker registrations.", k.registered);
-    counter("registrations_refused_total", "Registrations refused (protocol version).", k.refused_registrations);
+    counter(
+        "leases_handed_back_total",
+        "Leases handed back by stopping workers.",
+        k.handed_back,
+    );
+    counter(
+        "tasks_quarantined_total",
+        "Tasks quarantined after repeated failures.",
+        k.quarantined,
+    );
+    counter(
+        "workers_registered_total",
+        "Worker registrations.",
+        k.registered,
+    );
+    counter(
+        "registrations_refused_total",
+        "Registrations refused (protocol version).",
+        k.refused_registrations,
+    );
     s.push_str("# HELP farm_generation Coordinator restarts on this state.\n# TYPE farm_generation gauge\n");
     s.push_str(&format!("farm_generation {}\n", c.generation()));
     s.push_str("# HELP farm_tasks Tasks by job and state.\n# TYPE farm_tasks gauge\n");
     for (job, state, pending, leased, done, q) in c.gauges() {
-        for (st, v) in [("pending", pending), ("leased", leased), ("done", done), ("quarantined", q)] {
-            s.push_str(&format!("farm_tasks{{job=\"{job}\",job_state=\"{state}\",state=\"{st}\"}} {v}\n"));
+        for (st, v) in [
+            ("pending", pending),
+            ("leased", leased),
+            ("done", done),
+            ("quarantined", q),
+        ] {
+            s.push_str(&format!(
+                "farm_tasks{{job=\"{job}\",job_state=\"{state}\",state=\"{st}\"}} {v}\n"
+            ));
         }
     }
     s

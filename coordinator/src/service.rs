@@ -42,7 +42,9 @@ impl Service {
 /// Maps an error to the gRPC status a client can act on.
 pub fn status_of(e: CoordError) -> Status {
     match &e {
-        CoordError::Spec { .. } | CoordError::Request { .. } => Status::invalid_argument(e.to_string()),
+        CoordError::Spec { .. } | CoordError::Request { .. } => {
+            Status::invalid_argument(e.to_string())
+        }
         CoordError::Worker(w) if w.is_input_error() => Status::invalid_argument(e.to_string()),
         _ => Status::internal(e.to_string()),
     }
@@ -102,7 +104,10 @@ impl coordinator_server::Coordinator for Service {
         let until = tokio::time::Instant::now() + wait;
         loop {
             let notified = self.notify.notified();
-            let got = self.core()?.lease(WorkerId(r.worker_id)).map_err(status_of)?;
+            let got = self
+                .core()?
+                .lease(WorkerId(r.worker_id))
+                .map_err(status_of)?;
             if let Some(l) = got {
                 let kind = if l.is_label {
                     rpc::TaskKind::Label
@@ -172,7 +177,10 @@ impl coordinator_server::Coordinator for Service {
         }))
     }
 
-    async fn fail(&self, req: Request<rpc::FailRequest>) -> Result<Response<rpc::FailResponse>, Status> {
+    async fn fail(
+        &self,
+        req: Request<rpc::FailRequest>,
+    ) -> Result<Response<rpc::FailResponse>, Status> {
         let r = req.into_inner();
         if r.error.len() > 64 * 1024 {
             return Err(Status::invalid_argument("error: longer than 64 KiB"));
@@ -201,7 +209,10 @@ impl coordinator_server::Coordinator for Service {
         Ok(Response::new(rpc::SubmitResponse { job_id, resumed }))
     }
 
-    async fn status(&self, req: Request<rpc::StatusRequest>) -> Result<Response<rpc::JobStatus>, Status> {
+    async fn status(
+        &self,
+        req: Request<rpc::StatusRequest>,
+    ) -> Result<Response<rpc::JobStatus>, Status> {
         let r = req.into_inner();
         let v = self.core()?.status(r.job_id).map_err(status_of)?;
         Ok(Response::new(view_to_pb(v)))
@@ -209,7 +220,10 @@ impl coordinator_server::Coordinator for Service {
 
     type WatchStream = Pin<Box<dyn Stream<Item = Result<rpc::JobStatus, Status>> + Send + 'static>>;
 
-    async fn watch(&self, req: Request<rpc::WatchRequest>) -> Result<Response<Self::WatchStream>, Status> {
+    async fn watch(
+        &self,
+        req: Request<rpc::WatchRequest>,
+    ) -> Result<Response<Self::WatchStream>, Status> {
         let r = req.into_inner();
         let first = self.core()?.status(r.job_id).map_err(status_of)?;
         let interval = Duration::from_millis(r.interval_ms.clamp(50, 60_000));
@@ -246,10 +260,15 @@ impl coordinator_server::Coordinator for Service {
                 }
             }
         });
-        Ok(Response::new(Box::pin(tokio_stream::wrappers::ReceiverStream::new(rx))))
+        Ok(Response::new(Box::pin(
+            tokio_stream::wrappers::ReceiverStream::new(rx),
+        )))
     }
 
-    async fn cancel(&self, req: Request<rpc::CancelRequest>) -> Result<Response<rpc::CancelResponse>, Status> {
+    async fn cancel(
+        &self,
+        req: Request<rpc::CancelRequest>,
+    ) -> Result<Response<rpc::CancelResponse>, Status> {
         let r = req.into_inner();
         let cancelled = self.core()?.cancel(r.job_id).map_err(status_of)?;
         self.notify.notify_waiters();

@@ -37,7 +37,7 @@ pub struct ShardSettings {
 impl Default for ShardSettings {
     fn default() -> Self {
         ShardSettings {
-            scenarios_per_shard: 256,
+            scenarios_per_shard: 64,
             target_mib: 128,
         }
     }
@@ -130,7 +130,11 @@ impl JobSpec {
                 .map_err(|e| spec_err(path, "generation", e.to_string()))?;
             merge(&mut base, over);
             generation = serde_path_to_error::deserialize(base).map_err(|e| {
-                spec_err(path, &format!("generation.{}", e.path()), e.inner().to_string())
+                spec_err(
+                    path,
+                    &format!("generation.{}", e.path()),
+                    e.inner().to_string(),
+                )
             })?;
         }
         if let Some(seed) = raw.seed {
@@ -146,13 +150,21 @@ impl JobSpec {
             .validate()
             .map_err(|e| spec_err(path, "split", e.to_string()))?;
         if raw.shards.scenarios_per_shard == 0 {
-            return Err(spec_err(path, "shards.scenarios_per_shard", "expected at least 1"));
+            return Err(spec_err(
+                path,
+                "shards.scenarios_per_shard",
+                "expected at least 1",
+            ));
         }
         if raw.shards.target_mib == 0 {
             return Err(spec_err(path, "shards.target_mib", "expected at least 1"));
         }
         if raw.tasks.scenes_per_task == 0 {
-            return Err(spec_err(path, "tasks.scenes_per_task", "expected at least 1"));
+            return Err(spec_err(
+                path,
+                "tasks.scenes_per_task",
+                "expected at least 1",
+            ));
         }
         if !(raw.tasks.lease_s.is_finite() && raw.tasks.lease_s >= 0.1) {
             return Err(spec_err(path, "tasks.lease_s", "expected at least 0.1 s"));
@@ -199,15 +211,21 @@ impl JobSpec {
             shards: &self.shards,
             tasks: &self.tasks,
         };
-        let body = toml::to_string(&rest).map_err(|e| spec_err("<spec>", "<toml>", e.to_string()))?;
+        let body =
+            toml::to_string(&rest).map_err(|e| spec_err("<spec>", "<toml>", e.to_string()))?;
         Ok(format!("out = {out}\n{body}"))
     }
 
     /// Checks the output can be written (creates it) and holds no finished dataset.
     pub fn check_output(&self) -> Result<()> {
         let out = &self.out;
-        std::fs::create_dir_all(out)
-            .map_err(|e| spec_err("<spec>", "out", format!("{}: cannot create: {e}", out.display())))?;
+        std::fs::create_dir_all(out).map_err(|e| {
+            spec_err(
+                "<spec>",
+                "out",
+                format!("{}: cannot create: {e}", out.display()),
+            )
+        })?;
         if out.join(farm_dataset::MANIFEST_NAME).exists() {
             return Err(spec_err(
                 "<spec>",
@@ -216,8 +234,13 @@ impl JobSpec {
             ));
         }
         let probe = out.join(".farm-write-probe");
-        std::fs::write(&probe, b"")
-            .map_err(|e| spec_err("<spec>", "out", format!("{}: not writable: {e}", out.display())))?;
+        std::fs::write(&probe, b"").map_err(|e| {
+            spec_err(
+                "<spec>",
+                "out",
+                format!("{}: not writable: {e}", out.display()),
+            )
+        })?;
         let _ = std::fs::remove_file(&probe);
         Ok(())
     }
@@ -290,10 +313,22 @@ mod tests {
     fn bad_specs_name_the_field() {
         let cases = [
             ("out = \"x\"\nbogus = 1\n", "bogus"),
-            ("out = \"x\"\n[generation]\npyramid = { params = [1], scenes_per_param = 1 }\n", "pyramid"),
-            ("out = \"x\"\n[generation.tower]\nscenes_per_param = -3\nparams = [1]\n", "generation.tower.scenes_per_param"),
-            ("out = \"x\"\n[split]\nfractions = [0.9, 0.2, 0.1]\n", "split"),
-            ("out = \"x\"\n[shards]\nscenarios_per_shard = 0\n", "shards.scenarios_per_shard"),
+            (
+                "out = \"x\"\n[generation]\npyramid = { params = [1], scenes_per_param = 1 }\n",
+                "pyramid",
+            ),
+            (
+                "out = \"x\"\n[generation.tower]\nscenes_per_param = -3\nparams = [1]\n",
+                "generation.tower.scenes_per_param",
+            ),
+            (
+                "out = \"x\"\n[split]\nfractions = [0.9, 0.2, 0.1]\n",
+                "split",
+            ),
+            (
+                "out = \"x\"\n[shards]\nscenarios_per_shard = 0\n",
+                "shards.scenarios_per_shard",
+            ),
             ("out = \"x\"\npreset = \"huge\"\n", "preset"),
             ("preset = \"demo\"\n", "out"),
             ("out = \"x\"\n[tasks]\nlease_s = -1.0\n", "tasks.lease_s"),
@@ -301,7 +336,10 @@ mod tests {
         ];
         for (text, field) in cases {
             let e = err(text);
-            assert!(e.starts_with("job.toml: ") && e.contains(field), "{text:?}: {e}");
+            assert!(
+                e.starts_with("job.toml: ") && e.contains(field),
+                "{text:?}: {e}"
+            );
         }
     }
 

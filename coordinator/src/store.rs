@@ -81,7 +81,9 @@ impl Store {
     pub fn bump_generation(&self) -> Result<u64> {
         let cur: Option<String> = self
             .conn
-            .query_row("SELECT value FROM meta WHERE key = 'generation'", [], |r| r.get(0))
+            .query_row("SELECT value FROM meta WHERE key = 'generation'", [], |r| {
+                r.get(0)
+            })
             .optional()
             .map_err(|e| self.err(e))?;
         let next = cur.and_then(|v| v.parse::<u64>().ok()).unwrap_or(0) + 1;
@@ -219,6 +221,9 @@ mod tests {
         assert_eq!(jobs.len(), 1);
         let t = s.tasks(jobs[0].id).unwrap();
         assert_eq!(t.len(), 1);
-        assert_eq!((t[0].task, t[0].state.as_str(), t[0].failures), (3, "done", 1));
+        assert_eq!(
+            (t[0].task, t[0].state.as_str(), t[0].failures),
+            (3, "done", 1)
+        );
     }
 }

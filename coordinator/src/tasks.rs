@@ -210,10 +210,7 @@ impl TaskTable {
         if self.cancelled {
             return Err(Refusal::Cancelled);
         }
-        let t = self
-            .tasks
-            .get(&task)
-            .ok_or(Refusal::UnknownTask(task.0))?;
+        let t = self.tasks.get(&task).ok_or(Refusal::UnknownTask(task.0))?;
         match t.state {
             TaskState::Leased {
                 lease: l,
@@ -317,11 +314,18 @@ mod tests {
         let clock = FakeClock::default();
         let mut t = table(1);
         let g = t.lease(W1, clock.now_ms()).unwrap();
-        assert_eq!(t.lease(W2, clock.now_ms()), None, "one task, already leased");
+        assert_eq!(
+            t.lease(W2, clock.now_ms()),
+            None,
+            "one task, already leased"
+        );
         clock.advance(999);
         t.heartbeat(g.task, g.lease, clock.now_ms()).unwrap();
         clock.advance(999);
-        assert!(t.lease(W2, clock.now_ms()).is_none(), "heartbeat extended it");
+        assert!(
+            t.lease(W2, clock.now_ms()).is_none(),
+            "heartbeat extended it"
+        );
         clock.advance(2);
         let g2 = t.lease(W2, clock.now_ms()).expect("expired lease requeued");
         assert_eq!(g2.task, g.task);
@@ -342,14 +346,25 @@ mod tests {
         for round in 1..=3 {
             let g = t.lease(W1, clock.now_ms()).unwrap();
             assert_eq!(g.task, TaskId(0));
-            let out = t.fail(g.task, g.lease, "boom", false, clock.now_ms()).unwrap();
-            let want = if round < 3 { FailOutcome::Requeued } else { FailOutcome::Quarantined };
+            let out = t
+                .fail(g.task, g.lease, "boom", false, clock.now_ms())
+                .unwrap();
+            let want = if round < 3 {
+                FailOutcome::Requeued
+            } else {
+                FailOutcome::Quarantined
+            };
             assert_eq!(out, want);
         }
         let g = t.lease(W1, clock.now_ms()).unwrap();
-        assert_eq!(g.task, TaskId(1), "the quarantined task is not leased again");
+        assert_eq!(
+            g.task,
+            TaskId(1),
+            "the quarantined task is not leased again"
+        );
         // A hand-back does not count as a failure.
-        t.fail(g.task, g.lease, "shutdown", true, clock.now_ms()).unwrap();
+        t.fail(g.task, g.lease, "shutdown", true, clock.now_ms())
+            .unwrap();
         assert_eq!(t.get(TaskId(1)).unwrap().failures, 0);
         let g = t.lease(W2, clock.now_ms()).unwrap();
         t.complete(g.task, g.lease, clock.now_ms()).unwrap();
@@ -362,7 +377,10 @@ mod tests {
             clock.advance(1001);
         }
         t.expire(clock.now_ms());
-        assert!(matches!(t.get(TaskId(0)).unwrap().state, TaskState::Quarantined { .. }));
+        assert!(matches!(
+            t.get(TaskId(0)).unwrap().state,
+            TaskState::Quarantined { .. }
+        ));
     }
 
     #[test]
@@ -372,7 +390,10 @@ mod tests {
         let g = t.lease(W1, clock.now_ms()).unwrap();
         t.cancel();
         assert!(t.lease(W2, clock.now_ms()).is_none());
-        assert_eq!(t.complete(g.task, g.lease, clock.now_ms()), Err(Refusal::Cancelled));
+        assert_eq!(
+            t.complete(g.task, g.lease, clock.now_ms()),
+            Err(Refusal::Cancelled)
+        );
         assert!(t.heartbeat(g.task, g.lease, clock.now_ms()).is_err());
     }
 

@@ -4,13 +4,12 @@
 #[derive(Debug, thiserror::Error)]
 pub enum DatasetError {
     /// I/O on a file failed.
-    #[error("{path}: {source}")]
+    #[error("{path}: {cause}")]
     Io {
         /// The file.
         path: String,
-        /// The cause.
-        #[source]
-        source: std::io::Error,
+        /// The cause (in the message, not the chain: it would print twice).
+        cause: std::io::Error,
     },
     /// The MCAP layer refused the data (truncated, corrupt, bad CRC...).
     #[error("{path}: not a readable MCAP shard: {message}")]
@@ -61,8 +60,8 @@ pub enum DatasetError {
 pub type Result<T> = std::result::Result<T, DatasetError>;
 
 pub(crate) fn io(path: &std::path::Path) -> impl Fn(std::io::Error) -> DatasetError + '_ {
-    move |source| DatasetError::Io {
+    move |cause| DatasetError::Io {
         path: path.display().to_string(),
-        source,
+        cause,
     }
 }

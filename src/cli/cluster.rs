@@ -38,7 +38,11 @@ fn token(file: &Option<PathBuf>) -> anyhow::Result<Option<String>> {
 #[derive(Debug, Args)]
 pub struct Connect {
     /// Coordinator address, e.g. http://10.0.0.5:7070 (https:// with --ca).
-    #[arg(long, env = "FARM_COORDINATOR", default_value = "http://127.0.0.1:7070")]
+    #[arg(
+        long,
+        env = "FARM_COORDINATOR",
+        default_value = "http://127.0.0.1:7070"
+    )]
     coordinator: String,
     /// File holding the bearer token (default: $FARM_TOKEN).
     #[arg(long, value_name = "FILE")]
@@ -181,7 +185,8 @@ pub struct SubmitArgs {
 pub fn submit(args: SubmitArgs) -> anyhow::Result<()> {
     let text = std::fs::read_to_string(&args.job)
         .map_err(|e| InputError(format!("{}: {e}", args.job.display())))?;
-    JobSpec::parse(&args.job.display().to_string(), &text).map_err(|e| InputError(e.to_string()))?;
+    JobSpec::parse(&args.job.display().to_string(), &text)
+        .map_err(|e| InputError(e.to_string()))?;
     runtime()?.block_on(async move {
         let mut c = connect(&args.connect.config()?).await?;
         let r = c
@@ -276,7 +281,10 @@ pub fn status(args: StatusArgs) -> anyhow::Result<()> {
 }
 
 fn print_status(s: &StatusView) {
-    println!("job {}: {} ({} workers) → {}", s.job, s.state, s.workers, s.out);
+    println!(
+        "job {}: {} ({} workers) → {}",
+        s.job, s.state, s.workers, s.out
+    );
     for p in &s.phases {
         println!(
             "  {:<6} {:>6}/{:<6} done, {} running, {} quarantined, {:.1} s",
@@ -309,7 +317,11 @@ pub fn cancel(args: CancelArgs) -> anyhow::Result<()> {
         println!(
             "job {} {}",
             args.job,
-            if r.cancelled { "cancelled" } else { "already over" }
+            if r.cancelled {
+                "cancelled"
+            } else {
+                "already over"
+            }
         );
         Ok(())
     })
@@ -330,7 +342,11 @@ impl Bars {
         )
         .unwrap_or_else(|_| ProgressStyle::default_bar())
         .progress_chars("=> ");
-        let label = multi.add(ProgressBar::new(0).with_style(style.clone()).with_prefix("label"));
+        let label = multi.add(
+            ProgressBar::new(0)
+                .with_style(style.clone())
+                .with_prefix("label"),
+        );
         let shard = multi.add(ProgressBar::new(0).with_style(style).with_prefix("render"));
         Bars {
             _multi: multi,
@@ -450,12 +466,19 @@ pub fn local(args: LocalArgs) -> anyhow::Result<()> {
     }
 }
 
-fn print_summary(m: &farm_dataset::Manifest, elapsed: Duration, phases: &[(String, f64)], out: &std::path::Path) {
+fn print_summary(
+    m: &farm_dataset::Manifest,
+    elapsed: Duration,
+    phases: &[(String, f64)],
+    out: &std::path::Path,
+) {
     let scenes: u64 = m
         .labelling
         .get("kinds")
         .and_then(|k| k.as_object())
-        .map_or(0, |k| k.values().filter_map(|v| v.get("scenes")?.as_u64()).sum());
+        .map_or(0, |k| {
+            k.values().filter_map(|v| v.get("scenes")?.as_u64()).sum()
+        });
     println!(
         "{:<6} {:>7} {:>10} {:>8} {:>7} {:>11}",
         "split", "scenes", "scenarios", "stable", "shards", "bytes/scen"
@@ -478,7 +501,10 @@ fn print_summary(m: &farm_dataset::Manifest, elapsed: Duration, phases: &[(Strin
         );
     }
     let secs = elapsed.as_secs_f64();
-    let phase_text: Vec<String> = phases.iter().map(|(n, s)| format!("{n} {s:.1} s")).collect();
+    let phase_text: Vec<String> = phases
+        .iter()
+        .map(|(n, s)| format!("{n} {s:.1} s"))
+        .collect();
     println!(
         "{scenes} scenes, {} scenarios in {secs:.1} s ({:.1} scenarios/s; {})",
         m.total_scenarios,

@@ -25,7 +25,7 @@ pub struct GenerateArgs {
     #[arg(long, default_value = "none")]
     balance: String,
     /// Most scenarios per shard.
-    #[arg(long, default_value_t = 256)]
+    #[arg(long, default_value_t = 64)]
     scenarios_per_shard: usize,
     /// Target shard size in MiB (a shard closes at the first scenario past it).
     #[arg(long, default_value_t = 128)]

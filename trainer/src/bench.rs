@@ -103,7 +103,7 @@ pub fn read(dir: &Path, split: &str, buffer: u64) -> Result<ReadBench> {
 pub fn replicate(dir: &Path, k: usize, out: &Path) -> Result<()> {
     let io = |p: &Path| {
         let p = p.display().to_string();
-        move |source| farm_dataset::DatasetError::Io { path: p, source }
+        move |cause| farm_dataset::DatasetError::Io { path: p, cause }
     };
     let mut m = Manifest::read(dir)?;
     for split in m.splits.values_mut() {

@@ -63,7 +63,12 @@ pub struct ShardResult {
 }
 
 /// Labels a task's scenes on `threads` threads.
-pub fn run_label(generation: &GenSpec, first: u64, count: u64, threads: usize) -> Result<LabelResult> {
+pub fn run_label(
+    generation: &GenSpec,
+    first: u64,
+    count: u64,
+    threads: usize,
+) -> Result<LabelResult> {
     generation.validate()?;
     let all = generation.scenes();
     let lo = usize::try_from(first).unwrap_or(usize::MAX).min(all.len());

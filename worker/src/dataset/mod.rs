@@ -151,7 +151,9 @@ pub fn plan_shards(
             };
             let views = u64::from(cfg.render.views_for(scene.key.kind).max(1));
             let by_bytes = cfg.shard_target_bytes / (views * EST_BYTES_PER_VIEW);
-            cap = cap.min((by_bytes as usize).max(1)).min(cfg.scenarios_per_shard.max(1));
+            cap = cap
+                .min((by_bytes as usize).max(1))
+                .min(cfg.scenarios_per_shard.max(1));
             let mut part = ShardScene {
                 scene: scene.clone(),
                 labels: Vec::new(),
@@ -237,7 +239,10 @@ pub fn temp_name(out: &Path, task_path: &str, tag: &str) -> PathBuf {
 }
 
 /// The split entries of the manifest from the shards that were published.
-pub fn split_entries(split_plan: &SplitPlan, shards: &[(Split, ShardEntry)]) -> BTreeMap<String, SplitEntry> {
+pub fn split_entries(
+    split_plan: &SplitPlan,
+    shards: &[(Split, ShardEntry)],
+) -> BTreeMap<String, SplitEntry> {
     let mut out = BTreeMap::new();
     for (i, split) in Split::ALL.iter().enumerate() {
         let mine: Vec<ShardEntry> = shards
@@ -323,8 +328,13 @@ pub fn build(spec: &GenSpec, cfg: &DatasetConfig, out: &Path) -> Result<Manifest
         ));
     }
     let splits = split_entries(&split_plan, &published);
-    let manifest =
-        manifest::assemble(&spec_json, splits, &summary, split_plan.max_gap_pp, Vec::new());
+    let manifest = manifest::assemble(
+        &spec_json,
+        splits,
+        &summary,
+        split_plan.max_gap_pp,
+        Vec::new(),
+    );
     manifest.write_atomically(out)?;
     Ok(manifest)
 }

@@ -63,9 +63,9 @@ impl ShardWriter {
     /// Creates `path` and writes the header, schemas and the metadata record (`metadata` holds
     /// e.g. the job spec and versions).
     pub fn create(path: &Path, metadata: BTreeMap<String, String>) -> Result<Self> {
-        let file = File::create(path).map_err(|source| ShardError::Io {
+        let file = File::create(path).map_err(|cause| ShardError::Io {
             path: path.display().to_string(),
-            source,
+            cause,
         })?;
         let opts = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
@@ -242,9 +242,9 @@ impl ShardWriter {
     /// Writes the summary and footer and flushes to disk; errors are reported, not swallowed.
     pub fn finish(mut self) -> Result<ShardInfo> {
         self.w.finish().map_err(|e| mcap_err(&self.path, e))?;
-        let io = |source| ShardError::Io {
+        let io = |cause| ShardError::Io {
             path: self.path.display().to_string(),
-            source,
+            cause,
         };
         let file = self
             .w
