@@ -334,10 +334,12 @@ impl Job {
     }
 
     fn phase_settled(&self, shards: bool) -> bool {
-        self.table
-            .tasks()
-            .filter(|t| (t.id.0 >= SHARD_TASK_BASE) == shards)
-            .all(|t| matches!(t.state, TaskState::Done | TaskState::Quarantined { .. }))
+        let range = if shards {
+            SHARD_TASK_BASE..u64::MAX
+        } else {
+            0..SHARD_TASK_BASE
+        };
+        !self.table.any_open(range)
     }
 
     fn labelled(&self) -> (LabelledScenes, Summary) {

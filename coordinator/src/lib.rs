@@ -2,6 +2,7 @@
 //! state, and the gRPC service that exposes them.
 
 pub mod agent;
+pub mod bench;
 pub mod client;
 pub mod clock;
 pub mod core;

@@ -6,7 +6,7 @@
 //! on every restart, kept in the state store), so a completion for any lease but the task's
 //! current one — an expired lease, a reassigned one, one issued before a crash — is refused.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 
 use serde::{Deserialize, Serialize};
 
@@ -97,10 +97,14 @@ pub struct Grant {
     pub deadline_ms: u64,
 }
 
-/// The lease table of one job.
+/// The lease table of one job. Indexes (pending queue, deadlines, open set) keep every
+/// operation O(log n): a job has tens of thousands of tasks and a lease must stay cheap.
 #[derive(Debug, Clone)]
 pub struct TaskTable {
     tasks: BTreeMap<TaskId, Task>,
+    pending: BTreeSet<TaskId>,
+    deadlines: BTreeSet<(u64, TaskId)>,
+    open: BTreeSet<TaskId>,
     generation: u64,
     next_lease: u64,
     lease_ms: u64,
@@ -114,6 +118,9 @@ impl TaskTable {
         debug_assert!(max_failures >= 1);
         TaskTable {
             tasks: BTreeMap::new(),
+            pending: BTreeSet::new(),
+            deadlines: BTreeSet::new(),
+            open: BTreeSet::new(),
             generation,
             next_lease: 0,
             lease_ms,
@@ -122,17 +129,51 @@ impl TaskTable {
         }
     }
 
+    /// Moves a task to `state`, keeping the indexes in step.
+    fn set_state(&mut self, id: TaskId, state: TaskState) {
+        let Some(t) = self.tasks.get_mut(&id) else {
+            return;
+        };
+        match t.state {
+            TaskState::Pending => {
+                self.pending.remove(&id);
+            }
+            TaskState::Leased { deadline_ms, .. } => {
+                self.deadlines.remove(&(deadline_ms, id));
+            }
+            _ => {}
+        }
+        match state {
+            TaskState::Pending => {
+                self.pending.insert(id);
+                self.open.insert(id);
+            }
+            TaskState::Leased { deadline_ms, .. } => {
+                self.deadlines.insert((deadline_ms, id));
+                self.open.insert(id);
+            }
+            TaskState::Done | TaskState::Quarantined { .. } => {
+                self.open.remove(&id);
+            }
+        }
+        t.state = state;
+    }
+
     /// Adds a task in the given state (pending for new work; done or quarantined on recovery).
     pub fn insert(&mut self, id: TaskId, state: TaskState, failures: u32) {
+        if self.tasks.contains_key(&id) {
+            self.set_state(id, TaskState::Done);
+        }
         self.tasks.insert(
             id,
             Task {
                 id,
-                state,
+                state: TaskState::Done,
                 failures,
                 last_error: None,
             },
         );
+        self.set_state(id, state);
     }
 
     /// A task.
@@ -150,18 +191,24 @@ impl TaskTable {
         self.cancelled
     }
 
+    /// True when some task with an id in `range` is pending or leased.
+    pub fn any_open(&self, range: std::ops::Range<u64>) -> bool {
+        self.open
+            .range(TaskId(range.start)..TaskId(range.end))
+            .next()
+            .is_some()
+    }
+
     /// Requeues (or quarantines) every lease past its deadline; returns the tasks affected.
     pub fn expire(&mut self, now_ms: u64) -> Vec<(TaskId, FailOutcome)> {
-        let expired: Vec<TaskId> = self
-            .tasks
-            .values()
-            .filter(|t| matches!(t.state, TaskState::Leased { deadline_ms, .. } if deadline_ms <= now_ms))
-            .map(|t| t.id)
-            .collect();
-        expired
-            .into_iter()
-            .map(|id| (id, self.count_failure(id, "lease expired".into())))
-            .collect()
+        let mut out = Vec::new();
+        while let Some(&(deadline, id)) = self.deadlines.first() {
+            if deadline > now_ms {
+                break;
+            }
+            out.push((id, self.count_failure(id, "lease expired".into())));
+        }
+        out
     }
 
     fn count_failure(&mut self, id: TaskId, error: String) -> FailOutcome {
@@ -172,10 +219,10 @@ impl TaskTable {
         t.failures += 1;
         t.last_error = Some(error.clone());
         if t.failures >= max {
-            t.state = TaskState::Quarantined { error };
+            self.set_state(id, TaskState::Quarantined { error });
             FailOutcome::Quarantined
         } else {
-            t.state = TaskState::Pending;
+            self.set_state(id, TaskState::Pending);
             FailOutcome::Requeued
         }
     }
@@ -186,20 +233,20 @@ impl TaskTable {
             return None;
         }
         self.expire(now_ms);
-        let t = self
-            .tasks
-            .values_mut()
-            .find(|t| t.state == TaskState::Pending)?;
+        let id = *self.pending.first()?;
         self.next_lease += 1;
         let lease = LeaseId((self.generation << 40) | self.next_lease);
         let deadline_ms = now_ms + self.lease_ms;
-        t.state = TaskState::Leased {
-            worker,
-            lease,
-            deadline_ms,
-        };
+        self.set_state(
+            id,
+            TaskState::Leased {
+                worker,
+                lease,
+                deadline_ms,
+            },
+        );
         Some(Grant {
-            task: t.id,
+            task: id,
             lease,
             deadline_ms,
         })
@@ -227,23 +274,26 @@ impl TaskTable {
     /// Extends a lease; returns the new deadline.
     pub fn heartbeat(&mut self, task: TaskId, lease: LeaseId, now_ms: u64) -> Result<u64, Refusal> {
         self.check(task, lease, now_ms)?;
-        let new_deadline = now_ms + self.lease_ms;
-        if let Some(Task {
-            state: TaskState::Leased { deadline_ms, .. },
-            ..
-        }) = self.tasks.get_mut(&task)
+        let deadline_ms = now_ms + self.lease_ms;
+        if let Some(TaskState::Leased { worker, .. }) =
+            self.tasks.get(&task).map(|t| t.state.clone())
         {
-            *deadline_ms = new_deadline;
+            self.set_state(
+                task,
+                TaskState::Leased {
+                    worker,
+                    lease,
+                    deadline_ms,
+                },
+            );
         }
-        Ok(new_deadline)
+        Ok(deadline_ms)
     }
 
     /// Commits a completion (after [`TaskTable::check`] and publishing succeeded).
     pub fn complete(&mut self, task: TaskId, lease: LeaseId, now_ms: u64) -> Result<(), Refusal> {
         self.check(task, lease, now_ms)?;
-        if let Some(t) = self.tasks.get_mut(&task) {
-            t.state = TaskState::Done;
-        }
+        self.set_state(task, TaskState::Done);
         Ok(())
     }
 
@@ -258,9 +308,7 @@ impl TaskTable {
     ) -> Result<FailOutcome, Refusal> {
         self.check(task, lease, now_ms)?;
         if handed_back {
-            if let Some(t) = self.tasks.get_mut(&task) {
-                t.state = TaskState::Pending;
-            }
+            self.set_state(task, TaskState::Pending);
             return Ok(FailOutcome::Requeued);
         }
         Ok(self.count_failure(task, error.to_string()))
@@ -273,23 +321,20 @@ impl TaskTable {
 
     /// Counts: (total, done, leased, quarantined).
     pub fn counts(&self) -> (u64, u64, u64, u64) {
-        let mut c = (self.tasks.len() as u64, 0, 0, 0);
-        for t in self.tasks.values() {
-            match t.state {
-                TaskState::Done => c.1 += 1,
-                TaskState::Leased { .. } => c.2 += 1,
-                TaskState::Quarantined { .. } => c.3 += 1,
-                TaskState::Pending => {}
-            }
-        }
-        c
+        let leased = self.deadlines.len() as u64;
+        let total = self.tasks.len() as u64;
+        let open = self.open.len() as u64;
+        let quarantined = self
+            .tasks
+            .values()
+            .filter(|t| matches!(t.state, TaskState::Quarantined { .. }))
+            .count() as u64;
+        (total, total - open - quarantined, leased, quarantined)
     }
 
     /// True when every task is done or quarantined.
     pub fn settled(&self) -> bool {
-        self.tasks
-            .values()
-            .all(|t| matches!(t.state, TaskState::Done | TaskState::Quarantined { .. }))
+        self.open.is_empty()
     }
 }
 

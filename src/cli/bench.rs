@@ -44,6 +44,18 @@ pub struct BenchArgs {
     /// Scenarios per pass (write).
     #[arg(long, default_value_t = 48)]
     samples: usize,
+    /// Simulated workers (coordinator).
+    #[arg(long, default_value_t = 1000)]
+    sim_workers: usize,
+    /// gRPC connections they share (coordinator).
+    #[arg(long, default_value_t = 16)]
+    connections: usize,
+    /// Simulated task run time between lease and completion, ms (coordinator; 0 = saturate).
+    #[arg(long, default_value_t = 0)]
+    think_ms: u64,
+    /// Tasks to lease and complete (coordinator).
+    #[arg(long, default_value_t = 20000)]
+    tasks: u32,
     /// Print the results as JSON instead of a table.
     #[arg(long)]
     json: bool,
@@ -61,6 +73,8 @@ enum Stage {
     Write,
     /// Dataset reading: decode and the trainer's loader, with peak memory.
     Read,
+    /// The coordinator alone: lease round trips over loopback gRPC with simulated workers.
+    Coordinator,
 }
 
 /// Runs the benchmark on one thread.
@@ -95,6 +109,15 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
                 data
             };
             let r = farm_trainer::bench::read(&dir, &args.split, args.buffer)?;
+            println!("{}", serde_json::to_string_pretty(&r)?);
+        }
+        Stage::Coordinator => {
+            let r = farm_coordinator::bench::run_blocking(
+                args.sim_workers,
+                args.connections,
+                args.tasks,
+                args.think_ms,
+            )?;
             println!("{}", serde_json::to_string_pretty(&r)?);
         }
         Stage::Render => {

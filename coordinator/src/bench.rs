@@ -1,0 +1,219 @@
+//! `farm bench coordinator`: the coordinator alone, over real gRPC on loopback, with durable
+//! commits — simulated workers lease a task, complete it with a minimal valid label record and
+//! lease again. Reports lease round trips per second and the lease latency distribution.
+
+use std::time::{Duration, Instant};
+
+use serde::Serialize;
+
+use farm_schemas::pb::{rpc, PROTOCOL_VERSION};
+use farm_schemas::RejectReason;
+use farm_worker::task_doc::{LabelResult, TaskDoc};
+use farm_worker::SceneOutcome;
+
+use crate::client::{connect, ClientConfig};
+use crate::error::{CoordError, Result};
+use crate::server::{start, ServerConfig};
+
+/// What the benchmark measured.
+#[derive(Debug, Clone, Serialize)]
+pub struct CoordBench {
+    /// Simulated workers running concurrently.
+    pub workers: usize,
+    /// Simulated task run time between lease and completion (ms).
+    pub think_ms: u64,
+    /// gRPC connections they share.
+    pub connections: usize,
+    /// Tasks leased and completed.
+    pub round_trips: u64,
+    /// Wall time (s).
+    pub elapsed_s: f64,
+    /// Lease + complete round trips per second.
+    pub round_trips_per_s: f64,
+    /// Lease RPC latency percentiles (ms).
+    pub lease_p50_ms: f64,
+    /// 99th percentile.
+    pub lease_p99_ms: f64,
+    /// Largest.
+    pub lease_max_ms: f64,
+}
+
+/// A minimal valid label record for a leased task: every scene of its range, rejected.
+fn result_for(doc: &TaskDoc, keys: &[(farm_schemas::SceneId, farm_schemas::SceneKey)]) -> Vec<u8> {
+    let TaskDoc::Label { first, count, .. } = doc else {
+        return Vec::new();
+    };
+    let outcomes = (*first..first + count)
+        .filter_map(|i| keys.get(i as usize))
+        .map(|&(id, key)| SceneOutcome::Rejected {
+            id,
+            key,
+            reason: RejectReason::Drifted { max_drift_m: 1.0 },
+        })
+        .collect();
+    serde_json::to_vec(&LabelResult { outcomes }).unwrap_or_default()
+}
+
+/// Runs `tasks` one-scene label tasks through `workers` simulated workers.
+pub async fn run(
+    workers: usize,
+    connections: usize,
+    tasks: u32,
+    think_ms: u64,
+) -> Result<CoordBench> {
+    let dir = std::env::temp_dir().join(format!("farm-bench-coord-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let server = start(ServerConfig {
+        listen: "127.0.0.1:0"
+            .parse()
+            .map_err(|_| CoordError::Server("addr".into()))?,
+        state_dir: dir.join("state"),
+        token: Some("bench".into()),
+        tls: None,
+        metrics: None,
+        insecure: false,
+    })
+    .await?;
+    let cfg = ClientConfig {
+        endpoint: format!("http://{}", server.addr),
+        token: Some("bench".into()),
+        ca: None,
+    };
+    let mut clients = Vec::new();
+    for _ in 0..connections.max(1) {
+        clients.push(connect(&cfg).await?);
+    }
+    let spec = format!(
+        "out = {:?}\npreset = \"smoke\"\n[generation]\ntower = {{ params = [1], scenes_per_param = {tasks} }}\nclutter = {{ params = [2], scenes_per_param = 0 }}\njenga = {{ params = [5], scenes_per_param = 0 }}\n[tasks]\nscenes_per_task = 1\nlease_s = 600\n",
+        dir.join("out").display().to_string()
+    );
+    let job = clients[0]
+        .submit(rpc::SubmitRequest {
+            spec_toml: spec,
+            resume: false,
+        })
+        .await
+        .map_err(|s| CoordError::Server(s.message().to_string()))?
+        .into_inner()
+        .job_id;
+    let keys: Vec<_> = farm_worker::Preset::Smoke
+        .spec()
+        .tower
+        .params
+        .first()
+        .map(|_| {
+            let mut g = farm_worker::Preset::Smoke.spec();
+            g.tower = farm_worker::spec::KindSpec {
+                params: vec![1],
+                scenes_per_param: tasks,
+            };
+            g.clutter.scenes_per_param = 0;
+            g.jenga.scenes_per_param = 0;
+            g.scenes()
+                .iter()
+                .filter_map(|s| match s {
+                    farm_worker::SceneSource::Generated(id, k) => Some((*id, *k)),
+                    farm_worker::SceneSource::Explicit(_) => None,
+                })
+                .collect()
+        })
+        .unwrap_or_default();
+    let keys = std::sync::Arc::new(keys);
+    let started = Instant::now();
+    let mut handles = Vec::new();
+    for k in 0..workers.max(1) {
+        let mut c = clients[k % clients.len()].clone();
+        let keys = keys.clone();
+        handles.push(tokio::spawn(async move {
+            let mut lat = Vec::new();
+            let Ok(r) = c
+                .register(rpc::RegisterRequest {
+                    protocol_version: PROTOCOL_VERSION,
+                    name: format!("sim-{k}"),
+                    threads: 1,
+                })
+                .await
+            else {
+                return lat;
+            };
+            let worker_id = r.into_inner().worker_id;
+            loop {
+                let t = Instant::now();
+                let Ok(r) = c
+                    .lease(rpc::LeaseRequest {
+                        worker_id,
+                        wait_ms: 0,
+                    })
+                    .await
+                else {
+                    return lat;
+                };
+                lat.push(t.elapsed());
+                let Some(l) = r.into_inner().lease else {
+                    return lat;
+                };
+                let result = serde_json::from_slice::<TaskDoc>(&l.payload)
+                    .map(|d| result_for(&d, &keys))
+                    .unwrap_or_default();
+                // The simulated task's run time (0: a saturation test).
+                if think_ms > 0 {
+                    tokio::time::sleep(Duration::from_millis(think_ms)).await;
+                }
+                let _ = c
+                    .complete(rpc::CompleteRequest {
+                        worker_id,
+                        task_id: l.task_id,
+                        attempt: l.attempt,
+                        result,
+                    })
+                    .await;
+            }
+        }));
+    }
+    let mut lat: Vec<Duration> = Vec::new();
+    for h in handles {
+        lat.extend(h.await.unwrap_or_default());
+    }
+    let elapsed = started.elapsed().as_secs_f64();
+    let done = {
+        let c = server
+            .core
+            .lock()
+            .map_err(|_| CoordError::Server("poisoned".into()))?;
+        let st = c.status(job)?;
+        st.phases[0].done
+    };
+    server.stop().await?;
+    let _ = std::fs::remove_dir_all(&dir);
+    lat.sort();
+    let pct = |p: f64| {
+        lat.get(((lat.len() as f64 * p) as usize).min(lat.len().saturating_sub(1)))
+            .map_or(0.0, |d| d.as_secs_f64() * 1000.0)
+    };
+    Ok(CoordBench {
+        workers,
+        think_ms,
+        connections: clients.len(),
+        round_trips: done,
+        elapsed_s: elapsed,
+        round_trips_per_s: done as f64 / elapsed,
+        lease_p50_ms: pct(0.50),
+        lease_p99_ms: pct(0.99),
+        lease_max_ms: lat.last().map_or(0.0, |d| d.as_secs_f64() * 1000.0),
+    })
+}
+
+/// A convenience for the CLI.
+pub fn run_blocking(
+    workers: usize,
+    connections: usize,
+    tasks: u32,
+    think_ms: u64,
+) -> Result<CoordBench> {
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .map_err(|e| CoordError::Server(e.to_string()))?;
+    rt.block_on(run(workers, connections, tasks, think_ms))
+}
