@@ -147,6 +147,28 @@ fn one_worker_and_three_workers_write_byte_identical_shards() {
 }
 
 #[test]
+fn a_physics_only_job_writes_the_same_labels_with_any_worker_count() {
+    let dir = tempfile::tempdir().unwrap();
+    let job = dir.path().join("physics.toml");
+    std::fs::write(
+        &job,
+        "out = \"unused\"\npreset = \"smoke\"\nseed = 4\nlabels_only = true\n[tasks]\nscenes_per_task = 1\n",
+    )
+    .unwrap();
+    let (a, b) = (dir.path().join("one"), dir.path().join("two"));
+    for (out, n) in [(&a, 1), (&b, 2)] {
+        let o = local(&job, out, n);
+        assert!(o.status.success(), "{}", text(&o));
+        assert!(text(&o).contains("labels only"), "{}", text(&o));
+    }
+    let la = std::fs::read(a.join("labels.jsonl")).unwrap();
+    assert!(!la.is_empty());
+    assert_eq!(la, std::fs::read(b.join("labels.jsonl")).unwrap());
+    let m = Manifest::read(&a).unwrap();
+    assert!(m.splits.values().all(|s| s.shards.is_empty()));
+}
+
+#[test]
 fn bad_job_specs_are_refused_before_any_work_naming_the_field() {
     let dir = tempfile::tempdir().unwrap();
     let file = dir.path().join("a-file");

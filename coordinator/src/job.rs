@@ -363,6 +363,11 @@ impl Job {
         let (scenes, _) = self.labelled();
         let seed = self.spec.generation.seed;
         let split_plan = plan(seed, &ds::classes(&scenes), &self.spec.split)?;
+        if self.spec.labels_only {
+            self.write_labels(&scenes)?;
+            self.split_plan = Some(split_plan);
+            return Ok(());
+        }
         let tasks = ds::plan_shards(seed, &scenes, &split_plan, &self.spec.dataset_config());
         for split in Split::ALL {
             let dir = self.spec.out.join(split.as_str());
@@ -377,6 +382,26 @@ impl Job {
         }
         self.split_plan = Some(split_plan);
         Ok(())
+    }
+
+    /// A physics-only job's output: one label record per line, in scene order, published by
+    /// rename.
+    fn write_labels(&self, scenes: &LabelledScenes) -> Result<()> {
+        use std::io::Write;
+        let dest = self.spec.out.join("labels.jsonl");
+        let tmp = self.spec.out.join(".labels.jsonl.tmp");
+        let io = CoordError::io(&tmp);
+        let mut f = std::io::BufWriter::new(std::fs::File::create(&tmp).map_err(&io)?);
+        for (_, labels) in scenes.values() {
+            for l in labels {
+                serde_json::to_writer(&mut f, l)
+                    .map_err(|e| CoordError::request("labels", e.to_string()))?;
+                f.write_all(b"\n").map_err(&io)?;
+            }
+        }
+        let f = f.into_inner().map_err(|e| io(e.into_error()))?;
+        f.sync_all().map_err(&io)?;
+        std::fs::rename(&tmp, &dest).map_err(CoordError::io(&dest))
     }
 
     fn quarantined(&self) -> Vec<String> {

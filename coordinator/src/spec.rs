@@ -9,9 +9,12 @@
 //! jenga = { params = [5, 6], scenes_per_param = 100 }
 //! [render]                  # renderer settings (backend = "osmesa" | "egl", views, ...)
 //! [split]                   # fractions = [0.7, 0.15, 0.15], balance = "none" | "equal"
-//! [shards]                  # scenarios_per_shard = 256, target_mib = 128
-//! [tasks]                   # scenes_per_task = 4, lease_s = 120, max_failures = 3
+//! [shards]                  # scenarios_per_shard = 64, target_mib = 128
+//! [tasks]                   # scenes_per_task = 4, lease_s = 60, max_failures = 3
 //! ```
+//!
+//!
+//! `labels_only = true` (top level) makes a physics-only job: labels in `<out>/labels.jsonl`.
 
 use std::path::{Path, PathBuf};
 
@@ -84,6 +87,8 @@ struct RawSpec {
     shards: ShardSettings,
     #[serde(default)]
     tasks: TaskSettings,
+    #[serde(default)]
+    labels_only: bool,
 }
 
 /// A validated job spec.
@@ -101,6 +106,9 @@ pub struct JobSpec {
     pub shards: ShardSettings,
     /// Task settings.
     pub tasks: TaskSettings,
+    /// A physics-only job: phase 1 and the split plan, labels to `<out>/labels.jsonl`, no
+    /// rendering (the manifest lists no shards).
+    pub labels_only: bool,
 }
 
 fn spec_err(path: &str, field: &str, message: impl Into<String>) -> CoordError {
@@ -182,6 +190,7 @@ impl JobSpec {
             split: raw.split,
             shards: raw.shards,
             tasks: raw.tasks,
+            labels_only: raw.labels_only,
         })
     }
 
@@ -203,7 +212,11 @@ impl JobSpec {
 
     /// The spec as TOML (what the state store records).
     pub fn to_toml(&self) -> Result<String> {
-        let out = toml_string(&self.out.display().to_string());
+        let out = format!(
+            "{}\nlabels_only = {}",
+            toml_string(&self.out.display().to_string()),
+            self.labels_only
+        );
         let rest = Generated {
             generation: &self.generation,
             render: &self.render,

@@ -128,8 +128,9 @@ pub fn run(args: LabelArgs) -> anyhow::Result<()> {
     if let Some(n) = args.skill_scenes_per_param {
         spec.skill_scenes_per_param = (n > 0).then_some(n);
     }
+    // The preset's choice (the thesis preset computes them) unless asked for explicitly.
     spec.label.skill_mode = match (args.skill_specific, args.skill_stable_only) {
-        (false, _) => SkillMode::Off,
+        (false, _) => spec.label.skill_mode,
         (true, false) => SkillMode::All,
         (true, true) => SkillMode::AgnosticStable,
     };

@@ -112,6 +112,11 @@ impl Preset {
             physics: PhysicsConfig::default(),
             label: LabelConfig::default(),
         };
+        if self == Preset::Thesis {
+            // §4.1.2: directional labels on a 200-scene subset per type; §4.2.2 trains the
+            // direction models on scenarios whose deletion is stable, so only those get them.
+            spec.label.skill_mode = crate::config::SkillMode::AgnosticStable;
+        }
         if self == Preset::Smoke {
             spec.tower.params = vec![2, 3];
             spec.clutter.params = vec![3];
