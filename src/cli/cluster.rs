@@ -522,8 +522,15 @@ fn print_summary(
             .labelling
             .get("kinds")
             .and_then(|k| k.as_object())
-            .map_or(0, |k| k.values().filter_map(|v| v.get("scenarios")?.as_u64()).sum());
-        println!("labels only: {labelled} scenarios in {}", out.join("labels.jsonl").display());
+            .map_or(0, |k| {
+                k.values()
+                    .filter_map(|v| v.get("scenarios")?.as_u64())
+                    .sum()
+            });
+        println!(
+            "labels only: {labelled} scenarios in {}",
+            out.join("labels.jsonl").display()
+        );
     }
     println!("dataset: {}", out.display());
 }

@@ -1,0 +1,324 @@
+//! Faults as an operator meets them, with real processes: workers killed with SIGKILL at
+//! random moments, and the coordinator killed and restarted on its state directory. The job
+//! completes with exactly the reference dataset (byte-identical shards: no scenario lost, none
+//! duplicated) and nothing invalid is ever under a final name.
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use farm_dataset::Manifest;
+
+const TOKEN: &str = "fault-test-token";
+
+fn farm() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_farm"));
+    c.env("FARM_TOKEN", TOKEN);
+    c
+}
+
+/// Starts `farm coordinator` and returns it with its address.
+fn coordinator(state: &Path, listen: &str) -> (Child, String) {
+    let mut child = farm()
+        .args([
+            "coordinator",
+            "--listen",
+            listen,
+            "--state",
+            state.to_str().unwrap(),
+        ])
+        .stderr(Stdio::piped())
+        .stdout(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut lines = BufReader::new(child.stderr.take().unwrap()).lines();
+    let addr = loop {
+        let line = lines.next().expect("coordinator exited").unwrap();
+        if let Some(a) = line.strip_prefix("coordinator listening on ") {
+            break a.trim().to_string();
+        }
+    };
+    // Keep draining its log so it never blocks on a full pipe.
+    std::thread::spawn(move || for _ in lines {});
+    (child, format!("http://{addr}"))
+}
+
+fn worker(endpoint: &str, name: &str) -> Child {
+    farm()
+        .args([
+            "worker",
+            "--coordinator",
+            endpoint,
+            "--name",
+            name,
+            "--give-up-s",
+            "60",
+        ])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap()
+}
+
+fn status(endpoint: &str) -> String {
+    let o = farm()
+        .args(["status", "1", "--coordinator", endpoint])
+        .output()
+        .unwrap();
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+fn job_file(dir: &Path, out: &Path) -> PathBuf {
+    let p = dir.join("job.toml");
+    std::fs::write(
+        &p,
+        format!(
+            "out = {:?}\npreset = \"demo\"\nseed = 2\n[shards]\nscenarios_per_shard = 8\n[tasks]\nscenes_per_task = 2\nlease_s = 2.0\nmax_failures = 50\n",
+            out.display().to_string()
+        ),
+    )
+    .unwrap();
+    p
+}
+
+fn submit(endpoint: &str, job: &Path) {
+    let o = farm()
+        .args(["submit", job.to_str().unwrap(), "--coordinator", endpoint])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+fn shas(m: &Manifest) -> Vec<(String, String)> {
+    m.splits
+        .values()
+        .flat_map(|s| s.shards.iter().map(|x| (x.path.clone(), x.sha256.clone())))
+        .collect()
+}
+
+/// The dataset `farm generate` makes from the same spec: the reference.
+fn reference(dir: &Path) -> Manifest {
+    let out = dir.join("reference");
+    let o = Command::new(env!("CARGO_BIN_EXE_farm"))
+        .args([
+            "generate",
+            "--preset",
+            "demo",
+            "--seed",
+            "2",
+            "--scenarios-per-shard",
+            "8",
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    Manifest::read(&out).unwrap()
+}
+
+/// Every file under a final shard name is a complete, valid shard.
+fn final_names_are_valid(out: &Path) {
+    for split in ["train", "val", "test"] {
+        for e in std::fs::read_dir(out.join(split))
+            .into_iter()
+            .flatten()
+            .flatten()
+        {
+            let name = e.file_name().to_string_lossy().into_owned();
+            if !name.starts_with('.') {
+                farm_dataset::read_shard(&e.path()).unwrap_or_else(|err| panic!("{name}: {err}"));
+            }
+        }
+    }
+}
+
+#[test]
+fn killed_workers_never_lose_or_duplicate_a_scenario() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("ds");
+    let (mut coord, endpoint) = coordinator(&dir.path().join("state"), "127.0.0.1:0");
+    submit(&endpoint, &job_file(dir.path(), &out));
+    let mut workers = vec![worker(&endpoint, "w0"), worker(&endpoint, "w1")];
+    let started = Instant::now();
+    let mut kills = Vec::new();
+    let mut rng = 0x2545_f491_4f6c_dd1du64;
+    let mut n = 2;
+    while !out.join("manifest.json").exists() {
+        assert!(
+            started.elapsed() < Duration::from_secs(300),
+            "job did not finish: {}",
+            status(&endpoint)
+        );
+        rng ^= rng << 13;
+        rng ^= rng >> 7;
+        rng ^= rng << 17;
+        std::thread::sleep(Duration::from_millis(300 + rng % 900));
+        if kills.len() < 8 {
+            let phase = if status(&endpoint).contains("rendering") {
+                "render"
+            } else {
+                "label"
+            };
+            let k = (rng % 2) as usize;
+            workers[k].kill().unwrap(); // SIGKILL
+            workers[k].wait().unwrap();
+            kills.push(phase);
+            workers[k] = worker(&endpoint, &format!("w{n}"));
+            n += 1;
+        }
+        final_names_are_valid(&out);
+    }
+    for w in workers.iter_mut() {
+        let _ = w.kill();
+        let _ = w.wait();
+    }
+    let _ = coord.kill();
+    let _ = coord.wait();
+    assert!(
+        kills.contains(&"label") && kills.contains(&"render"),
+        "kills by phase: {kills:?}"
+    );
+    let m = Manifest::read(&out).unwrap();
+    assert!(m.quarantined.is_empty(), "{:?}", m.quarantined);
+    assert_eq!(
+        shas(&m),
+        shas(&reference(dir.path())),
+        "after {} kills",
+        kills.len()
+    );
+    final_names_are_valid(&out);
+}
+
+#[test]
+fn a_killed_coordinator_restarts_on_its_state_without_redoing_committed_work() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("ds");
+    let state = dir.path().join("state");
+    // A fixed port, so the workers find the restarted coordinator where they left it.
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let listen = format!("127.0.0.1:{port}");
+    let (mut coord, endpoint) = coordinator(&state, &listen);
+    submit(&endpoint, &job_file(dir.path(), &out));
+    let mut workers = vec![worker(&endpoint, "w0"), worker(&endpoint, "w1")];
+    // Wait until phase 2 has committed some shards, then kill the coordinator.
+    let started = Instant::now();
+    let done_before = loop {
+        assert!(
+            started.elapsed() < Duration::from_secs(300),
+            "no progress: {}",
+            status(&endpoint)
+        );
+        let s = status(&endpoint);
+        let shard_done = s
+            .lines()
+            .find(|l| l.trim_start().starts_with("shard"))
+            .and_then(|l| l.split_whitespace().nth(1))
+            .and_then(|f| f.split('/').next())
+            .and_then(|d| d.parse::<u64>().ok())
+            .unwrap_or(0);
+        if shard_done >= 3 {
+            break s;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    coord.kill().unwrap(); // SIGKILL
+    coord.wait().unwrap();
+    std::thread::sleep(Duration::from_millis(500));
+    let (mut coord, endpoint) = {
+        let mut c = farm()
+            .args([
+                "coordinator",
+                "--listen",
+                &listen,
+                "--state",
+                state.to_str().unwrap(),
+                "--metrics",
+                "127.0.0.1:0",
+            ])
+            .stderr(Stdio::piped())
+            .stdout(Stdio::null())
+            .spawn()
+            .unwrap();
+        let mut lines = BufReader::new(c.stderr.take().unwrap()).lines();
+        let metrics = loop {
+            let line = lines.next().expect("coordinator exited").unwrap();
+            if let Some(m) = line.strip_prefix("metrics on ") {
+                break m.trim().to_string();
+            }
+        };
+        std::thread::spawn(move || for _ in lines {});
+        assert!(!metrics.is_empty());
+        ((c, metrics), format!("http://{listen}"))
+    };
+    let (ref mut child, ref metrics) = coord;
+    // The restarted coordinator resumed job 1 with the committed tasks counted done.
+    let s = status(&endpoint);
+    assert!(s.contains("job 1"), "{s}");
+    while !out.join("manifest.json").exists() {
+        assert!(
+            started.elapsed() < Duration::from_secs(300),
+            "job did not finish: {}",
+            status(&endpoint)
+        );
+        std::thread::sleep(Duration::from_millis(200));
+    }
+    let completed_after = scrape(metrics, "farm_completions_total");
+    for w in workers.iter_mut() {
+        let _ = w.kill();
+        let _ = w.wait();
+    }
+    let _ = child.kill();
+    let _ = child.wait();
+    let m = Manifest::read(&out).unwrap();
+    let total_tasks = total_tasks(&done_before);
+    let committed_before = committed(&done_before);
+    assert!(committed_before > 0);
+    assert!(
+        completed_after <= total_tasks - committed_before,
+        "the restarted coordinator committed {completed_after} tasks; {committed_before} of {total_tasks} were committed before the crash"
+    );
+    assert_eq!(shas(&m), shas(&reference(dir.path())));
+    final_names_are_valid(&out);
+}
+
+/// Sum of `done` over the phases of a `farm status` text.
+fn committed(status: &str) -> u64 {
+    phase_numbers(status).iter().map(|(d, _)| d).sum()
+}
+
+/// Tasks over both phases (phase 2 known once planned).
+fn total_tasks(status: &str) -> u64 {
+    phase_numbers(status).iter().map(|(_, t)| t).sum()
+}
+
+fn phase_numbers(status: &str) -> Vec<(u64, u64)> {
+    status
+        .lines()
+        .filter_map(|l| {
+            let f = l.split_whitespace().nth(1)?;
+            let (d, t) = f.split_once('/')?;
+            Some((d.parse().ok()?, t.parse().ok()?))
+        })
+        .collect()
+}
+
+fn scrape(addr: &str, name: &str) -> u64 {
+    use std::io::{Read, Write};
+    let hostport = addr
+        .trim_start_matches("http://")
+        .trim_end_matches("/metrics");
+    let mut s = std::net::TcpStream::connect(hostport).unwrap();
+    s.write_all(b"GET /metrics HTTP/1.1\r\nhost: x\r\n\r\n")
+        .unwrap();
+    let mut text = String::new();
+    s.read_to_string(&mut text).unwrap();
+    text.lines()
+        .find_map(|l| l.strip_prefix(&format!("{name} "))?.trim().parse().ok())
+        .unwrap_or_else(|| panic!("{name} not in {text}"))
+}
