@@ -140,7 +140,7 @@ fn killed_workers_never_lose_or_duplicate_a_scenario() {
     let out = dir.path().join("ds");
     let (mut coord, endpoint) = coordinator(&dir.path().join("state"), "127.0.0.1:0");
     submit(&endpoint, &job_file(dir.path(), &out));
-    let mut workers = vec![worker(&endpoint, "w0"), worker(&endpoint, "w1")];
+    let mut workers = [worker(&endpoint, "w0"), worker(&endpoint, "w1")];
     let started = Instant::now();
     let mut kills = Vec::new();
     let mut rng = 0x2545_f491_4f6c_dd1du64;
@@ -205,7 +205,7 @@ fn a_killed_coordinator_restarts_on_its_state_without_redoing_committed_work() {
     let listen = format!("127.0.0.1:{port}");
     let (mut coord, endpoint) = coordinator(&state, &listen);
     submit(&endpoint, &job_file(dir.path(), &out));
-    let mut workers = vec![worker(&endpoint, "w0"), worker(&endpoint, "w1")];
+    let mut workers = [worker(&endpoint, "w0"), worker(&endpoint, "w1")];
     // Wait until phase 2 has committed some shards, then kill the coordinator.
     let started = Instant::now();
     let done_before = loop {
