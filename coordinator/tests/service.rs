@@ -309,3 +309,57 @@ fn a_restarted_coordinator_keeps_committed_tasks_and_refuses_old_leases() {
     assert!(c.lease(w).unwrap().is_none());
     assert_eq!(clock.now_ms(), 0);
 }
+
+/// Test certificates (100-year validity; `tests/tls/`): a CA and a server certificate for
+/// 127.0.0.1 / localhost it signed. The CA key was discarded after signing.
+fn tls_dir() -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/tls")
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn tls_works_with_the_ca_and_plain_text_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut cfg = config(dir.path(), Some("t"));
+    cfg.metrics = None;
+    cfg.tls = Some(farm_coordinator::server::TlsFiles {
+        cert: tls_dir().join("server.pem"),
+        key: tls_dir().join("server.key"),
+    });
+    let server = start(cfg).await.unwrap();
+    let port = server.addr.port();
+    let register = rpc::RegisterRequest {
+        protocol_version: PROTOCOL_VERSION,
+        name: "w".into(),
+        threads: 1,
+    };
+    let mut c = connect(&ClientConfig {
+        endpoint: format!("https://127.0.0.1:{port}"),
+        token: Some("t".into()),
+        ca: Some(tls_dir().join("ca.pem")),
+    })
+    .await
+    .unwrap();
+    c.register(register.clone()).await.unwrap();
+    // A plain-text client gets no service.
+    let plain = connect(&client_cfg(server.addr, Some("t"))).await;
+    if let Ok(mut p) = plain {
+        assert!(
+            p.register(register.clone()).await.is_err(),
+            "plain text accepted by a TLS server"
+        );
+    }
+    // A client that does not trust the CA is refused too.
+    let untrusted = connect(&ClientConfig {
+        endpoint: format!("https://127.0.0.1:{port}"),
+        token: Some("t".into()),
+        ca: Some(tls_dir().join("server.pem")),
+    })
+    .await;
+    if let Ok(mut u) = untrusted {
+        assert!(
+            u.register(register).await.is_err(),
+            "an untrusted certificate was accepted"
+        );
+    }
+    server.stop().await.unwrap();
+}
