@@ -241,12 +241,12 @@ fn ctrl_c_stops_cleanly_and_resume_finishes_the_same_dataset() {
         );
         std::thread::sleep(Duration::from_millis(20));
     }
-    let pid = child.id().to_string();
-    assert!(Command::new("kill")
-        .args(["-INT", &pid])
-        .status()
-        .unwrap()
-        .success());
+    // SIGINT, as Ctrl-C sends (kill(2): `/bin/kill` is not on a minimal Debian).
+    let pid = i32::try_from(child.id()).unwrap();
+    #[allow(unsafe_code)]
+    // SAFETY: kill(2) on our own child process; no memory is touched.
+    let rc = unsafe { libc::kill(pid, libc::SIGINT) };
+    assert_eq!(rc, 0);
     let o = child.wait_with_output().unwrap();
     assert!(
         !o.status.success(),
