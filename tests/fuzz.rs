@@ -84,9 +84,29 @@ fn job_spec_parser_survives_mutation() {
     .map(|s| s.as_bytes().to_vec())
     .collect();
     let tokens: &[&[u8]] = &[
-        b"[", b"]", b"{", b"}", b"=", b"\"", b",", b"\n", b"-1", b"1e309", b"nan", b"inf", b"-0.0",
-        b"18446744073709551616", b"[generation]", b"[[x]]", b"tower", b"params", b"preset",
-        b"scenes_per_param = ", b"\\u0000", b"'''", b"#",
+        b"[",
+        b"]",
+        b"{",
+        b"}",
+        b"=",
+        b"\"",
+        b",",
+        b"\n",
+        b"-1",
+        b"1e309",
+        b"nan",
+        b"inf",
+        b"-0.0",
+        b"18446744073709551616",
+        b"[generation]",
+        b"[[x]]",
+        b"tower",
+        b"params",
+        b"preset",
+        b"scenes_per_param = ",
+        b"\\u0000",
+        b"'''",
+        b"#",
     ];
     run("job spec", &corpus, tokens, 0x1234_5678, |input| {
         let text = String::from_utf8_lossy(input);
@@ -109,8 +129,23 @@ fn scene_file_parser_survives_mutation() {
     .map(|s| s.as_bytes().to_vec())
     .collect();
     let tokens: &[&[u8]] = &[
-        b"[", b"]", b"{", b"}", b":", b"\"", b",", b"-1", b"1e309", b"NaN", b"null", b"0",
-        b"\"type\":\"jenga\"", b"\"blocks\":[]", b"\"size\":", b"1e-300", b"\\ud800",
+        b"[",
+        b"]",
+        b"{",
+        b"}",
+        b":",
+        b"\"",
+        b",",
+        b"-1",
+        b"1e309",
+        b"NaN",
+        b"null",
+        b"0",
+        b"\"type\":\"jenga\"",
+        b"\"blocks\":[]",
+        b"\"size\":",
+        b"1e-300",
+        b"\\ud800",
     ];
     run("scene file", &corpus, tokens, 0x9abc_def0, |input| {
         let text = String::from_utf8_lossy(input);
@@ -129,17 +164,32 @@ fn shard_bytes() -> Vec<u8> {
     let path = dir.path().join("s.mcap");
     let mut spec = farm_worker::Preset::Smoke.spec();
     spec.seed = 1;
-    let renderer = Renderer::new(RenderConfig { width: 32, height: 32, ..RenderConfig::default() }).unwrap();
+    let renderer = Renderer::new(RenderConfig {
+        width: 32,
+        height: 32,
+        ..RenderConfig::default()
+    })
+    .unwrap();
     let mut w = ShardWriter::create(&path, BTreeMap::new()).unwrap();
     let src = &spec.scenes()[0];
-    let farm_worker::SceneOutcome::Labelled { scene, scenarios, .. } = farm_worker::label_source(&spec, src) else {
+    let farm_worker::SceneOutcome::Labelled {
+        scene, scenarios, ..
+    } = farm_worker::label_source(&spec, src)
+    else {
         panic!("first smoke scene rejected");
     };
     let mut sr = renderer.scene(spec.seed, &scene).unwrap();
     for l in scenarios.iter().take(2) {
         let images = sr.scenario(l.target);
-        w.write(l, &scene, farm_schemas::pb::farm::Split::Train, spec.seed, &sr.views, &images)
-            .unwrap();
+        w.write(
+            l,
+            &scene,
+            farm_schemas::pb::farm::Split::Train,
+            spec.seed,
+            &sr.views,
+            &images,
+        )
+        .unwrap();
     }
     w.finish().unwrap();
     std::fs::read(&path).unwrap()
@@ -149,11 +199,17 @@ fn shard_bytes() -> Vec<u8> {
 fn shard_reader_survives_mutation_of_files_and_of_messages() {
     let good = shard_bytes();
     // Whole files: the integrity checks refuse almost all; none may panic.
-    run("shard file", &[good.clone()], &[b"\x89MCAP0\r\n", &[0; 8], &[0xff; 8]], 0x5eed, |input| {
-        if let Ok(f) = ShardFile::from_bytes("s.mcap".into(), input.to_vec()) {
-            let _ = f.samples();
-        }
-    });
+    run(
+        "shard file",
+        std::slice::from_ref(&good),
+        &[b"\x89MCAP0\r\n", &[0; 8], &[0xff; 8]],
+        0x5eed,
+        |input| {
+            if let Ok(f) = ShardFile::from_bytes("s.mcap".into(), input.to_vec()) {
+                let _ = f.samples();
+            }
+        },
+    );
     // Messages inside a verified file: past the CRCs, straight into protobuf decoding and
     // validation.
     let f = ShardFile::from_bytes("s.mcap".into(), good).unwrap();
@@ -168,7 +224,11 @@ fn shard_reader_survives_mutation_of_files_and_of_messages() {
         } else {
             step.images.get_mut(&keys[k]).unwrap()
         };
-        *target = mutate(&mut rng, target, &[&[0x0a], &[0x12, 0xff, 0xff, 0xff, 0x0f], &[0x08, 0x80]]);
+        *target = mutate(
+            &mut rng,
+            target,
+            &[&[0x0a], &[0x12, 0xff, 0xff, 0xff, 0x0f], &[0x08, 0x80]],
+        );
         if rng.below(10) == 0 {
             step.images.remove(&keys[rng.below(keys.len())]);
         }
