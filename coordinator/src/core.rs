@@ -266,6 +266,9 @@ impl Coordinator {
                 warn!(job = id, task = task.0, "lease expired");
                 self.after_failure(id, task, outcome)?;
             }
+            // A phase whose last commit hit an error (say, a full state disk) still moves on
+            // once the error clears, instead of waiting for a completion that never comes.
+            self.advance(id)?;
         }
         Ok(())
     }
