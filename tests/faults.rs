@@ -10,6 +10,13 @@ use std::time::{Duration, Instant};
 
 use farm_dataset::Manifest;
 
+mod common;
+use common::{final_names_are_valid, shas};
+
+fn reference(dir: &Path) -> Manifest {
+    common::reference(dir, "demo", 2, 8)
+}
+
 const TOKEN: &str = "fault-test-token";
 
 fn farm() -> Command {
@@ -88,50 +95,6 @@ fn submit(endpoint: &str, job: &Path) {
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-}
-
-fn shas(m: &Manifest) -> Vec<(String, String)> {
-    m.splits
-        .values()
-        .flat_map(|s| s.shards.iter().map(|x| (x.path.clone(), x.sha256.clone())))
-        .collect()
-}
-
-/// The dataset `farm generate` makes from the same spec: the reference.
-fn reference(dir: &Path) -> Manifest {
-    let out = dir.join("reference");
-    let o = Command::new(env!("CARGO_BIN_EXE_farm"))
-        .args([
-            "generate",
-            "--preset",
-            "demo",
-            "--seed",
-            "2",
-            "--scenarios-per-shard",
-            "8",
-            "--out",
-            out.to_str().unwrap(),
-        ])
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    Manifest::read(&out).unwrap()
-}
-
-/// Every file under a final shard name is a complete, valid shard.
-fn final_names_are_valid(out: &Path) {
-    for split in ["train", "val", "test"] {
-        for e in std::fs::read_dir(out.join(split))
-            .into_iter()
-            .flatten()
-            .flatten()
-        {
-            let name = e.file_name().to_string_lossy().into_owned();
-            if !name.starts_with('.') {
-                farm_dataset::read_shard(&e.path()).unwrap_or_else(|err| panic!("{name}: {err}"));
-            }
-        }
-    }
 }
 
 #[test]

@@ -14,6 +14,8 @@ use std::time::{Duration, Instant};
 
 use farm_dataset::Manifest;
 
+mod common;
+
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
@@ -264,27 +266,6 @@ fn coordinator_and_workers_on_their_own_addresses_as_the_manifests_run_them() {
         );
     }
     let m = Manifest::read(&out).unwrap();
-    let reference = tmp.join("reference");
-    let o = Command::new(env!("CARGO_BIN_EXE_farm"))
-        .args([
-            "generate",
-            "--preset",
-            "smoke",
-            "--seed",
-            "4",
-            "--scenarios-per-shard",
-            "4",
-            "--out",
-            reference.to_str().unwrap(),
-        ])
-        .output()
-        .unwrap();
-    assert!(o.status.success());
-    let shas = |m: &Manifest| -> Vec<String> {
-        m.splits
-            .values()
-            .flat_map(|s| s.shards.iter().map(|x| x.sha256.clone()))
-            .collect()
-    };
-    assert_eq!(shas(&m), shas(&Manifest::read(&reference).unwrap()));
+    let reference = common::reference(tmp, "smoke", 4, 4);
+    assert_eq!(common::shas(&m), common::shas(&reference));
 }

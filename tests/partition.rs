@@ -12,6 +12,8 @@ use std::time::{Duration, Instant};
 
 use farm_dataset::Manifest;
 
+mod common;
+
 const TOKEN: &str = "partition-test-token";
 
 struct Netns {
@@ -193,30 +195,9 @@ fn a_partitioned_workers_late_completion_is_refused_and_nothing_is_duplicated() 
         "the partitioned worker's late completion was neither refused nor abandoned:\n{coord_log}\n{a_log}"
     );
     // No duplicate, nothing lost: the same shards as the single-process reference.
-    let reference = dir.path().join("reference");
-    let o = Command::new(env!("CARGO_BIN_EXE_farm"))
-        .args([
-            "generate",
-            "--preset",
-            "demo",
-            "--seed",
-            "2",
-            "--scenarios-per-shard",
-            "8",
-            "--out",
-            reference.to_str().unwrap(),
-        ])
-        .output()
-        .unwrap();
-    assert!(o.status.success());
-    let shas = |m: &Manifest| -> Vec<String> {
-        m.splits
-            .values()
-            .flat_map(|s| s.shards.iter().map(|x| x.sha256.clone()))
-            .collect()
-    };
+    let reference = common::reference(dir.path(), "demo", 2, 8);
     assert_eq!(
-        shas(&Manifest::read(&out).unwrap()),
-        shas(&Manifest::read(&reference).unwrap())
+        common::shas(&Manifest::read(&out).unwrap()),
+        common::shas(&reference)
     );
 }

@@ -6,11 +6,13 @@
 //! `cargo test --test storage -- --ignored`.
 
 use std::io::{BufRead, BufReader};
-use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use farm_dataset::Manifest;
+
+mod common;
+use common::final_names_are_valid;
 
 fn mount(args: &[&str]) {
     let o = Command::new("mount")
@@ -29,21 +31,6 @@ struct Unmount(std::path::PathBuf);
 impl Drop for Unmount {
     fn drop(&mut self) {
         let _ = Command::new("umount").arg(&self.0).status();
-    }
-}
-
-fn final_names_are_valid(out: &Path) {
-    for split in ["train", "val", "test"] {
-        for e in std::fs::read_dir(out.join(split))
-            .into_iter()
-            .flatten()
-            .flatten()
-        {
-            let name = e.file_name().to_string_lossy().into_owned();
-            if !name.starts_with('.') {
-                farm_dataset::read_shard(&e.path()).unwrap_or_else(|err| panic!("{name}: {err}"));
-            }
-        }
     }
 }
 
@@ -127,27 +114,6 @@ fn a_full_disk_fails_attempts_publishes_nothing_partial_and_the_job_finishes_whe
     final_names_are_valid(&out);
     let m = Manifest::read(&out).unwrap();
     assert!(m.quarantined.is_empty(), "{:?}", m.quarantined);
-    let reference = dir.path().join("reference");
-    let o = Command::new(env!("CARGO_BIN_EXE_farm"))
-        .args([
-            "generate",
-            "--preset",
-            "demo",
-            "--seed",
-            "2",
-            "--scenarios-per-shard",
-            "8",
-            "--out",
-            reference.to_str().unwrap(),
-        ])
-        .output()
-        .unwrap();
-    assert!(o.status.success());
-    let shas = |m: &Manifest| -> Vec<String> {
-        m.splits
-            .values()
-            .flat_map(|s| s.shards.iter().map(|x| x.sha256.clone()))
-            .collect()
-    };
-    assert_eq!(shas(&m), shas(&Manifest::read(&reference).unwrap()));
+    let reference = common::reference(dir.path(), "demo", 2, 8);
+    assert_eq!(common::shas(&m), common::shas(&reference));
 }

@@ -479,27 +479,7 @@ fn print_summary(
         .map_or(0, |k| {
             k.values().filter_map(|v| v.get("scenes")?.as_u64()).sum()
         });
-    println!(
-        "{:<6} {:>7} {:>10} {:>8} {:>7} {:>11}",
-        "split", "scenes", "scenarios", "stable", "shards", "bytes/scen"
-    );
-    for (name, s) in &m.splits {
-        let bytes: u64 = s.shards.iter().map(|x| x.bytes).sum();
-        let frac = if s.scenarios > 0 {
-            100.0 * s.positives as f64 / s.scenarios as f64
-        } else {
-            0.0
-        };
-        println!(
-            "{:<6} {:>7} {:>10} {:>7.1}% {:>7} {:>11}",
-            name,
-            s.scenes,
-            s.scenarios,
-            frac,
-            s.shards.len(),
-            bytes.checked_div(s.scenarios).unwrap_or(0)
-        );
-    }
+    super::dataset::print_manifest(m);
     let secs = elapsed.as_secs_f64();
     let phase_text: Vec<String> = phases
         .iter()

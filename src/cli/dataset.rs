@@ -90,7 +90,8 @@ impl GenerateArgs {
     }
 }
 
-fn print_manifest(m: &Manifest) {
+/// The per-split table of a manifest (shared with `farm local`'s summary).
+pub(crate) fn print_manifest(m: &Manifest) {
     println!(
         "{:<6} {:>7} {:>10} {:>8} {:>7} {:>11}",
         "split", "scenes", "scenarios", "stable", "shards", "bytes/scen"

@@ -1,0 +1,47 @@
+//! Helpers shared by the process-level tests: the single-process reference dataset, shard
+//! checksums, and the "nothing invalid under a final name" check.
+
+#![allow(dead_code)] // each test binary uses a subset
+
+use std::path::Path;
+use std::process::Command;
+
+use farm_dataset::Manifest;
+
+/// The dataset `farm generate` makes of `preset` with `seed` and `per_shard` scenarios per
+/// shard: what a job with the same spec must reproduce byte for byte.
+pub fn reference(dir: &Path, preset: &str, seed: u64, per_shard: u32) -> Manifest {
+    let out = dir.join("reference");
+    let o = Command::new(env!("CARGO_BIN_EXE_farm"))
+        .args(["generate", "--preset", preset, "--seed", &seed.to_string()])
+        .args(["--scenarios-per-shard", &per_shard.to_string(), "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    Manifest::read(&out).unwrap()
+}
+
+/// (path, sha256) of every shard, in manifest order.
+pub fn shas(m: &Manifest) -> Vec<(String, String)> {
+    m.splits
+        .values()
+        .flat_map(|s| s.shards.iter().map(|x| (x.path.clone(), x.sha256.clone())))
+        .collect()
+}
+
+/// Every file under a final shard name is a complete, valid shard.
+pub fn final_names_are_valid(out: &Path) {
+    for split in ["train", "val", "test"] {
+        for e in std::fs::read_dir(out.join(split))
+            .into_iter()
+            .flatten()
+            .flatten()
+        {
+            let name = e.file_name().to_string_lossy().into_owned();
+            if !name.starts_with('.') {
+                farm_dataset::read_shard(&e.path()).unwrap_or_else(|err| panic!("{name}: {err}"));
+            }
+        }
+    }
+}
