@@ -13,6 +13,7 @@ use std::time::{Duration, Instant};
 use farm_dataset::Manifest;
 
 mod common;
+use common::ip;
 
 const TOKEN: &str = "partition-test-token";
 
@@ -26,18 +27,6 @@ impl Drop for Netns {
             let _ = Command::new("ip").args(["netns", "del", n]).status();
         }
     }
-}
-
-fn ip(args: &[&str]) {
-    let o = Command::new("ip")
-        .args(args)
-        .output()
-        .expect("run ip (iproute2)");
-    assert!(
-        o.status.success(),
-        "ip {args:?}: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
 }
 
 fn in_ns(ns: &str, args: &[&str], log: &Path) -> Child {

@@ -96,28 +96,22 @@ pub async fn run(
         .map_err(|s| CoordError::Server(s.message().to_string()))?
         .into_inner()
         .job_id;
-    let keys: Vec<_> = farm_worker::Preset::Smoke
-        .spec()
-        .tower
-        .params
-        .first()
-        .map(|_| {
-            let mut g = farm_worker::Preset::Smoke.spec();
-            g.tower = farm_worker::spec::KindSpec {
-                params: vec![1],
-                scenes_per_param: tasks,
-            };
-            g.clutter.scenes_per_param = 0;
-            g.jenga.scenes_per_param = 0;
-            g.scenes()
-                .iter()
-                .filter_map(|s| match s {
-                    farm_worker::SceneSource::Generated(id, k) => Some((*id, *k)),
-                    farm_worker::SceneSource::Explicit(_) => None,
-                })
-                .collect()
+    // The job's scene keys, as the spec above enumerates them.
+    let mut generation = farm_worker::Preset::Smoke.spec();
+    generation.tower = farm_worker::spec::KindSpec {
+        params: vec![1],
+        scenes_per_param: tasks,
+    };
+    generation.clutter.scenes_per_param = 0;
+    generation.jenga.scenes_per_param = 0;
+    let keys: Vec<_> = generation
+        .scenes()
+        .iter()
+        .filter_map(|s| match s {
+            farm_worker::SceneSource::Generated(id, k) => Some((*id, *k)),
+            farm_worker::SceneSource::Explicit(_) => None,
         })
-        .unwrap_or_default();
+        .collect();
     let keys = std::sync::Arc::new(keys);
     let started = Instant::now();
     let mut handles = Vec::new();

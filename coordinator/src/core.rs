@@ -252,9 +252,9 @@ impl Coordinator {
         self.store.set_job_state(id, state, &error)
     }
 
-    /// Expires overdue leases everywhere, committing quarantines.
-    pub fn tick(&mut self) -> Result<()> {
-        let now = self.now();
+    /// Expires leases past `now` in every running job, counting and committing each (the one
+    /// place expiries are recorded: `TaskTable::lease` given the same `now` finds none left).
+    fn expire_at(&mut self, now: u64) -> Result<()> {
         let ids: Vec<u64> = self.jobs.keys().copied().collect();
         for id in ids {
             let expired = match self.jobs.get_mut(&id) {
@@ -266,8 +266,23 @@ impl Coordinator {
                 warn!(job = id, task = task.0, "lease expired");
                 self.after_failure(id, task, outcome)?;
             }
-            // A phase whose last commit hit an error (say, a full state disk) still moves on
-            // once the error clears, instead of waiting for a completion that never comes.
+        }
+        Ok(())
+    }
+
+    /// The periodic step: expire overdue leases, and move on any job whose phase is settled —
+    /// a phase whose last commit hit an error (say, a full state disk) advances once the error
+    /// clears instead of waiting for a completion that never comes.
+    pub fn tick(&mut self) -> Result<()> {
+        let now = self.now();
+        self.expire_at(now)?;
+        let ids: Vec<u64> = self
+            .jobs
+            .iter()
+            .filter(|(_, j)| !j.state.is_terminal())
+            .map(|(id, _)| *id)
+            .collect();
+        for id in ids {
             self.advance(id)?;
         }
         Ok(())
@@ -298,8 +313,10 @@ impl Coordinator {
     /// Leases the next task of the oldest running job.
     pub fn lease(&mut self, worker: WorkerId) -> Result<Option<LeaseOut>> {
         self.seen(worker)?;
-        self.tick()?;
+        // One clock reading for expiry and leasing, so every expiry is counted and committed
+        // here; advancing settled phases is the ticker's job, off the lease path.
         let now = self.now();
+        self.expire_at(now)?;
         for job in self.jobs.values_mut() {
             if job.state.is_terminal() {
                 continue;

@@ -45,3 +45,16 @@ pub fn final_names_are_valid(out: &Path) {
         }
     }
 }
+
+/// Runs `ip ARGS` (iproute2), failing the test with its message.
+pub fn ip(args: &[&str]) {
+    let o = Command::new("ip")
+        .args(args)
+        .output()
+        .expect("run ip (iproute2)");
+    assert!(
+        o.status.success(),
+        "ip {args:?}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
