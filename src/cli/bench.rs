@@ -59,6 +59,21 @@ pub struct BenchArgs {
     /// Print the results as JSON instead of a table.
     #[arg(long)]
     json: bool,
+    /// train: network size (small or alexnet).
+    #[arg(long, default_value = "small")]
+    model: String,
+    /// train: scenarios per batch.
+    #[arg(long, default_value_t = 32)]
+    batch: usize,
+    /// train: views per scenario.
+    #[arg(long, default_value_t = 3)]
+    views: usize,
+    /// train: view side (px).
+    #[arg(long, default_value_t = 64)]
+    side: usize,
+    /// train: timed batches.
+    #[arg(long, default_value_t = 10)]
+    steps: usize,
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -75,6 +90,8 @@ enum Stage {
     Read,
     /// The coordinator alone: lease round trips over loopback gRPC with simulated workers.
     Coordinator,
+    /// The MVCNN on synthetic batches: forward passes and training steps per second.
+    Train,
 }
 
 /// Runs the benchmark on one thread.
@@ -117,6 +134,18 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
                 args.connections,
                 args.tasks,
                 args.think_ms,
+            )?;
+            println!("{}", serde_json::to_string_pretty(&r)?);
+        }
+        Stage::Train => {
+            let variant = farm_trainer::model::Variant::from_name(&args.model)?;
+            farm_trainer::model::tune_allocator();
+            let r = farm_trainer::model_bench::bench_model(
+                variant,
+                args.batch,
+                args.views,
+                args.side,
+                args.steps,
             )?;
             println!("{}", serde_json::to_string_pretty(&r)?);
         }

@@ -5,6 +5,7 @@ mod cluster;
 mod dataset;
 mod label;
 mod render;
+mod train;
 
 use clap::{Parser, Subcommand};
 
@@ -42,6 +43,10 @@ enum Command {
     Status(cluster::StatusArgs),
     /// Cancel a job.
     Cancel(cluster::CancelArgs),
+    /// Train the thesis' multi-view CNN on a dataset.
+    Train(train::TrainArgs),
+    /// Evaluate a trained model on a split, beside the thesis' baselines.
+    Eval(train::EvalArgs),
 }
 
 /// Runs the parsed command.
@@ -59,6 +64,8 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Submit(args) => cluster::submit(args),
         Command::Status(args) => cluster::status(args),
         Command::Cancel(args) => cluster::cancel(args),
+        Command::Train(args) => train::train_cmd(args),
+        Command::Eval(args) => train::eval_cmd(args),
     }
 }
 
@@ -79,7 +86,9 @@ pub fn exit_code(e: &anyhow::Error) -> u8 {
     }
     if let Some(t) = e.downcast_ref::<farm_trainer::TrainerError>() {
         return match t {
-            farm_trainer::TrainerError::Prefetch(_) => 1,
+            farm_trainer::TrainerError::Prefetch(_)
+            | farm_trainer::TrainerError::Model(_)
+            | farm_trainer::TrainerError::Io { .. } => 1,
             farm_trainer::TrainerError::Dataset(farm_dataset::DatasetError::Io { .. }) => 1,
             _ => 2,
         };

@@ -24,12 +24,30 @@ pub enum TrainerError {
         /// What the shard holds.
         found: u64,
     },
+    /// The tensor library refused an operation (shapes, devices, a checkpoint's contents).
+    #[error("model: {0}")]
+    Model(#[from] candle_core::Error),
+    /// A run file (checkpoint, metrics, plot) could not be read or written.
+    #[error("{path}: {cause}")]
+    Io {
+        /// The file.
+        path: String,
+        /// What went wrong.
+        cause: std::io::Error,
+    },
     /// The background prefetch thread stopped unexpectedly.
     #[error("prefetch thread stopped: {0}")]
     Prefetch(String),
 }
 
 impl TrainerError {
+    pub(crate) fn io(path: &std::path::Path, cause: std::io::Error) -> Self {
+        TrainerError::Io {
+            path: path.display().to_string(),
+            cause,
+        }
+    }
+
     pub(crate) fn config(field: &str, message: impl Into<String>) -> Self {
         TrainerError::Config {
             field: field.into(),

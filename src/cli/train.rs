@@ -1,0 +1,205 @@
+//! `farm train` (the thesis' MVCNN on a farm dataset) and `farm eval` (a run's best model on a
+//! split, beside the Random Assignment and Pick Any baselines).
+
+use std::io::IsTerminal;
+use std::path::PathBuf;
+
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+
+use farm_trainer::eval::{evaluate, load, Evaluation};
+use farm_trainer::metrics::Report;
+use farm_trainer::model::{Task, Variant};
+use farm_trainer::train::{train, EpochRow, Progress, TrainConfig, ViewMode};
+
+use super::InputError;
+
+/// Arguments of `farm train`.
+#[derive(Debug, Args)]
+pub struct TrainArgs {
+    /// Dataset root (a finished farm dataset: holds manifest.json).
+    #[arg(long, value_name = "DIR")]
+    data: PathBuf,
+    /// agnostic | directions | directions-continuous.
+    #[arg(long, default_value = "agnostic")]
+    task: String,
+    /// Run directory to create (checkpoints, metrics.csv, curves.png, config.json).
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// small (CPU) or alexnet (GPU-sized).
+    #[arg(long, default_value = "small")]
+    model: String,
+    /// multi (MVCNN, every view at once) or single (one view at a time).
+    #[arg(long, default_value = "multi")]
+    views: String,
+    /// Most epochs.
+    #[arg(long, default_value_t = 80)]
+    epochs: u32,
+    /// Stop after this many minutes of training (the epoch in progress is evaluated).
+    #[arg(long)]
+    minutes: Option<f64>,
+    /// Scenarios per step.
+    #[arg(long, default_value_t = 32)]
+    batch: usize,
+    /// Adam learning rate.
+    #[arg(long, default_value_t = 1e-4)]
+    lr: f64,
+    /// Seed of the weights and the shuffle.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// cpu, or cuda (needs a build with `--features cuda`).
+    #[arg(long, default_value = "cpu")]
+    device: String,
+}
+
+/// Arguments of `farm eval`.
+#[derive(Debug, Args)]
+pub struct EvalArgs {
+    /// Dataset root.
+    #[arg(long, value_name = "DIR")]
+    data: PathBuf,
+    /// A run directory made by `farm train`.
+    #[arg(long, value_name = "DIR")]
+    run: PathBuf,
+    /// Split to evaluate.
+    #[arg(long, default_value = "test")]
+    split: String,
+    /// Print the figures as JSON instead of a table.
+    #[arg(long)]
+    json: bool,
+    /// cpu or cuda.
+    #[arg(long, default_value = "cpu")]
+    device: String,
+}
+
+fn device(name: &str) -> anyhow::Result<candle_core::Device> {
+    match name {
+        "cpu" => Ok(candle_core::Device::Cpu),
+        "cuda" if candle_core::utils::cuda_is_available() => Ok(candle_core::Device::new_cuda(0)?),
+        "cuda" => Err(InputError(
+            "--device cuda: this farm was built without CUDA (build with `--features cuda`)".into(),
+        )
+        .into()),
+        other => Err(InputError(format!("--device: unknown `{other}`; expected cpu or cuda")).into()),
+    }
+}
+
+struct Bars {
+    bar: ProgressBar,
+}
+
+impl Progress for Bars {
+    fn epoch_start(&mut self, epoch: u32, scenarios: u64) {
+        self.bar.set_length(scenarios);
+        self.bar.set_position(0);
+        self.bar.set_prefix(format!("epoch {epoch}"));
+    }
+    fn step(&mut self, done: u64, loss: f64) {
+        self.bar.set_position(done);
+        self.bar.set_message(format!("loss {loss:.4}"));
+    }
+    fn epoch_end(&mut self, r: &EpochRow, best: bool) {
+        self.bar.println(format!(
+            "epoch {:>3}  train loss {:.4}  val loss {:.4}  val weighted F1 {:.3}  hamming {:.3}  mse {:.4}  {:.0} s{}",
+            r.epoch,
+            r.train_loss,
+            r.val_loss,
+            r.val.mean_f1,
+            r.val.hamming,
+            r.val.mse,
+            r.elapsed_s,
+            if best { "  (best)" } else { "" }
+        ));
+    }
+}
+
+/// Runs `farm train`.
+pub fn train_cmd(args: TrainArgs) -> anyhow::Result<()> {
+    let task = Task::from_name(&args.task)?;
+    let views = match args.views.as_str() {
+        "multi" => ViewMode::Multi,
+        "single" => ViewMode::Single,
+        other => {
+            return Err(InputError(format!("--views: unknown `{other}`; expected multi or single")).into())
+        }
+    };
+    let mut cfg = TrainConfig::new(args.data, args.out, task);
+    cfg.variant = Variant::from_name(&args.model)?;
+    cfg.views = views;
+    cfg.epochs = args.epochs;
+    cfg.minutes = args.minutes;
+    cfg.batch = args.batch;
+    cfg.lr = args.lr;
+    cfg.seed = args.seed;
+    let dev = device(&args.device)?;
+    farm_trainer::model::tune_allocator();
+    let bar = if std::io::stderr().is_terminal() {
+        ProgressBar::new(0)
+    } else {
+        ProgressBar::hidden()
+    };
+    bar.set_style(
+        ProgressStyle::with_template("{prefix:>9} [{bar:30}] {pos}/{len} {msg} ({eta})")
+            .unwrap_or_else(|_| ProgressStyle::default_bar())
+            .progress_chars("=> "),
+    );
+    let mut bars = Bars { bar };
+    let info = train(&cfg, &dev, &mut bars)?;
+    bars.bar.finish_and_clear();
+    // Without a terminal the per-epoch lines went nowhere; the CSV has them, print the best.
+    println!(
+        "trained {:.1} min; best epoch {} (val weighted F1 {:.3}); run in {}",
+        info.train_seconds / 60.0,
+        info.best_epoch,
+        info.best_val.as_ref().map_or(0.0, |r| r.mean_f1),
+        cfg.out.display()
+    );
+    Ok(())
+}
+
+fn row(name: &str, r: &Report, directions: bool) -> String {
+    let mut s = format!("{name:<28} {:>8.3}", r.mean_f1);
+    if directions {
+        for f in &r.f1 {
+            s.push_str(&format!(" {f:>6.3}"));
+        }
+    }
+    s.push_str(&format!(" {:>8.3} {:>8.4}", r.hamming, r.mse));
+    s
+}
+
+fn print_table(e: &Evaluation) {
+    let directions = e.task != Task::Agnostic;
+    let mut head = format!("{:<28} {:>8}", format!("{} split, {} scenarios", e.split, e.multi_view.samples), "w-F1");
+    if directions {
+        for d in ["UP", "FW", "BK", "LF", "RT"] {
+            head.push_str(&format!(" {d:>6}"));
+        }
+    }
+    head.push_str(&format!(" {:>8} {:>8}", "hamming", "mse"));
+    println!("{head}");
+    println!("{}", row("multi-view (MVCNN)", &e.multi_view, directions));
+    println!("{}", row("multi-view (mean)", &e.mean_aggregation, directions));
+    if let Some(best) = e.single_view.get(e.best_single_view) {
+        println!(
+            "{}",
+            row(&format!("single-view (best: cam {})", e.best_single_view), best, directions)
+        );
+    }
+    println!("{}", row("random assignment", &e.random, directions));
+    println!("{}", row("pick any", &e.pick_any, directions));
+}
+
+/// Runs `farm eval`.
+pub fn eval_cmd(args: EvalArgs) -> anyhow::Result<()> {
+    let dev = device(&args.device)?;
+    farm_trainer::model::tune_allocator();
+    let (model, info) = load(&args.run, &dev)?;
+    let e = evaluate(&model, &info, &args.data, &args.split, &dev)?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&e)?);
+    } else {
+        print_table(&e);
+    }
+    Ok(())
+}

@@ -1,0 +1,112 @@
+//! Samples to model inputs: which scenarios a task learns from, their targets, and stacking
+//! views into one `[B, V, 5, H, W]` tensor.
+
+use candle_core::{Device, Tensor};
+use farm_schemas::{Friction, ScenarioLabel};
+
+use crate::error::{Result, TrainerError};
+use crate::model::{scale_view, Task};
+use crate::tensor::{Sample, ViewTensor, CHANNELS};
+
+/// The friction the binary direction labels assume known (thesis §4.2.2: "assuming a high
+/// friction value").
+pub const KNOWN_FRICTION: Friction = Friction::High;
+
+/// The task's target for a scenario, or `None` when the task does not learn from it: the
+/// skill-specific tasks use only scenarios whose deletion is stable (§4.2.2 — the others are
+/// unsafe in every direction by construction) and that carry directional labels.
+pub fn target(task: Task, label: &ScenarioLabel) -> Option<Vec<f32>> {
+    let b = |v: bool| f32::from(u8::from(v));
+    match task {
+        Task::Agnostic => Some(vec![b(label.agnostic.stable)]),
+        Task::Directions | Task::DirectionsContinuous => {
+            if !label.agnostic.stable {
+                return None;
+            }
+            let skill = label.skill.as_ref()?;
+            let mut out = Vec::with_capacity(5);
+            for d in &skill.directions {
+                out.push(match task {
+                    Task::Directions => b(d
+                        .outcomes
+                        .iter()
+                        .find(|o| o.friction == KNOWN_FRICTION)?
+                        .safe),
+                    _ => d.continuous as f32,
+                });
+            }
+            (out.len() == 5).then_some(out)
+        }
+    }
+}
+
+/// Model inputs for a group of rows, each a list of views of one scenario.
+pub struct Batch {
+    /// `[B, V, 5, H, W]`, scaled for the network.
+    pub views: Tensor,
+    /// `[B, outputs]`.
+    pub targets: Tensor,
+    /// The same targets as rows (for metrics).
+    pub truth: Vec<Vec<f32>>,
+}
+
+/// Stacks rows of views with their targets. Rows with fewer views than the longest are padded
+/// by repeating their own views: the element-wise max over a multiset of views equals the max
+/// over its distinct views, so padding changes nothing the network computes.
+pub fn stack(rows: &[(Vec<&ViewTensor>, Vec<f32>)], device: &Device) -> Result<Batch> {
+    let Some((first, _)) = rows.first() else {
+        return Err(TrainerError::config("batch", "no scenarios to stack"));
+    };
+    let (w, h) = first
+        .first()
+        .map(|v| (v.width, v.height))
+        .ok_or_else(|| TrainerError::config("views", "a scenario has no views"))?;
+    let v_max = rows.iter().map(|(v, _)| v.len()).max().unwrap_or(1);
+    let per_view = CHANNELS * w * h;
+    let mut data = Vec::with_capacity(rows.len() * v_max * per_view);
+    let mut truth = Vec::with_capacity(rows.len());
+    for (views, t) in rows {
+        if views.is_empty() {
+            return Err(TrainerError::config("views", "a scenario has no views"));
+        }
+        for k in 0..v_max {
+            let v = views[k % views.len()];
+            if (v.width, v.height) != (w, h) {
+                return Err(TrainerError::config(
+                    "views",
+                    format!(
+                        "views of {}×{} and {w}×{h} px in one batch: a dataset must use one size",
+                        v.width, v.height
+                    ),
+                ));
+            }
+            let start = data.len();
+            data.extend_from_slice(&v.rgbdm);
+            scale_view(&mut data[start..]);
+        }
+        truth.push(t.clone());
+    }
+    let outputs = truth[0].len();
+    let flat: Vec<f32> = truth.iter().flatten().copied().collect();
+    Ok(Batch {
+        views: Tensor::from_vec(data, (rows.len(), v_max, CHANNELS, h, w), device)?,
+        targets: Tensor::from_vec(flat, (rows.len(), outputs), device)?,
+        truth,
+    })
+}
+
+/// Rows for multi-view training: one per scenario, all its views.
+pub fn multi_view_rows(samples: &[(Sample, Vec<f32>)]) -> Vec<(Vec<&ViewTensor>, Vec<f32>)> {
+    samples
+        .iter()
+        .map(|(s, t)| (s.views.iter().collect(), t.clone()))
+        .collect()
+}
+
+/// Rows for single-view training: one per (scenario, view).
+pub fn single_view_rows(samples: &[(Sample, Vec<f32>)]) -> Vec<(Vec<&ViewTensor>, Vec<f32>)> {
+    samples
+        .iter()
+        .flat_map(|(s, t)| s.views.iter().map(move |v| (vec![v], t.clone())))
+        .collect()
+}

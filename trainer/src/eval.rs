@@ -1,0 +1,139 @@
+//! Evaluation as thesis §5.2–5.3 reports it, on one split: the multi-view network (MVCNN),
+//! each single view through the same network, the post-training mean of the single-view
+//! predictions (§3.1.2), and the Random Assignment and Pick Any baselines on the same labels.
+
+use std::path::Path;
+
+use candle_core::{DType, Device};
+use candle_nn::{VarBuilder, VarMap};
+use serde::{Deserialize, Serialize};
+
+use crate::batch::{stack, target, Batch};
+use crate::error::{Result, TrainerError};
+use crate::metrics::{pick_any, random_assignment, report, Report};
+use crate::model::{Mvcnn, Task};
+use crate::run_dir::{read_info, BEST};
+use crate::tensor::{Sample, ViewTensor};
+use crate::train::{open_split, selection_score, RunInfo, ViewMode};
+
+/// Predictions in [0, 1] of a stacked batch, as rows.
+pub fn predict_rows(model: &Mvcnn, batch: &Batch) -> Result<Vec<Vec<f32>>> {
+    Ok(model.predict(&batch.views)?.to_vec2::<f32>()?)
+}
+
+/// Loads a run's best model.
+pub fn load(run: &Path, device: &Device) -> Result<(Mvcnn, RunInfo)> {
+    let info = read_info(run)?;
+    let mut vars = VarMap::new();
+    let vb = VarBuilder::from_varmap(&vars, DType::F32, device);
+    let model = Mvcnn::new(info.model.clone(), vb)?;
+    let path = run.join(BEST);
+    if !path.exists() {
+        return Err(TrainerError::config(
+            &path.display().to_string(),
+            "no checkpoint: the run has not finished an epoch",
+        ));
+    }
+    vars.load(&path)?;
+    Ok((model, info))
+}
+
+/// Every figure of one evaluation.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Evaluation {
+    /// Split evaluated.
+    pub split: String,
+    /// Task.
+    pub task: Task,
+    /// How the model was trained.
+    pub trained_views: ViewMode,
+    /// All views at once, max-pooled (MVCNN).
+    pub multi_view: Report,
+    /// Mean of the single-view predictions over the views.
+    pub mean_aggregation: Report,
+    /// Camera `k` alone, per camera.
+    pub single_view: Vec<Report>,
+    /// Index of the best camera in `single_view` (by the task's selection figure).
+    pub best_single_view: usize,
+    /// Random Assignment, mean of 100 assignments.
+    pub random: Report,
+    /// Pick Any.
+    pub pick_any: Report,
+}
+
+/// Evaluates `model` on `split` of `data`.
+pub fn evaluate(model: &Mvcnn, info: &RunInfo, data: &Path, split: &str, device: &Device) -> Result<Evaluation> {
+    let task = model.config().task;
+    let loader = open_split(data, split, 0, 256)?;
+    let mut truth: Vec<Vec<f32>> = Vec::new();
+    let mut multi: Vec<Vec<f32>> = Vec::new();
+    let mut mean: Vec<Vec<f32>> = Vec::new();
+    let mut single: Vec<(Vec<Vec<f32>>, Vec<Vec<f32>>)> = Vec::new();
+    let mut chunk: Vec<(Sample, Vec<f32>)> = Vec::new();
+    let mut flush = |chunk: &mut Vec<(Sample, Vec<f32>)>| -> Result<()> {
+        if chunk.is_empty() {
+            return Ok(());
+        }
+        let rows: Vec<(Vec<&ViewTensor>, Vec<f32>)> =
+            chunk.iter().map(|(s, t)| (s.views.iter().collect(), t.clone())).collect();
+        multi.extend(predict_rows(model, &stack(&rows, device)?)?);
+        // One row per (scenario, view) through the same network.
+        let per_view: Vec<(Vec<&ViewTensor>, Vec<f32>)> = chunk
+            .iter()
+            .flat_map(|(s, t)| s.views.iter().map(move |v| (vec![v], t.clone())))
+            .collect();
+        let preds = predict_rows(model, &stack(&per_view, device)?)?;
+        let mut at = 0;
+        for (s, t) in chunk.iter() {
+            let v = s.views.len();
+            let mine = &preds[at..at + v];
+            at += v;
+            let k = t.len();
+            mean.push((0..k).map(|j| mine.iter().map(|p| p[j]).sum::<f32>() / v as f32).collect());
+            if single.len() < v {
+                single.resize(v, (Vec::new(), Vec::new()));
+            }
+            for (cam, p) in mine.iter().enumerate() {
+                single[cam].0.push(t.clone());
+                single[cam].1.push(p.clone());
+            }
+            truth.push(t.clone());
+        }
+        chunk.clear();
+        Ok(())
+    };
+    for s in loader.epoch(0)? {
+        let s = s?;
+        if let Some(t) = target(task, &s.label) {
+            chunk.push((s, t));
+        }
+        if chunk.len() == 64 {
+            flush(&mut chunk)?;
+        }
+    }
+    flush(&mut chunk)?;
+    if truth.is_empty() {
+        return Err(TrainerError::config(
+            "split",
+            format!("the {split} split has no scenario the `{}` task is evaluated on", task.name()),
+        ));
+    }
+    // Scene types have different camera counts: camera k is scored on the scenarios that have it.
+    let single_view: Vec<Report> = single.iter().map(|(t, p)| report(t, p)).collect();
+    let best_single_view = (0..single_view.len())
+        .max_by(|&a, &b| {
+            selection_score(task, &single_view[a]).total_cmp(&selection_score(task, &single_view[b]))
+        })
+        .unwrap_or(0);
+    Ok(Evaluation {
+        split: split.into(),
+        task,
+        trained_views: info.train.views,
+        multi_view: report(&truth, &multi),
+        mean_aggregation: report(&truth, &mean),
+        single_view,
+        best_single_view,
+        random: random_assignment(&truth, task == Task::DirectionsContinuous, 100, 0),
+        pick_any: pick_any(&truth),
+    })
+}

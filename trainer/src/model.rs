@@ -1,0 +1,364 @@
+//! The thesis' multi-view CNN (§3.1.2, §4.2, Fig. 3.2): a CNN shared by every RGB-D-M view,
+//! element-wise max view pooling, one 256-unit hidden layer, and a head per task. Two sizes:
+//! `small` for CPUs and `alexnet` (AlexNet's five convolutions, for 224 px views on GPUs).
+
+use candle_core::{DType, Device, Module, Tensor};
+use candle_nn::{conv2d, linear, Conv2d, Conv2dConfig, Linear, VarBuilder, VarMap};
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Result, TrainerError};
+use crate::rng::Stream;
+use crate::tensor::CHANNELS;
+
+/// What the model predicts (thesis §4.2.1–4.2.2).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Task {
+    /// Skill-agnostic: is deleting the target stable? One logit, binary cross-entropy.
+    Agnostic,
+    /// Five directions, friction known (high, §4.2.2): five logits, binary cross-entropy.
+    Directions,
+    /// Five directions under a uniform friction prior: five values in [0, 1], Huber loss.
+    DirectionsContinuous,
+}
+
+impl Task {
+    /// Every task name, as the CLI spells them.
+    pub const NAMES: [&'static str; 3] = ["agnostic", "directions", "directions-continuous"];
+
+    /// Parses a CLI name.
+    pub fn from_name(name: &str) -> Result<Self> {
+        match name {
+            "agnostic" => Ok(Task::Agnostic),
+            "directions" => Ok(Task::Directions),
+            "directions-continuous" => Ok(Task::DirectionsContinuous),
+            other => Err(TrainerError::config(
+                "task",
+                format!(
+                    "unknown task `{other}`; expected one of: {}",
+                    Task::NAMES.join(", ")
+                ),
+            )),
+        }
+    }
+
+    /// The CLI name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Task::Agnostic => "agnostic",
+            Task::Directions => "directions",
+            Task::DirectionsContinuous => "directions-continuous",
+        }
+    }
+
+    /// Outputs of the head.
+    pub fn outputs(self) -> usize {
+        match self {
+            Task::Agnostic => 1,
+            Task::Directions | Task::DirectionsContinuous => 5,
+        }
+    }
+}
+
+/// Network size.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Variant {
+    /// Four 3×3 convolutions (16–64 channels), each followed by 2×2 max pooling: ≈15 M
+    /// multiply-adds per 64 px view, so a 3-view batch of 32 trains in well under a second on
+    /// two cores (docs/benchmarks.md).
+    Small,
+    /// AlexNet's feature extractor (64-192-384-256-256 channels, 11/5/3/3/3 kernels) with a
+    /// 5-channel first layer; ≈0.7 G multiply-adds per 224 px view — a GPU model.
+    Alexnet,
+}
+
+impl Variant {
+    /// Parses a CLI name.
+    pub fn from_name(name: &str) -> Result<Self> {
+        match name {
+            "small" => Ok(Variant::Small),
+            "alexnet" => Ok(Variant::Alexnet),
+            other => Err(TrainerError::config(
+                "model",
+                format!("unknown model `{other}`; expected small or alexnet"),
+            )),
+        }
+    }
+}
+
+/// Everything needed to rebuild a network (saved beside its weights).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ModelConfig {
+    /// Network size.
+    pub variant: Variant,
+    /// Head.
+    pub task: Task,
+    /// View height (px).
+    pub height: usize,
+    /// View width (px).
+    pub width: usize,
+    /// Hidden units of the classification part (256 in the thesis).
+    pub hidden: usize,
+}
+
+enum Layer {
+    Conv(Conv2d),
+    /// A stride-1 convolution as im2col + one matrix product (see [`Im2col`]).
+    Im2col(Im2col),
+    Relu,
+    /// Max pooling: kernel, stride.
+    Pool(usize, usize),
+}
+
+/// The MVCNN.
+pub struct Mvcnn {
+    cfg: ModelConfig,
+    layers: Vec<Layer>,
+    fc: Linear,
+    head: Linear,
+}
+
+/// Per-channel affine input scaling, so every channel starts near [-1, 1]: RGB is in [0, 1];
+/// depth is metres from a camera 0.32 m from the scene centre (render defaults), so the table
+/// and blocks sit in ≈0.2–0.6 m; the mask is {0, 1} and is kept as is.
+const INPUT_SCALE: [(f32, f32); CHANNELS] =
+    [(2.0, -1.0), (2.0, -1.0), (2.0, -1.0), (5.0, -2.0), (1.0, 0.0)];
+
+/// Applies [`INPUT_SCALE`] in place to one `[5, H, W]` view.
+pub fn scale_view(rgbdm: &mut [f32]) {
+    let n = rgbdm.len() / CHANNELS;
+    for (c, chunk) in rgbdm.chunks_exact_mut(n).enumerate() {
+        let (a, b) = INPUT_SCALE[c];
+        for v in chunk {
+            *v = *v * a + b;
+        }
+    }
+}
+
+impl Mvcnn {
+    /// Builds the network with weights from `vb` (fresh ones from a [`VarMap`]).
+    pub fn new(cfg: ModelConfig, vb: VarBuilder) -> Result<Self> {
+        if cfg.height < 16 || cfg.width < 16 {
+            return Err(TrainerError::config(
+                "views",
+                format!("views of {}×{} px are too small (16 px at least)", cfg.width, cfg.height),
+            ));
+        }
+        let pad = |padding: usize, stride: usize| Conv2dConfig {
+            padding,
+            stride,
+            ..Default::default()
+        };
+        let fvb = vb.pp("features");
+        let mut layers = Vec::new();
+        let specs: &[(usize, usize, usize, usize, usize, Option<(usize, usize)>)] = match cfg.variant
+        {
+            // (in, out, kernel, padding, stride, pool after)
+            Variant::Small => &[
+                (CHANNELS, 16, 3, 1, 1, Some((2, 2))),
+                (16, 32, 3, 1, 1, Some((2, 2))),
+                (32, 64, 3, 1, 1, Some((2, 2))),
+                (64, 64, 3, 1, 1, Some((2, 2))),
+            ],
+            Variant::Alexnet => &[
+                (CHANNELS, 64, 11, 2, 4, Some((3, 2))),
+                (64, 192, 5, 2, 1, Some((3, 2))),
+                (192, 384, 3, 1, 1, None),
+                (384, 256, 3, 1, 1, None),
+                (256, 256, 3, 1, 1, Some((3, 2))),
+            ],
+        };
+        for (i, &(cin, cout, k, p, s, pool)) in specs.iter().enumerate() {
+            let conv = conv2d(cin, cout, k, pad(p, s), fvb.pp(i))?;
+            layers.push(if s == 1 && cfg.variant == Variant::Small {
+                Layer::Im2col(Im2col::new(&conv, k, p)?)
+            } else {
+                Layer::Conv(conv)
+            });
+            layers.push(Layer::Relu);
+            if let Some((pk, ps)) = pool {
+                layers.push(Layer::Pool(pk, ps));
+            }
+        }
+        // The flattened size follows from the view size: measure it once on a zero view.
+        let probe = Tensor::zeros((1, CHANNELS, cfg.height, cfg.width), DType::F32, vb.device())?;
+        let flat = run_layers(&layers, &probe)
+            .map_err(|e| {
+                TrainerError::config(
+                    "views",
+                    format!("{}×{} px views do not fit the {:?} network: {e}", cfg.width, cfg.height, cfg.variant),
+                )
+            })?
+            .dim(1)?;
+        let fc = linear(flat, cfg.hidden, vb.pp("fc"))?;
+        let head = linear(cfg.hidden, cfg.task.outputs(), vb.pp("head"))?;
+        Ok(Mvcnn {
+            cfg,
+            layers,
+            fc,
+            head,
+        })
+    }
+
+    /// The configuration it was built from.
+    pub fn config(&self) -> &ModelConfig {
+        &self.cfg
+    }
+
+    /// `[B, V, 5, H, W]` → `[B, outputs]` raw outputs (logits, or values before clamping).
+    pub fn forward(&self, views: &Tensor) -> Result<Tensor> {
+        let (b, v, c, h, w) = views.dims5()?;
+        debug_assert_eq!(c, CHANNELS);
+        let feats = run_layers(&self.layers, &views.reshape((b * v, c, h, w))?)?;
+        let f = feats.dim(1)?;
+        // View pooling: element-wise max over the views of each scenario (thesis §3.1.2).
+        let pooled = feats.reshape((b, v, f))?.max(1)?;
+        let hidden = self.fc.forward(&pooled)?.relu()?;
+        Ok(self.head.forward(&hidden)?)
+    }
+
+    /// Predictions in [0, 1]: sigmoid of the logits, or the clamped regression output.
+    pub fn predict(&self, views: &Tensor) -> Result<Tensor> {
+        let raw = self.forward(views)?;
+        Ok(match self.cfg.task {
+            Task::Agnostic | Task::Directions => candle_nn::ops::sigmoid(&raw)?,
+            Task::DirectionsContinuous => raw.clamp(0f32, 1f32)?,
+        })
+    }
+
+    /// The task's training loss against targets `[B, outputs]`.
+    pub fn loss(&self, views: &Tensor, targets: &Tensor) -> Result<Tensor> {
+        let raw = self.forward(views)?;
+        match self.cfg.task {
+            Task::Agnostic | Task::Directions => bce_with_logits(&raw, targets),
+            Task::DirectionsContinuous => huber(&raw.clamp(0f32, 1f32)?, targets),
+        }
+    }
+}
+
+/// A stride-1 convolution computed as im2col (k² shifted slices of the padded input, stacked)
+/// and one batched matrix product, sharing the weights of a [`Conv2d`] (same names and shapes,
+/// so checkpoints are interchangeable). Why: candle's CPU backward of `conv2d` goes through a
+/// direct `conv_transpose2d`; measured with `farm bench train` (small model, 32 × 3 views of
+/// 64 px, two cores) it made a training step 7.5× slower than the forward pass. Slices, stacks
+/// and matrix products have cheap gradients.
+struct Im2col {
+    weight: Tensor,
+    bias: Option<Tensor>,
+    k: usize,
+    padding: usize,
+}
+
+impl Im2col {
+    fn new(conv: &Conv2d, k: usize, padding: usize) -> candle_core::Result<Self> {
+        let (cout, cin, kh, kw) = conv.weight().dims4()?;
+        debug_assert_eq!((kh, kw), (k, k));
+        Ok(Im2col {
+            weight: conv.weight().reshape((cout, cin * k * k))?,
+            bias: conv.bias().cloned(),
+            k,
+            padding,
+        })
+    }
+
+    fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
+        let (n, c, h, w) = x.dims4()?;
+        let (k, p) = (self.k, self.padding);
+        let (ho, wo) = (h + 2 * p + 1 - k, w + 2 * p + 1 - k);
+        let xp = x.pad_with_zeros(2, p, p)?.pad_with_zeros(3, p, p)?;
+        let mut shifted = Vec::with_capacity(k * k);
+        for dy in 0..k {
+            for dx in 0..k {
+                shifted.push(xp.narrow(2, dy, ho)?.narrow(3, dx, wo)?);
+            }
+        }
+        // [N, C, k², Ho, Wo]: channel-major then kernel offset, the order of the weight's rows.
+        let cols = Tensor::stack(&shifted, 2)?.reshape((n, c * k * k, ho * wo))?;
+        let cout = self.weight.dim(0)?;
+        let mut y = self.weight.broadcast_left(n)?.matmul(&cols)?;
+        if let Some(b) = &self.bias {
+            y = y.broadcast_add(&b.reshape((1, cout, 1))?)?;
+        }
+        y.reshape((n, cout, ho, wo))
+    }
+}
+
+fn run_layers(layers: &[Layer], x: &Tensor) -> candle_core::Result<Tensor> {
+    let mut x = x.clone();
+    for layer in layers {
+        x = match layer {
+            Layer::Conv(c) => c.forward(&x)?,
+            Layer::Im2col(c) => c.forward(&x)?,
+            Layer::Relu => x.relu()?,
+            Layer::Pool(k, s) => x.max_pool2d_with_stride(*k, *s)?,
+        };
+    }
+    x.flatten_from(1)
+}
+
+/// Mean binary cross-entropy on logits (thesis eq. 4.1/4.2), in the form that never takes the
+/// log of 0: `max(x, 0) − x·y + log(1 + e^−|x|)`.
+pub fn bce_with_logits(logits: &Tensor, targets: &Tensor) -> Result<Tensor> {
+    let softplus = logits.abs()?.neg()?.exp()?.affine(1.0, 1.0)?.log()?;
+    let l = ((logits.relu()? - (logits * targets)?)? + softplus)?;
+    Ok(l.mean_all()?)
+}
+
+/// Mean Huber (smooth L1, δ = 1) loss (thesis eq. 4.3): with `m = min(|d|, 1)`,
+/// `0.5·m² + (|d| − m)` is `0.5·d²` inside and `|d| − 0.5` outside.
+pub fn huber(pred: &Tensor, targets: &Tensor) -> Result<Tensor> {
+    let d = (pred - targets)?.abs()?;
+    let m = d.clamp(0f32, 1f32)?;
+    let l = ((m.sqr()? * 0.5)? + (d - &m)?)?;
+    Ok(l.mean_all()?)
+}
+
+/// Keeps freed tensor buffers in the process instead of handing them back to the kernel after
+/// every operation. Why: glibc returns blocks over its (adaptive) mmap threshold with `munmap`,
+/// and a training step frees and re-allocates tens of MB per layer; `perf` showed page faults
+/// and TLB shootdowns as the largest cost, and `farm bench train` measured 17 → 30 scenarios/s
+/// for the small model with these settings (32 MiB is glibc's largest mmap threshold).
+pub fn tune_allocator() {
+    #[cfg(target_env = "gnu")]
+    // SAFETY: mallopt only changes allocator parameters; called before the work starts.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 32 << 20);
+        libc::mallopt(libc::M_TRIM_THRESHOLD, i32::MAX);
+    }
+}
+
+/// A fresh network and the variables that hold its weights, initialised from `seed` so a run
+/// repeats (candle cannot seed its CPU generator): He-normal weights, σ = √(2 / fan-in), the
+/// initialisation for ReLU networks, and zero biases.
+pub fn fresh(cfg: ModelConfig, device: &Device, seed: u64) -> Result<(VarMap, Mvcnn)> {
+    let vars = VarMap::new();
+    let vb = VarBuilder::from_varmap(&vars, DType::F32, device);
+    let model = Mvcnn::new(cfg, vb)?;
+    let data = vars.data().lock().map_err(|_| TrainerError::config("model", "weights lock poisoned"))?;
+    let mut names: Vec<&String> = data.keys().collect();
+    names.sort();
+    for (i, name) in names.into_iter().enumerate() {
+        let var = &data[name];
+        let dims = var.dims().to_vec();
+        let n: usize = dims.iter().product();
+        let values = if dims.len() >= 2 {
+            let fan_in: usize = dims[1..].iter().product();
+            let sigma = (2.0 / fan_in as f64).sqrt();
+            let mut rng = Stream::new(&[seed, i as u64]);
+            (0..n).map(|_| (sigma * normal(&mut rng)) as f32).collect()
+        } else {
+            vec![0f32; n]
+        };
+        var.set(&Tensor::from_vec(values, dims, device)?)?;
+    }
+    drop(data);
+    Ok((vars, model))
+}
+
+/// A standard normal draw (Box–Muller).
+fn normal(rng: &mut Stream) -> f64 {
+    let u = |r: &mut Stream| ((r.next_u64() >> 11) as f64 + 0.5) / (1u64 << 53) as f64;
+    let (a, b) = (u(rng), u(rng));
+    (-2.0 * a.ln()).sqrt() * (std::f64::consts::TAU * b).cos()
+}
