@@ -14,6 +14,7 @@ use tracing::{info, warn};
 use farm_schemas::pb::{rpc, PROTOCOL_VERSION};
 use farm_worker::render::{RenderConfig, Renderer};
 use farm_worker::task_doc::{run_label, run_shard, TaskDoc};
+use farm_worker::WorkerError;
 
 use crate::client::{connect, Client, ClientConfig};
 use crate::error::{CoordError, Result};
@@ -44,9 +45,37 @@ pub struct AgentStats {
     pub handed_back: u64,
 }
 
+/// Pause after a failure of this machine before asking for more work.
+const ENVIRONMENT_BACKOFF: Duration = Duration::from_secs(2);
+
+/// Why a task did not produce a result.
+struct Failure {
+    message: String,
+    /// The machine, not the task, failed (see [`WorkerError::is_environmental`]).
+    environmental: bool,
+}
+
+impl Failure {
+    fn of(e: &WorkerError) -> Self {
+        Failure {
+            message: e.to_string(),
+            environmental: e.is_environmental(),
+        }
+    }
+}
+
+impl From<String> for Failure {
+    fn from(message: String) -> Self {
+        Failure {
+            message,
+            environmental: false,
+        }
+    }
+}
+
 type Job = (
     TaskDoc,
-    oneshot::Sender<std::result::Result<Vec<u8>, String>>,
+    oneshot::Sender<std::result::Result<Vec<u8>, Failure>>,
 );
 
 /// The executor thread: owns the renderer, runs one task at a time.
@@ -69,15 +98,17 @@ fn run_doc(
     doc: &TaskDoc,
     threads: usize,
     renderer: &mut Option<(RenderConfig, Renderer)>,
-) -> std::result::Result<Vec<u8>, String> {
-    let json = |v: std::result::Result<Vec<u8>, serde_json::Error>| v.map_err(|e| e.to_string());
+) -> std::result::Result<Vec<u8>, Failure> {
+    let json = |v: std::result::Result<Vec<u8>, serde_json::Error>| {
+        v.map_err(|e| Failure::from(e.to_string()))
+    };
     match doc {
         TaskDoc::Label {
             generation,
             first,
             count,
         } => {
-            let r = run_label(generation, *first, *count, threads).map_err(|e| e.to_string())?;
+            let r = run_label(generation, *first, *count, threads).map_err(|e| Failure::of(&e))?;
             json(serde_json::to_vec(&r))
         }
         TaskDoc::Shard {
@@ -88,15 +119,16 @@ fn run_doc(
         } => {
             if renderer.as_ref().is_none_or(|(c, _)| c != render) {
                 *renderer = None;
-                let r = Renderer::new(render.clone()).map_err(|e| e.to_string())?;
+                let r = Renderer::new(render.clone())
+                    .map_err(|e| Failure::of(&WorkerError::from(e)))?;
                 *renderer = Some((render.clone(), r));
             }
             let Some((_, r)) = renderer.as_ref() else {
-                return Err("no renderer".into());
+                return Err(Failure::from("no renderer".to_string()));
             };
             let res = run_shard(generation, r, tmp, task).map_err(|e| {
                 let _ = std::fs::remove_file(tmp);
-                e.to_string()
+                Failure::of(&e)
             })?;
             json(serde_json::to_vec(&res))
         }
@@ -208,6 +240,7 @@ async fn one_task(
         attempt,
         error,
         handed_back,
+        environmental: false,
     };
     let doc: TaskDoc = match serde_json::from_slice(&lease.payload) {
         Ok(d) => d,
@@ -233,7 +266,7 @@ async fn one_task(
     ticker.tick().await;
     let outcome = loop {
         tokio::select! {
-            r = &mut rx => break Some(r.unwrap_or_else(|_| Err("executor thread stopped".into()))),
+            r = &mut rx => break Some(r.unwrap_or_else(|_| Err(Failure::from("executor thread stopped".to_string())))),
             _ = ticker.tick() => {
                 let hb = client.heartbeat(rpc::HeartbeatRequest { worker_id, task_id, attempt }).await;
                 if let Ok(h) = hb {
@@ -290,8 +323,22 @@ async fn one_task(
         }
         Some(Err(e)) => {
             stats.failed += 1;
-            warn!(task = task_id, error = %e, "task failed");
-            let _ = client.fail(fail(e, false)).await;
+            warn!(task = task_id, error = %e.message, environmental = e.environmental, "task failed");
+            let environmental = e.environmental;
+            let _ = client
+                .fail(rpc::FailRequest {
+                    environmental,
+                    ..fail(e.message, false)
+                })
+                .await;
+            if environmental {
+                // The machine is at fault (disk full): give it time before leasing again, so
+                // an outage does not spin through the job's tasks.
+                tokio::select! {
+                    _ = tokio::time::sleep(ENVIRONMENT_BACKOFF) => {}
+                    _ = stop.changed() => return false,
+                }
+            }
             true
         }
     }

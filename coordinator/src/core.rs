@@ -14,7 +14,7 @@ use crate::error::{CoordError, Result};
 use crate::job::{Job, JobState, PhaseView};
 use crate::spec::JobSpec;
 use crate::store::Store;
-use crate::tasks::{FailOutcome, Grant, LeaseId, Refusal, TaskId, WorkerId};
+use crate::tasks::{FailKind, FailOutcome, Grant, LeaseId, Refusal, TaskId, WorkerId};
 
 /// Counters for `/metrics`.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
@@ -29,6 +29,8 @@ pub struct Counters {
     pub failures: u64,
     /// Leases handed back on shutdown.
     pub handed_back: u64,
+    /// Failures of a worker's machine (disk full, read-only, I/O error), not counted.
+    pub environment_failures: u64,
     /// Leases that expired.
     pub expired: u64,
     /// Tasks quarantined.
@@ -397,7 +399,7 @@ impl Coordinator {
                 warn!(job = job_id, task = task.0, error = %e, "result refused");
                 let outcome = job
                     .table
-                    .fail(task, lease, &e.to_string(), false, now)
+                    .fail(task, lease, &e.to_string(), FailKind::Task, now)
                     .unwrap_or(FailOutcome::Requeued);
                 self.counters.refused += 1;
                 self.after_failure(job_id, task, outcome)?;
@@ -413,7 +415,7 @@ impl Coordinator {
         task: TaskId,
         lease: LeaseId,
         error: &str,
-        handed_back: bool,
+        kind: FailKind,
     ) -> Result<()> {
         self.seen(worker)?;
         let now = self.now();
@@ -421,15 +423,27 @@ impl Coordinator {
             return Ok(());
         };
         let job_id = job.id;
-        let Ok(outcome) = job.table.fail(task, lease, error, handed_back, now) else {
+        let Ok(outcome) = job.table.fail(task, lease, error, kind, now) else {
             return Ok(()); // stale: nothing to do
         };
-        if handed_back {
-            self.counters.handed_back += 1;
-            info!(job = job_id, task = task.0, "lease handed back");
-        } else {
-            self.counters.failures += 1;
-            warn!(job = job_id, task = task.0, error, "task failed");
+        match kind {
+            FailKind::HandedBack => {
+                self.counters.handed_back += 1;
+                info!(job = job_id, task = task.0, "lease handed back");
+            }
+            FailKind::Environment => {
+                self.counters.environment_failures += 1;
+                warn!(
+                    job = job_id,
+                    task = task.0,
+                    error,
+                    "worker environment failed; task retried without counting"
+                );
+            }
+            FailKind::Task => {
+                self.counters.failures += 1;
+                warn!(job = job_id, task = task.0, error, "task failed");
+            }
         }
         self.after_failure(job_id, task, outcome)
     }

@@ -8,7 +8,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use tokio::process::{Child, Command};
-use tracing::info;
+use tracing::{info, warn};
 
 use farm_dataset::Manifest;
 
@@ -16,6 +16,10 @@ use crate::core::{Coordinator, StatusView};
 use crate::error::{CoordError, Result};
 use crate::server::{start, ServerConfig};
 use crate::spec::JobSpec;
+
+/// Worker restarts after which a local job gives up (a crash loop, not a poison scene: each
+/// poison scene costs at most `max_failures` restarts).
+const MAX_RESTARTS: usize = 64;
 
 /// How to run a local job.
 #[derive(Debug, Clone)]
@@ -133,11 +137,15 @@ pub async fn run_local(
     };
     info!(job, resumed, addr = %server.addr, "local job");
     let endpoint = format!("http://{}", server.addr);
-    let mut children = Vec::new();
-    for k in 0..cfg.workers.max(1) {
+    let spawn = |k: usize| -> Result<Child> {
         let log_path = cfg.spec.out.join(".farm").join(format!("worker-{k}.log"));
-        let log = std::fs::File::create(&log_path).map_err(CoordError::io(&log_path))?;
-        let child = Command::new(&cfg.exe)
+        // Appended: a restarted worker's log follows the one that crashed.
+        let log = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(&log_path)
+            .map_err(CoordError::io(&log_path))?;
+        Command::new(&cfg.exe)
             .args([
                 "worker",
                 "--coordinator",
@@ -153,16 +161,36 @@ pub async fn run_local(
             .stderr(log)
             .kill_on_drop(true)
             .spawn()
-            .map_err(|e| CoordError::Server(format!("cannot start {}: {e}", cfg.exe.display())))?;
-        children.push(child);
+            .map_err(|e| CoordError::Server(format!("cannot start {}: {e}", cfg.exe.display())))
+    };
+    let mut children = Vec::new();
+    for k in 0..cfg.workers.max(1) {
+        children.push(spawn(k)?);
     }
     tokio::pin!(stop);
     let mut interrupted = false;
+    let mut restarts = 0usize;
     let final_state = loop {
         let v = lock(&core)?.status(job)?;
         progress(&v);
         if matches!(v.state.as_str(), "finished" | "failed" | "cancelled") {
             break v;
+        }
+        // A worker that died (a crash in a native library, the OOM killer) is restarted, as
+        // a Deployment would: its lease expires and counts against the task, so a scene that
+        // crashes every worker ends quarantined instead of stalling the job.
+        for (k, child) in children.iter_mut().enumerate() {
+            if let Ok(Some(status)) = child.try_wait() {
+                if restarts >= MAX_RESTARTS {
+                    return Err(CoordError::Server(format!(
+                        "workers crashed {restarts} times; see {}",
+                        cfg.spec.out.join(".farm").display()
+                    )));
+                }
+                restarts += 1;
+                warn!(worker = k, %status, restarts, "worker exited; restarting it");
+                *child = spawn(k)?;
+            }
         }
         tokio::select! {
             _ = tokio::time::sleep(Duration::from_millis(250)) => {}

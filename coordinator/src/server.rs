@@ -222,6 +222,11 @@ pub fn metrics_text(c: &Coordinator) -> String {
     );
     counter("leases_expired_total", "Leases that expired.", k.expired);
     counter(
+        "environment_failures_total",
+        "Failures of a worker's machine (disk full, read-only, I/O error); retried, not counted toward quarantine.",
+        k.environment_failures,
+    );
+    counter(
         "leases_handed_back_total",
         "Leases handed back by stopping workers.",
         k.handed_back,

@@ -13,7 +13,7 @@ use farm_schemas::pb::rpc::{self, coordinator_server};
 use crate::core::{Coordinator, StatusView};
 use crate::error::CoordError;
 use crate::spec::JobSpec;
-use crate::tasks::{LeaseId, TaskId, WorkerId};
+use crate::tasks::{FailKind, LeaseId, TaskId, WorkerId};
 
 /// Longest long-poll a worker may ask for.
 pub const MAX_WAIT_MS: u64 = 30_000;
@@ -191,7 +191,13 @@ impl coordinator_server::Coordinator for Service {
                 TaskId(r.task_id),
                 LeaseId(r.attempt),
                 &r.error,
-                r.handed_back,
+                if r.handed_back {
+                    FailKind::HandedBack
+                } else if r.environmental {
+                    FailKind::Environment
+                } else {
+                    FailKind::Task
+                },
             )
             .map_err(status_of)?;
         self.notify.notify_waiters();

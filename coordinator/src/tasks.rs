@@ -77,6 +77,17 @@ pub enum Refusal {
     Cancelled,
 }
 
+/// Why a lease ended unfinished.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FailKind {
+    /// The task failed: counts toward quarantine.
+    Task,
+    /// The worker's machine failed (disk full, read-only, I/O error): retried, not counted.
+    Environment,
+    /// The worker is stopping and gave the lease back: retried, not counted.
+    HandedBack,
+}
+
 /// What a failure did.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum FailOutcome {
@@ -297,17 +308,19 @@ impl TaskTable {
         Ok(())
     }
 
-    /// A failure report; `handed_back` (a worker shutting down) requeues without counting.
+    /// A failure report. Only [`FailKind::Task`] counts toward quarantine: a hand-back (a
+    /// worker shutting down) or a failure of the worker's machine (disk full) says nothing
+    /// about the task, and counting them would quarantine good work during an outage.
     pub fn fail(
         &mut self,
         task: TaskId,
         lease: LeaseId,
         error: &str,
-        handed_back: bool,
+        kind: FailKind,
         now_ms: u64,
     ) -> Result<FailOutcome, Refusal> {
         self.check(task, lease, now_ms)?;
-        if handed_back {
+        if kind != FailKind::Task {
             self.set_state(task, TaskState::Pending);
             return Ok(FailOutcome::Requeued);
         }
@@ -392,7 +405,7 @@ mod tests {
             let g = t.lease(W1, clock.now_ms()).unwrap();
             assert_eq!(g.task, TaskId(0));
             let out = t
-                .fail(g.task, g.lease, "boom", false, clock.now_ms())
+                .fail(g.task, g.lease, "boom", FailKind::Task, clock.now_ms())
                 .unwrap();
             let want = if round < 3 {
                 FailOutcome::Requeued
@@ -407,9 +420,30 @@ mod tests {
             TaskId(1),
             "the quarantined task is not leased again"
         );
-        // A hand-back does not count as a failure.
-        t.fail(g.task, g.lease, "shutdown", true, clock.now_ms())
-            .unwrap();
+        // A hand-back does not count as a failure, nor does a failure of the worker's machine
+        // (disk full), however often it happens.
+        t.fail(
+            g.task,
+            g.lease,
+            "shutdown",
+            FailKind::HandedBack,
+            clock.now_ms(),
+        )
+        .unwrap();
+        for _ in 0..10 {
+            let g = t.lease(W2, clock.now_ms()).unwrap();
+            assert_eq!(g.task, TaskId(1));
+            let out = t
+                .fail(
+                    g.task,
+                    g.lease,
+                    "no space left",
+                    FailKind::Environment,
+                    clock.now_ms(),
+                )
+                .unwrap();
+            assert_eq!(out, FailOutcome::Requeued);
+        }
         assert_eq!(t.get(TaskId(1)).unwrap().failures, 0);
         let g = t.lease(W2, clock.now_ms()).unwrap();
         t.complete(g.task, g.lease, clock.now_ms()).unwrap();

@@ -185,6 +185,7 @@ async fn requests_are_authenticated_validated_and_never_crash_the_server() {
             attempt: 1,
             error: "x".repeat(17 << 20),
             handed_back: false,
+            environmental: false,
         })
         .await
         .unwrap_err();

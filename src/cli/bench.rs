@@ -141,11 +141,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             let variant = farm_trainer::model::Variant::from_name(&args.model)?;
             farm_trainer::model::tune_allocator();
             let r = farm_trainer::model_bench::bench_model(
-                variant,
-                args.batch,
-                args.views,
-                args.side,
-                args.steps,
+                variant, args.batch, args.views, args.side, args.steps,
             )?;
             println!("{}", serde_json::to_string_pretty(&r)?);
         }

@@ -146,6 +146,7 @@ pub struct WorkerArgs {
 
 /// Runs `farm worker` until SIGTERM/SIGINT (its lease is handed back).
 pub fn worker(args: WorkerArgs) -> anyhow::Result<()> {
+    farm_worker::failpoint::check_env()?;
     let cfg = AgentConfig {
         client: args.connect.config()?,
         name: args

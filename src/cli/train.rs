@@ -80,7 +80,9 @@ fn device(name: &str) -> anyhow::Result<candle_core::Device> {
             "--device cuda: this farm was built without CUDA (build with `--features cuda`)".into(),
         )
         .into()),
-        other => Err(InputError(format!("--device: unknown `{other}`; expected cpu or cuda")).into()),
+        other => {
+            Err(InputError(format!("--device: unknown `{other}`; expected cpu or cuda")).into())
+        }
     }
 }
 
@@ -120,7 +122,10 @@ pub fn train_cmd(args: TrainArgs) -> anyhow::Result<()> {
         "multi" => ViewMode::Multi,
         "single" => ViewMode::Single,
         other => {
-            return Err(InputError(format!("--views: unknown `{other}`; expected multi or single")).into())
+            return Err(InputError(format!(
+                "--views: unknown `{other}`; expected multi or single"
+            ))
+            .into())
         }
     };
     let mut cfg = TrainConfig::new(args.data, args.out, task);
@@ -170,7 +175,11 @@ fn row(name: &str, r: &Report, directions: bool) -> String {
 
 fn print_table(e: &Evaluation) {
     let directions = e.task != Task::Agnostic;
-    let mut head = format!("{:<28} {:>8}", format!("{} split, {} scenarios", e.split, e.multi_view.samples), "w-F1");
+    let mut head = format!(
+        "{:<28} {:>8}",
+        format!("{} split, {} scenarios", e.split, e.multi_view.samples),
+        "w-F1"
+    );
     if directions {
         for d in ["UP", "FW", "BK", "LF", "RT"] {
             head.push_str(&format!(" {d:>6}"));
@@ -179,11 +188,18 @@ fn print_table(e: &Evaluation) {
     head.push_str(&format!(" {:>8} {:>8}", "hamming", "mse"));
     println!("{head}");
     println!("{}", row("multi-view (MVCNN)", &e.multi_view, directions));
-    println!("{}", row("multi-view (mean)", &e.mean_aggregation, directions));
+    println!(
+        "{}",
+        row("multi-view (mean)", &e.mean_aggregation, directions)
+    );
     if let Some(best) = e.single_view.get(e.best_single_view) {
         println!(
             "{}",
-            row(&format!("single-view (best: cam {})", e.best_single_view), best, directions)
+            row(
+                &format!("single-view (best: cam {})", e.best_single_view),
+                best,
+                directions
+            )
         );
     }
     println!("{}", row("random assignment", &e.random, directions));

@@ -16,6 +16,9 @@ use crate::run_dir::{read_info, BEST};
 use crate::tensor::{Sample, ViewTensor};
 use crate::train::{open_split, selection_score, RunInfo, ViewMode};
 
+/// Labels or predictions, one row per scenario.
+type Rows = Vec<Vec<f32>>;
+
 /// Predictions in [0, 1] of a stacked batch, as rows.
 pub fn predict_rows(model: &Mvcnn, batch: &Batch) -> Result<Vec<Vec<f32>>> {
     Ok(model.predict(&batch.views)?.to_vec2::<f32>()?)
@@ -62,20 +65,28 @@ pub struct Evaluation {
 }
 
 /// Evaluates `model` on `split` of `data`.
-pub fn evaluate(model: &Mvcnn, info: &RunInfo, data: &Path, split: &str, device: &Device) -> Result<Evaluation> {
+pub fn evaluate(
+    model: &Mvcnn,
+    info: &RunInfo,
+    data: &Path,
+    split: &str,
+    device: &Device,
+) -> Result<Evaluation> {
     let task = model.config().task;
     let loader = open_split(data, split, 0, 256)?;
     let mut truth: Vec<Vec<f32>> = Vec::new();
     let mut multi: Vec<Vec<f32>> = Vec::new();
     let mut mean: Vec<Vec<f32>> = Vec::new();
-    let mut single: Vec<(Vec<Vec<f32>>, Vec<Vec<f32>>)> = Vec::new();
+    let mut single: Vec<(Rows, Rows)> = Vec::new();
     let mut chunk: Vec<(Sample, Vec<f32>)> = Vec::new();
     let mut flush = |chunk: &mut Vec<(Sample, Vec<f32>)>| -> Result<()> {
         if chunk.is_empty() {
             return Ok(());
         }
-        let rows: Vec<(Vec<&ViewTensor>, Vec<f32>)> =
-            chunk.iter().map(|(s, t)| (s.views.iter().collect(), t.clone())).collect();
+        let rows: Vec<(Vec<&ViewTensor>, Vec<f32>)> = chunk
+            .iter()
+            .map(|(s, t)| (s.views.iter().collect(), t.clone()))
+            .collect();
         multi.extend(predict_rows(model, &stack(&rows, device)?)?);
         // One row per (scenario, view) through the same network.
         let per_view: Vec<(Vec<&ViewTensor>, Vec<f32>)> = chunk
@@ -89,7 +100,11 @@ pub fn evaluate(model: &Mvcnn, info: &RunInfo, data: &Path, split: &str, device:
             let mine = &preds[at..at + v];
             at += v;
             let k = t.len();
-            mean.push((0..k).map(|j| mine.iter().map(|p| p[j]).sum::<f32>() / v as f32).collect());
+            mean.push(
+                (0..k)
+                    .map(|j| mine.iter().map(|p| p[j]).sum::<f32>() / v as f32)
+                    .collect(),
+            );
             if single.len() < v {
                 single.resize(v, (Vec::new(), Vec::new()));
             }
@@ -115,14 +130,18 @@ pub fn evaluate(model: &Mvcnn, info: &RunInfo, data: &Path, split: &str, device:
     if truth.is_empty() {
         return Err(TrainerError::config(
             "split",
-            format!("the {split} split has no scenario the `{}` task is evaluated on", task.name()),
+            format!(
+                "the {split} split has no scenario the `{}` task is evaluated on",
+                task.name()
+            ),
         ));
     }
     // Scene types have different camera counts: camera k is scored on the scenarios that have it.
     let single_view: Vec<Report> = single.iter().map(|(t, p)| report(t, p)).collect();
     let best_single_view = (0..single_view.len())
         .max_by(|&a, &b| {
-            selection_score(task, &single_view[a]).total_cmp(&selection_score(task, &single_view[b]))
+            selection_score(task, &single_view[a])
+                .total_cmp(&selection_score(task, &single_view[b]))
         })
         .unwrap_or(0);
     Ok(Evaluation {

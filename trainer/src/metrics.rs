@@ -173,8 +173,12 @@ mod tests {
         //   positive class: tp 1, fp 1, fn 1 → F1 = 2/(2+1+1) = 0.5
         //   negative class: tp 7, fp 1, fn 1 → F1 = 14/16 = 0.875
         //   weighted: 0.2·0.5 + 0.8·0.875 = 0.8
-        let truth = [true, true, false, false, false, false, false, false, false, false];
-        let pred = [true, false, true, false, false, false, false, false, false, false];
+        let truth = [
+            true, true, false, false, false, false, false, false, false, false,
+        ];
+        let pred = [
+            true, false, true, false, false, false, false, false, false, false,
+        ];
         assert!((f1_class(&truth, &pred, true) - 0.5).abs() < 1e-12);
         assert!((f1_class(&truth, &pred, false) - 0.875).abs() < 1e-12);
         assert!((weighted_f1(&truth, &pred) - 0.8).abs() < 1e-12);

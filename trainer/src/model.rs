@@ -102,6 +102,9 @@ pub struct ModelConfig {
     pub hidden: usize,
 }
 
+/// (in, out, kernel, padding, stride, max pooling after: kernel, stride).
+type ConvSpec = (usize, usize, usize, usize, usize, Option<(usize, usize)>);
+
 enum Layer {
     Conv(Conv2d),
     /// A stride-1 convolution as im2col + one matrix product (see [`Im2col`]).
@@ -122,8 +125,13 @@ pub struct Mvcnn {
 /// Per-channel affine input scaling, so every channel starts near [-1, 1]: RGB is in [0, 1];
 /// depth is metres from a camera 0.32 m from the scene centre (render defaults), so the table
 /// and blocks sit in ≈0.2–0.6 m; the mask is {0, 1} and is kept as is.
-const INPUT_SCALE: [(f32, f32); CHANNELS] =
-    [(2.0, -1.0), (2.0, -1.0), (2.0, -1.0), (5.0, -2.0), (1.0, 0.0)];
+const INPUT_SCALE: [(f32, f32); CHANNELS] = [
+    (2.0, -1.0),
+    (2.0, -1.0),
+    (2.0, -1.0),
+    (5.0, -2.0),
+    (1.0, 0.0),
+];
 
 /// Applies [`INPUT_SCALE`] in place to one `[5, H, W]` view.
 pub fn scale_view(rgbdm: &mut [f32]) {
@@ -142,7 +150,10 @@ impl Mvcnn {
         if cfg.height < 16 || cfg.width < 16 {
             return Err(TrainerError::config(
                 "views",
-                format!("views of {}×{} px are too small (16 px at least)", cfg.width, cfg.height),
+                format!(
+                    "views of {}×{} px are too small (16 px at least)",
+                    cfg.width, cfg.height
+                ),
             ));
         }
         let pad = |padding: usize, stride: usize| Conv2dConfig {
@@ -152,8 +163,7 @@ impl Mvcnn {
         };
         let fvb = vb.pp("features");
         let mut layers = Vec::new();
-        let specs: &[(usize, usize, usize, usize, usize, Option<(usize, usize)>)] = match cfg.variant
-        {
+        let specs: &[ConvSpec] = match cfg.variant {
             // (in, out, kernel, padding, stride, pool after)
             Variant::Small => &[
                 (CHANNELS, 16, 3, 1, 1, Some((2, 2))),
@@ -182,12 +192,19 @@ impl Mvcnn {
             }
         }
         // The flattened size follows from the view size: measure it once on a zero view.
-        let probe = Tensor::zeros((1, CHANNELS, cfg.height, cfg.width), DType::F32, vb.device())?;
+        let probe = Tensor::zeros(
+            (1, CHANNELS, cfg.height, cfg.width),
+            DType::F32,
+            vb.device(),
+        )?;
         let flat = run_layers(&layers, &probe)
             .map_err(|e| {
                 TrainerError::config(
                     "views",
-                    format!("{}×{} px views do not fit the {:?} network: {e}", cfg.width, cfg.height, cfg.variant),
+                    format!(
+                        "{}×{} px views do not fit the {:?} network: {e}",
+                        cfg.width, cfg.height, cfg.variant
+                    ),
                 )
             })?
             .dim(1)?;
@@ -335,7 +352,10 @@ pub fn fresh(cfg: ModelConfig, device: &Device, seed: u64) -> Result<(VarMap, Mv
     let vars = VarMap::new();
     let vb = VarBuilder::from_varmap(&vars, DType::F32, device);
     let model = Mvcnn::new(cfg, vb)?;
-    let data = vars.data().lock().map_err(|_| TrainerError::config("model", "weights lock poisoned"))?;
+    let data = vars
+        .data()
+        .lock()
+        .map_err(|_| TrainerError::config("model", "weights lock poisoned"))?;
     let mut names: Vec<&String> = data.keys().collect();
     names.sort();
     for (i, name) in names.into_iter().enumerate() {
@@ -361,4 +381,127 @@ fn normal(rng: &mut Stream) -> f64 {
     let u = |r: &mut Stream| ((r.next_u64() >> 11) as f64 + 0.5) / (1u64 << 53) as f64;
     let (a, b) = (u(rng), u(rng));
     (-2.0 * a.ln()).sqrt() * (std::f64::consts::TAU * b).cos()
+}
+
+#[cfg(test)]
+mod tests {
+    use candle_nn::{AdamW, Optimizer, ParamsAdamW};
+
+    use super::*;
+
+    fn cfg(task: Task) -> ModelConfig {
+        ModelConfig {
+            variant: Variant::Small,
+            task,
+            height: 32,
+            width: 32,
+            hidden: 16,
+        }
+    }
+
+    #[test]
+    fn im2col_convolution_equals_candles_conv2d() {
+        let dev = Device::Cpu;
+        let vars = VarMap::new();
+        let vb = VarBuilder::from_varmap(&vars, DType::F32, &dev);
+        let conv = conv2d(
+            5,
+            7,
+            3,
+            Conv2dConfig {
+                padding: 1,
+                ..Default::default()
+            },
+            vb,
+        )
+        .unwrap();
+        let x = Tensor::rand(-1f32, 1f32, (2, 5, 9, 11), &dev).unwrap();
+        let a = conv.forward(&x).unwrap();
+        let b = Im2col::new(&conv, 3, 1).unwrap().forward(&x).unwrap();
+        assert_eq!(a.dims(), b.dims());
+        let diff = (a - b)
+            .unwrap()
+            .abs()
+            .unwrap()
+            .max_all()
+            .unwrap()
+            .to_scalar::<f32>()
+            .unwrap();
+        assert!(diff < 1e-4, "largest difference {diff}");
+    }
+
+    #[test]
+    fn one_training_step_changes_every_weight_and_the_loss_is_finite() {
+        let dev = Device::Cpu;
+        for task in [Task::Agnostic, Task::Directions, Task::DirectionsContinuous] {
+            let (vars, model) = fresh(cfg(task), &dev, 3).unwrap();
+            let before: Vec<(String, Vec<f32>)> = {
+                let data = vars.data().lock().unwrap();
+                data.iter()
+                    .map(|(k, v)| (k.clone(), v.flatten_all().unwrap().to_vec1().unwrap()))
+                    .collect()
+            };
+            let x = Tensor::rand(0f32, 1f32, (4, 3, CHANNELS, 32, 32), &dev).unwrap();
+            let y = Tensor::from_vec(
+                (0..4 * task.outputs())
+                    .map(|i| (i % 2) as f32)
+                    .collect::<Vec<_>>(),
+                (4, task.outputs()),
+                &dev,
+            )
+            .unwrap();
+            let mut opt = AdamW::new(
+                vars.all_vars(),
+                ParamsAdamW {
+                    lr: 1e-3,
+                    weight_decay: 0.0,
+                    ..Default::default()
+                },
+            )
+            .unwrap();
+            let loss = model.loss(&x, &y).unwrap();
+            assert!(loss.to_scalar::<f32>().unwrap().is_finite());
+            opt.backward_step(&loss).unwrap();
+            let data = vars.data().lock().unwrap();
+            for (name, old) in before {
+                let new: Vec<f32> = data[&name].flatten_all().unwrap().to_vec1().unwrap();
+                assert!(
+                    old.iter().zip(&new).any(|(a, b)| a != b),
+                    "{task:?}: {name} did not change"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn the_same_seed_gives_the_same_weights_and_another_seed_does_not() {
+        let dev = Device::Cpu;
+        let w = |seed| {
+            let (vars, _) = fresh(cfg(Task::Agnostic), &dev, seed).unwrap();
+            let data = vars.data().lock().unwrap();
+            data["fc.weight"]
+                .flatten_all()
+                .unwrap()
+                .to_vec1::<f32>()
+                .unwrap()
+        };
+        assert_eq!(w(1), w(1));
+        assert_ne!(w(1), w(2));
+    }
+
+    #[test]
+    fn losses_match_hand_computed_values() {
+        let dev = Device::Cpu;
+        let t = |v: &[f32]| Tensor::from_slice(v, (v.len(), 1), &dev).unwrap();
+        // BCE of logit 0 is ln 2 whatever the label; of logit 2 with label 1, ln(1 + e^-2).
+        let l = bce_with_logits(&t(&[0.0, 0.0, 2.0]), &t(&[1.0, 0.0, 1.0])).unwrap();
+        let want = (2.0 * 2f32.ln() + (1.0 + (-2f32).exp()).ln()) / 3.0;
+        assert!((l.to_scalar::<f32>().unwrap() - want).abs() < 1e-6);
+        // A huge logit does not overflow.
+        let l = bce_with_logits(&t(&[80.0]), &t(&[0.0])).unwrap();
+        assert!((l.to_scalar::<f32>().unwrap() - 80.0).abs() < 1e-3);
+        // Huber: 0.5·0.5² inside, |2| − 0.5 outside.
+        let h = huber(&t(&[0.5, 3.0]), &t(&[0.0, 1.0])).unwrap();
+        assert!((h.to_scalar::<f32>().unwrap() - (0.125 + 1.5) / 2.0).abs() < 1e-6);
+    }
 }

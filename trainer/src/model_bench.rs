@@ -29,7 +29,13 @@ pub struct ModelBench {
 }
 
 /// Times `steps` forward passes and `steps` training steps after one warm-up each.
-pub fn bench_model(variant: Variant, batch: usize, views: usize, side: usize, steps: usize) -> Result<ModelBench> {
+pub fn bench_model(
+    variant: Variant,
+    batch: usize,
+    views: usize,
+    side: usize,
+    steps: usize,
+) -> Result<ModelBench> {
     let dev = Device::Cpu;
     let cfg = ModelConfig {
         variant,
@@ -41,7 +47,14 @@ pub fn bench_model(variant: Variant, batch: usize, views: usize, side: usize, st
     let (vars, model) = fresh(cfg, &dev, 0)?;
     let x = Tensor::rand(0f32, 1f32, (batch, views, CHANNELS, side, side), &dev)?;
     let y = Tensor::zeros((batch, 1), DType::F32, &dev)?;
-    let mut opt = AdamW::new(vars.all_vars(), ParamsAdamW { lr: 1e-4, weight_decay: 0.0, ..Default::default() })?;
+    let mut opt = AdamW::new(
+        vars.all_vars(),
+        ParamsAdamW {
+            lr: 1e-4,
+            weight_decay: 0.0,
+            ..Default::default()
+        },
+    )?;
     model.predict(&x)?.to_vec2::<f32>()?;
     let t = Instant::now();
     for _ in 0..steps {
@@ -54,5 +67,12 @@ pub fn bench_model(variant: Variant, batch: usize, views: usize, side: usize, st
         opt.backward_step(&model.loss(&x, &y)?)?;
     }
     let train_per_s = (steps * batch) as f64 / t.elapsed().as_secs_f64();
-    Ok(ModelBench { variant, batch, views, side, forward_per_s, train_per_s })
+    Ok(ModelBench {
+        variant,
+        batch,
+        views,
+        side,
+        forward_per_s,
+        train_per_s,
+    })
 }

@@ -14,7 +14,10 @@ impl Series {
         Series {
             name: name.into(),
             rgb,
-            points: points.into_iter().filter(|(x, y)| x.is_finite() && y.is_finite()).collect(),
+            points: points
+                .into_iter()
+                .filter(|(x, y)| x.is_finite() && y.is_finite())
+                .collect(),
         }
     }
 }
@@ -43,7 +46,10 @@ impl Canvas {
         let n = ((x1 - x0).abs().max((y1 - y0).abs()).ceil() as usize).max(1);
         for i in 0..=n {
             let t = i as f64 / n as f64;
-            let (x, y) = ((x0 + t * (x1 - x0)).round() as i64, (y0 + t * (y1 - y0)).round() as i64);
+            let (x, y) = (
+                (x0 + t * (x1 - x0)).round() as i64,
+                (y0 + t * (y1 - y0)).round() as i64,
+            );
             self.set(x, y, rgb);
             if thick {
                 self.set(x + 1, y, rgb);
@@ -87,7 +93,12 @@ pub fn plot_curves(panels: &[(&str, &[Series])]) -> Vec<u8> {
     let grey = [90, 90, 90];
     for (p, (title, series)) in panels.iter().enumerate() {
         let ox = p * PANEL_W;
-        let (l, r, t, b) = (ox + MARGIN_L, ox + PANEL_W - MARGIN_R, MARGIN_T, H - MARGIN_B);
+        let (l, r, t, b) = (
+            ox + MARGIN_L,
+            ox + PANEL_W - MARGIN_R,
+            MARGIN_T,
+            H - MARGIN_B,
+        );
         let pts = series.iter().flat_map(|s| s.points.iter());
         let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
         for &(x, y) in pts {
@@ -120,13 +131,23 @@ pub fn plot_curves(panels: &[(&str, &[Series])]) -> Vec<u8> {
         c.text((l + r) / 2 - 15, b + 16, "EPOCH", grey);
         for (k, s) in series.iter().enumerate() {
             for pair in s.points.windows(2) {
-                c.line((sx(pair[0].0), sy(pair[0].1)), (sx(pair[1].0), sy(pair[1].1)), s.rgb, true);
+                c.line(
+                    (sx(pair[0].0), sy(pair[0].1)),
+                    (sx(pair[1].0), sy(pair[1].1)),
+                    s.rgb,
+                    true,
+                );
             }
             if let [(x, y)] = s.points[..] {
                 c.line((sx(x) - 2.0, sy(y)), (sx(x) + 2.0, sy(y)), s.rgb, true);
             }
             let ly = t + 4 + 11 * k;
-            c.line((r as f64 - 150.0, ly as f64 + 3.0), (r as f64 - 136.0, ly as f64 + 3.0), s.rgb, true);
+            c.line(
+                (r as f64 - 150.0, ly as f64 + 3.0),
+                (r as f64 - 136.0, ly as f64 + 3.0),
+                s.rgb,
+                true,
+            );
             c.text(r - 130, ly, &s.name, [0, 0, 0]);
         }
     }
@@ -194,7 +215,11 @@ mod tests {
 
     #[test]
     fn a_plot_is_a_png_of_the_expected_size_with_the_lines_drawn() {
-        let s = [Series::new("TRAIN LOSS", [200, 0, 0], vec![(1.0, 0.7), (2.0, 0.5), (3.0, 0.2)])];
+        let s = [Series::new(
+            "TRAIN LOSS",
+            [200, 0, 0],
+            vec![(1.0, 0.7), (2.0, 0.5), (3.0, 0.2)],
+        )];
         let bytes = plot_curves(&[("LOSS", &s[..]), ("F1", &s[..])]);
         let dec = png::Decoder::new(std::io::Cursor::new(bytes));
         let mut r = dec.read_info().expect("a PNG");

@@ -46,7 +46,10 @@ impl RunFiles {
         if files.info.exists() {
             return Err(TrainerError::config(
                 "out",
-                format!("{} already holds a training run; choose another directory", dir.display()),
+                format!(
+                    "{} already holds a training run; choose another directory",
+                    dir.display()
+                ),
             ));
         }
         std::fs::create_dir_all(dir).map_err(|e| TrainerError::io(dir, e))?;
@@ -74,7 +77,11 @@ impl RunFiles {
                     let _ = write!(csv, ",{f:.6}");
                 }
             }
-            let _ = writeln!(csv, ",{:.6},{:.6},{:.1}", r.val.hamming, r.val.mse, r.elapsed_s);
+            let _ = writeln!(
+                csv,
+                ",{:.6},{:.6},{:.1}",
+                r.val.hamming, r.val.mse, r.elapsed_s
+            );
         }
         write_atomically(&self.csv, |tmp| {
             std::fs::write(tmp, csv.as_bytes()).map_err(|e| TrainerError::io(tmp, e))
@@ -87,7 +94,11 @@ impl RunFiles {
             Series::new("TRAIN LOSS", [31, 119, 180], pick(&|r| r.train_loss)),
             Series::new("VAL LOSS", [255, 127, 14], pick(&|r| r.val_loss)),
         ];
-        let scores = [Series::new("VAL F1", [44, 160, 44], pick(&|r| r.val.mean_f1))];
+        let scores = [Series::new(
+            "VAL F1",
+            [44, 160, 44],
+            pick(&|r| r.val.mean_f1),
+        )];
         let png = plot_curves(&[("LOSS", &losses[..]), ("WEIGHTED F1", &scores[..])]);
         write_atomically(&self.plot, |tmp| {
             std::fs::write(tmp, &png).map_err(|e| TrainerError::io(tmp, e))
@@ -118,8 +129,17 @@ pub fn write_atomically(path: &Path, write: impl FnOnce(&Path) -> Result<()>) ->
 /// Reads a run's `config.json`.
 pub fn read_info(dir: &Path) -> Result<RunInfo> {
     let path = dir.join(INFO);
-    let bytes = std::fs::read(&path).map_err(|e| TrainerError::io(&path, e))?;
+    let bytes = std::fs::read(&path).map_err(|e| match e.kind() {
+        std::io::ErrorKind::NotFound => TrainerError::config(
+            &path.display().to_string(),
+            "not found: the directory is not a run made by farm train",
+        ),
+        _ => TrainerError::io(&path, e),
+    })?;
     serde_json::from_slice(&bytes).map_err(|e| {
-        TrainerError::config(&path.display().to_string(), format!("not a training run: {e}"))
+        TrainerError::config(
+            &path.display().to_string(),
+            format!("not a training run: {e}"),
+        )
     })
 }

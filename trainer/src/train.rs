@@ -80,14 +80,20 @@ impl TrainConfig {
             return Err(TrainerError::config("batch", "expected 1..=4096 scenarios"));
         }
         if !(self.lr.is_finite() && self.lr > 0.0 && self.lr < 1.0) {
-            return Err(TrainerError::config("lr", "expected a learning rate in (0, 1)"));
+            return Err(TrainerError::config(
+                "lr",
+                "expected a learning rate in (0, 1)",
+            ));
         }
         if self.epochs == 0 {
             return Err(TrainerError::config("epochs", "expected at least 1"));
         }
         if let Some(m) = self.minutes {
             if !(m.is_finite() && m > 0.0) {
-                return Err(TrainerError::config("minutes", "expected a positive number"));
+                return Err(TrainerError::config(
+                    "minutes",
+                    "expected a positive number",
+                ));
             }
         }
         Ok(())
@@ -266,7 +272,14 @@ pub fn train(cfg: &TrainConfig, device: &Device, progress: &mut dyn Progress) ->
         }
         save(&vars, &files.last)?;
         info.train_seconds = trained;
-        tracing::info!(epoch, train_loss = row.train_loss, val_loss, val_f1 = row.val.mean_f1, best, "epoch done");
+        tracing::info!(
+            epoch,
+            train_loss = row.train_loss,
+            val_loss,
+            val_f1 = row.val.mean_f1,
+            best,
+            "epoch done"
+        );
         progress.epoch_end(&row, best);
         rows.push(row);
         files.write_metrics(&rows, cfg.task)?;
@@ -303,7 +316,12 @@ fn step(
 }
 
 /// Validation figures and loss in the run's view mode (single-view: every view on its own).
-fn validate(model: &Mvcnn, split: &Loader, views: ViewMode, device: &Device) -> Result<(Report, f64)> {
+fn validate(
+    model: &Mvcnn,
+    split: &Loader,
+    views: ViewMode,
+    device: &Device,
+) -> Result<(Report, f64)> {
     let mut truth = Vec::new();
     let mut pred = Vec::new();
     let (mut loss_sum, mut n) = (0f64, 0usize);
@@ -317,7 +335,8 @@ fn validate(model: &Mvcnn, split: &Loader, views: ViewMode, device: &Device) -> 
             ViewMode::Single => single_view_rows(chunk),
         };
         let b = stack(&rows, device)?;
-        loss_sum += f64::from(model.loss(&b.views, &b.targets)?.to_scalar::<f32>()?) * rows.len() as f64;
+        loss_sum +=
+            f64::from(model.loss(&b.views, &b.targets)?.to_scalar::<f32>()?) * rows.len() as f64;
         n += rows.len();
         pred.extend(predict_rows(model, &b)?);
         truth.extend(b.truth);

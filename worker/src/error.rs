@@ -54,6 +54,20 @@ impl WorkerError {
         }
     }
 
+    /// True when the machine, not the task, is at fault: the disk is full, over quota,
+    /// read-only or failing. Such a failure says nothing about the task, so the coordinator
+    /// retries it without counting it toward quarantine.
+    pub fn is_environmental(&self) -> bool {
+        match self {
+            WorkerError::Io { source, .. } => io_is_environmental(source),
+            WorkerError::Shard(farm_dataset::DatasetError::Io { cause, .. }) => {
+                io_is_environmental(cause)
+            }
+            WorkerError::Schema(SchemaError::Io { source, .. }) => io_is_environmental(source),
+            _ => false,
+        }
+    }
+
     pub(crate) fn config(field: &str, message: impl Into<String>) -> Self {
         WorkerError::Config {
             field: field.to_string(),
@@ -64,3 +78,12 @@ impl WorkerError {
 
 /// Result alias for the worker crate.
 pub type Result<T> = std::result::Result<T, WorkerError>;
+
+/// Disk full (ENOSPC), quota (EDQUOT), read-only file system (EROFS) or an I/O error (EIO).
+pub fn io_is_environmental(e: &std::io::Error) -> bool {
+    use std::io::ErrorKind as K;
+    matches!(
+        e.kind(),
+        K::StorageFull | K::QuotaExceeded | K::ReadOnlyFilesystem
+    ) || matches!(e.raw_os_error(), Some(5 | 28 | 30 | 122))
+}

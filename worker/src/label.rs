@@ -89,6 +89,11 @@ pub fn label_scene(
         reason,
     };
     let mut sim = SimWorld::build(scene, physics);
+    if crate::failpoint::hit(crate::failpoint::Stage::Label, scene.id)
+        == Some(crate::failpoint::Fault::BlowUp)
+    {
+        sim.launch(0, 1000.0);
+    }
     let settle_steps = match settle(&mut sim, physics) {
         SettleOutcome::Settled { steps, .. } => steps,
         SettleOutcome::Rejected(reason) => return rejected(reason),

@@ -4,6 +4,7 @@
 pub mod bench;
 pub mod config;
 pub mod error;
+pub mod failpoint;
 pub mod label;
 pub mod physics;
 pub mod rng;

@@ -212,6 +212,13 @@ pub fn write_shard(
 ) -> Result<crate::shard::ShardInfo> {
     let mut w = ShardWriter::create(tmp, shard_metadata(spec_json, task.split))?;
     for part in &task.scenes {
+        if crate::failpoint::hit(crate::failpoint::Stage::Render, part.scene.id).is_some() {
+            return Err(crate::render::RenderError::Backend(format!(
+                "failpoint: rendering scene {} failed",
+                part.scene.id.0
+            ))
+            .into());
+        }
         let mut sr = renderer.scene(spec.seed, &part.scene)?;
         for label in &part.labels {
             let images = sr.scenario(label.target);

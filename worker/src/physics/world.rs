@@ -144,6 +144,14 @@ impl SimWorld {
         *self.world.bodies[self.bodies[i]].position()
     }
 
+    /// Sets block `i` moving along +x at `speed_mps` (fault injection: a numerical blow-up).
+    pub fn launch(&mut self, i: usize, speed_mps: f64) {
+        if let Some(&h) = self.bodies.get(i) {
+            let b = &mut self.world.bodies[h];
+            b.set_linvel(Vector::new(speed_mps as _, 0.0, 0.0), true);
+        }
+    }
+
     /// Linear velocity of block `i`.
     pub fn linvel(&self, i: usize) -> Vector {
         self.world.bodies[self.bodies[i]].linvel()
