@@ -1,6 +1,8 @@
 //! Storage faults, for real: the dataset's output is a small tmpfs that fills up mid-job. Shard
-//! attempts fail and are retried; nothing partial is ever under a final name; once the space
-//! returns (the tmpfs is grown) the same job finishes with exactly the reference dataset.
+//! attempts fail and are retried; nothing partial is ever under a final name; the failures are
+//! recognised as the machine's (ENOSPC), so with `max_failures = 2` nothing is quarantined
+//! however long the outage; once the space returns (the tmpfs is grown) the same job finishes
+//! with exactly the reference dataset.
 //!
 //! Needs root (mount), so it is `#[ignore]`d in the default run:
 //! `cargo test --test storage -- --ignored`.
@@ -56,7 +58,7 @@ fn a_full_disk_fails_attempts_publishes_nothing_partial_and_the_job_finishes_whe
     std::fs::write(
         &job,
         format!(
-            "out = {:?}\npreset = \"demo\"\nseed = 2\n[shards]\nscenarios_per_shard = 8\n[tasks]\nscenes_per_task = 2\nmax_failures = 1000\n",
+            "out = {:?}\npreset = \"demo\"\nseed = 2\n[shards]\nscenarios_per_shard = 8\n[tasks]\nscenes_per_task = 2\nmax_failures = 2\n",
             out.display().to_string()
         ),
     )
@@ -112,6 +114,10 @@ fn a_full_disk_fails_attempts_publishes_nothing_partial_and_the_job_finishes_whe
     );
     assert!(o.status.success(), "{text}");
     final_names_are_valid(&out);
+    assert!(
+        text.contains("retried without counting"),
+        "the coordinator saw environmental failures: {text}"
+    );
     let m = Manifest::read(&out).unwrap();
     assert!(m.quarantined.is_empty(), "{:?}", m.quarantined);
     let reference = common::reference(dir.path(), "demo", 2, 8);

@@ -29,7 +29,7 @@ pub fn load(run: &Path, device: &Device) -> Result<(Mvcnn, RunInfo)> {
     let info = read_info(run)?;
     let mut vars = VarMap::new();
     let vb = VarBuilder::from_varmap(&vars, DType::F32, device);
-    let model = Mvcnn::new(info.model.clone(), vb)?;
+    Mvcnn::new(info.model.clone(), vb)?;
     let path = run.join(BEST);
     if !path.exists() {
         return Err(TrainerError::config(
@@ -38,6 +38,10 @@ pub fn load(run: &Path, device: &Device) -> Result<(Mvcnn, RunInfo)> {
         ));
     }
     vars.load(&path)?;
+    // Built again on the loaded variables: batch normalisation copies its running statistics
+    // when it is built, so the first build still holds the initial ones.
+    let vb = VarBuilder::from_varmap(&vars, DType::F32, device);
+    let model = Mvcnn::new(info.model.clone(), vb)?;
     Ok((model, info))
 }
 

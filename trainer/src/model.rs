@@ -3,7 +3,10 @@
 //! `small` for CPUs and `alexnet` (AlexNet's five convolutions, for 224 px views on GPUs).
 
 use candle_core::{DType, Device, Module, Tensor};
-use candle_nn::{conv2d, linear, Conv2d, Conv2dConfig, Linear, VarBuilder, VarMap};
+use candle_nn::{
+    batch_norm, conv2d, linear, BatchNorm, BatchNormConfig, Conv2d, Conv2dConfig, Linear, ModuleT,
+    VarBuilder, VarMap,
+};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Result, TrainerError};
@@ -18,7 +21,8 @@ pub enum Task {
     Agnostic,
     /// Five directions, friction known (high, §4.2.2): five logits, binary cross-entropy.
     Directions,
-    /// Five directions under a uniform friction prior: five values in [0, 1], Huber loss.
+    /// Five directions under a uniform friction prior: five values in [0, 1] (a sigmoid, see
+    /// [`Mvcnn::loss`]), Huber loss.
     DirectionsContinuous,
 }
 
@@ -64,9 +68,10 @@ impl Task {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Variant {
-    /// Four 3×3 convolutions (16–64 channels), each followed by 2×2 max pooling: ≈15 M
-    /// multiply-adds per 64 px view, so a 3-view batch of 32 trains in well under a second on
-    /// two cores (docs/benchmarks.md).
+    /// Four 3×3 convolutions (16–64 channels), each with batch normalisation and 2×2 max
+    /// pooling: ≈15 M multiply-adds per 64 px view (docs/benchmarks.md). Batch normalisation
+    /// because a CPU budget allows ≈10 epochs where the thesis ran 80 (measured in
+    /// docs/results.md).
     Small,
     /// AlexNet's feature extractor (64-192-384-256-256 channels, 11/5/3/3/3 kernels) with a
     /// 5-channel first layer; ≈0.7 G multiply-adds per 224 px view — a GPU model.
@@ -112,6 +117,8 @@ enum Layer {
     Relu,
     /// Max pooling: kernel, stride.
     Pool(usize, usize),
+    /// Batch normalisation and the variable prefix its running statistics are saved under.
+    Norm(BatchNorm, String),
 }
 
 /// The MVCNN.
@@ -181,11 +188,17 @@ impl Mvcnn {
         };
         for (i, &(cin, cout, k, p, s, pool)) in specs.iter().enumerate() {
             let conv = conv2d(cin, cout, k, pad(p, s), fvb.pp(i))?;
-            layers.push(if s == 1 && cfg.variant == Variant::Small {
+            let small = cfg.variant == Variant::Small;
+            layers.push(if s == 1 && small {
                 Layer::Im2col(Im2col::new(&conv, k, p)?)
             } else {
                 Layer::Conv(conv)
             });
+            if small {
+                let name = format!("features.bn{i}");
+                let bn = batch_norm(cout, BatchNormConfig::default(), fvb.pp(format!("bn{i}")))?;
+                layers.push(Layer::Norm(bn, name));
+            }
             layers.push(Layer::Relu);
             if let Some((pk, ps)) = pool {
                 layers.push(Layer::Pool(pk, ps));
@@ -197,7 +210,7 @@ impl Mvcnn {
             DType::F32,
             vb.device(),
         )?;
-        let flat = run_layers(&layers, &probe)
+        let flat = run_layers(&layers, &probe, false)
             .map_err(|e| {
                 TrainerError::config(
                     "views",
@@ -223,11 +236,12 @@ impl Mvcnn {
         &self.cfg
     }
 
-    /// `[B, V, 5, H, W]` → `[B, outputs]` raw outputs (logits, or values before clamping).
-    pub fn forward(&self, views: &Tensor) -> Result<Tensor> {
+    /// `[B, V, 5, H, W]` → `[B, outputs]` raw outputs (before the sigmoid);
+    /// `train` uses batch statistics in batch normalisation and updates the running ones.
+    pub fn forward(&self, views: &Tensor, train: bool) -> Result<Tensor> {
         let (b, v, c, h, w) = views.dims5()?;
         debug_assert_eq!(c, CHANNELS);
-        let feats = run_layers(&self.layers, &views.reshape((b * v, c, h, w))?)?;
+        let feats = run_layers(&self.layers, &views.reshape((b * v, c, h, w))?, train)?;
         let f = feats.dim(1)?;
         // View pooling: element-wise max over the views of each scenario (thesis §3.1.2).
         let pooled = feats.reshape((b, v, f))?.max(1)?;
@@ -235,21 +249,22 @@ impl Mvcnn {
         Ok(self.head.forward(&hidden)?)
     }
 
-    /// Predictions in [0, 1]: sigmoid of the logits, or the clamped regression output.
+    /// Predictions in [0, 1]: the sigmoid of the outputs (probabilities, or continuous labels).
     pub fn predict(&self, views: &Tensor) -> Result<Tensor> {
-        let raw = self.forward(views)?;
-        Ok(match self.cfg.task {
-            Task::Agnostic | Task::Directions => candle_nn::ops::sigmoid(&raw)?,
-            Task::DirectionsContinuous => raw.clamp(0f32, 1f32)?,
-        })
+        let raw = self.forward(views, false)?;
+        Ok(candle_nn::ops::sigmoid(&raw)?)
     }
 
-    /// The task's training loss against targets `[B, outputs]`.
-    pub fn loss(&self, views: &Tensor, targets: &Tensor) -> Result<Tensor> {
-        let raw = self.forward(views)?;
+    /// The task's loss against targets `[B, outputs]` (`train`: as in [`Mvcnn::forward`]).
+    pub fn loss(&self, views: &Tensor, targets: &Tensor, train: bool) -> Result<Tensor> {
+        let raw = self.forward(views, train)?;
         match self.cfg.task {
             Task::Agnostic | Task::Directions => bce_with_logits(&raw, targets),
-            Task::DirectionsContinuous => huber(&raw.clamp(0f32, 1f32)?, targets),
+            // The thesis clamps the output to [0, 1]; a clamp has no gradient outside it, and
+            // a freshly initialised head starts there for most scenarios (measured: whole
+            // layers received no update in the first step), so the output is squashed by a
+            // sigmoid instead — the same range, with a gradient everywhere.
+            Task::DirectionsContinuous => huber(&candle_nn::ops::sigmoid(&raw)?, targets),
         }
     }
 }
@@ -281,6 +296,22 @@ impl Im2col {
 
     fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
         let (n, c, h, w) = x.dims4()?;
+        // Keep every buffer under glibc's largest mmap threshold (32 MiB, see
+        // [`tune_allocator`]): bigger ones are mmapped and page-faulted afresh on every step.
+        let per_image = 4 * c * self.k * self.k * h * w;
+        let chunk = ((24 << 20) / per_image.max(1)).max(1);
+        if n > chunk {
+            let parts = (0..n)
+                .step_by(chunk)
+                .map(|i| self.forward_chunk(&x.narrow(0, i, chunk.min(n - i))?))
+                .collect::<candle_core::Result<Vec<_>>>()?;
+            return Tensor::cat(&parts, 0);
+        }
+        self.forward_chunk(x)
+    }
+
+    fn forward_chunk(&self, x: &Tensor) -> candle_core::Result<Tensor> {
+        let (n, c, h, w) = x.dims4()?;
         let (k, p) = (self.k, self.padding);
         let (ho, wo) = (h + 2 * p + 1 - k, w + 2 * p + 1 - k);
         let xp = x.pad_with_zeros(2, p, p)?.pad_with_zeros(3, p, p)?;
@@ -301,10 +332,33 @@ impl Im2col {
     }
 }
 
-fn run_layers(layers: &[Layer], x: &Tensor) -> candle_core::Result<Tensor> {
+impl Mvcnn {
+    /// Copies the running statistics of batch normalisation into `vars`, so a checkpoint
+    /// holds them (candle keeps them in variables of the layer's own, outside the map).
+    pub fn store_stats(&self, vars: &VarMap) -> Result<()> {
+        let data = vars
+            .data()
+            .lock()
+            .map_err(|_| TrainerError::config("model", "weights lock poisoned"))?;
+        for layer in &self.layers {
+            if let Layer::Norm(bn, name) = layer {
+                for (suffix, t) in [("running_mean", bn.running_mean()), ("running_var", bn.running_var())] {
+                    if let Some(v) = data.get(&format!("{name}.{suffix}")) {
+                        // A copy: the two may share storage, and candle refuses a self-set.
+                        v.set(&t.copy()?)?;
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+fn run_layers(layers: &[Layer], x: &Tensor, train: bool) -> candle_core::Result<Tensor> {
     let mut x = x.clone();
     for layer in layers {
         x = match layer {
+            Layer::Norm(bn, _) => bn.forward_t(&x, train)?,
             Layer::Conv(c) => c.forward(&x)?,
             Layer::Im2col(c) => c.forward(&x)?,
             Layer::Relu => x.relu()?,
@@ -367,6 +421,9 @@ pub fn fresh(cfg: ModelConfig, device: &Device, seed: u64) -> Result<(VarMap, Mv
             let sigma = (2.0 / fan_in as f64).sqrt();
             let mut rng = Stream::new(&[seed, i as u64]);
             (0..n).map(|_| (sigma * normal(&mut rng)) as f32).collect()
+        } else if name.ends_with("running_var") || (name.contains(".bn") && name.ends_with(".weight")) {
+            // Batch normalisation starts as the identity: unit scale and variance.
+            vec![1f32; n]
         } else {
             vec![0f32; n]
         };
@@ -459,9 +516,11 @@ mod tests {
                 },
             )
             .unwrap();
-            let loss = model.loss(&x, &y).unwrap();
+            let loss = model.loss(&x, &y, true).unwrap();
             assert!(loss.to_scalar::<f32>().unwrap().is_finite());
             opt.backward_step(&loss).unwrap();
+            // Running statistics are not trained: they reach the variables through store_stats.
+            model.store_stats(&vars).unwrap();
             let data = vars.data().lock().unwrap();
             for (name, old) in before {
                 let new: Vec<f32> = data[&name].flatten_all().unwrap().to_vec1().unwrap();

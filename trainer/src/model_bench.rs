@@ -61,10 +61,10 @@ pub fn bench_model(
         model.predict(&x)?.to_vec2::<f32>()?;
     }
     let forward_per_s = (steps * batch) as f64 / t.elapsed().as_secs_f64();
-    opt.backward_step(&model.loss(&x, &y)?)?;
+    opt.backward_step(&model.loss(&x, &y, true)?)?;
     let t = Instant::now();
     for _ in 0..steps {
-        opt.backward_step(&model.loss(&x, &y)?)?;
+        opt.backward_step(&model.loss(&x, &y, true)?)?;
     }
     let train_per_s = (steps * batch) as f64 / t.elapsed().as_secs_f64();
     Ok(ModelBench {

@@ -265,6 +265,7 @@ pub fn train(cfg: &TrainConfig, device: &Device, progress: &mut dyn Progress) ->
             .best_val
             .as_ref()
             .is_none_or(|b| selection_score(cfg.task, &row.val) > selection_score(cfg.task, b));
+        model.store_stats(&vars)?;
         if best {
             save(&vars, &files.best)?;
             info.best_epoch = epoch;
@@ -303,7 +304,7 @@ fn step(
         ViewMode::Single => single_view_rows(samples),
     };
     let b = stack(&rows, device)?;
-    let loss = model.loss(&b.views, &b.targets)?;
+    let loss = model.loss(&b.views, &b.targets, true)?;
     opt.backward_step(&loss)?;
     let l = f64::from(loss.to_scalar::<f32>()?);
     if !l.is_finite() {
@@ -336,7 +337,7 @@ fn validate(
         };
         let b = stack(&rows, device)?;
         loss_sum +=
-            f64::from(model.loss(&b.views, &b.targets)?.to_scalar::<f32>()?) * rows.len() as f64;
+            f64::from(model.loss(&b.views, &b.targets, false)?.to_scalar::<f32>()?) * rows.len() as f64;
         n += rows.len();
         pred.extend(predict_rows(model, &b)?);
         truth.extend(b.truth);

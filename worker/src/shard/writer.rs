@@ -53,9 +53,16 @@ pub struct ShardWriter {
 }
 
 fn mcap_err(path: &Path, e: mcap::McapError) -> ShardError {
-    ShardError::Mcap {
-        path: path.display().to_string(),
-        message: e.to_string(),
+    match e {
+        // Kept as an I/O error so a full disk stays recognisable (retried, not quarantined).
+        mcap::McapError::Io(cause) => ShardError::Io {
+            path: path.display().to_string(),
+            cause,
+        },
+        e => ShardError::Mcap {
+            path: path.display().to_string(),
+            message: e.to_string(),
+        },
     }
 }
 
