@@ -129,6 +129,9 @@ pub struct Mvcnn {
     head: Linear,
 }
 
+/// Dropout probability of the hidden layer while training.
+const DROPOUT: f32 = 0.5;
+
 /// Per-channel affine input scaling, so every channel starts near [-1, 1]: RGB is in [0, 1];
 /// depth is metres from a camera 0.32 m from the scene centre (render defaults), so the table
 /// and blocks sit in ≈0.2–0.6 m; the mask is {0, 1} and is kept as is.
@@ -245,7 +248,12 @@ impl Mvcnn {
         let f = feats.dim(1)?;
         // View pooling: element-wise max over the views of each scenario (thesis §3.1.2).
         let pooled = feats.reshape((b, v, f))?.max(1)?;
-        let hidden = self.fc.forward(&pooled)?.relu()?;
+        let mut hidden = self.fc.forward(&pooled)?.relu()?;
+        if train {
+            // Dropout on the hidden layer, as in AlexNet's classifier: on 500 Jenga scenes the
+            // small model overfits within 3 epochs without it (docs/results.md).
+            hidden = candle_nn::ops::dropout(&hidden, DROPOUT)?;
+        }
         Ok(self.head.forward(&hidden)?)
     }
 
