@@ -101,7 +101,7 @@ impl Progress for Bars {
         self.bar.set_message(format!("loss {loss:.4}"));
     }
     fn epoch_end(&mut self, r: &EpochRow, best: bool) {
-        self.bar.println(format!(
+        let line = format!(
             "epoch {:>3}  train loss {:.4}  val loss {:.4}  val weighted F1 {:.3}  hamming {:.3}  mse {:.4}  {:.0} s{}",
             r.epoch,
             r.train_loss,
@@ -111,7 +111,13 @@ impl Progress for Bars {
             r.val.mse,
             r.elapsed_s,
             if best { "  (best)" } else { "" }
-        ));
+        );
+        if self.bar.is_hidden() {
+            // No terminal (a log file, CI): the epoch lines still reach the user.
+            eprintln!("{line}");
+        } else {
+            self.bar.println(line);
+        }
     }
 }
 
@@ -151,7 +157,6 @@ pub fn train_cmd(args: TrainArgs) -> anyhow::Result<()> {
     let mut bars = Bars { bar };
     let info = train(&cfg, &dev, &mut bars)?;
     bars.bar.finish_and_clear();
-    // Without a terminal the per-epoch lines went nowhere; the CSV has them, print the best.
     println!(
         "trained {:.1} min; best epoch {} (val weighted F1 {:.3}); run in {}",
         info.train_seconds / 60.0,

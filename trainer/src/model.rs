@@ -350,7 +350,10 @@ impl Mvcnn {
             .map_err(|_| TrainerError::config("model", "weights lock poisoned"))?;
         for layer in &self.layers {
             if let Layer::Norm(bn, name) = layer {
-                for (suffix, t) in [("running_mean", bn.running_mean()), ("running_var", bn.running_var())] {
+                for (suffix, t) in [
+                    ("running_mean", bn.running_mean()),
+                    ("running_var", bn.running_var()),
+                ] {
                     if let Some(v) = data.get(&format!("{name}.{suffix}")) {
                         // A copy: the two may share storage, and candle refuses a self-set.
                         v.set(&t.copy()?)?;
@@ -429,7 +432,9 @@ pub fn fresh(cfg: ModelConfig, device: &Device, seed: u64) -> Result<(VarMap, Mv
             let sigma = (2.0 / fan_in as f64).sqrt();
             let mut rng = Stream::new(&[seed, i as u64]);
             (0..n).map(|_| (sigma * normal(&mut rng)) as f32).collect()
-        } else if name.ends_with("running_var") || (name.contains(".bn") && name.ends_with(".weight")) {
+        } else if name.ends_with("running_var")
+            || (name.contains(".bn") && name.ends_with(".weight"))
+        {
             // Batch normalisation starts as the identity: unit scale and variance.
             vec![1f32; n]
         } else {

@@ -336,8 +336,11 @@ fn validate(
             ViewMode::Single => single_view_rows(chunk),
         };
         let b = stack(&rows, device)?;
-        loss_sum +=
-            f64::from(model.loss(&b.views, &b.targets, false)?.to_scalar::<f32>()?) * rows.len() as f64;
+        loss_sum += f64::from(
+            model
+                .loss(&b.views, &b.targets, false)?
+                .to_scalar::<f32>()?,
+        ) * rows.len() as f64;
         n += rows.len();
         pred.extend(predict_rows(model, &b)?);
         truth.extend(b.truth);
