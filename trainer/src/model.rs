@@ -127,6 +127,11 @@ pub struct Mvcnn {
     layers: Vec<Layer>,
     fc: Linear,
     head: Linear,
+    /// Training forward passes so far: keys the dropout masks, so a seeded run repeats
+    /// (candle's own CPU generator cannot be seeded).
+    passes: std::cell::Cell<u64>,
+    /// Seed of the dropout masks.
+    seed: std::cell::Cell<u64>,
 }
 
 /// Dropout probability of the hidden layer while training.
@@ -231,7 +236,34 @@ impl Mvcnn {
             layers,
             fc,
             head,
+            passes: std::cell::Cell::new(0),
+            seed: std::cell::Cell::new(0),
         })
+    }
+
+    /// Seeds the dropout masks of the training passes that follow.
+    pub fn seed_dropout(&self, seed: u64) {
+        self.seed.set(seed);
+        self.passes.set(0);
+    }
+
+    /// Inverted dropout with a mask drawn from (seed, pass).
+    fn dropout(&self, x: &Tensor) -> Result<Tensor> {
+        let pass = self.passes.get();
+        self.passes.set(pass + 1);
+        let mut rng = Stream::new(&[self.seed.get(), 0x64726f70, pass]);
+        let keep = 1.0 - DROPOUT;
+        let mask: Vec<f32> = (0..x.elem_count())
+            .map(|_| {
+                let u = ((rng.next_u64() >> 40) as f32) / (1u64 << 24) as f32;
+                if u < keep {
+                    1.0 / keep
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        Ok((x * Tensor::from_vec(mask, x.shape(), x.device())?)?)
     }
 
     /// The configuration it was built from.
@@ -252,7 +284,7 @@ impl Mvcnn {
         if train {
             // Dropout on the hidden layer, as in AlexNet's classifier: on 500 Jenga scenes the
             // small model overfits within 3 epochs without it (docs/results.md).
-            hidden = candle_nn::ops::dropout(&hidden, DROPOUT)?;
+            hidden = self.dropout(&hidden)?;
         }
         Ok(self.head.forward(&hidden)?)
     }

@@ -200,6 +200,7 @@ pub fn train(cfg: &TrainConfig, device: &Device, progress: &mut dyn Progress) ->
         hidden: 256,
     };
     let (vars, model) = fresh(model_cfg.clone(), device, cfg.seed)?;
+    model.seed_dropout(cfg.seed);
     let mut opt = AdamW::new(
         vars.all_vars(),
         ParamsAdamW {

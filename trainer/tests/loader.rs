@@ -7,30 +7,13 @@ use std::sync::OnceLock;
 
 use farm_dataset::{read_shard, Manifest};
 use farm_trainer::{Loader, LoaderConfig, LoaderState, Sample, TrainerError};
-use farm_worker::dataset::{build, DatasetConfig};
-use farm_worker::render::RenderConfig;
-use farm_worker::split::SplitConfig;
-use farm_worker::Preset;
+
+mod common;
 
 /// Builds the smoke dataset once (3 scenarios per shard, so the train split has many shards).
 fn dataset() -> &'static Path {
     static DIR: OnceLock<(tempfile::TempDir, PathBuf)> = OnceLock::new();
-    let (_, p) = DIR.get_or_init(|| {
-        let dir = tempfile::tempdir().unwrap();
-        let out = dir.path().join("ds");
-        let mut spec = Preset::Smoke.spec();
-        spec.seed = 5;
-        let cfg = DatasetConfig {
-            render: RenderConfig::default(),
-            split: SplitConfig::default(),
-            scenarios_per_shard: 3,
-            shard_target_bytes: u64::MAX,
-            threads: 2,
-        };
-        build(&spec, &cfg, &out).unwrap();
-        (dir, out)
-    });
-    p
+    &DIR.get_or_init(|| common::smoke_dataset(5, 224, 3)).1
 }
 
 fn cfg(rank: u64, world: u64, threads: usize) -> LoaderConfig {

@@ -10,33 +10,12 @@ use farm_trainer::model::Task;
 use farm_trainer::run_dir::read_info;
 use farm_trainer::train::{train, EpochRow, Progress, Quiet, TrainConfig};
 use farm_trainer::TrainerError;
-use farm_worker::dataset::{build, DatasetConfig};
-use farm_worker::render::RenderConfig;
-use farm_worker::split::SplitConfig;
-use farm_worker::Preset;
+
+mod common;
 
 fn dataset() -> &'static Path {
     static DIR: OnceLock<(tempfile::TempDir, PathBuf)> = OnceLock::new();
-    let (_, p) = DIR.get_or_init(|| {
-        let dir = tempfile::tempdir().unwrap();
-        let out = dir.path().join("ds");
-        let mut spec = Preset::Smoke.spec();
-        spec.seed = 3;
-        let cfg = DatasetConfig {
-            render: RenderConfig {
-                width: 32,
-                height: 32,
-                ..RenderConfig::default()
-            },
-            split: SplitConfig::default(),
-            scenarios_per_shard: 8,
-            shard_target_bytes: u64::MAX,
-            threads: 2,
-        };
-        build(&spec, &cfg, &out).unwrap();
-        (dir, out)
-    });
-    p
+    &DIR.get_or_init(|| common::smoke_dataset(3, 32, 8)).1
 }
 
 struct Rows(Vec<EpochRow>);

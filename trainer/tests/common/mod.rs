@@ -1,0 +1,30 @@
+//! The rendered smoke dataset the trainer's tests read, built with the worker's real pipeline.
+
+use std::path::PathBuf;
+
+use farm_worker::dataset::{build, DatasetConfig};
+use farm_worker::render::RenderConfig;
+use farm_worker::split::SplitConfig;
+use farm_worker::Preset;
+
+/// Builds the smoke preset (job seed `seed`) with `side`-px views and `per_shard` scenarios per
+/// shard into a temporary directory; returns the directory (keep it alive) and the dataset root.
+pub fn smoke_dataset(seed: u64, side: u32, per_shard: usize) -> (tempfile::TempDir, PathBuf) {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("ds");
+    let mut spec = Preset::Smoke.spec();
+    spec.seed = seed;
+    let cfg = DatasetConfig {
+        render: RenderConfig {
+            width: side,
+            height: side,
+            ..RenderConfig::default()
+        },
+        split: SplitConfig::default(),
+        scenarios_per_shard: per_shard,
+        shard_target_bytes: u64::MAX,
+        threads: 2,
+    };
+    build(&spec, &cfg, &out).unwrap();
+    (dir, out)
+}
