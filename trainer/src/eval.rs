@@ -8,12 +8,12 @@ use candle_core::{DType, Device};
 use candle_nn::{VarBuilder, VarMap};
 use serde::{Deserialize, Serialize};
 
-use crate::batch::{stack, target, Batch};
+use crate::batch::{multi_view_rows, single_view_rows, stack, target, Batch};
 use crate::error::{Result, TrainerError};
 use crate::metrics::{pick_any, random_assignment, report, Report};
 use crate::model::{Mvcnn, Task};
 use crate::run_dir::{read_info, BEST};
-use crate::tensor::{Sample, ViewTensor};
+use crate::tensor::Sample;
 use crate::train::{open_split, selection_score, RunInfo, ViewMode};
 
 /// Labels or predictions, one row per scenario.
@@ -87,16 +87,10 @@ pub fn evaluate(
         if chunk.is_empty() {
             return Ok(());
         }
-        let rows: Vec<(Vec<&ViewTensor>, Vec<f32>)> = chunk
-            .iter()
-            .map(|(s, t)| (s.views.iter().collect(), t.clone()))
-            .collect();
+        let rows = multi_view_rows(chunk);
         multi.extend(predict_rows(model, &stack(&rows, device)?)?);
         // One row per (scenario, view) through the same network.
-        let per_view: Vec<(Vec<&ViewTensor>, Vec<f32>)> = chunk
-            .iter()
-            .flat_map(|(s, t)| s.views.iter().map(move |v| (vec![v], t.clone())))
-            .collect();
+        let per_view = single_view_rows(chunk);
         let preds = predict_rows(model, &stack(&per_view, device)?)?;
         let mut at = 0;
         for (s, t) in chunk.iter() {

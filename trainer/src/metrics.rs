@@ -123,8 +123,15 @@ pub fn pick_any(truth: &[Vec<f32>]) -> Report {
 /// thesis), seeded so it repeats.
 pub fn random_assignment(truth: &[Vec<f32>], continuous: bool, rounds: u32, seed: u64) -> Report {
     let mut rng = Stream::new(&[seed, 0x6261_7365]);
-    let mut acc: Option<Report> = None;
-    for _ in 0..rounds.max(1) {
+    let rounds = rounds.max(1);
+    let mut acc = Report {
+        samples: truth.len(),
+        f1: vec![0.0; truth.first().map_or(0, Vec::len)],
+        mean_f1: 0.0,
+        hamming: 0.0,
+        mse: 0.0,
+    };
+    for _ in 0..rounds {
         let pred: Vec<Vec<f32>> = truth
             .iter()
             .map(|r| {
@@ -141,26 +148,14 @@ pub fn random_assignment(truth: &[Vec<f32>], continuous: bool, rounds: u32, seed
             })
             .collect();
         let r = report(truth, &pred);
-        acc = Some(match acc {
-            None => r,
-            Some(mut a) => {
-                for (x, y) in a.f1.iter_mut().zip(&r.f1) {
-                    *x += y;
-                }
-                a.mean_f1 += r.mean_f1;
-                a.hamming += r.hamming;
-                a.mse += r.mse;
-                a
-            }
-        });
+        for (x, y) in acc.f1.iter_mut().zip(&r.f1) {
+            *x += y / f64::from(rounds);
+        }
+        acc.mean_f1 += r.mean_f1 / f64::from(rounds);
+        acc.hamming += r.hamming / f64::from(rounds);
+        acc.mse += r.mse / f64::from(rounds);
     }
-    let mut a = acc.unwrap_or_else(|| report(truth, truth));
-    let k = f64::from(rounds.max(1));
-    a.f1.iter_mut().for_each(|x| *x /= k);
-    a.mean_f1 /= k;
-    a.hamming /= k;
-    a.mse /= k;
-    a
+    acc
 }
 
 #[cfg(test)]
