@@ -125,18 +125,22 @@ fn the_configmaps_carry_valid_job_specs() {
     for f in [
         "deploy/k8s/base/job-configmap.yaml",
         "deploy/k8s/overlays/gpu/kustomization.yaml",
+        "deploy/k8s/overlays/s3/kustomization.yaml",
     ] {
         let text = std::fs::read_to_string(root().join(f)).unwrap();
         for spec in job_specs(&text) {
             let s = JobSpec::parse(f, &spec).unwrap_or_else(|e| panic!("{e}\n{spec}"));
             assert!(
-                s.out.starts_with("/data"),
-                "{f}: output off the shared volume"
+                match s.out.as_local() {
+                    Some(p) => p.starts_with("/data"),
+                    None => f.contains("/s3/") && s.out.to_string().starts_with("s3://"),
+                },
+                "{f}: output off the shared volume (or, in the s3 overlay, not in S3)"
             );
             n += 1;
         }
     }
-    assert_eq!(n, 2);
+    assert_eq!(n, 3);
 }
 
 #[test]

@@ -4,16 +4,16 @@
 //! fan out over `threads`. A shard is written under the lease's temporary name; the coordinator
 //! publishes it only if it accepts the completion.
 
-use std::path::PathBuf;
 use std::sync::mpsc as std_mpsc;
 use std::time::Duration;
 
 use tokio::sync::{oneshot, watch};
 use tracing::{info, warn};
 
+use farm_dataset::Location;
 use farm_schemas::pb::{rpc, PROTOCOL_VERSION};
 use farm_worker::render::{RenderConfig, Renderer};
-use farm_worker::task_doc::{run_label, run_shard, TaskDoc};
+use farm_worker::task_doc::{discard, run_label, run_shard, TaskDoc};
 use farm_worker::WorkerError;
 
 use crate::client::{connect, Client, ClientConfig};
@@ -127,7 +127,7 @@ fn run_doc(
                 return Err(Failure::from("no renderer".to_string()));
             };
             let res = run_shard(generation, r, tmp, task).map_err(|e| {
-                let _ = std::fs::remove_file(tmp);
+                discard(tmp);
                 Failure::of(&e)
             })?;
             json(serde_json::to_vec(&res))
@@ -252,7 +252,7 @@ async fn one_task(
             return true;
         }
     };
-    let tmp: Option<PathBuf> = match &doc {
+    let tmp: Option<Location> = match &doc {
         TaskDoc::Shard { tmp, .. } => Some(tmp.clone()),
         TaskDoc::Label { .. } => None,
     };
@@ -280,7 +280,7 @@ async fn one_task(
                 info!(task = task_id, "stopping: handing the lease back");
                 let _ = client.fail(fail("worker stopping".into(), true)).await;
                 stats.handed_back += 1;
-                if let Some(t) = &tmp { let _ = std::fs::remove_file(t); }
+                if let Some(t) = &tmp { discard(t); }
                 return false;
             }
         }
@@ -289,7 +289,7 @@ async fn one_task(
         None => {
             // The executor finishes the task in the background; its output is never published.
             if let Some(t) = &tmp {
-                let _ = std::fs::remove_file(t);
+                discard(t);
             }
             true
         }
@@ -311,7 +311,7 @@ async fn one_task(
                     stats.refused += 1;
                     warn!(task = task_id, reason = %r.get_ref().reason, "completion refused");
                     if let Some(t) = &tmp {
-                        let _ = std::fs::remove_file(t);
+                        discard(t);
                     }
                 }
                 Err(s) => {

@@ -3,7 +3,9 @@
 //! `now`; the gRPC layer holds it behind a mutex and only translates.
 
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
+
+use farm_dataset::Location;
 use std::sync::Arc;
 
 use farm_schemas::pb::PROTOCOL_VERSION;
@@ -99,8 +101,14 @@ pub struct Coordinator {
     pub heartbeat_ms: u64,
 }
 
-fn canonical(p: &Path) -> PathBuf {
-    std::fs::canonicalize(p).unwrap_or_else(|_| p.to_path_buf())
+/// Two spellings of one local directory are one output; object locations compare as written.
+fn canonical(out: &Location) -> Location {
+    match out {
+        Location::Local(p) => {
+            Location::Local(std::fs::canonicalize(p).unwrap_or_else(|_| p.clone()))
+        }
+        other => other.clone(),
+    }
 }
 
 impl Coordinator {
@@ -217,18 +225,15 @@ impl Coordinator {
                 field: "out".into(),
                 message: format!(
                     "{} has an unfinished job (job {}); resume it instead",
-                    spec.out.display(),
-                    job.id
+                    spec.out, job.id
                 ),
             });
         }
         spec.check_output()?;
         let toml = spec.to_toml()?;
-        let id = self
-            .store
-            .insert_job(&toml, &spec.out.display().to_string())?;
+        let id = self.store.insert_job(&toml, &spec.out.to_string())?;
         let job = Job::new(id, spec, self.generation, &[], self.now())?;
-        info!(job = id, out = %job.spec.out.display(), tasks = job.table.counts().0, "job submitted");
+        info!(job = id, out = %job.spec.out, tasks = job.table.counts().0, "job submitted");
         self.jobs.insert(id, job);
         self.persist_state(id)?;
         Ok((id, false))
@@ -482,7 +487,7 @@ impl Coordinator {
                 .values()
                 .filter(|w| now.saturating_sub(w.last_seen_ms) <= fresh)
                 .count() as u32,
-            out: job.spec.out.display().to_string(),
+            out: job.spec.out.to_string(),
             summary_json: job.summary_json(),
         })
     }

@@ -5,9 +5,8 @@
 //! from its spec and its committed task rows alone: planning is deterministic.
 
 use std::collections::BTreeMap;
-use std::path::PathBuf;
 
-use farm_dataset::{sha256_file, ShardEntry};
+use farm_dataset::{Manifest, ShardEntry, Store};
 use farm_worker::dataset::{self as ds, manifest::assemble, LabelledScenes, ShardTask};
 use farm_worker::split::{plan, Split, SplitPlan};
 use farm_worker::task_doc::{LabelResult, ShardResult, TaskDoc};
@@ -85,6 +84,8 @@ pub struct Job {
     pub id: u64,
     /// The validated spec.
     pub spec: JobSpec,
+    /// Its output, opened (a directory or an object-store prefix).
+    store: Store,
     /// Lease table over both phases' tasks.
     pub table: TaskTable,
     /// Where it stands.
@@ -110,7 +111,9 @@ impl Job {
         now_ms: u64,
     ) -> Result<Self> {
         let lease_ms = (spec.tasks.lease_s * 1000.0) as u64;
+        let store = Store::open(&spec.out)?;
         let mut job = Job {
+            store,
             id,
             table: TaskTable::new(generation, lease_ms, spec.tasks.max_failures),
             state: JobState::Labelling,
@@ -191,7 +194,7 @@ impl Job {
             Work::Shard(task) => TaskDoc::Shard {
                 generation: self.spec.generation.clone(),
                 render: self.spec.render.clone(),
-                tmp: self.temp_path(task, attempt),
+                tmp: self.spec.out.join(&self.temp_rel(task, attempt)),
                 task: (**task).clone(),
             },
         };
@@ -202,8 +205,8 @@ impl Job {
     }
 
     /// Unique to (task, attempt): a retried or duplicated task never writes over another's file.
-    fn temp_path(&self, task: &ShardTask, attempt: LeaseId) -> PathBuf {
-        ds::temp_name(&self.spec.out, &task.path, &format!("a{:x}", attempt.0))
+    fn temp_rel(&self, task: &ShardTask, attempt: LeaseId) -> String {
+        ds::temp_rel(&task.path, &format!("a{:x}", attempt.0))
     }
 
     /// Validates a result and, for a shard, publishes it; `live` false when replaying a
@@ -282,17 +285,22 @@ impl Job {
         lease: LeaseId,
         r: &ShardResult,
     ) -> Result<ShardEntry> {
-        let tmp = self.temp_path(task, lease);
-        let bad = |m: String| CoordError::request("result", format!("{}: {m}", tmp.display()));
-        let meta = std::fs::metadata(&tmp).map_err(|e| bad(format!("not found: {e}")))?;
-        if meta.len() != r.bytes {
+        let tmp = self.temp_rel(task, lease);
+        let bad =
+            |m: String| CoordError::request("result", format!("{}: {m}", self.store.shown(&tmp)));
+        let size = self
+            .store
+            .size(&tmp)?
+            .ok_or_else(|| bad("not found".into()))?;
+        if size != r.bytes {
             return Err(bad(format!(
-                "{} bytes on disk, the worker reports {}",
-                meta.len(),
+                "{size} bytes stored, the worker reports {}",
                 r.bytes
             )));
         }
-        let sha = sha256_file(&tmp)?;
+        // On object storage this reads the object back: the published bytes are the checked
+        // ones, whatever happened to the upload.
+        let sha = self.store.sha256(&tmp)?;
         if sha != r.sha256 {
             return Err(bad(format!(
                 "sha256 {sha}, the worker reports {}",
@@ -306,8 +314,7 @@ impl Job {
                 task.scenarios()
             )));
         }
-        let dest = self.spec.out.join(&task.path);
-        std::fs::rename(&tmp, &dest).map_err(CoordError::io(&dest))?;
+        self.store.rename(&tmp, &task.path)?;
         Ok(ShardEntry {
             path: task.path.clone(),
             bytes: r.bytes,
@@ -369,9 +376,12 @@ impl Job {
             return Ok(());
         }
         let tasks = ds::plan_shards(seed, &scenes, &split_plan, &self.spec.dataset_config());
-        for split in Split::ALL {
-            let dir = self.spec.out.join(split.as_str());
-            std::fs::create_dir_all(&dir).map_err(CoordError::io(&dir))?;
+        // Object stores have no folders; a local output gets its split folders for the workers.
+        if let Some(out) = self.spec.out.as_local() {
+            for split in Split::ALL {
+                let dir = out.join(split.as_str());
+                std::fs::create_dir_all(&dir).map_err(CoordError::io(&dir))?;
+            }
         }
         for (i, t) in tasks.into_iter().enumerate() {
             let id = TaskId(self.first_shard_task + i as u64);
@@ -387,21 +397,15 @@ impl Job {
     /// A physics-only job's output: one label record per line, in scene order, published by
     /// rename.
     fn write_labels(&self, scenes: &LabelledScenes) -> Result<()> {
-        use std::io::Write;
-        let dest = self.spec.out.join("labels.jsonl");
-        let tmp = self.spec.out.join(".labels.jsonl.tmp");
-        let io = CoordError::io(&tmp);
-        let mut f = std::io::BufWriter::new(std::fs::File::create(&tmp).map_err(&io)?);
+        let mut out = Vec::new();
         for (_, labels) in scenes.values() {
             for l in labels {
-                serde_json::to_writer(&mut f, l)
+                serde_json::to_writer(&mut out, l)
                     .map_err(|e| CoordError::request("labels", e.to_string()))?;
-                f.write_all(b"\n").map_err(&io)?;
+                out.push(b'\n');
             }
         }
-        let f = f.into_inner().map_err(|e| io(e.into_error()))?;
-        f.sync_all().map_err(&io)?;
-        std::fs::rename(&tmp, &dest).map_err(CoordError::io(&dest))
+        Ok(self.store.write("labels.jsonl", out)?)
     }
 
     fn quarantined(&self) -> Vec<String> {
@@ -445,15 +449,13 @@ impl Job {
         // Temporary files of abandoned attempts (killed or partitioned workers) go before the
         // dataset is declared finished; none was ever visible under a final name.
         for split in Split::ALL {
-            let dir = self.spec.out.join(split.as_str());
-            for e in std::fs::read_dir(&dir).into_iter().flatten().flatten() {
-                let name = e.file_name().to_string_lossy().into_owned();
+            for name in self.store.list(split.as_str()).unwrap_or_default() {
                 if name.starts_with('.') && name.ends_with(".tmp") {
-                    let _ = std::fs::remove_file(e.path());
+                    let _ = self.store.delete(&format!("{}/{name}", split.as_str()));
                 }
             }
         }
-        m.write_atomically(&self.spec.out)?;
+        m.publish(&self.store)?;
         Ok(())
     }
 
@@ -491,7 +493,7 @@ impl Job {
         if self.state != JobState::Finished {
             return String::new();
         }
-        farm_dataset::Manifest::read(&self.spec.out)
+        Manifest::read_from(&self.store)
             .ok()
             .and_then(|m| {
                 let splits: BTreeMap<&String, serde_json::Value> = m

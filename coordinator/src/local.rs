@@ -1,6 +1,6 @@
 //! `farm local`: a coordinator in this process and N worker processes on this machine, talking
 //! real gRPC over loopback with a fresh token; progress through a callback; on a stop request
-//! (Ctrl-C) the workers hand their leases back and the job can be resumed from `<out>/.farm`.
+//! (Ctrl-C) the workers hand their leases back and the job can be resumed from the state directory (`<out>/.farm` by default).
 
 use std::path::PathBuf;
 use std::process::Stdio;
@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 use tokio::process::{Child, Command};
 use tracing::{info, warn};
 
-use farm_dataset::Manifest;
+use farm_dataset::{Location, Manifest, Store};
 
 use crate::core::{Coordinator, StatusView};
 use crate::error::{CoordError, Result};
@@ -30,8 +30,10 @@ pub struct LocalConfig {
     pub workers: usize,
     /// Threads per worker for label tasks.
     pub threads: usize,
-    /// Continue the unfinished job recorded in `<out>/.farm`.
+    /// Continue the unfinished job recorded in the state directory.
     pub resume: bool,
+    /// The coordinator's state and the worker logs; `None`: [`default_state_dir`].
+    pub state_dir: Option<PathBuf>,
     /// The `farm` executable the workers run (`farm worker ...`).
     pub exe: PathBuf,
 }
@@ -52,6 +54,18 @@ pub enum LocalOutcome {
     Interrupted,
     /// The job failed.
     Failed(String),
+}
+
+/// `<out>/.farm` for a local output; for an object-store one (where SQLite cannot live),
+/// `.farm-state/<scheme>/<bucket>/<prefix>` under the current directory.
+pub fn default_state_dir(out: &Location) -> PathBuf {
+    match out {
+        Location::Local(p) => p.join(".farm"),
+        Location::Object { .. } => {
+            let shown = out.to_string().replace("://", "/");
+            PathBuf::from(".farm-state").join(shown)
+        }
+    }
 }
 
 fn lock(c: &Arc<Mutex<Coordinator>>) -> Result<std::sync::MutexGuard<'_, Coordinator>> {
@@ -100,13 +114,17 @@ pub async fn run_local(
 ) -> Result<LocalOutcome> {
     let started = Instant::now();
     cfg.spec.check_output()?;
-    let state_dir = cfg.spec.out.join(".farm");
+    let state_dir = cfg
+        .state_dir
+        .clone()
+        .unwrap_or_else(|| default_state_dir(&cfg.spec.out));
+    std::fs::create_dir_all(&state_dir).map_err(CoordError::io(&state_dir))?;
     let token = random_token();
     let server = start(ServerConfig {
         listen: "127.0.0.1:0"
             .parse()
             .map_err(|_| CoordError::Server("addr".into()))?,
-        state_dir,
+        state_dir: state_dir.clone(),
         token: Some(token.clone()),
         tls: None,
         metrics: None,
@@ -138,7 +156,7 @@ pub async fn run_local(
     info!(job, resumed, addr = %server.addr, "local job");
     let endpoint = format!("http://{}", server.addr);
     let spawn = |k: usize| -> Result<Child> {
-        let log_path = cfg.spec.out.join(".farm").join(format!("worker-{k}.log"));
+        let log_path = state_dir.join(format!("worker-{k}.log"));
         // Appended: a restarted worker's log follows the one that crashed.
         let log = std::fs::OpenOptions::new()
             .create(true)
@@ -184,7 +202,7 @@ pub async fn run_local(
                 if restarts >= MAX_RESTARTS {
                     return Err(CoordError::Server(format!(
                         "workers crashed {restarts} times; see {}",
-                        cfg.spec.out.join(".farm").display()
+                        state_dir.display()
                     )));
                 }
                 restarts += 1;
@@ -215,7 +233,7 @@ pub async fn run_local(
     }
     match final_state.state.as_str() {
         "finished" => Ok(LocalOutcome::Finished {
-            manifest: Box::new(Manifest::read(&cfg.spec.out)?),
+            manifest: Box::new(Manifest::read_from(&Store::open(&cfg.spec.out)?)?),
             elapsed: started.elapsed(),
             phases,
         }),

@@ -2,7 +2,9 @@
 //! range, the output writable — before any work starts. Errors name the key.
 //!
 //! ```toml
-//! out = "out/demo"          # dataset root (created; must not hold a finished dataset)
+//! out = "out/demo"          # dataset root (created; must not hold a finished dataset), or
+//!                           # s3://bucket/prefix, gs://bucket/prefix (credentials from AWS_* /
+//!                           # GOOGLE_* environment variables, as the clouds' tools read them)
 //! preset = "demo"           # smoke | demo | thesis: the generation spec to start from
 //! seed = 7                  # job seed (overrides the preset's)
 //! [generation]              # optional overrides of the preset, e.g.
@@ -16,10 +18,11 @@
 //!
 //! `labels_only = true` (top level) makes a physics-only job: labels in `<out>/labels.jsonl`.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
+use farm_dataset::{DatasetError, Location, Store};
 use farm_worker::dataset::DatasetConfig;
 use farm_worker::render::RenderConfig;
 use farm_worker::split::SplitConfig;
@@ -72,7 +75,7 @@ impl Default for TaskSettings {
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct RawSpec {
-    out: PathBuf,
+    out: String,
     #[serde(default)]
     preset: Option<String>,
     #[serde(default)]
@@ -94,8 +97,8 @@ struct RawSpec {
 /// A validated job spec.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct JobSpec {
-    /// Dataset root.
-    pub out: PathBuf,
+    /// Dataset root: a directory, `s3://bucket/prefix` or `gs://bucket/prefix`.
+    pub out: Location,
     /// What to generate and label.
     pub generation: GenSpec,
     /// Renderer settings.
@@ -180,11 +183,22 @@ impl JobSpec {
         if raw.tasks.max_failures == 0 {
             return Err(spec_err(path, "tasks.max_failures", "expected at least 1"));
         }
-        if raw.out.as_os_str().is_empty() {
-            return Err(spec_err(path, "out", "expected a directory"));
+        if raw.out.is_empty() {
+            return Err(spec_err(
+                path,
+                "out",
+                "expected a directory, s3://bucket/prefix or gs://bucket/prefix",
+            ));
         }
+        let out = match Location::parse(&raw.out) {
+            Ok(l) => l,
+            Err(DatasetError::Location { message, .. }) => {
+                return Err(spec_err(path, "out", format!("{:?}: {message}", raw.out)))
+            }
+            Err(e) => return Err(spec_err(path, "out", e.to_string())),
+        };
         Ok(JobSpec {
-            out: raw.out,
+            out,
             generation,
             render: raw.render,
             split: raw.split,
@@ -201,10 +215,10 @@ impl JobSpec {
     }
 
     /// The spec of a preset writing to `out`.
-    pub fn preset(name: &str, out: &Path) -> Result<Self> {
+    pub fn preset(name: &str, out: &Location) -> Result<Self> {
         let text = format!(
             "out = {}\npreset = {}\n",
-            toml_string(&out.display().to_string()),
+            toml_string(&out.to_string()),
             toml_string(name)
         );
         Self::parse("<preset>", &text)
@@ -214,7 +228,7 @@ impl JobSpec {
     pub fn to_toml(&self) -> Result<String> {
         let out = format!(
             "{}\nlabels_only = {}",
-            toml_string(&self.out.display().to_string()),
+            toml_string(&self.out.to_string()),
             self.labels_only
         );
         let rest = Generated {
@@ -229,32 +243,33 @@ impl JobSpec {
         Ok(format!("out = {out}\n{body}"))
     }
 
-    /// Checks the output can be written (creates it) and holds no finished dataset.
+    /// Checks the output can be written (creates it) and holds no finished dataset. For object
+    /// storage this is a real round trip (a probe object written and deleted), so bad
+    /// credentials, a missing bucket or an unreachable endpoint fail the submission, not the
+    /// first shard.
     pub fn check_output(&self) -> Result<()> {
         let out = &self.out;
-        std::fs::create_dir_all(out).map_err(|e| {
-            spec_err(
-                "<spec>",
-                "out",
-                format!("{}: cannot create: {e}", out.display()),
-            )
-        })?;
-        if out.join(farm_dataset::MANIFEST_NAME).exists() {
-            return Err(spec_err(
-                "<spec>",
-                "out",
-                format!("{} already holds a finished dataset", out.display()),
-            ));
+        let bad = |m: String| spec_err("<spec>", "out", format!("{out}: {m}"));
+        if let Some(dir) = out.as_local() {
+            std::fs::create_dir_all(dir).map_err(|e| bad(format!("cannot create: {e}")))?;
         }
-        let probe = out.join(".farm-write-probe");
-        std::fs::write(&probe, b"").map_err(|e| {
-            spec_err(
-                "<spec>",
-                "out",
-                format!("{}: not writable: {e}", out.display()),
-            )
-        })?;
-        let _ = std::fs::remove_file(&probe);
+        let store = Store::open(out).map_err(|e| bad(e.to_string()))?;
+        let reason = |e: DatasetError| match e {
+            DatasetError::Io { cause, .. } => cause.to_string(),
+            other => other.to_string(),
+        };
+        if store
+            .size(farm_dataset::MANIFEST_NAME)
+            .map_err(|e| bad(format!("cannot be read: {}", reason(e))))?
+            .is_some()
+        {
+            return Err(bad("already holds a finished dataset".into()));
+        }
+        let probe = ".farm-write-probe";
+        store
+            .write(probe, Vec::new())
+            .map_err(|e| bad(format!("not writable: {}", reason(e))))?;
+        let _ = store.delete(probe);
         Ok(())
     }
 
@@ -361,10 +376,10 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let file = dir.path().join("a-file");
         std::fs::write(&file, b"").unwrap();
-        let s = JobSpec::preset("smoke", &file.join("sub")).unwrap();
+        let s = JobSpec::preset("smoke", &Location::Local(file.join("sub"))).unwrap();
         let e = s.check_output().unwrap_err().to_string();
         assert!(e.contains("out") && e.contains("cannot create"), "{e}");
-        let s = JobSpec::preset("smoke", &dir.path().join("ok")).unwrap();
+        let s = JobSpec::preset("smoke", &Location::Local(dir.path().join("ok"))).unwrap();
         s.check_output().unwrap();
     }
 }

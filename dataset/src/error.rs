@@ -46,6 +46,14 @@ pub enum DatasetError {
         /// The dataset directory.
         dir: String,
     },
+    /// A dataset location (path or URL) is malformed or its client cannot be configured.
+    #[error("{location}: {message}")]
+    Location {
+        /// The location as given.
+        location: String,
+        /// What is wrong, and what was expected.
+        message: String,
+    },
     /// The manifest (or a request against it) is malformed.
     #[error("{path}: {message}")]
     Manifest {

@@ -6,7 +6,8 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::error::{io, DatasetError, Result};
+use crate::error::{DatasetError, Result};
+use crate::store::Store;
 
 /// File name of the manifest in a dataset directory.
 pub const MANIFEST_NAME: &str = "manifest.json";
@@ -74,35 +75,37 @@ pub struct Manifest {
 impl Manifest {
     /// Writes `dir/manifest.json` through a temporary file, an fsync and a rename.
     pub fn write_atomically(&self, dir: &Path) -> Result<()> {
-        let dest = dir.join(MANIFEST_NAME);
-        let tmp = dir.join(format!(".{MANIFEST_NAME}.tmp"));
+        self.publish(&Store::local(dir))
+    }
+
+    /// Writes `manifest.json` at a dataset root, atomically (a local rename or one PUT): the
+    /// manifest is what declares a dataset finished, so it is never seen half-written.
+    pub fn publish(&self, store: &Store) -> Result<()> {
         let text = serde_json::to_vec_pretty(self).map_err(|e| DatasetError::Manifest {
-            path: dest.display().to_string(),
+            path: store.shown(MANIFEST_NAME),
             message: e.to_string(),
         })?;
-        {
-            use std::io::Write;
-            let mut f = std::fs::File::create(&tmp).map_err(io(&tmp))?;
-            f.write_all(&text).map_err(io(&tmp))?;
-            f.sync_all().map_err(io(&tmp))?;
-        }
-        std::fs::rename(&tmp, &dest).map_err(io(&dest))
+        store.write(MANIFEST_NAME, text)
     }
 
     /// Reads a dataset's manifest; a directory without one is an unfinished dataset.
     pub fn read(dir: &Path) -> Result<Self> {
-        let path = dir.join(MANIFEST_NAME);
-        let text = std::fs::read_to_string(&path).map_err(|source| {
-            if source.kind() == std::io::ErrorKind::NotFound {
+        Self::read_from(&Store::local(dir))
+    }
+
+    /// Reads the manifest at a dataset root (a directory or an object-store prefix).
+    pub fn read_from(store: &Store) -> Result<Self> {
+        let path = store.shown(MANIFEST_NAME);
+        let bytes = store.read(MANIFEST_NAME).map_err(|e| match e {
+            DatasetError::Io { cause, .. } if cause.kind() == std::io::ErrorKind::NotFound => {
                 DatasetError::Unfinished {
-                    dir: dir.display().to_string(),
+                    dir: store.location().to_string(),
                 }
-            } else {
-                io(&path)(source)
             }
+            other => other,
         })?;
-        let m: Manifest = serde_json::from_str(&text).map_err(|e| DatasetError::Manifest {
-            path: path.display().to_string(),
+        let m: Manifest = serde_json::from_slice(&bytes).map_err(|e| DatasetError::Manifest {
+            path: path.clone(),
             message: e.to_string(),
         })?;
         m.validate(&path)?;
@@ -110,9 +113,9 @@ impl Manifest {
     }
 
     /// Totals agree with the splits, and no shard path leaves the dataset directory.
-    fn validate(&self, path: &Path) -> Result<()> {
+    fn validate(&self, path: &str) -> Result<()> {
         let bad = |message: String| DatasetError::Manifest {
-            path: path.display().to_string(),
+            path: path.to_string(),
             message,
         };
         if self.format_version != FORMAT_VERSION {

@@ -16,6 +16,7 @@ use farm_schemas::{Block, ScenarioLabel};
 use crate::error::{io, DatasetError, Result};
 use crate::integrity::{check_mcap_crcs, sha256_hex};
 use crate::layout::{METADATA_NAME, SCENARIO_TOPIC};
+use crate::store::Store;
 
 /// One view's images.
 #[derive(Debug, Clone, PartialEq)]
@@ -57,7 +58,16 @@ impl ShardFile {
     /// Reads and verifies `path`; with `expect_sha256` the file must also hash to it.
     pub fn open(path: &Path, expect_sha256: Option<&str>) -> Result<Self> {
         let bytes = std::fs::read(path).map_err(io(path))?;
-        let shown = path.display().to_string();
+        Self::checked(path.display().to_string(), bytes, expect_sha256)
+    }
+
+    /// Fetches shard `rel` of a dataset root whole (a file, or one GET) and verifies it.
+    pub fn fetch(store: &Store, rel: &str, expect_sha256: Option<&str>) -> Result<Self> {
+        let bytes = store.read(rel)?;
+        Self::checked(store.shown(rel), bytes, expect_sha256)
+    }
+
+    fn checked(shown: String, bytes: Vec<u8>, expect_sha256: Option<&str>) -> Result<Self> {
         if let Some(want) = expect_sha256 {
             let actual = sha256_hex(&bytes);
             if actual != want {

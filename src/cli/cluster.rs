@@ -14,6 +14,7 @@ use farm_coordinator::core::StatusView;
 use farm_coordinator::local::{run_local, LocalConfig, LocalOutcome};
 use farm_coordinator::server::{start, ServerConfig, TlsFiles};
 use farm_coordinator::spec::JobSpec;
+use farm_dataset::Location;
 use farm_schemas::pb::rpc;
 
 use super::InputError;
@@ -381,9 +382,13 @@ pub struct LocalArgs {
     /// A job spec (TOML) instead of a preset.
     #[arg(long, value_name = "JOB.toml")]
     job: Option<PathBuf>,
-    /// Output directory (overrides the spec's `out`).
+    /// Output directory, or s3://bucket/prefix, gs://bucket/prefix (overrides the spec's `out`).
+    #[arg(long, value_name = "DIR|URL")]
+    out: Option<String>,
+    /// Where the coordinator keeps its state and the worker logs [default: <out>/.farm; for an
+    /// object-store output .farm-state/... in the current directory].
     #[arg(long, value_name = "DIR")]
-    out: Option<PathBuf>,
+    state: Option<PathBuf>,
     /// Job seed (overrides the spec's).
     #[arg(long)]
     seed: Option<u64>,
@@ -403,19 +408,24 @@ pub struct LocalArgs {
 
 /// Runs `farm local`.
 pub fn local(args: LocalArgs) -> anyhow::Result<()> {
+    let out_arg = args
+        .out
+        .as_deref()
+        .map(Location::parse)
+        .transpose()
+        .map_err(|e| InputError(format!("--out: {e}")))?;
     let mut spec = match (&args.job, &args.preset) {
         (Some(file), _) => JobSpec::read(file).map_err(|e| InputError(e.to_string()))?,
         (None, preset) => {
-            let out = args
-                .out
+            let out = out_arg
                 .clone()
                 .ok_or_else(|| InputError("farm local --preset needs --out DIR".into()))?;
             JobSpec::preset(preset.as_deref().unwrap_or("demo"), &out)
                 .map_err(|e| InputError(e.to_string()))?
         }
     };
-    if let Some(out) = &args.out {
-        spec.out = out.clone();
+    if let Some(out) = out_arg {
+        spec.out = out;
     }
     if let Some(seed) = args.seed {
         spec.generation.seed = seed;
@@ -432,6 +442,7 @@ pub fn local(args: LocalArgs) -> anyhow::Result<()> {
         workers,
         threads: args.threads,
         resume: args.resume,
+        state_dir: args.state.clone(),
         exe: std::env::current_exe()?,
     };
     let bars = Bars::new();
@@ -471,7 +482,7 @@ fn print_summary(
     m: &farm_dataset::Manifest,
     elapsed: Duration,
     phases: &[(String, f64)],
-    out: &std::path::Path,
+    out: &Location,
 ) {
     let scenes: u64 = m
         .labelling
@@ -498,7 +509,10 @@ fn print_summary(
             println!("  {q}");
         }
     }
-    if out.join("labels.jsonl").exists() {
+    let has_labels = farm_dataset::Store::open(out)
+        .and_then(|s| s.size("labels.jsonl"))
+        .is_ok_and(|n| n.is_some());
+    if has_labels {
         let labelled: u64 = m
             .labelling
             .get("kinds")
@@ -510,8 +524,8 @@ fn print_summary(
             });
         println!(
             "labels only: {labelled} scenarios in {}",
-            out.join("labels.jsonl").display()
+            out.join("labels.jsonl")
         );
     }
-    println!("dataset: {}", out.display());
+    println!("dataset: {out}");
 }

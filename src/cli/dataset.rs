@@ -1,11 +1,11 @@
 //! `farm generate` (a whole dataset in this process) and `farm inspect` (what a dataset or
 //! shard holds, with checksum verification).
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use clap::Args;
 
-use farm_dataset::{read_shard, Manifest, ShardFile};
+use farm_dataset::{read_shard, Location, Manifest, ShardFile, Store};
 use farm_worker::dataset::{self, DatasetConfig};
 use farm_worker::render::{Backend, RenderConfig};
 use farm_worker::split::{Balance, SplitConfig};
@@ -40,6 +40,11 @@ pub struct GenerateArgs {
 
 /// Runs `farm generate`.
 pub fn generate(args: GenerateArgs) -> anyhow::Result<()> {
+    super::local_only(
+        "--out",
+        &args.out,
+        "to write to object storage run `farm local --out s3://bucket/prefix` (or submit a job)",
+    )?;
     let (spec, _) = build_spec(&args.scene)?;
     if args.scene_file_given() {
         return Err(InputError(
@@ -118,35 +123,37 @@ pub(crate) fn print_manifest(m: &Manifest) {
 /// Arguments of `farm inspect`.
 #[derive(Debug, Args)]
 pub struct InspectArgs {
-    /// A dataset directory or one shard (.mcap).
-    path: PathBuf,
+    /// A dataset directory, an s3:// or gs:// dataset prefix, or one shard (.mcap).
+    path: String,
 }
 
 /// Runs `farm inspect`: every shard is read whole (CRCs checked) and its checksum compared.
 pub fn inspect(args: InspectArgs) -> anyhow::Result<()> {
-    if args.path.is_file() {
-        let samples = read_shard(&args.path)?;
+    let root = Location::parse(&args.path).map_err(|e| InputError(e.to_string()))?;
+    if let Some(file) = root.as_local().filter(|p| p.is_file()) {
+        let samples = read_shard(file)?;
         let stable = samples.iter().filter(|s| s.label.agnostic.stable).count();
         println!(
             "{}: {} scenarios, {} stable, readable",
-            args.path.display(),
+            file.display(),
             samples.len(),
             stable
         );
         return Ok(());
     }
-    let m = Manifest::read(&args.path)?;
+    let store = Store::open(&root)?;
+    let m = Manifest::read_from(&store)?;
     print_manifest(&m);
     let mut bad = Vec::new();
     for s in m.splits.values() {
         for shard in &s.shards {
-            let p: PathBuf = Path::new(&args.path).join(&shard.path);
-            let read = ShardFile::open(&p, Some(&shard.sha256)).and_then(|f| f.samples());
+            let read = ShardFile::fetch(&store, &shard.path, Some(&shard.sha256))
+                .and_then(|f| f.samples());
             match read {
                 Ok(samples) if samples.len() as u64 == shard.scenarios => {}
                 Ok(samples) => bad.push(format!(
                     "{}: {} scenarios, manifest says {}",
-                    p.display(),
+                    store.shown(&shard.path),
                     samples.len(),
                     shard.scenarios
                 )),

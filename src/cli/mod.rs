@@ -105,3 +105,15 @@ pub fn exit_code(e: &anyhow::Error) -> u8 {
 #[derive(Debug, thiserror::Error)]
 #[error("{0}")]
 pub struct InputError(pub String);
+
+/// Refuses a URL where only a local directory works (it would otherwise become a folder
+/// called `s3:`), pointing at the commands that take one.
+pub fn local_only(flag: &str, path: &std::path::Path, instead: &str) -> Result<(), InputError> {
+    let s = path.to_string_lossy();
+    if s.contains("://") {
+        return Err(InputError(format!(
+            "{flag} {s}: expected a local directory; {instead}"
+        )));
+    }
+    Ok(())
+}

@@ -12,14 +12,21 @@ use farm_trainer::metrics::Report;
 use farm_trainer::model::{Task, Variant};
 use farm_trainer::train::{train, EpochRow, Progress, TrainConfig, ViewMode};
 
+use farm_dataset::Location;
+
 use super::InputError;
+
+fn parse_location(s: &str) -> Result<Location, String> {
+    Location::parse(s).map_err(|e| e.to_string())
+}
 
 /// Arguments of `farm train`.
 #[derive(Debug, Args)]
 pub struct TrainArgs {
-    /// Dataset root (a finished farm dataset: holds manifest.json).
-    #[arg(long, value_name = "DIR")]
-    data: PathBuf,
+    /// Dataset root (a finished farm dataset: holds manifest.json): a directory, or
+    /// s3://bucket/prefix, gs://bucket/prefix (credentials from AWS_* / GOOGLE_* variables).
+    #[arg(long, value_name = "DIR|URL", value_parser = parse_location)]
+    data: Location,
     /// agnostic | directions | directions-continuous.
     #[arg(long, default_value = "agnostic")]
     task: String,
@@ -47,6 +54,10 @@ pub struct TrainArgs {
     /// Seed of the weights and the shuffle.
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Let the learning rate fall linearly to 2 % over this final fraction of the run (of
+    /// --minutes when given, else of --epochs); 0 keeps it constant (the thesis).
+    #[arg(long, default_value_t = 0.0)]
+    decay: f64,
     /// cpu, or cuda (needs a build with `--features cuda`).
     #[arg(long, default_value = "cpu")]
     device: String,
@@ -55,9 +66,9 @@ pub struct TrainArgs {
 /// Arguments of `farm eval`.
 #[derive(Debug, Args)]
 pub struct EvalArgs {
-    /// Dataset root.
-    #[arg(long, value_name = "DIR")]
-    data: PathBuf,
+    /// Dataset root: a directory or an s3:// / gs:// prefix.
+    #[arg(long, value_name = "DIR|URL", value_parser = parse_location)]
+    data: Location,
     /// A run directory made by `farm train`.
     #[arg(long, value_name = "DIR")]
     run: PathBuf,
@@ -134,6 +145,11 @@ pub fn train_cmd(args: TrainArgs) -> anyhow::Result<()> {
             .into())
         }
     };
+    super::local_only(
+        "--out",
+        &args.out,
+        "a run directory is local (the dataset, --data, may be a URL)",
+    )?;
     let mut cfg = TrainConfig::new(args.data, args.out, task);
     cfg.variant = Variant::from_name(&args.model)?;
     cfg.views = views;
@@ -142,6 +158,7 @@ pub fn train_cmd(args: TrainArgs) -> anyhow::Result<()> {
     cfg.batch = args.batch;
     cfg.lr = args.lr;
     cfg.seed = args.seed;
+    cfg.decay = args.decay;
     let dev = device(&args.device)?;
     farm_trainer::model::tune_allocator();
     let bar = if std::io::stderr().is_terminal() {

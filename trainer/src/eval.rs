@@ -4,6 +4,8 @@
 
 use std::path::Path;
 
+use farm_dataset::Location;
+
 use candle_core::{DType, Device};
 use candle_nn::{VarBuilder, VarMap};
 use serde::{Deserialize, Serialize};
@@ -72,7 +74,7 @@ pub struct Evaluation {
 pub fn evaluate(
     model: &Mvcnn,
     info: &RunInfo,
-    data: &Path,
+    data: &Location,
     split: &str,
     device: &Device,
 ) -> Result<Evaluation> {

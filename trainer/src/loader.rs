@@ -9,13 +9,13 @@
 //! decoded scenarios, plus one raw shard per loading thread — independent of the shard count.
 
 use std::collections::{BTreeMap, VecDeque};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::mpsc;
 
 use serde::{Deserialize, Serialize};
 
-use farm_dataset::{Manifest, ShardEntry, ShardFile, ShardSample};
+use farm_dataset::{Location, Manifest, ShardEntry, ShardFile, ShardSample, Store};
 
 use crate::error::{Result, TrainerError};
 use crate::order::{EpochPlan, Partition};
@@ -76,7 +76,7 @@ pub struct LoaderState {
 /// An open split.
 #[derive(Debug, Clone)]
 pub struct Loader {
-    dir: PathBuf,
+    store: Store,
     shards: Vec<ShardEntry>,
     counts: Vec<u64>,
     cfg: LoaderConfig,
@@ -86,6 +86,12 @@ pub struct Loader {
 impl Loader {
     /// Opens split `cfg.split` of the dataset in `dir` (refuses an unfinished dataset).
     pub fn open(dir: &Path, cfg: LoaderConfig) -> Result<Self> {
+        Self::open_at(&Location::Local(dir.to_path_buf()), cfg)
+    }
+
+    /// Opens a split of the dataset at a directory or an object-store prefix (`s3://`,
+    /// `gs://`): shards are then fetched whole, one GET each, by the loading threads.
+    pub fn open_at(root: &Location, cfg: LoaderConfig) -> Result<Self> {
         let part = Partition::new(cfg.rank, cfg.world)?;
         if cfg.threads == 0 {
             return Err(TrainerError::config("threads", "expected at least 1"));
@@ -96,11 +102,12 @@ impl Loader {
                 "expected at least 1 scenario",
             ));
         }
-        let manifest = Manifest::read(dir)?;
+        let store = Store::open(root)?;
+        let manifest = Manifest::read_from(&store)?;
         let shards = manifest.split(&cfg.split)?.shards.clone();
         let counts = shards.iter().map(|s| s.scenarios).collect();
         Ok(Loader {
-            dir: dir.to_path_buf(),
+            store,
             shards,
             counts,
             cfg,
@@ -162,7 +169,7 @@ impl Loader {
         let plan = self.plan(state.epoch);
         let (tx, rx) = mpsc::sync_channel(0);
         let job = Prefetch {
-            dir: self.dir.clone(),
+            store: self.store.clone(),
             shards: self.shards.clone(),
             plan,
             part: self.part,
@@ -251,7 +258,7 @@ impl Iterator for EpochIter {
 
 /// The background half: loads windows in order and hands them over one at a time.
 struct Prefetch {
-    dir: PathBuf,
+    store: Store,
     shards: Vec<ShardEntry>,
     plan: EpochPlan,
     part: Partition,
@@ -326,9 +333,8 @@ impl Prefetch {
     /// Reads one shard whole (verified) and decodes the wanted scenarios.
     fn load(&self, shard: usize, want: &BTreeMap<u64, u64>) -> Result<Vec<Ready>> {
         let entry = &self.shards[shard];
-        let path = Manifest::shard_path(&self.dir, entry);
         let sha = self.verify.then_some(entry.sha256.as_str());
-        let file = ShardFile::open(&path, sha)?;
+        let file = ShardFile::fetch(&self.store, &entry.path, sha)?;
         let mut out = Vec::with_capacity(want.len());
         let mut count = 0u64;
         for step in file.steps()? {

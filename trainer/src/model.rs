@@ -68,10 +68,12 @@ impl Task {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Variant {
-    /// Four 3×3 convolutions (16–64 channels), each with batch normalisation and 2×2 max
-    /// pooling: ≈15 M multiply-adds per 64 px view (docs/benchmarks.md). Batch normalisation
-    /// because a CPU budget allows ≈10 epochs where the thesis ran 80 (measured in
-    /// docs/results.md).
+    /// A lossless 2×2 space-to-depth (5 × 64² → 20 × 32²), then four 3×3 convolutions (16–64
+    /// channels), each with batch normalisation and 2×2 max pooling. Space-to-depth because
+    /// the first layer's full-resolution activations dominated a CPU step (element-wise
+    /// passes over 16 × 64² per view); the first convolution still sees every pixel, as a
+    /// 6×6 stride-2 filter. Batch normalisation because a CPU budget allows a few epochs where
+    /// the thesis ran 80 (docs/results.md, docs/benchmarks.md).
     Small,
     /// AlexNet's feature extractor (64-192-384-256-256 channels, 11/5/3/3/3 kernels) with a
     /// 5-channel first layer; ≈0.7 G multiply-adds per 224 px view — a GPU model.
@@ -115,6 +117,8 @@ enum Layer {
     /// A stride-1 convolution as im2col + one matrix product (see [`Im2col`]).
     Im2col(Im2col),
     Relu,
+    /// `[N, C, H, W]` → `[N, 4C, H/2, W/2]`, each 2×2 block's pixels as channels.
+    SpaceToDepth,
     /// Max pooling: kernel, stride.
     Pool(usize, usize),
     /// Batch normalisation and the variable prefix its running statistics are saved under.
@@ -162,11 +166,11 @@ pub fn scale_view(rgbdm: &mut [f32]) {
 impl Mvcnn {
     /// Builds the network with weights from `vb` (fresh ones from a [`VarMap`]).
     pub fn new(cfg: ModelConfig, vb: VarBuilder) -> Result<Self> {
-        if cfg.height < 16 || cfg.width < 16 {
+        if cfg.height < 32 || cfg.width < 32 {
             return Err(TrainerError::config(
                 "views",
                 format!(
-                    "views of {}×{} px are too small (16 px at least)",
+                    "views of {}×{} px are too small (32 px at least)",
                     cfg.width, cfg.height
                 ),
             ));
@@ -178,10 +182,22 @@ impl Mvcnn {
         };
         let fvb = vb.pp("features");
         let mut layers = Vec::new();
+        if cfg.variant == Variant::Small {
+            if !cfg.height.is_multiple_of(2) || !cfg.width.is_multiple_of(2) {
+                return Err(TrainerError::config(
+                    "views",
+                    format!(
+                        "the small model needs even view sizes, not {}×{} px",
+                        cfg.width, cfg.height
+                    ),
+                ));
+            }
+            layers.push(Layer::SpaceToDepth);
+        }
         let specs: &[ConvSpec] = match cfg.variant {
             // (in, out, kernel, padding, stride, pool after)
             Variant::Small => &[
-                (CHANNELS, 16, 3, 1, 1, Some((2, 2))),
+                (4 * CHANNELS, 16, 3, 1, 1, Some((2, 2))),
                 (16, 32, 3, 1, 1, Some((2, 2))),
                 (32, 64, 3, 1, 1, Some((2, 2))),
                 (64, 64, 3, 1, 1, Some((2, 2))),
@@ -405,6 +421,12 @@ fn run_layers(layers: &[Layer], x: &Tensor, train: bool) -> candle_core::Result<
             Layer::Conv(c) => c.forward(&x)?,
             Layer::Im2col(c) => c.forward(&x)?,
             Layer::Relu => x.relu()?,
+            Layer::SpaceToDepth => {
+                let (n, c, h, w) = x.dims4()?;
+                x.reshape((n, c, h / 2, 2, w / 2, 2))?
+                    .permute((0, 1, 3, 5, 2, 4))?
+                    .reshape((n, 4 * c, h / 2, w / 2))?
+            }
             Layer::Pool(k, s) => x.max_pool2d_with_stride(*k, *s)?,
         };
     }
@@ -499,6 +521,41 @@ mod tests {
             width: 32,
             hidden: 16,
         }
+    }
+
+    #[test]
+    fn space_to_depth_moves_every_pixel_to_its_channel() {
+        let dev = Device::Cpu;
+        let (n, c, h, w) = (2, 3, 4, 6);
+        let x = Tensor::arange(0f32, (n * c * h * w) as f32, &dev)
+            .unwrap()
+            .reshape((n, c, h, w))
+            .unwrap();
+        let y = run_layers(&[Layer::SpaceToDepth], &x, false).unwrap();
+        assert_eq!(y.dims(), &[n, 4 * c * (h / 2) * (w / 2)]);
+        let (xv, yv) = (
+            x.flatten_all().unwrap().to_vec1::<f32>().unwrap(),
+            y.flatten_all().unwrap().to_vec1::<f32>().unwrap(),
+        );
+        let (h2, w2) = (h / 2, w / 2);
+        let mut seen = vec![false; xv.len()];
+        for ni in 0..n {
+            for ci in 0..c {
+                for yi in 0..h {
+                    for xi in 0..w {
+                        let src = ((ni * c + ci) * h + yi) * w + xi;
+                        let ch = ci * 4 + (yi % 2) * 2 + xi % 2;
+                        let dst = ((ni * 4 * c + ch) * h2 + yi / 2) * w2 + xi / 2;
+                        assert_eq!(yv[dst], xv[src], "pixel ({ni},{ci},{yi},{xi})");
+                        seen[dst] = true;
+                    }
+                }
+            }
+        }
+        assert!(
+            seen.iter().all(|&s| s),
+            "lossless: every output is some pixel"
+        );
     }
 
     #[test]

@@ -9,6 +9,7 @@ use std::time::Instant;
 
 use candle_core::Device;
 use candle_nn::{AdamW, Optimizer, ParamsAdamW, VarMap};
+use farm_dataset::Location;
 use serde::{Deserialize, Serialize};
 
 use crate::batch::{multi_view_rows, single_view_rows, stack, target};
@@ -33,8 +34,8 @@ pub enum ViewMode {
 /// A training run's settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TrainConfig {
-    /// Dataset root (holds `manifest.json`).
-    pub data: PathBuf,
+    /// Dataset root (holds `manifest.json`): a directory or an `s3://` / `gs://` prefix.
+    pub data: Location,
     /// Run directory (created).
     pub out: PathBuf,
     /// What to learn.
@@ -55,11 +56,15 @@ pub struct TrainConfig {
     pub seed: u64,
     /// Shuffle window (scenarios).
     pub buffer: u64,
+    /// Fraction of the run (of `minutes` when set, else of `epochs`) at the end over which the
+    /// learning rate falls linearly to 2 % of `lr`; 0 keeps it constant, as the thesis did.
+    #[serde(default)]
+    pub decay: f64,
 }
 
 impl TrainConfig {
     /// Thesis defaults (§4.2.1) for a dataset and run directory.
-    pub fn new(data: PathBuf, out: PathBuf, task: Task) -> Self {
+    pub fn new(data: Location, out: PathBuf, task: Task) -> Self {
         TrainConfig {
             data,
             out,
@@ -72,7 +77,20 @@ impl TrainConfig {
             lr: 1e-4,
             seed: 0,
             buffer: 2048,
+            decay: 0.0,
         }
+    }
+
+    /// The learning rate at progress `p` ∈ [0, 1] of the run: constant, then (with `decay`) a
+    /// linear fall over the last `decay` of it. Why: at a rate high enough to learn fast in a
+    /// short budget the validation figure is noisy from step to step; annealing at the end
+    /// settles it (the warmup-stable-decay recipe, without the warm-up Adam does not need here).
+    pub fn lr_at(&self, p: f64) -> f64 {
+        if self.decay <= 0.0 || p < 1.0 - self.decay {
+            return self.lr;
+        }
+        let left = ((1.0 - p) / self.decay).clamp(0.0, 1.0);
+        self.lr * (0.02 + 0.98 * left)
     }
 
     fn validate(&self) -> Result<()> {
@@ -83,6 +101,12 @@ impl TrainConfig {
             return Err(TrainerError::config(
                 "lr",
                 "expected a learning rate in (0, 1)",
+            ));
+        }
+        if !(self.decay.is_finite() && (0.0..=1.0).contains(&self.decay)) {
+            return Err(TrainerError::config(
+                "decay",
+                "expected a fraction in [0, 1]",
             ));
         }
         if self.epochs == 0 {
@@ -156,8 +180,8 @@ pub fn selection_score(task: Task, r: &Report) -> f64 {
 }
 
 /// Opens a split for reading in a run.
-pub fn open_split(data: &Path, split: &str, seed: u64, buffer: u64) -> Result<Loader> {
-    Loader::open(
+pub fn open_split(data: &Location, split: &str, seed: u64, buffer: u64) -> Result<Loader> {
+    Loader::open_at(
         data,
         LoaderConfig {
             split: split.into(),
@@ -221,6 +245,7 @@ pub fn train(cfg: &TrainConfig, device: &Device, progress: &mut dyn Progress) ->
     let mut trained = 0f64;
     for epoch in 1..=cfg.epochs {
         let it = train_split.epoch(u64::from(epoch - 1))?;
+        let epoch_total = it.remaining().max(1) as f64;
         progress.epoch_start(epoch, it.remaining());
         let start = Instant::now();
         let (mut loss_sum, mut steps, mut scenarios) = (0f64, 0u64, 0u64);
@@ -234,6 +259,13 @@ pub fn train(cfg: &TrainConfig, device: &Device, progress: &mut dyn Progress) ->
                 pending.push((s, t));
             }
             if pending.len() == cfg.batch {
+                let p = match cfg.minutes {
+                    Some(m) => (trained + start.elapsed().as_secs_f64()) / (m * 60.0),
+                    None => {
+                        (f64::from(epoch - 1) + seen as f64 / epoch_total) / f64::from(cfg.epochs)
+                    }
+                };
+                opt.set_learning_rate(cfg.lr_at(p));
                 let l = step(&model, &mut opt, &pending, cfg.views, device)?;
                 scenarios += pending.len() as u64;
                 pending.clear();
@@ -363,4 +395,29 @@ fn validate(
 
 fn save(vars: &VarMap, path: &Path) -> Result<()> {
     write_atomically(path, |tmp| Ok(vars.save(tmp)?))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_learning_rate_holds_then_falls_linearly_to_two_percent() {
+        let mut c = TrainConfig::new(Location::Local("d".into()), "o".into(), Task::Agnostic);
+        c.lr = 1e-3;
+        assert_eq!(c.lr_at(0.0), 1e-3);
+        assert_eq!(c.lr_at(1.0), 1e-3, "no decay by default (the thesis)");
+        c.decay = 0.25;
+        assert_eq!(c.lr_at(0.75), 1e-3);
+        assert!((c.lr_at(0.875) - 1e-3 * (0.02 + 0.98 * 0.5)).abs() < 1e-12);
+        assert!((c.lr_at(1.0) - 2e-5).abs() < 1e-12);
+        assert!(
+            (c.lr_at(1.5) - 2e-5).abs() < 1e-12,
+            "past the budget it stays at the floor"
+        );
+        c.decay = 1.5;
+        assert!(
+            matches!(c.validate(), Err(TrainerError::Config { field, .. }) if field == "decay")
+        );
+    }
 }

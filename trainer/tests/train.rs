@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
 use candle_core::Device;
+use farm_dataset::Location;
 use farm_trainer::eval::{evaluate, load};
 use farm_trainer::model::Task;
 use farm_trainer::run_dir::read_info;
@@ -29,7 +30,11 @@ impl Progress for Rows {
 fn a_short_run_lowers_the_loss_and_eval_reads_the_best_model_back() {
     let data = dataset();
     let runs = tempfile::tempdir().unwrap();
-    let mut cfg = TrainConfig::new(data.to_path_buf(), runs.path().join("run"), Task::Agnostic);
+    let mut cfg = TrainConfig::new(
+        Location::Local(data.to_path_buf()),
+        runs.path().join("run"),
+        Task::Agnostic,
+    );
     cfg.epochs = 8;
     cfg.batch = 8;
     cfg.lr = 1e-3;
@@ -68,7 +73,14 @@ fn a_short_run_lowers_the_loss_and_eval_reads_the_best_model_back() {
 
     // eval on the validation split reproduces the figure the best epoch was chosen by.
     let (model, info) = load(run, &Device::Cpu).unwrap();
-    let e = evaluate(&model, &info, data, "val", &Device::Cpu).unwrap();
+    let e = evaluate(
+        &model,
+        &info,
+        &Location::Local(data.to_path_buf()),
+        "val",
+        &Device::Cpu,
+    )
+    .unwrap();
     assert!(
         (e.multi_view.mean_f1 - best_f1).abs() < 1e-9,
         "{} vs {best_f1}",
@@ -90,7 +102,7 @@ fn a_short_run_lowers_the_loss_and_eval_reads_the_best_model_back() {
 fn directional_tasks_on_a_dataset_without_directional_labels_say_so() {
     let runs = tempfile::tempdir().unwrap();
     let cfg = TrainConfig::new(
-        dataset().to_path_buf(),
+        Location::Local(dataset().to_path_buf()),
         runs.path().join("r"),
         Task::Directions,
     );

@@ -3,8 +3,9 @@
 //! task (a fixed scenario list → one shard under a temporary name). Both are pure functions of
 //! the document, so any worker, any attempt, gives the same bytes.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
+use farm_dataset::{Location, Store};
 use serde::{Deserialize, Serialize};
 
 use crate::dataset::{spec_json, write_shard, ShardTask};
@@ -33,8 +34,9 @@ pub enum TaskDoc {
         generation: GenSpec,
         /// Renderer settings.
         render: RenderConfig,
-        /// Where to write the shard until the coordinator publishes it.
-        tmp: PathBuf,
+        /// Where to write the shard until the coordinator publishes it: a path on the shared
+        /// volume, or an object URL (the worker stages the file locally and uploads it).
+        tmp: Location,
         /// The scenarios.
         task: ShardTask,
     },
@@ -93,8 +95,52 @@ pub fn run_label(
     Ok(LabelResult { outcomes })
 }
 
-/// Renders and writes a shard task to `tmp` (created parent directories, synced file).
+/// Renders and writes a shard task to `tmp` (created parent directories, synced file). For an
+/// object location the shard is written to the local temporary directory (`TMPDIR`) first, then
+/// uploaded in one PUT and the local copy removed, whatever happened.
 pub fn run_shard(
+    generation: &GenSpec,
+    renderer: &Renderer,
+    tmp: &Location,
+    task: &ShardTask,
+) -> Result<ShardResult> {
+    if let Some(path) = tmp.as_local() {
+        return write_local(generation, renderer, path, task);
+    }
+    let (dir, name) = tmp.split_last().ok_or_else(|| {
+        WorkerError::config(
+            "task.tmp",
+            format!("{tmp}: expected an object under a prefix"),
+        )
+    })?;
+    let staged = std::env::temp_dir().join(format!(
+        "farm-{}-{}",
+        std::process::id(),
+        name.trim_start_matches('.')
+    ));
+    let result = write_local(generation, renderer, &staged, task).and_then(|r| {
+        Store::open(&dir)?.upload(&staged, &name)?;
+        Ok(r)
+    });
+    let _ = std::fs::remove_file(&staged);
+    result
+}
+
+/// Removes an abandoned attempt's temporary (a file, or an object); one never written is fine.
+pub fn discard(tmp: &Location) {
+    match tmp.as_local() {
+        Some(path) => {
+            let _ = std::fs::remove_file(path);
+        }
+        None => {
+            if let Some((dir, name)) = tmp.split_last() {
+                let _ = Store::open(&dir).and_then(|s| s.delete(&name));
+            }
+        }
+    }
+}
+
+fn write_local(
     generation: &GenSpec,
     renderer: &Renderer,
     tmp: &Path,

@@ -237,12 +237,16 @@ pub fn write_shard(
 
 /// The temporary name a shard is written under before it is published.
 pub fn temp_name(out: &Path, task_path: &str, tag: &str) -> PathBuf {
-    let dest = out.join(task_path);
-    let name = dest
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    dest.with_file_name(format!(".{name}.{tag}.tmp"))
+    out.join(temp_rel(task_path, tag))
+}
+
+/// [`temp_name`] relative to the dataset root (`train/.shard-00001.mcap.a1f.tmp`): hidden and
+/// `.tmp`-suffixed, so readers never take it for a shard and clean-up can find it.
+pub fn temp_rel(task_path: &str, tag: &str) -> String {
+    match task_path.rsplit_once('/') {
+        Some((dir, name)) => format!("{dir}/.{name}.{tag}.tmp"),
+        None => format!(".{task_path}.{tag}.tmp"),
+    }
 }
 
 /// The split entries of the manifest from the shards that were published.
