@@ -5,7 +5,7 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use farm_dataset::Location;
+use farm_dataset::{Location, Store as DataStore};
 use std::sync::Arc;
 
 use farm_schemas::pb::PROTOCOL_VERSION;
@@ -13,7 +13,7 @@ use tracing::{info, warn};
 
 use crate::clock::Clock;
 use crate::error::{CoordError, Result};
-use crate::job::{Job, JobState, PhaseView};
+use crate::job::{Job, JobState, PhaseView, ShardDigest};
 use crate::spec::JobSpec;
 use crate::store::Store;
 use crate::tasks::{FailKind, FailOutcome, Grant, LeaseId, Refusal, TaskId, WorkerId};
@@ -374,6 +374,28 @@ impl Coordinator {
         lease: LeaseId,
         result: &[u8],
     ) -> Result<std::result::Result<(), String>> {
+        self.complete_with(worker, task, lease, result, None)
+    }
+
+    /// Where a shard attempt's file is, when `lease` is live: the caller may measure it
+    /// ([`ShardDigest::of`]) without holding the coordinator, then call [`Self::complete_with`].
+    pub fn shard_temp(&mut self, task: TaskId, lease: LeaseId) -> Option<(DataStore, String)> {
+        let now = self.now();
+        let job = self.find_task(task).ok()?;
+        job.table.check(task, lease, now).ok()?;
+        job.shard_temp(task, lease)
+    }
+
+    /// [`Self::complete`] with a shard's digest measured beforehand (checked here all the same:
+    /// the lease is re-checked, and the digest must match the worker's report).
+    pub fn complete_with(
+        &mut self,
+        worker: WorkerId,
+        task: TaskId,
+        lease: LeaseId,
+        result: &[u8],
+        digest: Option<ShardDigest>,
+    ) -> Result<std::result::Result<(), String>> {
         self.seen(worker)?;
         let now = self.now();
         let job = match self.find_task(task) {
@@ -389,7 +411,7 @@ impl Coordinator {
             return Ok(Err(r.to_string()));
         }
         let job_id = job.id;
-        match job.accept(task, lease, result) {
+        match job.accept(task, lease, result, digest) {
             Ok(row) => {
                 job.table
                     .complete(task, lease, now)
@@ -402,11 +424,21 @@ impl Coordinator {
             Err(e) => {
                 // A result that does not check out counts as a failure of the attempt.
                 warn!(job = job_id, task = task.0, error = %e, "result refused");
+                // The store failing under the coordinator says nothing about the task.
+                let kind = match &e {
+                    CoordError::Dataset(farm_dataset::DatasetError::Remote { .. }) => {
+                        FailKind::Environment
+                    }
+                    _ => FailKind::Task,
+                };
                 let outcome = job
                     .table
-                    .fail(task, lease, &e.to_string(), FailKind::Task, now)
+                    .fail(task, lease, &e.to_string(), kind, now)
                     .unwrap_or(FailOutcome::Requeued);
                 self.counters.refused += 1;
+                if matches!(kind, FailKind::Environment) {
+                    self.counters.environment_failures += 1;
+                }
                 self.after_failure(job_id, task, outcome)?;
                 Ok(Err(e.to_string()))
             }

@@ -98,6 +98,30 @@ pub struct Job {
     phase_ms: [(Option<u64>, Option<u64>); 2],
 }
 
+/// Size and SHA-256 of an attempt's temporary shard, computed by the caller outside the
+/// coordinator's lock (on object storage that is a GET of the whole shard).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ShardDigest {
+    /// Bytes stored.
+    pub bytes: u64,
+    /// Hex SHA-256 of them.
+    pub sha256: String,
+}
+
+impl ShardDigest {
+    /// Measures `rel` in `store`; `None` when it is not there (the check under the lock then
+    /// reports it).
+    pub fn of(store: &Store, rel: &str) -> Result<Option<Self>> {
+        let Some(bytes) = store.size(rel)? else {
+            return Ok(None);
+        };
+        Ok(Some(ShardDigest {
+            bytes,
+            sha256: store.sha256(rel)?,
+        }))
+    }
+}
+
 /// First task id of phase 2 is above every phase-1 id.
 const SHARD_TASK_BASE: u64 = 1 << 32;
 
@@ -249,9 +273,25 @@ impl Job {
         Ok(())
     }
 
+    /// Where an attempt of a shard task leaves its file (for [`ShardDigest::of`]); `None` for
+    /// label tasks.
+    pub fn shard_temp(&self, id: TaskId, lease: LeaseId) -> Option<(Store, String)> {
+        match self.work.get(&id) {
+            Some(Work::Shard(task)) => Some((self.store.clone(), self.temp_rel(task, lease))),
+            _ => None,
+        }
+    }
+
     /// Validates a completion's result document and returns the row to commit. A shard is
-    /// checked (size, SHA-256, counts) and renamed from its temporary name to its final one.
-    pub fn accept(&mut self, id: TaskId, lease: LeaseId, result: &[u8]) -> Result<TaskRow> {
+    /// checked (size, SHA-256 — `digest` when the caller measured it already — counts) and
+    /// renamed from its temporary name to its final one.
+    pub fn accept(
+        &mut self,
+        id: TaskId,
+        lease: LeaseId,
+        result: &[u8],
+        digest: Option<ShardDigest>,
+    ) -> Result<TaskRow> {
         let failures = self.table.get(id).map_or(0, |t| t.failures);
         let stored = match self.work.get(&id) {
             Some(Work::Shard(task)) => {
@@ -259,7 +299,7 @@ impl Job {
                 let r: ShardResult = serde_json::from_slice(result).map_err(|e| {
                     CoordError::request("result", format!("not a shard result: {e}"))
                 })?;
-                let entry = self.publish_shard(&task, lease, &r)?;
+                let entry = self.publish_shard(&task, lease, &r, digest)?;
                 let bytes = serde_json::to_vec(&entry)
                     .map_err(|e| CoordError::request("result", e.to_string()))?;
                 self.published.insert(id, entry);
@@ -284,23 +324,25 @@ impl Job {
         task: &ShardTask,
         lease: LeaseId,
         r: &ShardResult,
+        digest: Option<ShardDigest>,
     ) -> Result<ShardEntry> {
         let tmp = self.temp_rel(task, lease);
         let bad =
             |m: String| CoordError::request("result", format!("{}: {m}", self.store.shown(&tmp)));
-        let size = self
-            .store
-            .size(&tmp)?
-            .ok_or_else(|| bad("not found".into()))?;
+        let digest = match digest {
+            Some(d) => d,
+            None => ShardDigest::of(&self.store, &tmp)?.ok_or_else(|| bad("not found".into()))?,
+        };
+        let size = digest.bytes;
         if size != r.bytes {
             return Err(bad(format!(
                 "{size} bytes stored, the worker reports {}",
                 r.bytes
             )));
         }
-        // On object storage this reads the object back: the published bytes are the checked
-        // ones, whatever happened to the upload.
-        let sha = self.store.sha256(&tmp)?;
+        // On object storage the digest read the object back: the published bytes are the
+        // checked ones, whatever happened to the upload.
+        let sha = digest.sha256;
         if sha != r.sha256 {
             return Err(bad(format!(
                 "sha256 {sha}, the worker reports {}",

@@ -12,6 +12,7 @@ use farm_schemas::pb::rpc::{self, coordinator_server};
 
 use crate::core::{Coordinator, StatusView};
 use crate::error::CoordError;
+use crate::job::ShardDigest;
 use crate::spec::JobSpec;
 use crate::tasks::{FailKind, LeaseId, TaskId, WorkerId};
 
@@ -155,14 +156,22 @@ impl coordinator_server::Coordinator for Service {
         req: Request<rpc::CompleteRequest>,
     ) -> Result<Response<rpc::CompleteResponse>, Status> {
         let r = req.into_inner();
+        let (task, lease) = (TaskId(r.task_id), LeaseId(r.attempt));
+        // Hashing a shard (on object storage: downloading it) takes long; do it without
+        // holding the coordinator, so heartbeats and leases of other workers go on meanwhile.
+        let target = self.core()?.shard_temp(task, lease);
+        let digest = match target {
+            Some((store, rel)) => {
+                tokio::task::spawn_blocking(move || ShardDigest::of(&store, &rel))
+                    .await
+                    .ok()
+                    .and_then(|d| d.ok().flatten())
+            }
+            None => None,
+        };
         let out = self
             .core()?
-            .complete(
-                WorkerId(r.worker_id),
-                TaskId(r.task_id),
-                LeaseId(r.attempt),
-                &r.result,
-            )
+            .complete_with(WorkerId(r.worker_id), task, lease, &r.result, digest)
             .map_err(status_of)?;
         self.notify.notify_waiters();
         Ok(Response::new(match out {

@@ -256,6 +256,7 @@ impl JobSpec {
         let store = Store::open(out).map_err(|e| bad(e.to_string()))?;
         let reason = |e: DatasetError| match e {
             DatasetError::Io { cause, .. } => cause.to_string(),
+            DatasetError::Remote { message, .. } => message,
             other => other.to_string(),
         };
         if store

@@ -311,6 +311,65 @@ fn a_restarted_coordinator_keeps_committed_tasks_and_refuses_old_leases() {
     assert_eq!(clock.now_ms(), 0);
 }
 
+#[test]
+fn a_shard_digest_measured_outside_the_lock_is_checked_against_the_report_and_the_lease() {
+    let dir = tempfile::tempdir().unwrap();
+    let clock = FakeClock::default();
+    let spec = JobSpec::parse("job", &job_toml(&dir.path().join("out"))).unwrap();
+    let mut c = Coordinator::open(&dir.path().join("state"), Arc::new(clock.clone())).unwrap();
+    c.submit(spec, false).unwrap();
+    let w = c.register(PROTOCOL_VERSION, "w", 1).unwrap();
+    // Phase 1 for real; then the first shard lease.
+    let shard = loop {
+        let l = c.lease(w).unwrap().expect("a task");
+        match serde_json::from_slice::<TaskDoc>(&l.payload).unwrap() {
+            TaskDoc::Label {
+                generation,
+                first,
+                count,
+            } => {
+                assert!(
+                    c.shard_temp(l.grant.task, l.grant.lease).is_none(),
+                    "label tasks have no file"
+                );
+                let r = run_label(&generation, first, count, 1).unwrap();
+                let res = c.complete(
+                    w,
+                    l.grant.task,
+                    l.grant.lease,
+                    &serde_json::to_vec(&r).unwrap(),
+                );
+                assert_eq!(res.unwrap(), Ok(()));
+            }
+            TaskDoc::Shard { .. } => break l,
+        }
+    };
+    let (task, lease) = (shard.grant.task, shard.grant.lease);
+    let (store, rel) = c
+        .shard_temp(task, lease)
+        .expect("a live shard lease has a file");
+    store.write(&rel, b"not a shard".to_vec()).unwrap();
+    let digest = farm_coordinator::job::ShardDigest::of(&store, &rel)
+        .unwrap()
+        .unwrap();
+    assert_eq!(digest.bytes, 11);
+    // The worker's report disagrees with what is stored: refused, nothing published.
+    let report = serde_json::json!({"bytes": 11, "sha256": "00", "scenarios": 1, "positives": 0});
+    let r = c
+        .complete_with(w, task, lease, report.to_string().as_bytes(), Some(digest))
+        .unwrap();
+    assert!(r.as_ref().is_err_and(|e| e.contains("sha256")), "{r:?}");
+    for split in ["train", "val", "test"] {
+        let names = store.list(split).unwrap();
+        assert!(
+            names.iter().all(|n| n.starts_with('.')),
+            "nothing published: {names:?}"
+        );
+    }
+    // The attempt is over: its lease no longer names a file to measure.
+    assert!(c.shard_temp(task, lease).is_none());
+}
+
 /// Test certificates (100-year validity; `tests/tls/`): a CA and a server certificate for
 /// 127.0.0.1 / localhost it signed. The CA key was discarded after signing.
 fn tls_dir() -> std::path::PathBuf {

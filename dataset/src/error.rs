@@ -46,6 +46,15 @@ pub enum DatasetError {
         /// The dataset directory.
         dir: String,
     },
+    /// An object-store request failed after the client's retries (network, throttling,
+    /// credentials, a missing bucket): the store's fault, not the data's.
+    #[error("{path}: object store: {message}")]
+    Remote {
+        /// The object.
+        path: String,
+        /// What the store or the client said.
+        message: String,
+    },
     /// A dataset location (path or URL) is malformed or its client cannot be configured.
     #[error("{location}: {message}")]
     Location {

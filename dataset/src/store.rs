@@ -307,6 +307,19 @@ impl Store {
         Key::from(join_key(prefix, rel))
     }
 
+    /// A failed object-store call: `NotFound` stays an `Io` error of that kind (callers treat a
+    /// missing file alike everywhere); anything else, after the client's own retries, is the
+    /// store's (network, throttling, credentials) and says so.
+    fn remote_err(&self, rel: &str, e: object_store::Error) -> DatasetError {
+        match e {
+            e @ object_store::Error::NotFound { .. } => self.io_err(rel, object_err(e)),
+            e => DatasetError::Remote {
+                path: self.shown(rel),
+                message: e.to_string(),
+            },
+        }
+    }
+
     fn io_err(&self, rel: &str, cause: std::io::Error) -> DatasetError {
         DatasetError::Io {
             path: self.shown(rel),
@@ -324,8 +337,7 @@ impl Store {
                     let got = store.get(&key).await?;
                     got.bytes().await
                 });
-                r.map(|b| b.to_vec())
-                    .map_err(|e| self.io_err(rel, object_err(e)))
+                r.map(|b| b.to_vec()).map_err(|e| self.remote_err(rel, e))
             }
         }
     }
@@ -374,7 +386,7 @@ impl Store {
                 let (store, key) = (store.clone(), Self::key(prefix, rel));
                 block(async move { store.put(&key, PutPayload::from(bytes)).await })
                     .map(|_| ())
-                    .map_err(|e| self.io_err(rel, object_err(e)))
+                    .map_err(|e| self.remote_err(rel, e))
             }
         }
     }
@@ -402,8 +414,7 @@ impl Store {
                     Self::key(prefix, from),
                     Self::key(prefix, to),
                 );
-                block(async move { store.rename(&a, &b).await })
-                    .map_err(|e| self.io_err(to, object_err(e)))
+                block(async move { store.rename(&a, &b).await }).map_err(|e| self.remote_err(to, e))
             }
         }
     }
@@ -445,7 +456,7 @@ impl Store {
             Backend::Object { store, prefix } => {
                 let (store, key) = (store.clone(), Self::key(prefix, rel));
                 let listed = block(async move { store.list_with_delimiter(Some(&key)).await })
-                    .map_err(|e| self.io_err(rel, object_err(e)))?;
+                    .map_err(|e| self.remote_err(rel, e))?;
                 let mut names: Vec<String> = listed
                     .objects
                     .iter()

@@ -63,6 +63,13 @@ impl WorkerError {
             WorkerError::Shard(farm_dataset::DatasetError::Io { cause, .. }) => {
                 io_is_environmental(cause)
             }
+            // An upload the object store refused or never answered, after the client's own
+            // retries: every task would fail alike until the store (or its credentials) is
+            // fixed, so it must not quarantine them.
+            WorkerError::Shard(
+                farm_dataset::DatasetError::Remote { .. }
+                | farm_dataset::DatasetError::Location { .. },
+            ) => true,
             WorkerError::Schema(SchemaError::Io { source, .. }) => io_is_environmental(source),
             _ => false,
         }

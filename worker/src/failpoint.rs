@@ -124,6 +124,14 @@ mod tests {
             cause: Error::from_raw_os_error(28),
         });
         assert!(shard.is_environmental());
+        let upload = WorkerError::Shard(farm_dataset::DatasetError::Remote {
+            path: "s3://b/x".into(),
+            message: "503 slow down".into(),
+        });
+        assert!(
+            upload.is_environmental(),
+            "an object store outage is not the task's"
+        );
         assert!(!io(Error::from(ErrorKind::NotFound)).is_environmental());
         assert!(!WorkerError::config("x", "bad").is_environmental());
     }
