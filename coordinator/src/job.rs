@@ -86,6 +86,9 @@ pub struct Job {
     pub spec: JobSpec,
     /// Its output, opened (a directory or an object-store prefix).
     store: Store,
+    /// The finished job's summary, read from its manifest once (on object storage every
+    /// `farm status` poll would otherwise be a GET).
+    summary: std::sync::OnceLock<String>,
     /// Lease table over both phases' tasks.
     pub table: TaskTable,
     /// Where it stands.
@@ -138,6 +141,7 @@ impl Job {
         let store = Store::open(&spec.out)?;
         let mut job = Job {
             store,
+            summary: std::sync::OnceLock::new(),
             id,
             table: TaskTable::new(generation, lease_ms, spec.tasks.max_failures),
             state: JobState::Labelling,
@@ -535,31 +539,36 @@ impl Job {
         if self.state != JobState::Finished {
             return String::new();
         }
-        Manifest::read_from(&self.store)
-            .ok()
-            .and_then(|m| {
-                let splits: BTreeMap<&String, serde_json::Value> = m
-                    .splits
-                    .iter()
-                    .map(|(k, s)| {
-                        (
-                            k,
-                            serde_json::json!({"scenes": s.scenes, "scenarios": s.scenarios,
+        if let Some(s) = self.summary.get() {
+            return s.clone();
+        }
+        let text = Manifest::read_from(&self.store).ok().and_then(|m| {
+            let splits: BTreeMap<&String, serde_json::Value> = m
+                .splits
+                .iter()
+                .map(|(k, s)| {
+                    (
+                        k,
+                        serde_json::json!({"scenes": s.scenes, "scenarios": s.scenarios,
                                 "positives": s.positives, "shards": s.shards.len(),
                                 "bytes": s.shards.iter().map(|x| x.bytes).sum::<u64>()}),
-                        )
-                    })
-                    .collect();
-                serde_json::to_string(&serde_json::json!({
-                    "splits": splits,
-                    "total_scenarios": m.total_scenarios,
-                    "total_positives": m.total_positives,
-                    "quarantined": m.quarantined,
-                    "labelling": m.labelling,
-                }))
-                .ok()
-            })
-            .unwrap_or_default()
+                    )
+                })
+                .collect();
+            serde_json::to_string(&serde_json::json!({
+                "splits": splits,
+                "total_scenarios": m.total_scenarios,
+                "total_positives": m.total_positives,
+                "quarantined": m.quarantined,
+                "labelling": m.labelling,
+            }))
+            .ok()
+        });
+        // Only a successful read is kept: a store hiccup is retried at the next poll.
+        match text {
+            Some(t) => self.summary.get_or_init(|| t).clone(),
+            None => String::new(),
+        }
     }
 
     /// A quarantine row to commit.
