@@ -115,13 +115,9 @@ impl ShardDigest {
     /// Measures `rel` in `store`; `None` when it is not there (the check under the lock then
     /// reports it).
     pub fn of(store: &Store, rel: &str) -> Result<Option<Self>> {
-        let Some(bytes) = store.size(rel)? else {
-            return Ok(None);
-        };
-        Ok(Some(ShardDigest {
-            bytes,
-            sha256: store.sha256(rel)?,
-        }))
+        Ok(store
+            .digest(rel)?
+            .map(|(bytes, sha256)| ShardDigest { bytes, sha256 }))
     }
 }
 

@@ -468,11 +468,22 @@ impl Store {
         }
     }
 
-    /// Hex SHA-256 of a file (local files are streamed).
-    pub fn sha256(&self, rel: &str) -> Result<String> {
-        match &self.backend {
-            Backend::Local(dir) => crate::integrity::sha256_file(&dir.join(rel)),
-            Backend::Object { .. } => Ok(crate::integrity::sha256_hex(&self.read(rel)?)),
+    /// Size and hex SHA-256 of a file, or `None` when there is none: a local file is streamed,
+    /// an object fetched once (its length is the size, so no separate HEAD).
+    pub fn digest(&self, rel: &str) -> Result<Option<(u64, String)>> {
+        let missing = |e: &DatasetError| matches!(e, DatasetError::Io { cause, .. } if cause.kind() == std::io::ErrorKind::NotFound);
+        let r = match &self.backend {
+            Backend::Local(dir) => self.size(rel).and_then(|n| match n {
+                Some(n) => crate::integrity::sha256_file(&dir.join(rel)).map(|h| Some((n, h))),
+                None => Ok(None),
+            }),
+            Backend::Object { .. } => self
+                .read(rel)
+                .map(|b| Some((b.len() as u64, crate::integrity::sha256_hex(&b)))),
+        };
+        match r {
+            Err(e) if missing(&e) => Ok(None),
+            other => other,
         }
     }
 }
@@ -593,9 +604,10 @@ mod tests {
         s.rename("a/x.bin", "a/y.bin").unwrap();
         assert_eq!(s.read("a/y.bin").unwrap(), b"hello");
         assert_eq!(
-            s.sha256("a/y.bin").unwrap(),
-            crate::integrity::sha256_hex(b"hello")
+            s.digest("a/y.bin").unwrap(),
+            Some((5, crate::integrity::sha256_hex(b"hello")))
         );
+        assert_eq!(s.digest("a/none.bin").unwrap(), None);
         s.delete("a/y.bin").unwrap();
         s.delete("a/y.bin").unwrap();
         assert!(s.list("a").unwrap().is_empty());
