@@ -18,10 +18,12 @@ fn reference(dir: &Path) -> Manifest {
 }
 
 const TOKEN: &str = "fault-test-token";
+const WORKER_TOKEN: &str = "fault-test-token-worker";
 
 fn farm() -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_farm"));
-    c.env("FARM_TOKEN", TOKEN);
+    c.env("FARM_OPERATOR_TOKEN", TOKEN)
+        .env("FARM_WORKER_TOKEN", WORKER_TOKEN);
     c
 }
 
@@ -30,6 +32,8 @@ fn coordinator(state: &Path, listen: &str) -> (Child, String) {
     let mut child = farm()
         .args([
             "coordinator",
+            "--allow-out",
+            "/",
             "--listen",
             listen,
             "--state",
@@ -197,6 +201,8 @@ fn a_killed_coordinator_restarts_on_its_state_without_redoing_committed_work() {
         let mut c = farm()
             .args([
                 "coordinator",
+                "--allow-out",
+                "/",
                 "--listen",
                 &listen,
                 "--state",

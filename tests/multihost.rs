@@ -154,14 +154,20 @@ fn coordinator_and_workers_on_their_own_addresses_as_the_manifests_run_them() {
     )
     .unwrap();
 
-    let token = "multihost-test-token";
-    let token_file = tmp.join("token");
-    std::fs::write(&token_file, token).unwrap();
+    let (operator, token) = ("multihost-operator-token", "multihost-worker-token");
+    let token_dir = tmp.join("token");
+    std::fs::create_dir_all(&token_dir).unwrap();
+    std::fs::write(token_dir.join("operator"), operator).unwrap();
+    std::fs::write(token_dir.join("worker"), token).unwrap();
     let data = tmp.join("data");
     std::fs::create_dir_all(&data).unwrap();
     let moved = |a: &str| -> String {
         a.replace("/var/lib/farm/state", tmp.join("state").to_str().unwrap())
-            .replace("/etc/farm/token/token", token_file.to_str().unwrap())
+            .replace("/etc/farm/token", token_dir.to_str().unwrap())
+            .replace(
+                "--allow-out=/data",
+                &format!("--allow-out={}", data.display()),
+            )
             .replace(
                 "/etc/farm/job/job.toml",
                 tmp.join("job.toml").to_str().unwrap(),
@@ -196,7 +202,7 @@ fn coordinator_and_workers_on_their_own_addresses_as_the_manifests_run_them() {
         c.args(["netns", "exec", &n1, env!("CARGO_BIN_EXE_farm")])
             .args(&sargs);
         for (k, v) in &senv {
-            c.env(k, if v == "<secret>" { token } else { v });
+            c.env(k, if v == "<secret>" { operator } else { v });
         }
         let o = c.output().unwrap();
         if o.status.success() {
@@ -218,7 +224,7 @@ fn coordinator_and_workers_on_their_own_addresses_as_the_manifests_run_them() {
         "{wargs:?}"
     );
     assert_eq!(
-        wenv.get("FARM_TOKEN").map(String::as_str),
+        wenv.get("FARM_WORKER_TOKEN").map(String::as_str),
         Some("<secret>"),
         "{wenv:?}"
     );

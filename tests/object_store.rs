@@ -258,3 +258,176 @@ fn a_job_writes_its_dataset_to_s3_and_the_reader_streams_it_back() {
         text(&o)
     );
 }
+
+/// A loopback TCP proxy that holds each request for `delay` before forwarding it: the first
+/// bytes a client sends after the server has answered start a new request (HTTP keep-alive).
+/// Every store call through it takes at least `delay`.
+fn slow_proxy(upstream: &str, delay: Duration) -> String {
+    use std::io::{Read, Write};
+    use std::sync::atomic::{AtomicBool, Ordering};
+    use std::sync::Arc;
+    let upstream = upstream.trim_start_matches("http://").to_string();
+    let listener = TcpListener::bind("127.0.0.1:0").unwrap();
+    let port = listener.local_addr().unwrap().port();
+    std::thread::spawn(move || {
+        for client in listener.incoming().flatten() {
+            let Ok(server) = TcpStream::connect(&upstream) else {
+                continue;
+            };
+            let answered = Arc::new(AtomicBool::new(true));
+            let (mut c_in, mut s_out) = (client.try_clone().unwrap(), server.try_clone().unwrap());
+            let a = answered.clone();
+            std::thread::spawn(move || {
+                let mut buf = vec![0u8; 64 * 1024];
+                while let Ok(n) = c_in.read(&mut buf) {
+                    if n == 0 {
+                        break;
+                    }
+                    if a.swap(false, Ordering::SeqCst) {
+                        std::thread::sleep(delay);
+                    }
+                    if s_out.write_all(&buf[..n]).is_err() {
+                        break;
+                    }
+                }
+                let _ = s_out.shutdown(std::net::Shutdown::Write);
+            });
+            let (mut s_in, mut c_out) = (server, client);
+            std::thread::spawn(move || {
+                let mut buf = vec![0u8; 64 * 1024];
+                while let Ok(n) = s_in.read(&mut buf) {
+                    if n == 0 {
+                        break;
+                    }
+                    answered.store(true, Ordering::SeqCst);
+                    if c_out.write_all(&buf[..n]).is_err() {
+                        break;
+                    }
+                }
+                let _ = c_out.shutdown(std::net::Shutdown::Write);
+            });
+        }
+    });
+    format!("http://127.0.0.1:{port}")
+}
+
+/// `count` and the count at or under `le` of one RPC's `farm_rpc_seconds` histogram.
+fn rpc_histogram(metrics: &str, rpc: &str, le: &str) -> (u64, u64) {
+    let value = |l: &str| l.rsplit(' ').next().and_then(|v| v.parse::<u64>().ok());
+    let tag = format!("rpc=\"{rpc}\"");
+    let mut count = 0;
+    let mut under = 0;
+    for l in metrics.lines().filter(|l| l.contains(&tag)) {
+        if l.starts_with("farm_rpc_seconds_count") {
+            count = value(l).unwrap_or(0);
+        } else if l.starts_with("farm_rpc_seconds_bucket") && l.contains(&format!("le=\"{le}\"")) {
+            under = value(l).unwrap_or(0);
+        }
+    }
+    (count, under)
+}
+
+#[test]
+fn a_store_slowed_to_two_seconds_a_call_stalls_no_heartbeat_and_expires_no_lease() {
+    use std::io::{BufRead, BufReader, Read, Write};
+    let dir = tempfile::tempdir().unwrap();
+    let moto = start_moto(&dir.path().join("moto.log"));
+    boto(&moto.endpoint, "s3.create_bucket(Bucket='slow')");
+    let ep = slow_proxy(&moto.endpoint, Duration::from_secs(2));
+    let tokens = [
+        ("FARM_OPERATOR_TOKEN", "slow-op"),
+        ("FARM_WORKER_TOKEN", "slow-wk"),
+    ];
+    let mut coord = Command::new(env!("CARGO_BIN_EXE_farm"));
+    coord
+        .args([
+            "coordinator",
+            "--listen",
+            "127.0.0.1:0",
+            "--metrics",
+            "127.0.0.1:0",
+        ])
+        .args(["--allow-out", "s3://slow", "--state"])
+        .arg(dir.path().join("state"))
+        .envs(tokens)
+        .env("RUST_LOG", "warn")
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped());
+    let mut coord = s3_env(&mut coord, &ep).spawn().unwrap();
+    let mut lines = BufReader::new(coord.stderr.take().unwrap())
+        .lines()
+        .map_while(Result::ok);
+    let mut addr = |prefix: &str| {
+        lines
+            .by_ref()
+            .find_map(|l| l.split(prefix).nth(1).map(|a| a.trim().to_string()))
+            .unwrap()
+    };
+    let endpoint = format!("http://{}", addr("listening on "));
+    let metrics = addr("metrics on http://").replace("/metrics", "");
+    std::thread::spawn(move || lines.for_each(drop));
+    let mut children = vec![coord];
+    for k in 0..2 {
+        let mut w = Command::new(env!("CARGO_BIN_EXE_farm"));
+        w.args([
+            "worker",
+            "--coordinator",
+            &endpoint,
+            "--name",
+            &format!("w{k}"),
+        ])
+        .envs(tokens)
+        .env("TMPDIR", dir.path())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null());
+        children.push(s3_env(&mut w, &ep).spawn().unwrap());
+    }
+    // Leases of 3 s: publishing one shard through this store (a GET, a copy, a delete) takes
+    // over 6 s, so a lock held across it would expire every other worker's lease.
+    let job = dir.path().join("job.toml");
+    std::fs::write(
+        &job,
+        "out = \"s3://slow/smoke\"\npreset = \"smoke\"\n[shards]\nscenarios_per_shard = 16\n[tasks]\nscenes_per_task = 2\nlease_s = 3.0\n",
+    )
+    .unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_farm"))
+        .args(["submit", job.to_str().unwrap(), "--coordinator", &endpoint])
+        .envs(tokens)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+    let o = Command::new(env!("CARGO_BIN_EXE_farm"))
+        .args(["status", "1", "--watch", "--coordinator", &endpoint])
+        .envs(tokens)
+        .output()
+        .unwrap();
+    let scrape = {
+        let mut s = TcpStream::connect(&metrics).unwrap();
+        s.write_all(b"GET /metrics HTTP/1.1\r\nhost: x\r\n\r\n")
+            .unwrap();
+        let mut out = String::new();
+        s.read_to_string(&mut out).unwrap();
+        out
+    };
+    for c in &mut children {
+        let _ = c.kill();
+        let _ = c.wait();
+    }
+    assert!(o.status.success(), "{}\n{scrape}", text(&o));
+    let expired = scrape
+        .lines()
+        .find_map(|l| l.strip_prefix("farm_leases_expired_total "))
+        .unwrap_or("missing");
+    assert_eq!(expired, "0", "{scrape}");
+    // The store really was slow: completions (each publishing a shard) took over 2.5 s.
+    let (complete, fast) = rpc_histogram(&scrape, "complete", "2.5");
+    assert!(complete > fast, "no slow publication seen: {scrape}");
+    // Heartbeats were not: p99 under 100 ms.
+    let (beats, quick) = rpc_histogram(&scrape, "heartbeat", "0.1");
+    assert!(beats >= 5, "too few heartbeats to judge: {scrape}");
+    assert!(
+        quick * 100 >= beats * 99,
+        "heartbeat p99 over 100 ms: {quick} of {beats} under it\n{scrape}"
+    );
+    drop(moto);
+}

@@ -16,6 +16,7 @@ mod common;
 use common::ip;
 
 const TOKEN: &str = "partition-test-token";
+const WORKER_TOKEN: &str = "partition-test-token-worker";
 
 struct Netns {
     names: Vec<String>,
@@ -34,7 +35,8 @@ fn in_ns(ns: &str, args: &[&str], log: &Path) -> Child {
     Command::new("ip")
         .args(["netns", "exec", ns, exe])
         .args(args)
-        .env("FARM_TOKEN", TOKEN)
+        .env("FARM_OPERATOR_TOKEN", TOKEN)
+        .env("FARM_WORKER_TOKEN", WORKER_TOKEN)
         .env("RUST_LOG", "info")
         .stdout(Stdio::null())
         .stderr(std::fs::File::create(log).unwrap())
@@ -54,7 +56,8 @@ fn status(ns: &str, endpoint: &str) -> String {
             "--coordinator",
             endpoint,
         ])
-        .env("FARM_TOKEN", TOKEN)
+        .env("FARM_OPERATOR_TOKEN", TOKEN)
+        .env("FARM_WORKER_TOKEN", WORKER_TOKEN)
         .output()
         .unwrap();
     String::from_utf8_lossy(&o.stdout).into_owned()
@@ -99,6 +102,8 @@ fn a_partitioned_workers_late_completion_is_refused_and_nothing_is_duplicated() 
         &nc,
         &[
             "coordinator",
+            "--allow-out",
+            "/",
             "--listen",
             "10.77.0.1:7070",
             "--state",
@@ -119,7 +124,8 @@ fn a_partitioned_workers_late_completion_is_refused_and_nothing_is_duplicated() 
                 "--coordinator",
                 endpoint,
             ])
-            .env("FARM_TOKEN", TOKEN)
+            .env("FARM_OPERATOR_TOKEN", TOKEN)
+            .env("FARM_WORKER_TOKEN", WORKER_TOKEN)
             .output()
             .unwrap();
         if o.status.success() {

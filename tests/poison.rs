@@ -49,7 +49,9 @@ fn poison_scenes_are_quarantined_and_reported_and_the_rest_of_the_job_completes(
         String::from_utf8_lossy(&o.stdout),
         String::from_utf8_lossy(&o.stderr)
     );
-    assert!(o.status.success(), "{text}");
+    // The dataset is published, but the job says it is incomplete: a non-zero exit.
+    assert_eq!(o.status.code(), Some(1), "{text}");
+    assert!(text.contains("job incomplete"), "{text}");
     assert!(
         text.contains("quarantined"),
         "the summary reports quarantine: {text}"

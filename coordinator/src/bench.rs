@@ -1,25 +1,28 @@
 //! `farm bench coordinator`: the coordinator alone, over real gRPC on loopback, with durable
-//! commits — simulated workers lease a task, complete it with a minimal valid label record and
-//! lease again. Reports lease round trips per second and the lease latency distribution.
+//! commits — `jobs` jobs submitted together, simulated workers lease a task (of whichever job
+//! the fair-share scheduler picks), complete it with a minimal valid label record and lease
+//! again. Reports lease round trips per second and the lease latency distribution.
 
 use std::time::{Duration, Instant};
 
 use serde::Serialize;
 
+use farm_plan::task_doc::{LabelResult, TaskDoc};
+use farm_plan::SceneOutcome;
 use farm_schemas::pb::{rpc, PROTOCOL_VERSION};
 use farm_schemas::RejectReason;
-use farm_worker::task_doc::{LabelResult, TaskDoc};
-use farm_worker::SceneOutcome;
 
 use crate::client::{connect, ClientConfig};
 use crate::error::{CoordError, Result};
-use crate::server::{start, ServerConfig};
+use crate::server::{start, ServerConfig, Tokens};
 
 /// What the benchmark measured.
 #[derive(Debug, Clone, Serialize)]
 pub struct CoordBench {
     /// Simulated workers running concurrently.
     pub workers: usize,
+    /// Jobs running at once.
+    pub jobs: usize,
     /// Simulated task run time between lease and completion (ms).
     pub think_ms: u64,
     /// gRPC connections they share.
@@ -54,51 +57,56 @@ fn result_for(doc: &TaskDoc, keys: &[(farm_schemas::SceneId, farm_schemas::Scene
     serde_json::to_vec(&LabelResult { outcomes }).unwrap_or_default()
 }
 
-/// Runs `tasks` one-scene label tasks through `workers` simulated workers.
+/// Runs `jobs` jobs of `tasks` one-scene label tasks each through `workers` simulated workers.
 pub async fn run(
     workers: usize,
     connections: usize,
+    jobs: usize,
     tasks: u32,
     think_ms: u64,
 ) -> Result<CoordBench> {
-    let dir = std::env::temp_dir().join(format!("farm-bench-coord-{}", std::process::id()));
+    let dir = std::env::temp_dir().join(format!(
+        "farm-bench-coord-{}-{jobs}-{workers}-{think_ms}",
+        std::process::id()
+    ));
     let _ = std::fs::remove_dir_all(&dir);
-    let server = start(ServerConfig {
-        listen: "127.0.0.1:0"
-            .parse()
-            .map_err(|_| CoordError::Server("addr".into()))?,
-        state_dir: dir.join("state"),
-        token: Some("bench".into()),
-        tls: None,
-        metrics: None,
-        insecure: false,
-    })
-    .await?;
-    let cfg = ClientConfig {
+    let mut cfg = ServerConfig::local(
+        dir.join("state"),
+        vec![farm_dataset::Location::Local(dir.clone())],
+    );
+    cfg.tokens = Tokens::new("bench-operator".into(), "bench-worker".into())?;
+    let server = start(cfg).await?;
+    let client = |token: &str| ClientConfig {
         endpoint: format!("http://{}", server.addr),
-        token: Some("bench".into()),
+        token: Some(token.into()),
         ca: None,
     };
+    let mut operator = connect(&client("bench-operator")).await?;
     let mut clients = Vec::new();
     for _ in 0..connections.max(1) {
-        clients.push(connect(&cfg).await?);
+        clients.push(connect(&client("bench-worker")).await?);
     }
-    let spec = format!(
-        "out = {:?}\npreset = \"smoke\"\n[generation]\ntower = {{ params = [1], scenes_per_param = {tasks} }}\nclutter = {{ params = [2], scenes_per_param = 0 }}\njenga = {{ params = [5], scenes_per_param = 0 }}\n[tasks]\nscenes_per_task = 1\nlease_s = 600\n",
-        dir.join("out").display().to_string()
-    );
-    let job = clients[0]
-        .submit(rpc::SubmitRequest {
-            spec_toml: spec,
-            resume: false,
-        })
-        .await
-        .map_err(|s| CoordError::Server(s.message().to_string()))?
-        .into_inner()
-        .job_id;
+    let mut job_ids = Vec::new();
+    for j in 0..jobs.max(1) {
+        let spec = format!(
+            "out = {:?}\npreset = \"smoke\"\n[generation]\ntower = {{ params = [1], scenes_per_param = {tasks} }}\nclutter = {{ params = [2], scenes_per_param = 0 }}\njenga = {{ params = [5], scenes_per_param = 0 }}\n[tasks]\nscenes_per_task = 1\nlease_s = 600\n",
+            dir.join(format!("out-{j}")).display().to_string()
+        );
+        let job = operator
+            .submit(rpc::SubmitRequest {
+                spec_toml: spec,
+                resume: false,
+                priority: 1,
+            })
+            .await
+            .map_err(|s| CoordError::Server(s.message().to_string()))?
+            .into_inner()
+            .job_id;
+        job_ids.push(job);
+    }
     // The job's scene keys, as the spec above enumerates them.
-    let mut generation = farm_worker::Preset::Smoke.spec();
-    generation.tower = farm_worker::spec::KindSpec {
+    let mut generation = farm_plan::Preset::Smoke.spec();
+    generation.tower = farm_plan::spec::KindSpec {
         params: vec![1],
         scenes_per_param: tasks,
     };
@@ -108,8 +116,8 @@ pub async fn run(
         .scenes()
         .iter()
         .filter_map(|s| match s {
-            farm_worker::SceneSource::Generated(id, k) => Some((*id, *k)),
-            farm_worker::SceneSource::Explicit(_) => None,
+            farm_plan::SceneSource::Generated(id, k) => Some((*id, *k)),
+            farm_plan::SceneSource::Explicit(_) => None,
         })
         .collect();
     let keys = std::sync::Arc::new(keys);
@@ -156,8 +164,9 @@ pub async fn run(
                 let _ = c
                     .complete(rpc::CompleteRequest {
                         worker_id,
+                        job_id: l.job_id,
                         task_id: l.task_id,
-                        attempt: l.attempt,
+                        lease_id: l.lease_id,
                         result,
                     })
                     .await;
@@ -174,8 +183,11 @@ pub async fn run(
             .core
             .lock()
             .map_err(|_| CoordError::Server("poisoned".into()))?;
-        let st = c.status(job)?;
-        st.phases[0].done
+        let mut done = 0;
+        for id in &job_ids {
+            done += c.status(crate::ids::JobId(*id))?.phases[0].done;
+        }
+        done
     };
     server.stop().await?;
     let _ = std::fs::remove_dir_all(&dir);
@@ -186,6 +198,7 @@ pub async fn run(
     };
     Ok(CoordBench {
         workers,
+        jobs: job_ids.len(),
         think_ms,
         connections: clients.len(),
         round_trips: done,
@@ -201,6 +214,7 @@ pub async fn run(
 pub fn run_blocking(
     workers: usize,
     connections: usize,
+    jobs: usize,
     tasks: u32,
     think_ms: u64,
 ) -> Result<CoordBench> {
@@ -209,5 +223,5 @@ pub fn run_blocking(
         .enable_all()
         .build()
         .map_err(|e| CoordError::Server(e.to_string()))?;
-    rt.block_on(run(workers, connections, tasks, think_ms))
+    rt.block_on(run(workers, connections, jobs, tasks, think_ms))
 }

@@ -1,47 +1,55 @@
-//! The coordinator's state behind the service: jobs, registered workers, the state store and
-//! the counters metrics report. Every method is synchronous plain code taking the clock's
-//! `now`; the gRPC layer holds it behind a mutex and only translates.
+//! The coordinator's state behind the service: jobs, registered workers, the state store,
+//! admission limits, cross-job scheduling and metrics. Every method is synchronous plain code
+//! over memory and the SQLite state (no output I/O: that leaves as [`Effect`]s, collected in
+//! [`Coordinator::take_effects`] and fed back through [`Coordinator::apply`]); the gRPC layer
+//! holds it behind a mutex and only translates.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashMap};
 use std::path::Path;
-
-use farm_dataset::{Location, Store as DataStore};
 use std::sync::Arc;
 
+use farm_dataset::Location;
 use farm_schemas::pb::PROTOCOL_VERSION;
 use tracing::{info, warn};
 
 use crate::clock::Clock;
+use crate::effects::{self, Done, Effect, PublishShard};
 use crate::error::{CoordError, Result};
-use crate::job::{Job, JobState, PhaseView, ShardDigest};
+use crate::ids::{random_u64, JobId};
+use crate::job::{Job, JobState, PhaseView};
+use crate::metrics::Metrics;
+use crate::roots::AllowedRoots;
 use crate::spec::JobSpec;
-use crate::store::Store;
+use crate::store::{JobRow, Store};
 use crate::tasks::{FailKind, FailOutcome, Grant, LeaseId, Refusal, TaskId, WorkerId};
 
-/// Counters for `/metrics`.
-#[derive(Debug, Clone, Default, PartialEq, Eq)]
-pub struct Counters {
-    /// Leases granted.
-    pub leases: u64,
-    /// Completions committed.
-    pub completed: u64,
-    /// Completions refused (stale lease, bad result).
-    pub refused: u64,
-    /// Failures reported by workers.
-    pub failures: u64,
-    /// Leases handed back on shutdown.
-    pub handed_back: u64,
-    /// Failures of a worker's machine (disk full, read-only, I/O error), not counted.
-    pub environment_failures: u64,
-    /// Leases that expired.
-    pub expired: u64,
-    /// Tasks quarantined.
-    pub quarantined: u64,
-    /// Workers registered.
-    pub registered: u64,
-    /// Registrations refused (protocol version).
-    pub refused_registrations: u64,
+/// Coordinator-side admission limits (on top of the per-field bounds of [`JobSpec::parse`]).
+#[derive(Debug, Clone)]
+pub struct Limits {
+    /// Most scenes one job may ask for.
+    pub max_scenes_per_job: u64,
+    /// Most jobs running at once.
+    pub max_running_jobs: usize,
+    /// Most registered workers (those silent for [`WORKER_FORGET_MS`] are forgotten).
+    pub max_workers: usize,
 }
+
+impl Default for Limits {
+    fn default() -> Self {
+        Limits {
+            // The thesis preset is ≈ 2 400 scenes; a million is a large cluster's week.
+            max_scenes_per_job: 1_000_000,
+            max_running_jobs: 32,
+            max_workers: 10_000,
+        }
+    }
+}
+
+/// A worker not heard from for this long is forgotten (its leases expired long before).
+pub const WORKER_FORGET_MS: u64 = 10 * 60 * 1000;
+
+/// Stride of the fair-share scheduler: a grant advances a job's pass by `STRIDE / priority`.
+const STRIDE: u64 = 1 << 20;
 
 /// A registered worker.
 #[derive(Debug, Clone)]
@@ -58,7 +66,7 @@ pub struct WorkerInfo {
 #[derive(Debug, Clone)]
 pub struct LeaseOut {
     /// The job.
-    pub job: u64,
+    pub job: JobId,
     /// The grant.
     pub grant: Grant,
     /// Phase 1 (label) or phase 2 (shard).
@@ -84,6 +92,41 @@ pub struct StatusView {
     pub out: String,
     /// Per-split summary (finished jobs).
     pub summary_json: String,
+    /// Share of leases.
+    pub priority: u32,
+    /// Tasks quarantined.
+    pub quarantined: u64,
+}
+
+impl StatusView {
+    /// True when no more work will happen.
+    pub fn is_over(&self) -> bool {
+        matches!(
+            self.state.as_str(),
+            "finished" | "incomplete" | "failed" | "cancelled"
+        )
+    }
+}
+
+/// What a completion became.
+#[derive(Debug)]
+pub enum Completion {
+    /// Committed (a label result).
+    Committed,
+    /// Refused, with the reason told to the worker.
+    Refused(String),
+    /// A shard to publish outside the lock; then [`Coordinator::apply`].
+    Publish(Box<PublishShard>),
+}
+
+/// What a submission needs before it can be committed.
+#[derive(Debug)]
+pub enum Admission {
+    /// An unfinished job for the same output, resumed.
+    Resume(JobId),
+    /// A new job: check the output and build it outside the lock, then
+    /// [`Coordinator::commit_submit`].
+    New(Box<JobSpec>),
 }
 
 /// The coordinator.
@@ -92,61 +135,85 @@ pub struct Coordinator {
     store: Store,
     clock: Arc<dyn Clock>,
     generation: u64,
-    jobs: BTreeMap<u64, Job>,
-    workers: BTreeMap<WorkerId, WorkerInfo>,
-    next_worker: u64,
-    /// Counters.
-    pub counters: Counters,
+    jobs: BTreeMap<JobId, Job>,
+    /// Jobs over before this start (state and output only).
+    history: BTreeMap<JobId, JobRow>,
+    workers: HashMap<WorkerId, WorkerInfo>,
+    limits: Limits,
+    roots: AllowedRoots,
+    effects: Vec<Effect>,
+    vtime: u64,
+    /// Metrics, shared with the `/metrics` endpoint.
+    pub metrics: Arc<Metrics>,
     /// Heartbeat interval told to workers (ms).
     pub heartbeat_ms: u64,
 }
 
-/// Two spellings of one local directory are one output; object locations compare as written.
-fn canonical(out: &Location) -> Location {
-    match out {
-        Location::Local(p) => {
-            Location::Local(std::fs::canonicalize(p).unwrap_or_else(|_| p.clone()))
-        }
-        other => other.clone(),
-    }
-}
-
 impl Coordinator {
-    /// Opens the state in `state_dir`, bumps the generation, and resumes every unfinished job.
-    pub fn open(state_dir: &Path, clock: Arc<dyn Clock>) -> Result<Self> {
+    /// Opens the state in `state_dir`, bumps the generation, and resumes every unfinished job;
+    /// a job that can no longer be built is marked failed with the reason, and the others go on.
+    pub fn open(
+        state_dir: &Path,
+        clock: Arc<dyn Clock>,
+        limits: Limits,
+        roots: AllowedRoots,
+    ) -> Result<Self> {
         let store = Store::open(state_dir)?;
         let generation = store.bump_generation()?;
         let now = clock.now_ms();
+        let metrics = Arc::new(Metrics::new());
+        metrics.generation.set(generation as i64);
         let mut jobs = BTreeMap::new();
+        let mut history = BTreeMap::new();
         for row in store.jobs()? {
+            let id = JobId(row.id);
             if row.state != "running" {
+                history.insert(id, row);
                 continue;
             }
-            let spec = JobSpec::parse(&format!("job {}", row.id), &row.spec_toml)?;
-            let rows = store.tasks(row.id)?;
-            let committed = rows.iter().filter(|r| r.state == "done").count();
-            let job = Job::new(row.id, spec, generation, &rows, now)?;
-            info!(
-                job = row.id,
-                committed,
-                state = job.state.name(),
-                "resumed job"
-            );
-            jobs.insert(row.id, job);
+            let built =
+                JobSpec::parse(&format!("job {}", row.id), &row.spec_toml).and_then(|spec| {
+                    let rows = store.tasks(row.id)?;
+                    Job::build(spec, row.priority, &rows, now)
+                });
+            match built {
+                Ok(mut job) => {
+                    job.id = id;
+                    info!(job = row.id, state = job.state.name(), "resumed job");
+                    jobs.insert(id, job);
+                }
+                Err(e) => {
+                    let error = format!("cannot be resumed: {e}");
+                    warn!(job = row.id, %error, "job failed at start-up");
+                    store.set_job_state(row.id, "failed", &error)?;
+                    history.insert(
+                        id,
+                        JobRow {
+                            state: "failed".into(),
+                            error,
+                            ..row
+                        },
+                    );
+                }
+            }
         }
         let mut c = Coordinator {
             store,
             clock,
             generation,
             jobs,
-            workers: BTreeMap::new(),
-            next_worker: generation << 32,
-            counters: Counters::default(),
+            history,
+            workers: HashMap::new(),
+            limits,
+            roots,
+            effects: Vec::new(),
+            vtime: 0,
+            metrics,
             heartbeat_ms: 1000,
         };
-        let ids: Vec<u64> = c.jobs.keys().copied().collect();
+        let ids: Vec<JobId> = c.jobs.keys().copied().collect();
         for id in ids {
-            c.persist_state(id)?;
+            c.advance(id)?;
         }
         Ok(c)
     }
@@ -160,10 +227,30 @@ impl Coordinator {
         self.clock.now_ms()
     }
 
+    /// The effects the state machine asked for since the last call: run each with
+    /// [`effects::run`] outside the lock and hand the result to [`Coordinator::apply`].
+    pub fn take_effects(&mut self) -> Vec<Effect> {
+        std::mem::take(&mut self.effects)
+    }
+
+    /// Runs every pending effect here, holding `self` (for single-threaded callers: tests,
+    /// benchmarks; the server runs them outside its lock instead).
+    pub fn run_effects_inline(&mut self) -> Result<()> {
+        loop {
+            let pending = self.take_effects();
+            if pending.is_empty() {
+                return Ok(());
+            }
+            for e in pending {
+                self.apply(effects::run(e))?;
+            }
+        }
+    }
+
     /// Registers a worker, checking its protocol version.
     pub fn register(&mut self, version: u32, name: &str, threads: u32) -> Result<WorkerId> {
         if version != PROTOCOL_VERSION {
-            self.counters.refused_registrations += 1;
+            self.metrics.refuse("register", "protocol_version");
             return Err(CoordError::request(
                 "protocol_version",
                 format!(
@@ -172,118 +259,218 @@ impl Coordinator {
             ));
         }
         if name.len() > 256 || threads > 4096 {
+            self.metrics.refuse("register", "bad_request");
             return Err(CoordError::request(
                 "name",
                 "expected a name of at most 256 bytes and at most 4096 threads",
             ));
         }
-        self.next_worker += 1;
-        let id = WorkerId(self.next_worker);
+        let now = self.now();
+        if self.workers.len() >= self.limits.max_workers {
+            self.workers
+                .retain(|_, w| now.saturating_sub(w.last_seen_ms) < WORKER_FORGET_MS);
+        }
+        if self.workers.len() >= self.limits.max_workers {
+            self.metrics.refuse("register", "too_many_workers");
+            return Err(CoordError::Busy(format!(
+                "{} workers registered, the limit is {}",
+                self.workers.len(),
+                self.limits.max_workers
+            )));
+        }
+        let id = loop {
+            let id = WorkerId(random_u64()?);
+            if !self.workers.contains_key(&id) {
+                break id;
+            }
+        };
         self.workers.insert(
             id,
             WorkerInfo {
                 name: name.into(),
                 threads,
-                last_seen_ms: self.now(),
+                last_seen_ms: now,
             },
         );
-        self.counters.registered += 1;
-        info!(worker = id.0, name, threads, "worker registered");
+        self.metrics.registered.inc();
+        info!(
+            worker = format!("{:016x}", id.0),
+            name, threads, "worker registered"
+        );
         Ok(id)
     }
 
-    fn seen(&mut self, worker: WorkerId) -> Result<()> {
+    fn seen(&mut self, worker: WorkerId, rpc: &str) -> Result<()> {
         let now = self.now();
         match self.workers.get_mut(&worker) {
             Some(w) => {
                 w.last_seen_ms = now;
                 Ok(())
             }
-            None => Err(CoordError::request(
-                "worker_id",
-                format!(
-                    "unknown worker {} (register first; the coordinator may have restarted)",
-                    worker.0
-                ),
-            )),
+            None => {
+                self.metrics.refuse(rpc, "unknown_worker");
+                Err(CoordError::request(
+                    "worker_id",
+                    format!(
+                        "unknown worker {:016x} (register first; the coordinator may have restarted)",
+                        worker.0
+                    ),
+                ))
+            }
         }
     }
 
-    /// Submits a job; with `resume`, an unfinished job for the same output continues instead.
-    pub fn submit(&mut self, spec: JobSpec, resume: bool) -> Result<(u64, bool)> {
-        let out = canonical(&spec.out);
-        if let Some(job) = self
-            .jobs
+    fn unfinished_for(&self, out: &Location) -> Option<JobId> {
+        self.jobs
             .values()
-            .find(|j| canonical(&j.spec.out) == out && !j.state.is_terminal())
-        {
+            .find(|j| &j.spec.out == out && !j.state.is_terminal())
+            .map(|j| j.id)
+    }
+
+    fn running_jobs(&self) -> usize {
+        self.jobs
+            .values()
+            .filter(|j| !j.state.is_terminal())
+            .count()
+    }
+
+    /// The checks a submission passes before any work: the output under an allowed root
+    /// (normalised in the spec it returns), the coordinator's limits, no unfinished job for
+    /// the same output unless resuming. Memory only.
+    pub fn prepare_submit(&self, mut spec: JobSpec, resume: bool) -> Result<Admission> {
+        let refuse = |field: &str, message: String| CoordError::Spec {
+            path: "<request>".into(),
+            field: field.into(),
+            message,
+        };
+        spec.out = self.roots.admit(&spec.out)?;
+        if let Some(id) = self.unfinished_for(&spec.out) {
             if resume {
-                return Ok((job.id, true));
+                return Ok(Admission::Resume(id));
             }
-            return Err(CoordError::Spec {
-                path: "<request>".into(),
-                field: "out".into(),
-                message: format!(
-                    "{} has an unfinished job (job {}); resume it instead",
-                    spec.out, job.id
+            return Err(refuse(
+                "out",
+                format!(
+                    "{} has an unfinished job (job {id}); resume it instead",
+                    spec.out
                 ),
-            });
+            ));
         }
-        spec.check_output()?;
-        let toml = spec.to_toml()?;
-        let id = self.store.insert_job(&toml, &spec.out.to_string())?;
-        let job = Job::new(id, spec, self.generation, &[], self.now())?;
-        info!(job = id, out = %job.spec.out, tasks = job.table.counts().0, "job submitted");
+        let scenes = spec.generation.scene_count();
+        if scenes > self.limits.max_scenes_per_job {
+            return Err(refuse(
+                "generation",
+                format!(
+                    "{scenes} scenes asked for; this coordinator takes at most {} per job (params × scenes_per_param over tower, clutter and jenga)",
+                    self.limits.max_scenes_per_job
+                ),
+            ));
+        }
+        if self.running_jobs() >= self.limits.max_running_jobs {
+            return Err(CoordError::Busy(format!(
+                "{} jobs running, the limit is {}: wait for one to end or cancel one",
+                self.running_jobs(),
+                self.limits.max_running_jobs
+            )));
+        }
+        Ok(Admission::New(Box::new(spec)))
+    }
+
+    /// Commits a job built by [`Job::build`] from a spec [`Self::prepare_submit`] admitted (the
+    /// checks are repeated: the lock was released in between). Returns (id, resumed).
+    pub fn commit_submit(&mut self, mut job: Job, resume: bool) -> Result<(JobId, bool)> {
+        match self.prepare_submit(job.spec.clone(), resume)? {
+            Admission::Resume(id) => return Ok((id, true)),
+            Admission::New(_) => {}
+        }
+        let toml = job.spec.to_toml()?;
+        let id = JobId(
+            self.store
+                .insert_job(&toml, &job.spec.out.to_string(), job.priority)?,
+        );
+        job.id = id;
+        job.pass = self.vtime;
+        info!(job = id.0, out = %job.spec.out, tasks = job.table.counts().total, priority = job.priority, "job submitted");
         self.jobs.insert(id, job);
-        self.persist_state(id)?;
+        self.advance(id)?;
         Ok((id, false))
     }
 
-    fn job_mut(&mut self, id: u64) -> Result<&mut Job> {
-        self.jobs
-            .get_mut(&id)
-            .ok_or_else(|| CoordError::request("job_id", format!("unknown job {id}")))
+    /// Submits a job in one call, holding `self` throughout (for in-process callers; the
+    /// server does the output check and the build outside its lock).
+    pub fn submit(&mut self, spec: JobSpec, resume: bool, priority: u32) -> Result<(JobId, bool)> {
+        match self.prepare_submit(spec, resume)? {
+            Admission::Resume(id) => Ok((id, true)),
+            Admission::New(spec) => {
+                spec.check_output()?;
+                let job = Job::build(*spec, priority, &[], self.now())?;
+                self.commit_submit(job, resume)
+            }
+        }
+    }
+
+    /// The clock, for building jobs outside the lock.
+    pub fn now_ms(&self) -> u64 {
+        self.now()
+    }
+
+    fn running(&mut self, id: JobId, rpc: &str) -> std::result::Result<&mut Job, String> {
+        match self.jobs.get_mut(&id) {
+            Some(j) if !j.state.is_terminal() => Ok(j),
+            Some(j) => {
+                self.metrics.refuse(rpc, "job_over");
+                Err(format!("job {id} is {}", j.state.name()))
+            }
+            None => {
+                self.metrics.refuse(rpc, "unknown_job");
+                Err(format!("no running job {id}"))
+            }
+        }
     }
 
     /// Records a terminal state change.
-    fn persist_state(&mut self, id: u64) -> Result<()> {
+    fn persist_state(&mut self, id: JobId) -> Result<()> {
         let Some(job) = self.jobs.get(&id) else {
             return Ok(());
         };
+        self.metrics.set_tasks(id, job.table.counts());
         let (state, error) = match &job.state {
             JobState::Finished => ("finished", String::new()),
+            JobState::Incomplete => ("incomplete", String::new()),
             JobState::Failed(e) => ("failed", e.clone()),
             JobState::Cancelled => ("cancelled", String::new()),
             _ => return Ok(()),
         };
-        self.store.set_job_state(id, state, &error)
+        self.store.set_job_state(id.0, state, &error)?;
+        self.metrics.running_jobs.set(self.running_jobs() as i64);
+        Ok(())
     }
 
     /// Expires leases past `now` in every running job, counting and committing each (the one
     /// place expiries are recorded: `TaskTable::lease` given the same `now` finds none left).
     fn expire_at(&mut self, now: u64) -> Result<()> {
-        let ids: Vec<u64> = self.jobs.keys().copied().collect();
+        let ids: Vec<JobId> = self.jobs.keys().copied().collect();
         for id in ids {
             let expired = match self.jobs.get_mut(&id) {
                 Some(j) if !j.state.is_terminal() => j.table.expire(now),
                 _ => continue,
             };
             for (task, outcome) in expired {
-                self.counters.expired += 1;
-                warn!(job = id, task = task.0, "lease expired");
+                self.metrics.expired.inc();
+                warn!(job = id.0, task = task.0, "lease expired");
                 self.after_failure(id, task, outcome)?;
             }
         }
         Ok(())
     }
 
-    /// The periodic step: expire overdue leases, and move on any job whose phase is settled —
-    /// a phase whose last commit hit an error (say, a full state disk) advances once the error
-    /// clears instead of waiting for a completion that never comes.
+    /// The periodic step: expire overdue leases, move on any job whose phase is settled (a
+    /// phase whose last commit hit an error advances once the error clears), retry final
+    /// files after a failure, forget long-silent workers.
     pub fn tick(&mut self) -> Result<()> {
         let now = self.now();
         self.expire_at(now)?;
-        let ids: Vec<u64> = self
+        let ids: Vec<JobId> = self
             .jobs
             .iter()
             .filter(|(_, j)| !j.state.is_terminal())
@@ -292,155 +479,250 @@ impl Coordinator {
         for id in ids {
             self.advance(id)?;
         }
+        self.workers
+            .retain(|_, w| now.saturating_sub(w.last_seen_ms) < WORKER_FORGET_MS);
+        self.metrics.running_jobs.set(self.running_jobs() as i64);
         Ok(())
     }
 
-    fn after_failure(&mut self, job: u64, task: TaskId, outcome: FailOutcome) -> Result<()> {
+    fn after_failure(&mut self, job: JobId, task: TaskId, outcome: FailOutcome) -> Result<()> {
         if outcome == FailOutcome::Quarantined {
-            self.counters.quarantined += 1;
-            warn!(job, task = task.0, "task quarantined");
+            self.metrics.quarantined.inc();
+            warn!(job = job.0, task = task.0, "task quarantined");
         }
         let row = self.jobs.get(&job).and_then(|j| j.quarantine_row(task));
         if let Some(row) = row {
-            self.store.put_task(job, &row)?;
+            self.store.put_task(job.0, &row)?;
         }
         self.advance(job)
     }
 
-    fn advance(&mut self, id: u64) -> Result<()> {
+    fn advance(&mut self, id: JobId) -> Result<()> {
         let now = self.now();
-        let job = self.job_mut(id)?;
-        if let Err(e) = job.advance(now) {
-            warn!(job = id, error = %e, "job failed");
-            job.state = JobState::Failed(e.to_string());
+        let Some(job) = self.jobs.get_mut(&id) else {
+            return Ok(());
+        };
+        if job.state.is_terminal() {
+            return Ok(());
+        }
+        match job.advance(now) {
+            Ok(Some(e)) => self.effects.push(e),
+            Ok(None) => {}
+            Err(e) => {
+                warn!(job = id.0, error = %e, "job failed");
+                job.state = JobState::Failed(e.to_string());
+            }
         }
         self.persist_state(id)
     }
 
-    /// Leases the next task of the oldest running job.
+    /// Leases a task: of the running job with work whose fair share is least used (stride
+    /// scheduling over `priority`; ties to the oldest job).
     pub fn lease(&mut self, worker: WorkerId) -> Result<Option<LeaseOut>> {
-        self.seen(worker)?;
+        self.seen(worker, "lease")?;
         // One clock reading for expiry and leasing, so every expiry is counted and committed
         // here; advancing settled phases is the ticker's job, off the lease path.
         let now = self.now();
         self.expire_at(now)?;
-        for job in self.jobs.values_mut() {
-            if job.state.is_terminal() {
-                continue;
-            }
-            if let Some(grant) = job.table.lease(worker, now) {
-                let (is_label, payload) = job.payload(grant.task, grant.lease)?;
-                self.counters.leases += 1;
-                return Ok(Some(LeaseOut {
-                    job: job.id,
-                    grant,
-                    is_label,
-                    payload,
-                }));
-            }
-        }
-        Ok(None)
+        let vt = self.vtime;
+        let pick = self
+            .jobs
+            .values()
+            .filter(|j| {
+                matches!(j.state, JobState::Labelling | JobState::Rendering)
+                    && j.table.has_pending()
+            })
+            .min_by_key(|j| (j.pass.max(vt), j.id))
+            .map(|j| j.id);
+        let Some(id) = pick else {
+            return Ok(None);
+        };
+        let token = LeaseId(random_u64()?);
+        let Some(job) = self.jobs.get_mut(&id) else {
+            return Ok(None);
+        };
+        let Some(grant) = job.table.lease(worker, token, now) else {
+            return Ok(None);
+        };
+        let base = job.pass.max(vt);
+        job.pass = base + STRIDE / u64::from(job.priority.max(1));
+        self.vtime = base;
+        let (is_label, payload) = job.payload(grant.task, grant.lease)?;
+        self.metrics.leases.inc();
+        self.metrics.set_tasks(id, job.table.counts());
+        Ok(Some(LeaseOut {
+            job: id,
+            grant,
+            is_label,
+            payload,
+        }))
     }
 
-    fn find_task(&mut self, task: TaskId) -> Result<&mut Job> {
-        self.jobs
-            .values_mut()
-            .find(|j| j.table.get(task).is_some() && !j.state.is_terminal())
-            .ok_or_else(|| {
-                CoordError::request("task_id", format!("no running job has task {}", task.0))
-            })
+    fn refused(&self, rpc: &str, job: JobId, task: TaskId, r: &Refusal) -> String {
+        self.metrics.refuse(rpc, r.reason());
+        if !matches!(r, Refusal::Stale { .. }) {
+            warn!(rpc, job = job.0, task = task.0, reason = %r, "lease request refused");
+        }
+        r.to_string()
     }
 
     /// Extends a lease; `Ok(None)` tells the worker to stop.
     pub fn heartbeat(
         &mut self,
         worker: WorkerId,
+        job: JobId,
         task: TaskId,
         lease: LeaseId,
     ) -> Result<Option<u64>> {
-        self.seen(worker)?;
+        self.seen(worker, "heartbeat")?;
         let now = self.now();
-        let Ok(job) = self.find_task(task) else {
-            return Ok(None);
+        let j = match self.running(job, "heartbeat") {
+            Ok(j) => j,
+            Err(_) => return Ok(None),
         };
-        Ok(job.table.heartbeat(task, lease, now).ok())
+        match j.table.heartbeat(task, lease, worker, now) {
+            Ok(d) => Ok(Some(d)),
+            Err(r) => {
+                self.refused("heartbeat", job, task, &r);
+                Ok(None)
+            }
+        }
     }
 
-    /// A completion: fenced, validated, published, committed. `Ok(Err(reason))` = refused.
+    /// A completion: fenced (job, task, lease and holder), validated, and either committed
+    /// (a label result) or handed out as a shard publication to run outside the lock.
     pub fn complete(
         &mut self,
         worker: WorkerId,
+        job: JobId,
         task: TaskId,
         lease: LeaseId,
         result: &[u8],
-    ) -> Result<std::result::Result<(), String>> {
-        self.complete_with(worker, task, lease, result, None)
-    }
-
-    /// Where a shard attempt's file is, when `lease` is live: the caller may measure it
-    /// ([`ShardDigest::of`]) without holding the coordinator, then call [`Self::complete_with`].
-    pub fn shard_temp(&mut self, task: TaskId, lease: LeaseId) -> Option<(DataStore, String)> {
+    ) -> Result<Completion> {
+        self.seen(worker, "complete")?;
         let now = self.now();
-        let job = self.find_task(task).ok()?;
-        job.table.check(task, lease, now).ok()?;
-        job.shard_temp(task, lease)
-    }
-
-    /// [`Self::complete`] with a shard's digest measured beforehand (checked here all the same:
-    /// the lease is re-checked, and the digest must match the worker's report).
-    pub fn complete_with(
-        &mut self,
-        worker: WorkerId,
-        task: TaskId,
-        lease: LeaseId,
-        result: &[u8],
-        digest: Option<ShardDigest>,
-    ) -> Result<std::result::Result<(), String>> {
-        self.seen(worker)?;
-        let now = self.now();
-        let job = match self.find_task(task) {
+        let j = match self.running(job, "complete") {
             Ok(j) => j,
-            Err(e) => {
-                self.counters.refused += 1;
-                return Ok(Err(e.to_string()));
-            }
+            Err(reason) => return Ok(Completion::Refused(reason)),
         };
-        if let Err(r) = job.table.check(task, lease, now) {
-            self.counters.refused += 1;
-            warn!(task = task.0, lease = lease.0, reason = %r, "completion refused");
-            return Ok(Err(r.to_string()));
+        if let Err(r) = j.table.check(task, lease, worker, now) {
+            return Ok(Completion::Refused(self.refused("complete", job, task, &r)));
         }
-        let job_id = job.id;
-        match job.accept(task, lease, result, digest) {
-            Ok(row) => {
-                job.table
-                    .complete(task, lease, now)
-                    .map_err(|r: Refusal| CoordError::request("attempt", r.to_string()))?;
-                self.store.put_task(job_id, &row)?;
-                self.counters.completed += 1;
-                self.advance(job_id)?;
-                Ok(Ok(()))
-            }
-            Err(e) => {
-                // A result that does not check out counts as a failure of the attempt.
-                warn!(job = job_id, task = task.0, error = %e, "result refused");
-                // The store failing under the coordinator says nothing about the task.
-                let kind = match &e {
-                    CoordError::Dataset(farm_dataset::DatasetError::Remote { .. }) => {
-                        FailKind::Environment
-                    }
-                    _ => FailKind::Task,
-                };
-                let outcome = job
-                    .table
-                    .fail(task, lease, &e.to_string(), kind, now)
-                    .unwrap_or(FailOutcome::Requeued);
-                self.counters.refused += 1;
-                if matches!(kind, FailKind::Environment) {
-                    self.counters.environment_failures += 1;
+        if j.is_shard_task(task) {
+            return match j.publish_effect(task, lease, worker, result) {
+                Ok(p) => {
+                    // Checked just above, under the same lock: cannot be refused.
+                    let _ = j.table.begin_publish(task, lease, worker, now);
+                    Ok(Completion::Publish(Box::new(p)))
                 }
-                self.after_failure(job_id, task, outcome)?;
-                Ok(Err(e.to_string()))
+                Err(e) => self.bad_result(job, task, lease, worker, e, now),
+            };
+        }
+        let row = match j.accept_label(task, result) {
+            Ok(row) => row,
+            Err(e) => return self.bad_result(job, task, lease, worker, e, now),
+        };
+        if let Err(r) = j.table.complete(task, lease, worker, now) {
+            return Ok(Completion::Refused(self.refused("complete", job, task, &r)));
+        }
+        self.store.put_task(job.0, &row)?;
+        self.metrics.completed.inc();
+        self.advance(job)?;
+        Ok(Completion::Committed)
+    }
+
+    /// A result that does not check out counts as a failure of the attempt.
+    fn bad_result(
+        &mut self,
+        job: JobId,
+        task: TaskId,
+        lease: LeaseId,
+        worker: WorkerId,
+        e: CoordError,
+        now: u64,
+    ) -> Result<Completion> {
+        warn!(job = job.0, task = task.0, error = %e, "result refused");
+        self.metrics.refuse("complete", "bad_result");
+        let outcome = self
+            .jobs
+            .get_mut(&job)
+            .and_then(|j| {
+                j.table
+                    .fail(task, lease, worker, &e.to_string(), FailKind::Task, now)
+                    .ok()
+            })
+            .unwrap_or(FailOutcome::Requeued);
+        self.metrics.failures.inc();
+        self.after_failure(job, task, outcome)?;
+        Ok(Completion::Refused(e.to_string()))
+    }
+
+    /// Feeds an effect's result back. For a publication, `Ok(None)`: committed; `Ok(Some(r))`:
+    /// refused for reason `r` (told to the worker).
+    pub fn apply(&mut self, done: Done) -> Result<Option<String>> {
+        let now = self.now();
+        match done {
+            Done::Published { effect, outcome } => {
+                let (job, task, lease, worker) =
+                    (effect.job, effect.task, effect.lease, effect.worker);
+                let metrics = self.metrics.clone();
+                let j = match self.running(job, "publish") {
+                    Ok(j) => j,
+                    Err(reason) => return Ok(Some(reason)),
+                };
+                match outcome {
+                    Ok(entry) => {
+                        if let Err(r) = j.table.complete(task, lease, worker, now) {
+                            return Ok(Some(self.refused("publish", job, task, &r)));
+                        }
+                        let row = j.shard_published(task, entry)?;
+                        self.store.put_task(job.0, &row)?;
+                        self.metrics.completed.inc();
+                        self.advance(job)?;
+                        Ok(None)
+                    }
+                    Err(e) => {
+                        let kind = if effects::is_environmental(&e) {
+                            metrics.environment_failures.inc();
+                            FailKind::Environment
+                        } else {
+                            metrics.refuse("complete", "bad_result");
+                            metrics.failures.inc();
+                            FailKind::Task
+                        };
+                        warn!(job = job.0, task = task.0, error = %e, "shard refused");
+                        let outcome = j
+                            .table
+                            .unpublish(task, lease, &e.to_string(), kind)
+                            .unwrap_or(FailOutcome::Requeued);
+                        self.after_failure(job, task, outcome)?;
+                        Ok(Some(e.to_string()))
+                    }
+                }
+            }
+            Done::Finalized {
+                job,
+                manifest,
+                outcome,
+            } => {
+                let Some(j) = self.jobs.get_mut(&job) else {
+                    return Ok(None);
+                };
+                if j.state.is_terminal() {
+                    return Ok(None);
+                }
+                match outcome {
+                    Ok(()) => {
+                        j.finalized(&manifest);
+                        info!(job = job.0, state = j.state.name(), "job over");
+                    }
+                    Err(e) => {
+                        warn!(job = job.0, error = %e, "writing the final files failed; retrying");
+                        j.finalize_failed(&e, now);
+                    }
+                }
+                self.persist_state(job)?;
+                Ok(None)
             }
         }
     }
@@ -449,97 +731,127 @@ impl Coordinator {
     pub fn fail(
         &mut self,
         worker: WorkerId,
+        job: JobId,
         task: TaskId,
         lease: LeaseId,
         error: &str,
         kind: FailKind,
     ) -> Result<()> {
-        self.seen(worker)?;
+        self.seen(worker, "fail")?;
         let now = self.now();
-        let Ok(job) = self.find_task(task) else {
-            return Ok(());
+        let j = match self.running(job, "fail") {
+            Ok(j) => j,
+            Err(_) => return Ok(()),
         };
-        let job_id = job.id;
-        let Ok(outcome) = job.table.fail(task, lease, error, kind, now) else {
-            return Ok(()); // stale: nothing to do
+        let outcome = match j.table.fail(task, lease, worker, error, kind, now) {
+            Ok(o) => o,
+            Err(r) => {
+                self.refused("fail", job, task, &r);
+                return Ok(());
+            }
         };
         match kind {
             FailKind::HandedBack => {
-                self.counters.handed_back += 1;
-                info!(job = job_id, task = task.0, "lease handed back");
+                self.metrics.handed_back.inc();
+                info!(job = job.0, task = task.0, "lease handed back");
             }
             FailKind::Environment => {
-                self.counters.environment_failures += 1;
+                self.metrics.environment_failures.inc();
                 warn!(
-                    job = job_id,
+                    job = job.0,
                     task = task.0,
                     error,
                     "worker environment failed; task retried without counting"
                 );
             }
             FailKind::Task => {
-                self.counters.failures += 1;
-                warn!(job = job_id, task = task.0, error, "task failed");
+                self.metrics.failures.inc();
+                warn!(job = job.0, task = task.0, error, "task failed");
             }
         }
-        self.after_failure(job_id, task, outcome)
+        self.after_failure(job, task, outcome)
     }
 
-    /// Cancels a job.
-    pub fn cancel(&mut self, id: u64) -> Result<bool> {
-        let job = self.job_mut(id)?;
+    /// Cancels a job; the others are untouched.
+    pub fn cancel(&mut self, id: JobId) -> Result<bool> {
+        let job = self
+            .jobs
+            .get_mut(&id)
+            .ok_or_else(|| CoordError::request("job_id", format!("unknown job {id}")))?;
         if job.state.is_terminal() {
             return Ok(false);
         }
         job.table.cancel();
         job.state = JobState::Cancelled;
         self.persist_state(id)?;
-        info!(job = id, "job cancelled");
+        info!(job = id.0, "job cancelled");
         Ok(true)
     }
 
-    /// A job's status.
-    pub fn status(&self, id: u64) -> Result<StatusView> {
-        let job = self
-            .jobs
-            .get(&id)
-            .ok_or_else(|| CoordError::request("job_id", format!("unknown job {id}")))?;
-        let now = self.now();
+    fn fresh_workers(&self, now: u64) -> u32 {
         let fresh = 3 * self.heartbeat_ms.max(1000);
-        Ok(StatusView {
-            job: id,
+        self.workers
+            .values()
+            .filter(|w| now.saturating_sub(w.last_seen_ms) <= fresh)
+            .count() as u32
+    }
+
+    fn view(&self, job: &Job, now: u64, workers: u32) -> StatusView {
+        StatusView {
+            job: job.id.0,
             state: job.state.name().into(),
             error: match &job.state {
                 JobState::Failed(e) => e.clone(),
                 _ => String::new(),
             },
             phases: job.phases(now),
-            workers: self
-                .workers
-                .values()
-                .filter(|w| now.saturating_sub(w.last_seen_ms) <= fresh)
-                .count() as u32,
+            workers,
             out: job.spec.out.to_string(),
-            summary_json: job.summary_json(),
-        })
+            summary_json: job.summary_json().to_string(),
+            priority: job.priority,
+            quarantined: job.table.counts().quarantined,
+        }
     }
 
-    /// Gauges for `/metrics`: (job, state, pending, leased, done, quarantined).
-    pub fn gauges(&self) -> Vec<(u64, &'static str, u64, u64, u64, u64)> {
-        self.jobs
+    fn history_view(row: &JobRow, workers: u32) -> StatusView {
+        StatusView {
+            job: row.id,
+            state: row.state.clone(),
+            error: row.error.clone(),
+            phases: Vec::new(),
+            workers,
+            out: row.out.clone(),
+            summary_json: String::new(),
+            priority: row.priority,
+            quarantined: 0,
+        }
+    }
+
+    /// A job's status.
+    pub fn status(&self, id: JobId) -> Result<StatusView> {
+        let now = self.now();
+        let workers = self.fresh_workers(now);
+        if let Some(job) = self.jobs.get(&id) {
+            return Ok(self.view(job, now, workers));
+        }
+        if let Some(row) = self.history.get(&id) {
+            return Ok(Self::history_view(row, workers));
+        }
+        Err(CoordError::request("job_id", format!("unknown job {id}")))
+    }
+
+    /// Every job, oldest first.
+    pub fn list(&self) -> Vec<StatusView> {
+        let now = self.now();
+        let workers = self.fresh_workers(now);
+        let mut out: Vec<StatusView> = self
+            .history
             .values()
-            .map(|j| {
-                let (total, done, leased, q) = j.table.counts();
-                (
-                    j.id,
-                    j.state.name(),
-                    total - done - leased - q,
-                    leased,
-                    done,
-                    q,
-                )
-            })
-            .collect()
+            .map(|r| Self::history_view(r, workers))
+            .chain(self.jobs.values().map(|j| self.view(j, now, workers)))
+            .collect();
+        out.sort_by_key(|v| v.job);
+        out
     }
 
     /// Workers registered.

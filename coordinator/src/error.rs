@@ -37,15 +37,18 @@ pub enum CoordError {
         /// The cause (in the message, not the chain: it would print twice).
         cause: std::io::Error,
     },
-    /// Planning or assembling the dataset failed.
+    /// A setting is out of range, or planning the dataset failed.
     #[error(transparent)]
-    Worker(#[from] farm_worker::WorkerError),
+    Plan(#[from] farm_plan::PlanError),
     /// Reading back a dataset artefact failed.
     #[error(transparent)]
     Dataset(#[from] farm_dataset::DatasetError),
     /// The server could not start (bind, TLS material).
     #[error("server: {0}")]
     Server(String),
+    /// A coordinator limit is reached (running jobs, registered workers): try again later.
+    #[error("busy: {0}")]
+    Busy(String),
 }
 
 impl CoordError {

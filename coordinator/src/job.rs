@@ -1,18 +1,22 @@
 //! One job's life (design §1) as plain code: phase 1 label tasks over scene ranges; once every
 //! one is settled, the split plan and the shard tasks (fixed scenario lists); once those are
-//! settled, `manifest.json`. Results are validated and shards published here (rename from the
-//! attempt's temporary name) before the task is committed. A job is rebuilt after a restart
-//! from its spec and its committed task rows alone: planning is deterministic.
+//! settled, `manifest.json`. Results are validated here; what needs the store (publishing a
+//! shard, the final files) leaves as an [`Effect`] and comes back as an event, so nothing here
+//! blocks on I/O. A job is rebuilt after a restart from its spec and its committed task rows
+//! alone: planning is deterministic.
 
 use std::collections::BTreeMap;
 
 use farm_dataset::{Manifest, ShardEntry, Store};
-use farm_worker::dataset::{self as ds, manifest::assemble, LabelledScenes, ShardTask};
-use farm_worker::split::{plan, Split, SplitPlan};
-use farm_worker::task_doc::{LabelResult, ShardResult, TaskDoc};
-use farm_worker::{SceneOutcome, Summary};
+use farm_plan::dataset::{self as ds, LabelledScenes, ShardTask};
+use farm_plan::manifest::assemble;
+use farm_plan::split::{plan, Split, SplitPlan};
+use farm_plan::task_doc::{LabelResult, ShardResult, TaskDoc};
+use farm_plan::{SceneOutcome, Summary};
 
+use crate::effects::{Effect, Finalize, PublishShard};
 use crate::error::{CoordError, Result};
+use crate::ids::{JobId, WorkerId};
 use crate::spec::JobSpec;
 use crate::store::TaskRow;
 use crate::tasks::{LeaseId, TaskId, TaskState, TaskTable};
@@ -24,8 +28,12 @@ pub enum JobState {
     Labelling,
     /// Phase 2.
     Rendering,
-    /// Manifest written.
+    /// Every task settled; the final files are being written (or will be retried).
+    Publishing,
+    /// Manifest written, every task done.
     Finished,
+    /// Manifest written without the quarantined tasks' data.
+    Incomplete,
     /// Gave up (names why).
     Failed(String),
     /// Stopped by an operator.
@@ -38,7 +46,9 @@ impl JobState {
         match self {
             JobState::Labelling => "labelling",
             JobState::Rendering => "rendering",
+            JobState::Publishing => "publishing",
             JobState::Finished => "finished",
+            JobState::Incomplete => "incomplete",
             JobState::Failed(_) => "failed",
             JobState::Cancelled => "cancelled",
         }
@@ -48,10 +58,29 @@ impl JobState {
     pub fn is_terminal(&self) -> bool {
         matches!(
             self,
-            JobState::Finished | JobState::Failed(_) | JobState::Cancelled
+            JobState::Finished | JobState::Incomplete | JobState::Failed(_) | JobState::Cancelled
         )
     }
+
+    /// The state named by [`JobState::name`] (a failure's message is kept apart).
+    pub fn from_name(name: &str, error: &str) -> Option<Self> {
+        Some(match name {
+            "labelling" => JobState::Labelling,
+            "rendering" => JobState::Rendering,
+            "publishing" => JobState::Publishing,
+            "finished" => JobState::Finished,
+            "incomplete" => JobState::Incomplete,
+            "failed" => JobState::Failed(error.to_string()),
+            "cancelled" => JobState::Cancelled,
+            _ => return None,
+        })
+    }
 }
+
+/// Final-file attempts after which a job is failed (each retried after [`FINALIZE_BACKOFF_MS`]).
+const MAX_FINALIZE_ATTEMPTS: u32 = 10;
+/// Pause before the final files are tried again after a store failure.
+const FINALIZE_BACKOFF_MS: u64 = 2_000;
 
 /// What a task is.
 #[derive(Debug, Clone)]
@@ -80,15 +109,22 @@ pub struct PhaseView {
 /// A job.
 #[derive(Debug)]
 pub struct Job {
-    /// Its id.
-    pub id: u64,
+    /// Its id (0 until the state store assigns one).
+    pub id: JobId,
     /// The validated spec.
     pub spec: JobSpec,
+    /// Share of leases against other running jobs (1..=100).
+    pub priority: u32,
+    /// The fair-share scheduler's pass (see `core::Coordinator::lease`).
+    pub pass: u64,
     /// Its output, opened (a directory or an object-store prefix).
     store: Store,
-    /// The finished job's summary, read from its manifest once (on object storage every
-    /// `farm status` poll would otherwise be a GET).
-    summary: std::sync::OnceLock<String>,
+    /// The finished job's summary, made from the manifest it wrote (never read back).
+    summary: String,
+    /// The final files: in flight, or when they may be tried again, and attempts so far.
+    finalize_in_flight: bool,
+    finalize_retry_at: u64,
+    finalize_attempts: u32,
     /// Lease table over both phases' tasks.
     pub table: TaskTable,
     /// Where it stands.
@@ -101,45 +137,27 @@ pub struct Job {
     phase_ms: [(Option<u64>, Option<u64>); 2],
 }
 
-/// Size and SHA-256 of an attempt's temporary shard, computed by the caller outside the
-/// coordinator's lock (on object storage that is a GET of the whole shard).
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct ShardDigest {
-    /// Bytes stored.
-    pub bytes: u64,
-    /// Hex SHA-256 of them.
-    pub sha256: String,
-}
-
-impl ShardDigest {
-    /// Measures `rel` in `store`; `None` when it is not there (the check under the lock then
-    /// reports it).
-    pub fn of(store: &Store, rel: &str) -> Result<Option<Self>> {
-        Ok(store
-            .digest(rel)?
-            .map(|(bytes, sha256)| ShardDigest { bytes, sha256 }))
-    }
-}
-
 /// First task id of phase 2 is above every phase-1 id.
 const SHARD_TASK_BASE: u64 = 1 << 32;
 
 impl Job {
-    /// A new job, or one rebuilt from its committed task rows.
-    pub fn new(
-        id: u64,
-        spec: JobSpec,
-        generation: u64,
-        rows: &[TaskRow],
-        now_ms: u64,
-    ) -> Result<Self> {
+    /// A new job, or one rebuilt from its committed task rows; the id is set by the caller.
+    /// Only memory: the spec's size was bounded at admission, and nothing here touches the
+    /// output.
+    pub fn build(spec: JobSpec, priority: u32, rows: &[TaskRow], now_ms: u64) -> Result<Self> {
+        // Bounded at parse time (tasks.lease_s ≤ one day), so this cannot overflow.
         let lease_ms = (spec.tasks.lease_s * 1000.0) as u64;
         let store = Store::open(&spec.out)?;
         let mut job = Job {
             store,
-            summary: std::sync::OnceLock::new(),
-            id,
-            table: TaskTable::new(generation, lease_ms, spec.tasks.max_failures),
+            summary: String::new(),
+            finalize_in_flight: false,
+            finalize_retry_at: 0,
+            finalize_attempts: 0,
+            id: JobId(0),
+            priority: priority.clamp(1, 100),
+            pass: 0,
+            table: TaskTable::new(lease_ms, spec.tasks.max_failures),
             state: JobState::Labelling,
             work: BTreeMap::new(),
             outcomes: BTreeMap::new(),
@@ -149,7 +167,7 @@ impl Job {
             phase_ms: [(Some(now_ms), None), (None, None)],
             spec,
         };
-        let n = job.spec.generation.scenes().len() as u64;
+        let n = job.spec.generation.scene_count();
         let per = u64::from(job.spec.tasks.scenes_per_task);
         let mut first = 0;
         let mut t = 1;
@@ -164,7 +182,7 @@ impl Job {
         for id in ids {
             job.restore(id, rows.get(&id.0).copied())?;
         }
-        job.advance(now_ms)?;
+        job.plan_if_labelled(now_ms)?;
         if job.state == JobState::Rendering {
             let ids: Vec<TaskId> = job
                 .work
@@ -175,7 +193,6 @@ impl Job {
             for id in ids {
                 job.restore(id, rows.get(&id.0).copied())?;
             }
-            job.advance(now_ms)?;
         }
         Ok(job)
     }
@@ -188,7 +205,7 @@ impl Job {
         };
         match row.state.as_str() {
             "done" => {
-                self.apply_result(id, &row.result, false)?;
+                self.restore_result(id, &row.result)?;
                 self.table.insert(id, TaskState::Done, row.failures);
             }
             "quarantined" => self.table.insert(
@@ -233,153 +250,181 @@ impl Job {
         ds::temp_rel(&task.path, &format!("a{:x}", attempt.0))
     }
 
-    /// Validates a result and, for a shard, publishes it; `live` false when replaying a
-    /// committed row (nothing to publish). Returns nothing; the caller commits.
-    fn apply_result(&mut self, id: TaskId, result: &[u8], live: bool) -> Result<()> {
+    /// Replays a committed result after a restart (nothing to publish).
+    fn restore_result(&mut self, id: TaskId, result: &[u8]) -> Result<()> {
         let bad = |m: String| CoordError::request("result", m);
         match self.work.get(&id) {
-            Some(Work::Label { first, count }) => {
-                let r: LabelResult = serde_json::from_slice(result)
-                    .map_err(|e| bad(format!("not a label result: {e}")))?;
-                let want: Vec<u64> = (*first..first + count).collect();
-                let got: Vec<u64> = r.outcomes.iter().map(|o| o.id().0).collect();
-                if got != want {
+            Some(Work::Label { .. }) => self.take_label(id, result),
+            Some(Work::Shard(task)) => {
+                let e: ShardEntry = serde_json::from_slice(result)
+                    .map_err(|e| bad(format!("not a shard entry: {e}")))?;
+                if e.path != task.path {
                     return Err(bad(format!(
-                        "label result covers scenes {:?}, the task is {first}..{}",
-                        got.first()..got.last(),
-                        first + count
+                        "recorded shard {} is not {}",
+                        e.path, task.path
                     )));
                 }
-                self.outcomes.insert(id, r.outcomes);
+                self.published.insert(id, e);
+                Ok(())
             }
-            Some(Work::Shard(task)) => {
-                let entry = if live {
-                    return Err(bad("shard results go through publish_shard".into()));
-                } else {
-                    let e: ShardEntry = serde_json::from_slice(result)
-                        .map_err(|e| bad(format!("not a shard entry: {e}")))?;
-                    if e.path != task.path {
-                        return Err(bad(format!(
-                            "recorded shard {} is not {}",
-                            e.path, task.path
-                        )));
-                    }
-                    e
-                };
-                self.published.insert(id, entry);
-            }
-            None => return Err(bad(format!("unknown task {}", id.0))),
+            None => Err(bad(format!("unknown task {}", id.0))),
         }
+    }
+
+    /// Validates a label result against its task's scene range and keeps it.
+    fn take_label(&mut self, id: TaskId, result: &[u8]) -> Result<()> {
+        let bad = |m: String| CoordError::request("result", m);
+        let Some(Work::Label { first, count }) = self.work.get(&id) else {
+            return Err(bad(format!("task {} is not a label task", id.0)));
+        };
+        let (first, count) = (*first, *count);
+        let r: LabelResult =
+            serde_json::from_slice(result).map_err(|e| bad(format!("not a label result: {e}")))?;
+        let in_order = r.outcomes.len() as u64 == count
+            && r.outcomes
+                .iter()
+                .zip(first..)
+                .all(|(o, want)| o.id().0 == want);
+        if !in_order {
+            let got: Vec<u64> = r.outcomes.iter().map(|o| o.id().0).collect();
+            return Err(bad(format!(
+                "label result covers scenes {:?}, the task is {first}..{}",
+                got.first()..got.last(),
+                first + count
+            )));
+        }
+        self.outcomes.insert(id, r.outcomes);
         Ok(())
     }
 
-    /// Where an attempt of a shard task leaves its file (for [`ShardDigest::of`]); `None` for
-    /// label tasks.
-    pub fn shard_temp(&self, id: TaskId, lease: LeaseId) -> Option<(Store, String)> {
-        match self.work.get(&id) {
-            Some(Work::Shard(task)) => Some((self.store.clone(), self.temp_rel(task, lease))),
-            _ => None,
-        }
+    /// True for a phase-2 task.
+    pub fn is_shard_task(&self, id: TaskId) -> bool {
+        matches!(self.work.get(&id), Some(Work::Shard(_)))
     }
 
-    /// Validates a completion's result document and returns the row to commit. A shard is
-    /// checked (size, SHA-256 — `digest` when the caller measured it already — counts) and
-    /// renamed from its temporary name to its final one.
-    pub fn accept(
-        &mut self,
-        id: TaskId,
-        lease: LeaseId,
-        result: &[u8],
-        digest: Option<ShardDigest>,
-    ) -> Result<TaskRow> {
-        let failures = self.table.get(id).map_or(0, |t| t.failures);
-        let stored = match self.work.get(&id) {
-            Some(Work::Shard(task)) => {
-                let task = (**task).clone();
-                let r: ShardResult = serde_json::from_slice(result).map_err(|e| {
-                    CoordError::request("result", format!("not a shard result: {e}"))
-                })?;
-                let entry = self.publish_shard(&task, lease, &r, digest)?;
-                let bytes = serde_json::to_vec(&entry)
-                    .map_err(|e| CoordError::request("result", e.to_string()))?;
-                self.published.insert(id, entry);
-                bytes
-            }
-            _ => {
-                self.apply_result(id, result, true)?;
-                result.to_vec()
-            }
-        };
-        Ok(TaskRow {
+    /// A label task's result: validated and returned as the row to commit.
+    pub fn accept_label(&mut self, id: TaskId, result: &[u8]) -> Result<TaskRow> {
+        self.take_label(id, result)?;
+        Ok(self.done_row(id, result.to_vec()))
+    }
+
+    fn done_row(&self, id: TaskId, result: Vec<u8>) -> TaskRow {
+        TaskRow {
             task: id.0,
             state: "done".into(),
-            failures,
-            result: stored,
+            failures: self.table.get(id).map_or(0, |t| t.failures),
+            result,
             error: String::new(),
-        })
+        }
     }
 
-    fn publish_shard(
+    /// A shard task's result document: checked against the task, and the publication to
+    /// carry out (the file itself is checked there, outside the lock).
+    pub fn publish_effect(
         &self,
-        task: &ShardTask,
+        id: TaskId,
         lease: LeaseId,
-        r: &ShardResult,
-        digest: Option<ShardDigest>,
-    ) -> Result<ShardEntry> {
-        let tmp = self.temp_rel(task, lease);
-        let bad =
-            |m: String| CoordError::request("result", format!("{}: {m}", self.store.shown(&tmp)));
-        let digest = match digest {
-            Some(d) => d,
-            None => ShardDigest::of(&self.store, &tmp)?.ok_or_else(|| bad("not found".into()))?,
+        worker: WorkerId,
+        result: &[u8],
+    ) -> Result<PublishShard> {
+        let bad = |m: String| CoordError::request("result", m);
+        let Some(Work::Shard(task)) = self.work.get(&id) else {
+            return Err(bad(format!("task {} is not a shard task", id.0)));
         };
-        let size = digest.bytes;
-        if size != r.bytes {
+        let r: ShardResult =
+            serde_json::from_slice(result).map_err(|e| bad(format!("not a shard result: {e}")))?;
+        if r.scenarios != task.scenarios() as u64 || r.positives > r.scenarios {
             return Err(bad(format!(
-                "{size} bytes stored, the worker reports {}",
-                r.bytes
-            )));
-        }
-        // On object storage the digest read the object back: the published bytes are the
-        // checked ones, whatever happened to the upload.
-        let sha = digest.sha256;
-        if sha != r.sha256 {
-            return Err(bad(format!(
-                "sha256 {sha}, the worker reports {}",
-                r.sha256
-            )));
-        }
-        if r.scenarios != task.scenarios() as u64 {
-            return Err(bad(format!(
-                "{} scenarios, the task lists {}",
+                "{} scenarios ({} stable), the task lists {}",
                 r.scenarios,
+                r.positives,
                 task.scenarios()
             )));
         }
-        self.store.rename(&tmp, &task.path)?;
-        Ok(ShardEntry {
-            path: task.path.clone(),
-            bytes: r.bytes,
-            sha256: sha,
-            scenarios: r.scenarios,
-            positives: r.positives,
+        let sha_ok = r.sha256.len() == 64 && r.sha256.bytes().all(|b| b.is_ascii_hexdigit());
+        if !sha_ok {
+            return Err(bad("sha256: expected 64 hex digits".into()));
+        }
+        Ok(PublishShard {
+            job: self.id,
+            task: id,
+            lease,
+            worker,
+            store: self.store.clone(),
+            tmp: self.temp_rel(task, lease),
+            expect: ShardEntry {
+                path: task.path.clone(),
+                bytes: r.bytes,
+                sha256: r.sha256.to_ascii_lowercase(),
+                scenarios: r.scenarios,
+                positives: r.positives,
+            },
         })
     }
 
-    /// Moves to the next phase when the current one is settled; writes the manifest at the end.
-    pub fn advance(&mut self, now_ms: u64) -> Result<()> {
+    /// A shard was published: the row to commit.
+    pub fn shard_published(&mut self, id: TaskId, entry: ShardEntry) -> Result<TaskRow> {
+        let bytes =
+            serde_json::to_vec(&entry).map_err(|e| CoordError::request("result", e.to_string()))?;
+        self.published.insert(id, entry);
+        Ok(self.done_row(id, bytes))
+    }
+
+    /// Plans phase 2 once phase 1 is settled (memory only: the split folders were made when
+    /// the output was checked).
+    fn plan_if_labelled(&mut self, now_ms: u64) -> Result<()> {
         if self.state == JobState::Labelling && self.phase_settled(false) {
             self.phase_ms[0].1 = Some(now_ms);
             self.plan_shards()?;
             self.state = JobState::Rendering;
             self.phase_ms[1].0 = Some(now_ms);
         }
+        Ok(())
+    }
+
+    /// Moves to the next phase when the current one is settled; once both are, returns the
+    /// final files to write (again after a back-off when the last try failed).
+    pub fn advance(&mut self, now_ms: u64) -> Result<Option<Effect>> {
+        self.plan_if_labelled(now_ms)?;
         if self.state == JobState::Rendering && self.phase_settled(true) {
             self.phase_ms[1].1 = Some(now_ms);
-            self.write_manifest()?;
-            self.state = JobState::Finished;
+            self.state = JobState::Publishing;
         }
-        Ok(())
+        if self.state != JobState::Publishing
+            || self.finalize_in_flight
+            || now_ms < self.finalize_retry_at
+        {
+            return Ok(None);
+        }
+        let Some(f) = self.finalize_effect()? else {
+            return Ok(None);
+        };
+        self.finalize_in_flight = true;
+        Ok(Some(Effect::Finalize(f)))
+    }
+
+    /// The final files were written: the job is over.
+    pub fn finalized(&mut self, manifest: &Manifest) {
+        self.finalize_in_flight = false;
+        self.summary = summary_of(manifest);
+        self.state = if manifest.quarantined.is_empty() {
+            JobState::Finished
+        } else {
+            JobState::Incomplete
+        };
+    }
+
+    /// Writing the final files failed: tried again after a pause, a bounded number of times.
+    pub fn finalize_failed(&mut self, error: &CoordError, now_ms: u64) {
+        self.finalize_in_flight = false;
+        self.finalize_attempts += 1;
+        self.finalize_retry_at = now_ms.saturating_add(FINALIZE_BACKOFF_MS);
+        if self.finalize_attempts >= MAX_FINALIZE_ATTEMPTS {
+            self.state = JobState::Failed(format!(
+                "writing the final files failed {} times: {error}",
+                self.finalize_attempts
+            ));
+        }
     }
 
     fn phase_settled(&self, shards: bool) -> bool {
@@ -413,18 +458,10 @@ impl Job {
         let seed = self.spec.generation.seed;
         let split_plan = plan(seed, &ds::classes(&scenes), &self.spec.split)?;
         if self.spec.labels_only {
-            self.write_labels(&scenes)?;
             self.split_plan = Some(split_plan);
             return Ok(());
         }
         let tasks = ds::plan_shards(seed, &scenes, &split_plan, &self.spec.dataset_config());
-        // Object stores have no folders; a local output gets its split folders for the workers.
-        if let Some(out) = self.spec.out.as_local() {
-            for split in Split::ALL {
-                let dir = out.join(split.as_str());
-                std::fs::create_dir_all(&dir).map_err(CoordError::io(&dir))?;
-            }
-        }
         for (i, t) in tasks.into_iter().enumerate() {
             let id = TaskId(self.first_shard_task + i as u64);
             self.work.insert(id, Work::Shard(Box::new(t)));
@@ -436,9 +473,8 @@ impl Job {
         Ok(())
     }
 
-    /// A physics-only job's output: one label record per line, in scene order, published by
-    /// rename.
-    fn write_labels(&self, scenes: &LabelledScenes) -> Result<()> {
+    /// A physics-only job's output: one label record per line, in scene order.
+    fn labels_jsonl(scenes: &LabelledScenes) -> Result<Vec<u8>> {
         let mut out = Vec::new();
         for (_, labels) in scenes.values() {
             for l in labels {
@@ -447,7 +483,7 @@ impl Job {
                 out.push(b'\n');
             }
         }
-        Ok(self.store.write("labels.jsonl", out)?)
+        Ok(out)
     }
 
     fn quarantined(&self) -> Vec<String> {
@@ -468,11 +504,11 @@ impl Job {
             .collect()
     }
 
-    fn write_manifest(&self) -> Result<()> {
+    fn finalize_effect(&self) -> Result<Option<Finalize>> {
         let Some(split_plan) = &self.split_plan else {
-            return Ok(());
+            return Ok(None);
         };
-        let (_, summary) = self.labelled();
+        let (scenes, summary) = self.labelled();
         let mut shards: Vec<(Split, ShardEntry)> = Vec::new();
         for (id, e) in &self.published {
             if let Some(Work::Shard(t)) = self.work.get(id) {
@@ -481,24 +517,25 @@ impl Job {
         }
         let splits = ds::split_entries(split_plan, &shards);
         let spec_json = ds::spec_json(&self.spec.generation)?;
-        let m = assemble(
+        let manifest = assemble(
             &spec_json,
             splits,
             &summary,
             split_plan.max_gap_pp,
             self.quarantined(),
         );
-        // Temporary files of abandoned attempts (killed or partitioned workers) go before the
-        // dataset is declared finished; none was ever visible under a final name.
-        for split in Split::ALL {
-            for name in self.store.list(split.as_str()).unwrap_or_default() {
-                if name.starts_with('.') && name.ends_with(".tmp") {
-                    let _ = self.store.delete(&format!("{}/{name}", split.as_str()));
-                }
-            }
-        }
-        m.publish(&self.store)?;
-        Ok(())
+        let labels = if self.spec.labels_only {
+            Some(Self::labels_jsonl(&scenes)?)
+        } else {
+            None
+        };
+        Ok(Some(Finalize {
+            job: self.id,
+            store: self.store.clone(),
+            labels,
+            temp_dirs: Split::ALL.iter().map(|s| s.as_str().to_string()).collect(),
+            manifest: Box::new(manifest),
+        }))
     }
 
     /// Progress per phase.
@@ -517,7 +554,7 @@ impl Job {
                 v.total += 1;
                 match t.state {
                     TaskState::Done => v.done += 1,
-                    TaskState::Leased { .. } => v.running += 1,
+                    TaskState::Leased { .. } | TaskState::Publishing { .. } => v.running += 1,
                     TaskState::Quarantined { .. } => v.quarantined += 1,
                     TaskState::Pending => {}
                 }
@@ -530,41 +567,15 @@ impl Job {
         out
     }
 
-    /// Per-split counts for the final summary (JSON).
-    pub fn summary_json(&self) -> String {
-        if self.state != JobState::Finished {
-            return String::new();
-        }
-        if let Some(s) = self.summary.get() {
-            return s.clone();
-        }
-        let text = Manifest::read_from(&self.store).ok().and_then(|m| {
-            let splits: BTreeMap<&String, serde_json::Value> = m
-                .splits
-                .iter()
-                .map(|(k, s)| {
-                    (
-                        k,
-                        serde_json::json!({"scenes": s.scenes, "scenarios": s.scenarios,
-                                "positives": s.positives, "shards": s.shards.len(),
-                                "bytes": s.shards.iter().map(|x| x.bytes).sum::<u64>()}),
-                    )
-                })
-                .collect();
-            serde_json::to_string(&serde_json::json!({
-                "splits": splits,
-                "total_scenarios": m.total_scenarios,
-                "total_positives": m.total_positives,
-                "quarantined": m.quarantined,
-                "labelling": m.labelling,
-            }))
-            .ok()
-        });
-        // Only a successful read is kept: a store hiccup is retried at the next poll.
-        match text {
-            Some(t) => self.summary.get_or_init(|| t).clone(),
-            None => String::new(),
-        }
+    /// Per-split counts for the final summary (JSON); empty before the manifest is written.
+    pub fn summary_json(&self) -> &str {
+        &self.summary
+    }
+
+    /// Sets the summary of a job that finished before a restart (read from its manifest by
+    /// the caller, outside any lock).
+    pub fn set_summary(&mut self, manifest: &Manifest) {
+        self.summary = summary_of(manifest);
     }
 
     /// A quarantine row to commit.
@@ -582,4 +593,28 @@ impl Job {
             error,
         })
     }
+}
+
+/// The per-split counts `farm status` shows, from a manifest.
+pub fn summary_of(m: &Manifest) -> String {
+    let splits: BTreeMap<&String, serde_json::Value> = m
+        .splits
+        .iter()
+        .map(|(k, s)| {
+            (
+                k,
+                serde_json::json!({"scenes": s.scenes, "scenarios": s.scenarios,
+                        "positives": s.positives, "shards": s.shards.len(),
+                        "bytes": s.shards.iter().map(|x| x.bytes).sum::<u64>()}),
+            )
+        })
+        .collect();
+    serde_json::json!({
+        "splits": splits,
+        "total_scenarios": m.total_scenarios,
+        "total_positives": m.total_positives,
+        "quarantined": m.quarantined,
+        "labelling": m.labelling,
+    })
+    .to_string()
 }

@@ -1,14 +1,20 @@
-//! The coordinator: job specs, the two phases of a job, leases with fencing, durable SQLite
-//! state, and the gRPC service that exposes them.
+//! The coordinator: job specs and their admission, the two phases of a job as a state machine
+//! whose I/O leaves as effects, leases scoped to (job, task, worker) with random fencing tokens,
+//! fair-share scheduling across jobs, durable SQLite state, and the gRPC service (two
+//! credentials, health, metrics) that exposes them. It plans with `farm-plan` only: no physics,
+//! no renderer. The worker's pull loop is `farm-agent`.
 
-pub mod agent;
 pub mod bench;
 pub mod client;
 pub mod clock;
 pub mod core;
+pub mod effects;
 pub mod error;
+pub mod ids;
 pub mod job;
 pub mod local;
+pub mod metrics;
+pub mod roots;
 pub mod server;
 pub mod service;
 pub mod spec;

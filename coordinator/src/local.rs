@@ -14,7 +14,7 @@ use farm_dataset::{Location, Manifest, Store};
 
 use crate::core::{Coordinator, StatusView};
 use crate::error::{CoordError, Result};
-use crate::server::{start, ServerConfig};
+use crate::server::{start, ServerConfig, Tokens};
 use crate::spec::JobSpec;
 
 /// Worker restarts after which a local job gives up (a crash loop, not a poison scene: each
@@ -52,6 +52,17 @@ pub enum LocalOutcome {
     },
     /// Stopped on request; resumable.
     Interrupted,
+    /// The dataset was published without the data of quarantined tasks.
+    Incomplete {
+        /// Its manifest (its `quarantined` list names them).
+        manifest: Box<Manifest>,
+        /// Wall time.
+        elapsed: Duration,
+        /// Seconds per phase.
+        phases: Vec<(String, f64)>,
+    },
+    /// Stopped on request; resumable.
+    Cancelled,
     /// The job failed.
     Failed(String),
 }
@@ -73,19 +84,12 @@ fn lock(c: &Arc<Mutex<Coordinator>>) -> Result<std::sync::MutexGuard<'_, Coordin
         .map_err(|_| CoordError::Server("coordinator state poisoned".into()))
 }
 
-fn random_token() -> String {
+/// 128 bits from the operating system's random source, as hex; its failure is an error (a
+/// guessable token would let any local user drive the job).
+fn random_token() -> Result<String> {
     let mut b = [0u8; 16];
-    if let Ok(mut f) = std::fs::File::open("/dev/urandom") {
-        use std::io::Read;
-        let _ = f.read_exact(&mut b);
-    }
-    if b == [0; 16] {
-        let t = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map_or(0, |d| d.as_nanos());
-        b = t.to_le_bytes();
-    }
-    b.iter().map(|x| format!("{x:02x}")).collect()
+    getrandom::fill(&mut b).map_err(|e| CoordError::Server(format!("os random source: {e}")))?;
+    Ok(b.iter().map(|x| format!("{x:02x}")).collect())
 }
 
 fn terminate(children: &mut [Child]) {
@@ -119,23 +123,16 @@ pub async fn run_local(
         .clone()
         .unwrap_or_else(|| default_state_dir(&cfg.spec.out));
     std::fs::create_dir_all(&state_dir).map_err(CoordError::io(&state_dir))?;
-    let token = random_token();
-    let server = start(ServerConfig {
-        listen: "127.0.0.1:0"
-            .parse()
-            .map_err(|_| CoordError::Server("addr".into()))?,
-        state_dir: state_dir.clone(),
-        token: Some(token.clone()),
-        tls: None,
-        metrics: None,
-        insecure: false,
-    })
-    .await?;
+    let worker_token = random_token()?;
+    let mut server_cfg = ServerConfig::local(state_dir.clone(), vec![cfg.spec.out.clone()]);
+    server_cfg.tokens = Tokens::new(random_token()?, worker_token.clone())?;
+    let server = start(server_cfg).await?;
     let core: Arc<Mutex<Coordinator>> = server.core.clone();
     let submitted = {
         let mut c = lock(&core)?;
-        c.submit(cfg.spec.clone(), cfg.resume)
+        c.submit(cfg.spec.clone(), cfg.resume, 1)
     };
+    server.executor.spawn_pending();
     let (job, resumed) = match submitted {
         Ok(x) => x,
         Err(CoordError::Spec { field, message, .. })
@@ -153,7 +150,7 @@ pub async fn run_local(
             return Err(e);
         }
     };
-    info!(job, resumed, addr = %server.addr, "local job");
+    info!(job = job.0, resumed, addr = %server.addr, "local job");
     let endpoint = format!("http://{}", server.addr);
     let spawn = |k: usize| -> Result<Child> {
         let log_path = state_dir.join(format!("worker-{k}.log"));
@@ -173,7 +170,7 @@ pub async fn run_local(
                 "--name",
                 &format!("local-{k}"),
             ])
-            .env("FARM_TOKEN", &token)
+            .env("FARM_WORKER_TOKEN", &worker_token)
             .stdin(Stdio::null())
             .stdout(Stdio::null())
             .stderr(log)
@@ -191,7 +188,7 @@ pub async fn run_local(
     let final_state = loop {
         let v = lock(&core)?.status(job)?;
         progress(&v);
-        if matches!(v.state.as_str(), "finished" | "failed" | "cancelled") {
+        if v.is_over() {
             break v;
         }
         // A worker that died (a crash in a native library, the OOM killer) is restarted, as
@@ -231,13 +228,21 @@ pub async fn run_local(
     if interrupted {
         return Ok(LocalOutcome::Interrupted);
     }
+    let manifest = || -> Result<Box<Manifest>> {
+        Ok(Box::new(Manifest::read_from(&Store::open(&cfg.spec.out)?)?))
+    };
     match final_state.state.as_str() {
         "finished" => Ok(LocalOutcome::Finished {
-            manifest: Box::new(Manifest::read_from(&Store::open(&cfg.spec.out)?)?),
+            manifest: manifest()?,
             elapsed: started.elapsed(),
             phases,
         }),
-        "cancelled" => Ok(LocalOutcome::Failed("cancelled".into())),
+        "incomplete" => Ok(LocalOutcome::Incomplete {
+            manifest: manifest()?,
+            elapsed: started.elapsed(),
+            phases,
+        }),
+        "cancelled" => Ok(LocalOutcome::Cancelled),
         _ => Ok(LocalOutcome::Failed(final_state.error)),
     }
 }

@@ -1,9 +1,12 @@
-//! Starting a coordinator: bind (port 0 in tests), token auth on every RPC of the service, TLS
-//! when given a certificate, the standard gRPC health service, a Prometheus `/metrics` endpoint,
-//! and a ticker that expires leases even when no worker calls.
+//! Starting a coordinator: bind (port 0 in tests), two bearer tokens (operator, worker) checked
+//! on every RPC of the service, TLS when given a certificate, the standard gRPC health service
+//! (NOT_SERVING once the state is poisoned or the ticker stopped), a Prometheus `/metrics`
+//! endpoint on loopback unless asked otherwise, and a ticker that expires leases even when no
+//! worker calls and runs the effects the state machine asks for.
 
 use std::net::SocketAddr;
 use std::path::PathBuf;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
@@ -16,9 +19,11 @@ use tracing::{info, warn};
 use farm_schemas::pb::rpc::coordinator_server::CoordinatorServer;
 
 use crate::clock::{Clock, SystemClock};
-use crate::core::Coordinator;
+use crate::core::{Coordinator, Limits};
 use crate::error::{CoordError, Result};
-use crate::service::Service;
+use crate::metrics::Metrics;
+use crate::roots::AllowedRoots;
+use crate::service::{Executor, Role, Service};
 
 /// Largest gRPC message accepted (label results of big tasks fit; anything larger is refused).
 pub const MAX_MESSAGE_BYTES: usize = 16 << 20;
@@ -32,6 +37,57 @@ pub struct TlsFiles {
     pub key: PathBuf,
 }
 
+/// The two credentials: operators submit, cancel and ask for status; workers register, lease,
+/// heartbeat, complete and fail. Neither can do the other's part.
+#[derive(Debug, Clone, Default)]
+pub struct Tokens {
+    /// The operator token.
+    pub operator: Option<String>,
+    /// The worker token.
+    pub worker: Option<String>,
+}
+
+impl Tokens {
+    /// Both tokens, checked: none empty, not the same.
+    pub fn new(operator: String, worker: String) -> Result<Self> {
+        let t = Tokens {
+            operator: Some(operator),
+            worker: Some(worker),
+        };
+        t.check()?;
+        Ok(t)
+    }
+
+    /// No tokens: every caller may do everything (loopback development only).
+    pub fn none() -> Self {
+        Tokens::default()
+    }
+
+    fn check(&self) -> Result<()> {
+        match (&self.operator, &self.worker) {
+            (None, None) => Ok(()),
+            (Some(o), Some(w)) => {
+                if o.is_empty() || w.is_empty() {
+                    return Err(CoordError::Server("empty token refused".into()));
+                }
+                if o == w {
+                    return Err(CoordError::Server(
+                        "the operator and worker tokens must differ".into(),
+                    ));
+                }
+                Ok(())
+            }
+            _ => Err(CoordError::Server(
+                "give both an operator and a worker token, or neither".into(),
+            )),
+        }
+    }
+
+    fn is_set(&self) -> bool {
+        self.operator.is_some()
+    }
+}
+
 /// How to run a coordinator.
 #[derive(Debug, Clone)]
 pub struct ServerConfig {
@@ -39,14 +95,38 @@ pub struct ServerConfig {
     pub listen: SocketAddr,
     /// Where the SQLite state lives.
     pub state_dir: PathBuf,
-    /// Bearer token every RPC must carry; `None` only on loopback or with `insecure`.
-    pub token: Option<String>,
+    /// Bearer tokens; none only on loopback or with `insecure`.
+    pub tokens: Tokens,
     /// TLS material.
     pub tls: Option<TlsFiles>,
     /// Prometheus address (`None`: no metrics endpoint).
     pub metrics: Option<SocketAddr>,
-    /// Allow a non-loopback address without a token.
+    /// Serve metrics on a non-loopback address.
+    pub metrics_public: bool,
+    /// Allow a non-loopback address without tokens.
     pub insecure: bool,
+    /// Where jobs may write (`--allow-out`).
+    pub allow_out: Vec<farm_dataset::Location>,
+    /// Admission limits.
+    pub limits: Limits,
+}
+
+impl ServerConfig {
+    /// Loopback on a free port, no tokens, no metrics, outputs under `allow_out`: what tests
+    /// and `farm local` start from.
+    pub fn local(state_dir: PathBuf, allow_out: Vec<farm_dataset::Location>) -> Self {
+        ServerConfig {
+            listen: SocketAddr::from(([127, 0, 0, 1], 0)),
+            state_dir,
+            tokens: Tokens::none(),
+            tls: None,
+            metrics: None,
+            metrics_public: false,
+            insecure: false,
+            allow_out,
+            limits: Limits::default(),
+        }
+    }
 }
 
 /// A running coordinator.
@@ -58,6 +138,10 @@ pub struct Running {
     pub metrics_addr: Option<SocketAddr>,
     /// Shared state (for in-process callers such as `farm local`).
     pub core: Arc<Mutex<Coordinator>>,
+    /// The metrics (readable without the lock).
+    pub metrics: Arc<Metrics>,
+    /// Runs effects left by in-process calls (`farm local`'s submit).
+    pub executor: Executor,
     shutdown: Option<tokio::sync::oneshot::Sender<()>>,
     handle: tokio::task::JoinHandle<std::result::Result<(), tonic::transport::Error>>,
 }
@@ -76,32 +160,46 @@ impl Running {
     }
 }
 
-/// Checks `authorization: Bearer <token>`.
-fn check_token(token: &Option<String>, req: &Request<()>) -> std::result::Result<(), Status> {
-    let Some(want) = token else {
-        return Ok(());
+/// Constant-time comparison: the token is a secret.
+fn same(a: &str, b: &str) -> bool {
+    a.len() == b.len()
+        && a.bytes()
+            .zip(b.bytes())
+            .fold(0u8, |acc, (x, y)| acc | (x ^ y))
+            == 0
+}
+
+/// Checks `authorization: Bearer <token>` and tells the handlers which role it grants.
+fn check_token(
+    tokens: &Tokens,
+    metrics: &Metrics,
+    mut req: Request<()>,
+) -> std::result::Result<Request<()>, Status> {
+    let (Some(op), Some(wk)) = (&tokens.operator, &tokens.worker) else {
+        req.extensions_mut().insert(Role::Any);
+        return Ok(req);
     };
     let given = req
         .metadata()
         .get("authorization")
         .and_then(|v| v.to_str().ok())
         .and_then(|v| v.strip_prefix("Bearer "));
-    // Constant-time comparison: the token is a secret.
-    match given {
-        Some(g)
-            if g.len() == want.len()
-                && g.bytes()
-                    .zip(want.bytes())
-                    .fold(0u8, |a, (x, y)| a | (x ^ y))
-                    == 0 =>
-        {
-            Ok(())
+    let role = match given {
+        Some(g) if same(g, op) => Role::Operator,
+        Some(g) if same(g, wk) => Role::Worker,
+        Some(_) => {
+            metrics.refuse("auth", "wrong_token");
+            return Err(Status::unauthenticated("wrong token"));
         }
-        Some(_) => Err(Status::unauthenticated("wrong token")),
-        None => Err(Status::unauthenticated(
-            "missing authorization: Bearer <token>",
-        )),
-    }
+        None => {
+            metrics.refuse("auth", "no_token");
+            return Err(Status::unauthenticated(
+                "missing authorization: Bearer <token>",
+            ));
+        }
+    };
+    req.extensions_mut().insert(role);
+    Ok(req)
 }
 
 /// Starts a coordinator with the system clock.
@@ -111,15 +209,29 @@ pub async fn start(cfg: ServerConfig) -> Result<Running> {
 
 /// Starts a coordinator.
 pub async fn start_with_clock(cfg: ServerConfig, clock: Arc<dyn Clock>) -> Result<Running> {
-    if cfg.token.is_none() && !cfg.listen.ip().is_loopback() && !cfg.insecure {
+    cfg.tokens.check()?;
+    if !cfg.tokens.is_set() && !cfg.listen.ip().is_loopback() && !cfg.insecure {
         return Err(CoordError::Server(format!(
-            "refusing to listen on {} without a token: set a token (FARM_TOKEN / --token-file) or pass --insecure",
+            "refusing to listen on {} without tokens: give --operator-token-file and --worker-token-file, or pass --insecure",
             cfg.listen
         )));
     }
-    let core = Coordinator::open(&cfg.state_dir, clock)?;
+    if let Some(m) = cfg.metrics {
+        if !m.ip().is_loopback() && !cfg.metrics_public {
+            return Err(CoordError::Server(format!(
+                "metrics on {m} would be readable by anyone who reaches it: use a loopback address, or pass --metrics-public"
+            )));
+        }
+    }
+    let roots = AllowedRoots::new(&cfg.allow_out)?;
+    if roots.is_empty() {
+        warn!("no --allow-out given: every submission will be refused");
+    }
+    let core = Coordinator::open(&cfg.state_dir, clock.clone(), cfg.limits.clone(), roots)?;
+    let metrics = core.metrics.clone();
     let core = Arc::new(Mutex::new(core));
     let notify = Arc::new(Notify::new());
+    let executor = Executor::new(core.clone(), notify.clone());
     let listener = tokio::net::TcpListener::bind(cfg.listen)
         .await
         .map_err(|e| CoordError::Server(format!("cannot bind {}: {e}", cfg.listen)))?;
@@ -127,14 +239,15 @@ pub async fn start_with_clock(cfg: ServerConfig, clock: Arc<dyn Clock>) -> Resul
         .local_addr()
         .map_err(|e| CoordError::Server(e.to_string()))?;
 
-    let token = cfg.token.clone();
-    let server = CoordinatorServer::new(Service::new(core.clone(), notify.clone()))
-        .max_decoding_message_size(MAX_MESSAGE_BYTES)
-        .max_encoding_message_size(MAX_MESSAGE_BYTES);
+    let tokens = cfg.tokens.clone();
+    let server =
+        CoordinatorServer::new(Service::new(core.clone(), notify.clone(), metrics.clone()))
+            .max_decoding_message_size(MAX_MESSAGE_BYTES)
+            .max_encoding_message_size(MAX_MESSAGE_BYTES);
+    let auth_metrics = metrics.clone();
     let svc =
         tonic::service::interceptor::InterceptedService::new(server, move |req: Request<()>| {
-            check_token(&token, &req)?;
-            Ok(req)
+            check_token(&tokens, &auth_metrics, req)
         });
     let (reporter, health) = tonic_health::server::health_reporter();
     reporter.set_serving::<CoordinatorServer<Service>>().await;
@@ -162,109 +275,81 @@ pub async fn start_with_clock(cfg: ServerConfig, clock: Arc<dyn Clock>) -> Resul
             .await
     });
 
-    // Lease expiry does not wait for a worker to ask.
+    // Lease expiry and retries of final files do not wait for a worker to ask.
+    let last_tick = Arc::new(AtomicU64::new(clock.now_ms()));
     {
         let core = core.clone();
         let notify = notify.clone();
+        let executor = executor.clone();
+        let last_tick = last_tick.clone();
+        let clock = clock.clone();
         tokio::spawn(async move {
             loop {
-                tokio::time::sleep(Duration::from_millis(200)).await;
-                let Ok(mut c) = core.lock() else { return };
-                let before = c.counters.expired;
-                if let Err(e) = c.tick() {
-                    warn!(error = %e, "tick failed");
+                tokio::time::sleep(TICK).await;
+                {
+                    let Ok(mut c) = core.lock() else { return };
+                    if let Err(e) = c.tick() {
+                        warn!(error = %e, "tick failed");
+                    }
                 }
-                if c.counters.expired != before {
-                    notify.notify_waiters();
+                last_tick.store(clock.now_ms(), Ordering::Relaxed);
+                executor.spawn_pending();
+                notify.notify_waiters();
+            }
+        });
+    }
+    // Health says whether the state machine works, not whether the socket is open: a
+    // poisoned lock or a stalled ticker turn it NOT_SERVING, so an orchestrator restarts us.
+    {
+        let core = core.clone();
+        let clock = clock.clone();
+        tokio::spawn(async move {
+            loop {
+                tokio::time::sleep(Duration::from_millis(500)).await;
+                let stalled = clock
+                    .now_ms()
+                    .saturating_sub(last_tick.load(Ordering::Relaxed))
+                    > TICK_STALL_MS;
+                if core.is_poisoned() || stalled {
+                    warn!(
+                        poisoned = core.is_poisoned(),
+                        stalled, "coordinator unhealthy"
+                    );
+                    reporter
+                        .set_not_serving::<CoordinatorServer<Service>>()
+                        .await;
+                    reporter
+                        .set_service_status("", tonic_health::ServingStatus::NotServing)
+                        .await;
+                    return;
                 }
             }
         });
     }
 
     let metrics_addr = match cfg.metrics {
-        Some(a) => Some(serve_metrics(a, core.clone()).await?),
+        Some(a) => Some(serve_metrics(a, metrics.clone()).await?),
         None => None,
     };
-    info!(%addr, tls = cfg.tls.is_some(), auth = cfg.token.is_some(), "coordinator listening");
+    executor.spawn_pending();
+    info!(%addr, tls = cfg.tls.is_some(), auth = cfg.tokens.is_set(), "coordinator listening");
     Ok(Running {
         addr,
         metrics_addr,
         core,
+        metrics,
+        executor,
         shutdown: Some(tx),
         handle,
     })
 }
 
-/// Prometheus text exposition of the counters and per-job gauges.
-pub fn metrics_text(c: &Coordinator) -> String {
-    let k = &c.counters;
-    let mut s = String::new();
-    let mut counter = |name: &str, help: &str, v: u64| {
-        s.push_str(&format!(
-            "# HELP farm_{name} {help}\n# TYPE farm_{name} counter\nfarm_{name} {v}\n"
-        ));
-    };
-    counter("leases_total", "Leases granted.", k.leases);
-    counter(
-        "completions_total",
-        "Task completions committed.",
-        k.completed,
-    );
-    counter(
-        "completions_refused_total",
-        "Completions refused (stale lease or bad result).",
-        k.refused,
-    );
-    counter(
-        "task_failures_total",
-        "Task failures reported by workers.",
-        k.failures,
-    );
-    counter("leases_expired_total", "Leases that expired.", k.expired);
-    counter(
-        "environment_failures_total",
-        "Failures of a worker's machine (disk full, read-only, I/O error); retried, not counted toward quarantine.",
-        k.environment_failures,
-    );
-    counter(
-        "leases_handed_back_total",
-        "Leases handed back by stopping workers.",
-        k.handed_back,
-    );
-    counter(
-        "tasks_quarantined_total",
-        "Tasks quarantined after repeated failures.",
-        k.quarantined,
-    );
-    counter(
-        "workers_registered_total",
-        "Worker registrations.",
-        k.registered,
-    );
-    counter(
-        "registrations_refused_total",
-        "Registrations refused (protocol version).",
-        k.refused_registrations,
-    );
-    s.push_str("# HELP farm_generation Coordinator restarts on this state.\n# TYPE farm_generation gauge\n");
-    s.push_str(&format!("farm_generation {}\n", c.generation()));
-    s.push_str("# HELP farm_tasks Tasks by job and state.\n# TYPE farm_tasks gauge\n");
-    for (job, state, pending, leased, done, q) in c.gauges() {
-        for (st, v) in [
-            ("pending", pending),
-            ("leased", leased),
-            ("done", done),
-            ("quarantined", q),
-        ] {
-            s.push_str(&format!(
-                "farm_tasks{{job=\"{job}\",job_state=\"{state}\",state=\"{st}\"}} {v}\n"
-            ));
-        }
-    }
-    s
-}
+/// The ticker's period.
+const TICK: Duration = Duration::from_millis(200);
+/// A ticker silent this long (ms) means the state machine is stuck: health goes NOT_SERVING.
+const TICK_STALL_MS: u64 = 10_000;
 
-async fn serve_metrics(addr: SocketAddr, core: Arc<Mutex<Coordinator>>) -> Result<SocketAddr> {
+async fn serve_metrics(addr: SocketAddr, metrics: Arc<Metrics>) -> Result<SocketAddr> {
     let listener = tokio::net::TcpListener::bind(addr)
         .await
         .map_err(|e| CoordError::Server(format!("cannot bind metrics {addr}: {e}")))?;
@@ -276,7 +361,7 @@ async fn serve_metrics(addr: SocketAddr, core: Arc<Mutex<Coordinator>>) -> Resul
             let Ok((mut sock, _)) = listener.accept().await else {
                 continue;
             };
-            let core = core.clone();
+            let metrics = metrics.clone();
             tokio::spawn(async move {
                 let mut buf = [0u8; 1024];
                 let n = tokio::time::timeout(Duration::from_secs(5), sock.read(&mut buf))
@@ -286,13 +371,12 @@ async fn serve_metrics(addr: SocketAddr, core: Arc<Mutex<Coordinator>>) -> Resul
                     .unwrap_or(0);
                 let req = String::from_utf8_lossy(&buf[..n]);
                 let (status, body) = if req.starts_with("GET /metrics") {
-                    let body = core.lock().map(|c| metrics_text(&c)).unwrap_or_default();
-                    ("200 OK", body)
+                    ("200 OK", metrics.encode())
                 } else {
                     ("404 Not Found", "try /metrics\n".to_string())
                 };
                 let resp = format!(
-                    "HTTP/1.1 {status}\r\ncontent-type: text/plain; version=0.0.4\r\ncontent-length: {}\r\nconnection: close\r\n\r\n{body}",
+                    "HTTP/1.1 {status}\r\ncontent-type: application/openmetrics-text; version=1.0.0; charset=utf-8\r\ncontent-length: {}\r\nconnection: close\r\n\r\n{body}",
                     body.len()
                 );
                 let _ = sock.write_all(resp.as_bytes()).await;

@@ -1,4 +1,6 @@
-//! The gRPC handlers: decode, validate, delegate to [`Coordinator`], map errors to `Status`.
+//! The gRPC handlers: check the caller's role, decode, validate, delegate to [`Coordinator`],
+//! map errors to `Status`. Output I/O (a shard's publication, a job's output check and build)
+//! runs on the blocking pool with the state lock released.
 
 use std::pin::Pin;
 use std::sync::{Arc, Mutex, MutexGuard};
@@ -10,14 +12,68 @@ use tonic::{Request, Response, Status};
 
 use farm_schemas::pb::rpc::{self, coordinator_server};
 
-use crate::core::{Coordinator, StatusView};
+use crate::core::{Admission, Completion, Coordinator, StatusView};
+use crate::effects::{self, Effect};
 use crate::error::CoordError;
-use crate::job::ShardDigest;
+use crate::ids::JobId;
+use crate::job::Job;
+use crate::metrics::Metrics;
 use crate::spec::JobSpec;
 use crate::tasks::{FailKind, LeaseId, TaskId, WorkerId};
 
 /// Longest long-poll a worker may ask for.
 pub const MAX_WAIT_MS: u64 = 30_000;
+/// Largest error text a worker may report.
+pub const MAX_ERROR_BYTES: usize = 64 * 1024;
+
+/// Who the caller is, by the bearer token it presented (set by the server's interceptor).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Role {
+    /// Submit, cancel, status.
+    Operator,
+    /// Register, lease, heartbeat, complete, fail.
+    Worker,
+    /// No tokens configured (loopback development): everything.
+    Any,
+}
+
+/// Runs the effects the state machine leaves in [`Coordinator::take_effects`] on the blocking
+/// pool and feeds their results back.
+#[derive(Debug, Clone)]
+pub struct Executor {
+    core: Arc<Mutex<Coordinator>>,
+    notify: Arc<Notify>,
+}
+
+impl Executor {
+    /// An executor over shared state.
+    pub fn new(core: Arc<Mutex<Coordinator>>, notify: Arc<Notify>) -> Self {
+        Executor { core, notify }
+    }
+
+    /// Starts every pending effect.
+    pub fn spawn_pending(&self) {
+        let pending = match self.core.lock() {
+            Ok(mut c) => c.take_effects(),
+            Err(_) => return,
+        };
+        for e in pending {
+            let me = self.clone();
+            tokio::spawn(async move {
+                let Ok(done) = tokio::task::spawn_blocking(move || effects::run(e)).await else {
+                    return;
+                };
+                if let Ok(mut c) = me.core.lock() {
+                    if let Err(e) = c.apply(done) {
+                        tracing::warn!(error = %e, "applying an effect failed");
+                    }
+                }
+                me.spawn_pending();
+                me.notify.notify_waiters();
+            });
+        }
+    }
+}
 
 /// The service over shared coordinator state.
 #[derive(Debug, Clone)]
@@ -25,18 +81,44 @@ pub struct Service {
     core: Arc<Mutex<Coordinator>>,
     /// Woken whenever a task may have become leasable.
     notify: Arc<Notify>,
+    metrics: Arc<Metrics>,
+    executor: Executor,
 }
 
 impl Service {
     /// Wraps shared state.
-    pub fn new(core: Arc<Mutex<Coordinator>>, notify: Arc<Notify>) -> Self {
-        Service { core, notify }
+    pub fn new(core: Arc<Mutex<Coordinator>>, notify: Arc<Notify>, metrics: Arc<Metrics>) -> Self {
+        let executor = Executor::new(core.clone(), notify.clone());
+        Service {
+            core,
+            notify,
+            metrics,
+            executor,
+        }
     }
 
     fn core(&self) -> Result<MutexGuard<'_, Coordinator>, Status> {
         self.core
             .lock()
             .map_err(|_| Status::internal("coordinator state poisoned by an earlier panic"))
+    }
+
+    /// Refuses a caller without `want`'s token (counted as `wrong_role`).
+    fn require<T>(&self, req: &Request<T>, want: Role, rpc: &str) -> Result<(), Status> {
+        match req.extensions().get::<Role>() {
+            Some(Role::Any) => Ok(()),
+            Some(r) if *r == want => Ok(()),
+            _ => {
+                self.metrics.refuse(rpc, "wrong_role");
+                Err(Status::permission_denied(format!(
+                    "{rpc} needs the {} token",
+                    match want {
+                        Role::Operator => "operator",
+                        _ => "worker",
+                    }
+                )))
+            }
+        }
     }
 }
 
@@ -46,12 +128,14 @@ pub fn status_of(e: CoordError) -> Status {
         CoordError::Spec { .. } | CoordError::Request { .. } => {
             Status::invalid_argument(e.to_string())
         }
-        CoordError::Worker(w) if w.is_input_error() => Status::invalid_argument(e.to_string()),
+        CoordError::Plan(_) => Status::invalid_argument(e.to_string()),
+        CoordError::Busy(_) => Status::resource_exhausted(e.to_string()),
         _ => Status::internal(e.to_string()),
     }
 }
 
-fn view_to_pb(v: StatusView) -> rpc::JobStatus {
+/// A status as it goes on the wire.
+pub fn view_to_pb(v: StatusView) -> rpc::JobStatus {
     rpc::JobStatus {
         job_id: v.job,
         state: v.state,
@@ -71,6 +155,18 @@ fn view_to_pb(v: StatusView) -> rpc::JobStatus {
         out: v.out,
         error: v.error,
         summary_json: v.summary_json,
+        priority: v.priority,
+        quarantined: v.quarantined,
+    }
+}
+
+fn fail_kind(r: &rpc::FailRequest) -> FailKind {
+    if r.handed_back {
+        FailKind::HandedBack
+    } else if r.environmental {
+        FailKind::Environment
+    } else {
+        FailKind::Task
     }
 }
 
@@ -80,6 +176,7 @@ impl coordinator_server::Coordinator for Service {
         &self,
         req: Request<rpc::RegisterRequest>,
     ) -> Result<Response<rpc::RegisterResponse>, Status> {
+        self.require(&req, Role::Worker, "register")?;
         let r = req.into_inner();
         let mut core = self.core()?;
         let id = core
@@ -100,15 +197,18 @@ impl coordinator_server::Coordinator for Service {
         &self,
         req: Request<rpc::LeaseRequest>,
     ) -> Result<Response<rpc::LeaseResponse>, Status> {
+        self.require(&req, Role::Worker, "lease")?;
         let r = req.into_inner();
         let wait = Duration::from_millis(r.wait_ms.min(MAX_WAIT_MS));
         let until = tokio::time::Instant::now() + wait;
         loop {
             let notified = self.notify.notified();
+            let t0 = std::time::Instant::now();
             let got = self
                 .core()?
                 .lease(WorkerId(r.worker_id))
                 .map_err(status_of)?;
+            self.metrics.time("lease", t0);
             if let Some(l) = got {
                 let kind = if l.is_label {
                     rpc::TaskKind::Label
@@ -117,9 +217,9 @@ impl coordinator_server::Coordinator for Service {
                 };
                 return Ok(Response::new(rpc::LeaseResponse {
                     lease: Some(rpc::Lease {
-                        job_id: l.job,
+                        job_id: l.job.0,
                         task_id: l.grant.task.0,
-                        attempt: l.grant.lease.0,
+                        lease_id: l.grant.lease.0,
                         deadline_ms: l.grant.deadline_ms,
                         kind: kind as i32,
                         payload: l.payload,
@@ -140,11 +240,19 @@ impl coordinator_server::Coordinator for Service {
         &self,
         req: Request<rpc::HeartbeatRequest>,
     ) -> Result<Response<rpc::HeartbeatResponse>, Status> {
+        self.require(&req, Role::Worker, "heartbeat")?;
+        let t0 = std::time::Instant::now();
         let r = req.into_inner();
         let d = self
             .core()?
-            .heartbeat(WorkerId(r.worker_id), TaskId(r.task_id), LeaseId(r.attempt))
+            .heartbeat(
+                WorkerId(r.worker_id),
+                JobId(r.job_id),
+                TaskId(r.task_id),
+                LeaseId(r.lease_id),
+            )
             .map_err(status_of)?;
+        self.metrics.time("heartbeat", t0);
         Ok(Response::new(rpc::HeartbeatResponse {
             keep_going: d.is_some(),
             deadline_ms: d.unwrap_or(0),
@@ -155,31 +263,41 @@ impl coordinator_server::Coordinator for Service {
         &self,
         req: Request<rpc::CompleteRequest>,
     ) -> Result<Response<rpc::CompleteResponse>, Status> {
+        self.require(&req, Role::Worker, "complete")?;
+        let t0 = std::time::Instant::now();
         let r = req.into_inner();
-        let (task, lease) = (TaskId(r.task_id), LeaseId(r.attempt));
-        // Hashing a shard (on object storage: downloading it) takes long; do it without
-        // holding the coordinator, so heartbeats and leases of other workers go on meanwhile.
-        let target = self.core()?.shard_temp(task, lease);
-        let digest = match target {
-            Some((store, rel)) => {
-                tokio::task::spawn_blocking(move || ShardDigest::of(&store, &rel))
-                    .await
-                    .ok()
-                    .and_then(|d| d.ok().flatten())
-            }
-            None => None,
-        };
-        let out = self
+        let completion = self
             .core()?
-            .complete_with(WorkerId(r.worker_id), task, lease, &r.result, digest)
+            .complete(
+                WorkerId(r.worker_id),
+                JobId(r.job_id),
+                TaskId(r.task_id),
+                LeaseId(r.lease_id),
+                &r.result,
+            )
             .map_err(status_of)?;
+        let refused = match completion {
+            Completion::Committed => None,
+            Completion::Refused(reason) => Some(reason),
+            // Hashing and moving a shard (on object storage: a GET, a copy and a delete) takes
+            // long: the lock is released meanwhile, and the task cannot expire (publishing).
+            Completion::Publish(p) => {
+                let done =
+                    tokio::task::spawn_blocking(move || effects::run(Effect::PublishShard(*p)))
+                        .await
+                        .map_err(|e| Status::internal(format!("publishing: {e}")))?;
+                self.core()?.apply(done).map_err(status_of)?
+            }
+        };
+        self.executor.spawn_pending();
         self.notify.notify_waiters();
-        Ok(Response::new(match out {
-            Ok(()) => rpc::CompleteResponse {
+        self.metrics.time("complete", t0);
+        Ok(Response::new(match refused {
+            None => rpc::CompleteResponse {
                 accepted: true,
                 reason: String::new(),
             },
-            Err(reason) => rpc::CompleteResponse {
+            Some(reason) => rpc::CompleteResponse {
                 accepted: false,
                 reason,
             },
@@ -190,25 +308,23 @@ impl coordinator_server::Coordinator for Service {
         &self,
         req: Request<rpc::FailRequest>,
     ) -> Result<Response<rpc::FailResponse>, Status> {
+        self.require(&req, Role::Worker, "fail")?;
         let r = req.into_inner();
-        if r.error.len() > 64 * 1024 {
+        if r.error.len() > MAX_ERROR_BYTES {
+            self.metrics.refuse("fail", "bad_request");
             return Err(Status::invalid_argument("error: longer than 64 KiB"));
         }
         self.core()?
             .fail(
                 WorkerId(r.worker_id),
+                JobId(r.job_id),
                 TaskId(r.task_id),
-                LeaseId(r.attempt),
+                LeaseId(r.lease_id),
                 &r.error,
-                if r.handed_back {
-                    FailKind::HandedBack
-                } else if r.environmental {
-                    FailKind::Environment
-                } else {
-                    FailKind::Task
-                },
+                fail_kind(&r),
             )
             .map_err(status_of)?;
+        self.executor.spawn_pending();
         self.notify.notify_waiters();
         Ok(Response::new(rpc::FailResponse {}))
     }
@@ -217,20 +333,71 @@ impl coordinator_server::Coordinator for Service {
         &self,
         req: Request<rpc::SubmitRequest>,
     ) -> Result<Response<rpc::SubmitResponse>, Status> {
+        self.require(&req, Role::Operator, "submit")?;
         let r = req.into_inner();
-        let spec = JobSpec::parse("<request>", &r.spec_toml).map_err(status_of)?;
-        let (job_id, resumed) = self.core()?.submit(spec, r.resume).map_err(status_of)?;
+        let refuse = |e: CoordError| {
+            self.metrics.refuse("submit", "bad_spec");
+            status_of(e)
+        };
+        if r.priority > 100 {
+            return Err(refuse(CoordError::request(
+                "priority",
+                format!("expected 1..=100 (0 means 1), got {}", r.priority),
+            )));
+        }
+        let priority = r.priority.max(1);
+        let spec = JobSpec::parse("<request>", &r.spec_toml).map_err(refuse)?;
+        let admission = self
+            .core()?
+            .prepare_submit(spec, r.resume)
+            .map_err(refuse)?;
+        let spec = match admission {
+            Admission::Resume(id) => {
+                return Ok(Response::new(rpc::SubmitResponse {
+                    job_id: id.0,
+                    resumed: true,
+                }))
+            }
+            Admission::New(spec) => spec,
+        };
+        // The output probe (a write and a delete, on object storage two round trips) and the
+        // job's build (every task of a large job) run with the lock released.
+        let now = self.core()?.now_ms();
+        let job = tokio::task::spawn_blocking(move || {
+            spec.check_output()?;
+            Job::build(*spec, priority, &[], now)
+        })
+        .await
+        .map_err(|e| Status::internal(format!("building the job: {e}")))?
+        .map_err(refuse)?;
+        let (id, resumed) = self.core()?.commit_submit(job, r.resume).map_err(refuse)?;
+        self.executor.spawn_pending();
         self.notify.notify_waiters();
-        Ok(Response::new(rpc::SubmitResponse { job_id, resumed }))
+        Ok(Response::new(rpc::SubmitResponse {
+            job_id: id.0,
+            resumed,
+        }))
     }
 
     async fn status(
         &self,
         req: Request<rpc::StatusRequest>,
     ) -> Result<Response<rpc::JobStatus>, Status> {
+        self.require(&req, Role::Operator, "status")?;
+        let t0 = std::time::Instant::now();
         let r = req.into_inner();
-        let v = self.core()?.status(r.job_id).map_err(status_of)?;
+        let v = self.core()?.status(JobId(r.job_id)).map_err(status_of)?;
+        self.metrics.time("status", t0);
         Ok(Response::new(view_to_pb(v)))
+    }
+
+    async fn list_jobs(
+        &self,
+        req: Request<rpc::ListJobsRequest>,
+    ) -> Result<Response<rpc::ListJobsResponse>, Status> {
+        self.require(&req, Role::Operator, "list_jobs")?;
+        let jobs = self.core()?.list().into_iter().map(view_to_pb).collect();
+        Ok(Response::new(rpc::ListJobsResponse { jobs }))
     }
 
     type WatchStream = Pin<Box<dyn Stream<Item = Result<rpc::JobStatus, Status>> + Send + 'static>>;
@@ -239,8 +406,10 @@ impl coordinator_server::Coordinator for Service {
         &self,
         req: Request<rpc::WatchRequest>,
     ) -> Result<Response<Self::WatchStream>, Status> {
+        self.require(&req, Role::Operator, "watch")?;
         let r = req.into_inner();
-        let first = self.core()?.status(r.job_id).map_err(status_of)?;
+        let job = JobId(r.job_id);
+        let first = self.core()?.status(job).map_err(status_of)?;
         let interval = Duration::from_millis(r.interval_ms.clamp(50, 60_000));
         let core = self.core.clone();
         let (tx, rx) = tokio::sync::mpsc::channel(4);
@@ -249,21 +418,21 @@ impl coordinator_server::Coordinator for Service {
             let mut next = Some(first);
             loop {
                 if let Some(v) = next.take() {
+                    let over = v.is_over();
                     let pb = view_to_pb(v);
-                    let terminal = matches!(pb.state.as_str(), "finished" | "failed" | "cancelled");
                     if last.as_ref() != Some(&pb) {
                         last = Some(pb.clone());
                         if tx.send(Ok(pb)).await.is_err() {
                             return;
                         }
                     }
-                    if terminal {
+                    if over {
                         return;
                     }
                 }
                 tokio::time::sleep(interval).await;
                 let v = match core.lock() {
-                    Ok(c) => c.status(r.job_id),
+                    Ok(c) => c.status(job),
                     Err(_) => return,
                 };
                 match v {
@@ -284,8 +453,9 @@ impl coordinator_server::Coordinator for Service {
         &self,
         req: Request<rpc::CancelRequest>,
     ) -> Result<Response<rpc::CancelResponse>, Status> {
+        self.require(&req, Role::Operator, "cancel")?;
         let r = req.into_inner();
-        let cancelled = self.core()?.cancel(r.job_id).map_err(status_of)?;
+        let cancelled = self.core()?.cancel(JobId(r.job_id)).map_err(status_of)?;
         self.notify.notify_waiters();
         Ok(Response::new(rpc::CancelResponse { cancelled }))
     }

@@ -23,12 +23,30 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 
 use farm_dataset::{DatasetError, Location, Store};
-use farm_worker::dataset::DatasetConfig;
-use farm_worker::render::RenderConfig;
-use farm_worker::split::SplitConfig;
-use farm_worker::{GenSpec, Preset};
+use farm_plan::dataset::DatasetConfig;
+use farm_plan::render::RenderConfig;
+use farm_plan::split::SplitConfig;
+use farm_plan::{GenSpec, Preset};
 
 use crate::error::{CoordError, Result};
+
+/// Most scenarios in one shard.
+pub const MAX_SCENARIOS_PER_SHARD: u64 = 100_000;
+/// Largest shard size target (MiB).
+pub const MAX_TARGET_MIB: u64 = 4096;
+/// Most scenes in one label task.
+pub const MAX_SCENES_PER_TASK: u64 = 10_000;
+/// Largest quarantine threshold.
+pub const MAX_FAILURES: u64 = 100;
+/// Shortest lease (s).
+pub const MIN_LEASE_S: f64 = 0.1;
+/// Longest lease (s): one day. A longer one would hide a dead worker for longer than any
+/// task takes.
+pub const MAX_LEASE_S: f64 = 86_400.0;
+/// Most parameter values (block or layer counts) per scene kind.
+pub const MAX_PARAMS: usize = 64;
+/// Largest job spec text accepted (bytes).
+pub const MAX_SPEC_BYTES: usize = 256 * 1024;
 
 /// Shard settings.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
@@ -125,6 +143,16 @@ fn spec_err(path: &str, field: &str, message: impl Into<String>) -> CoordError {
 impl JobSpec {
     /// Parses and validates TOML text; `path` names it in errors. Does not touch the disk.
     pub fn parse(path: &str, text: &str) -> Result<Self> {
+        if text.len() > MAX_SPEC_BYTES {
+            return Err(spec_err(
+                path,
+                "<toml>",
+                format!(
+                    "expected at most {MAX_SPEC_BYTES} bytes, got {}",
+                    text.len()
+                ),
+            ));
+        }
         let de = toml::Deserializer::parse(text)
             .map_err(|e| spec_err(path, "<toml>", e.message().to_string()))?;
         let raw: RawSpec = serde_path_to_error::deserialize(de).map_err(|e| {
@@ -160,28 +188,67 @@ impl JobSpec {
         raw.split
             .validate()
             .map_err(|e| spec_err(path, "split", e.to_string()))?;
-        if raw.shards.scenarios_per_shard == 0 {
-            return Err(spec_err(
-                path,
+        for (field, v, lo, hi) in [
+            (
                 "shards.scenarios_per_shard",
-                "expected at least 1",
-            ));
+                u64::from(raw.shards.scenarios_per_shard),
+                1,
+                MAX_SCENARIOS_PER_SHARD,
+            ),
+            (
+                "shards.target_mib",
+                raw.shards.target_mib,
+                1,
+                MAX_TARGET_MIB,
+            ),
+            (
+                "tasks.scenes_per_task",
+                u64::from(raw.tasks.scenes_per_task),
+                1,
+                MAX_SCENES_PER_TASK,
+            ),
+            (
+                "tasks.max_failures",
+                u64::from(raw.tasks.max_failures),
+                1,
+                MAX_FAILURES,
+            ),
+        ] {
+            if !(lo..=hi).contains(&v) {
+                return Err(spec_err(
+                    path,
+                    field,
+                    format!("expected {lo}..={hi}, got {v}"),
+                ));
+            }
         }
-        if raw.shards.target_mib == 0 {
-            return Err(spec_err(path, "shards.target_mib", "expected at least 1"));
-        }
-        if raw.tasks.scenes_per_task == 0 {
+        if !(raw.tasks.lease_s.is_finite()
+            && (MIN_LEASE_S..=MAX_LEASE_S).contains(&raw.tasks.lease_s))
+        {
             return Err(spec_err(
                 path,
-                "tasks.scenes_per_task",
-                "expected at least 1",
+                "tasks.lease_s",
+                format!(
+                    "expected {MIN_LEASE_S}..={MAX_LEASE_S} s, got {}",
+                    raw.tasks.lease_s
+                ),
             ));
         }
-        if !(raw.tasks.lease_s.is_finite() && raw.tasks.lease_s >= 0.1) {
-            return Err(spec_err(path, "tasks.lease_s", "expected at least 0.1 s"));
-        }
-        if raw.tasks.max_failures == 0 {
-            return Err(spec_err(path, "tasks.max_failures", "expected at least 1"));
+        for (name, kind) in [
+            ("tower", &generation.tower),
+            ("clutter", &generation.clutter),
+            ("jenga", &generation.jenga),
+        ] {
+            if kind.params.len() > MAX_PARAMS {
+                return Err(spec_err(
+                    path,
+                    &format!("generation.{name}.params"),
+                    format!(
+                        "expected at most {MAX_PARAMS} values, got {}",
+                        kind.params.len()
+                    ),
+                ));
+            }
         }
         if raw.out.is_empty() {
             return Err(spec_err(
@@ -271,6 +338,14 @@ impl JobSpec {
             .write(probe, Vec::new())
             .map_err(|e| bad(format!("not writable: {}", reason(e))))?;
         let _ = store.delete(probe);
+        // Object stores have no folders; a local output gets its split folders for the workers.
+        if let Some(dir) = out.as_local() {
+            for split in farm_plan::split::Split::ALL {
+                let d = dir.join(split.as_str());
+                std::fs::create_dir_all(&d)
+                    .map_err(|e| bad(format!("cannot create {}: {e}", d.display())))?;
+            }
+        }
         Ok(())
     }
 
@@ -361,6 +436,17 @@ mod tests {
             ("out = \"x\"\npreset = \"huge\"\n", "preset"),
             ("preset = \"demo\"\n", "out"),
             ("out = \"x\"\n[tasks]\nlease_s = -1.0\n", "tasks.lease_s"),
+            ("out = \"x\"\n[tasks]\nlease_s = 1e30\n", "tasks.lease_s"),
+            (
+                "out = \"x\"\n[tasks]\nscenes_per_task = 4000000000\n",
+                "tasks.scenes_per_task",
+            ),
+            ("out = \"x\"\n[tasks]\nmax_failures = 1000\n", "tasks.max_failures"),
+            ("out = \"x\"\n[shards]\ntarget_mib = 99999999\n", "shards.target_mib"),
+            (
+                "out = \"x\"\n[generation]\ntower = { params = [1,1,1,1,1,1,1,1,1,1,1,1,1,1,1,1,1,1,1,1,1,1,1,1,1,1,1,1,1,1,1,1,1,1,1,1,1,1,1,1,1,1,1,1,1,1,1,1,1,1,1,1,1,1,1,1,1,1,1,1,1,1,1,1,1], scenes_per_param = 1 }\n",
+                "generation.tower.params",
+            ),
             ("out = [", "<toml>"),
         ];
         for (text, field) in cases {

@@ -19,10 +19,12 @@ pub struct JobRow {
     pub spec_toml: String,
     /// Its output root.
     pub out: String,
-    /// `running`, `finished`, `failed` or `cancelled`.
+    /// `running`, `finished`, `incomplete`, `failed` or `cancelled`.
     pub state: String,
     /// Why it failed.
     pub error: String,
+    /// Share of leases.
+    pub priority: u32,
 }
 
 /// A recorded task outcome.
@@ -70,6 +72,13 @@ impl Store {
                     PRIMARY KEY (job, task));",
             )
             .map_err(|e| s.err(e))?;
+        // State written by protocol-1 coordinators has no priority column.
+        let has_priority = s.conn.prepare("SELECT priority FROM jobs LIMIT 0").is_ok();
+        if !has_priority {
+            s.conn
+                .execute_batch("ALTER TABLE jobs ADD COLUMN priority INTEGER NOT NULL DEFAULT 1")
+                .map_err(|e| s.err(e))?;
+        }
         Ok(s)
     }
 
@@ -77,8 +86,20 @@ impl Store {
         store_err(&self.path, e)
     }
 
-    /// Increments and returns the generation (once per coordinator start).
+    /// Increments and returns the generation (once per coordinator start), with a full sync:
+    /// worker ids of a generation must never be handed out again after a power cut.
     pub fn bump_generation(&self) -> Result<u64> {
+        self.conn
+            .execute_batch("PRAGMA synchronous = FULL")
+            .map_err(|e| self.err(e))?;
+        let next = self.bump_generation_inner();
+        self.conn
+            .execute_batch("PRAGMA synchronous = NORMAL")
+            .map_err(|e| self.err(e))?;
+        next
+    }
+
+    fn bump_generation_inner(&self) -> Result<u64> {
         let cur: Option<String> = self
             .conn
             .query_row("SELECT value FROM meta WHERE key = 'generation'", [], |r| {
@@ -98,11 +119,11 @@ impl Store {
     }
 
     /// Records a new job; returns its id.
-    pub fn insert_job(&self, spec_toml: &str, out: &str) -> Result<u64> {
+    pub fn insert_job(&self, spec_toml: &str, out: &str, priority: u32) -> Result<u64> {
         self.conn
             .execute(
-                "INSERT INTO jobs (spec_toml, out, state) VALUES (?1, ?2, 'running')",
-                params![spec_toml, out],
+                "INSERT INTO jobs (spec_toml, out, state, priority) VALUES (?1, ?2, 'running', ?3)",
+                params![spec_toml, out, priority],
             )
             .map_err(|e| self.err(e))?;
         Ok(self.conn.last_insert_rowid() as u64)
@@ -112,7 +133,7 @@ impl Store {
     pub fn jobs(&self) -> Result<Vec<JobRow>> {
         let mut st = self
             .conn
-            .prepare("SELECT id, spec_toml, out, state, error FROM jobs ORDER BY id")
+            .prepare("SELECT id, spec_toml, out, state, error, priority FROM jobs ORDER BY id")
             .map_err(|e| self.err(e))?;
         let rows = st
             .query_map([], |r| {
@@ -122,6 +143,7 @@ impl Store {
                     out: r.get(2)?,
                     state: r.get(3)?,
                     error: r.get(4)?,
+                    priority: r.get(5)?,
                 })
             })
             .map_err(|e| self.err(e))?;
@@ -202,7 +224,7 @@ mod tests {
         {
             let s = Store::open(dir.path()).unwrap();
             assert_eq!(s.bump_generation().unwrap(), 1);
-            let j = s.insert_job("out = \"x\"", "x").unwrap();
+            let j = s.insert_job("out = \"x\"", "x", 3).unwrap();
             s.put_task(
                 j,
                 &TaskRow {
@@ -219,6 +241,7 @@ mod tests {
         assert_eq!(s.bump_generation().unwrap(), 2);
         let jobs = s.jobs().unwrap();
         assert_eq!(jobs.len(), 1);
+        assert_eq!(jobs[0].priority, 3);
         let t = s.tasks(jobs[0].id).unwrap();
         assert_eq!(t.len(), 1);
         assert_eq!(

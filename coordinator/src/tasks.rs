@@ -1,26 +1,16 @@
 //! Leases as plain code: a table of tasks, each pending, leased (to a worker, with a fencing
-//! token and a deadline), done or quarantined. No tonic, no SQLite, no wall clock — every call
-//! takes `now` in milliseconds, so tests drive expiry with a fake clock.
+//! token and a deadline), publishing (the coordinator is moving the result into place), done or
+//! quarantined. No tonic, no SQLite, no wall clock — every call takes `now` in milliseconds, so
+//! tests drive expiry with a fake clock.
 //!
-//! Fencing: a [`LeaseId`] is unique for the coordinator's lifetime and its *generation* (bumped
-//! on every restart, kept in the state store), so a completion for any lease but the task's
-//! current one — an expired lease, a reassigned one, one issued before a crash — is refused.
+//! Fencing: the caller draws every [`LeaseId`] at random (64 bits, coordinator-wide: see
+//! `core::Coordinator::lease`), and a lease is bound to the worker that took it. A call for any
+//! lease but the task's current one — an expired lease, a reassigned one, one issued before a
+//! crash, another worker's — is refused.
 
 use std::collections::{BTreeMap, BTreeSet};
 
-use serde::{Deserialize, Serialize};
-
-/// A task of a job.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
-pub struct TaskId(pub u64);
-
-/// A registered worker.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
-pub struct WorkerId(pub u64);
-
-/// A lease's fencing token (the `attempt` on the wire).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
-pub struct LeaseId(pub u64);
+pub use crate::ids::{LeaseId, TaskId, WorkerId};
 
 /// Where a task stands.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -35,6 +25,15 @@ pub enum TaskState {
         lease: LeaseId,
         /// Expiry.
         deadline_ms: u64,
+    },
+    /// The worker reported success and the coordinator is publishing the result outside its
+    /// lock: the lease cannot expire meanwhile (the coordinator, not the worker, is working),
+    /// and only [`TaskTable::complete`] or [`TaskTable::unpublish`] with the same lease end it.
+    Publishing {
+        /// The holder.
+        worker: WorkerId,
+        /// The fencing token.
+        lease: LeaseId,
     },
     /// Finished and committed.
     Done,
@@ -64,9 +63,18 @@ pub enum Refusal {
     /// No such task.
     #[error("unknown task {0}")]
     UnknownTask(u64),
-    /// The lease is not the task's current one (expired, reassigned, or from before a restart).
-    #[error("stale lease {given} for task {task}: the task is no longer held by it")]
+    /// The lease is not the task's current one (expired, reassigned, another job's, or from
+    /// before a restart).
+    #[error("stale lease {given:016x} for task {task}: the task is no longer held by it")]
     Stale {
+        /// The task.
+        task: u64,
+        /// The token presented.
+        given: u64,
+    },
+    /// The lease is current but held by another worker.
+    #[error("lease {given:016x} of task {task} is held by another worker")]
+    NotHolder {
         /// The task.
         task: u64,
         /// The token presented.
@@ -75,6 +83,18 @@ pub enum Refusal {
     /// The job was cancelled.
     #[error("job cancelled")]
     Cancelled,
+}
+
+impl Refusal {
+    /// A short label for metrics.
+    pub fn reason(&self) -> &'static str {
+        match self {
+            Refusal::UnknownTask(_) => "unknown_task",
+            Refusal::Stale { .. } => "stale",
+            Refusal::NotHolder { .. } => "not_holder",
+            Refusal::Cancelled => "cancelled",
+        }
+    }
 }
 
 /// Why a lease ended unfinished.
@@ -108,6 +128,21 @@ pub struct Grant {
     pub deadline_ms: u64,
 }
 
+/// Task counts, kept up to date on every transition (no scan).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Counts {
+    /// Every task.
+    pub total: u64,
+    /// Waiting for a worker.
+    pub pending: u64,
+    /// Leased or publishing.
+    pub running: u64,
+    /// Committed.
+    pub done: u64,
+    /// Given up.
+    pub quarantined: u64,
+}
+
 /// The lease table of one job. Indexes (pending queue, deadlines, open set) keep every
 /// operation O(log n): a job has tens of thousands of tasks and a lease must stay cheap.
 #[derive(Debug, Clone)]
@@ -116,24 +151,24 @@ pub struct TaskTable {
     pending: BTreeSet<TaskId>,
     deadlines: BTreeSet<(u64, TaskId)>,
     open: BTreeSet<TaskId>,
-    generation: u64,
-    next_lease: u64,
+    publishing: u64,
+    quarantined: u64,
     lease_ms: u64,
     max_failures: u32,
     cancelled: bool,
 }
 
 impl TaskTable {
-    /// An empty table; `generation` is the coordinator's restart count.
-    pub fn new(generation: u64, lease_ms: u64, max_failures: u32) -> Self {
+    /// An empty table.
+    pub fn new(lease_ms: u64, max_failures: u32) -> Self {
         debug_assert!(max_failures >= 1);
         TaskTable {
             tasks: BTreeMap::new(),
             pending: BTreeSet::new(),
             deadlines: BTreeSet::new(),
             open: BTreeSet::new(),
-            generation,
-            next_lease: 0,
+            publishing: 0,
+            quarantined: 0,
             lease_ms,
             max_failures,
             cancelled: false,
@@ -152,7 +187,9 @@ impl TaskTable {
             TaskState::Leased { deadline_ms, .. } => {
                 self.deadlines.remove(&(deadline_ms, id));
             }
-            _ => {}
+            TaskState::Publishing { .. } => self.publishing -= 1,
+            TaskState::Quarantined { .. } => self.quarantined -= 1,
+            TaskState::Done => {}
         }
         match state {
             TaskState::Pending => {
@@ -163,7 +200,15 @@ impl TaskTable {
                 self.deadlines.insert((deadline_ms, id));
                 self.open.insert(id);
             }
-            TaskState::Done | TaskState::Quarantined { .. } => {
+            TaskState::Publishing { .. } => {
+                self.publishing += 1;
+                self.open.insert(id);
+            }
+            TaskState::Quarantined { .. } => {
+                self.quarantined += 1;
+                self.open.remove(&id);
+            }
+            TaskState::Done => {
                 self.open.remove(&id);
             }
         }
@@ -202,7 +247,12 @@ impl TaskTable {
         self.cancelled
     }
 
-    /// True when some task with an id in `range` is pending or leased.
+    /// True when some task waits for a worker.
+    pub fn has_pending(&self) -> bool {
+        !self.cancelled && !self.pending.is_empty()
+    }
+
+    /// True when some task with an id in `range` is pending, leased or publishing.
     pub fn any_open(&self, range: std::ops::Range<u64>) -> bool {
         self.open
             .range(TaskId(range.start)..TaskId(range.end))
@@ -238,16 +288,15 @@ impl TaskTable {
         }
     }
 
-    /// Leases the first pending task to `worker` (expiring overdue leases first).
-    pub fn lease(&mut self, worker: WorkerId, now_ms: u64) -> Option<Grant> {
+    /// Leases the first pending task to `worker` under the token `lease` (expiring overdue
+    /// leases first).
+    pub fn lease(&mut self, worker: WorkerId, lease: LeaseId, now_ms: u64) -> Option<Grant> {
         if self.cancelled {
             return None;
         }
         self.expire(now_ms);
         let id = *self.pending.first()?;
-        self.next_lease += 1;
-        let lease = LeaseId((self.generation << 40) | self.next_lease);
-        let deadline_ms = now_ms + self.lease_ms;
+        let deadline_ms = now_ms.saturating_add(self.lease_ms);
         self.set_state(
             id,
             TaskState::Leased {
@@ -263,8 +312,14 @@ impl TaskTable {
         })
     }
 
-    /// Checks that `lease` is `task`'s current, unexpired lease.
-    pub fn check(&self, task: TaskId, lease: LeaseId, now_ms: u64) -> Result<(), Refusal> {
+    /// Checks that `lease` is `task`'s current, unexpired lease and that `worker` holds it.
+    pub fn check(
+        &self,
+        task: TaskId,
+        lease: LeaseId,
+        worker: WorkerId,
+        now_ms: u64,
+    ) -> Result<(), Refusal> {
         if self.cancelled {
             return Err(Refusal::Cancelled);
         }
@@ -273,8 +328,17 @@ impl TaskTable {
             TaskState::Leased {
                 lease: l,
                 deadline_ms,
-                ..
-            } if l == lease && deadline_ms > now_ms => Ok(()),
+                worker: w,
+            } if l == lease && deadline_ms > now_ms => {
+                if w == worker {
+                    Ok(())
+                } else {
+                    Err(Refusal::NotHolder {
+                        task: task.0,
+                        given: lease.0,
+                    })
+                }
+            }
             _ => Err(Refusal::Stale {
                 task: task.0,
                 given: lease.0,
@@ -283,29 +347,86 @@ impl TaskTable {
     }
 
     /// Extends a lease; returns the new deadline.
-    pub fn heartbeat(&mut self, task: TaskId, lease: LeaseId, now_ms: u64) -> Result<u64, Refusal> {
-        self.check(task, lease, now_ms)?;
-        let deadline_ms = now_ms + self.lease_ms;
-        if let Some(TaskState::Leased { worker, .. }) =
-            self.tasks.get(&task).map(|t| t.state.clone())
-        {
-            self.set_state(
-                task,
-                TaskState::Leased {
-                    worker,
-                    lease,
-                    deadline_ms,
-                },
-            );
-        }
+    pub fn heartbeat(
+        &mut self,
+        task: TaskId,
+        lease: LeaseId,
+        worker: WorkerId,
+        now_ms: u64,
+    ) -> Result<u64, Refusal> {
+        self.check(task, lease, worker, now_ms)?;
+        let deadline_ms = now_ms.saturating_add(self.lease_ms);
+        self.set_state(
+            task,
+            TaskState::Leased {
+                worker,
+                lease,
+                deadline_ms,
+            },
+        );
         Ok(deadline_ms)
     }
 
-    /// Commits a completion (after [`TaskTable::check`] and publishing succeeded).
-    pub fn complete(&mut self, task: TaskId, lease: LeaseId, now_ms: u64) -> Result<(), Refusal> {
-        self.check(task, lease, now_ms)?;
+    /// The worker reported success: the lease stops expiring while the coordinator publishes.
+    pub fn begin_publish(
+        &mut self,
+        task: TaskId,
+        lease: LeaseId,
+        worker: WorkerId,
+        now_ms: u64,
+    ) -> Result<(), Refusal> {
+        self.check(task, lease, worker, now_ms)?;
+        self.set_state(task, TaskState::Publishing { worker, lease });
+        Ok(())
+    }
+
+    fn check_publishing(&self, task: TaskId, lease: LeaseId) -> Result<(), Refusal> {
+        let t = self.tasks.get(&task).ok_or(Refusal::UnknownTask(task.0))?;
+        match t.state {
+            TaskState::Publishing { lease: l, .. } if l == lease => Ok(()),
+            _ => Err(Refusal::Stale {
+                task: task.0,
+                given: lease.0,
+            }),
+        }
+    }
+
+    /// Commits a completion: from a live lease (nothing to publish) or after publishing.
+    pub fn complete(
+        &mut self,
+        task: TaskId,
+        lease: LeaseId,
+        worker: WorkerId,
+        now_ms: u64,
+    ) -> Result<(), Refusal> {
+        if self.cancelled {
+            return Err(Refusal::Cancelled);
+        }
+        if self.check_publishing(task, lease).is_err() {
+            self.check(task, lease, worker, now_ms)?;
+        }
         self.set_state(task, TaskState::Done);
         Ok(())
+    }
+
+    /// Publishing failed: the attempt ends as a failure of `kind` (see [`TaskTable::fail`]).
+    pub fn unpublish(
+        &mut self,
+        task: TaskId,
+        lease: LeaseId,
+        error: &str,
+        kind: FailKind,
+    ) -> Result<FailOutcome, Refusal> {
+        self.check_publishing(task, lease)?;
+        Ok(self.end_attempt(task, error, kind))
+    }
+
+    fn end_attempt(&mut self, task: TaskId, error: &str, kind: FailKind) -> FailOutcome {
+        if kind != FailKind::Task {
+            self.set_state(task, TaskState::Pending);
+            return FailOutcome::Requeued;
+        }
+        self.count_failure(task, error.to_string())
     }
 
     /// A failure report. Only [`FailKind::Task`] counts toward quarantine: a hand-back (a
@@ -315,16 +436,13 @@ impl TaskTable {
         &mut self,
         task: TaskId,
         lease: LeaseId,
+        worker: WorkerId,
         error: &str,
         kind: FailKind,
         now_ms: u64,
     ) -> Result<FailOutcome, Refusal> {
-        self.check(task, lease, now_ms)?;
-        if kind != FailKind::Task {
-            self.set_state(task, TaskState::Pending);
-            return Ok(FailOutcome::Requeued);
-        }
-        Ok(self.count_failure(task, error.to_string()))
+        self.check(task, lease, worker, now_ms)?;
+        Ok(self.end_attempt(task, error, kind))
     }
 
     /// Stops leasing; current leases are refused from now on.
@@ -332,17 +450,18 @@ impl TaskTable {
         self.cancelled = true;
     }
 
-    /// Counts: (total, done, leased, quarantined).
-    pub fn counts(&self) -> (u64, u64, u64, u64) {
-        let leased = self.deadlines.len() as u64;
+    /// Counts, in O(1).
+    pub fn counts(&self) -> Counts {
         let total = self.tasks.len() as u64;
         let open = self.open.len() as u64;
-        let quarantined = self
-            .tasks
-            .values()
-            .filter(|t| matches!(t.state, TaskState::Quarantined { .. }))
-            .count() as u64;
-        (total, total - open - quarantined, leased, quarantined)
+        let pending = self.pending.len() as u64;
+        Counts {
+            total,
+            pending,
+            running: open - pending,
+            done: total - open - self.quarantined,
+            quarantined: self.quarantined,
+        }
     }
 
     /// True when every task is done or quarantined.
@@ -357,7 +476,7 @@ mod tests {
     use crate::clock::{Clock, FakeClock};
 
     fn table(n: u64) -> TaskTable {
-        let mut t = TaskTable::new(1, 1000, 3);
+        let mut t = TaskTable::new(1000, 3);
         for i in 0..n {
             t.insert(TaskId(i), TaskState::Pending, 0);
         }
@@ -367,45 +486,124 @@ mod tests {
     const W1: WorkerId = WorkerId(1);
     const W2: WorkerId = WorkerId(2);
 
+    /// Distinct tokens, as the coordinator's random source would give.
+    fn tokens() -> impl FnMut() -> LeaseId {
+        let mut n = 0x9e37_79b9_7f4a_7c15u64;
+        move || {
+            n = n
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            LeaseId(n)
+        }
+    }
+
     #[test]
     fn an_expired_lease_is_requeued_and_its_late_completion_refused() {
         let clock = FakeClock::default();
+        let mut tok = tokens();
         let mut t = table(1);
-        let g = t.lease(W1, clock.now_ms()).unwrap();
+        let g = t.lease(W1, tok(), clock.now_ms()).unwrap();
         assert_eq!(
-            t.lease(W2, clock.now_ms()),
+            t.lease(W2, tok(), clock.now_ms()),
             None,
             "one task, already leased"
         );
         clock.advance(999);
-        t.heartbeat(g.task, g.lease, clock.now_ms()).unwrap();
+        t.heartbeat(g.task, g.lease, W1, clock.now_ms()).unwrap();
         clock.advance(999);
         assert!(
-            t.lease(W2, clock.now_ms()).is_none(),
+            t.lease(W2, tok(), clock.now_ms()).is_none(),
             "heartbeat extended it"
         );
         clock.advance(2);
-        let g2 = t.lease(W2, clock.now_ms()).expect("expired lease requeued");
+        let g2 = t
+            .lease(W2, tok(), clock.now_ms())
+            .expect("expired lease requeued");
         assert_eq!(g2.task, g.task);
         assert_ne!(g2.lease, g.lease);
         assert_eq!(t.get(g.task).unwrap().failures, 1);
-        let late = t.complete(g.task, g.lease, clock.now_ms());
+        let late = t.complete(g.task, g.lease, W1, clock.now_ms());
         assert!(matches!(late, Err(Refusal::Stale { .. })), "{late:?}");
-        t.complete(g2.task, g2.lease, clock.now_ms()).unwrap();
+        t.complete(g2.task, g2.lease, W2, clock.now_ms()).unwrap();
         assert!(t.settled());
         // Completing twice is refused too: the task is no longer leased.
-        assert!(t.complete(g2.task, g2.lease, clock.now_ms()).is_err());
+        assert!(t.complete(g2.task, g2.lease, W2, clock.now_ms()).is_err());
+    }
+
+    #[test]
+    fn a_lease_answers_only_to_the_worker_that_took_it() {
+        let clock = FakeClock::default();
+        let mut tok = tokens();
+        let mut t = table(1);
+        let g = t.lease(W1, tok(), clock.now_ms()).unwrap();
+        let now = clock.now_ms();
+        let not_holder = Err(Refusal::NotHolder {
+            task: g.task.0,
+            given: g.lease.0,
+        });
+        assert_eq!(
+            t.heartbeat(g.task, g.lease, W2, now).map(|_| ()),
+            not_holder
+        );
+        assert_eq!(t.complete(g.task, g.lease, W2, now), not_holder);
+        assert_eq!(
+            t.fail(g.task, g.lease, W2, "x", FailKind::HandedBack, now)
+                .map(|_| ()),
+            not_holder
+        );
+        assert_eq!(t.begin_publish(g.task, g.lease, W2, now), not_holder);
+        // The holder is untouched by all of it.
+        assert_eq!(t.get(g.task).unwrap().failures, 0);
+        t.complete(g.task, g.lease, W1, now).unwrap();
+    }
+
+    #[test]
+    fn a_publishing_task_does_not_expire_and_ends_only_with_its_lease() {
+        let clock = FakeClock::default();
+        let mut tok = tokens();
+        let mut t = table(1);
+        let g = t.lease(W1, tok(), clock.now_ms()).unwrap();
+        t.begin_publish(g.task, g.lease, W1, clock.now_ms())
+            .unwrap();
+        assert_eq!(t.counts().running, 1);
+        clock.advance(60_000);
+        assert!(
+            t.expire(clock.now_ms()).is_empty(),
+            "publishing is not held by the worker"
+        );
+        assert!(t.lease(W2, tok(), clock.now_ms()).is_none());
+        assert!(t.unpublish(g.task, tok(), "x", FailKind::Task).is_err());
+        // A failed publish ends the attempt like a failure report.
+        assert_eq!(
+            t.unpublish(g.task, g.lease, "store down", FailKind::Environment),
+            Ok(FailOutcome::Requeued)
+        );
+        let g2 = t.lease(W2, tok(), clock.now_ms()).unwrap();
+        t.begin_publish(g2.task, g2.lease, W2, clock.now_ms())
+            .unwrap();
+        t.complete(g2.task, g2.lease, W2, clock.now_ms()).unwrap();
+        assert_eq!(
+            t.counts(),
+            Counts {
+                total: 1,
+                pending: 0,
+                running: 0,
+                done: 1,
+                quarantined: 0
+            }
+        );
     }
 
     #[test]
     fn a_task_that_keeps_failing_is_quarantined_and_the_rest_goes_on() {
         let clock = FakeClock::default();
+        let mut tok = tokens();
         let mut t = table(2);
         for round in 1..=3 {
-            let g = t.lease(W1, clock.now_ms()).unwrap();
+            let g = t.lease(W1, tok(), clock.now_ms()).unwrap();
             assert_eq!(g.task, TaskId(0));
             let out = t
-                .fail(g.task, g.lease, "boom", FailKind::Task, clock.now_ms())
+                .fail(g.task, g.lease, W1, "boom", FailKind::Task, clock.now_ms())
                 .unwrap();
             let want = if round < 3 {
                 FailOutcome::Requeued
@@ -414,7 +612,7 @@ mod tests {
             };
             assert_eq!(out, want);
         }
-        let g = t.lease(W1, clock.now_ms()).unwrap();
+        let g = t.lease(W1, tok(), clock.now_ms()).unwrap();
         assert_eq!(
             g.task,
             TaskId(1),
@@ -425,18 +623,20 @@ mod tests {
         t.fail(
             g.task,
             g.lease,
+            W1,
             "shutdown",
             FailKind::HandedBack,
             clock.now_ms(),
         )
         .unwrap();
         for _ in 0..10 {
-            let g = t.lease(W2, clock.now_ms()).unwrap();
+            let g = t.lease(W2, tok(), clock.now_ms()).unwrap();
             assert_eq!(g.task, TaskId(1));
             let out = t
                 .fail(
                     g.task,
                     g.lease,
+                    W2,
                     "no space left",
                     FailKind::Environment,
                     clock.now_ms(),
@@ -445,14 +645,15 @@ mod tests {
             assert_eq!(out, FailOutcome::Requeued);
         }
         assert_eq!(t.get(TaskId(1)).unwrap().failures, 0);
-        let g = t.lease(W2, clock.now_ms()).unwrap();
-        t.complete(g.task, g.lease, clock.now_ms()).unwrap();
+        let g = t.lease(W2, tok(), clock.now_ms()).unwrap();
+        t.complete(g.task, g.lease, W2, clock.now_ms()).unwrap();
         assert!(t.settled());
-        assert_eq!(t.counts(), (2, 1, 0, 1));
+        let c = t.counts();
+        assert_eq!((c.total, c.done, c.running, c.quarantined), (2, 1, 0, 1));
         // Expiry counts too: a worker that dies on a task every time gets it quarantined.
         let mut t = table(1);
         for _ in 0..3 {
-            assert!(t.lease(W1, clock.now_ms()).is_some());
+            assert!(t.lease(W1, tok(), clock.now_ms()).is_some());
             clock.advance(1001);
         }
         t.expire(clock.now_ms());
@@ -460,34 +661,31 @@ mod tests {
             t.get(TaskId(0)).unwrap().state,
             TaskState::Quarantined { .. }
         ));
+        assert_eq!(t.counts().quarantined, 1);
     }
 
     #[test]
     fn cancel_stops_leasing_and_refuses_completions() {
         let clock = FakeClock::default();
+        let mut tok = tokens();
         let mut t = table(3);
-        let g = t.lease(W1, clock.now_ms()).unwrap();
+        let g = t.lease(W1, tok(), clock.now_ms()).unwrap();
         t.cancel();
-        assert!(t.lease(W2, clock.now_ms()).is_none());
+        assert!(t.lease(W2, tok(), clock.now_ms()).is_none());
+        assert!(!t.has_pending());
         assert_eq!(
-            t.complete(g.task, g.lease, clock.now_ms()),
+            t.complete(g.task, g.lease, W1, clock.now_ms()),
             Err(Refusal::Cancelled)
         );
-        assert!(t.heartbeat(g.task, g.lease, clock.now_ms()).is_err());
+        assert!(t.heartbeat(g.task, g.lease, W1, clock.now_ms()).is_err());
     }
 
     #[test]
-    fn leases_from_an_earlier_generation_are_stale() {
-        let clock = FakeClock::default();
-        let mut before = table(1);
-        let g = before.lease(W1, clock.now_ms()).unwrap();
-        // The coordinator restarts: generation 2, same task, recovered as pending.
-        let mut after = TaskTable::new(2, 1000, 3);
-        after.insert(TaskId(0), TaskState::Pending, 0);
-        let g2 = after.lease(W2, clock.now_ms()).unwrap();
-        assert_ne!(g.lease, g2.lease);
-        assert!(after.complete(g.task, g.lease, clock.now_ms()).is_err());
-        after.complete(g2.task, g2.lease, clock.now_ms()).unwrap();
-        assert!(after.complete(TaskId(9), g2.lease, 0).is_err());
+    fn a_huge_lease_length_does_not_wrap_the_deadline() {
+        let mut t = TaskTable::new(u64::MAX, 3);
+        t.insert(TaskId(0), TaskState::Pending, 0);
+        let g = t.lease(W1, LeaseId(7), 5).unwrap();
+        assert_eq!(g.deadline_ms, u64::MAX);
+        assert!(t.expire(1_000_000).is_empty());
     }
 }

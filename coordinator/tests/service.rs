@@ -5,21 +5,31 @@ use std::sync::Arc;
 
 use farm_coordinator::client::{connect, ClientConfig};
 use farm_coordinator::clock::{Clock, FakeClock};
-use farm_coordinator::core::Coordinator;
-use farm_coordinator::server::{start, ServerConfig};
+use farm_coordinator::core::{Completion, Coordinator, Limits};
+use farm_coordinator::roots::AllowedRoots;
+use farm_coordinator::server::{start, ServerConfig, Tokens};
 use farm_coordinator::spec::JobSpec;
+use farm_dataset::Location;
+use farm_plan::task_doc::{LabelResult, TaskDoc};
+use farm_plan::SceneOutcome;
 use farm_schemas::pb::{rpc, PROTOCOL_VERSION};
-use farm_worker::task_doc::{run_label, TaskDoc};
 
+/// A loopback coordinator with metrics whose jobs may write under `state`'s parent; with
+/// `token`, the operator token is `token` and the worker token `token-worker`.
 fn config(state: &std::path::Path, token: Option<&str>) -> ServerConfig {
-    ServerConfig {
-        listen: "127.0.0.1:0".parse().unwrap(),
-        state_dir: state.to_path_buf(),
-        token: token.map(String::from),
-        tls: None,
-        metrics: Some("127.0.0.1:0".parse().unwrap()),
-        insecure: false,
+    let root = state.parent().unwrap().to_path_buf();
+    let mut cfg = ServerConfig::local(state.to_path_buf(), vec![Location::Local(root)]);
+    cfg.metrics = Some("127.0.0.1:0".parse().unwrap());
+    if let Some(t) = token {
+        cfg.tokens = Tokens::new(t.into(), format!("{t}-worker")).unwrap();
     }
+    cfg
+}
+
+fn open(state: &std::path::Path, clock: &FakeClock) -> Coordinator {
+    let roots =
+        AllowedRoots::new(&[Location::Local(state.parent().unwrap().to_path_buf())]).unwrap();
+    Coordinator::open(state, Arc::new(clock.clone()), Limits::default(), roots).unwrap()
 }
 
 fn client_cfg(addr: std::net::SocketAddr, token: Option<&str>) -> ClientConfig {
@@ -58,7 +68,40 @@ async fn requests_are_authenticated_validated_and_never_crash_the_server() {
             .unwrap_err();
         assert_eq!(e.code(), tonic::Code::Unauthenticated, "{e:?}");
     }
-    let mut c = connect(&client_cfg(addr, Some("s3cret"))).await.unwrap();
+    let mut op = connect(&client_cfg(addr, Some("s3cret"))).await.unwrap();
+    let mut c = connect(&client_cfg(addr, Some("s3cret-worker")))
+        .await
+        .unwrap();
+    // Each token does its own part only.
+    let e = c
+        .submit(rpc::SubmitRequest {
+            spec_toml: job_toml(&dir.path().join("w")),
+            resume: false,
+            priority: 1,
+        })
+        .await
+        .unwrap_err();
+    assert_eq!(e.code(), tonic::Code::PermissionDenied, "{e:?}");
+    for e in [
+        c.cancel(rpc::CancelRequest { job_id: 1 })
+            .await
+            .unwrap_err(),
+        op.register(rpc::RegisterRequest {
+            protocol_version: PROTOCOL_VERSION,
+            name: "w".into(),
+            threads: 1,
+        })
+        .await
+        .unwrap_err(),
+        op.lease(rpc::LeaseRequest {
+            worker_id: 1,
+            wait_ms: 0,
+        })
+        .await
+        .unwrap_err(),
+    ] {
+        assert_eq!(e.code(), tonic::Code::PermissionDenied, "{e:?}");
+    }
 
     // Another protocol version is refused with a message that says so.
     let e = c
@@ -82,7 +125,7 @@ async fn requests_are_authenticated_validated_and_never_crash_the_server() {
         .unwrap_err();
     assert_eq!(e.code(), tonic::Code::InvalidArgument);
     assert!(e.message().contains("worker"), "{}", e.message());
-    let e = c
+    let e = op
         .status(rpc::StatusRequest { job_id: 42 })
         .await
         .unwrap_err();
@@ -90,15 +133,31 @@ async fn requests_are_authenticated_validated_and_never_crash_the_server() {
     for (toml, field) in [
         ("out = 3".to_string(), "out"),
         ("\u{0}\u{1}garbage[[[".to_string(), "<toml>"),
+        // Admission: a spec that would not fit in memory, a lease born expired, an output
+        // outside the allowed roots — each refused naming its field, the server unharmed.
+        (
+            format!(
+                "{}[generation]\ntower = {{ params = [1], scenes_per_param = 4000000000 }}\n",
+                job_toml(&dir.path().join("huge"))
+            ),
+            "generation",
+        ),
+        (
+            job_toml(&dir.path().join("l")).replace("scenes_per_task = 2", "lease_s = 1e30"),
+            "tasks.lease_s",
+        ),
+        (job_toml(std::path::Path::new("/etc/farm-evil")), "out"),
+        (job_toml(&dir.path().join("../escape")), "out"),
         (
             format!("{}bogus = 1\n", job_toml(&dir.path().join("o"))),
             "bogus",
         ),
     ] {
-        let e = c
+        let e = op
             .submit(rpc::SubmitRequest {
                 spec_toml: toml,
                 resume: false,
+                priority: 1,
             })
             .await
             .unwrap_err();
@@ -107,11 +166,13 @@ async fn requests_are_authenticated_validated_and_never_crash_the_server() {
     }
 
     // A real job; a garbage result for a real lease is refused, not committed.
+    assert!(!dir.path().join("huge").join("train").exists());
     let out = dir.path().join("out");
-    let job = c
+    let job = op
         .submit(rpc::SubmitRequest {
             spec_toml: job_toml(&out),
             resume: false,
+            priority: 1,
         })
         .await
         .unwrap()
@@ -145,8 +206,9 @@ async fn requests_are_authenticated_validated_and_never_crash_the_server() {
         let r = c
             .complete(rpc::CompleteRequest {
                 worker_id: w,
+                job_id: l.job_id,
                 task_id: l.task_id,
-                attempt: l.attempt,
+                lease_id: l.lease_id,
                 result: garbage,
             })
             .await
@@ -161,15 +223,16 @@ async fn requests_are_authenticated_validated_and_never_crash_the_server() {
     let r = c
         .complete(rpc::CompleteRequest {
             worker_id: w,
+            job_id: lease.job_id,
             task_id: lease.task_id,
-            attempt: lease.attempt,
+            lease_id: lease.lease_id,
             result: vec![],
         })
         .await
         .unwrap()
         .into_inner();
     assert!(!r.accepted);
-    let st = c
+    let st = op
         .status(rpc::StatusRequest { job_id: job })
         .await
         .unwrap()
@@ -181,8 +244,9 @@ async fn requests_are_authenticated_validated_and_never_crash_the_server() {
     let e = c
         .fail(rpc::FailRequest {
             worker_id: w,
+            job_id: job,
             task_id: 1,
-            attempt: 1,
+            lease_id: 1,
             error: "x".repeat(17 << 20),
             handed_back: false,
             environmental: false,
@@ -191,7 +255,7 @@ async fn requests_are_authenticated_validated_and_never_crash_the_server() {
         .unwrap_err();
     assert_ne!(e.code(), tonic::Code::Ok);
     assert!(
-        c.status(rpc::StatusRequest { job_id: job }).await.is_ok(),
+        op.status(rpc::StatusRequest { job_id: job }).await.is_ok(),
         "the server survives"
     );
 
@@ -226,11 +290,15 @@ async fn requests_are_authenticated_validated_and_never_crash_the_server() {
     .await
     .unwrap();
     assert!(text.contains("farm_leases_total 2"), "{text}");
-    assert!(text.contains("farm_completions_refused_total 3"), "{text}");
-    assert!(
-        text.contains("farm_registrations_refused_total 1"),
-        "{text}"
-    );
+    for line in [
+        "farm_requests_refused_total{rpc=\"complete\",reason=\"bad_result\"} 2",
+        "farm_requests_refused_total{rpc=\"complete\",reason=\"stale\"} 1",
+        "farm_requests_refused_total{rpc=\"register\",reason=\"protocol_version\"} 1",
+        "farm_requests_refused_total{rpc=\"submit\",reason=\"wrong_role\"} 1",
+        "farm_requests_refused_total{rpc=\"auth\",reason=\"wrong_token\"} 1",
+    ] {
+        assert!(text.contains(line), "{line}: {text}");
+    }
     server.stop().await.unwrap();
 }
 
@@ -242,34 +310,62 @@ async fn a_public_address_needs_a_token_unless_insecure() {
     cfg.metrics = None;
     let e = start(cfg.clone()).await.unwrap_err().to_string();
     assert!(
-        e.contains("without a token") && e.contains("--insecure"),
+        e.contains("without tokens") && e.contains("--insecure"),
         "{e}"
     );
+    // Empty or shared tokens are refused, and so is a public metrics address.
+    assert!(Tokens::new(String::new(), "w".into()).is_err());
+    assert!(Tokens::new("same".into(), "same".into()).is_err());
+    let mut public_metrics = config(&dir.path().join("s2"), Some("t"));
+    public_metrics.metrics = Some("0.0.0.0:0".parse().unwrap());
+    let e = start(public_metrics).await.unwrap_err().to_string();
+    assert!(e.contains("--metrics-public"), "{e}");
     cfg.insecure = true;
     start(cfg).await.unwrap().stop().await.unwrap();
 }
 
-/// Runs a leased label task for real and completes it.
-fn complete_label(c: &mut Coordinator, worker: farm_coordinator::tasks::WorkerId) -> (u64, u64) {
-    let l = c.lease(worker).unwrap().expect("a label task");
+/// A valid label result for a label task document: every scene of its range, rejected (the
+/// coordinator's tests need no physics).
+fn rejected(doc: &[u8]) -> LabelResult {
     let TaskDoc::Label {
         generation,
         first,
         count,
-    } = serde_json::from_slice(&l.payload).unwrap()
+    } = serde_json::from_slice(doc).unwrap()
     else {
         panic!("expected a label task");
     };
-    let r = run_label(&generation, first, count, 1).unwrap();
+    let outcomes = generation
+        .scenes()
+        .into_iter()
+        .skip(first as usize)
+        .take(count as usize)
+        .map(|s| match s {
+            farm_plan::SceneSource::Generated(id, key) => SceneOutcome::Rejected {
+                id,
+                key,
+                reason: farm_schemas::RejectReason::Drifted { max_drift_m: 1.0 },
+            },
+            farm_plan::SceneSource::Explicit(_) => unreachable!("presets generate scenes"),
+        })
+        .collect();
+    LabelResult { outcomes }
+}
+
+/// Completes a leased label task with a valid result.
+fn complete_label(c: &mut Coordinator, worker: farm_coordinator::tasks::WorkerId) -> (u64, u64) {
+    let l = c.lease(worker).unwrap().expect("a label task");
+    let r = rejected(&l.payload);
     let res = c
         .complete(
             worker,
+            l.job,
             l.grant.task,
             l.grant.lease,
             &serde_json::to_vec(&r).unwrap(),
         )
         .unwrap();
-    assert_eq!(res, Ok(()));
+    assert!(matches!(res, Completion::Committed), "{res:?}");
     (l.grant.task.0, l.grant.lease.0)
 }
 
@@ -280,8 +376,8 @@ fn a_restarted_coordinator_keeps_committed_tasks_and_refuses_old_leases() {
     let clock = FakeClock::default();
     let spec = JobSpec::parse("job", &job_toml(&dir.path().join("out"))).unwrap();
     let (job, old_task, old_lease) = {
-        let mut c = Coordinator::open(&state, Arc::new(clock.clone())).unwrap();
-        let (job, _) = c.submit(spec.clone(), false).unwrap();
+        let mut c = open(&state, &clock);
+        let (job, _) = c.submit(spec.clone(), false, 1).unwrap();
         let w = c.register(PROTOCOL_VERSION, "w", 1).unwrap();
         complete_label(&mut c, w);
         complete_label(&mut c, w);
@@ -290,84 +386,25 @@ fn a_restarted_coordinator_keeps_committed_tasks_and_refuses_old_leases() {
         assert_eq!((st.phases[0].done, st.phases[0].running), (2, 1));
         (job, pending.grant.task, pending.grant.lease)
     };
-    let mut c = Coordinator::open(&state, Arc::new(clock.clone())).unwrap();
+    let mut c = open(&state, &clock);
     assert_eq!(c.generation(), 2);
     let st = c.status(job).unwrap();
     assert_eq!(st.phases[0].done, 2, "committed tasks survive the restart");
     assert_eq!(st.phases[0].running, 0, "leases do not survive it");
     let w = c.register(PROTOCOL_VERSION, "w2", 1).unwrap();
-    let r = c.complete(w, old_task, old_lease, b"{}").unwrap();
+    let r = c.complete(w, job, old_task, old_lease, b"{}").unwrap();
     assert!(
-        r.is_err(),
+        matches!(r, Completion::Refused(_)),
         "a lease from before the restart must be refused"
     );
     // Resubmitting the same output without resume is refused; with resume it continues.
-    let e = c.submit(spec.clone(), false).unwrap_err().to_string();
+    let e = c.submit(spec.clone(), false, 1).unwrap_err().to_string();
     assert!(e.contains("unfinished"), "{e}");
-    assert_eq!(c.submit(spec, true).unwrap(), (job, true));
+    assert_eq!(c.submit(spec, true, 1).unwrap(), (job, true));
     // Cancel stops leasing.
     assert!(c.cancel(job).unwrap());
     assert!(c.lease(w).unwrap().is_none());
     assert_eq!(clock.now_ms(), 0);
-}
-
-#[test]
-fn a_shard_digest_measured_outside_the_lock_is_checked_against_the_report_and_the_lease() {
-    let dir = tempfile::tempdir().unwrap();
-    let clock = FakeClock::default();
-    let spec = JobSpec::parse("job", &job_toml(&dir.path().join("out"))).unwrap();
-    let mut c = Coordinator::open(&dir.path().join("state"), Arc::new(clock.clone())).unwrap();
-    c.submit(spec, false).unwrap();
-    let w = c.register(PROTOCOL_VERSION, "w", 1).unwrap();
-    // Phase 1 for real; then the first shard lease.
-    let shard = loop {
-        let l = c.lease(w).unwrap().expect("a task");
-        match serde_json::from_slice::<TaskDoc>(&l.payload).unwrap() {
-            TaskDoc::Label {
-                generation,
-                first,
-                count,
-            } => {
-                assert!(
-                    c.shard_temp(l.grant.task, l.grant.lease).is_none(),
-                    "label tasks have no file"
-                );
-                let r = run_label(&generation, first, count, 1).unwrap();
-                let res = c.complete(
-                    w,
-                    l.grant.task,
-                    l.grant.lease,
-                    &serde_json::to_vec(&r).unwrap(),
-                );
-                assert_eq!(res.unwrap(), Ok(()));
-            }
-            TaskDoc::Shard { .. } => break l,
-        }
-    };
-    let (task, lease) = (shard.grant.task, shard.grant.lease);
-    let (store, rel) = c
-        .shard_temp(task, lease)
-        .expect("a live shard lease has a file");
-    store.write(&rel, b"not a shard".to_vec()).unwrap();
-    let digest = farm_coordinator::job::ShardDigest::of(&store, &rel)
-        .unwrap()
-        .unwrap();
-    assert_eq!(digest.bytes, 11);
-    // The worker's report disagrees with what is stored: refused, nothing published.
-    let report = serde_json::json!({"bytes": 11, "sha256": "00", "scenarios": 1, "positives": 0});
-    let r = c
-        .complete_with(w, task, lease, report.to_string().as_bytes(), Some(digest))
-        .unwrap();
-    assert!(r.as_ref().is_err_and(|e| e.contains("sha256")), "{r:?}");
-    for split in ["train", "val", "test"] {
-        let names = store.list(split).unwrap();
-        assert!(
-            names.iter().all(|n| n.starts_with('.')),
-            "nothing published: {names:?}"
-        );
-    }
-    // The attempt is over: its lease no longer names a file to measure.
-    assert!(c.shard_temp(task, lease).is_none());
 }
 
 /// Test certificates (100-year validity; `tests/tls/`): a CA and a server certificate for
@@ -387,6 +424,7 @@ async fn tls_works_with_the_ca_and_plain_text_is_refused() {
     });
     let server = start(cfg).await.unwrap();
     let port = server.addr.port();
+    let token = Some("t-worker".to_string());
     let register = rpc::RegisterRequest {
         protocol_version: PROTOCOL_VERSION,
         name: "w".into(),
@@ -394,14 +432,14 @@ async fn tls_works_with_the_ca_and_plain_text_is_refused() {
     };
     let mut c = connect(&ClientConfig {
         endpoint: format!("https://127.0.0.1:{port}"),
-        token: Some("t".into()),
+        token: token.clone(),
         ca: Some(tls_dir().join("ca.pem")),
     })
     .await
     .unwrap();
     c.register(register.clone()).await.unwrap();
     // A plain-text client gets no service.
-    let plain = connect(&client_cfg(server.addr, Some("t"))).await;
+    let plain = connect(&client_cfg(server.addr, Some("t-worker"))).await;
     if let Ok(mut p) = plain {
         assert!(
             p.register(register.clone()).await.is_err(),
@@ -411,7 +449,7 @@ async fn tls_works_with_the_ca_and_plain_text_is_refused() {
     // A client that does not trust the CA is refused too.
     let untrusted = connect(&ClientConfig {
         endpoint: format!("https://127.0.0.1:{port}"),
-        token: Some("t".into()),
+        token: token.clone(),
         ca: Some(tls_dir().join("server.pem")),
     })
     .await;
@@ -422,4 +460,250 @@ async fn tls_works_with_the_ca_and_plain_text_is_refused() {
         );
     }
     server.stop().await.unwrap();
+}
+
+fn register(w: &str) -> rpc::RegisterRequest {
+    rpc::RegisterRequest {
+        protocol_version: PROTOCOL_VERSION,
+        name: w.into(),
+        threads: 1,
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_lease_is_refused_to_other_workers_and_other_jobs() {
+    let dir = tempfile::tempdir().unwrap();
+    let server = start(config(&dir.path().join("state"), Some("op")))
+        .await
+        .unwrap();
+    let mut op = connect(&client_cfg(server.addr, Some("op"))).await.unwrap();
+    let mut c = connect(&client_cfg(server.addr, Some("op-worker")))
+        .await
+        .unwrap();
+    let mut jobs = Vec::new();
+    for name in ["a", "b"] {
+        jobs.push(
+            op.submit(rpc::SubmitRequest {
+                spec_toml: job_toml(&dir.path().join(name)),
+                resume: false,
+                priority: 1,
+            })
+            .await
+            .unwrap()
+            .into_inner()
+            .job_id,
+        );
+    }
+    let w1 = c
+        .register(register("w1"))
+        .await
+        .unwrap()
+        .into_inner()
+        .worker_id;
+    let w2 = c
+        .register(register("w2"))
+        .await
+        .unwrap()
+        .into_inner()
+        .worker_id;
+    let lease = |w| rpc::LeaseRequest {
+        worker_id: w,
+        wait_ms: 1000,
+    };
+    let l1 = c
+        .lease(lease(w1))
+        .await
+        .unwrap()
+        .into_inner()
+        .lease
+        .unwrap();
+    let l2 = c
+        .lease(lease(w2))
+        .await
+        .unwrap()
+        .into_inner()
+        .lease
+        .unwrap();
+    // Fair share: the second lease goes to the other job.
+    assert_ne!(l1.job_id, l2.job_id);
+    assert_ne!(l1.lease_id, l2.lease_id);
+    let other_job = if l1.job_id == jobs[0] {
+        jobs[1]
+    } else {
+        jobs[0]
+    };
+    let hb = |w, job, l: &rpc::Lease| rpc::HeartbeatRequest {
+        worker_id: w,
+        job_id: job,
+        task_id: l.task_id,
+        lease_id: l.lease_id,
+    };
+    // w2 presenting w1's lease, and w1 presenting it for the other job: refused every way.
+    for (w, job) in [(w2, l1.job_id), (w1, other_job)] {
+        let h = c.heartbeat(hb(w, job, &l1)).await.unwrap().into_inner();
+        assert!(!h.keep_going);
+        let r = c
+            .complete(rpc::CompleteRequest {
+                worker_id: w,
+                job_id: job,
+                task_id: l1.task_id,
+                lease_id: l1.lease_id,
+                result: b"{\"outcomes\": []}".to_vec(),
+            })
+            .await
+            .unwrap()
+            .into_inner();
+        assert!(!r.accepted, "{r:?}");
+        c.fail(rpc::FailRequest {
+            worker_id: w,
+            job_id: job,
+            task_id: l1.task_id,
+            lease_id: l1.lease_id,
+            error: "forged".into(),
+            handed_back: false,
+            environmental: false,
+        })
+        .await
+        .unwrap();
+    }
+    // A guessed lease id for w1's task: refused too.
+    let guessed = rpc::Lease {
+        lease_id: l1.lease_id ^ 1,
+        ..l1.clone()
+    };
+    assert!(
+        !c.heartbeat(hb(w1, l1.job_id, &guessed))
+            .await
+            .unwrap()
+            .into_inner()
+            .keep_going
+    );
+    // The holder is untouched: still leased, no failure counted.
+    let h = c
+        .heartbeat(hb(w1, l1.job_id, &l1))
+        .await
+        .unwrap()
+        .into_inner();
+    assert!(h.keep_going);
+    let st = op
+        .status(rpc::StatusRequest { job_id: l1.job_id })
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!((st.phases[0].running, st.quarantined), (1, 0));
+    let m = &server.metrics;
+    for rpc in ["heartbeat", "complete", "fail"] {
+        assert_eq!(m.refusals(rpc, "not_holder"), 1, "{rpc}");
+        assert!(m.refusals(rpc, "stale") >= 1, "{rpc}");
+    }
+    let jobs_listed = op
+        .list_jobs(rpc::ListJobsRequest {})
+        .await
+        .unwrap()
+        .into_inner()
+        .jobs;
+    assert_eq!(jobs_listed.len(), 2);
+    server.stop().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_unbuildable_job_fails_at_start_up_and_the_others_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let state = dir.path().join("state");
+    {
+        let clock = FakeClock::default();
+        let mut c = open(&state, &clock);
+        let spec = JobSpec::parse("job", &job_toml(&dir.path().join("good"))).unwrap();
+        c.submit(spec, false, 1).unwrap();
+    }
+    // A row a newer or damaged coordinator left: it no longer parses.
+    farm_coordinator::store::Store::open(&state)
+        .unwrap()
+        .insert_job("out = \"x\"\n[generation]\nbogus = 1\n", "x", 1)
+        .unwrap();
+    let server = start(config(&state, Some("op"))).await.unwrap();
+    let mut op = connect(&client_cfg(server.addr, Some("op"))).await.unwrap();
+    let bad = op
+        .status(rpc::StatusRequest { job_id: 2 })
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(bad.state, "failed");
+    assert!(bad.error.contains("cannot be resumed"), "{}", bad.error);
+    let good = op
+        .status(rpc::StatusRequest { job_id: 1 })
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(good.state, "labelling");
+    let mut c = connect(&client_cfg(server.addr, Some("op-worker")))
+        .await
+        .unwrap();
+    let w = c
+        .register(register("w"))
+        .await
+        .unwrap()
+        .into_inner()
+        .worker_id;
+    let l = c
+        .lease(rpc::LeaseRequest {
+            worker_id: w,
+            wait_ms: 1000,
+        })
+        .await
+        .unwrap()
+        .into_inner()
+        .lease
+        .expect("the good job is leased");
+    assert_eq!(l.job_id, 1);
+    server.stop().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_poisoned_state_turns_health_not_serving() {
+    let dir = tempfile::tempdir().unwrap();
+    let server = start(config(&dir.path().join("state"), None))
+        .await
+        .unwrap();
+    let channel = tonic::transport::Endpoint::from_shared(format!("http://{}", server.addr))
+        .unwrap()
+        .connect()
+        .await
+        .unwrap();
+    let mut health = tonic_health::pb::health_client::HealthClient::new(channel);
+    let check = |service: &str| tonic_health::pb::HealthCheckRequest {
+        service: service.into(),
+    };
+    let serving = tonic_health::pb::health_check_response::ServingStatus::Serving as i32;
+    let h = health
+        .check(check("farm.coordinator.v1.Coordinator"))
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(h.status, serving);
+    // A panic while holding the state lock (a bug in a handler) poisons it.
+    let core = server.core.clone();
+    let _ = std::thread::spawn(move || {
+        let _guard = core.lock().unwrap();
+        panic!("a handler bug");
+    })
+    .join();
+    let started = std::time::Instant::now();
+    loop {
+        let s = health
+            .check(check("farm.coordinator.v1.Coordinator"))
+            .await
+            .unwrap()
+            .into_inner()
+            .status;
+        let overall = health.check(check("")).await.unwrap().into_inner().status;
+        if s != serving && overall != serving {
+            break;
+        }
+        assert!(
+            started.elapsed() < std::time::Duration::from_secs(10),
+            "health still SERVING with a poisoned state"
+        );
+        tokio::time::sleep(std::time::Duration::from_millis(100)).await;
+    }
 }

@@ -198,6 +198,14 @@ impl std::str::FromStr for Location {
 
 /// Key segments must be plain names: no empty, `.` or `..` parts (they would not round-trip
 /// through every store, and `..` would leave the dataset).
+/// fsync of the folder holding `path`, so a rename into it is durable.
+fn sync_parent(path: &Path) -> std::io::Result<()> {
+    match path.parent() {
+        Some(dir) if !dir.as_os_str().is_empty() => std::fs::File::open(dir)?.sync_all(),
+        _ => Ok(()),
+    }
+}
+
 fn check_key(key: &str) -> std::result::Result<(), String> {
     for part in key.split('/') {
         if part.is_empty() || part == "." || part == ".." {
@@ -380,7 +388,8 @@ impl Store {
                 let mut f = std::fs::File::create(&tmp).map_err(io)?;
                 f.write_all(&bytes).map_err(io)?;
                 f.sync_all().map_err(io)?;
-                std::fs::rename(&tmp, &dest).map_err(|e| self.io_err(rel, e))
+                std::fs::rename(&tmp, &dest).map_err(|e| self.io_err(rel, e))?;
+                sync_parent(&dest).map_err(|e| self.io_err(rel, e))
             }
             Backend::Object { store, prefix } => {
                 let (store, key) = (store.clone(), Self::key(prefix, rel));
@@ -406,7 +415,15 @@ impl Store {
     pub fn rename(&self, from: &str, to: &str) -> Result<()> {
         match &self.backend {
             Backend::Local(dir) => {
-                std::fs::rename(dir.join(from), dir.join(to)).map_err(|e| self.io_err(to, e))
+                // The file's bytes, then its new name, reach the disk before this returns: a
+                // caller commits "published" right after, and must not find a hole after a
+                // power cut.
+                let (a, b) = (dir.join(from), dir.join(to));
+                std::fs::File::open(&a)
+                    .and_then(|f| f.sync_all())
+                    .map_err(|e| self.io_err(from, e))?;
+                std::fs::rename(&a, &b).map_err(|e| self.io_err(to, e))?;
+                sync_parent(&b).map_err(|e| self.io_err(to, e))
             }
             Backend::Object { store, prefix } => {
                 let (store, a, b) = (

@@ -53,6 +53,9 @@ pub struct BenchArgs {
     /// Simulated task run time between lease and completion, ms (coordinator; 0 = saturate).
     #[arg(long, default_value_t = 0)]
     think_ms: u64,
+    /// Jobs submitted together (coordinator); `--tasks` is per job.
+    #[arg(long, default_value_t = 1)]
+    jobs: usize,
     /// Tasks to lease and complete (coordinator).
     #[arg(long, default_value_t = 20000)]
     tasks: u32,
@@ -132,6 +135,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             let r = farm_coordinator::bench::run_blocking(
                 args.sim_workers,
                 args.connections,
+                args.jobs,
                 args.tasks,
                 args.think_ms,
             )?;

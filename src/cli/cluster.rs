@@ -8,11 +8,11 @@ use std::time::Duration;
 use clap::Args;
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
 
-use farm_coordinator::agent::{self, AgentConfig};
+use farm_agent::{self as agent, AgentConfig};
 use farm_coordinator::client::{connect, ClientConfig};
-use farm_coordinator::core::StatusView;
+use farm_coordinator::core::{Limits, StatusView};
 use farm_coordinator::local::{run_local, LocalConfig, LocalOutcome};
-use farm_coordinator::server::{start, ServerConfig, TlsFiles};
+use farm_coordinator::server::{start, ServerConfig, TlsFiles, Tokens};
 use farm_coordinator::spec::JobSpec;
 use farm_dataset::Location;
 use farm_schemas::pb::rpc;
@@ -26,13 +26,38 @@ fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
         .build()?)
 }
 
-/// The token: `--token-file`, else `$FARM_TOKEN` (never a command-line value: it would show in `ps`).
-fn token(file: &Option<PathBuf>) -> anyhow::Result<Option<String>> {
+/// A token from `file`, else from the environment variable `env` (never a command-line value:
+/// it would show in `ps`). An empty token is an error, not "no token".
+fn token(file: &Option<PathBuf>, env: &str) -> anyhow::Result<Option<String>> {
     if let Some(f) = file {
         let t = std::fs::read_to_string(f).map_err(|e| anyhow::anyhow!("{}: {e}", f.display()))?;
-        return Ok(Some(t.trim().to_string()));
+        let t = t.trim().to_string();
+        if t.is_empty() {
+            return Err(InputError(format!("{}: the token file is empty", f.display())).into());
+        }
+        return Ok(Some(t));
     }
-    Ok(std::env::var("FARM_TOKEN").ok().filter(|t| !t.is_empty()))
+    match std::env::var(env) {
+        Ok(t) if t.trim().is_empty() => Err(InputError(format!("${env} is set but empty")).into()),
+        Ok(t) => Ok(Some(t.trim().to_string())),
+        Err(_) => Ok(None),
+    }
+}
+
+/// Which credential a client presents.
+#[derive(Debug, Clone, Copy)]
+enum Role {
+    Operator,
+    Worker,
+}
+
+impl Role {
+    fn env(self) -> &'static str {
+        match self {
+            Role::Operator => "FARM_OPERATOR_TOKEN",
+            Role::Worker => "FARM_WORKER_TOKEN",
+        }
+    }
 }
 
 /// How to reach a coordinator.
@@ -45,7 +70,8 @@ pub struct Connect {
         default_value = "http://127.0.0.1:7070"
     )]
     coordinator: String,
-    /// File holding the bearer token (default: $FARM_TOKEN).
+    /// File holding the bearer token (default: $FARM_OPERATOR_TOKEN for submit, status and
+    /// cancel; $FARM_WORKER_TOKEN for a worker).
     #[arg(long, value_name = "FILE")]
     token_file: Option<PathBuf>,
     /// CA certificate (PEM) for a TLS coordinator.
@@ -54,10 +80,10 @@ pub struct Connect {
 }
 
 impl Connect {
-    fn config(&self) -> anyhow::Result<ClientConfig> {
+    fn config(&self, role: Role) -> anyhow::Result<ClientConfig> {
         Ok(ClientConfig {
             endpoint: self.coordinator.clone(),
-            token: token(&self.token_file)?,
+            token: token(&self.token_file, role.env())?,
             ca: self.ca.clone(),
         })
     }
@@ -72,35 +98,82 @@ pub struct CoordinatorArgs {
     /// Directory of the durable state (SQLite).
     #[arg(long, value_name = "DIR", default_value = "farm-state")]
     state: PathBuf,
-    /// Prometheus /metrics address.
+    /// Prometheus /metrics address (loopback unless --metrics-public).
     #[arg(long)]
     metrics: Option<SocketAddr>,
-    /// File holding the bearer token (default: $FARM_TOKEN).
+    /// Serve /metrics on a non-loopback address (it carries no credentials check).
+    #[arg(long)]
+    metrics_public: bool,
+    /// File holding the operator token: submit, cancel, status (default: $FARM_OPERATOR_TOKEN).
     #[arg(long, value_name = "FILE")]
-    token_file: Option<PathBuf>,
+    operator_token_file: Option<PathBuf>,
+    /// File holding the worker token: register, lease, heartbeat, complete, fail (default:
+    /// $FARM_WORKER_TOKEN).
+    #[arg(long, value_name = "FILE")]
+    worker_token_file: Option<PathBuf>,
+    /// A directory or s3://bucket/prefix, gs://bucket/prefix jobs may write under
+    /// (repeatable; a job whose `out` falls under none is refused).
+    #[arg(long = "allow-out", value_name = "DIR|URL")]
+    allow_out: Vec<String>,
+    /// Most scenes one job may ask for.
+    #[arg(long, default_value_t = 1_000_000)]
+    max_scenes_per_job: u64,
+    /// Most jobs running at once.
+    #[arg(long, default_value_t = 32)]
+    max_running_jobs: usize,
     /// TLS certificate chain (PEM); with --tls-key.
     #[arg(long, requires = "tls_key")]
     tls_cert: Option<PathBuf>,
     /// TLS private key (PEM).
     #[arg(long, requires = "tls_cert")]
     tls_key: Option<PathBuf>,
-    /// Allow a non-loopback address without a token.
+    /// Allow a non-loopback address without tokens.
     #[arg(long)]
     insecure: bool,
 }
 
 /// Runs `farm coordinator` until SIGINT or SIGTERM.
 pub fn coordinator(args: CoordinatorArgs) -> anyhow::Result<()> {
+    let operator = token(&args.operator_token_file, Role::Operator.env())?;
+    let worker = token(&args.worker_token_file, Role::Worker.env())?;
+    let tokens = match (operator, worker) {
+        (None, None) => Tokens::none(),
+        (Some(o), Some(w)) => Tokens::new(o, w).map_err(|e| InputError(e.to_string()))?,
+        _ => {
+            return Err(InputError(
+                "give both --operator-token-file and --worker-token-file (or FARM_OPERATOR_TOKEN and FARM_WORKER_TOKEN), or neither".into(),
+            )
+            .into())
+        }
+    };
+    let allow_out = args
+        .allow_out
+        .iter()
+        .map(|a| Location::parse(a).map_err(|e| InputError(format!("--allow-out: {e}"))))
+        .collect::<Result<Vec<_>, _>>()?;
+    if allow_out.is_empty() {
+        return Err(InputError(
+            "--allow-out DIR|s3://bucket/prefix: give at least one output root jobs may write under".into(),
+        )
+        .into());
+    }
     let cfg = ServerConfig {
         listen: args.listen,
         state_dir: args.state,
-        token: token(&args.token_file)?,
+        tokens,
         tls: match (args.tls_cert, args.tls_key) {
             (Some(cert), Some(key)) => Some(TlsFiles { cert, key }),
             _ => None,
         },
         metrics: args.metrics,
+        metrics_public: args.metrics_public,
         insecure: args.insecure,
+        allow_out,
+        limits: Limits {
+            max_scenes_per_job: args.max_scenes_per_job,
+            max_running_jobs: args.max_running_jobs,
+            ..Limits::default()
+        },
     };
     runtime()?.block_on(async move {
         let server = start(cfg).await?;
@@ -149,7 +222,7 @@ pub struct WorkerArgs {
 pub fn worker(args: WorkerArgs) -> anyhow::Result<()> {
     farm_worker::failpoint::check_env()?;
     let cfg = AgentConfig {
-        client: args.connect.config()?,
+        client: args.connect.config(Role::Worker)?,
         name: args
             .name
             .unwrap_or_else(|| format!("worker-{}", std::process::id())),
@@ -181,6 +254,9 @@ pub struct SubmitArgs {
     /// Continue an unfinished job for the same output.
     #[arg(long)]
     resume: bool,
+    /// Share of leases against the other running jobs (1 to 100).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=100))]
+    priority: u32,
 }
 
 /// Runs `farm submit`: validates locally first, then submits.
@@ -190,11 +266,12 @@ pub fn submit(args: SubmitArgs) -> anyhow::Result<()> {
     JobSpec::parse(&args.job.display().to_string(), &text)
         .map_err(|e| InputError(e.to_string()))?;
     runtime()?.block_on(async move {
-        let mut c = connect(&args.connect.config()?).await?;
+        let mut c = connect(&args.connect.config(Role::Operator)?).await?;
         let r = c
             .submit(rpc::SubmitRequest {
                 spec_toml: text,
                 resume: args.resume,
+                priority: args.priority,
             })
             .await
             .map_err(rpc_err)?
@@ -219,9 +296,8 @@ fn rpc_err(s: tonic::Status) -> anyhow::Error {
 /// Arguments of `farm status`.
 #[derive(Debug, Args)]
 pub struct StatusArgs {
-    /// The job.
-    #[arg(default_value_t = 1)]
-    job: u64,
+    /// The job (default: every job, one line each).
+    job: Option<u64>,
     #[command(flatten)]
     connect: Connect,
     /// Keep watching until the job ends.
@@ -249,16 +325,59 @@ fn pb_view(s: rpc::JobStatus) -> StatusView {
         workers: s.workers,
         out: s.out,
         summary_json: s.summary_json,
+        priority: s.priority,
+        quarantined: s.quarantined,
+    }
+}
+
+/// An error for a job that ended without a whole dataset (exit status 1).
+fn check_over(s: &StatusView) -> anyhow::Result<()> {
+    match s.state.as_str() {
+        "finished" => Ok(()),
+        "incomplete" => Err(anyhow::anyhow!(
+            "job {} incomplete: {} tasks quarantined (see the manifest's `quarantined`)",
+            s.job,
+            s.quarantined
+        )),
+        "failed" => Err(anyhow::anyhow!("job {} failed: {}", s.job, s.error)),
+        "cancelled" => Err(anyhow::anyhow!("job {} was cancelled", s.job)),
+        _ => Ok(()),
     }
 }
 
 /// Runs `farm status`.
 pub fn status(args: StatusArgs) -> anyhow::Result<()> {
     runtime()?.block_on(async move {
-        let mut c = connect(&args.connect.config()?).await?;
+        let mut c = connect(&args.connect.config(Role::Operator)?).await?;
+        let Some(job) = args.job else {
+            if args.watch {
+                return Err(InputError("farm status --watch needs a job".into()).into());
+            }
+            let jobs = c
+                .list_jobs(rpc::ListJobsRequest {})
+                .await
+                .map_err(rpc_err)?
+                .into_inner()
+                .jobs;
+            if jobs.is_empty() {
+                println!("no jobs");
+            }
+            for j in jobs {
+                let s = pb_view(j);
+                let (done, total) = s
+                    .phases
+                    .iter()
+                    .fold((0, 0), |(d, t), p| (d + p.done, t + p.total));
+                println!(
+                    "job {:>4}  {:<11} {:>6}/{:<6} tasks  {} quarantined  priority {}  {}",
+                    s.job, s.state, done, total, s.quarantined, s.priority, s.out
+                );
+            }
+            return Ok(());
+        };
         if !args.watch {
             let s = pb_view(
-                c.status(rpc::StatusRequest { job_id: args.job })
+                c.status(rpc::StatusRequest { job_id: job })
                     .await
                     .map_err(rpc_err)?
                     .into_inner(),
@@ -268,24 +387,31 @@ pub fn status(args: StatusArgs) -> anyhow::Result<()> {
         }
         let mut stream = c
             .watch(rpc::WatchRequest {
-                job_id: args.job,
+                job_id: job,
                 interval_ms: 250,
             })
             .await
             .map_err(rpc_err)?
             .into_inner();
         let bars = Bars::new();
+        let mut last = None;
         while let Some(s) = stream.message().await.map_err(rpc_err)? {
-            bars.update(&pb_view(s));
+            let v = pb_view(s);
+            bars.update(&v);
+            last = Some(v);
         }
-        Ok(())
+        drop(bars);
+        match last {
+            Some(v) => check_over(&v),
+            None => Ok(()),
+        }
     })
 }
 
 fn print_status(s: &StatusView) {
     println!(
-        "job {}: {} ({} workers) → {}",
-        s.job, s.state, s.workers, s.out
+        "job {}: {} ({} workers, priority {}) → {}",
+        s.job, s.state, s.workers, s.priority, s.out
     );
     for p in &s.phases {
         println!(
@@ -310,7 +436,7 @@ pub struct CancelArgs {
 /// Runs `farm cancel`.
 pub fn cancel(args: CancelArgs) -> anyhow::Result<()> {
     runtime()?.block_on(async move {
-        let mut c = connect(&args.connect.config()?).await?;
+        let mut c = connect(&args.connect.config(Role::Operator)?).await?;
         let r = c
             .cancel(rpc::CancelRequest { job_id: args.job })
             .await
@@ -366,7 +492,7 @@ impl Bars {
                 p.running, p.quarantined, s.workers
             ));
         }
-        if matches!(s.state.as_str(), "finished" | "failed" | "cancelled") {
+        if s.is_over() {
             self.label.finish();
             self.shard.finish();
         }
@@ -468,6 +594,22 @@ pub fn local(args: LocalArgs) -> anyhow::Result<()> {
             print_summary(&manifest, elapsed, &phases, &out);
             Ok(())
         }
+        LocalOutcome::Incomplete {
+            manifest,
+            elapsed,
+            phases,
+        } => {
+            if args.json {
+                println!("{}", serde_json::to_string_pretty(&*manifest)?);
+            } else {
+                print_summary(&manifest, elapsed, &phases, &out);
+            }
+            Err(anyhow::anyhow!(
+                "job incomplete: {} tasks quarantined; the dataset at {out} lacks their data",
+                manifest.quarantined.len()
+            ))
+        }
+        LocalOutcome::Cancelled => Err(anyhow::anyhow!("job cancelled")),
         LocalOutcome::Interrupted => {
             eprintln!(
                 "stopped: leases handed back, nothing half-published; finish with the same command and --resume"

@@ -71,6 +71,9 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
 
 /// Exit status for an error: 2 when the user's input was at fault.
 pub fn exit_code(e: &anyhow::Error) -> u8 {
+    if e.downcast_ref::<farm_plan::PlanError>().is_some() {
+        return 2;
+    }
     if let Some(r) = e.downcast_ref::<farm_worker::render::RenderError>() {
         return match r {
             farm_worker::render::RenderError::Config { .. } => 2,

@@ -83,6 +83,13 @@ impl WorkerError {
     }
 }
 
+impl From<farm_plan::PlanError> for WorkerError {
+    fn from(e: farm_plan::PlanError) -> Self {
+        let farm_plan::PlanError::Config { field, message } = e;
+        WorkerError::Config { field, message }
+    }
+}
+
 /// Result alias for the worker crate.
 pub type Result<T> = std::result::Result<T, WorkerError>;
 

@@ -6,7 +6,9 @@
 //! Syntax: `;`-separated `fault=scene,scene,...`, faults `blow_up` (the scene's first block
 //! starts at 1 000 m/s, which the settle check must reject), `render_error` (rendering any
 //! scenario of the scene fails) and `abort` (the process aborts when it labels or renders the
-//! scene), e.g. `FARM_FAILPOINTS="blow_up=3;render_error=7,9"`.
+//! scene), e.g. `FARM_FAILPOINTS="blow_up=3;render_error=7,9"`. For interleaving tests,
+//! `delay=SEED/SCENE/MS,...` holds a label task that covers scene SCENE of the job with seed
+//! SEED for MS milliseconds before it starts (the job's other tasks and other jobs go on).
 
 use std::sync::OnceLock;
 
@@ -44,6 +46,10 @@ pub fn parse(spec: &str) -> Result<Vec<(Fault, SceneId)>> {
         let (name, scenes) = part.split_once('=').ok_or_else(|| {
             WorkerError::config(ENV, format!("`{part}`: expected fault=scene,scene,..."))
         })?;
+        if name.trim() == "delay" {
+            parse_delays(scenes)?;
+            continue;
+        }
         let fault = match name.trim() {
             "blow_up" => Fault::BlowUp,
             "render_error" => Fault::RenderError,
@@ -51,7 +57,9 @@ pub fn parse(spec: &str) -> Result<Vec<(Fault, SceneId)>> {
             other => {
                 return Err(WorkerError::config(
                     ENV,
-                    format!("unknown fault `{other}`; expected blow_up, render_error or abort"),
+                    format!(
+                        "unknown fault `{other}`; expected blow_up, render_error, abort or delay"
+                    ),
                 ))
             }
         };
@@ -63,6 +71,49 @@ pub fn parse(spec: &str) -> Result<Vec<(Fault, SceneId)>> {
         }
     }
     Ok(out)
+}
+
+/// Parses the `delay=` entries: (seed, scene, milliseconds).
+fn parse_delays(list: &str) -> Result<Vec<(u64, u64, u64)>> {
+    list.split(',')
+        .map(str::trim)
+        .filter(|d| !d.is_empty())
+        .map(|d| {
+            let parts: Vec<Option<u64>> = d.split('/').map(|x| x.trim().parse().ok()).collect();
+            match parts.as_slice() {
+                [Some(seed), Some(scene), Some(ms)] => Ok((*seed, *scene, *ms)),
+                _ => Err(WorkerError::config(
+                    ENV,
+                    format!("`delay={d}`: expected delay=SEED/SCENE/MS"),
+                )),
+            }
+        })
+        .collect()
+}
+
+fn delays() -> &'static [(u64, u64, u64)] {
+    static DELAYS: OnceLock<Vec<(u64, u64, u64)>> = OnceLock::new();
+    DELAYS.get_or_init(|| {
+        let Ok(v) = std::env::var(ENV) else {
+            return Vec::new();
+        };
+        v.split(';')
+            .filter_map(|p| p.trim().strip_prefix("delay="))
+            .filter_map(|l| parse_delays(l).ok())
+            .flatten()
+            .collect()
+    })
+}
+
+/// Sleeps when a `delay=` failpoint names a scene of this label task (`first..first+count` of
+/// the job with `seed`).
+pub fn delay_label(seed: u64, first: u64, count: u64) {
+    for &(s, scene, ms) in delays() {
+        if s == seed && (first..first.saturating_add(count)).contains(&scene) {
+            tracing::warn!(seed, scene, ms, "failpoint: delaying a label task");
+            std::thread::sleep(std::time::Duration::from_millis(ms));
+        }
+    }
 }
 
 /// Checks the environment's failpoints (a worker calls this at start so a typo is an error).
@@ -148,7 +199,15 @@ mod tests {
             ]
         );
         assert!(parse("").unwrap().is_empty());
-        for bad in ["blow_up", "explode=3", "abort=x"] {
+        assert!(parse("delay=11/0/3000,22/4/5").unwrap().is_empty());
+        assert_eq!(parse_delays("11/0/3000").unwrap(), vec![(11, 0, 3000)]);
+        for bad in [
+            "blow_up",
+            "explode=3",
+            "abort=x",
+            "delay=11/0",
+            "delay=a/b/c",
+        ] {
             let e = parse(bad).unwrap_err().to_string();
             assert!(e.contains(ENV), "{e}");
         }

@@ -3,7 +3,7 @@
 
 use farm_schemas::{
     Direction, DirectionLabel, ExtractionOutcome, Friction, RejectReason, ScenarioLabel, Scene,
-    SceneId, SceneKey, SkillLabels,
+    SkillLabels,
 };
 
 use crate::config::{LabelConfig, PhysicsConfig, SkillMode};
@@ -11,47 +11,7 @@ use crate::physics::{delete_and_measure, extract_and_measure, settle, SettleOutc
 use crate::scenes;
 use crate::spec::{GenSpec, SceneSource};
 
-/// What became of one scene (the compact label record phase 1 sends to the coordinator).
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(tag = "outcome", rename_all = "snake_case")]
-pub enum SceneOutcome {
-    /// Settled and labelled.
-    Labelled {
-        /// The scene at its settled pose (what renderers draw).
-        scene: Scene,
-        /// Steps the settle took.
-        settle_steps: usize,
-        /// One label per block, in block order.
-        scenarios: Vec<ScenarioLabel>,
-    },
-    /// Rejected, with the reason.
-    Rejected {
-        /// Scene id.
-        id: SceneId,
-        /// Scene key.
-        key: SceneKey,
-        /// Why.
-        reason: RejectReason,
-    },
-}
-
-impl SceneOutcome {
-    /// The scene's id.
-    pub fn id(&self) -> SceneId {
-        match self {
-            SceneOutcome::Labelled { scene, .. } => scene.id,
-            SceneOutcome::Rejected { id, .. } => *id,
-        }
-    }
-
-    /// The scene's key.
-    pub fn key(&self) -> SceneKey {
-        match self {
-            SceneOutcome::Labelled { scene, .. } => scene.key,
-            SceneOutcome::Rejected { key, .. } => *key,
-        }
-    }
-}
+pub use farm_plan::SceneOutcome;
 
 /// Labels one scene of a job; a pure function of the spec and the source. Skill-specific labels
 /// follow `spec.label.skill_mode` and `spec.skill_scenes_per_param`.

@@ -1,68 +1,19 @@
-//! The JSON documents a coordinator and its workers exchange inside the gRPC messages (design
-//! §1), and running them: a label task (a range of a job's scenes → label records) and a shard
-//! task (a fixed scenario list → one shard under a temporary name). Both are pure functions of
-//! the document, so any worker, any attempt, gives the same bytes.
+//! Running the JSON task documents a coordinator hands its workers (defined in
+//! `farm_plan::task_doc`, re-exported here): a label task (a range of a job's scenes → label
+//! records) and a shard task (a fixed scenario list → one shard under a temporary name). Both
+//! are pure functions of the document, so any worker, any attempt, gives the same bytes.
 
 use std::path::Path;
 
 use farm_dataset::{Location, Store};
-use serde::{Deserialize, Serialize};
 
 use crate::dataset::{spec_json, write_shard, ShardTask};
 use crate::error::{Result, WorkerError};
-use crate::label::SceneOutcome;
-use crate::render::{RenderConfig, Renderer};
+use crate::render::Renderer;
 use crate::run::run_scenes;
 use crate::spec::GenSpec;
 
-/// A task as leased.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
-pub enum TaskDoc {
-    /// Phase 1: label scenes `first .. first + count` of the job.
-    Label {
-        /// The job's generation spec.
-        generation: GenSpec,
-        /// First scene index.
-        first: u64,
-        /// Number of scenes.
-        count: u64,
-    },
-    /// Phase 2: render and write one shard.
-    Shard {
-        /// The job's generation spec (seed, and the metadata shards record).
-        generation: GenSpec,
-        /// Renderer settings.
-        render: RenderConfig,
-        /// Where to write the shard until the coordinator publishes it: a path on the shared
-        /// volume, or an object URL (the worker stages the file locally and uploads it).
-        tmp: Location,
-        /// The scenarios.
-        task: ShardTask,
-    },
-}
-
-/// A phase-1 result: one record per scene of the range, in scene order.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct LabelResult {
-    /// The outcomes.
-    pub outcomes: Vec<SceneOutcome>,
-}
-
-/// A phase-2 result: what was written under the temporary name.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ShardResult {
-    /// File size.
-    pub bytes: u64,
-    /// Hex SHA-256.
-    pub sha256: String,
-    /// Scenarios written.
-    pub scenarios: u64,
-    /// Of which stable.
-    pub positives: u64,
-}
+pub use farm_plan::task_doc::{LabelResult, ShardResult, TaskDoc};
 
 /// Labels a task's scenes on `threads` threads.
 pub fn run_label(
@@ -72,6 +23,7 @@ pub fn run_label(
     threads: usize,
 ) -> Result<LabelResult> {
     generation.validate()?;
+    crate::failpoint::delay_label(generation.seed, first, count);
     let all = generation.scenes();
     let lo = usize::try_from(first).unwrap_or(usize::MAX).min(all.len());
     let hi = usize::try_from(first.saturating_add(count))

@@ -32,8 +32,13 @@ spec:
             - coordinator
             - --listen=0.0.0.0:7070
             - --state=/var/lib/farm/state
+            # Scraped by Prometheus inside the cluster; restrict it with a NetworkPolicy.
             - --metrics=0.0.0.0:9090
-            - --token-file=/etc/farm/token/token
+            - --metrics-public
+            - --operator-token-file=/etc/farm/token/operator
+            - --worker-token-file=/etc/farm/token/worker
+            # Jobs may write under the shared data volume only.
+            - --allow-out=/data
           env:
             - name: RUST_LOG
               value: info

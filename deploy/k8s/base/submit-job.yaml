@@ -21,11 +21,11 @@ spec:
             - --coordinator=http://farm-coordinator:7070
             - --resume
           env:
-            - name: FARM_TOKEN
+            - name: FARM_OPERATOR_TOKEN
               valueFrom:
                 secretKeyRef:
                   name: farm-token
-                  key: token
+                  key: operator
           resources:
             requests:
               cpu: 100m

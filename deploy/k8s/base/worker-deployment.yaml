@@ -31,11 +31,11 @@ spec:
             - --threads=1
             - --give-up-s=300
           env:
-            - name: FARM_TOKEN
+            - name: FARM_WORKER_TOKEN
               valueFrom:
                 secretKeyRef:
                   name: farm-token
-                  key: token
+                  key: worker
             - name: LP_NUM_THREADS
               value: "1"
             - name: RUST_LOG

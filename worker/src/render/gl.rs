@@ -5,42 +5,9 @@
 use std::ffi::{c_void, CString};
 use std::sync::OnceLock;
 
-use serde::{Deserialize, Serialize};
-
 use super::{RenderError, Result};
 
-/// Which OpenGL implementation renders.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "snake_case")]
-pub enum Backend {
-    /// Mesa's off-screen software rasteriser (llvmpipe).
-    #[default]
-    Osmesa,
-    /// EGL without a window system: Mesa surfaceless, or a GPU driver's EGL.
-    Egl,
-}
-
-impl Backend {
-    /// Parses a backend name; the error lists the known ones.
-    pub fn from_name(name: &str) -> Result<Self> {
-        match name {
-            "osmesa" => Ok(Backend::Osmesa),
-            "egl" => Ok(Backend::Egl),
-            other => Err(RenderError::Config {
-                field: "render.backend".into(),
-                message: format!("unknown backend `{other}`; expected osmesa or egl"),
-            }),
-        }
-    }
-
-    /// Lower-case name.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Backend::Osmesa => "osmesa",
-            Backend::Egl => "egl",
-        }
-    }
-}
+pub use farm_plan::render::Backend;
 
 /// MuJoCo finds GL functions through whichever `*GetProcAddress` the process has loaded
 /// globally, so a process commits to one backend: the first one opened.

@@ -29,11 +29,11 @@ spec:
             - --threads=1
             - --give-up-s=120
           env:
-            - name: FARM_TOKEN
+            - name: FARM_WORKER_TOKEN
               valueFrom:
                 secretKeyRef:
                   name: farm-token
-                  key: token
+                  key: worker
             - name: LP_NUM_THREADS
               value: "1"
           resources:

@@ -16,6 +16,10 @@ patches:
         value:
           - secretRef:
               name: farm-s3
+      # Jobs may write under this bucket prefix (replacing the base's /data root).
+      - op: replace
+        path: /spec/template/spec/containers/0/args/7
+        value: --allow-out=s3://farm-datasets
   - target:
       kind: Deployment
       name: farm-worker

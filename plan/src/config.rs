@@ -5,7 +5,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::error::{Result, WorkerError};
+use crate::error::{PlanError, Result};
 use farm_schemas::Friction;
 
 /// Rapier world settings shared by settling, deletion and extraction.
@@ -161,14 +161,14 @@ impl LabelConfig {
         positive("label.extraction_threshold_m", self.extraction_threshold_m)?;
         for (i, f) in self.frictions.iter().enumerate() {
             if !f.is_finite() || *f < 0.0 {
-                return Err(WorkerError::config(
+                return Err(PlanError::config(
                     &format!("label.frictions[{i}]"),
                     format!("expected a friction coefficient >= 0, got {f}"),
                 ));
             }
         }
         if self.extraction_duration_s() > 30.0 {
-            return Err(WorkerError::config(
+            return Err(PlanError::config(
                 "label.extraction_accel_mps2",
                 "extraction would take more than 30 s of simulated time",
             ));
@@ -182,13 +182,10 @@ impl PhysicsConfig {
     pub fn validate(&self) -> Result<()> {
         positive("physics.dt_s", self.dt_s)?;
         if self.dt_s > 0.02 {
-            return Err(WorkerError::config(
-                "physics.dt_s",
-                "expected at most 0.02 s",
-            ));
+            return Err(PlanError::config("physics.dt_s", "expected at most 0.02 s"));
         }
         if self.solver_iterations == 0 || self.solver_iterations > 64 {
-            return Err(WorkerError::config(
+            return Err(PlanError::config(
                 "physics.solver_iterations",
                 "expected 1..=64",
             ));
@@ -203,19 +200,16 @@ impl PhysicsConfig {
         positive("physics.settle_max_drift_m", self.settle_max_drift_m)?;
         positive("physics.blow_up_speed_mps", self.blow_up_speed_mps)?;
         if !self.gravity_mps2.is_finite() || self.gravity_mps2 < 0.0 {
-            return Err(WorkerError::config("physics.gravity_mps2", "expected >= 0"));
+            return Err(PlanError::config("physics.gravity_mps2", "expected >= 0"));
         }
         if !(0.0..=10.0).contains(&self.default_friction) {
-            return Err(WorkerError::config(
+            return Err(PlanError::config(
                 "physics.default_friction",
                 "expected a friction coefficient in [0, 10]",
             ));
         }
         if !(0.0..=1.0).contains(&self.restitution) {
-            return Err(WorkerError::config(
-                "physics.restitution",
-                "expected [0, 1]",
-            ));
+            return Err(PlanError::config("physics.restitution", "expected [0, 1]"));
         }
         Ok(())
     }
@@ -230,7 +224,7 @@ fn positive(field: &str, v: f64) -> Result<()> {
     if v.is_finite() && v > 0.0 {
         Ok(())
     } else {
-        Err(WorkerError::config(
+        Err(PlanError::config(
             field,
             format!("expected a positive number, got {v}"),
         ))

@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 
 use farm_schemas::SceneId;
 
-use crate::error::{Result, WorkerError};
+use crate::error::{PlanError, Result};
 use crate::rng::Stream;
 
 /// The three splits.
@@ -76,7 +76,7 @@ impl SplitConfig {
     pub fn validate(&self) -> Result<()> {
         let sum: f64 = self.fractions.iter().sum();
         if self.fractions.iter().any(|f| !f.is_finite() || *f < 0.0) || (sum - 1.0).abs() > 1e-9 {
-            return Err(WorkerError::config(
+            return Err(PlanError::config(
                 "split.fractions",
                 format!(
                     "expected three non-negative fractions summing to 1, got {:?}",
@@ -85,7 +85,7 @@ impl SplitConfig {
             ));
         }
         if !(self.tolerance_pp.is_finite() && self.tolerance_pp >= 0.0) {
-            return Err(WorkerError::config("split.tolerance_pp", "expected >= 0"));
+            return Err(PlanError::config("split.tolerance_pp", "expected >= 0"));
         }
         Ok(())
     }

@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 use farm_schemas::{Scene, SceneId, SceneKey, SceneKind};
 
 use crate::config::{LabelConfig, PhysicsConfig};
-use crate::error::{Result, WorkerError};
+use crate::error::{PlanError, Result};
 
 /// How many scenes of one kind: `scenes_per_param` for each block count / layer count.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -85,7 +85,7 @@ impl Preset {
             "smoke" => Ok(Preset::Smoke),
             "demo" => Ok(Preset::Demo),
             "thesis" => Ok(Preset::Thesis),
-            other => Err(WorkerError::config(
+            other => Err(PlanError::config(
                 "preset",
                 format!(
                     "unknown preset `{other}`; expected one of: {}",
@@ -166,7 +166,7 @@ impl GenSpec {
         for (name, kind, lo, hi) in limits {
             for (i, p) in kind.params.iter().enumerate() {
                 if !(lo..=hi).contains(p) {
-                    return Err(WorkerError::config(
+                    return Err(PlanError::config(
                         &format!("{name}.params[{i}]"),
                         format!("expected {lo}..={hi}, got {p}"),
                     ));
@@ -177,18 +177,27 @@ impl GenSpec {
         if !n.jenga_position_jitter_m.is_finite()
             || !(0.0..=0.01).contains(&n.jenga_position_jitter_m)
         {
-            return Err(WorkerError::config(
+            return Err(PlanError::config(
                 "noise.jenga_position_jitter_m",
                 "expected 0..=0.01 m",
             ));
         }
         if !n.clutter_size_jitter.is_finite() || !(0.0..=0.2).contains(&n.clutter_size_jitter) {
-            return Err(WorkerError::config(
+            return Err(PlanError::config(
                 "noise.clutter_size_jitter",
                 "expected 0..=0.2 (relative)",
             ));
         }
         Ok(())
+    }
+
+    /// How many scenes [`GenSpec::scenes`] lists, without listing them (saturating: a spec
+    /// that asks for more than `u64::MAX` scenes says `u64::MAX`).
+    pub fn scene_count(&self) -> u64 {
+        [&self.tower, &self.clutter, &self.jenga]
+            .iter()
+            .map(|k| (k.params.len() as u64).saturating_mul(u64::from(k.scenes_per_param)))
+            .fold(0u64, u64::saturating_add)
     }
 
     /// The job's scenes in order: towers by height, then clutter, then Jenga.

@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 
 use farm_schemas::{Direction, SceneKind};
 
-use crate::label::SceneOutcome;
+use crate::outcome::SceneOutcome;
 
 /// Statistics for one scene kind.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]

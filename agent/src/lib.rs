@@ -1,5 +1,6 @@
 //! The worker's pull loop (design §8): register, lease (long-poll), run the task while
-//! heartbeating, complete or fail; on a stop request hand the lease back. Tasks run on one
+//! heartbeating, complete or fail — every call naming (job, task, lease); on a stop request
+//! hand the lease back. Tasks run on one
 //! executor thread that owns the renderer (a GL context is bound to its thread); label tasks
 //! fan out over `threads`. A shard is written under the lease's temporary name; the coordinator
 //! publishes it only if it accepts the completion.
@@ -16,8 +17,24 @@ use farm_worker::render::{RenderConfig, Renderer};
 use farm_worker::task_doc::{discard, run_label, run_shard, TaskDoc};
 use farm_worker::WorkerError;
 
-use crate::client::{connect, Client, ClientConfig};
-use crate::error::{CoordError, Result};
+use farm_coordinator::client::{connect, Client, ClientConfig};
+
+/// Why a worker stopped with an error.
+#[derive(Debug, thiserror::Error)]
+pub enum AgentError {
+    /// The coordinator could not be reached, or refused the worker.
+    #[error("{0}")]
+    Coordinator(String),
+}
+
+impl From<farm_coordinator::CoordError> for AgentError {
+    fn from(e: farm_coordinator::CoordError) -> Self {
+        AgentError::Coordinator(e.to_string())
+    }
+}
+
+/// Result alias for the agent.
+pub type Result<T> = std::result::Result<T, AgentError>;
 
 /// How a worker runs.
 #[derive(Debug, Clone)]
@@ -144,10 +161,10 @@ async fn connect_retrying(cfg: &AgentConfig, stop: &mut watch::Receiver<bool>) -
                 warn!(error = %e, "coordinator unreachable, retrying");
                 tokio::select! {
                     _ = tokio::time::sleep(Duration::from_millis(500)) => {}
-                    _ = stop.changed() => return Err(CoordError::Server("stopped".into())),
+                    _ = stop.changed() => return Err(AgentError::Coordinator("stopped".into())),
                 }
             }
-            Err(e) => return Err(e),
+            Err(e) => return Err(e.into()),
         }
     }
 }
@@ -160,7 +177,7 @@ async fn register(client: &mut Client, cfg: &AgentConfig) -> Result<(u64, Durati
             threads: cfg.threads as u32,
         })
         .await
-        .map_err(|s| CoordError::Server(format!("register: {}", s.message())))?
+        .map_err(|s| AgentError::Coordinator(format!("register: {}", s.message())))?
         .into_inner();
     info!(worker = reg.worker_id, name = %cfg.name, "registered");
     Ok((
@@ -211,7 +228,7 @@ pub async fn run(cfg: AgentConfig, mut stop: watch::Receiver<bool>) -> Result<Ag
             Err(s) => {
                 let since = *unreachable_since.get_or_insert_with(tokio::time::Instant::now);
                 if since.elapsed() > cfg.give_up_after {
-                    return Err(CoordError::Server(format!(
+                    return Err(AgentError::Coordinator(format!(
                         "coordinator unreachable for {:?}: {}",
                         cfg.give_up_after,
                         s.message()
@@ -233,11 +250,12 @@ async fn one_task(
     lease: rpc::Lease,
     stats: &mut AgentStats,
 ) -> bool {
-    let (task_id, attempt) = (lease.task_id, lease.attempt);
+    let (job_id, task_id, lease_id) = (lease.job_id, lease.task_id, lease.lease_id);
     let fail = |error: String, handed_back: bool| rpc::FailRequest {
         worker_id,
+        job_id,
         task_id,
-        attempt,
+        lease_id,
         error,
         handed_back,
         environmental: false,
@@ -261,14 +279,14 @@ async fn one_task(
         let _ = client.fail(fail("executor thread gone".into(), true)).await;
         return false;
     }
-    info!(task = task_id, attempt, "task started");
+    info!(job = job_id, task = task_id, "task started");
     let mut ticker = tokio::time::interval(beat);
     ticker.tick().await;
     let outcome = loop {
         tokio::select! {
             r = &mut rx => break Some(r.unwrap_or_else(|_| Err(Failure::from("executor thread stopped".to_string())))),
             _ = ticker.tick() => {
-                let hb = client.heartbeat(rpc::HeartbeatRequest { worker_id, task_id, attempt }).await;
+                let hb = client.heartbeat(rpc::HeartbeatRequest { worker_id, job_id, task_id, lease_id }).await;
                 if let Ok(h) = hb {
                     if !h.into_inner().keep_going {
                         warn!(task = task_id, "lease lost; abandoning the task");
@@ -297,8 +315,9 @@ async fn one_task(
             match client
                 .complete(rpc::CompleteRequest {
                     worker_id,
+                    job_id,
                     task_id,
-                    attempt,
+                    lease_id,
                     result,
                 })
                 .await

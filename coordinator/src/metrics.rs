@@ -1,0 +1,212 @@
+//! Prometheus metrics (the `prometheus-client` crate): counters and per-job gauges kept up to
+//! date as the state changes, so a scrape encodes atomics and never takes the state lock or
+//! scans tasks.
+
+use prometheus_client::encoding::EncodeLabelSet;
+use prometheus_client::metrics::counter::Counter;
+use prometheus_client::metrics::family::Family;
+use prometheus_client::metrics::gauge::Gauge;
+use prometheus_client::metrics::histogram::Histogram;
+use prometheus_client::registry::Registry;
+
+use crate::ids::JobId;
+use crate::tasks::Counts;
+
+/// Labels of a refused request.
+#[derive(Debug, Clone, Hash, PartialEq, Eq, EncodeLabelSet)]
+pub struct RefusalLabels {
+    /// The RPC (`heartbeat`, `complete`, `fail`, `submit`, ...).
+    pub rpc: String,
+    /// Why (`stale`, `not_holder`, `unknown_job`, `wrong_role`, `bad_result`, ...).
+    pub reason: String,
+}
+
+/// Labels of a per-job task gauge.
+#[derive(Debug, Clone, Hash, PartialEq, Eq, EncodeLabelSet)]
+pub struct TaskLabels {
+    /// The job.
+    pub job: u64,
+    /// `pending`, `running`, `done` or `quarantined`.
+    pub state: String,
+}
+
+/// Labels of an RPC timing.
+#[derive(Debug, Clone, Hash, PartialEq, Eq, EncodeLabelSet)]
+pub struct RpcLabels {
+    /// The RPC.
+    pub rpc: String,
+}
+
+/// A histogram constructor.
+pub type HistogramFn = fn() -> Histogram;
+
+/// 1 ms to 30 s, with the bounds alerts are written against (0.05, 0.1, 2.5 s).
+fn rpc_histogram() -> Histogram {
+    Histogram::new([
+        0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1.0, 2.5, 5.0, 10.0, 30.0,
+    ])
+}
+
+/// Every metric the coordinator exports.
+#[derive(Debug)]
+pub struct Metrics {
+    registry: Registry,
+    /// Leases granted.
+    pub leases: Counter,
+    /// Completions committed.
+    pub completed: Counter,
+    /// Task failures reported by workers (counted toward quarantine).
+    pub failures: Counter,
+    /// Leases handed back by stopping workers.
+    pub handed_back: Counter,
+    /// Failures of a worker's machine or of the store (retried, not counted).
+    pub environment_failures: Counter,
+    /// Leases that expired.
+    pub expired: Counter,
+    /// Tasks quarantined.
+    pub quarantined: Counter,
+    /// Worker registrations.
+    pub registered: Counter,
+    /// Requests refused, by RPC and reason.
+    pub refused: Family<RefusalLabels, Counter>,
+    /// Tasks by job and state.
+    pub tasks: Family<TaskLabels, Gauge>,
+    /// Jobs not yet over.
+    pub running_jobs: Gauge,
+    /// Time a handler spent on its call, waiting for the state lock included (a lease's
+    /// long-poll wait excluded), by RPC.
+    pub rpc_seconds: Family<RpcLabels, Histogram, HistogramFn>,
+    /// Restarts on this state.
+    pub generation: Gauge,
+}
+
+impl Metrics {
+    /// A registry with every metric under the `farm_` prefix.
+    pub fn new() -> Self {
+        let mut registry = Registry::with_prefix("farm");
+        let m = Metrics {
+            leases: Counter::default(),
+            completed: Counter::default(),
+            failures: Counter::default(),
+            handed_back: Counter::default(),
+            environment_failures: Counter::default(),
+            expired: Counter::default(),
+            quarantined: Counter::default(),
+            registered: Counter::default(),
+            refused: Family::default(),
+            tasks: Family::default(),
+            running_jobs: Gauge::default(),
+            rpc_seconds: Family::new_with_constructor(rpc_histogram as HistogramFn),
+            generation: Gauge::default(),
+            registry: Registry::default(),
+        };
+        registry.register("leases", "Leases granted", m.leases.clone());
+        registry.register(
+            "completions",
+            "Task completions committed",
+            m.completed.clone(),
+        );
+        registry.register(
+            "task_failures",
+            "Task failures reported by workers (counted toward quarantine)",
+            m.failures.clone(),
+        );
+        registry.register(
+            "leases_handed_back",
+            "Leases handed back by stopping workers",
+            m.handed_back.clone(),
+        );
+        registry.register(
+            "environment_failures",
+            "Failures of a worker's machine or of the output store; retried, not counted toward quarantine",
+            m.environment_failures.clone(),
+        );
+        registry.register("leases_expired", "Leases that expired", m.expired.clone());
+        registry.register(
+            "tasks_quarantined",
+            "Tasks quarantined after repeated failures",
+            m.quarantined.clone(),
+        );
+        registry.register(
+            "workers_registered",
+            "Worker registrations",
+            m.registered.clone(),
+        );
+        registry.register(
+            "requests_refused",
+            "Requests refused, by RPC and reason (stale or foreign lease, wrong role, bad input)",
+            m.refused.clone(),
+        );
+        registry.register("tasks", "Tasks by job and state", m.tasks.clone());
+        registry.register("running_jobs", "Jobs not yet over", m.running_jobs.clone());
+        registry.register(
+            "rpc_seconds",
+            "Time a handler spent on its call, state lock wait included (a lease's long-poll excluded)",
+            m.rpc_seconds.clone(),
+        );
+        registry.register(
+            "generation",
+            "Coordinator restarts on this state",
+            m.generation.clone(),
+        );
+        Metrics { registry, ..m }
+    }
+
+    /// Counts a refusal.
+    pub fn refuse(&self, rpc: &str, reason: &str) {
+        self.refused
+            .get_or_create(&RefusalLabels {
+                rpc: rpc.into(),
+                reason: reason.into(),
+            })
+            .inc();
+    }
+
+    /// How often `rpc` was refused for `reason` so far.
+    pub fn refusals(&self, rpc: &str, reason: &str) -> u64 {
+        self.refused
+            .get_or_create(&RefusalLabels {
+                rpc: rpc.into(),
+                reason: reason.into(),
+            })
+            .get()
+    }
+
+    /// Records how long one call of `rpc` took.
+    pub fn time(&self, rpc: &str, since: std::time::Instant) {
+        self.rpc_seconds
+            .get_or_create(&RpcLabels { rpc: rpc.into() })
+            .observe(since.elapsed().as_secs_f64());
+    }
+
+    /// Sets a job's task gauges.
+    pub fn set_tasks(&self, job: JobId, c: Counts) {
+        for (state, v) in [
+            ("pending", c.pending),
+            ("running", c.running),
+            ("done", c.done),
+            ("quarantined", c.quarantined),
+        ] {
+            self.tasks
+                .get_or_create(&TaskLabels {
+                    job: job.0,
+                    state: state.into(),
+                })
+                .set(v as i64);
+        }
+    }
+
+    /// OpenMetrics text.
+    pub fn encode(&self) -> String {
+        let mut s = String::new();
+        // Writing to a String cannot fail.
+        let _ = prometheus_client::encoding::text::encode(&mut s, &self.registry);
+        s
+    }
+}
+
+impl Default for Metrics {
+    fn default() -> Self {
+        Self::new()
+    }
+}
