@@ -169,6 +169,27 @@ fn jobs_submitted_together_each_equal_the_job_run_alone_and_a_cancel_touches_onl
         "{}",
         text(&o)
     );
+    // A job too large for this coordinator is refused by it, naming the field, and it keeps
+    // serving (the spec itself parses: the bound is the coordinator's, not the file's).
+    let huge = dir.path().join("huge.toml");
+    std::fs::write(
+        &huge,
+        format!(
+            "out = {:?}\npreset = \"smoke\"\n[generation]\ntower = {{ params = [1], scenes_per_param = 4000000000 }}\n",
+            root.join("huge").display().to_string()
+        ),
+    )
+    .unwrap();
+    let o = farm()
+        .args(["submit", huge.to_str().unwrap(), "--coordinator", &endpoint])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert!(
+        text(&o).contains("generation") && text(&o).contains("scenes asked for"),
+        "{}",
+        text(&o)
+    );
     // A worker's token cannot submit.
     let o = farm()
         .env("FARM_OPERATOR_TOKEN", WORKER)

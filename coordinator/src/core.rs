@@ -17,7 +17,7 @@ use crate::effects::{self, Done, Effect, PublishShard};
 use crate::error::{CoordError, Result};
 use crate::ids::{random_u64, JobId};
 use crate::job::{Job, JobState, PhaseView};
-use crate::metrics::Metrics;
+use crate::metrics::{JobGauges, Metrics};
 use crate::roots::AllowedRoots;
 use crate::spec::JobSpec;
 use crate::store::{JobRow, Store};
@@ -47,6 +47,9 @@ impl Default for Limits {
 
 /// A worker not heard from for this long is forgotten (its leases expired long before).
 pub const WORKER_FORGET_MS: u64 = 10 * 60 * 1000;
+
+/// Jobs that are over listed by `farm status` (the most recent).
+pub const MAX_LISTED_OVER: usize = 1000;
 
 /// Stride of the fair-share scheduler: a grant advances a job's pass by `STRIDE / priority`.
 const STRIDE: u64 = 1 << 20;
@@ -136,13 +139,15 @@ pub struct Coordinator {
     clock: Arc<dyn Clock>,
     generation: u64,
     jobs: BTreeMap<JobId, Job>,
-    /// Jobs over before this start (state and output only).
-    history: BTreeMap<JobId, JobRow>,
+    /// Jobs that are over: their last status only. A finished job's tables and label records
+    /// are dropped, so a coordinator that runs for months holds only its running jobs.
+    finished: BTreeMap<JobId, StatusView>,
     workers: HashMap<WorkerId, WorkerInfo>,
     limits: Limits,
     roots: AllowedRoots,
     effects: Vec<Effect>,
     vtime: u64,
+    gauges: BTreeMap<JobId, JobGauges>,
     /// Metrics, shared with the `/metrics` endpoint.
     pub metrics: Arc<Metrics>,
     /// Heartbeat interval told to workers (ms).
@@ -164,11 +169,11 @@ impl Coordinator {
         let metrics = Arc::new(Metrics::new());
         metrics.generation.set(generation as i64);
         let mut jobs = BTreeMap::new();
-        let mut history = BTreeMap::new();
+        let mut finished = BTreeMap::new();
         for row in store.jobs()? {
             let id = JobId(row.id);
             if row.state != "running" {
-                history.insert(id, row);
+                finished.insert(id, Self::history_view(&row));
                 continue;
             }
             let built =
@@ -186,13 +191,13 @@ impl Coordinator {
                     let error = format!("cannot be resumed: {e}");
                     warn!(job = row.id, %error, "job failed at start-up");
                     store.set_job_state(row.id, "failed", &error)?;
-                    history.insert(
+                    finished.insert(
                         id,
-                        JobRow {
+                        Self::history_view(&JobRow {
                             state: "failed".into(),
                             error,
                             ..row
-                        },
+                        }),
                     );
                 }
             }
@@ -202,12 +207,13 @@ impl Coordinator {
             clock,
             generation,
             jobs,
-            history,
+            finished,
             workers: HashMap::new(),
             limits,
             roots,
             effects: Vec::new(),
             vtime: 0,
+            gauges: BTreeMap::new(),
             metrics,
             heartbeat_ms: 1000,
         };
@@ -421,6 +427,10 @@ impl Coordinator {
                 self.metrics.refuse(rpc, "job_over");
                 Err(format!("job {id} is {}", j.state.name()))
             }
+            None if self.finished.contains_key(&id) => {
+                self.metrics.refuse(rpc, "job_over");
+                Err(format!("job {id} is over"))
+            }
             None => {
                 self.metrics.refuse(rpc, "unknown_job");
                 Err(format!("no running job {id}"))
@@ -433,15 +443,23 @@ impl Coordinator {
         let Some(job) = self.jobs.get(&id) else {
             return Ok(());
         };
-        self.metrics.set_tasks(id, job.table.counts());
+        let counts = job.table.counts();
         let (state, error) = match &job.state {
             JobState::Finished => ("finished", String::new()),
             JobState::Incomplete => ("incomplete", String::new()),
             JobState::Failed(e) => ("failed", e.clone()),
             JobState::Cancelled => ("cancelled", String::new()),
-            _ => return Ok(()),
+            _ => {
+                self.set_gauges(id, counts);
+                return Ok(());
+            }
         };
+        self.set_gauges(id, counts);
         self.store.set_job_state(id.0, state, &error)?;
+        if let Some(job) = self.jobs.remove(&id) {
+            let view = self.view(&job, self.now(), 0);
+            self.finished.insert(id, view);
+        }
         self.metrics.running_jobs.set(self.running_jobs() as i64);
         Ok(())
     }
@@ -549,13 +567,22 @@ impl Coordinator {
         self.vtime = base;
         let (is_label, payload) = job.payload(grant.task, grant.lease)?;
         self.metrics.leases.inc();
-        self.metrics.set_tasks(id, job.table.counts());
+        let counts = job.table.counts();
+        self.set_gauges(id, counts);
         Ok(Some(LeaseOut {
             job: id,
             grant,
             is_label,
             payload,
         }))
+    }
+
+    fn set_gauges(&mut self, id: JobId, counts: crate::tasks::Counts) {
+        let metrics = &self.metrics;
+        self.gauges
+            .entry(id)
+            .or_insert_with(|| metrics.job_gauges(id))
+            .set(counts);
     }
 
     fn refused(&self, rpc: &str, job: JobId, task: TaskId, r: &Refusal) -> String {
@@ -774,6 +801,9 @@ impl Coordinator {
 
     /// Cancels a job; the others are untouched.
     pub fn cancel(&mut self, id: JobId) -> Result<bool> {
+        if self.finished.contains_key(&id) {
+            return Ok(false);
+        }
         let job = self
             .jobs
             .get_mut(&id)
@@ -813,13 +843,13 @@ impl Coordinator {
         }
     }
 
-    fn history_view(row: &JobRow, workers: u32) -> StatusView {
+    fn history_view(row: &JobRow) -> StatusView {
         StatusView {
             job: row.id,
             state: row.state.clone(),
             error: row.error.clone(),
             phases: Vec::new(),
-            workers,
+            workers: 0,
             out: row.out.clone(),
             summary_json: String::new(),
             priority: row.priority,
@@ -834,8 +864,11 @@ impl Coordinator {
         if let Some(job) = self.jobs.get(&id) {
             return Ok(self.view(job, now, workers));
         }
-        if let Some(row) = self.history.get(&id) {
-            return Ok(Self::history_view(row, workers));
+        if let Some(v) = self.finished.get(&id) {
+            return Ok(StatusView {
+                workers,
+                ..v.clone()
+            });
         }
         Err(CoordError::request("job_id", format!("unknown job {id}")))
     }
@@ -844,10 +877,16 @@ impl Coordinator {
     pub fn list(&self) -> Vec<StatusView> {
         let now = self.now();
         let workers = self.fresh_workers(now);
+        // The most recent jobs that are over, and every running one.
         let mut out: Vec<StatusView> = self
-            .history
+            .finished
             .values()
-            .map(|r| Self::history_view(r, workers))
+            .rev()
+            .take(MAX_LISTED_OVER)
+            .map(|v| StatusView {
+                workers,
+                ..v.clone()
+            })
             .chain(self.jobs.values().map(|j| self.view(j, now, workers)))
             .collect();
         out.sort_by_key(|v| v.job);

@@ -78,6 +78,28 @@ pub struct Metrics {
     pub rpc_seconds: Family<RpcLabels, Histogram, HistogramFn>,
     /// Restarts on this state.
     pub generation: Gauge,
+    /// Handles of the hot RPCs' histograms, looked up once (a family lookup allocates).
+    hot: Vec<(&'static str, Histogram)>,
+}
+
+/// The RPCs timed on every call.
+const HOT_RPCS: [&str; 5] = ["lease", "heartbeat", "complete", "fail", "status"];
+
+/// A job's task gauges, looked up once.
+#[derive(Debug, Clone)]
+pub struct JobGauges([Gauge; 4]);
+
+impl JobGauges {
+    /// Sets them from a job's counts (four atomic stores).
+    pub fn set(&self, c: Counts) {
+        for (g, v) in self
+            .0
+            .iter()
+            .zip([c.pending, c.running, c.done, c.quarantined])
+        {
+            g.set(v as i64);
+        }
+    }
 }
 
 impl Metrics {
@@ -99,6 +121,7 @@ impl Metrics {
             rpc_seconds: Family::new_with_constructor(rpc_histogram as HistogramFn),
             generation: Gauge::default(),
             registry: Registry::default(),
+            hot: Vec::new(),
         };
         registry.register("leases", "Leases granted", m.leases.clone());
         registry.register(
@@ -149,7 +172,30 @@ impl Metrics {
             "Coordinator restarts on this state",
             m.generation.clone(),
         );
-        Metrics { registry, ..m }
+        let hot = HOT_RPCS
+            .iter()
+            .map(|r| {
+                let h = m
+                    .rpc_seconds
+                    .get_or_create(&RpcLabels { rpc: (*r).into() })
+                    .clone();
+                (*r, h)
+            })
+            .collect();
+        Metrics { registry, hot, ..m }
+    }
+
+    /// The gauges of a job's tasks by state.
+    pub fn job_gauges(&self, job: JobId) -> JobGauges {
+        let g = |state: &str| {
+            self.tasks
+                .get_or_create(&TaskLabels {
+                    job: job.0,
+                    state: state.into(),
+                })
+                .clone()
+        };
+        JobGauges([g("pending"), g("running"), g("done"), g("quarantined")])
     }
 
     /// Counts a refusal.
@@ -174,25 +220,13 @@ impl Metrics {
 
     /// Records how long one call of `rpc` took.
     pub fn time(&self, rpc: &str, since: std::time::Instant) {
-        self.rpc_seconds
-            .get_or_create(&RpcLabels { rpc: rpc.into() })
-            .observe(since.elapsed().as_secs_f64());
-    }
-
-    /// Sets a job's task gauges.
-    pub fn set_tasks(&self, job: JobId, c: Counts) {
-        for (state, v) in [
-            ("pending", c.pending),
-            ("running", c.running),
-            ("done", c.done),
-            ("quarantined", c.quarantined),
-        ] {
-            self.tasks
-                .get_or_create(&TaskLabels {
-                    job: job.0,
-                    state: state.into(),
-                })
-                .set(v as i64);
+        let secs = since.elapsed().as_secs_f64();
+        match self.hot.iter().find(|(r, _)| *r == rpc) {
+            Some((_, h)) => h.observe(secs),
+            None => self
+                .rpc_seconds
+                .get_or_create(&RpcLabels { rpc: rpc.into() })
+                .observe(secs),
         }
     }
 

@@ -57,7 +57,12 @@ impl Executor {
             Ok(mut c) => c.take_effects(),
             Err(_) => return,
         };
-        for e in pending {
+        self.spawn(pending);
+    }
+
+    /// Starts these effects (taken from the state under a lock the caller held anyway).
+    pub fn spawn(&self, effects: Vec<Effect>) {
+        for e in effects {
             let me = self.clone();
             tokio::spawn(async move {
                 let Ok(done) = tokio::task::spawn_blocking(move || effects::run(e)).await else {
@@ -266,16 +271,20 @@ impl coordinator_server::Coordinator for Service {
         self.require(&req, Role::Worker, "complete")?;
         let t0 = std::time::Instant::now();
         let r = req.into_inner();
-        let completion = self
-            .core()?
-            .complete(
-                WorkerId(r.worker_id),
-                JobId(r.job_id),
-                TaskId(r.task_id),
-                LeaseId(r.lease_id),
-                &r.result,
-            )
-            .map_err(status_of)?;
+        let (completion, effects) = {
+            let mut core = self.core()?;
+            let c = core
+                .complete(
+                    WorkerId(r.worker_id),
+                    JobId(r.job_id),
+                    TaskId(r.task_id),
+                    LeaseId(r.lease_id),
+                    &r.result,
+                )
+                .map_err(status_of)?;
+            (c, core.take_effects())
+        };
+        self.executor.spawn(effects);
         let refused = match completion {
             Completion::Committed => None,
             Completion::Refused(reason) => Some(reason),
@@ -286,10 +295,12 @@ impl coordinator_server::Coordinator for Service {
                     tokio::task::spawn_blocking(move || effects::run(Effect::PublishShard(*p)))
                         .await
                         .map_err(|e| Status::internal(format!("publishing: {e}")))?;
-                self.core()?.apply(done).map_err(status_of)?
+                let mut core = self.core()?;
+                let refused = core.apply(done).map_err(status_of)?;
+                self.executor.spawn(core.take_effects());
+                refused
             }
         };
-        self.executor.spawn_pending();
         self.notify.notify_waiters();
         self.metrics.time("complete", t0);
         Ok(Response::new(match refused {
@@ -314,8 +325,10 @@ impl coordinator_server::Coordinator for Service {
             self.metrics.refuse("fail", "bad_request");
             return Err(Status::invalid_argument("error: longer than 64 KiB"));
         }
-        self.core()?
-            .fail(
+        let t0 = std::time::Instant::now();
+        let effects = {
+            let mut core = self.core()?;
+            core.fail(
                 WorkerId(r.worker_id),
                 JobId(r.job_id),
                 TaskId(r.task_id),
@@ -324,7 +337,10 @@ impl coordinator_server::Coordinator for Service {
                 fail_kind(&r),
             )
             .map_err(status_of)?;
-        self.executor.spawn_pending();
+            core.take_effects()
+        };
+        self.executor.spawn(effects);
+        self.metrics.time("fail", t0);
         self.notify.notify_waiters();
         Ok(Response::new(rpc::FailResponse {}))
     }
