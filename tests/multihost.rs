@@ -49,6 +49,9 @@ fn container(path: &str) -> (Vec<String>, BTreeMap<String, String>) {
             section = "env";
             continue;
         }
+        if t.starts_with('#') {
+            continue; // a YAML comment inside a list
+        }
         match section {
             "args" => match t.strip_prefix("- ") {
                 Some(a) => args.push(a.trim_matches('"').to_string()),
@@ -210,8 +213,9 @@ fn coordinator_and_workers_on_their_own_addresses_as_the_manifests_run_them() {
         }
         assert!(
             started.elapsed() < Duration::from_secs(30),
-            "submit: {}",
-            String::from_utf8_lossy(&o.stderr)
+            "submit: {}\ncoordinator: {}",
+            String::from_utf8_lossy(&o.stderr),
+            std::fs::read_to_string(tmp.join("coordinator.log")).unwrap_or_default()
         );
         std::thread::sleep(Duration::from_millis(300));
     }
