@@ -587,7 +587,11 @@ impl Coordinator {
 
     fn refused(&self, rpc: &str, job: JobId, task: TaskId, r: &Refusal) -> String {
         self.metrics.refuse(rpc, r.reason());
-        if !matches!(r, Refusal::Stale { .. }) {
+        if rpc == "complete" || rpc == "publish" {
+            warn!(rpc, job = job.0, task = task.0, reason = %r, "completion refused");
+        } else if !matches!(r, Refusal::Stale { .. }) {
+            // A stale heartbeat or failure is a lost lease, told to the worker; anything else
+            // (another worker's lease, a cancelled job) is worth a line.
             warn!(rpc, job = job.0, task = task.0, reason = %r, "lease request refused");
         }
         r.to_string()
