@@ -9,7 +9,7 @@
 //! is still leased — under protocol 1 both leases had the same id, and job 1 took job 2's
 //! result as its own.
 
-use std::io::{BufRead, BufReader, Read, Write};
+use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
@@ -17,7 +17,7 @@ use std::time::{Duration, Instant};
 use farm_dataset::Manifest;
 
 mod common;
-use common::{final_names_are_valid, shas};
+use common::{final_names_are_valid, scrape, shas};
 
 const OPERATOR: &str = "many-jobs-operator";
 const WORKER: &str = "many-jobs-worker";
@@ -68,16 +68,6 @@ fn read_addr(lines: &mut impl Iterator<Item = String>, prefix: &str) -> String {
         }
     }
     panic!("no `{prefix}` line");
-}
-
-fn scrape(metrics: &str) -> String {
-    let addr = metrics.trim_start_matches("http://");
-    let mut s = std::net::TcpStream::connect(addr).unwrap();
-    s.write_all(b"GET /metrics HTTP/1.1\r\nhost: x\r\n\r\n")
-        .unwrap();
-    let mut out = String::new();
-    s.read_to_string(&mut out).unwrap();
-    out
 }
 
 fn metric(text: &str, name: &str) -> u64 {

@@ -14,6 +14,8 @@ use std::time::{Duration, Instant};
 use farm_dataset::{Location, Manifest};
 use farm_trainer::{Loader, LoaderConfig};
 
+mod common;
+
 const KEY: &str = "testing";
 
 struct Moto {
@@ -329,7 +331,7 @@ fn rpc_histogram(metrics: &str, rpc: &str, le: &str) -> (u64, u64) {
 
 #[test]
 fn a_store_slowed_to_two_seconds_a_call_stalls_no_heartbeat_and_expires_no_lease() {
-    use std::io::{BufRead, BufReader, Read, Write};
+    use std::io::{BufRead, BufReader};
     let dir = tempfile::tempdir().unwrap();
     let moto = start_moto(&dir.path().join("moto.log"));
     boto(&moto.endpoint, "s3.create_bucket(Bucket='slow')");
@@ -401,14 +403,7 @@ fn a_store_slowed_to_two_seconds_a_call_stalls_no_heartbeat_and_expires_no_lease
         .envs(tokens)
         .output()
         .unwrap();
-    let scrape = {
-        let mut s = TcpStream::connect(&metrics).unwrap();
-        s.write_all(b"GET /metrics HTTP/1.1\r\nhost: x\r\n\r\n")
-            .unwrap();
-        let mut out = String::new();
-        s.read_to_string(&mut out).unwrap();
-        out
-    };
+    let scrape = common::scrape(&metrics);
     for c in &mut children {
         let _ = c.kill();
         let _ = c.wait();

@@ -37,7 +37,8 @@ pub struct Limits {
 impl Default for Limits {
     fn default() -> Self {
         Limits {
-            // The thesis preset is ≈ 2 400 scenes; a million is a large cluster's week.
+            // The thesis preset is ≈ 2 400 scenes; an operator who needs more raises it
+            // (`--max-scenes-per-job`).
             max_scenes_per_job: 1_000_000,
             max_running_jobs: 32,
             max_workers: 10_000,
@@ -340,16 +341,21 @@ impl Coordinator {
             .count()
     }
 
-    /// The checks a submission passes before any work: the output under an allowed root
-    /// (normalised in the spec it returns), the coordinator's limits, no unfinished job for
-    /// the same output unless resuming. Memory only.
-    pub fn prepare_submit(&self, mut spec: JobSpec, resume: bool) -> Result<Admission> {
+    /// Where jobs may write. Admitting an output reads the file system (symbolic links are
+    /// followed), so callers clone this and call [`AllowedRoots::admit`] without the lock.
+    pub fn roots(&self) -> &AllowedRoots {
+        &self.roots
+    }
+
+    /// The checks a submission passes before any work, once its output was admitted by
+    /// [`AllowedRoots::admit`]: the coordinator's limits, no unfinished job for the same output
+    /// unless resuming. Memory only.
+    pub fn prepare_submit(&self, spec: JobSpec, resume: bool) -> Result<Admission> {
         let refuse = |field: &str, message: String| CoordError::Spec {
             path: "<request>".into(),
             field: field.into(),
             message,
         };
-        spec.out = self.roots.admit(&spec.out)?;
         if let Some(id) = self.unfinished_for(&spec.out) {
             if resume {
                 return Ok(Admission::Resume(id));
@@ -402,9 +408,15 @@ impl Coordinator {
         Ok((id, false))
     }
 
-    /// Submits a job in one call, holding `self` throughout (for in-process callers; the
-    /// server does the output check and the build outside its lock).
-    pub fn submit(&mut self, spec: JobSpec, resume: bool, priority: u32) -> Result<(JobId, bool)> {
+    /// Submits a job in one call, holding `self` throughout (for tests; the server and
+    /// `farm local` admit, check the output and build the job outside the lock).
+    pub fn submit(
+        &mut self,
+        mut spec: JobSpec,
+        resume: bool,
+        priority: u32,
+    ) -> Result<(JobId, bool)> {
+        spec.out = self.roots.admit(&spec.out)?;
         match self.prepare_submit(spec, resume)? {
             Admission::Resume(id) => Ok((id, true)),
             Admission::New(spec) => {

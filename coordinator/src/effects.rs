@@ -155,10 +155,9 @@ fn finalize(f: &Finalize) -> Result<()> {
 pub fn is_environmental(e: &CoordError) -> bool {
     match e {
         CoordError::Dataset(DatasetError::Remote { .. }) => true,
-        CoordError::Dataset(DatasetError::Io { cause, .. }) => matches!(
-            cause.raw_os_error(),
-            Some(libc::ENOSPC | libc::EROFS | libc::EIO | libc::EDQUOT)
-        ),
+        CoordError::Dataset(DatasetError::Io { cause, .. }) => {
+            farm_dataset::io_is_environmental(cause)
+        }
         _ => false,
     }
 }

@@ -61,20 +61,6 @@ impl JobState {
             JobState::Finished | JobState::Incomplete | JobState::Failed(_) | JobState::Cancelled
         )
     }
-
-    /// The state named by [`JobState::name`] (a failure's message is kept apart).
-    pub fn from_name(name: &str, error: &str) -> Option<Self> {
-        Some(match name {
-            "labelling" => JobState::Labelling,
-            "rendering" => JobState::Rendering,
-            "publishing" => JobState::Publishing,
-            "finished" => JobState::Finished,
-            "incomplete" => JobState::Incomplete,
-            "failed" => JobState::Failed(error.to_string()),
-            "cancelled" => JobState::Cancelled,
-            _ => return None,
-        })
-    }
 }
 
 /// Final-file attempts after which a job is failed (each retried after [`FINALIZE_BACKOFF_MS`]).
@@ -570,12 +556,6 @@ impl Job {
     /// Per-split counts for the final summary (JSON); empty before the manifest is written.
     pub fn summary_json(&self) -> &str {
         &self.summary
-    }
-
-    /// Sets the summary of a job that finished before a restart (read from its manifest by
-    /// the caller, outside any lock).
-    pub fn set_summary(&mut self, manifest: &Manifest) {
-        self.summary = summary_of(manifest);
     }
 
     /// A quarantine row to commit.

@@ -12,8 +12,10 @@ use tracing::{info, warn};
 
 use farm_dataset::{Location, Manifest, Store};
 
-use crate::core::{Coordinator, StatusView};
+use crate::core::{Admission, Coordinator, StatusView};
 use crate::error::{CoordError, Result};
+use crate::ids::{random_u64, JobId};
+use crate::job::Job;
 use crate::server::{start, ServerConfig, Tokens};
 use crate::spec::JobSpec;
 
@@ -87,9 +89,7 @@ fn lock(c: &Arc<Mutex<Coordinator>>) -> Result<std::sync::MutexGuard<'_, Coordin
 /// 128 bits from the operating system's random source, as hex; its failure is an error (a
 /// guessable token would let any local user drive the job).
 fn random_token() -> Result<String> {
-    let mut b = [0u8; 16];
-    getrandom::fill(&mut b).map_err(|e| CoordError::Server(format!("os random source: {e}")))?;
-    Ok(b.iter().map(|x| format!("{x:02x}")).collect())
+    Ok(format!("{:016x}{:016x}", random_u64()?, random_u64()?))
 }
 
 fn terminate(children: &mut [Child]) {
@@ -128,10 +128,22 @@ pub async fn run_local(
     server_cfg.tokens = Tokens::new(random_token()?, worker_token.clone())?;
     let server = start(server_cfg).await?;
     let core: Arc<Mutex<Coordinator>> = server.core.clone();
-    let submitted = {
-        let mut c = lock(&core)?;
-        c.submit(cfg.spec.clone(), cfg.resume, 1)
-    };
+    // The output was checked above; admitted, built and committed as the gRPC Submit does it,
+    // with no second probe and no build under the lock.
+    let submitted = (|| -> Result<(JobId, bool)> {
+        let roots = lock(&core)?.roots().clone();
+        let mut spec = cfg.spec.clone();
+        spec.out = roots.admit(&spec.out)?;
+        let admission = lock(&core)?.prepare_submit(spec, cfg.resume)?;
+        match admission {
+            Admission::Resume(id) => Ok((id, true)),
+            Admission::New(spec) => {
+                let now = lock(&core)?.now_ms();
+                let job = Job::build(*spec, 1, &[], now)?;
+                lock(&core)?.commit_submit(job, cfg.resume)
+            }
+        }
+    })();
     server.executor.spawn_pending();
     let (job, resumed) = match submitted {
         Ok(x) => x,

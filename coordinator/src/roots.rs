@@ -31,11 +31,6 @@ impl AllowedRoots {
         self.roots.is_empty()
     }
 
-    /// The roots, normalised.
-    pub fn roots(&self) -> &[Location] {
-        &self.roots
-    }
-
     /// `out` normalised, when it falls under a root.
     pub fn admit(&self, out: &Location) -> Result<Location> {
         let cwd = std::env::current_dir()

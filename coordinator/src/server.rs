@@ -286,14 +286,15 @@ pub async fn start_with_clock(cfg: ServerConfig, clock: Arc<dyn Clock>) -> Resul
         tokio::spawn(async move {
             loop {
                 tokio::time::sleep(TICK).await;
-                {
+                let effects = {
                     let Ok(mut c) = core.lock() else { return };
                     if let Err(e) = c.tick() {
                         warn!(error = %e, "tick failed");
                     }
-                }
+                    c.take_effects()
+                };
                 last_tick.store(clock.now_ms(), Ordering::Relaxed);
-                executor.spawn_pending();
+                executor.spawn(effects);
                 notify.notify_waiters();
             }
         });

@@ -362,7 +362,10 @@ impl coordinator_server::Coordinator for Service {
             )));
         }
         let priority = r.priority.max(1);
-        let spec = JobSpec::parse("<request>", &r.spec_toml).map_err(refuse)?;
+        let mut spec = JobSpec::parse("<request>", &r.spec_toml).map_err(refuse)?;
+        // Normalising `out` reads the file system: without the lock.
+        let roots = self.core()?.roots().clone();
+        spec.out = roots.admit(&spec.out).map_err(refuse)?;
         let admission = self
             .core()?
             .prepare_submit(spec, r.resume)

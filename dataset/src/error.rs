@@ -82,3 +82,14 @@ pub(crate) fn io(path: &std::path::Path) -> impl Fn(std::io::Error) -> DatasetEr
         cause,
     }
 }
+
+/// Disk full (ENOSPC), quota (EDQUOT), read-only file system (EROFS) or an I/O error (EIO): the
+/// machine, not the task, is at fault — workers and the coordinator retry such a failure
+/// without counting it toward quarantine.
+pub fn io_is_environmental(e: &std::io::Error) -> bool {
+    use std::io::ErrorKind as K;
+    matches!(
+        e.kind(),
+        K::StorageFull | K::QuotaExceeded | K::ReadOnlyFilesystem
+    ) || matches!(e.raw_os_error(), Some(5 | 28 | 30 | 122))
+}

@@ -11,7 +11,7 @@ pub mod manifest;
 pub mod reader;
 pub mod store;
 
-pub use error::{DatasetError, Result};
+pub use error::{io_is_environmental, DatasetError, Result};
 pub use integrity::{sha256_file, sha256_hex};
 pub use layout::{BLOCKS_TOPIC, METADATA_NAME, SCENARIO_TOPIC};
 pub use manifest::{Manifest, ShardEntry, SplitEntry, FORMAT_VERSION, MANIFEST_NAME};

@@ -586,15 +586,8 @@ pub fn local(args: LocalArgs) -> anyhow::Result<()> {
             manifest,
             elapsed,
             phases,
-        } => {
-            if args.json {
-                println!("{}", serde_json::to_string_pretty(&*manifest)?);
-                return Ok(());
-            }
-            print_summary(&manifest, elapsed, &phases, &out);
-            Ok(())
         }
-        LocalOutcome::Incomplete {
+        | LocalOutcome::Incomplete {
             manifest,
             elapsed,
             phases,
@@ -603,6 +596,9 @@ pub fn local(args: LocalArgs) -> anyhow::Result<()> {
                 println!("{}", serde_json::to_string_pretty(&*manifest)?);
             } else {
                 print_summary(&manifest, elapsed, &phases, &out);
+            }
+            if manifest.quarantined.is_empty() {
+                return Ok(());
             }
             Err(anyhow::anyhow!(
                 "job incomplete: {} tasks quarantined; the dataset at {out} lacks their data",

@@ -58,3 +58,17 @@ pub fn ip(args: &[&str]) {
         String::from_utf8_lossy(&o.stderr)
     );
 }
+
+/// The text of a `/metrics` endpoint (`host:port`, or `http://host:port[/metrics]`).
+pub fn scrape(addr: &str) -> String {
+    use std::io::{Read, Write};
+    let addr = addr
+        .trim_start_matches("http://")
+        .trim_end_matches("/metrics");
+    let mut s = std::net::TcpStream::connect(addr).unwrap();
+    s.write_all(b"GET /metrics HTTP/1.1\r\nhost: x\r\n\r\n")
+        .unwrap();
+    let mut out = String::new();
+    s.read_to_string(&mut out).unwrap();
+    out
+}

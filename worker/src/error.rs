@@ -93,11 +93,4 @@ impl From<farm_plan::PlanError> for WorkerError {
 /// Result alias for the worker crate.
 pub type Result<T> = std::result::Result<T, WorkerError>;
 
-/// Disk full (ENOSPC), quota (EDQUOT), read-only file system (EROFS) or an I/O error (EIO).
-pub fn io_is_environmental(e: &std::io::Error) -> bool {
-    use std::io::ErrorKind as K;
-    matches!(
-        e.kind(),
-        K::StorageFull | K::QuotaExceeded | K::ReadOnlyFilesystem
-    ) || matches!(e.raw_os_error(), Some(5 | 28 | 30 | 122))
-}
+pub use farm_dataset::io_is_environmental;
