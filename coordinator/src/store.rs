@@ -154,31 +154,33 @@ impl Store {
     /// Sets a job's state.
     pub fn set_job_state(&self, job: u64, state: &str, error: &str) -> Result<()> {
         self.conn
-            .execute(
-                "UPDATE jobs SET state = ?2, error = ?3 WHERE id = ?1",
-                params![job as i64, state, error],
-            )
+            .prepare_cached("UPDATE jobs SET state = ?2, error = ?3 WHERE id = ?1")
+            .and_then(|mut st| st.execute(params![job as i64, state, error]))
             .map_err(|e| self.err(e))?;
         Ok(())
     }
 
     /// Records a task's state (upsert).
     pub fn put_task(&self, job: u64, row: &TaskRow) -> Result<()> {
+        // Cached: parsing the statement was half of a completion's SQLite time (perf, bench
+        // 16 workers saturated).
         self.conn
-            .execute(
+            .prepare_cached(
                 "INSERT INTO tasks (job, task, state, failures, result, error)
                  VALUES (?1, ?2, ?3, ?4, ?5, ?6)
                  ON CONFLICT(job, task) DO UPDATE SET state = excluded.state,
                    failures = excluded.failures, result = excluded.result, error = excluded.error",
-                params![
+            )
+            .and_then(|mut st| {
+                st.execute(params![
                     job as i64,
                     row.task as i64,
                     row.state,
                     row.failures,
                     row.result,
                     row.error
-                ],
-            )
+                ])
+            })
             .map_err(|e| self.err(e))?;
         Ok(())
     }
