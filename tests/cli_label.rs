@@ -215,3 +215,98 @@ fn out_directories_are_created() {
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(out.is_file() && summary.is_file());
 }
+
+#[test]
+fn cross_checked_labels_carry_the_referee_verdict_and_the_model() {
+    // A 3-block stack and a block standing beside a 2-stack: small scenes, so the MuJoCo
+    // referee runs every deletion and all 15 extractions of each scenario in seconds.
+    let dir = tempfile::tempdir().unwrap();
+    let scenes = dir.path().join("scenes.json");
+    let b = |x: f64, z: f64| {
+        format!(r#"{{"size":[0.075,0.025,0.015],"position":[{x},0,{z}],"quaternion":[1,0,0,0]}}"#)
+    };
+    std::fs::write(
+        &scenes,
+        format!(
+            r#"{{"scenes":[{{"name":"stack","blocks":[{},{},{}]}},{{"name":"pair","blocks":[{},{},{}]}}]}}"#,
+            b(0.0, 0.0075),
+            b(0.0, 0.0225),
+            b(0.0, 0.0375),
+            b(0.0, 0.0075),
+            b(0.0, 0.0225),
+            b(0.2, 0.0075)
+        ),
+    )
+    .unwrap();
+    let out = dir.path().join("labels.jsonl");
+    let summary = dir.path().join("summary.json");
+    let o = farm(&[
+        "label",
+        "--quiet",
+        "--scenes",
+        scenes.to_str().unwrap(),
+        "--skill-specific",
+        "--extraction",
+        "pull",
+        "--cross-check",
+        "2",
+        "--out",
+        out.to_str().unwrap(),
+        "--summary",
+        summary.to_str().unwrap(),
+    ]);
+    let text = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert!(o.status.success(), "{text}\n{}", stderr(&o));
+    assert!(text.contains("referee agrees: deletion"), "{text}");
+    assert!(text.contains("referee agrees: directions"), "{text}");
+    let records: Vec<serde_json::Value> = std::fs::read_to_string(&out)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(records.len(), 6);
+    for r in &records {
+        assert_eq!(r["extraction"], "pull", "{r}");
+        let c = &r["cross_check"];
+        assert!(c["engine"].as_str().unwrap().starts_with("mujoco "), "{r}");
+        assert_eq!(c["directions"].as_array().unwrap().len(), 15, "{r}");
+        // A disagreement is a borderline label, in the record itself.
+        if c["agnostic_agrees"] == false {
+            assert_eq!(r["agnostic"]["borderline"], true, "{r}");
+        }
+    }
+    // The clear cases: lifting the top of the stack is safe in both engines; pulling the bottom
+    // of the stack sideways is unsafe in both.
+    let top = &records[2]["cross_check"]["directions"][0];
+    assert_eq!(
+        (top["direction"].as_str(), top["safe"].as_bool()),
+        (Some("UP"), Some(true))
+    );
+    assert_eq!(top["agrees"], true);
+    let bottom_rt = records[0]["cross_check"]["directions"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|o| o["direction"] == "RT")
+        .unwrap()
+        .clone();
+    assert_eq!(
+        (bottom_rt["safe"].as_bool(), bottom_rt["agrees"].as_bool()),
+        (Some(false), Some(true))
+    );
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
+    let agreement = &s["kinds"]["explicit"]["cross_check_directions"];
+    assert_eq!(agreement["compared"], 6 * 15, "{s}");
+}
+
+#[test]
+fn an_unknown_extraction_model_is_refused_naming_the_choices() {
+    let o = farm(&["label", "--quiet", "--extraction", "vrep"]);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("--extraction") && err.contains("gripper"),
+        "{err}"
+    );
+}

@@ -427,7 +427,7 @@ impl Job {
         let mut summary = Summary::default();
         for outcomes in self.outcomes.values() {
             for o in outcomes {
-                summary.add(o);
+                summary.add_with(o, &self.spec.generation.label);
                 if let SceneOutcome::Labelled {
                     scene, scenarios, ..
                 } = o

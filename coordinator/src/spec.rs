@@ -89,10 +89,25 @@ impl Default for TaskSettings {
     }
 }
 
+/// `[labels]`: the labelling choices a dataset is cited by (shorthands for
+/// `generation.label.*`).
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct LabelsSection {
+    /// `gripper`, `pull` or `kinematic` (docs/physics.md "Extraction models").
+    #[serde(default)]
+    extraction: Option<String>,
+    /// Cross-check the first N scenes of each (type, param) in MuJoCo physics.
+    #[serde(default)]
+    cross_check: Option<u32>,
+}
+
 /// The file as written.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct RawSpec {
+    #[serde(default)]
+    labels: Option<LabelsSection>,
     out: String,
     #[serde(default)]
     preset: Option<String>,
@@ -178,6 +193,21 @@ impl JobSpec {
         }
         if let Some(seed) = raw.seed {
             generation.seed = seed;
+        }
+        if let Some(labels) = &raw.labels {
+            if let Some(name) = &labels.extraction {
+                generation.label.extraction = farm_plan::config::ExtractionModel::from_name(name)
+                    .ok_or_else(|| {
+                    spec_err(
+                        path,
+                        "labels.extraction",
+                        format!("expected gripper, pull or kinematic, got {name:?}"),
+                    )
+                })?;
+            }
+            if let Some(n) = labels.cross_check {
+                generation.label.cross_check_scenes_per_param = n;
+            }
         }
         generation
             .validate()
@@ -414,6 +444,29 @@ mod tests {
     }
 
     #[test]
+    fn the_labels_section_names_the_extraction_model_and_the_cross_check() {
+        let s = JobSpec::parse(
+            "job.toml",
+            "out = \"/tmp/x\"\npreset = \"smoke\"\n[labels]\nextraction = \"pull\"\ncross_check = 3\n",
+        )
+        .unwrap();
+        let l = &s.generation.label;
+        assert_eq!(l.extraction, farm_plan::config::ExtractionModel::Pull);
+        assert_eq!(l.cross_check_scenes_per_param, 3);
+        // Stored and rebuilt through the full TOML, as the coordinator's state store does.
+        let again = JobSpec::parse("again", &s.to_toml().unwrap()).unwrap();
+        assert_eq!(again, s);
+        // The choice reaches every shard's metadata and the manifest.
+        let json = farm_plan::dataset::spec_json(&s.generation).unwrap();
+        let meta = farm_plan::dataset::shard_metadata(&json, farm_plan::split::Split::Train);
+        assert_eq!(meta["extraction_model"], "pull");
+        assert_eq!(
+            farm_plan::dataset::extraction_model(&json),
+            farm_plan::config::ExtractionModel::Pull
+        );
+    }
+
+    #[test]
     fn bad_specs_name_the_field() {
         let cases = [
             ("out = \"x\"\nbogus = 1\n", "bogus"),
@@ -448,6 +501,15 @@ mod tests {
                 "generation.tower.params",
             ),
             ("out = [", "<toml>"),
+            (
+                "out = \"x\"\n[labels]\nextraction = \"vrep\"\n",
+                "labels.extraction",
+            ),
+            ("out = \"x\"\n[labels]\nreferee = 1\n", "labels.referee"),
+            (
+                "out = \"x\"\n[labels]\ncross_check = 999999999\n",
+                "cross_check_scenes_per_param",
+            ),
         ];
         for (text, field) in cases {
             let e = err(text);

@@ -55,6 +55,10 @@ pub struct Manifest {
     pub generator_version: String,
     /// Scenario schema version.
     pub schema_version: u32,
+    /// The extraction model behind the directional labels (`gripper`, `pull`, `kinematic`);
+    /// manifests written before the models were named used `gripper`.
+    #[serde(default = "default_extraction_model")]
+    pub extraction_model: String,
     /// The job spec, as JSON.
     pub job_spec: serde_json::Value,
     /// Splits by name (`train`, `val`, `test`).
@@ -70,6 +74,10 @@ pub struct Manifest {
     /// Tasks the job gave up on (quarantined), with why; empty for a complete dataset.
     #[serde(default)]
     pub quarantined: Vec<String>,
+}
+
+fn default_extraction_model() -> String {
+    "gripper".into()
 }
 
 impl Manifest {
@@ -195,6 +203,7 @@ mod tests {
         Manifest {
             format_version: FORMAT_VERSION,
             generator_version: "0".into(),
+            extraction_model: "gripper".into(),
             schema_version: 1,
             job_spec: serde_json::Value::Null,
             splits: BTreeMap::from([(

@@ -6,6 +6,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::{PlanError, Result};
+pub use farm_schemas::ExtractionModel;
 use farm_schemas::Friction;
 
 /// Rapier world settings shared by settling, deletion and extraction.
@@ -116,6 +117,17 @@ pub struct LabelConfig {
     pub frictions: [f64; 3],
     /// Which scenarios get skill-specific labels.
     pub skill_mode: SkillMode,
+    /// How an extraction is simulated (job spec `[labels] extraction`).
+    pub extraction: ExtractionModel,
+    /// A label is borderline when its deciding magnitude lies within this factor of its
+    /// threshold (between threshold / r and threshold × r). 2: the hand-built safe cases stay
+    /// below 0.5× (extraction ≤ 2.3 mm, full-tower deletions ≤ 1.62 mm, against 5 mm) and the
+    /// unsafe ones above 2× (deletion ≥ 3×, extraction ≥ 200 mm), so no case of the test suite
+    /// is borderline.
+    pub borderline_ratio: f64,
+    /// Cross-check every scenario of the first N scenes of each (type, param) in MuJoCo
+    /// physics (job spec `[labels] cross_check`, `farm label --cross-check N`); 0 = off.
+    pub cross_check_scenes_per_param: u32,
 }
 
 impl Default for LabelConfig {
@@ -129,6 +141,9 @@ impl Default for LabelConfig {
             extraction_threshold_m: 0.005,
             frictions: [0.2, 0.5, 0.8],
             skill_mode: SkillMode::Off,
+            extraction: ExtractionModel::default(),
+            borderline_ratio: 2.0,
+            cross_check_scenes_per_param: 0,
         }
     }
 }
@@ -141,6 +156,12 @@ impl LabelConfig {
             Friction::Medium => self.frictions[1],
             Friction::High => self.frictions[2],
         }
+    }
+
+    /// Whether a magnitude is within the borderline band of its threshold.
+    pub fn is_borderline(&self, value: f64, threshold: f64) -> bool {
+        let r = self.borderline_ratio;
+        value >= threshold / r && value <= threshold * r
     }
 
     /// Time to cover the extraction distance from rest at the configured acceleration (s).
@@ -166,6 +187,21 @@ impl LabelConfig {
                     format!("expected a friction coefficient >= 0, got {f}"),
                 ));
             }
+        }
+        if !(self.borderline_ratio.is_finite() && (1.0..=100.0).contains(&self.borderline_ratio)) {
+            return Err(PlanError::config(
+                "label.borderline_ratio",
+                format!("expected 1..=100, got {}", self.borderline_ratio),
+            ));
+        }
+        if self.cross_check_scenes_per_param > 100_000 {
+            return Err(PlanError::config(
+                "label.cross_check_scenes_per_param",
+                format!(
+                    "expected at most 100000 scenes per param, got {}",
+                    self.cross_check_scenes_per_param
+                ),
+            ));
         }
         if self.extraction_duration_s() > 30.0 {
             return Err(PlanError::config(

@@ -185,7 +185,24 @@ pub fn shard_metadata(spec_json: &str, split: Split) -> BTreeMap<String, String>
             farm_schemas::SCHEMA_VERSION.to_string(),
         ),
         ("split".to_string(), split.as_str().to_string()),
+        (
+            "extraction_model".to_string(),
+            extraction_model(spec_json).as_str().to_string(),
+        ),
     ])
+}
+
+/// The extraction model a job spec (as JSON) names; specs from before the models were named
+/// used today's `gripper`.
+pub fn extraction_model(spec_json: &str) -> farm_schemas::ExtractionModel {
+    serde_json::from_str::<serde_json::Value>(spec_json)
+        .ok()
+        .and_then(|v| {
+            v.pointer("/label/extraction")
+                .and_then(|m| m.as_str())
+                .and_then(farm_schemas::ExtractionModel::from_name)
+        })
+        .unwrap_or_default()
 }
 
 /// The temporary name a shard is written under before it is published.

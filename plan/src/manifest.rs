@@ -19,6 +19,7 @@ pub fn assemble(
     Manifest {
         format_version: FORMAT_VERSION,
         generator_version: crate::GENERATOR_VERSION.into(),
+        extraction_model: crate::dataset::extraction_model(spec_json).as_str().into(),
         schema_version: farm_schemas::SCHEMA_VERSION,
         job_spec: serde_json::from_str(spec_json)
             .unwrap_or_else(|_| serde_json::Value::String(spec_json.to_string())),

@@ -229,4 +229,9 @@ impl GenSpec {
     pub fn skill_selected(&self, key: SceneKey) -> bool {
         self.skill_scenes_per_param.is_none_or(|n| key.ordinal < n)
     }
+
+    /// Whether a scene's scenarios are cross-checked in MuJoCo physics.
+    pub fn cross_check_selected(&self, key: SceneKey) -> bool {
+        key.ordinal < self.label.cross_check_scenes_per_param
+    }
 }

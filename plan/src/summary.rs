@@ -25,6 +25,55 @@ pub struct KindStats {
     pub safe_by_friction: BTreeMap<String, [u64; 3]>,
     /// Per direction: sum of continuous labels (divide by `skill_scenarios` for the mean).
     pub continuous_sum: BTreeMap<String, f64>,
+    /// Labels marked borderline (deletion labels and directional outcomes).
+    #[serde(default)]
+    pub borderline: u64,
+    /// Agreement with the referee engine, deletion labels.
+    #[serde(default, skip_serializing_if = "Agreement::is_empty")]
+    pub cross_check_deletion: Agreement,
+    /// Agreement with the referee engine, directional (direction, friction) outcomes.
+    #[serde(default, skip_serializing_if = "Agreement::is_empty")]
+    pub cross_check_directions: Agreement,
+}
+
+/// How often the referee engine agreed, overall and outside the borderline band (labels whose
+/// deciding magnitude, in either engine, is not within the band of its threshold).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct Agreement {
+    /// Labels compared.
+    pub compared: u64,
+    /// Of which both engines agreed.
+    pub agreed: u64,
+    /// Labels outside the band.
+    pub clear: u64,
+    /// Of which both engines agreed.
+    pub clear_agreed: u64,
+}
+
+impl Agreement {
+    /// Nothing compared.
+    pub fn is_empty(&self) -> bool {
+        self.compared == 0
+    }
+
+    /// Counts one comparison.
+    pub fn add(&mut self, agreed: bool, clear: bool) {
+        self.compared += 1;
+        self.agreed += u64::from(agreed);
+        self.clear += u64::from(clear);
+        self.clear_agreed += u64::from(agreed && clear);
+    }
+
+    /// "98.1 % of 1 234 (99.5 % of 1 100 outside the band)".
+    pub fn describe(&self) -> String {
+        format!(
+            "{:.1} % of {} ({:.1} % of {} outside the band)",
+            100.0 * ratio(self.agreed, self.compared),
+            self.compared,
+            100.0 * ratio(self.clear_agreed, self.clear),
+            self.clear
+        )
+    }
 }
 
 impl KindStats {
@@ -65,8 +114,13 @@ pub struct Summary {
 }
 
 impl Summary {
-    /// Adds one scene's outcome.
+    /// Adds one scene's outcome, with the default label settings' borderline band.
     pub fn add(&mut self, outcome: &SceneOutcome) {
+        self.add_with(outcome, &crate::config::LabelConfig::default());
+    }
+
+    /// Adds one scene's outcome; `label` gives the thresholds and the borderline band.
+    pub fn add_with(&mut self, outcome: &SceneOutcome, label: &crate::config::LabelConfig) {
         let kind = outcome.key().kind;
         let k = self.kinds.entry(kind.as_str().to_string()).or_default();
         k.scenes += 1;
@@ -78,6 +132,47 @@ impl Summary {
                 for s in scenarios {
                     k.scenarios += 1;
                     k.stable += u64::from(s.agnostic.stable);
+                    k.borderline += u64::from(s.agnostic.borderline);
+                    k.borderline += s
+                        .skill
+                        .iter()
+                        .flat_map(|sk| &sk.directions)
+                        .flat_map(|d| &d.outcomes)
+                        .filter(|o| o.borderline)
+                        .count() as u64;
+                    if let Some(c) = &s.cross_check {
+                        let clear = |ours: f64, theirs: f64, t: f64| {
+                            !label.is_borderline(ours, t) && !label.is_borderline(theirs, t)
+                        };
+                        let ours = (s.agnostic.max_corner_displacement_m
+                            / label.displacement_threshold_m)
+                            .max(s.agnostic.peak_dv_mps / label.velocity_threshold_mps);
+                        k.cross_check_deletion.add(
+                            c.agnostic_agrees,
+                            clear(
+                                ours,
+                                c.agnostic_max_displacement_m / label.displacement_threshold_m,
+                                1.0,
+                            ),
+                        );
+                        for r in &c.directions {
+                            let mine = s
+                                .skill
+                                .as_ref()
+                                .and_then(|sk| sk.get(r.direction))
+                                .and_then(|d| d.outcomes.iter().find(|o| o.friction == r.friction));
+                            if let Some(o) = mine {
+                                k.cross_check_directions.add(
+                                    r.agrees,
+                                    clear(
+                                        o.max_displacement_m,
+                                        r.max_displacement_m,
+                                        label.extraction_threshold_m,
+                                    ),
+                                );
+                            }
+                        }
+                    }
                     let Some(skill) = &s.skill else { continue };
                     k.skill_scenarios += 1;
                     for d in &skill.directions {
@@ -131,6 +226,23 @@ impl Summary {
             out.push('\n');
             for (reason, n) in &k.rejected {
                 let _ = writeln!(out, "          rejected {n} × {reason}");
+            }
+            if k.borderline > 0 {
+                let _ = writeln!(out, "          {} borderline labels", k.borderline);
+            }
+            if !k.cross_check_deletion.is_empty() {
+                let _ = writeln!(
+                    out,
+                    "          referee agrees: deletion {}",
+                    k.cross_check_deletion.describe()
+                );
+            }
+            if !k.cross_check_directions.is_empty() {
+                let _ = writeln!(
+                    out,
+                    "          referee agrees: directions {}",
+                    k.cross_check_directions.describe()
+                );
             }
         }
         let rate = if self.elapsed_s > 0.0 {

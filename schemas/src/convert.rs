@@ -3,8 +3,8 @@
 
 use crate::error::{Result, SchemaError};
 use crate::label::{
-    AgnosticLabel, Direction, DirectionLabel, ExtractionOutcome, Friction, ScenarioLabel,
-    SkillLabels,
+    AgnosticLabel, CrossCheck, CrossCheckOutcome, Direction, DirectionLabel, ExtractionModel,
+    ExtractionOutcome, Friction, ScenarioLabel, SkillLabels,
 };
 use crate::pb::farm as pb;
 use crate::scene::{Block, Scene, SceneKind};
@@ -64,6 +64,7 @@ pub fn scenario_to_pb(label: &ScenarioLabel, scene: &Scene) -> pb::Scenario {
             max_corner_displacement_m: label.agnostic.max_corner_displacement_m,
             peak_dv_mps: label.agnostic.peak_dv_mps,
             effect: label.agnostic.effect.clone(),
+            borderline: label.agnostic.borderline,
         }),
         directions: label
             .skill
@@ -80,12 +81,59 @@ pub fn scenario_to_pb(label: &ScenarioLabel, scene: &Scene) -> pb::Scenario {
                         safe: o.safe,
                         max_displacement_m: o.max_displacement_m,
                         effect: o.effect.clone(),
+                        borderline: o.borderline,
                     })
                     .collect(),
                 continuous: d.continuous,
             })
             .collect(),
+        extraction: model_to_pb(label.extraction) as i32,
+        cross_check: label.cross_check.as_ref().map(|c| pb::CrossCheck {
+            engine: c.engine.clone(),
+            agnostic_stable: c.agnostic_stable,
+            agnostic_max_displacement_m: c.agnostic_max_displacement_m,
+            agnostic_agrees: c.agnostic_agrees,
+            directions: c
+                .directions
+                .iter()
+                .map(|o| pb::CrossCheckOutcome {
+                    direction: direction_to_pb(o.direction) as i32,
+                    friction: friction_to_pb(o.friction) as i32,
+                    safe: o.safe,
+                    max_displacement_m: o.max_displacement_m,
+                    agrees: o.agrees,
+                })
+                .collect(),
+        }),
         ..Default::default()
+    }
+}
+
+fn model_to_pb(m: ExtractionModel) -> pb::ExtractionModel {
+    match m {
+        ExtractionModel::Gripper => pb::ExtractionModel::Gripper,
+        ExtractionModel::Pull => pb::ExtractionModel::Pull,
+        ExtractionModel::Kinematic => pb::ExtractionModel::Kinematic,
+    }
+}
+
+fn direction_from_pb(source: &str, field: &str, v: i32) -> Result<Direction> {
+    match pb::Direction::try_from(v) {
+        Ok(pb::Direction::Up) => Ok(Direction::Up),
+        Ok(pb::Direction::Fw) => Ok(Direction::Fw),
+        Ok(pb::Direction::Bk) => Ok(Direction::Bk),
+        Ok(pb::Direction::Lf) => Ok(Direction::Lf),
+        Ok(pb::Direction::Rt) => Ok(Direction::Rt),
+        _ => Err(bad(source, field, format!("unknown direction {v}"))),
+    }
+}
+
+fn friction_from_pb(source: &str, field: &str, v: i32) -> Result<Friction> {
+    match pb::Friction::try_from(v) {
+        Ok(pb::Friction::Low) => Ok(Friction::Low),
+        Ok(pb::Friction::Medium) => Ok(Friction::Medium),
+        Ok(pb::Friction::High) => Ok(Friction::High),
+        _ => Err(bad(source, field, format!("unknown friction {v}"))),
     }
 }
 
@@ -142,40 +190,22 @@ pub fn scenario_from_pb(source: &str, m: &pb::Scenario) -> Result<(ScenarioLabel
         .ok_or_else(|| bad(source, "agnostic", "missing".into()))?;
     let mut directions = Vec::with_capacity(m.directions.len());
     for (i, d) in m.directions.iter().enumerate() {
-        let direction = match pb::Direction::try_from(d.direction) {
-            Ok(pb::Direction::Up) => Direction::Up,
-            Ok(pb::Direction::Fw) => Direction::Fw,
-            Ok(pb::Direction::Bk) => Direction::Bk,
-            Ok(pb::Direction::Lf) => Direction::Lf,
-            Ok(pb::Direction::Rt) => Direction::Rt,
-            _ => {
-                return Err(bad(
-                    source,
-                    &format!("directions[{i}].direction"),
-                    format!("unknown direction {}", d.direction),
-                ))
-            }
-        };
+        let direction =
+            direction_from_pb(source, &format!("directions[{i}].direction"), d.direction)?;
         let mut outcomes = Vec::with_capacity(d.outcomes.len());
         for (j, o) in d.outcomes.iter().enumerate() {
-            let friction = match pb::Friction::try_from(o.friction) {
-                Ok(pb::Friction::Low) => Friction::Low,
-                Ok(pb::Friction::Medium) => Friction::Medium,
-                Ok(pb::Friction::High) => Friction::High,
-                _ => {
-                    return Err(bad(
-                        source,
-                        &format!("directions[{i}].outcomes[{j}].friction"),
-                        format!("unknown friction {}", o.friction),
-                    ))
-                }
-            };
+            let friction = friction_from_pb(
+                source,
+                &format!("directions[{i}].outcomes[{j}].friction"),
+                o.friction,
+            )?;
             outcomes.push(ExtractionOutcome {
                 friction,
                 mu: o.mu,
                 safe: o.safe,
                 max_displacement_m: o.max_displacement_m,
                 effect: o.effect.clone(),
+                borderline: o.borderline,
             });
         }
         directions.push(DirectionLabel {
@@ -199,8 +229,54 @@ pub fn scenario_from_pb(source: &str, m: &pb::Scenario) -> Result<(ScenarioLabel
             max_corner_displacement_m: a.max_corner_displacement_m,
             peak_dv_mps: a.peak_dv_mps,
             effect: a.effect.clone(),
+            borderline: a.borderline,
         },
         skill: (!directions.is_empty()).then_some(SkillLabels { directions }),
+        extraction: match pb::ExtractionModel::try_from(m.extraction) {
+            // Shards written before the models were named used today's gripper.
+            Ok(pb::ExtractionModel::Gripper | pb::ExtractionModel::Unspecified) => {
+                ExtractionModel::Gripper
+            }
+            Ok(pb::ExtractionModel::Pull) => ExtractionModel::Pull,
+            Ok(pb::ExtractionModel::Kinematic) => ExtractionModel::Kinematic,
+            Err(_) => {
+                return Err(bad(
+                    source,
+                    "extraction",
+                    format!("unknown extraction model {}", m.extraction),
+                ))
+            }
+        },
+        cross_check: match &m.cross_check {
+            None => None,
+            Some(c) => {
+                let mut directions = Vec::with_capacity(c.directions.len());
+                for (i, o) in c.directions.iter().enumerate() {
+                    directions.push(CrossCheckOutcome {
+                        direction: direction_from_pb(
+                            source,
+                            &format!("cross_check.directions[{i}].direction"),
+                            o.direction,
+                        )?,
+                        friction: friction_from_pb(
+                            source,
+                            &format!("cross_check.directions[{i}].friction"),
+                            o.friction,
+                        )?,
+                        safe: o.safe,
+                        max_displacement_m: o.max_displacement_m,
+                        agrees: o.agrees,
+                    });
+                }
+                Some(CrossCheck {
+                    engine: c.engine.clone(),
+                    agnostic_stable: c.agnostic_stable,
+                    agnostic_max_displacement_m: c.agnostic_max_displacement_m,
+                    agnostic_agrees: c.agnostic_agrees,
+                    directions,
+                })
+            }
+        },
     };
     if label.target as usize >= blocks.len() {
         return Err(bad(
@@ -255,6 +331,7 @@ mod tests {
                 max_corner_displacement_m: 0.015,
                 peak_dv_mps: 0.2,
                 effect: vec![1],
+                borderline: true,
             },
             skill: Some(SkillLabels {
                 directions: Direction::ALL
@@ -269,11 +346,26 @@ mod tests {
                                 safe: friction == Friction::Low,
                                 max_displacement_m: 0.01,
                                 effect: vec![1],
+                                borderline: friction == Friction::Medium,
                             })
                             .collect(),
                         continuous: 1.0 / 3.0,
                     })
                     .collect(),
+            }),
+            extraction: ExtractionModel::Pull,
+            cross_check: Some(CrossCheck {
+                engine: "mujoco test".into(),
+                agnostic_stable: true,
+                agnostic_max_displacement_m: 0.001,
+                agnostic_agrees: false,
+                directions: vec![CrossCheckOutcome {
+                    direction: Direction::Lf,
+                    friction: Friction::High,
+                    safe: false,
+                    max_displacement_m: 0.02,
+                    agrees: true,
+                }],
             }),
         };
         let bytes = scenario_to_pb(&label, &scene).encode_to_vec();

@@ -83,6 +83,81 @@ impl Friction {
     }
 }
 
+/// How "extract the target along a direction" is simulated: a named choice recorded in every
+/// label record, shard and manifest, because the directional labels depend on it (docs/physics.md
+/// measures each against the thesis and against MuJoCo).
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Default, Serialize, Deserialize,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum ExtractionModel {
+    /// A gripper: the target's orientation held (spin damped), moved along the axis, free
+    /// across it; gravity cancelled once it touches nothing.
+    #[default]
+    Gripper,
+    /// A hook or string: only the motion along the axis is imposed; rotation and the other axes
+    /// are free and gravity stays on, so the target may tip.
+    Pull,
+    /// The target driven as an infinite-mass body along the axis, as a V-REP script moving a
+    /// shape would (the thesis' likely semantics).
+    Kinematic,
+}
+
+impl ExtractionModel {
+    /// Every model, in canonical order.
+    pub const ALL: [ExtractionModel; 3] = [
+        ExtractionModel::Gripper,
+        ExtractionModel::Pull,
+        ExtractionModel::Kinematic,
+    ];
+
+    /// The name used in specs, records and metadata.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            ExtractionModel::Gripper => "gripper",
+            ExtractionModel::Pull => "pull",
+            ExtractionModel::Kinematic => "kinematic",
+        }
+    }
+
+    /// Looks a model up by name.
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|m| m.as_str() == name)
+    }
+}
+
+/// What the second physics engine (MuJoCo) said about a cross-checked scenario.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CrossCheck {
+    /// The referee engine and version (`mujoco 3.3.0`).
+    pub engine: String,
+    /// The referee's deletion label.
+    pub agnostic_stable: bool,
+    /// Its largest corner displacement of another block on deletion (m).
+    pub agnostic_max_displacement_m: f64,
+    /// Whether it agrees with the record's deletion label.
+    pub agnostic_agrees: bool,
+    /// The referee's directional outcomes, in the record's (direction, friction) order; empty
+    /// when the record has none.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub directions: Vec<CrossCheckOutcome>,
+}
+
+/// The referee's verdict on one (direction, friction).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CrossCheckOutcome {
+    /// Direction pulled.
+    pub direction: Direction,
+    /// Friction setting.
+    pub friction: Friction,
+    /// The referee's label.
+    pub safe: bool,
+    /// Its largest final displacement of another block (m).
+    pub max_displacement_m: f64,
+    /// Whether it agrees with the record's label.
+    pub agrees: bool,
+}
+
 /// Skill-agnostic label: what happens when the target is deleted (thesis §4.1.2).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct AgnosticLabel {
@@ -94,6 +169,10 @@ pub struct AgnosticLabel {
     pub peak_dv_mps: f64,
     /// Indices of the blocks that moved beyond a threshold: the effect mask's ground truth.
     pub effect: Vec<u32>,
+    /// The deciding magnitude lies within the borderline band of its threshold, or the
+    /// referee engine disagrees: trainers may weight or drop the label.
+    #[serde(default)]
+    pub borderline: bool,
 }
 
 /// Outcome of one extraction (direction × friction).
@@ -109,6 +188,10 @@ pub struct ExtractionOutcome {
     pub max_displacement_m: f64,
     /// Indices of the blocks disturbed by the extraction.
     pub effect: Vec<u32>,
+    /// The displacement lies within the borderline band of the threshold, or the referee
+    /// engine disagrees.
+    #[serde(default)]
+    pub borderline: bool,
 }
 
 /// Skill-specific labels for one direction.
@@ -155,6 +238,12 @@ pub struct ScenarioLabel {
     /// Skill-specific labels, when computed for this scenario.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub skill: Option<SkillLabels>,
+    /// The extraction model behind `skill` (recorded even when `skill` is absent).
+    #[serde(default)]
+    pub extraction: ExtractionModel,
+    /// The second engine's verdict, for cross-checked scenarios.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cross_check: Option<CrossCheck>,
 }
 
 /// Why a scene was not labelled. Rejected scenes are counted and reported, never dropped silently.

@@ -15,8 +15,8 @@ pub mod scene_file;
 pub use error::{Result, SchemaError};
 pub use ids::{SceneId, SceneKey};
 pub use label::{
-    AgnosticLabel, Direction, DirectionLabel, ExtractionOutcome, Friction, RejectReason,
-    ScenarioLabel, SkillLabels,
+    AgnosticLabel, CrossCheck, CrossCheckOutcome, Direction, DirectionLabel, ExtractionModel,
+    ExtractionOutcome, Friction, RejectReason, ScenarioLabel, SkillLabels,
 };
 pub use scene::{Block, Scene, SceneKind, BLOCK_DENSITY, JENGA_BLOCK_SIZE};
 pub use scene_file::{parse_scene_file, SceneFile};

@@ -75,6 +75,7 @@ mod tests {
                 max_corner_displacement_m: 0.02,
                 peak_dv_mps: 0.3,
                 effect: vec![3, 4],
+                borderline: false,
             }),
             split: farm::Split::Val as i32,
             ..Default::default()

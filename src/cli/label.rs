@@ -58,6 +58,13 @@ pub struct LabelArgs {
     /// (the thesis preset uses 50, i.e. 200 scenes per type); `0` means every scene.
     #[arg(long, value_name = "N", requires = "skill_specific")]
     skill_scenes_per_param: Option<u32>,
+    /// How extractions are simulated (docs/physics.md "Extraction models").
+    #[arg(long, value_enum, value_name = "MODEL")]
+    extraction: Option<ExtractionArg>,
+    /// Cross-check every scenario of the first N scenes per type and parameter in MuJoCo
+    /// physics; prints the agreement and marks disagreeing labels borderline.
+    #[arg(long, value_name = "N")]
+    cross_check: Option<u32>,
     /// Write one JSON record per scenario here (written whole, then renamed into place).
     #[arg(long, value_name = "FILE")]
     out: Option<PathBuf>,
@@ -70,6 +77,27 @@ pub struct LabelArgs {
     /// No progress bar.
     #[arg(long)]
     quiet: bool,
+}
+
+/// `--extraction` choices: the named models of `farm_schemas::ExtractionModel`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ExtractionArg {
+    /// Orientation held, moved along the axis (the default).
+    Gripper,
+    /// Only the motion along the axis imposed; the target may tip.
+    Pull,
+    /// Driven as an infinite-mass body.
+    Kinematic,
+}
+
+impl From<ExtractionArg> for farm_schemas::ExtractionModel {
+    fn from(a: ExtractionArg) -> Self {
+        match a {
+            ExtractionArg::Gripper => farm_schemas::ExtractionModel::Gripper,
+            ExtractionArg::Pull => farm_schemas::ExtractionModel::Pull,
+            ExtractionArg::Kinematic => farm_schemas::ExtractionModel::Kinematic,
+        }
+    }
 }
 
 impl SceneArgs {
@@ -134,6 +162,13 @@ pub fn run(args: LabelArgs) -> anyhow::Result<()> {
         (true, false) => SkillMode::All,
         (true, true) => SkillMode::AgnosticStable,
     };
+    if let Some(m) = args.extraction {
+        spec.label.extraction = m.into();
+    }
+    if let Some(n) = args.cross_check {
+        spec.label.cross_check_scenes_per_param = n;
+    }
+    spec.validate()?;
     let threads = args
         .threads
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
@@ -157,7 +192,7 @@ pub fn run(args: LabelArgs) -> anyhow::Result<()> {
     let started = Instant::now();
     let mut summary = Summary::default();
     run_scenes(&spec, &sources, threads, |outcome| -> anyhow::Result<()> {
-        summary.add(&outcome);
+        summary.add_with(&outcome, &spec.label);
         if let Some(w) = writer.as_mut() {
             if let SceneOutcome::Labelled { scenarios, .. } = &outcome {
                 for s in scenarios {

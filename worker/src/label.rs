@@ -32,7 +32,12 @@ pub fn label_source(spec: &GenSpec, source: &SceneSource) -> SceneOutcome {
         SceneSource::Explicit(s) => s.clone(),
     };
     let skill = spec.skill_selected(scene.key);
-    label_scene(&scene, &spec.physics, &spec.label, skill)
+    let outcome = label_scene(&scene, &spec.physics, &spec.label, skill);
+    if spec.cross_check_selected(scene.key) {
+        crate::referee::cross_check_outcome(outcome, &spec.physics, &spec.label)
+    } else {
+        outcome
+    }
 }
 
 /// Settles `scene` and labels every scenario. `skill` turns on the directional labels (subject
@@ -84,6 +89,8 @@ pub fn label_scene(
             num_blocks: scene.blocks.len() as u32,
             agnostic,
             skill: skill_labels,
+            extraction: label.extraction,
+            cross_check: None,
         });
     }
     SceneOutcome::Labelled {
@@ -114,6 +121,7 @@ pub fn skill_labels(
                 mu,
                 safe: m.effect.is_empty(),
                 max_displacement_m: m.max_displacement_m,
+                borderline: label.is_borderline(m.max_displacement_m, label.extraction_threshold_m),
                 effect: m.effect,
             });
         }

@@ -9,6 +9,7 @@ pub mod error;
 pub mod failpoint;
 pub mod label;
 pub mod physics;
+pub mod referee;
 pub mod render;
 pub mod run;
 pub mod scenes;

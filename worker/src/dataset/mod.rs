@@ -65,7 +65,7 @@ pub fn label_all(spec: &GenSpec, threads: usize) -> Result<(LabelledScenes, Summ
     let mut summary = Summary::default();
     let mut scenes = LabelledScenes::new();
     run_scenes(spec, &sources, threads, |o| -> Result<()> {
-        summary.add(&o);
+        summary.add_with(&o, &spec.label);
         if let SceneOutcome::Labelled {
             scene, scenarios, ..
         } = o

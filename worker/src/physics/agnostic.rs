@@ -47,10 +47,16 @@ pub fn delete_and_measure(
         })
         .map(|(_, &i)| i as u32)
         .collect();
+    let max_disp = disp.iter().copied().fold(0.0, f64::max);
+    let peak_dv = dv.iter().copied().fold(0.0, f64::max);
+    // The deciding magnitude: stable exactly when it is ≤ 1.
+    let ratio =
+        (max_disp / label.displacement_threshold_m).max(peak_dv / label.velocity_threshold_mps);
     Some(AgnosticLabel {
         stable: effect.is_empty(),
-        max_corner_displacement_m: disp.iter().copied().fold(0.0, f64::max),
-        peak_dv_mps: dv.iter().copied().fold(0.0, f64::max),
+        max_corner_displacement_m: max_disp,
+        peak_dv_mps: peak_dv,
         effect,
+        borderline: label.is_borderline(ratio, 1.0),
     })
 }

@@ -3,7 +3,7 @@
 
 use rapier3d::prelude::*;
 
-use farm_schemas::Direction;
+use farm_schemas::{Direction, ExtractionModel};
 
 use super::settle::max_speeds;
 use super::world::{max_corner_distance, SimWorld};
@@ -34,24 +34,24 @@ fn motion_axis(direction: Direction) -> JointAxesMask {
     }
 }
 
-/// Moves `target` along `direction` under friction `mu` on a fork of the settled world.
+/// Moves `target` along `direction` under friction `mu` on a fork of the settled world, as
+/// `label.extraction` says ([`ExtractionModel`]):
 ///
-/// The target stays a dynamic body tied to a collider-less kinematic "hand" that follows
-/// x(t) = ½at² by a joint that locks only the motion axis: along the pull the robot is
-/// unstoppable (a pinned block lifts the tower above it), across it the block keeps its natural
-/// share of the load, and its spin is damped ([`TARGET_ANGULAR_DAMPING`]). While it touches
-/// anything it feels gravity, so it sits at its natural height; once it touches nothing its
-/// gravity is cancelled and its off-axis velocity zeroed, so a block pulled off a tower does not
-/// fall back onto it ("cancelling out all forces", thesis §3.2).
+/// - `gripper`: the target stays a dynamic body tied to a collider-less kinematic "hand" that
+///   follows x(t) = ½at² by a joint that locks only the motion axis: along the pull the robot is
+///   unstoppable (a pinned block lifts the tower above it), across it the block keeps its natural
+///   share of the load, and its spin is damped ([`TARGET_ANGULAR_DAMPING`]). While it touches
+///   anything it feels gravity, so it sits at its natural height; once it touches nothing its
+///   gravity is cancelled and its off-axis velocity zeroed, so a block pulled off a tower does
+///   not fall back onto it ("cancelling out all forces", thesis §3.2).
+/// - `pull`: the same joint, and nothing else: no extra damping, gravity always on. A block
+///   whose centre passes the edge of its support tips, as a block pulled by a string would.
+/// - `kinematic`: the target itself becomes a kinematic body following x(t), rotation fixed:
+///   infinite mass in the contact solve, as a V-REP script setting a shape's position.
 ///
-/// Known limit (docs/physics.md): at high friction (µ = 0.8) a lightly loaded layer — only the
-/// top layer above the pulled block — is still dragged 31–143 mm; at µ ≤ 0.5 it moves ≤ 2.3 mm.
-///
-/// Why not simpler (measured, docs/physics.md): a kinematic target, or one held on all six axes
-/// or on all rotations, acts as infinite mass in the contact solve and drags the layers above a
-/// block pulled along its own axis (26–220 mm); cancelling gravity from the start lifts the
-/// target off its neighbours' height and a 2-layer tower's top layer rides along (132 mm);
-/// without the damping a block pulled off a tower top tips over the edge and strikes it.
+/// Known limit of `gripper` (docs/physics.md): at high friction (µ = 0.8) a lightly loaded
+/// layer — only the top layer above the pulled block — is still dragged 31–143 mm; at µ ≤ 0.5 it
+/// moves ≤ 2.3 mm.
 ///
 /// Returns `None` if the simulation blew up.
 pub fn extract_and_measure(
@@ -63,6 +63,7 @@ pub fn extract_and_measure(
     label: &LabelConfig,
 ) -> Option<ExtractionMeasure> {
     debug_assert!(target < settled.len());
+    let model = label.extraction;
     let mut sim = settled.fork();
     sim.set_friction(mu);
     let others: Vec<usize> = (0..sim.len())
@@ -72,16 +73,32 @@ pub fn extract_and_measure(
 
     let handle = sim.bodies[target];
     let p0 = sim.pose(target);
-    sim.world.bodies[handle].set_angular_damping(TARGET_ANGULAR_DAMPING);
     let collider = sim.world.bodies[handle].colliders().first().copied();
-    // The hand has no rotation, so the joint frame is the world's axes; the target's frame is
-    // given relative to its own rotation so the two coincide at the start.
-    let hand = sim.world.insert_body(
-        RigidBodyBuilder::kinematic_position_based().pose(Pose::from_translation(p0.translation)),
-    );
-    let joint = GenericJointBuilder::new(motion_axis(direction))
-        .local_frame2(Pose::from_rotation(p0.rotation.inverse()));
-    sim.world.insert_impulse_joint(hand, handle, joint);
+    // The body the trajectory drives: a hand tied to the target, or the target itself.
+    let driven = match model {
+        ExtractionModel::Kinematic => {
+            let body = &mut sim.world.bodies[handle];
+            body.set_body_type(RigidBodyType::KinematicPositionBased, true);
+            body.set_linvel(Vector::ZERO, true);
+            body.set_angvel(Vector::ZERO, true);
+            handle
+        }
+        ExtractionModel::Gripper | ExtractionModel::Pull => {
+            if model == ExtractionModel::Gripper {
+                sim.world.bodies[handle].set_angular_damping(TARGET_ANGULAR_DAMPING);
+            }
+            // The hand has no rotation, so the joint frame is the world's axes; the target's
+            // frame is given relative to its own rotation so the two coincide at the start.
+            let hand = sim.world.insert_body(
+                RigidBodyBuilder::kinematic_position_based()
+                    .pose(Pose::from_translation(p0.translation)),
+            );
+            let joint = GenericJointBuilder::new(motion_axis(direction))
+                .local_frame2(Pose::from_rotation(p0.rotation.inverse()));
+            sim.world.insert_impulse_joint(hand, handle, joint);
+            hand
+        }
+    };
     sim.world.wake_up_all(true);
 
     let [dx, dy, dz] = direction.unit();
@@ -92,7 +109,7 @@ pub fn extract_and_measure(
     for k in 1..=steps {
         let t = k as f64 * dt;
         let s = (0.5 * label.extraction_accel_mps2 * t * t).min(label.extraction_distance_m);
-        if let Some(b) = sim.world.bodies.get_mut(hand) {
+        if let Some(b) = sim.world.bodies.get_mut(driven) {
             b.set_next_kinematic_translation(p0.translation + dir * s as f32);
         }
         sim.step();
@@ -100,7 +117,7 @@ pub fn extract_and_measure(
         if lin > physics.blow_up_speed_mps {
             return None;
         }
-        if !floating && k > 1 {
+        if model == ExtractionModel::Gripper && !floating && k > 1 {
             let touching = collider.is_some_and(|c| {
                 sim.world
                     .contact_pairs_with(c)

@@ -1,0 +1,375 @@
+//! The second engine: the same deletion and extraction experiments in MuJoCo physics, run on a
+//! sample of scenarios to check the Rapier labels (`farm label --cross-check N`, job spec
+//! `[labels] cross_check`). A disagreement marks the label borderline.
+
+pub mod mj;
+pub mod mjcf;
+
+use farm_schemas::{
+    CrossCheck, CrossCheckOutcome, Direction, ExtractionModel, ScenarioLabel, Scene,
+};
+
+use crate::config::{LabelConfig, PhysicsConfig};
+use crate::label::SceneOutcome;
+use mj::MjSim;
+
+/// How long the referee lets the Rapier-settled scene rest before any experiment (s): the two
+/// engines' contacts sit at slightly different depths.
+pub const SETTLE_S: f64 = 0.5;
+
+/// A scene the referee's own settle moved farther than this (m, max corner displacement) is not
+/// the scene Rapier labelled; it is reported as not comparable instead of cross-checked.
+pub const SETTLE_MAX_DRIFT_M: f64 = 0.002;
+
+/// The referee's measurements of one experiment.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Measure {
+    /// Largest corner displacement of any other block (m): the peak over the window for a
+    /// deletion, the final value for an extraction.
+    pub max_displacement_m: f64,
+    /// Largest change of any other block's linear speed (m/s, deletion only).
+    pub peak_dv_mps: f64,
+}
+
+/// One scene in MuJoCo, settled, ready for experiments.
+pub struct Referee {
+    sim: MjSim,
+    qpos: Vec<f64>,
+    qvel: Vec<f64>,
+    corners_local: Vec<[[f64; 3]; 8]>,
+    blow_up_speed: f64,
+    settle_drift_m: f64,
+}
+
+fn corners(size: [f64; 3]) -> [[f64; 3]; 8] {
+    let mut out = [[0.0; 3]; 8];
+    for (i, c) in out.iter_mut().enumerate() {
+        for (a, v) in c.iter_mut().enumerate() {
+            *v = if i & (1 << a) == 0 { -0.5 } else { 0.5 } * size[a];
+        }
+    }
+    out
+}
+
+fn max_distance(a: &[[f64; 3]; 8], b: &[[f64; 3]; 8]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(p, q)| {
+            ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt()
+        })
+        .fold(0.0, f64::max)
+}
+
+/// Why a scene could not be cross-checked.
+#[derive(Debug, Clone, PartialEq)]
+pub enum NotComparable {
+    /// The model did not compile (message).
+    Model(String),
+    /// The referee's settle moved the scene (m).
+    Drifted(f64),
+    /// Non-finite or absurd speeds.
+    BlowUp,
+}
+
+impl Referee {
+    /// Builds `scene` (settled poses) in MuJoCo and lets it rest for [`SETTLE_S`].
+    pub fn new(scene: &Scene, physics: &PhysicsConfig) -> Result<Self, NotComparable> {
+        let sim = MjSim::new(&mjcf::build(scene, physics), scene.blocks.len())
+            .map_err(NotComparable::Model)?;
+        let mut r = Referee {
+            qpos: sim.qpos().to_vec(),
+            qvel: sim.qvel().to_vec(),
+            sim,
+            corners_local: scene.blocks.iter().map(|b| corners(b.size)).collect(),
+            blow_up_speed: physics.blow_up_speed_mps,
+            settle_drift_m: 0.0,
+        };
+        let start: Vec<_> = (0..r.sim.blocks()).map(|k| r.corners(k)).collect();
+        for _ in 0..r.steps(SETTLE_S) {
+            r.sim.step();
+        }
+        if !r.calm() {
+            return Err(NotComparable::BlowUp);
+        }
+        let drift = (0..r.sim.blocks())
+            .map(|k| max_distance(&start[k], &r.corners(k)))
+            .fold(0.0, f64::max);
+        if drift > SETTLE_MAX_DRIFT_M {
+            return Err(NotComparable::Drifted(drift));
+        }
+        r.qpos = r.sim.qpos().to_vec();
+        r.qvel = vec![0.0; r.qvel.len()];
+        r.settle_drift_m = drift;
+        Ok(r)
+    }
+
+    /// How far the referee's own settle moved the scene (m, max corner displacement).
+    pub fn settle_drift_m(&self) -> f64 {
+        self.settle_drift_m
+    }
+
+    fn steps(&self, seconds: f64) -> usize {
+        (seconds / self.sim.timestep()).round().max(1.0) as usize
+    }
+
+    fn corners(&self, k: usize) -> [[f64; 3]; 8] {
+        let (p, r) = self.sim.pose(k);
+        self.corners_local[k].map(|c| {
+            [
+                p[0] + r[0] * c[0] + r[1] * c[1] + r[2] * c[2],
+                p[1] + r[3] * c[0] + r[4] * c[1] + r[5] * c[2],
+                p[2] + r[6] * c[0] + r[7] * c[1] + r[8] * c[2],
+            ]
+        })
+    }
+
+    fn linvel(&self, k: usize) -> [f64; 3] {
+        let v = &self.sim.qvel()[6 * k..6 * k + 3];
+        [v[0], v[1], v[2]]
+    }
+
+    fn calm(&self) -> bool {
+        self.sim
+            .qvel()
+            .iter()
+            .all(|v| v.is_finite() && v.abs() < self.blow_up_speed * 10.0)
+    }
+
+    /// Deletes `target` (its collisions off, held far below the table) and measures the others
+    /// over `label.agnostic_duration_s`, as the Rapier labeller does.
+    pub fn delete(&mut self, target: usize, label: &LabelConfig) -> Option<Measure> {
+        let n = self.sim.blocks();
+        self.sim.reset(&self.qpos.clone(), &self.qvel.clone());
+        self.sim.set_collides(target, false);
+        let others: Vec<usize> = (0..n).filter(|&k| k != target).collect();
+        let start: Vec<_> = others.iter().map(|&k| self.corners(k)).collect();
+        let mut disp = 0.0f64;
+        let mut dv = 0.0f64;
+        let mut ok = true;
+        for _ in 0..self.steps(label.agnostic_duration_s) {
+            self.park(target);
+            self.sim.step();
+            if !self.calm() {
+                ok = false;
+                break;
+            }
+            for (j, &k) in others.iter().enumerate() {
+                disp = disp.max(max_distance(&start[j], &self.corners(k)));
+                let v = self.linvel(k);
+                dv = dv.max((v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt());
+            }
+        }
+        self.sim.set_collides(target, true);
+        ok.then_some(Measure {
+            max_displacement_m: disp,
+            peak_dv_mps: dv,
+        })
+    }
+
+    /// Keeps a deleted block out of the way: far below the table, at rest.
+    fn park(&mut self, k: usize) {
+        let q = self.sim.qpos_mut();
+        q[7 * k..7 * k + 3].copy_from_slice(&[0.0, 0.0, -10.0]);
+        self.sim.qvel_mut()[6 * k..6 * k + 6].fill(0.0);
+    }
+
+    /// Extracts `target` along `direction` at friction `mu` under `label.extraction`, imposing
+    /// the motion by overwriting the driven coordinates before every step (an infinite-mass
+    /// drive on those coordinates; the others stay dynamic).
+    pub fn extract(
+        &mut self,
+        target: usize,
+        direction: Direction,
+        mu: f64,
+        label: &LabelConfig,
+        gravity: f64,
+    ) -> Option<Measure> {
+        let n = self.sim.blocks();
+        self.sim.reset(&self.qpos.clone(), &self.qvel.clone());
+        self.sim.set_friction(mu);
+        let others: Vec<usize> = (0..n).filter(|&k| k != target).collect();
+        let start: Vec<_> = others.iter().map(|&k| self.corners(k)).collect();
+        let u = direction.unit();
+        let axis = u.iter().position(|v| v.abs() > 0.5).unwrap_or(2);
+        let sign = u[axis];
+        let p0: [f64; 3] = {
+            let q = &self.qpos[7 * target..7 * target + 3];
+            [q[0], q[1], q[2]]
+        };
+        let q0: [f64; 4] = {
+            let q = &self.qpos[7 * target + 3..7 * target + 7];
+            [q[0], q[1], q[2], q[3]]
+        };
+        let dt = self.sim.timestep();
+        let a = label.extraction_accel_mps2;
+        let dist = label.extraction_distance_m;
+        let model = label.extraction;
+        let weight = self.sim.mass(target) * gravity;
+        let mut floating = false;
+        let mut ok = true;
+        for k in 0..self.steps(label.extraction_duration_s()) {
+            let t = k as f64 * dt;
+            let s = (0.5 * a * t * t).min(dist);
+            let v = if 0.5 * a * t * t < dist { a * t } else { 0.0 };
+            {
+                let q = self.sim.qpos_mut();
+                q[7 * target + axis] = p0[axis] + sign * s;
+                if model == ExtractionModel::Kinematic {
+                    q[7 * target + 3..7 * target + 7].copy_from_slice(&q0);
+                }
+                if model == ExtractionModel::Kinematic {
+                    for (j, p) in p0.iter().enumerate() {
+                        if j != axis {
+                            q[7 * target + j] = *p;
+                        }
+                    }
+                }
+            }
+            {
+                let qv = self.sim.qvel_mut();
+                let lin = 6 * target;
+                qv[lin + axis] = sign * v;
+                match model {
+                    // As the Rapier gripper: spin damped at TARGET_ANGULAR_DAMPING, not locked,
+                    // so loads on the target can equalise.
+                    ExtractionModel::Gripper => {
+                        let keep = (-crate::physics::TARGET_ANGULAR_DAMPING as f64 * dt).exp();
+                        qv[lin + 3..lin + 6].iter_mut().for_each(|w| *w *= keep);
+                    }
+                    ExtractionModel::Kinematic => qv[lin + 3..lin + 6].fill(0.0),
+                    ExtractionModel::Pull => {}
+                }
+                if model == ExtractionModel::Kinematic || floating {
+                    for j in 0..3 {
+                        if j != axis {
+                            qv[lin + j] = 0.0;
+                        }
+                    }
+                }
+            }
+            self.sim.step();
+            if !self.calm() {
+                ok = false;
+                break;
+            }
+            if model == ExtractionModel::Gripper && !floating && k > 0 && !self.sim.touching(target)
+            {
+                // As the Rapier gripper: once free of everything its weight is cancelled.
+                floating = true;
+                self.sim.set_force(target, [0.0, 0.0, weight]);
+            }
+        }
+        self.sim.set_force(target, [0.0; 3]);
+        let disp = others
+            .iter()
+            .enumerate()
+            .map(|(j, &k)| max_distance(&start[j], &self.corners(k)))
+            .fold(0.0, f64::max);
+        ok.then_some(Measure {
+            max_displacement_m: disp,
+            peak_dv_mps: 0.0,
+        })
+    }
+}
+
+/// The engine named in cross-check records.
+pub fn engine() -> String {
+    format!("mujoco {}", mj::version())
+}
+
+/// Cross-checks every scenario of a labelled scene in MuJoCo: fills `cross_check` and marks a
+/// label borderline where the engines disagree. A scene the referee cannot reproduce (its own
+/// settle moves it, or it blows up) is left without cross-check records.
+pub fn cross_check_outcome(
+    outcome: SceneOutcome,
+    physics: &PhysicsConfig,
+    label: &LabelConfig,
+) -> SceneOutcome {
+    let SceneOutcome::Labelled {
+        scene,
+        settle_steps,
+        mut scenarios,
+    } = outcome
+    else {
+        return outcome;
+    };
+    match Referee::new(&scene, physics) {
+        Ok(mut referee) => {
+            let engine = engine();
+            for s in &mut scenarios {
+                if let Some(c) = check_scenario(&mut referee, s, physics, label, &engine) {
+                    apply(s, c);
+                }
+            }
+        }
+        Err(why) => {
+            tracing::debug!(
+                scene = scene.id.0,
+                ?why,
+                "referee cannot reproduce the scene"
+            );
+        }
+    }
+    SceneOutcome::Labelled {
+        scene,
+        settle_steps,
+        scenarios,
+    }
+}
+
+/// The referee's verdicts for one scenario; `None` when an experiment blew up.
+pub fn check_scenario(
+    referee: &mut Referee,
+    s: &ScenarioLabel,
+    physics: &PhysicsConfig,
+    label: &LabelConfig,
+    engine: &str,
+) -> Option<CrossCheck> {
+    let target = s.target as usize;
+    let del = referee.delete(target, label)?;
+    let stable = del.max_displacement_m <= label.displacement_threshold_m
+        && del.peak_dv_mps <= label.velocity_threshold_mps;
+    let mut directions = Vec::new();
+    if let Some(skill) = &s.skill {
+        for d in &skill.directions {
+            for o in &d.outcomes {
+                let m = referee.extract(target, d.direction, o.mu, label, physics.gravity_mps2)?;
+                let safe = m.max_displacement_m <= label.extraction_threshold_m;
+                directions.push(CrossCheckOutcome {
+                    direction: d.direction,
+                    friction: o.friction,
+                    safe,
+                    max_displacement_m: m.max_displacement_m,
+                    agrees: safe == o.safe,
+                });
+            }
+        }
+    }
+    Some(CrossCheck {
+        engine: engine.to_string(),
+        agnostic_stable: stable,
+        agnostic_max_displacement_m: del.max_displacement_m,
+        agnostic_agrees: stable == s.agnostic.stable,
+        directions,
+    })
+}
+
+/// Records a cross-check in its scenario: a disagreement makes the label borderline.
+pub fn apply(s: &mut ScenarioLabel, c: CrossCheck) {
+    if !c.agnostic_agrees {
+        s.agnostic.borderline = true;
+    }
+    if let Some(skill) = &mut s.skill {
+        for d in &mut skill.directions {
+            for o in &mut d.outcomes {
+                if c.directions
+                    .iter()
+                    .any(|r| r.direction == d.direction && r.friction == o.friction && !r.agrees)
+                {
+                    o.borderline = true;
+                }
+            }
+        }
+    }
+    s.cross_check = Some(c);
+}

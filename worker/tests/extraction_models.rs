@@ -1,0 +1,177 @@
+//! The hand-built directional cases under each named extraction model, in Rapier (the
+//! labeller) and in the MuJoCo referee, each asserted with its margin: a safe case at most half
+//! the threshold, an unsafe one at least twice it (outside the borderline band).
+
+mod common;
+
+use common::{block_index, scene, tower};
+use farm_schemas::{Direction, ExtractionModel, Scene, SceneKind, JENGA_BLOCK_SIZE};
+use farm_worker::physics::{extract_and_measure, settle, SimWorld};
+use farm_worker::referee::Referee;
+use farm_worker::scenes::block;
+use farm_worker::{LabelConfig, PhysicsConfig};
+
+fn stack(n: usize) -> Scene {
+    let h = JENGA_BLOCK_SIZE[2];
+    let blocks = (0..n)
+        .map(|k| {
+            block(
+                JENGA_BLOCK_SIZE,
+                [0.0, 0.0, h * (k as f64 + 0.5)],
+                [1.0, 0.0, 0.0, 0.0],
+            )
+        })
+        .collect();
+    scene(SceneKind::Tower, blocks)
+}
+
+/// Largest displacement of another block (m) per friction, in (Rapier, MuJoCo).
+fn measure(s: &Scene, target: usize, d: Direction, model: ExtractionModel) -> Vec<(f64, f64, f64)> {
+    let p = PhysicsConfig::default();
+    let l = LabelConfig {
+        extraction: model,
+        ..LabelConfig::default()
+    };
+    let mut sim = SimWorld::build(s, &p);
+    settle(&mut sim, &p);
+    let settled = Scene {
+        blocks: sim.blocks_at_current_pose(&s.blocks),
+        ..s.clone()
+    };
+    let mut referee = Referee::new(&settled, &p).expect("the referee reproduces the scene");
+    l.frictions
+        .iter()
+        .map(|&mu| {
+            let ours = extract_and_measure(&sim, target, d, mu, &p, &l).expect("no blow-up");
+            let theirs = referee
+                .extract(target, d, mu, &l, p.gravity_mps2)
+                .expect("no blow-up");
+            (mu, ours.max_displacement_m, theirs.max_displacement_m)
+        })
+        .collect()
+}
+
+const SAFE_MAX_M: f64 = 0.0025;
+const UNSAFE_MIN_M: f64 = 0.010;
+
+#[test]
+fn every_model_lifts_the_top_block_safely_in_both_engines() {
+    for model in ExtractionModel::ALL {
+        for (mu, ours, theirs) in measure(&stack(3), 2, Direction::Up, model) {
+            assert!(ours <= SAFE_MAX_M, "{model:?} µ {mu}: rapier {ours}");
+            assert!(theirs <= SAFE_MAX_M, "{model:?} µ {mu}: mujoco {theirs}");
+        }
+    }
+}
+
+#[test]
+fn every_model_disturbs_the_bottom_of_a_two_block_tower_pulled_sideways() {
+    for model in ExtractionModel::ALL {
+        for (mu, ours, theirs) in measure(&stack(2), 0, Direction::Rt, model) {
+            assert!(ours >= UNSAFE_MIN_M, "{model:?} µ {mu}: rapier {ours}");
+            assert!(theirs >= UNSAFE_MIN_M, "{model:?} µ {mu}: mujoco {theirs}");
+        }
+    }
+}
+
+#[test]
+fn every_model_disturbs_a_loaded_middle_block_pushed_sideways() {
+    // Layer 3 of 8 runs along y (odd layers do): RT pushes it into its neighbours.
+    let patterns = [0b111; 8];
+    let target = block_index(&patterns, 3, 1);
+    for model in ExtractionModel::ALL {
+        for (mu, ours, theirs) in measure(&tower(&patterns), target, Direction::Rt, model) {
+            assert!(ours >= UNSAFE_MIN_M, "{model:?} µ {mu}: rapier {ours}");
+            assert!(theirs >= UNSAFE_MIN_M, "{model:?} µ {mu}: mujoco {theirs}");
+        }
+    }
+}
+
+#[test]
+fn gripper_and_pull_slide_a_loaded_middle_block_out_along_its_axis() {
+    let patterns = [0b111; 8];
+    let target = block_index(&patterns, 3, 1);
+    for model in [ExtractionModel::Gripper, ExtractionModel::Pull] {
+        let low = measure(&tower(&patterns), target, Direction::Fw, model)[0];
+        assert_eq!(low.0, 0.2);
+        assert!(low.1 <= SAFE_MAX_M, "{model:?}: rapier {}", low.1);
+        // The referee agrees on the label (≤ 5 mm), inside the band (2.5–4.8 mm measured).
+        assert!(low.2 <= 0.005, "{model:?}: mujoco {}", low.2);
+    }
+}
+
+#[test]
+fn a_kinematic_target_drags_the_loaded_layers_above_in_rapier() {
+    // The artefact that made `gripper` the labeller's model: an infinite-mass target pulled
+    // along its axis at µ ≥ 0.5 carries the 4 layers above with it.
+    let patterns = [0b111; 8];
+    let target = block_index(&patterns, 3, 1);
+    let m = measure(
+        &tower(&patterns),
+        target,
+        Direction::Fw,
+        ExtractionModel::Kinematic,
+    );
+    assert!(m[1].1 >= UNSAFE_MIN_M, "µ 0.5: rapier {}", m[1].1);
+    assert!(m[2].1 >= UNSAFE_MIN_M, "µ 0.8: rapier {}", m[2].1);
+}
+
+#[test]
+fn the_edge_block_of_a_layer_on_one_centred_block() {
+    // A full layer resting on a single centred block, a 2-block layer on top; the edge block
+    // pulled along its long axis. The gripper keeps it level in Rapier; in MuJoCo the pulled
+    // block tips and lifts the layer above (docs/physics.md, "disagreement classes"). Driven
+    // as infinite mass at µ ≥ 0.5 it drags that layer in both engines.
+    let patterns = [0b010, 0b111, 0b101];
+    let target = block_index(&patterns, 1, 0);
+    for (mu, ours, _) in measure(
+        &tower(&patterns),
+        target,
+        Direction::Fw,
+        ExtractionModel::Gripper,
+    ) {
+        assert!(ours <= SAFE_MAX_M, "gripper µ {mu}: rapier {ours}");
+    }
+    let pull = measure(
+        &tower(&patterns),
+        target,
+        Direction::Fw,
+        ExtractionModel::Pull,
+    )[0];
+    assert!(pull.2 >= UNSAFE_MIN_M, "pull µ 0.2: mujoco {}", pull.2);
+    let kinematic = measure(
+        &tower(&patterns),
+        target,
+        Direction::Fw,
+        ExtractionModel::Kinematic,
+    )[1];
+    assert!(
+        kinematic.1 >= UNSAFE_MIN_M,
+        "kinematic µ 0.5: rapier {}",
+        kinematic.1
+    );
+    assert!(
+        kinematic.2 >= UNSAFE_MIN_M,
+        "kinematic µ 0.5: mujoco {}",
+        kinematic.2
+    );
+}
+
+#[test]
+fn the_referee_keeps_a_full_eight_layer_tower_within_a_millimetre() {
+    let p = PhysicsConfig::default();
+    let mut r = Referee::new(&tower(&[0b111; 8]), &p).expect("settles");
+    assert!(
+        r.settle_drift_m() <= 0.001,
+        "settle drift {}",
+        r.settle_drift_m()
+    );
+    // Deleting the top middle block of a full tower disturbs nothing.
+    let top = block_index(&[0b111; 8], 7, 1);
+    let m = r.delete(top, &LabelConfig::default()).expect("no blow-up");
+    assert!(
+        m.max_displacement_m <= SAFE_MAX_M,
+        "{}",
+        m.max_displacement_m
+    );
+}
