@@ -32,6 +32,13 @@ pub struct PhysicsBench {
     pub deletion_per_s: f64,
     /// Wall time for all 15 extractions of one target (ms), 8-layer tower.
     pub extraction15_ms: f64,
+    /// MuJoCo referee, 8-layer tower: building and settling the scene once (ms).
+    pub referee_scene_ms: f64,
+    /// Its deletion of one target (ms).
+    pub referee_deletion_ms: f64,
+    /// Its 15 extractions of one target (ms): with the deletion, the cross-check cost of one
+    /// scenario with directional labels.
+    pub referee_extraction15_ms: f64,
 }
 
 impl PhysicsBench {
@@ -42,7 +49,10 @@ impl PhysicsBench {
              settle (24-block tower)        {:>9.1} ms\n\
              fork settled world (24 blocks) {:>9.1} µs\n\
              deletion scenario (Jenga)      {:>9.2} ms  = {:.0} scenarios/s/core over {} scenes, {} scenarios\n\
-             15 extractions of one target   {:>9.1} ms\n",
+             15 extractions of one target   {:>9.1} ms\n\
+             referee: scene build + settle  {:>9.1} ms\n\
+             referee: one deletion          {:>9.1} ms\n\
+             referee: 15 extractions        {:>9.1} ms\n",
             self.step_us_24_blocks,
             self.settle_ms_24_blocks,
             self.fork_us_24_blocks,
@@ -50,7 +60,10 @@ impl PhysicsBench {
             self.deletion_per_s,
             self.jenga_scenes,
             self.jenga_scenarios,
-            self.extraction15_ms
+            self.extraction15_ms,
+            self.referee_scene_ms,
+            self.referee_deletion_ms,
+            self.referee_extraction15_ms
         )
     }
 }
@@ -125,6 +138,32 @@ pub fn physics(scenes: u32, targets: u32) -> PhysicsBench {
     }
     let extraction15_ms = t.elapsed().as_secs_f64() * 1e3 / f64::from(done.max(1));
 
+    // The referee on the same settled tower and the same targets.
+    let settled_scene = Scene {
+        blocks: settled.blocks_at_current_pose(&tower.blocks),
+        ..tower.clone()
+    };
+    let t = Instant::now();
+    let referee = crate::referee::Referee::new(&settled_scene, &p);
+    let referee_scene_ms = t.elapsed().as_secs_f64() * 1e3;
+    let (mut del_s, mut ext_s, mut n) = (0.0, 0.0, 0u32);
+    if let Ok(mut r) = referee {
+        for k in 0..targets {
+            let target = (k as usize * 7) % tower.blocks.len();
+            let t = Instant::now();
+            let _ = r.delete(target, &l);
+            del_s += t.elapsed().as_secs_f64();
+            let t = Instant::now();
+            for d in farm_schemas::Direction::ALL {
+                for mu in l.frictions {
+                    let _ = r.extract(target, d, mu, &l, p.gravity_mps2);
+                }
+            }
+            ext_s += t.elapsed().as_secs_f64();
+            n += 1;
+        }
+    }
+
     PhysicsBench {
         step_us_24_blocks: step_us,
         settle_ms_24_blocks: settle_ms,
@@ -134,5 +173,8 @@ pub fn physics(scenes: u32, targets: u32) -> PhysicsBench {
         deletion_ms: deletion_s * 1e3 / scenarios.max(1) as f64,
         deletion_per_s: scenarios as f64 / deletion_s.max(1e-9),
         extraction15_ms,
+        referee_scene_ms,
+        referee_deletion_ms: del_s * 1e3 / f64::from(n.max(1)),
+        referee_extraction15_ms: ext_s * 1e3 / f64::from(n.max(1)),
     }
 }
