@@ -128,6 +128,11 @@ fn killed_workers_never_lose_or_duplicate_a_scenario() {
             } else {
                 "label"
             };
+            // Half the kills per phase at most, so both phases are hit whatever this
+            // machine's speed makes the label phase last.
+            if kills.iter().filter(|k| **k == phase).count() >= 4 {
+                continue;
+            }
             let k = (rng % 2) as usize;
             workers[k].kill().unwrap(); // SIGKILL
             workers[k].wait().unwrap();
