@@ -120,10 +120,9 @@ pub struct LabelConfig {
     /// How an extraction is simulated (job spec `[labels] extraction`).
     pub extraction: ExtractionModel,
     /// A label is borderline when its deciding magnitude lies within this factor of its
-    /// threshold (between threshold / r and threshold × r). 2: the hand-built safe cases stay
-    /// below 0.5× (extraction ≤ 2.3 mm, full-tower deletions ≤ 1.62 mm, against 5 mm) and the
-    /// unsafe ones above 2× (deletion ≥ 3×, extraction ≥ 200 mm), so no case of the test suite
-    /// is borderline.
+    /// threshold (between threshold / r and threshold × r). 2: the Rapier hand-built safe
+    /// cases measure below 0.5× (extraction ≤ 2.3 mm, full-tower deletions ≤ 1.62 mm, against
+    /// 5 mm) and the unsafe ones above 2× (deletion ≥ 3×, extraction ≥ 200 mm).
     pub borderline_ratio: f64,
     /// Cross-check every scenario of the first N scenes of each (type, param) in MuJoCo
     /// physics (job spec `[labels] cross_check`, `farm label --cross-check N`); 0 = off.
@@ -156,6 +155,12 @@ impl LabelConfig {
             Friction::Medium => self.frictions[1],
             Friction::High => self.frictions[2],
         }
+    }
+
+    /// A deletion's deciding magnitude in units of its thresholds: stable exactly when ≤ 1.
+    pub fn deletion_severity(&self, max_displacement_m: f64, peak_dv_mps: f64) -> f64 {
+        (max_displacement_m / self.displacement_threshold_m)
+            .max(peak_dv_mps / self.velocity_threshold_mps)
     }
 
     /// Whether a magnitude is within the borderline band of its threshold.

@@ -144,9 +144,10 @@ impl Summary {
                         let clear = |ours: f64, theirs: f64, t: f64| {
                             !label.is_borderline(ours, t) && !label.is_borderline(theirs, t)
                         };
-                        let ours = (s.agnostic.max_corner_displacement_m
-                            / label.displacement_threshold_m)
-                            .max(s.agnostic.peak_dv_mps / label.velocity_threshold_mps);
+                        let ours = label.deletion_severity(
+                            s.agnostic.max_corner_displacement_m,
+                            s.agnostic.peak_dv_mps,
+                        );
                         k.cross_check_deletion.add(
                             c.agnostic_agrees,
                             clear(

@@ -54,7 +54,20 @@ pub fn labels(scene: &Scene, skill: bool) -> Vec<farm_schemas::ScenarioLabel> {
 
 /// The deciding magnitude in units of its threshold: > 1 means unstable.
 pub fn severity(a: &AgnosticLabel) -> f64 {
-    let l = LabelConfig::default();
-    (a.max_corner_displacement_m / l.displacement_threshold_m)
-        .max(a.peak_dv_mps / l.velocity_threshold_mps)
+    LabelConfig::default().deletion_severity(a.max_corner_displacement_m, a.peak_dv_mps)
+}
+
+/// A stack of `n` Jenga blocks lying flat on top of each other, all along x.
+pub fn stack(n: usize) -> Scene {
+    let h = farm_schemas::JENGA_BLOCK_SIZE[2];
+    let blocks = (0..n)
+        .map(|k| {
+            farm_worker::scenes::block(
+                farm_schemas::JENGA_BLOCK_SIZE,
+                [0.0, 0.0, h * (k as f64 + 0.5)],
+                [1.0, 0.0, 0.0, 0.0],
+            )
+        })
+        .collect();
+    scene(SceneKind::Tower, blocks)
 }

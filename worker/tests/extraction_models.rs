@@ -4,26 +4,11 @@
 
 mod common;
 
-use common::{block_index, scene, tower};
-use farm_schemas::{Direction, ExtractionModel, Scene, SceneKind, JENGA_BLOCK_SIZE};
+use common::{block_index, stack, tower};
+use farm_schemas::{Direction, ExtractionModel, Scene};
 use farm_worker::physics::{extract_and_measure, settle, SimWorld};
 use farm_worker::referee::Referee;
-use farm_worker::scenes::block;
 use farm_worker::{LabelConfig, PhysicsConfig};
-
-fn stack(n: usize) -> Scene {
-    let h = JENGA_BLOCK_SIZE[2];
-    let blocks = (0..n)
-        .map(|k| {
-            block(
-                JENGA_BLOCK_SIZE,
-                [0.0, 0.0, h * (k as f64 + 0.5)],
-                [1.0, 0.0, 0.0, 0.0],
-            )
-        })
-        .collect();
-    scene(SceneKind::Tower, blocks)
-}
 
 /// Largest displacement of another block (m) per friction, in (Rapier, MuJoCo).
 fn measure(s: &Scene, target: usize, d: Direction, model: ExtractionModel) -> Vec<(f64, f64, f64)> {

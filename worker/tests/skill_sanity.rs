@@ -2,23 +2,8 @@
 
 mod common;
 
-use common::{block_index, labels, scene, tower};
-use farm_schemas::{Direction, SceneKind, JENGA_BLOCK_SIZE};
-use farm_worker::scenes::block;
-
-fn stack(n: usize) -> farm_schemas::Scene {
-    let h = JENGA_BLOCK_SIZE[2];
-    let blocks = (0..n)
-        .map(|k| {
-            block(
-                JENGA_BLOCK_SIZE,
-                [0.0, 0.0, h * (k as f64 + 0.5)],
-                [1.0, 0.0, 0.0, 0.0],
-            )
-        })
-        .collect();
-    scene(SceneKind::Tower, blocks)
-}
+use common::{block_index, labels, stack, tower};
+use farm_schemas::Direction;
 
 #[test]
 fn top_block_of_a_tower_is_safe_to_lift() {

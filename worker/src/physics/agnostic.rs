@@ -49,9 +49,7 @@ pub fn delete_and_measure(
         .collect();
     let max_disp = disp.iter().copied().fold(0.0, f64::max);
     let peak_dv = dv.iter().copied().fold(0.0, f64::max);
-    // The deciding magnitude: stable exactly when it is ≤ 1.
-    let ratio =
-        (max_disp / label.displacement_threshold_m).max(peak_dv / label.velocity_threshold_mps);
+    let ratio = label.deletion_severity(max_disp, peak_dv);
     Some(AgnosticLabel {
         stable: effect.is_empty(),
         max_corner_displacement_m: max_disp,

@@ -18,7 +18,9 @@ use mj::MjSim;
 pub const SETTLE_S: f64 = 0.5;
 
 /// A scene the referee's own settle moved farther than this (m, max corner displacement) is not
-/// the scene Rapier labelled; it is reported as not comparable instead of cross-checked.
+/// the scene Rapier labelled; it is reported as not comparable instead of cross-checked. A
+/// choice, not a measurement: the 8-layer tower moves 0.07 mm; 58 % of thesis-preset Jenga
+/// scenarios exceed it (docs/physics.md).
 pub const SETTLE_MAX_DRIFT_M: f64 = 0.002;
 
 /// The referee's measurements of one experiment.
@@ -139,7 +141,7 @@ impl Referee {
     /// over `label.agnostic_duration_s`, as the Rapier labeller does.
     pub fn delete(&mut self, target: usize, label: &LabelConfig) -> Option<Measure> {
         let n = self.sim.blocks();
-        self.sim.reset(&self.qpos.clone(), &self.qvel.clone());
+        self.sim.reset(&self.qpos, &self.qvel);
         self.sim.set_collides(target, false);
         let others: Vec<usize> = (0..n).filter(|&k| k != target).collect();
         let start: Vec<_> = others.iter().map(|&k| self.corners(k)).collect();
@@ -185,7 +187,7 @@ impl Referee {
         gravity: f64,
     ) -> Option<Measure> {
         let n = self.sim.blocks();
-        self.sim.reset(&self.qpos.clone(), &self.qvel.clone());
+        self.sim.reset(&self.qpos, &self.qvel);
         self.sim.set_friction(mu);
         let others: Vec<usize> = (0..n).filter(|&k| k != target).collect();
         let start: Vec<_> = others.iter().map(|&k| self.corners(k)).collect();
