@@ -177,11 +177,12 @@ impl Coordinator {
                 finished.insert(id, Self::history_view(&row));
                 continue;
             }
-            let built =
-                JobSpec::parse(&format!("job {}", row.id), &row.spec_toml).and_then(|spec| {
+            let built = JobSpec::parse_stored(&format!("job {}", row.id), &row.spec_toml).and_then(
+                |spec| {
                     let rows = store.tasks(row.id)?;
                     Job::build(spec, row.priority, &rows, now)
-                });
+                },
+            );
             match built {
                 Ok(mut job) => {
                     job.id = id;

@@ -156,6 +156,29 @@ fn spec_err(path: &str, field: &str, message: impl Into<String>) -> CoordError {
 }
 
 impl JobSpec {
+    /// Parses a spec the state store kept, as [`JobSpec::parse`] does, except that a spec
+    /// stored before the extraction models were named (no `generation.label.extraction`) keeps
+    /// the model its finished tasks were labelled with
+    /// ([`farm_plan::config::ExtractionModel::LEGACY`]): a resumed job never changes model
+    /// halfway through its dataset.
+    pub fn parse_stored(path: &str, text: &str) -> Result<Self> {
+        let mut spec = Self::parse(path, text)?;
+        let named = text
+            .parse::<toml::Table>()
+            .ok()
+            .and_then(|t| {
+                t.get("generation")?
+                    .get("label")?
+                    .get("extraction")
+                    .cloned()
+            })
+            .is_some();
+        if !named {
+            spec.generation.label.extraction = farm_plan::config::ExtractionModel::LEGACY;
+        }
+        Ok(spec)
+    }
+
     /// Parses and validates TOML text; `path` names it in errors. Does not touch the disk.
     pub fn parse(path: &str, text: &str) -> Result<Self> {
         if text.len() > MAX_SPEC_BYTES {
@@ -456,6 +479,29 @@ mod tests {
         // Stored and rebuilt through the full TOML, as the coordinator's state store does.
         let again = JobSpec::parse("again", &s.to_toml().unwrap()).unwrap();
         assert_eq!(again, s);
+        // A spec stored before the models were named resumes with the gripper it was labelled
+        // with; a new spec without a [labels] section gets the default.
+        let stored = s.to_toml().unwrap();
+        let old: String = stored
+            .lines()
+            .filter(|l| !l.starts_with("extraction ="))
+            .map(|l| format!("{l}\n"))
+            .collect();
+        assert_ne!(old, stored);
+        assert_eq!(
+            JobSpec::parse_stored("old", &old)
+                .unwrap()
+                .generation
+                .label
+                .extraction,
+            farm_plan::config::ExtractionModel::Gripper
+        );
+        assert_eq!(JobSpec::parse_stored("again", &stored).unwrap(), s);
+        let fresh = JobSpec::parse("new.toml", "out = \"/tmp/x\"\npreset = \"smoke\"\n").unwrap();
+        assert_eq!(
+            fresh.generation.label.extraction,
+            farm_plan::config::ExtractionModel::Kinematic
+        );
         // The choice reaches every shard's metadata and the manifest.
         let json = farm_plan::dataset::spec_json(&s.generation).unwrap();
         let meta = farm_plan::dataset::shard_metadata(&json, farm_plan::split::Split::Train);

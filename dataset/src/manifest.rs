@@ -77,7 +77,7 @@ pub struct Manifest {
 }
 
 fn default_extraction_model() -> String {
-    "gripper".into()
+    farm_schemas::ExtractionModel::LEGACY.as_str().into()
 }
 
 impl Manifest {

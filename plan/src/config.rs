@@ -117,7 +117,10 @@ pub struct LabelConfig {
     pub frictions: [f64; 3],
     /// Which scenarios get skill-specific labels.
     pub skill_mode: SkillMode,
-    /// How an extraction is simulated (job spec `[labels] extraction`).
+    /// How an extraction is simulated (job spec `[labels] extraction`). A stored spec without
+    /// it predates the named models and keeps labelling with theirs
+    /// ([`ExtractionModel::LEGACY`]), so a resumed old job does not change model halfway.
+    #[serde(default = "ExtractionModel::legacy")]
     pub extraction: ExtractionModel,
     /// A label is borderline when its deciding magnitude lies within this factor of its
     /// threshold (between threshold / r and threshold × r). 2: the Rapier hand-built safe

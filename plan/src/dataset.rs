@@ -193,7 +193,7 @@ pub fn shard_metadata(spec_json: &str, split: Split) -> BTreeMap<String, String>
 }
 
 /// The extraction model a job spec (as JSON) names; specs from before the models were named
-/// used today's `gripper`.
+/// used `gripper` ([`farm_schemas::ExtractionModel::LEGACY`]).
 pub fn extraction_model(spec_json: &str) -> farm_schemas::ExtractionModel {
     serde_json::from_str::<serde_json::Value>(spec_json)
         .ok()
@@ -202,7 +202,7 @@ pub fn extraction_model(spec_json: &str) -> farm_schemas::ExtractionModel {
                 .and_then(|m| m.as_str())
                 .and_then(farm_schemas::ExtractionModel::from_name)
         })
-        .unwrap_or_default()
+        .unwrap_or(farm_schemas::ExtractionModel::LEGACY)
 }
 
 /// The temporary name a shard is written under before it is published.
@@ -249,4 +249,34 @@ pub fn split_entries(
 /// The job spec as shards and the manifest record it.
 pub fn spec_json(spec: &GenSpec) -> Result<String> {
     serde_json::to_string(spec).map_err(|e| PlanError::config("spec", e.to_string()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use farm_schemas::ExtractionModel;
+
+    #[test]
+    fn new_specs_use_the_default_model_and_old_ones_keep_theirs() {
+        let new = crate::spec::Preset::Smoke.spec();
+        assert_eq!(new.label.extraction, ExtractionModel::Kinematic);
+        let json = serde_json::to_string(&new).unwrap();
+        assert_eq!(extraction_model(&json), ExtractionModel::Kinematic);
+        // A spec stored before the models were named has no `label.extraction`: it was
+        // labelled with the gripper, and a resumed job must go on with it.
+        let mut old: serde_json::Value = serde_json::from_str(&json).unwrap();
+        old["label"].as_object_mut().unwrap().remove("extraction");
+        let old_json = old.to_string();
+        assert_eq!(extraction_model(&old_json), ExtractionModel::Gripper);
+        let parsed: crate::spec::GenSpec = serde_json::from_str(&old_json).unwrap();
+        assert_eq!(parsed.label.extraction, ExtractionModel::Gripper);
+        let record: farm_schemas::ScenarioLabel = serde_json::from_value(serde_json::json!({
+            "scene": 0, "key": {"kind": "jenga", "param": 5, "ordinal": 0}, "target": 0,
+            "num_blocks": 1,
+            "agnostic": {"stable": true, "max_corner_displacement_m": 0.0, "peak_dv_mps": 0.0,
+                         "effect": []}
+        }))
+        .unwrap();
+        assert_eq!(record.extraction, ExtractionModel::Gripper);
+    }
 }

@@ -233,7 +233,7 @@ pub fn scenario_from_pb(source: &str, m: &pb::Scenario) -> Result<(ScenarioLabel
         },
         skill: (!directions.is_empty()).then_some(SkillLabels { directions }),
         extraction: match pb::ExtractionModel::try_from(m.extraction) {
-            // Shards written before the models were named used today's gripper.
+            // Shards written before the models were named used the gripper (LEGACY).
             Ok(pb::ExtractionModel::Gripper | pb::ExtractionModel::Unspecified) => {
                 ExtractionModel::Gripper
             }

@@ -92,18 +92,29 @@ impl Friction {
 #[serde(rename_all = "snake_case")]
 pub enum ExtractionModel {
     /// A gripper: the target's orientation held (spin damped), moved along the axis, free
-    /// across it; gravity cancelled once it touches nothing.
-    #[default]
+    /// across it; gravity cancelled once it touches nothing. The model of every dataset written
+    /// before the models were named ([`ExtractionModel::LEGACY`]).
     Gripper,
     /// A hook or string: only the motion along the axis is imposed; rotation and the other axes
     /// are free and gravity stays on, so the target may tip.
     Pull,
     /// The target driven as an infinite-mass body along the axis, as a V-REP script moving a
-    /// shape would (the thesis' likely semantics).
+    /// shape would (the thesis' likely semantics). The default: its per-direction safe
+    /// fractions come closest to the thesis' Table 4.2 (docs/physics.md).
+    #[default]
     Kinematic,
 }
 
 impl ExtractionModel {
+    /// The model of records, shards, manifests and stored job specs that do not name one:
+    /// they were written before the models were named, with today's `gripper`.
+    pub const LEGACY: ExtractionModel = ExtractionModel::Gripper;
+
+    /// [`ExtractionModel::LEGACY`], for serde defaults.
+    pub fn legacy() -> Self {
+        Self::LEGACY
+    }
+
     /// Every model, in canonical order.
     pub const ALL: [ExtractionModel; 3] = [
         ExtractionModel::Gripper,
@@ -238,8 +249,9 @@ pub struct ScenarioLabel {
     /// Skill-specific labels, when computed for this scenario.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub skill: Option<SkillLabels>,
-    /// The extraction model behind `skill` (recorded even when `skill` is absent).
-    #[serde(default)]
+    /// The extraction model behind `skill` (recorded even when `skill` is absent); a record
+    /// without one predates the named models ([`ExtractionModel::LEGACY`]).
+    #[serde(default = "ExtractionModel::legacy")]
     pub extraction: ExtractionModel,
     /// The second engine's verdict, for cross-checked scenarios.
     #[serde(default, skip_serializing_if = "Option::is_none")]

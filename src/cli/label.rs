@@ -82,12 +82,12 @@ pub struct LabelArgs {
 /// `--extraction` choices: the named models of `farm_schemas::ExtractionModel`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum ExtractionArg {
-    /// Orientation held, moved along the axis (the default).
+    /// Driven as an infinite-mass body (the default).
+    Kinematic,
+    /// Orientation held, moved along the axis (datasets from before the models were named).
     Gripper,
     /// Only the motion along the axis imposed; the target may tip.
     Pull,
-    /// Driven as an infinite-mass body.
-    Kinematic,
 }
 
 impl From<ExtractionArg> for farm_schemas::ExtractionModel {

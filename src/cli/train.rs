@@ -181,6 +181,9 @@ pub fn train_cmd(args: TrainArgs) -> anyhow::Result<()> {
         info.best_val.as_ref().map_or(0.0, |r| r.mean_f1),
         cfg.out.display()
     );
+    if let Some(m) = &info.extraction_model {
+        println!("directional labels from the `{m}` extraction model");
+    }
     Ok(())
 }
 

@@ -81,6 +81,7 @@ pub struct Loader {
     counts: Vec<u64>,
     cfg: LoaderConfig,
     part: Partition,
+    extraction_model: String,
 }
 
 impl Loader {
@@ -112,7 +113,13 @@ impl Loader {
             counts,
             cfg,
             part,
+            extraction_model: manifest.extraction_model,
         })
+    }
+
+    /// The extraction model behind the dataset's directional labels (its manifest's).
+    pub fn extraction_model(&self) -> &str {
+        &self.extraction_model
     }
 
     /// Scenarios in the split.

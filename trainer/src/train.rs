@@ -137,6 +137,10 @@ pub struct RunInfo {
     pub best_val: Option<Report>,
     /// Training time (s), evaluation excluded.
     pub train_seconds: f64,
+    /// For a directional task, the extraction model of the labels it learned (the dataset
+    /// manifest's): a model is only comparable with runs on the same model's labels.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub extraction_model: Option<String>,
 }
 
 /// One row of `metrics.csv`.
@@ -240,6 +244,8 @@ pub fn train(cfg: &TrainConfig, device: &Device, progress: &mut dyn Progress) ->
         best_epoch: 0,
         best_val: None,
         train_seconds: 0.0,
+        extraction_model: (cfg.task != Task::Agnostic)
+            .then(|| train_split.extraction_model().to_string()),
     };
     let mut rows: Vec<EpochRow> = Vec::new();
     let mut trained = 0f64;

@@ -60,6 +60,8 @@ fn a_short_run_lowers_the_loss_and_eval_reads_the_best_model_back() {
     assert!(run.join("model.safetensors").exists() && run.join("last.safetensors").exists());
     let back = read_info(run).unwrap();
     assert_eq!(back.best_epoch, info.best_epoch);
+    // Only a directional run names the extraction model of its labels.
+    assert_eq!(back.extraction_model, None);
     let best_f1 = rows
         .0
         .iter()

@@ -30,8 +30,11 @@ pub struct PhysicsBench {
     pub deletion_ms: f64,
     /// Deletion scenarios per second on one core.
     pub deletion_per_s: f64,
-    /// Wall time for all 15 extractions of one target (ms), 8-layer tower.
+    /// Wall time for all 15 extractions of one target (ms), 8-layer tower, default model.
     pub extraction15_ms: f64,
+    /// The same under each extraction model (name, ms), in one run: the default's cost beside
+    /// the others'.
+    pub extraction15_ms_by_model: Vec<(String, f64)>,
     /// MuJoCo referee, 8-layer tower: building and settling the scene once (ms).
     pub referee_scene_ms: f64,
     /// Its deletion of one target (ms).
@@ -49,7 +52,7 @@ impl PhysicsBench {
              settle (24-block tower)        {:>9.1} ms\n\
              fork settled world (24 blocks) {:>9.1} µs\n\
              deletion scenario (Jenga)      {:>9.2} ms  = {:.0} scenarios/s/core over {} scenes, {} scenarios\n\
-             15 extractions of one target   {:>9.1} ms\n\
+             15 extractions of one target   {:>9.1} ms  ({})\n\
              referee: scene build + settle  {:>9.1} ms\n\
              referee: one deletion          {:>9.1} ms\n\
              referee: 15 extractions        {:>9.1} ms\n",
@@ -61,6 +64,11 @@ impl PhysicsBench {
             self.jenga_scenes,
             self.jenga_scenarios,
             self.extraction15_ms,
+            self.extraction15_ms_by_model
+                .iter()
+                .map(|(m, ms)| format!("{m} {ms:.1} ms"))
+                .collect::<Vec<_>>()
+                .join(", "),
             self.referee_scene_ms,
             self.referee_deletion_ms,
             self.referee_extraction15_ms
@@ -128,15 +136,28 @@ pub fn physics(scenes: u32, targets: u32) -> PhysicsBench {
     }
     let deletion_s = t.elapsed().as_secs_f64();
 
-    let t = Instant::now();
-    let mut done = 0u32;
-    for k in 0..targets {
-        let target = (k as usize * 7) % tower.blocks.len();
-        if skill_labels(&settled, target, &p, &l).is_some() {
-            done += 1;
+    let extraction15 = |l: &LabelConfig| {
+        let t = Instant::now();
+        let mut done = 0u32;
+        for k in 0..targets {
+            let target = (k as usize * 7) % tower.blocks.len();
+            if skill_labels(&settled, target, &p, l).is_some() {
+                done += 1;
+            }
         }
-    }
-    let extraction15_ms = t.elapsed().as_secs_f64() * 1e3 / f64::from(done.max(1));
+        t.elapsed().as_secs_f64() * 1e3 / f64::from(done.max(1))
+    };
+    let extraction15_ms = extraction15(&l);
+    let extraction15_ms_by_model = farm_schemas::ExtractionModel::ALL
+        .into_iter()
+        .map(|m| {
+            let lm = LabelConfig {
+                extraction: m,
+                ..l.clone()
+            };
+            (m.as_str().to_string(), extraction15(&lm))
+        })
+        .collect();
 
     // The referee on the same settled tower and the same targets.
     let settled_scene = Scene {
@@ -173,6 +194,7 @@ pub fn physics(scenes: u32, targets: u32) -> PhysicsBench {
         deletion_ms: deletion_s * 1e3 / scenarios.max(1) as f64,
         deletion_per_s: scenarios as f64 / deletion_s.max(1e-9),
         extraction15_ms,
+        extraction15_ms_by_model,
         referee_scene_ms,
         referee_deletion_ms: del_s * 1e3 / f64::from(n.max(1)),
         referee_extraction15_ms: ext_s * 1e3 / f64::from(n.max(1)),

@@ -40,9 +40,13 @@ pub fn block_index(patterns: &[u8], layer: usize, slot: u8) -> usize {
     (before + within) as usize
 }
 
-/// Labels every scenario; `skill` turns on the 5 × 3 extractions.
+/// Labels every scenario; `skill` turns on the 5 × 3 extractions. Under the `gripper` model:
+/// these are its sanity cases (worker/tests/extraction_models.rs covers every model).
 pub fn labels(scene: &Scene, skill: bool) -> Vec<farm_schemas::ScenarioLabel> {
-    let mut label = LabelConfig::default();
+    let mut label = LabelConfig {
+        extraction: farm_schemas::ExtractionModel::Gripper,
+        ..LabelConfig::default()
+    };
     if skill {
         label.skill_mode = SkillMode::All;
     }

@@ -160,3 +160,51 @@ fn the_referee_keeps_a_full_eight_layer_tower_within_a_millimetre() {
         m.max_displacement_m
     );
 }
+
+/// A plank leaning at 21° (tan 0.38) from the top edge of a flat block down to the table.
+fn leaning_plank() -> Scene {
+    let [l, _, h] = farm_schemas::JENGA_BLOCK_SIZE;
+    let s = 0.033; // contact with the flat block's edge, measured from the plank's high end
+    let sin = h / (l - s);
+    let (cos, theta) = ((1.0 - sin * sin).sqrt(), sin.asin());
+    // The plank's high bottom corner, from the support edge (x = l/2, z = h) back along it.
+    let hi = [l / 2.0 - s * cos, h + s * sin];
+    let centre = [
+        hi[0] + l / 2.0 * cos + h / 2.0 * sin,
+        hi[1] - l / 2.0 * sin + h / 2.0 * cos,
+    ];
+    let flat = farm_worker::scenes::block(
+        farm_schemas::JENGA_BLOCK_SIZE,
+        [0.0, 0.0, h / 2.0],
+        [1.0, 0.0, 0.0, 0.0],
+    );
+    let plank = farm_worker::scenes::block(
+        farm_schemas::JENGA_BLOCK_SIZE,
+        [centre[0], 0.0, centre[1]],
+        [(theta / 2.0).cos(), 0.0, (theta / 2.0).sin(), 0.0],
+    );
+    common::scene(farm_schemas::SceneKind::Tower, vec![flat, plank])
+}
+
+#[test]
+fn the_referee_judges_extractions_only_at_frictions_where_the_untouched_scene_rests() {
+    // The null experiment: a plank leaning at 21° rests at µ 0.5 and 0.8 (measured 1.4 and 1.5
+    // mm of creep in 2.5 s) and slides at 0.2 (20 mm), so extractions at µ 0.2 are not
+    // comparable there; a full tower rests at every µ.
+    let p = PhysicsConfig::default();
+    let l = LabelConfig::default();
+    let mut plank = Referee::new(&leaning_plank(), &p).expect("the plank settles at µ 0.5");
+    let rest: Vec<f64> = l
+        .frictions
+        .iter()
+        .map(|&mu| plank.rest(mu, &l).expect("no blow-up"))
+        .collect();
+    assert!(rest[0] >= 0.01, "the plank slides at µ 0.2: {rest:?}");
+    assert!(rest[1] <= 0.002 && rest[2] <= 0.002, "{rest:?}");
+    assert_eq!(
+        l.frictions.map(|mu| plank.quiet_at(mu, &l)),
+        [false, true, true]
+    );
+    let mut full = Referee::new(&tower(&[0b111; 8]), &p).expect("settles");
+    assert!(l.frictions.iter().all(|&mu| full.quiet_at(mu, &l)));
+}

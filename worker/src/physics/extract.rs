@@ -62,6 +62,19 @@ pub fn extract_and_measure(
     physics: &PhysicsConfig,
     label: &LabelConfig,
 ) -> Option<ExtractionMeasure> {
+    extract_to_end(settled, target, direction, mu, physics, label).map(|(m, _)| m)
+}
+
+/// [`extract_and_measure`], also returning the world at the end of the extraction (to show
+/// what moved: `examples/referee_pictures.rs`).
+pub fn extract_to_end(
+    settled: &SimWorld,
+    target: usize,
+    direction: Direction,
+    mu: f64,
+    physics: &PhysicsConfig,
+    label: &LabelConfig,
+) -> Option<(ExtractionMeasure, SimWorld)> {
     debug_assert!(target < settled.len());
     let model = label.extraction;
     let mut sim = settled.fork();
@@ -141,8 +154,11 @@ pub fn extract_and_measure(
             effect.push(i as u32);
         }
     }
-    Some(ExtractionMeasure {
-        max_displacement_m,
-        effect,
-    })
+    Some((
+        ExtractionMeasure {
+            max_displacement_m,
+            effect,
+        },
+        sim,
+    ))
 }

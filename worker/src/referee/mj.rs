@@ -13,6 +13,8 @@ pub struct MjSim {
     model: *mut c::mjModel,
     data: *mut c::mjData,
     blocks: usize,
+    /// Each block's compiled mass and diagonal inertia, restored by `scale_mass(k, 1.0)`.
+    mass0: Vec<(f64, [f64; 3])>,
 }
 
 // SAFETY: the model and data are owned exclusively by this value and MuJoCo keeps no
@@ -54,17 +56,25 @@ impl MjSim {
                 c::mj_deleteModel(model);
                 return Err("mj_makeData failed".into());
             }
-            let sim = MjSim {
+            let mut sim = MjSim {
                 model,
                 data,
                 blocks,
+                mass0: Vec::new(),
             };
             if (*model).nq as usize != 7 * blocks
                 || (*model).nv as usize != 6 * blocks
                 || (*model).ngeom as usize != blocks + 1
+                || (*model).nbody as usize != blocks + 1
             {
                 return Err("referee model layout does not match its blocks".into());
             }
+            sim.mass0 = (1..=blocks)
+                .map(|b| {
+                    let i = std::slice::from_raw_parts((*model).body_inertia.add(3 * b), 3);
+                    (*(*model).body_mass.add(b), [i[0], i[1], i[2]])
+                })
+                .collect();
             c::mj_forward(model, data);
             Ok(sim)
         }
@@ -138,6 +148,24 @@ impl MjSim {
         debug_assert!(k < self.blocks);
         // SAFETY: `body_mass` holds one number per body; body k + 1 is in range.
         unsafe { *(*self.model).body_mass.add(k + 1) }
+    }
+
+    /// Scales block `k`'s mass and inertia by `factor` from their compiled values (1 restores
+    /// them). MuJoCo recomputes the composite inertia from these every step, so a large factor
+    /// makes the block as good as infinite mass in the contact solve.
+    pub fn scale_mass(&mut self, k: usize, factor: f64) {
+        debug_assert!(k < self.blocks && factor > 0.0);
+        let (m, i) = self.mass0[k];
+        // SAFETY: `body_mass` holds one and `body_inertia` three numbers per body, nbody =
+        // blocks + 1 (checked in `new`); body k + 1 is in range. Written between steps.
+        unsafe {
+            *(*self.model).body_mass.add(k + 1) = m * factor;
+            let dst =
+                std::slice::from_raw_parts_mut((*self.model).body_inertia.add(3 * (k + 1)), 3);
+            for (d, s) in dst.iter_mut().zip(i) {
+                *d = s * factor;
+            }
+        }
     }
 
     /// Sets the sliding friction of every geom, the table's included.

@@ -17,11 +17,15 @@ use mj::MjSim;
 /// engines' contacts sit at slightly different depths.
 pub const SETTLE_S: f64 = 0.5;
 
-/// A scene the referee's own settle moved farther than this (m, max corner displacement) is not
-/// the scene Rapier labelled; it is reported as not comparable instead of cross-checked. A
-/// choice, not a measurement: the 8-layer tower moves 0.07 mm; 58 % of thesis-preset Jenga
-/// scenarios exceed it (docs/physics.md).
-pub const SETTLE_MAX_DRIFT_M: f64 = 0.002;
+/// Mass and inertia factor of a `kinematic` target: large enough that no contact load moves it
+/// within a step, small enough to keep the solve well conditioned.
+pub const KINEMATIC_MASS_SCALE: f64 = 1e6;
+
+/// Window of the referee's velocity measure (s): the centre's displacement over this window
+/// divided by it. MuJoCo's soft contacts let a block settling onto a gap spike in velocity
+/// for a single step (peak |v| 0.1–0.3 m/s while it moves 1–4 mm in all); Rapier's velocity
+/// carries no such spike. 20 ms is five referee steps.
+pub const VELOCITY_WINDOW_S: f64 = 0.02;
 
 /// The referee's measurements of one experiment.
 #[derive(Debug, Clone, PartialEq)]
@@ -41,6 +45,8 @@ pub struct Referee {
     corners_local: Vec<[[f64; 3]; 8]>,
     blow_up_speed: f64,
     settle_drift_m: f64,
+    /// Per friction tried: how far the untouched scene moves at it over an extraction.
+    rest_m: Vec<(f64, Option<f64>)>,
 }
 
 fn corners(size: [f64; 3]) -> [[f64; 3]; 8] {
@@ -85,6 +91,7 @@ impl Referee {
             corners_local: scene.blocks.iter().map(|b| corners(b.size)).collect(),
             blow_up_speed: physics.blow_up_speed_mps,
             settle_drift_m: 0.0,
+            rest_m: Vec::new(),
         };
         let start: Vec<_> = (0..r.sim.blocks()).map(|k| r.corners(k)).collect();
         for _ in 0..r.steps(SETTLE_S) {
@@ -96,13 +103,28 @@ impl Referee {
         let drift = (0..r.sim.blocks())
             .map(|k| max_distance(&start[k], &r.corners(k)))
             .fold(0.0, f64::max);
-        if drift > SETTLE_MAX_DRIFT_M {
+        // The labeller's own tolerance for a settle: a scene that moves less is the same scene
+        // in both engines, at rest where each puts it. Measured (`examples/referee_drift.rs`, 12
+        // thesis-preset Jenga scenes, 0.5 s): 4 drift more than 2 mm, 2 more than 5 mm — those
+        // two topple (52 and 101 mm: single-block columns leaning ~1° that Rapier's contacts
+        // hold) under every solver variant tried (2 ms step, elliptic cone, noslip).
+        if drift > physics.settle_max_drift_m {
             return Err(NotComparable::Drifted(drift));
         }
         r.qpos = r.sim.qpos().to_vec();
         r.qvel = vec![0.0; r.qvel.len()];
         r.settle_drift_m = drift;
         Ok(r)
+    }
+
+    /// Every block's current pose (position, quaternion w x y z): after an experiment, where
+    /// it left them.
+    pub fn poses(&self) -> Vec<([f64; 3], [f64; 4])> {
+        self.sim
+            .qpos()
+            .chunks_exact(7)
+            .map(|q| ([q[0], q[1], q[2]], [q[3], q[4], q[5], q[6]]))
+            .collect()
     }
 
     /// How far the referee's own settle moved the scene (m, max corner displacement).
@@ -125,16 +147,54 @@ impl Referee {
         })
     }
 
-    fn linvel(&self, k: usize) -> [f64; 3] {
-        let v = &self.sim.qvel()[6 * k..6 * k + 3];
-        [v[0], v[1], v[2]]
-    }
-
     fn calm(&self) -> bool {
         self.sim
             .qvel()
             .iter()
             .all(|v| v.is_finite() && v.abs() < self.blow_up_speed * 10.0)
+    }
+
+    /// The null experiment of an extraction at friction `mu`: the scene left untouched for the
+    /// extraction's duration; the largest corner displacement of any block (m), `None` if it
+    /// blew up. Remembered per friction.
+    ///
+    /// Why: Rapier-settled Jenga towers balanced on narrow supports (a layer on one crosswise
+    /// block) stand in Rapier at µ 0.2 but rock and slide apart in MuJoCo with nothing pulled —
+    /// 8 of 12 thesis-preset Jenga scenes moved more than 2 mm at rest in 2.5 s, up to 241 mm
+    /// (`examples/referee_drift.rs` with `REST_MU=0.2`), under a 2 ms step, noslip and elliptic
+    /// cones alike. An extraction measured on a scene that moves by itself says nothing about
+    /// the extraction.
+    pub fn rest(&mut self, mu: f64, label: &LabelConfig) -> Option<f64> {
+        if let Some((_, r)) = self.rest_m.iter().find(|(m, _)| *m == mu) {
+            return *r;
+        }
+        let n = self.sim.blocks();
+        self.sim.reset(&self.qpos, &self.qvel);
+        self.sim.set_friction(mu);
+        let start: Vec<_> = (0..n).map(|k| self.corners(k)).collect();
+        let mut ok = true;
+        for _ in 0..self.steps(label.extraction_duration_s()) {
+            self.sim.step();
+            if !self.calm() {
+                ok = false;
+                break;
+            }
+        }
+        let r = ok.then(|| {
+            (0..n)
+                .map(|k| max_distance(&start[k], &self.corners(k)))
+                .fold(0.0, f64::max)
+        });
+        self.rest_m.push((mu, r));
+        r
+    }
+
+    /// Whether the untouched scene stays well within the extraction threshold at `mu` (below
+    /// threshold / `label.borderline_ratio`): the referee can judge extractions at this
+    /// friction.
+    pub fn quiet_at(&mut self, mu: f64, label: &LabelConfig) -> bool {
+        self.rest(mu, label)
+            .is_some_and(|d| d < label.extraction_threshold_m / label.borderline_ratio)
     }
 
     /// Deletes `target` (its collisions off, held far below the table) and measures the others
@@ -145,6 +205,11 @@ impl Referee {
         self.sim.set_collides(target, false);
         let others: Vec<usize> = (0..n).filter(|&k| k != target).collect();
         let start: Vec<_> = others.iter().map(|&k| self.corners(k)).collect();
+        let window = self.steps(VELOCITY_WINDOW_S);
+        // Centres of the others over the last `window` steps, oldest first.
+        let mut history: std::collections::VecDeque<Vec<[f64; 3]>> =
+            std::collections::VecDeque::with_capacity(window + 1);
+        history.push_back(others.iter().map(|&k| self.sim.pose(k).0).collect());
         let mut disp = 0.0f64;
         let mut dv = 0.0f64;
         let mut ok = true;
@@ -155,10 +220,23 @@ impl Referee {
                 ok = false;
                 break;
             }
+            let now: Vec<[f64; 3]> = others.iter().map(|&k| self.sim.pose(k).0).collect();
+            let back = history.len() as f64 * self.sim.timestep();
+            if let Some(old) = history.front().filter(|_| history.len() == window) {
+                for (p, q) in now.iter().zip(old) {
+                    // The start is at rest (velocities zeroed after the settle), so the
+                    // change of velocity is the speed itself.
+                    let d = ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2))
+                        .sqrt();
+                    dv = dv.max(d / back);
+                }
+            }
             for (j, &k) in others.iter().enumerate() {
                 disp = disp.max(max_distance(&start[j], &self.corners(k)));
-                let v = self.linvel(k);
-                dv = dv.max((v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt());
+            }
+            history.push_back(now);
+            if history.len() > window {
+                history.pop_front();
             }
         }
         self.sim.set_collides(target, true);
@@ -209,6 +287,16 @@ impl Referee {
         let weight = self.sim.mass(target) * gravity;
         let mut floating = false;
         let mut ok = true;
+        if model == ExtractionModel::Kinematic {
+            // Infinite mass in the contact solve, as Rapier's kinematic body: overwriting the
+            // coordinates alone leaves the target its own mass within each step, so the load
+            // on it pushes it back and the friction it passes on is too small (the loaded-layer
+            // case dragged ≤ 2.7 mm here against 200 mm in Rapier before this). Its weight is
+            // cancelled, or the heavy body would press its supports through the table.
+            self.sim.scale_mass(target, KINEMATIC_MASS_SCALE);
+            let w = self.sim.mass(target) * gravity;
+            self.sim.set_force(target, [0.0, 0.0, w]);
+        }
         for k in 0..self.steps(label.extraction_duration_s()) {
             let t = k as f64 * dt;
             let s = (0.5 * a * t * t).min(dist);
@@ -262,6 +350,7 @@ impl Referee {
             }
         }
         self.sim.set_force(target, [0.0; 3]);
+        self.sim.scale_mass(target, 1.0);
         let disp = others
             .iter()
             .enumerate()
@@ -335,6 +424,10 @@ pub fn check_scenario(
     if let Some(skill) = &s.skill {
         for d in &skill.directions {
             for o in &d.outcomes {
+                if !referee.quiet_at(o.mu, label) {
+                    // Not comparable at this friction: the referee's scene moves by itself.
+                    continue;
+                }
                 let m = referee.extract(target, d.direction, o.mu, label, physics.gravity_mps2)?;
                 let safe = m.max_displacement_m <= label.extraction_threshold_m;
                 directions.push(CrossCheckOutcome {

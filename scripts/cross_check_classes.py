@@ -1,0 +1,93 @@
+#!/usr/bin/env python3
+"""Disagreement classes of a cross-checked label file (`farm label --cross-check N --out F`).
+
+Usage: scripts/cross_check_classes.py LABELS.jsonl [--examples K]
+
+Prints, per scene type and label kind, how many labels were compared and agreed (overall and
+outside the borderline band, as `farm label` does), then the disagreements outside the band
+grouped by (direction, friction, which engine says safe), with the scene/target of the first K
+cases of each class, so a case can be re-run or rendered.  Standard library only.
+"""
+import collections
+import json
+import sys
+
+RATIO = 2.0  # label.borderline_ratio default
+DEL_DISP, DEL_DV, EXT = 0.005, 0.08, 0.005
+
+
+def band(v, thr):
+    return thr / RATIO <= v <= thr * RATIO
+
+
+def main():
+    path = sys.argv[1]
+    k = int(sys.argv[sys.argv.index("--examples") + 1]) if "--examples" in sys.argv else 3
+    totals = collections.Counter()
+    classes = collections.defaultdict(list)
+    for line in open(path):
+        r = json.loads(line)
+        c = r.get("cross_check")
+        if not c:
+            continue
+        kind = r["key"]["kind"]
+        a = r["agnostic"]
+        sev = max(a["max_corner_displacement_m"] / DEL_DISP, a["peak_dv_mps"] / DEL_DV)
+        clear = not band(sev, 1.0) and not band(c["agnostic_max_displacement_m"] / DEL_DISP, 1.0)
+        agree = c["agnostic_agrees"]
+        totals[(kind, "deletion", "compared")] += 1
+        totals[(kind, "deletion", "agreed")] += agree
+        totals[(kind, "deletion", "clear")] += clear
+        totals[(kind, "deletion", "clear_agreed")] += clear and agree
+        if clear and not agree:
+            who = "ours stable" if a["stable"] else "referee stable"
+            classes[(kind, "deletion", who)].append(
+                (r["scene"], r["target"], a["max_corner_displacement_m"], c["agnostic_max_displacement_m"]))
+        ours = {}
+        for d in (r.get("skill") or {}).get("directions", []):
+            for o in d["outcomes"]:
+                ours[(d["direction"], o["friction"])] = o
+        checked = {(x["direction"], x["friction"]) for x in c.get("directions", [])}
+        for key in ours:
+            if key not in checked:
+                # The referee's untouched scene moves at this friction: not comparable.
+                totals[(kind, "directions", "restless")] += 1
+                classes[(kind, "directions", f"{key[1]} not comparable (scene moves at rest)")].append(
+                    (r["scene"], r["target"], ours[key]["max_displacement_m"], float("nan")))
+        for x in c.get("directions", []):
+            o = ours.get((x["direction"], x["friction"]))
+            if o is None:
+                continue
+            clear = not band(o["max_displacement_m"], EXT) and not band(x["max_displacement_m"], EXT)
+            agree = x["agrees"]
+            totals[(kind, "directions", "compared")] += 1
+            totals[(kind, "directions", "agreed")] += agree
+            totals[(kind, "directions", "clear")] += clear
+            totals[(kind, "directions", "clear_agreed")] += clear and agree
+            if clear and not agree:
+                who = "ours safe" if o["safe"] else "referee safe"
+                classes[(kind, "directions", f'{x["direction"]} {x["friction"]} {who}')].append(
+                    (r["scene"], r["target"], o["max_displacement_m"], x["max_displacement_m"]))
+    for kind in sorted({t[0] for t in totals}):
+        for label in ("deletion", "directions"):
+            n = totals[(kind, label, "compared")]
+            if not n:
+                continue
+            cl = totals[(kind, label, "clear")]
+            extra = f"  not comparable {totals[(kind, label, 'restless')]}" if label == "directions" else ""
+            print(f"{kind:8} {label:10} compared {n:5}  agree {100 * totals[(kind, label, 'agreed')] / n:5.1f} %"
+                  f"  outside band {cl:5}  agree {100 * totals[(kind, label, 'clear_agreed')] / max(cl, 1):5.1f} %{extra}")
+    scenes = collections.Counter()
+    for line in open(path):
+        r = json.loads(line)
+        scenes[(r["key"]["kind"], "cross_check" in r)] += 1
+    for kind in sorted({k for k, _ in scenes}):
+        print(f"{kind:8} scenarios with a referee verdict {scenes[(kind, True)]}, without (scene not reproduced or not sampled) {scenes[(kind, False)]}")
+    print("\ndisagreements outside the band (scene, target, ours mm, referee mm):")
+    for key, cases in sorted(classes.items(), key=lambda kv: -len(kv[1])):
+        ex = ", ".join(f"{s}/{t} {o * 1e3:.1f}/{m * 1e3:.1f}" for s, t, o, m in cases[:k])
+        print(f"  {' '.join(key):40} {len(cases):4}   {ex}")
+
+
+if __name__ == "__main__":
+    main()
