@@ -58,6 +58,10 @@ pub struct TrainArgs {
     /// --minutes when given, else of --epochs); 0 keeps it constant (the thesis).
     #[arg(long, default_value_t = 0.0)]
     decay: f64,
+    /// Train without the scenarios whose labels for the task are borderline (near a threshold,
+    /// or disputed by the MuJoCo referee); validation and test still score every scenario.
+    #[arg(long)]
+    drop_borderline: bool,
     /// cpu, or cuda (needs a build with `--features cuda`).
     #[arg(long, default_value = "cpu")]
     device: String,
@@ -159,6 +163,7 @@ pub fn train_cmd(args: TrainArgs) -> anyhow::Result<()> {
     cfg.lr = args.lr;
     cfg.seed = args.seed;
     cfg.decay = args.decay;
+    cfg.drop_borderline = args.drop_borderline;
     let dev = device(&args.device)?;
     farm_trainer::model::tune_allocator();
     let bar = if std::io::stderr().is_terminal() {

@@ -40,6 +40,25 @@ pub fn target(task: Task, label: &ScenarioLabel) -> Option<Vec<f32>> {
     }
 }
 
+/// Whether the labels `task` learns from a scenario are flagged borderline (a deciding
+/// magnitude within `label.borderline_ratio` of its threshold, or the MuJoCo referee
+/// disagreed): the deletion label for `agnostic`, the known-friction outcomes for
+/// `directions`, any outcome for `directions-continuous`.
+pub fn borderline(task: Task, label: &ScenarioLabel) -> bool {
+    let outcomes = || {
+        label
+            .skill
+            .iter()
+            .flat_map(|s| &s.directions)
+            .flat_map(|d| &d.outcomes)
+    };
+    match task {
+        Task::Agnostic => label.agnostic.borderline,
+        Task::Directions => outcomes().any(|o| o.friction == KNOWN_FRICTION && o.borderline),
+        Task::DirectionsContinuous => outcomes().any(|o| o.borderline),
+    }
+}
+
 /// Model inputs for a group of rows, each a list of views of one scenario.
 pub struct Batch {
     /// `[B, V, 5, H, W]`, scaled for the network.
@@ -109,4 +128,72 @@ pub fn single_view_rows(samples: &[(Sample, Vec<f32>)]) -> Vec<(Vec<&ViewTensor>
         .iter()
         .flat_map(|(s, t)| s.views.iter().map(move |v| (vec![v], t.clone())))
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use farm_schemas::{
+        Direction, DirectionLabel, ExtractionOutcome, SceneId, SceneKey, SceneKind, SkillLabels,
+    };
+
+    fn label(agnostic_borderline: bool, borderline_at: Option<Friction>) -> ScenarioLabel {
+        let directions = Direction::ALL
+            .into_iter()
+            .map(|direction| DirectionLabel {
+                direction,
+                outcomes: Friction::ALL
+                    .into_iter()
+                    .map(|friction| ExtractionOutcome {
+                        friction,
+                        mu: 0.5,
+                        safe: true,
+                        max_displacement_m: 0.0,
+                        effect: vec![],
+                        borderline: direction == Direction::Fw && Some(friction) == borderline_at,
+                    })
+                    .collect(),
+                continuous: 1.0,
+            })
+            .collect();
+        ScenarioLabel {
+            scene: SceneId(0),
+            key: SceneKey {
+                kind: SceneKind::Jenga,
+                param: 5,
+                ordinal: 0,
+            },
+            name: None,
+            target: 0,
+            num_blocks: 2,
+            agnostic: farm_schemas::AgnosticLabel {
+                stable: true,
+                max_corner_displacement_m: 0.0,
+                peak_dv_mps: 0.0,
+                effect: vec![],
+                borderline: agnostic_borderline,
+            },
+            skill: Some(SkillLabels { directions }),
+            extraction: farm_schemas::ExtractionModel::default(),
+            cross_check: None,
+        }
+    }
+
+    #[test]
+    fn each_task_looks_at_the_borderline_flags_of_the_labels_it_learns() {
+        let clean = label(false, None);
+        assert!(!borderline(Task::Agnostic, &clean));
+        assert!(!borderline(Task::Directions, &clean));
+        assert!(!borderline(Task::DirectionsContinuous, &clean));
+        let deletion = label(true, None);
+        assert!(borderline(Task::Agnostic, &deletion));
+        assert!(!borderline(Task::Directions, &deletion));
+        // A borderline outcome at low friction: the known-friction task does not learn it.
+        let low = label(false, Some(Friction::Low));
+        assert!(!borderline(Task::Directions, &low));
+        assert!(borderline(Task::DirectionsContinuous, &low));
+        let high = label(false, Some(KNOWN_FRICTION));
+        assert!(borderline(Task::Directions, &high));
+        assert!(!borderline(Task::Agnostic, &high));
+    }
 }

@@ -12,7 +12,7 @@ use candle_nn::{AdamW, Optimizer, ParamsAdamW, VarMap};
 use farm_dataset::Location;
 use serde::{Deserialize, Serialize};
 
-use crate::batch::{multi_view_rows, single_view_rows, stack, target};
+use crate::batch::{borderline, multi_view_rows, single_view_rows, stack, target};
 use crate::error::{Result, TrainerError};
 use crate::eval::predict_rows;
 use crate::loader::{Loader, LoaderConfig};
@@ -60,6 +60,11 @@ pub struct TrainConfig {
     /// learning rate falls linearly to 2 % of `lr`; 0 keeps it constant, as the thesis did.
     #[serde(default)]
     pub decay: f64,
+    /// Leave out of training the scenarios whose labels for the task are borderline
+    /// ([`crate::batch::borderline`]); validation and evaluation still score every scenario,
+    /// so runs with and without it compare on the same splits.
+    #[serde(default)]
+    pub drop_borderline: bool,
 }
 
 impl TrainConfig {
@@ -78,6 +83,7 @@ impl TrainConfig {
             seed: 0,
             buffer: 2048,
             decay: 0.0,
+            drop_borderline: false,
         }
     }
 
@@ -261,6 +267,9 @@ pub fn train(cfg: &TrainConfig, device: &Device, progress: &mut dyn Progress) ->
         for s in it {
             let s = s?;
             seen += 1;
+            if cfg.drop_borderline && borderline(cfg.task, &s.label) {
+                continue;
+            }
             if let Some(t) = target(cfg.task, &s.label) {
                 pending.push((s, t));
             }

@@ -86,9 +86,12 @@ fn gripper_and_pull_slide_a_loaded_middle_block_out_along_its_axis() {
 }
 
 #[test]
-fn a_kinematic_target_drags_the_loaded_layers_above_in_rapier() {
-    // The artefact that made `gripper` the labeller's model: an infinite-mass target pulled
-    // along its axis at µ ≥ 0.5 carries the 4 layers above with it.
+fn a_kinematic_target_drags_the_loaded_layers_above_in_rapier_only() {
+    // A known disagreement class of the default model (docs/physics.md): an infinite-mass
+    // target pulled along its axis at µ ≥ 0.5 carries the 4 layers above with it in Rapier; in
+    // MuJoCo, driven with infinite mass too, the layers above stay (≤ 3 mm measured). Our
+    // reading, not measured: Rapier's rigid contacts put the layer's load on the one support
+    // that cannot yield, MuJoCo's soft ones share it between the layer's three blocks.
     let patterns = [0b111; 8];
     let target = block_index(&patterns, 3, 1);
     let m = measure(
@@ -99,6 +102,9 @@ fn a_kinematic_target_drags_the_loaded_layers_above_in_rapier() {
     );
     assert!(m[1].1 >= UNSAFE_MIN_M, "µ 0.5: rapier {}", m[1].1);
     assert!(m[2].1 >= UNSAFE_MIN_M, "µ 0.8: rapier {}", m[2].1);
+    assert!(m[1].2 <= 0.005 && m[2].2 <= 0.005, "mujoco {m:?}");
+    // At µ 0.2 both engines slide it out.
+    assert!(m[0].1 <= SAFE_MAX_M && m[0].2 <= SAFE_MAX_M, "{m:?}");
 }
 
 #[test]
