@@ -125,3 +125,47 @@ fn a_directory_without_a_manifest_is_an_unfinished_dataset() {
     assert!(!o.status.success());
     assert!(text(&o).contains("unfinished dataset"), "{}", text(&o));
 }
+
+#[test]
+fn closed_choices_are_refused_naming_the_flag_and_every_choice() {
+    // Checked by clap before anything is read or written: no dataset needed.
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("run");
+    let run = run.to_str().unwrap();
+    for (args, choices) in [
+        (
+            vec!["train", "--data", "x", "--out", run, "--task", "depth"],
+            "agnostic, directions, directions-continuous",
+        ),
+        (
+            vec!["train", "--data", "x", "--out", run, "--model", "vgg"],
+            "small, alexnet",
+        ),
+        (
+            vec!["train", "--data", "x", "--out", run, "--views", "all"],
+            "multi, single",
+        ),
+        (
+            vec!["eval", "--data", "x", "--run", run, "--device", "tpu"],
+            "cpu, cuda",
+        ),
+        (
+            vec!["bench", "render", "--backend", "vulkan"],
+            "osmesa, egl",
+        ),
+        (
+            vec!["label", "--extraction", "vrep"],
+            "kinematic, gripper, pull",
+        ),
+    ] {
+        let o = farm(&args);
+        let err = text(&o);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        let flag = args.iter().rev().nth(1).unwrap();
+        assert!(
+            err.contains(flag) && err.contains(choices),
+            "{args:?}: {err}"
+        );
+    }
+    assert!(!dir.path().join("run").exists());
+}

@@ -67,7 +67,7 @@ fn bad_render_options_exit_2_naming_the_field() {
         (vec!["--views", "0"], "render.views"),
         (vec!["--size", "0"], "render.width"),
         (vec!["--size", "5000"], "render.width"),
-        (vec!["--backend", "vulkan"], "unknown backend `vulkan`"),
+        (vec!["--backend", "vulkan"], "possible values: osmesa, egl"),
     ] {
         let mut all = vec!["render", "--preset", "smoke", "--limit", "1", "--out", out];
         all.extend(args);

@@ -5,6 +5,8 @@ use std::path::PathBuf;
 
 use clap::{Args, ValueEnum};
 
+use super::choices::{BackendArg, ModelArg};
+
 /// Arguments of `farm bench`.
 #[derive(Debug, Args)]
 pub struct BenchArgs {
@@ -21,8 +23,8 @@ pub struct BenchArgs {
     #[arg(long, default_value_t = 200)]
     frames: usize,
     /// Render backend (render).
-    #[arg(long, default_value = "osmesa")]
-    backend: String,
+    #[arg(long, value_enum, default_value_t = BackendArg::Osmesa)]
+    backend: BackendArg,
     /// Shadow map size (render).
     #[arg(long, default_value_t = 512)]
     shadow_size: u32,
@@ -62,9 +64,9 @@ pub struct BenchArgs {
     /// Print the results as JSON instead of a table.
     #[arg(long)]
     json: bool,
-    /// train: network size (small or alexnet).
-    #[arg(long, default_value = "small")]
-    model: String,
+    /// train: network size.
+    #[arg(long, value_enum, default_value_t = ModelArg::Small)]
+    model: ModelArg,
     /// train: scenarios per batch.
     #[arg(long, default_value_t = 32)]
     batch: usize,
@@ -142,7 +144,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             println!("{}", serde_json::to_string_pretty(&r)?);
         }
         Stage::Train => {
-            let variant = farm_trainer::model::Variant::from_name(&args.model)?;
+            let variant = farm_trainer::model::Variant::from(args.model);
             farm_trainer::model::tune_allocator();
             let r = farm_trainer::model_bench::bench_model(
                 variant, args.batch, args.views, args.side, args.steps,
@@ -151,7 +153,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         }
         Stage::Render => {
             let cfg = farm_worker::render::RenderConfig {
-                backend: farm_worker::render::Backend::from_name(&args.backend)?,
+                backend: farm_worker::render::Backend::from(args.backend),
                 shadow_size: args.shadow_size,
                 msaa_samples: args.msaa,
                 ..Default::default()

@@ -12,6 +12,7 @@ use farm_worker::scenes::explicit::load_scene_file;
 use farm_worker::spec::SceneSource;
 use farm_worker::{run_scenes, GenSpec, Preset, SceneOutcome, SkillMode, Summary, WorkerError};
 
+use super::choices::ExtractionArg;
 use super::InputError;
 
 /// Which scenes a command works on: a preset (with overrides) or a scene file.
@@ -77,27 +78,6 @@ pub struct LabelArgs {
     /// No progress bar.
     #[arg(long)]
     quiet: bool,
-}
-
-/// `--extraction` choices: the named models of `farm_schemas::ExtractionModel`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum ExtractionArg {
-    /// Driven as an infinite-mass body (the default).
-    Kinematic,
-    /// Orientation held, moved along the axis (datasets from before the models were named).
-    Gripper,
-    /// Only the motion along the axis imposed; the target may tip.
-    Pull,
-}
-
-impl From<ExtractionArg> for farm_schemas::ExtractionModel {
-    fn from(a: ExtractionArg) -> Self {
-        match a {
-            ExtractionArg::Gripper => farm_schemas::ExtractionModel::Gripper,
-            ExtractionArg::Pull => farm_schemas::ExtractionModel::Pull,
-            ExtractionArg::Kinematic => farm_schemas::ExtractionModel::Kinematic,
-        }
-    }
 }
 
 impl SceneArgs {

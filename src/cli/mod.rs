@@ -1,6 +1,7 @@
 //! Subcommands and the mapping from errors to exit codes (2 = bad input, 1 = anything else).
 
 mod bench;
+mod choices;
 mod cluster;
 mod dataset;
 mod label;

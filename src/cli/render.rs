@@ -8,6 +8,7 @@ use clap::Args;
 use farm_worker::render::{sheet, Backend, RenderConfig, Renderer};
 use farm_worker::{label_source, SceneOutcome, WorkerError};
 
+use super::choices::BackendArg;
 use super::label::{build_spec, SceneArgs};
 
 /// Arguments of `farm render`.
@@ -21,9 +22,9 @@ pub struct RenderArgs {
     /// Render at most this many scenes (every scenario of each).
     #[arg(long, default_value_t = 6)]
     limit: usize,
-    /// OpenGL backend: osmesa (CPU) or egl.
-    #[arg(long, default_value = "osmesa")]
-    backend: String,
+    /// OpenGL backend.
+    #[arg(long, value_enum, default_value_t = BackendArg::Osmesa)]
+    backend: BackendArg,
     /// Views per scene (default 5, 3 for Jenga).
     #[arg(long)]
     views: Option<u32>,
@@ -45,7 +46,7 @@ pub struct RenderArgs {
 pub fn run(args: RenderArgs) -> anyhow::Result<()> {
     let (spec, sources) = build_spec(&args.scene)?;
     let cfg = RenderConfig {
-        backend: Backend::from_name(&args.backend)?,
+        backend: Backend::from(args.backend),
         width: args.size,
         height: args.size,
         views: args.views,

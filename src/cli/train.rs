@@ -14,6 +14,7 @@ use farm_trainer::train::{train, EpochRow, Progress, TrainConfig, ViewMode};
 
 use farm_dataset::Location;
 
+use super::choices::{DeviceArg, ModelArg, TaskArg, ViewsArg};
 use super::InputError;
 
 fn parse_location(s: &str) -> Result<Location, String> {
@@ -27,18 +28,18 @@ pub struct TrainArgs {
     /// s3://bucket/prefix, gs://bucket/prefix (credentials from AWS_* / GOOGLE_* variables).
     #[arg(long, value_name = "DIR|URL", value_parser = parse_location)]
     data: Location,
-    /// agnostic | directions | directions-continuous.
-    #[arg(long, default_value = "agnostic")]
-    task: String,
+    /// What to learn.
+    #[arg(long, value_enum, default_value_t = TaskArg::Agnostic)]
+    task: TaskArg,
     /// Run directory to create (checkpoints, metrics.csv, curves.png, config.json).
     #[arg(long, value_name = "DIR")]
     out: PathBuf,
-    /// small (CPU) or alexnet (GPU-sized).
-    #[arg(long, default_value = "small")]
-    model: String,
-    /// multi (MVCNN, every view at once) or single (one view at a time).
-    #[arg(long, default_value = "multi")]
-    views: String,
+    /// Network size.
+    #[arg(long, value_enum, default_value_t = ModelArg::Small)]
+    model: ModelArg,
+    /// How views reach the network.
+    #[arg(long, value_enum, default_value_t = ViewsArg::Multi)]
+    views: ViewsArg,
     /// Most epochs.
     #[arg(long, default_value_t = 80)]
     epochs: u32,
@@ -62,9 +63,9 @@ pub struct TrainArgs {
     /// or disputed by the MuJoCo referee); validation and test still score every scenario.
     #[arg(long)]
     drop_borderline: bool,
-    /// cpu, or cuda (needs a build with `--features cuda`).
-    #[arg(long, default_value = "cpu")]
-    device: String,
+    /// Where to train.
+    #[arg(long, value_enum, default_value_t = DeviceArg::Cpu)]
+    device: DeviceArg,
 }
 
 /// Arguments of `farm eval`.
@@ -82,22 +83,21 @@ pub struct EvalArgs {
     /// Print the figures as JSON instead of a table.
     #[arg(long)]
     json: bool,
-    /// cpu or cuda.
-    #[arg(long, default_value = "cpu")]
-    device: String,
+    /// Where to evaluate.
+    #[arg(long, value_enum, default_value_t = DeviceArg::Cpu)]
+    device: DeviceArg,
 }
 
-fn device(name: &str) -> anyhow::Result<candle_core::Device> {
-    match name {
-        "cpu" => Ok(candle_core::Device::Cpu),
-        "cuda" if candle_core::utils::cuda_is_available() => Ok(candle_core::Device::new_cuda(0)?),
-        "cuda" => Err(InputError(
+fn device(d: DeviceArg) -> anyhow::Result<candle_core::Device> {
+    match d {
+        DeviceArg::Cpu => Ok(candle_core::Device::Cpu),
+        DeviceArg::Cuda if candle_core::utils::cuda_is_available() => {
+            Ok(candle_core::Device::new_cuda(0)?)
+        }
+        DeviceArg::Cuda => Err(InputError(
             "--device cuda: this farm was built without CUDA (build with `--features cuda`)".into(),
         )
         .into()),
-        other => {
-            Err(InputError(format!("--device: unknown `{other}`; expected cpu or cuda")).into())
-        }
     }
 }
 
@@ -138,24 +138,15 @@ impl Progress for Bars {
 
 /// Runs `farm train`.
 pub fn train_cmd(args: TrainArgs) -> anyhow::Result<()> {
-    let task = Task::from_name(&args.task)?;
-    let views = match args.views.as_str() {
-        "multi" => ViewMode::Multi,
-        "single" => ViewMode::Single,
-        other => {
-            return Err(InputError(format!(
-                "--views: unknown `{other}`; expected multi or single"
-            ))
-            .into())
-        }
-    };
+    let task = Task::from(args.task);
+    let views = ViewMode::from(args.views);
     super::local_only(
         "--out",
         &args.out,
         "a run directory is local (the dataset, --data, may be a URL)",
     )?;
     let mut cfg = TrainConfig::new(args.data, args.out, task);
-    cfg.variant = Variant::from_name(&args.model)?;
+    cfg.variant = Variant::from(args.model);
     cfg.views = views;
     cfg.epochs = args.epochs;
     cfg.minutes = args.minutes;
@@ -164,7 +155,7 @@ pub fn train_cmd(args: TrainArgs) -> anyhow::Result<()> {
     cfg.seed = args.seed;
     cfg.decay = args.decay;
     cfg.drop_borderline = args.drop_borderline;
-    let dev = device(&args.device)?;
+    let dev = device(args.device)?;
     farm_trainer::model::tune_allocator();
     let bar = if std::io::stderr().is_terminal() {
         ProgressBar::new(0)
@@ -238,7 +229,7 @@ fn print_table(e: &Evaluation) {
 
 /// Runs `farm eval`.
 pub fn eval_cmd(args: EvalArgs) -> anyhow::Result<()> {
-    let dev = device(&args.device)?;
+    let dev = device(args.device)?;
     farm_trainer::model::tune_allocator();
     let (model, info) = load(&args.run, &dev)?;
     let e = evaluate(&model, &info, &args.data, &args.split, &dev)?;

@@ -1,0 +1,109 @@
+//! The CLI's closed choices as `clap::ValueEnum`s, so `--help` lists them and a wrong value
+//! exits 2 naming the flag and every choice; each maps onto the library's own enum.
+
+use clap::ValueEnum;
+
+/// `--extraction`: the named models of `farm_schemas::ExtractionModel`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum ExtractionArg {
+    /// Driven as an infinite-mass body (the default).
+    Kinematic,
+    /// Orientation held, moved along the axis (datasets from before the models were named).
+    Gripper,
+    /// Only the motion along the axis imposed; the target may tip.
+    Pull,
+}
+
+impl From<ExtractionArg> for farm_schemas::ExtractionModel {
+    fn from(a: ExtractionArg) -> Self {
+        match a {
+            ExtractionArg::Gripper => farm_schemas::ExtractionModel::Gripper,
+            ExtractionArg::Pull => farm_schemas::ExtractionModel::Pull,
+            ExtractionArg::Kinematic => farm_schemas::ExtractionModel::Kinematic,
+        }
+    }
+}
+
+/// `--task`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum TaskArg {
+    /// Is deleting the target stable (binary cross-entropy).
+    Agnostic,
+    /// The five directions at known, high friction (five binary outputs).
+    Directions,
+    /// The five directions' mean over the three frictions (Huber loss).
+    DirectionsContinuous,
+}
+
+impl From<TaskArg> for farm_trainer::model::Task {
+    fn from(a: TaskArg) -> Self {
+        match a {
+            TaskArg::Agnostic => Self::Agnostic,
+            TaskArg::Directions => Self::Directions,
+            TaskArg::DirectionsContinuous => Self::DirectionsContinuous,
+        }
+    }
+}
+
+/// `--model`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum ModelArg {
+    /// The CPU-sized network (64 px views).
+    Small,
+    /// AlexNet's feature extractor (224 px views, a GPU).
+    Alexnet,
+}
+
+impl From<ModelArg> for farm_trainer::model::Variant {
+    fn from(a: ModelArg) -> Self {
+        match a {
+            ModelArg::Small => Self::Small,
+            ModelArg::Alexnet => Self::Alexnet,
+        }
+    }
+}
+
+/// `--views` of `farm train`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum ViewsArg {
+    /// MVCNN: every view at once.
+    Multi,
+    /// One view at a time (the thesis' single-view models).
+    Single,
+}
+
+impl From<ViewsArg> for farm_trainer::train::ViewMode {
+    fn from(a: ViewsArg) -> Self {
+        match a {
+            ViewsArg::Multi => Self::Multi,
+            ViewsArg::Single => Self::Single,
+        }
+    }
+}
+
+/// `--device`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum DeviceArg {
+    /// The CPU.
+    Cpu,
+    /// The first CUDA GPU (needs a build with `--features cuda`).
+    Cuda,
+}
+
+/// `--backend`: the OpenGL implementations of `farm_worker::render::Backend`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum BackendArg {
+    /// Mesa's off-screen software rasteriser (CPU).
+    Osmesa,
+    /// EGL without a window system (Mesa surfaceless, or a GPU driver).
+    Egl,
+}
+
+impl From<BackendArg> for farm_worker::render::Backend {
+    fn from(a: BackendArg) -> Self {
+        match a {
+            BackendArg::Osmesa => Self::Osmesa,
+            BackendArg::Egl => Self::Egl,
+        }
+    }
+}
