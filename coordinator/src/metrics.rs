@@ -230,12 +230,12 @@ impl Metrics {
         }
     }
 
-    /// OpenMetrics text.
-    pub fn encode(&self) -> String {
+    /// OpenMetrics text. Fails only when a metric cannot be written; the endpoint answers 500
+    /// then, never an empty or truncated page a scraper would take for zeros.
+    pub fn encode(&self) -> Result<String, std::fmt::Error> {
         let mut s = String::new();
-        // Writing to a String cannot fail.
-        let _ = prometheus_client::encoding::text::encode(&mut s, &self.registry);
-        s
+        prometheus_client::encoding::text::encode(&mut s, &self.registry)?;
+        Ok(s)
     }
 }
 

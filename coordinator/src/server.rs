@@ -372,7 +372,16 @@ async fn serve_metrics(addr: SocketAddr, metrics: Arc<Metrics>) -> Result<Socket
                     .unwrap_or(0);
                 let req = String::from_utf8_lossy(&buf[..n]);
                 let (status, body) = if req.starts_with("GET /metrics") {
-                    ("200 OK", metrics.encode())
+                    match metrics.encode() {
+                        Ok(text) => ("200 OK", text),
+                        Err(e) => {
+                            tracing::error!(error = %e, "metrics could not be encoded");
+                            (
+                                "500 Internal Server Error",
+                                "metrics could not be encoded\n".to_string(),
+                            )
+                        }
+                    }
                 } else {
                     ("404 Not Found", "try /metrics\n".to_string())
                 };
