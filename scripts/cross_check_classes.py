@@ -12,12 +12,21 @@ import collections
 import json
 import sys
 
-RATIO = 2.0  # label.borderline_ratio default
+# LabelConfig's defaults (plan/src/config.rs): borderline_ratio, displacement_threshold_m,
+# velocity_threshold_mps, extraction_threshold_m. A file labelled with other values needs them here.
+RATIO = 2.0
 DEL_DISP, DEL_DV, EXT = 0.005, 0.08, 0.005
 
 
 def band(v, thr):
     return thr / RATIO <= v <= thr * RATIO
+
+
+def count(totals, kind, label, clear, agree):
+    totals[(kind, label, "compared")] += 1
+    totals[(kind, label, "agreed")] += agree
+    totals[(kind, label, "clear")] += clear
+    totals[(kind, label, "clear_agreed")] += clear and agree
 
 
 def main():
@@ -35,10 +44,7 @@ def main():
         sev = max(a["max_corner_displacement_m"] / DEL_DISP, a["peak_dv_mps"] / DEL_DV)
         clear = not band(sev, 1.0) and not band(c["agnostic_max_displacement_m"] / DEL_DISP, 1.0)
         agree = c["agnostic_agrees"]
-        totals[(kind, "deletion", "compared")] += 1
-        totals[(kind, "deletion", "agreed")] += agree
-        totals[(kind, "deletion", "clear")] += clear
-        totals[(kind, "deletion", "clear_agreed")] += clear and agree
+        count(totals, kind, "deletion", clear, agree)
         if clear and not agree:
             who = "ours stable" if a["stable"] else "referee stable"
             classes[(kind, "deletion", who)].append(
@@ -60,10 +66,7 @@ def main():
                 continue
             clear = not band(o["max_displacement_m"], EXT) and not band(x["max_displacement_m"], EXT)
             agree = x["agrees"]
-            totals[(kind, "directions", "compared")] += 1
-            totals[(kind, "directions", "agreed")] += agree
-            totals[(kind, "directions", "clear")] += clear
-            totals[(kind, "directions", "clear_agreed")] += clear and agree
+            count(totals, kind, "directions", clear, agree)
             if clear and not agree:
                 who = "ours safe" if o["safe"] else "referee safe"
                 classes[(kind, "directions", f'{x["direction"]} {x["friction"]} {who}')].append(

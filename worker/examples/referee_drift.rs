@@ -73,20 +73,7 @@ fn main() {
                 drifts.push(f64::NAN);
                 continue;
             };
-            let q0 = sim.qpos().to_vec();
-            for _ in 0..(0.5 / sim.timestep()).round() as usize {
-                sim.step();
-            }
-            let q = sim.qpos();
-            let d = (0..scene.blocks.len())
-                .map(|k| {
-                    (0..3)
-                        .map(|j| (q[7 * k + j] - q0[7 * k + j]).powi(2))
-                        .sum::<f64>()
-                        .sqrt()
-                })
-                .fold(0.0, f64::max);
-            drifts.push(d * 1e3);
+            drifts.push(run_mm(&mut sim, 0.5));
             if std::env::var("REST_MU").is_ok() {
                 // Resting at a labelling friction for an extraction's duration, untouched.
                 let mu: f64 = std::env::var("REST_MU")
@@ -97,19 +84,7 @@ fn main() {
                 let q1 = sim.qpos().to_vec();
                 let v0 = vec![0.0; sim.qvel().len()];
                 sim.reset(&q1, &v0);
-                for _ in 0..(2.5 / sim.timestep()).round() as usize {
-                    sim.step();
-                }
-                let q = sim.qpos();
-                let d = (0..scene.blocks.len())
-                    .map(|k| {
-                        (0..3)
-                            .map(|j| (q[7 * k + j] - q1[7 * k + j]).powi(2))
-                            .sum::<f64>()
-                            .sqrt()
-                    })
-                    .fold(0.0, f64::max);
-                drifts.push(d * 1e3);
+                drifts.push(run_mm(&mut sim, 2.5));
             }
         }
         println!(
@@ -133,4 +108,22 @@ fn main() {
             over(5.0)
         );
     }
+}
+
+/// Steps `sim` for `seconds`; the largest centre displacement of any block (mm).
+fn run_mm(sim: &mut MjSim, seconds: f64) -> f64 {
+    let q0 = sim.qpos().to_vec();
+    for _ in 0..(seconds / sim.timestep()).round() as usize {
+        sim.step();
+    }
+    let q = sim.qpos();
+    let d = (0..sim.blocks())
+        .map(|k| {
+            (0..3)
+                .map(|j| (q[7 * k + j] - q0[7 * k + j]).powi(2))
+                .sum::<f64>()
+                .sqrt()
+        })
+        .fold(0.0, f64::max);
+    d * 1e3
 }

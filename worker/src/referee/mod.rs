@@ -306,8 +306,6 @@ impl Referee {
                 q[7 * target + axis] = p0[axis] + sign * s;
                 if model == ExtractionModel::Kinematic {
                     q[7 * target + 3..7 * target + 7].copy_from_slice(&q0);
-                }
-                if model == ExtractionModel::Kinematic {
                     for (j, p) in p0.iter().enumerate() {
                         if j != axis {
                             q[7 * target + j] = *p;
