@@ -34,12 +34,14 @@ def main():
     k = int(sys.argv[sys.argv.index("--examples") + 1]) if "--examples" in sys.argv else 3
     totals = collections.Counter()
     classes = collections.defaultdict(list)
+    scenes = collections.Counter()
     for line in open(path):
         r = json.loads(line)
         c = r.get("cross_check")
+        kind = r["key"]["kind"]
+        scenes[(kind, c is not None)] += 1
         if not c:
             continue
-        kind = r["key"]["kind"]
         a = r["agnostic"]
         sev = max(a["max_corner_displacement_m"] / DEL_DISP, a["peak_dv_mps"] / DEL_DV)
         clear = not band(sev, 1.0) and not band(c["agnostic_max_displacement_m"] / DEL_DISP, 1.0)
@@ -80,10 +82,6 @@ def main():
             extra = f"  not comparable {totals[(kind, label, 'restless')]}" if label == "directions" else ""
             print(f"{kind:8} {label:10} compared {n:5}  agree {100 * totals[(kind, label, 'agreed')] / n:5.1f} %"
                   f"  outside band {cl:5}  agree {100 * totals[(kind, label, 'clear_agreed')] / max(cl, 1):5.1f} %{extra}")
-    scenes = collections.Counter()
-    for line in open(path):
-        r = json.loads(line)
-        scenes[(r["key"]["kind"], "cross_check" in r)] += 1
     for kind in sorted({k for k, _ in scenes}):
         print(f"{kind:8} scenarios with a referee verdict {scenes[(kind, True)]}, without (scene not reproduced or not sampled) {scenes[(kind, False)]}")
     print("\ndisagreements outside the band (scene, target, ours mm, referee mm):")
