@@ -1,5 +1,6 @@
 //! Compiles `proto/` with protox (pure Rust, no system protoc) into Rust types and a
 //! FileDescriptorSet that shards embed so any MCAP reader can decode them.
+#![allow(clippy::expect_used, clippy::unwrap_used)] // a build script fails by panicking
 
 use std::path::PathBuf;
 

@@ -1,4 +1,5 @@
 //! `farm generate` and `farm inspect` as a user runs them: a real dataset of the smoke preset.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::collections::BTreeMap;
 use std::process::{Command, Output};

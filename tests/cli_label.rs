@@ -1,4 +1,5 @@
 //! `farm label` as a user runs it: real processes, real files.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::path::Path;
 use std::process::{Command, Output};

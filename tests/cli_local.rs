@@ -1,6 +1,7 @@
 //! `farm local` as users run it: a coordinator and worker processes over real gRPC, the
 //! dataset read back with the trainer's reader, reproducibility across worker counts, bad
 //! specs, and Ctrl-C followed by `--resume`.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};

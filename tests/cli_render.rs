@@ -1,4 +1,5 @@
 //! `farm render` as a user runs it: real MuJoCo renders in child processes.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::process::{Command, Output};
 

@@ -2,6 +2,7 @@
 //! the file an attempt left is checked outside the state lock against the worker's report,
 //! refused when it does not match, and nothing is published; the task cannot expire while it
 //! is being checked.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::sync::Arc;
 

@@ -2,6 +2,7 @@
 //! random moments, and the coordinator killed and restarted on its state directory. The job
 //! completes with exactly the reference dataset (byte-identical shards: no scenario lost, none
 //! duplicated) and nothing invalid is ever under a final name.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};

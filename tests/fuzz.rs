@@ -1,6 +1,7 @@
 //! Hostile input, mutation-fuzzed with a fixed seed: job specs, scene files, and shard content
 //! (whole files, and the messages inside a verified file). 100 000 cases each; no case may
 //! panic, hang or allocate without bound — each must parse or give an error.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::collections::BTreeMap;
 use std::panic::{catch_unwind, AssertUnwindSafe};

@@ -8,6 +8,7 @@
 //! holds job 1's first label task for seconds, so job 2's first task completes while job 1's
 //! is still leased — under protocol 1 both leases had the same id, and job 1 took job 2's
 //! result as its own.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};

@@ -6,6 +6,7 @@
 //!
 //! Needs root and `ip` (iproute2), so it is `#[ignore]`d in the default run:
 //! `cargo test --test multihost -- --ignored`.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};

@@ -5,6 +5,7 @@
 //! local directory; the reader streams it back from the URL (`farm inspect` and the trainer's
 //! `Loader`); a missing bucket fails the job before any work, naming `out`; a prefix without a
 //! manifest reads as an unfinished dataset. The bucket is inspected with boto3, not our client.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::net::{TcpListener, TcpStream};
 use std::path::{Path, PathBuf};

@@ -5,6 +5,7 @@
 //!
 //! Needs root and `ip` (iproute2), so it is `#[ignore]`d in the default run:
 //! `cargo test --test partition -- --ignored`.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::path::Path;
 use std::process::{Child, Command, Stdio};

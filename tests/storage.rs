@@ -6,6 +6,7 @@
 //!
 //! Needs root (mount), so it is `#[ignore]`d in the default run:
 //! `cargo test --test storage -- --ignored`.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::io::{BufRead, BufReader};
 use std::process::{Command, Stdio};

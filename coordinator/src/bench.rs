@@ -42,9 +42,12 @@ pub struct CoordBench {
 }
 
 /// A minimal valid label record for a leased task: every scene of its range, rejected.
-fn result_for(doc: &TaskDoc, keys: &[(farm_schemas::SceneId, farm_schemas::SceneKey)]) -> Vec<u8> {
+fn result_for(
+    doc: &TaskDoc,
+    keys: &[(farm_schemas::SceneId, farm_schemas::SceneKey)],
+) -> std::result::Result<Vec<u8>, String> {
     let TaskDoc::Label { first, count, .. } = doc else {
-        return Vec::new();
+        return Err("the bench leased a task that is not a label task".into());
     };
     let outcomes = (*first..first + count)
         .filter_map(|i| keys.get(i as usize))
@@ -54,7 +57,7 @@ fn result_for(doc: &TaskDoc, keys: &[(farm_schemas::SceneId, farm_schemas::Scene
             reason: RejectReason::Drifted { max_drift_m: 1.0 },
         })
         .collect();
-    serde_json::to_vec(&LabelResult { outcomes }).unwrap_or_default()
+    serde_json::to_vec(&LabelResult { outcomes }).map_err(|e| format!("encode result: {e}"))
 }
 
 /// Runs `jobs` jobs of `tasks` one-scene label tasks each through `workers` simulated workers.
@@ -126,56 +129,57 @@ pub async fn run(
     for k in 0..workers.max(1) {
         let mut c = clients[k % clients.len()].clone();
         let keys = keys.clone();
+        // A simulated worker's failure fails the bench: figures from workers that quietly
+        // stopped would be wrong, not slow.
         handles.push(tokio::spawn(async move {
             let mut lat = Vec::new();
-            let Ok(r) = c
+            let r = c
                 .register(rpc::RegisterRequest {
                     protocol_version: PROTOCOL_VERSION,
                     name: format!("sim-{k}"),
                     threads: 1,
                 })
                 .await
-            else {
-                return lat;
-            };
+                .map_err(|e| format!("register: {}", e.message()))?;
             let worker_id = r.into_inner().worker_id;
             loop {
                 let t = Instant::now();
-                let Ok(r) = c
+                let r = c
                     .lease(rpc::LeaseRequest {
                         worker_id,
                         wait_ms: 0,
                     })
                     .await
-                else {
-                    return lat;
-                };
+                    .map_err(|e| format!("lease: {}", e.message()))?;
                 lat.push(t.elapsed());
                 let Some(l) = r.into_inner().lease else {
-                    return lat;
+                    return Ok::<_, String>(lat);
                 };
                 let result = serde_json::from_slice::<TaskDoc>(&l.payload)
-                    .map(|d| result_for(&d, &keys))
-                    .unwrap_or_default();
+                    .map_err(|e| format!("task document: {e}"))
+                    .and_then(|d| result_for(&d, &keys))?;
                 // The simulated task's run time (0: a saturation test).
                 if think_ms > 0 {
                     tokio::time::sleep(Duration::from_millis(think_ms)).await;
                 }
-                let _ = c
-                    .complete(rpc::CompleteRequest {
-                        worker_id,
-                        job_id: l.job_id,
-                        task_id: l.task_id,
-                        lease_id: l.lease_id,
-                        result,
-                    })
-                    .await;
+                c.complete(rpc::CompleteRequest {
+                    worker_id,
+                    job_id: l.job_id,
+                    task_id: l.task_id,
+                    lease_id: l.lease_id,
+                    result,
+                })
+                .await
+                .map_err(|e| format!("complete: {}", e.message()))?;
             }
         }));
     }
     let mut lat: Vec<Duration> = Vec::new();
-    for h in handles {
-        lat.extend(h.await.unwrap_or_default());
+    for (k, h) in handles.into_iter().enumerate() {
+        let worker = h
+            .await
+            .map_err(|e| CoordError::Server(format!("bench worker sim-{k}: {e}")))?;
+        lat.extend(worker.map_err(|e| CoordError::Server(format!("bench worker sim-{k}: {e}")))?);
     }
     let elapsed = started.elapsed().as_secs_f64();
     let done = {

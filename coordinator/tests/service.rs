@@ -1,5 +1,6 @@
 //! The coordinator over real gRPC on loopback (port 0): auth, protocol version, garbage
 //! requests, health, metrics; and its durable state across a restart.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::sync::Arc;
 

@@ -4,6 +4,7 @@
 //! where a dataset lives (a directory or an object-store prefix). The worker writes this format; the trainer,
 //! the coordinator and `farm inspect` read it.
 
+pub mod atomic;
 pub mod error;
 pub mod integrity;
 pub mod layout;
@@ -11,6 +12,7 @@ pub mod manifest;
 pub mod reader;
 pub mod store;
 
+pub use atomic::AtomicFile;
 pub use error::{io_is_environmental, DatasetError, Result};
 pub use integrity::{sha256_file, sha256_hex};
 pub use layout::{BLOCKS_TOPIC, METADATA_NAME, SCENARIO_TOPIC};

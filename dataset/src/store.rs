@@ -15,13 +15,13 @@
 
 use std::fmt;
 use std::future::Future;
-use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, OnceLock};
 
 use object_store::path::Path as Key;
 use object_store::{ObjectStore, ObjectStoreExt, PutPayload};
 
+use crate::atomic;
 use crate::error::{DatasetError, Result};
 
 /// An object-store flavour.
@@ -198,14 +198,6 @@ impl std::str::FromStr for Location {
 
 /// Key segments must be plain names: no empty, `.` or `..` parts (they would not round-trip
 /// through every store, and `..` would leave the dataset).
-/// fsync of the folder holding `path`, so a rename into it is durable.
-fn sync_parent(path: &Path) -> std::io::Result<()> {
-    match path.parent() {
-        Some(dir) if !dir.as_os_str().is_empty() => std::fs::File::open(dir)?.sync_all(),
-        _ => Ok(()),
-    }
-}
-
 fn check_key(key: &str) -> std::result::Result<(), String> {
     for part in key.split('/') {
         if part.is_empty() || part == "." || part == ".." {
@@ -372,24 +364,7 @@ impl Store {
     pub fn write(&self, rel: &str, bytes: Vec<u8>) -> Result<()> {
         match &self.backend {
             Backend::Local(dir) => {
-                let dest = dir.join(rel);
-                let name = dest
-                    .file_name()
-                    .map(|n| n.to_string_lossy().into_owned())
-                    .unwrap_or_default();
-                let tmp = dest.with_file_name(format!(".{name}.tmp"));
-                let io = |e| DatasetError::Io {
-                    path: tmp.display().to_string(),
-                    cause: e,
-                };
-                if let Some(parent) = dest.parent() {
-                    std::fs::create_dir_all(parent).map_err(io)?;
-                }
-                let mut f = std::fs::File::create(&tmp).map_err(io)?;
-                f.write_all(&bytes).map_err(io)?;
-                f.sync_all().map_err(io)?;
-                std::fs::rename(&tmp, &dest).map_err(|e| self.io_err(rel, e))?;
-                sync_parent(&dest).map_err(|e| self.io_err(rel, e))
+                atomic::write(&dir.join(rel), &bytes).map_err(|e| self.io_err(rel, e))
             }
             Backend::Object { store, prefix } => {
                 let (store, key) = (store.clone(), Self::key(prefix, rel));
@@ -415,15 +390,7 @@ impl Store {
     pub fn rename(&self, from: &str, to: &str) -> Result<()> {
         match &self.backend {
             Backend::Local(dir) => {
-                // The file's bytes, then its new name, reach the disk before this returns: a
-                // caller commits "published" right after, and must not find a hole after a
-                // power cut.
-                let (a, b) = (dir.join(from), dir.join(to));
-                std::fs::File::open(&a)
-                    .and_then(|f| f.sync_all())
-                    .map_err(|e| self.io_err(from, e))?;
-                std::fs::rename(&a, &b).map_err(|e| self.io_err(to, e))?;
-                sync_parent(&b).map_err(|e| self.io_err(to, e))
+                atomic::rename(&dir.join(from), &dir.join(to)).map_err(|e| self.io_err(to, e))
             }
             Backend::Object { store, prefix } => {
                 let (store, a, b) = (

@@ -70,6 +70,7 @@ impl ShardTask {
     }
 }
 
+/// The protobuf form of a split, as shards and manifests write it.
 pub fn pb_split(s: Split) -> PbSplit {
     match s {
         Split::Train => PbSplit::Train,

@@ -210,8 +210,7 @@ pub fn export_png(args: ExportPngArgs) -> anyhow::Result<()> {
             "{k:05}-scene{:05}-target{:02}.png",
             s.label.scene.0, s.label.target
         ));
-        std::fs::File::create(&path)
-            .and_then(|f| sheet::write_png(std::io::BufWriter::new(f), &px, sw, shh))
+        sheet::save_png(&path, &px, sw, shh)
             .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
     }
     println!("{} contact sheets: {}", samples.len(), args.out.display());

@@ -6,11 +6,12 @@ use std::time::Instant;
 
 use anyhow::Context;
 use clap::Args;
+use farm_dataset::AtomicFile;
 use indicatif::{ProgressBar, ProgressStyle};
 
 use farm_worker::scenes::explicit::load_scene_file;
 use farm_worker::spec::SceneSource;
-use farm_worker::{run_scenes, GenSpec, Preset, SceneOutcome, SkillMode, Summary, WorkerError};
+use farm_worker::{run_scenes, GenSpec, Preset, SceneOutcome, SkillMode, Summary};
 
 use super::choices::ExtractionArg;
 use super::InputError;
@@ -157,7 +158,9 @@ pub fn run(args: LabelArgs) -> anyhow::Result<()> {
     // Records go to a temporary file beside the target and are renamed into place only when
     // the run succeeds: a failed or interrupted run never leaves a half file under the name.
     let mut writer = match &args.out {
-        Some(path) => Some(TempOut::create(path)?),
+        Some(path) => Some(
+            AtomicFile::create(path).with_context(|| format!("cannot write {}", path.display()))?,
+        ),
         None => None,
     };
     let bar = if args.quiet {
@@ -176,8 +179,8 @@ pub fn run(args: LabelArgs) -> anyhow::Result<()> {
         if let Some(w) = writer.as_mut() {
             if let SceneOutcome::Labelled { scenarios, .. } = &outcome {
                 for s in scenarios {
-                    serde_json::to_writer(&mut w.file, s)?;
-                    w.file.write_all(b"\n")?;
+                    serde_json::to_writer(&mut *w, s)?;
+                    w.write_all(b"\n")?;
                 }
             }
         }
@@ -189,82 +192,19 @@ pub fn run(args: LabelArgs) -> anyhow::Result<()> {
     })?;
     bar.finish_and_clear();
     summary.elapsed_s = started.elapsed().as_secs_f64();
-    if let Some(w) = writer.as_mut() {
-        w.commit()?;
+    if let Some(w) = writer {
+        let shown = w.dest().display().to_string();
+        w.commit()
+            .with_context(|| format!("cannot write {shown}"))?;
     }
     if let Some(path) = &args.summary {
-        if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
-            std::fs::create_dir_all(parent).map_err(|source| WorkerError::Io {
-                path: parent.display().to_string(),
-                source,
-            })?;
-        }
         let text = serde_json::to_string_pretty(&summary)?;
-        std::fs::write(path, text).map_err(|source| WorkerError::Io {
-            path: path.display().to_string(),
-            source,
-        })?;
+        farm_dataset::atomic::write(path, text.as_bytes())
+            .with_context(|| format!("cannot write {}", path.display()))?;
     }
     print!("{}", summary.table());
     if let Some(path) = &args.out {
         println!("labels: {}", path.display());
     }
     Ok(())
-}
-
-/// A file written under a temporary name and renamed over the target on success.
-struct TempOut {
-    file: std::io::BufWriter<std::fs::File>,
-    tmp: PathBuf,
-    dest: PathBuf,
-    committed: bool,
-}
-
-impl TempOut {
-    fn create(dest: &std::path::Path) -> anyhow::Result<Self> {
-        let name = dest
-            .file_name()
-            .ok_or_else(|| InputError(format!("--out {}: expected a file name", dest.display())))?;
-        let mut tmp_name = std::ffi::OsString::from(".");
-        tmp_name.push(name);
-        tmp_name.push(format!(".tmp-{}", std::process::id()));
-        let tmp = dest.with_file_name(tmp_name);
-        if let Some(parent) = dest.parent().filter(|p| !p.as_os_str().is_empty()) {
-            std::fs::create_dir_all(parent).map_err(|source| WorkerError::Io {
-                path: parent.display().to_string(),
-                source,
-            })?;
-        }
-        let file = std::fs::File::create(&tmp).map_err(|source| WorkerError::Io {
-            path: tmp.display().to_string(),
-            source,
-        })?;
-        Ok(TempOut {
-            file: std::io::BufWriter::new(file),
-            tmp,
-            dest: dest.to_path_buf(),
-            committed: false,
-        })
-    }
-
-    fn commit(&mut self) -> anyhow::Result<()> {
-        self.file
-            .flush()
-            .and_then(|()| self.file.get_ref().sync_all())
-            .with_context(|| format!("cannot write {}", self.tmp.display()))?;
-        std::fs::rename(&self.tmp, &self.dest).map_err(|source| WorkerError::Io {
-            path: self.dest.display().to_string(),
-            source,
-        })?;
-        self.committed = true;
-        Ok(())
-    }
-}
-
-impl Drop for TempOut {
-    fn drop(&mut self) {
-        if !self.committed {
-            let _ = std::fs::remove_file(&self.tmp);
-        }
-    }
 }

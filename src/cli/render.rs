@@ -98,11 +98,7 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
                 scene.id.0, scene.key.kind, scene.key.param, s.target
             );
             let path = args.out.join(&name);
-            let tmp = args.out.join(format!(".{name}.tmp"));
-            let write = std::fs::File::create(&tmp)
-                .and_then(|f| sheet::write_png(std::io::BufWriter::new(f), &px, w, h))
-                .and_then(|()| std::fs::rename(&tmp, &path));
-            write.map_err(|source| WorkerError::Io {
+            sheet::save_png(&path, &px, w, h).map_err(|source| WorkerError::Io {
                 path: path.display().to_string(),
                 source,
             })?;
@@ -125,12 +121,12 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
                 "height": cfg.height,
             });
             let json_path = path.with_extension("json");
-            std::fs::write(&json_path, serde_json::to_vec_pretty(&meta)?).map_err(|source| {
-                WorkerError::Io {
+            farm_dataset::atomic::write(&json_path, &serde_json::to_vec_pretty(&meta)?).map_err(
+                |source| WorkerError::Io {
                     path: json_path.display().to_string(),
                     source,
-                }
-            })?;
+                },
+            )?;
             sheets += 1;
         }
     }

@@ -1,6 +1,6 @@
 //! Helpers shared by the process-level tests: the single-process reference dataset, shard
 //! checksums, and the "nothing invalid under a final name" check.
-
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 #![allow(dead_code)] // each test binary uses a subset
 
 use std::path::Path;

@@ -1,5 +1,6 @@
 //! The streaming reader on a real dataset (smoke preset, rendered, small shards): partitions,
 //! global order, resume, round trip, corruption.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};

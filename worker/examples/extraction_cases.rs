@@ -1,6 +1,7 @@
 //! The extraction cases behind docs/physics.md: prints, per case and friction, the largest
 //! displacement of any other block (m). Run: `cargo run --release -p farm-worker --example
 //! extraction_cases`.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use farm_schemas::{Block, Direction, Scene, SceneId, SceneKey, SceneKind, JENGA_BLOCK_SIZE};
 use farm_worker::physics::{extract_and_measure, settle, SimWorld};

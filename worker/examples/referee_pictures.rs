@@ -194,7 +194,7 @@ fn picture(
         "{}_{scene_id}_{target}_{dir}_{fr}.png",
         spec.label.extraction.as_str()
     );
-    sheet::write_png(std::fs::File::create(out.join(&name))?, &px, w, h)?;
+    sheet::save_png(&out.join(&name), &px, w, h)?;
     println!(
         "{name}: {:?} h{} target {target} {dir} µ {mu}: moved beyond the threshold: rapier {:?}, mujoco {:?}",
         key.kind, key.param, report[1], report[2]

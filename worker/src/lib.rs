@@ -8,6 +8,7 @@ pub mod dataset;
 pub mod error;
 pub mod failpoint;
 pub mod label;
+mod mujoco;
 pub mod physics;
 pub mod referee;
 pub mod render;

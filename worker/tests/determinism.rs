@@ -1,5 +1,6 @@
 //! A scene's labels depend only on (job seed, scene key): not on the other scenes in the run,
 //! their order, or the thread count.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use farm_schemas::{ScenarioLabel, SceneKind};
 use farm_worker::{run_scenes, GenSpec, Preset, SceneOutcome, SkillMode};

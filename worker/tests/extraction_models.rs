@@ -1,6 +1,7 @@
 //! The hand-built directional cases under each named extraction model, in Rapier (the
 //! labeller) and in the MuJoCo referee, each asserted with its margin: a safe case at most half
 //! the threshold, an unsafe one at least twice it (outside the borderline band).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 mod common;
 

@@ -1,4 +1,5 @@
 //! Shards round-trip field for field and bit for bit, are deterministic, and refuse damage.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::collections::BTreeMap;
 use std::path::Path;

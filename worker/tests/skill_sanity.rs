@@ -1,4 +1,5 @@
 //! Skill-specific sanity cases (5 directions × 3 frictions) with real Rapier extractions.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 mod common;
 

@@ -1,4 +1,5 @@
 //! The rendered smoke dataset the trainer's tests read, built with the worker's real pipeline.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::path::PathBuf;
 

@@ -26,15 +26,16 @@ fn io(path: &Path) -> impl Fn(std::io::Error) -> WorkerError + '_ {
     }
 }
 
-/// Renders and writes one shard task to `tmp` (finished and synced, not yet published).
+/// Renders and writes one shard task to `path`, where it appears finished and synced (not yet
+/// published: no manifest names it).
 pub fn write_shard(
     spec: &GenSpec,
     spec_json: &str,
     renderer: &Renderer,
     task: &ShardTask,
-    tmp: &Path,
+    path: &Path,
 ) -> Result<crate::shard::ShardInfo> {
-    let mut w = ShardWriter::create(tmp, shard_metadata(spec_json, task.split))?;
+    let mut w = ShardWriter::create(path, shard_metadata(spec_json, task.split))?;
     for part in &task.scenes {
         if crate::failpoint::hit(crate::failpoint::Stage::Render, part.scene.id).is_some() {
             return Err(crate::render::RenderError::Backend(format!(
@@ -100,11 +101,11 @@ pub fn build(spec: &GenSpec, cfg: &DatasetConfig, out: &Path) -> Result<Manifest
     }
     let mut published = Vec::new();
     for task in &tasks {
-        let tmp = temp_name(out, &task.path, "local");
+        // The shard appears under its name only complete (AtomicFile), and the dataset only
+        // once the manifest naming it is published.
         let dest = out.join(&task.path);
-        let info = write_shard(spec, &spec_json, &renderer, task, &tmp)?;
-        let sha256 = sha256_file(&tmp)?;
-        std::fs::rename(&tmp, &dest).map_err(io(&dest))?;
+        let info = write_shard(spec, &spec_json, &renderer, task, &dest)?;
+        let sha256 = sha256_file(&dest)?;
         published.push((
             task.split,
             ShardEntry {

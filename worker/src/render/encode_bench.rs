@@ -5,7 +5,7 @@ use std::time::Instant;
 
 use serde::Serialize;
 
-use super::{RenderConfig, Renderer, Result};
+use super::{RenderConfig, RenderError, Renderer, Result};
 use crate::spec::Preset;
 use crate::{label_source, SceneOutcome};
 
@@ -50,36 +50,43 @@ pub fn encode(cfg: RenderConfig, scenes: usize) -> Result<EncodeBench> {
     let raw: usize = frames.iter().map(Vec::len).sum();
     let mb = raw as f64 / 1e6;
 
+    // A failed encode or decode is an error, not a zero-length frame that would flatter the
+    // figures.
+    let fail =
+        |what: &str, e: std::io::Error| RenderError::Backend(format!("encode bench: {what}: {e}"));
     let t = Instant::now();
-    let z: Vec<Vec<u8>> = frames
+    let z = frames
         .iter()
-        .map(|f| zstd::bulk::compress(f, 3).unwrap_or_default())
-        .collect();
+        .map(|f| zstd::bulk::compress(f, 3).map_err(|e| fail("zstd compress", e)))
+        .collect::<Result<Vec<Vec<u8>>>>()?;
     let z_enc = t.elapsed().as_secs_f64();
     let t = Instant::now();
     for (c, f) in z.iter().zip(&frames) {
-        std::hint::black_box(zstd::bulk::decompress(c, f.len()).unwrap_or_default());
+        std::hint::black_box(
+            zstd::bulk::decompress(c, f.len()).map_err(|e| fail("zstd decompress", e))?,
+        );
     }
     let z_dec = t.elapsed().as_secs_f64();
 
     let t = Instant::now();
-    let p: Vec<Vec<u8>> = frames
+    let p = frames
         .iter()
         .map(|f| {
             let mut out = Vec::new();
-            let _ = super::sheet::write_png(&mut out, f, w as usize, h as usize);
-            out
+            super::sheet::write_png(&mut out, f, w as usize, h as usize)
+                .map_err(|e| fail("png encode", e))?;
+            Ok(out)
         })
-        .collect();
+        .collect::<Result<Vec<Vec<u8>>>>()?;
     let p_enc = t.elapsed().as_secs_f64();
     let t = Instant::now();
     for c in &p {
         let dec = png::Decoder::new(std::io::Cursor::new(c.as_slice()));
-        if let Ok(mut r) = dec.read_info() {
-            let mut buf = vec![0u8; r.output_buffer_size()];
-            let _ = r.next_frame(&mut buf);
-            std::hint::black_box(&buf);
-        }
+        let png_err = |e: png::DecodingError| fail("png decode", std::io::Error::other(e));
+        let mut r = dec.read_info().map_err(png_err)?;
+        let mut buf = vec![0u8; r.output_buffer_size()];
+        r.next_frame(&mut buf).map_err(png_err)?;
+        std::hint::black_box(&buf);
     }
     let p_dec = t.elapsed().as_secs_f64();
     let n = frames.len().max(1) as f64;

@@ -1,17 +1,18 @@
 //! A compiled MuJoCo model of one scene with its visualisation state and two render contexts
-//! (multisampled for RGB, single-sampled for segmentation and depth). All unsafe FFI lives here.
+//! (multisampled for RGB, single-sampled for segmentation and depth). Model and data FFI is
+//! `crate::mujoco`; the `mjv_*` / `mjr_*` visualisation and GL calls stay here.
 
-use std::ffi::{CStr, CString};
 use std::mem::MaybeUninit;
 
 use mujoco_rs::mujoco_c as c;
 
 use super::{RenderError, Result};
+use crate::mujoco::Model;
 
-/// MuJoCo state for one scene. Must be used on the thread whose GL context is current.
+/// MuJoCo state for one scene. Must be used on the thread whose GL context is current, which is
+/// why it is not `Send` (the scene and context boxes hold raw pointers), unlike [`Model`].
 pub struct MjScene {
-    pub(crate) model: *mut c::mjModel,
-    data: *mut c::mjData,
+    model: Model,
     scn: Box<c::mjvScene>,
     opt: Box<c::mjvOption>,
     pert: Box<c::mjvPerturb>,
@@ -33,71 +34,52 @@ fn boxed<T>(init: unsafe extern "C" fn(*mut T)) -> Box<T> {
 impl MjScene {
     /// Compiles `xml` and creates render contexts for `width` × `height`.
     pub fn new(xml: &str, width: u32, height: u32, msaa: u32) -> Result<Self> {
-        let xml_c = CString::new(xml).map_err(|_| RenderError::Model("NUL byte in MJCF".into()))?;
-        let mut err = [0 as std::os::raw::c_char; 1024];
-        // SAFETY: valid NUL-terminated XML and error buffer; pointers checked for null.
-        unsafe {
-            let spec = c::mj_parseXMLString(
-                xml_c.as_ptr(),
-                std::ptr::null(),
-                err.as_mut_ptr(),
-                err.len() as i32,
-            );
-            if spec.is_null() {
-                let msg = CStr::from_ptr(err.as_ptr()).to_string_lossy().into_owned();
-                return Err(RenderError::Model(msg));
-            }
-            let model = c::mj_compile(spec, std::ptr::null());
-            c::mj_deleteSpec(spec);
-            if model.is_null() {
-                return Err(RenderError::Model(
-                    "MuJoCo could not compile the scene".into(),
-                ));
-            }
-            let data = c::mj_makeData(model);
-            if data.is_null() {
-                c::mj_deleteModel(model);
-                return Err(RenderError::Model("mj_makeData failed".into()));
-            }
-            c::mj_forward(model, data);
+        let mut model = Model::from_xml(xml).map_err(|e| RenderError::Model(e.message("scene")))?;
+        model.forward();
 
-            let mut scn = boxed(c::mjv_defaultScene);
-            c::mjv_makeScene(model, &mut *scn, 2000);
-            let opt = boxed(c::mjv_defaultOption);
-            let pert = boxed(c::mjv_defaultPerturb);
+        let mut scn = boxed(c::mjv_defaultScene);
+        // SAFETY: a live compiled model and a default-initialised scene, which mjv_makeScene
+        // allocates once (freed once in Drop).
+        unsafe { c::mjv_makeScene(model.model_ptr(), &mut *scn, 2000) };
+        let opt = boxed(c::mjv_defaultOption);
+        let pert = boxed(c::mjv_defaultPerturb);
 
-            // Segmentation must not be multisampled: resolving MSAA blends the id colours at
-            // silhouettes into other (valid-looking) ids, and depth from a multisampled buffer is
-            // wrong there by up to 0.2 m (design §5).
-            (*model).vis.quality.offsamples = 0;
-            let mut con_seg = boxed(c::mjr_defaultContext);
-            c::mjr_makeContext(model, &mut *con_seg, 0);
-            (*model).vis.quality.offsamples = msaa as i32;
-            let mut con_rgb = boxed(c::mjr_defaultContext);
-            c::mjr_makeContext(model, &mut *con_rgb, 0);
-            let (off_w, off_h) = (con_rgb.offWidth, con_rgb.offHeight);
-            // Built first so that Drop frees everything on the error path too.
-            let scene = MjScene {
-                model,
-                data,
-                scn,
-                opt,
-                pert,
-                con_rgb,
-                con_seg,
-                width: width as i32,
-                height: height as i32,
-            };
-            if off_w < width as i32 || off_h < height as i32 {
-                return Err(RenderError::Config {
-                    field: "render.width/height".into(),
-                    message: format!(
-                        "{width}x{height} exceeds the off-screen buffer {off_w}x{off_h}"
-                    ),
-                });
-            }
-            Ok(scene)
+        // Segmentation must not be multisampled: resolving MSAA blends the id colours at
+        // silhouettes into other (valid-looking) ids, and depth from a multisampled buffer is
+        // wrong there by up to 0.2 m (design §5). The context copies offsamples when made.
+        model.set_offsamples(0);
+        let mut con_seg = boxed(c::mjr_defaultContext);
+        // SAFETY: a live model and a default-initialised context on this thread's current GL
+        // context; allocated once here, freed once in Drop.
+        unsafe { c::mjr_makeContext(model.model_ptr(), &mut *con_seg, 0) };
+        model.set_offsamples(msaa as i32);
+        let mut con_rgb = boxed(c::mjr_defaultContext);
+        // SAFETY: as for con_seg.
+        unsafe { c::mjr_makeContext(model.model_ptr(), &mut *con_rgb, 0) };
+        let (off_w, off_h) = (con_rgb.offWidth, con_rgb.offHeight);
+        // Built first so that Drop frees everything on the error path too.
+        let scene = MjScene {
+            model,
+            scn,
+            opt,
+            pert,
+            con_rgb,
+            con_seg,
+            width: width as i32,
+            height: height as i32,
+        };
+        if off_w < width as i32 || off_h < height as i32 {
+            return Err(RenderError::Config {
+                field: "render.width/height".into(),
+                message: format!("{width}x{height} exceeds the off-screen buffer {off_w}x{off_h}"),
+            });
         }
+        Ok(scene)
+    }
+
+    /// The compiled model, for randomisation's writes.
+    pub(crate) fn model_mut(&mut self) -> &mut Model {
+        &mut self.model
     }
 
     fn viewport(&self) -> c::mjrRect {
@@ -110,6 +92,7 @@ impl MjScene {
     }
 
     fn update(&mut self, camera: usize) {
+        // SAFETY: mjv_defaultCamera initialises every field of the plain-data struct it is given.
         let mut cam: c::mjvCamera = unsafe {
             let mut cam = MaybeUninit::uninit();
             c::mjv_defaultCamera(cam.as_mut_ptr());
@@ -117,11 +100,12 @@ impl MjScene {
         };
         cam.type_ = c::mjtCamera_::mjCAMERA_FIXED as i32;
         cam.fixedcamid = camera as i32;
+        let (model, data) = (self.model.model_ptr(), self.model.data_ptr());
         // SAFETY: model, data, option, perturbation and scene are valid and owned by self.
         unsafe {
             c::mjv_updateScene(
-                self.model,
-                self.data,
+                model,
+                data,
                 &*self.opt,
                 &*self.pert,
                 &mut cam,
@@ -225,49 +209,28 @@ impl MjScene {
 
     /// Near and far clipping distances (m) used by the depth buffer.
     pub fn clip_planes(&self) -> (f64, f64) {
-        // SAFETY: model is valid.
-        unsafe {
-            let m = &*self.model;
-            let extent = m.stat.extent;
-            (
-                f64::from(m.vis.map.znear) * extent,
-                f64::from(m.vis.map.zfar) * extent,
-            )
-        }
+        let extent = self.model.extent();
+        let (znear, zfar) = self.model.clip_fractions();
+        (f64::from(znear) * extent, f64::from(zfar) * extent)
     }
 
     /// Distance along a ray to the first geom hit (m), or `None`.
     pub fn ray(&self, from: [f64; 3], dir: [f64; 3]) -> Option<(f64, i32)> {
-        let mut geom = -1;
-        // SAFETY: model and data valid; arrays of 3 doubles.
-        let d = unsafe {
-            c::mj_ray(
-                self.model,
-                self.data,
-                &from,
-                &dir,
-                std::ptr::null(),
-                true,
-                -1,
-                &mut geom,
-                std::ptr::null_mut(),
-            )
-        };
-        (d >= 0.0).then_some((d, geom))
+        self.model.ray(from, dir)
     }
 
     /// Uploads texture `texid` after its data changed.
     pub fn upload_texture(&self, texid: i32) {
-        // SAFETY: texid is within the model; both contexts belong to this model.
+        // SAFETY: texid is within the model and con_rgb was made from it on this thread's
+        // current GL context.
         unsafe {
-            c::mjr_uploadTexture(self.model, &*self.con_rgb, texid);
+            c::mjr_uploadTexture(self.model.model_ptr(), &*self.con_rgb, texid);
         }
     }
 
     /// Recomputes derived positions after light or camera changes.
     pub fn forward(&mut self) {
-        // SAFETY: model and data valid.
-        unsafe { c::mj_forward(self.model, self.data) }
+        self.model.forward();
     }
 }
 
@@ -281,13 +244,12 @@ fn flip_rows<T: Copy>(buf: &mut [T], row: usize) {
 
 impl Drop for MjScene {
     fn drop(&mut self) {
-        // SAFETY: each object was created once by MuJoCo and is freed once here.
+        // SAFETY: each object was created once by MuJoCo in `new` and is freed once here. The
+        // model and data they were made from are freed after this, when `model` drops.
         unsafe {
             c::mjr_freeContext(&mut *self.con_rgb);
             c::mjr_freeContext(&mut *self.con_seg);
             c::mjv_freeScene(&mut *self.scn);
-            c::mj_deleteData(self.data);
-            c::mj_deleteModel(self.model);
         }
     }
 }

@@ -22,6 +22,18 @@ pub enum TableTexture {
     Wood,
 }
 
+impl TableTexture {
+    /// The name shards record (`ScenarioRecord.table_texture`): part of the data contract, so
+    /// it is spelled out here and never derived from the variant's Rust name.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            TableTexture::Solid => "solid",
+            TableTexture::Checker => "checker",
+            TableTexture::Wood => "wood",
+        }
+    }
+}
+
 /// One light's parameters.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct LightParams {
@@ -132,42 +144,29 @@ impl Randomization {
         out
     }
 
-    /// Writes colours, texture and lights into the compiled model.
+    /// Writes colours, texture and lights into the compiled model. The model was built by
+    /// `mjcf::build` (geom 0 the table, `FIRST_BLOCK_GEOM..` the blocks, one RGB texture of
+    /// `TEXTURE_SIZE`², `LIGHTS` lights); anything it lacks is skipped rather than written.
     pub(crate) fn apply(&self, mj: &mut MjScene) {
         let texture = self.texture();
-        // SAFETY: the model was built by mjcf::build: geom 0 the table, FIRST_BLOCK_GEOM.. the
-        // blocks (block_rgba has one entry per block), one RGB texture of TEXTURE_SIZE², and
-        // LIGHTS lights. Writes stay inside those arrays.
-        unsafe {
-            let m = &mut *mj.model;
-            let ngeom = m.ngeom as usize;
-            for (k, rgba) in self.block_rgba.iter().enumerate() {
-                let g = FIRST_BLOCK_GEOM + k;
-                if g < ngeom {
-                    std::ptr::copy_nonoverlapping(rgba.as_ptr(), m.geom_rgba.add(4 * g), 4);
-                }
+        let m = mj.model_mut();
+        let ngeom = m.ngeom();
+        for (k, &rgba) in self.block_rgba.iter().enumerate() {
+            let g = FIRST_BLOCK_GEOM + k;
+            if g < ngeom {
+                m.set_geom_rgba(g, rgba);
             }
-            if m.ntex > 0
-                && *m.tex_nchannel == 3
-                && texture.len() == (*m.tex_width * *m.tex_height * 3) as usize
-            {
-                let adr = *m.tex_adr as usize;
-                std::ptr::copy_nonoverlapping(texture.as_ptr(), m.tex_data.add(adr), texture.len());
-            }
-            for l in 0..(m.nlight as usize).min(LIGHTS) {
-                let active = l < self.lights.len();
-                *m.light_active.add(l) = active;
-                if let Some(p) = self.lights.get(l) {
-                    for i in 0..3 {
-                        *m.light_pos.add(3 * l + i) = p.position[i];
-                        // Point at the table centre.
-                        let n =
-                            (p.position[0].powi(2) + p.position[1].powi(2) + p.position[2].powi(2))
-                                .sqrt();
-                        *m.light_dir.add(3 * l + i) = -p.position[i] / n;
-                        *m.light_diffuse.add(3 * l + i) = p.intensity as f32;
-                    }
-                }
+        }
+        // A texture of another shape is left as compiled (the setter checks and says false).
+        let _ = m.set_texture_rgb(0, &texture);
+        for l in 0..m.nlight().min(LIGHTS) {
+            m.set_light_active(l, l < self.lights.len());
+            if let Some(p) = self.lights.get(l) {
+                let n =
+                    (p.position[0].powi(2) + p.position[1].powi(2) + p.position[2].powi(2)).sqrt();
+                // Point at the table centre.
+                let dir = p.position.map(|x| -x / n);
+                m.set_light(l, p.position, dir, [p.intensity as f32; 3]);
             }
         }
         mj.upload_texture(0);

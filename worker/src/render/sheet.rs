@@ -99,3 +99,15 @@ pub fn write_png(w: impl Write, rgb: &[u8], width: usize, height: usize) -> std:
         .map_err(std::io::Error::other)?;
     writer.finish().map_err(std::io::Error::other)
 }
+
+/// Writes an RGB image as a PNG file at `path`, atomically ([`farm_dataset::AtomicFile`]).
+pub fn save_png(
+    path: &std::path::Path,
+    rgb: &[u8],
+    width: usize,
+    height: usize,
+) -> std::io::Result<()> {
+    let mut f = farm_dataset::AtomicFile::create(path)?;
+    write_png(&mut f, rgb, width, height)?;
+    f.commit().map(|_| ())
+}

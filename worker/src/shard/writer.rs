@@ -1,8 +1,6 @@
 //! Writing one shard.
 
 use std::collections::BTreeMap;
-use std::fs::File;
-use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
 use prost::Message;
@@ -14,6 +12,7 @@ use farm_schemas::{ScenarioLabel, Scene};
 use super::{Result, ShardError};
 use crate::render::{ScenarioImages, ViewGeometry};
 use farm_dataset::layout::{BLOCKS_TOPIC, METADATA_NAME, SCENARIO_TOPIC, STEP_NS};
+use farm_dataset::AtomicFile;
 
 /// Uncompressed bytes per MCAP chunk: big enough for zstd to find redundancy across a few
 /// scenarios, small enough that a reader decompresses one chunk at a time in bounded memory.
@@ -38,11 +37,11 @@ struct Cam {
     seg: u16,
 }
 
-/// An open shard. Call [`ShardWriter::finish`]: dropping it unfinished leaves an invalid file,
-/// which is why callers write under a temporary name and publish by rename.
+/// An open shard. It appears at its path only when [`ShardWriter::finish`] succeeds (written
+/// through [`AtomicFile`]); dropped unfinished, it leaves nothing there.
 pub struct ShardWriter {
     path: PathBuf,
-    w: mcap::Writer<BufWriter<File>>,
+    w: mcap::Writer<AtomicFile>,
     image_schema: u16,
     scenario_channel: u16,
     blocks_channel: u16,
@@ -70,7 +69,7 @@ impl ShardWriter {
     /// Creates `path` and writes the header, schemas and the metadata record (`metadata` holds
     /// e.g. the job spec and versions).
     pub fn create(path: &Path, metadata: BTreeMap<String, String>) -> Result<Self> {
-        let file = File::create(path).map_err(|cause| ShardError::Io {
+        let file = AtomicFile::create(path).map_err(|cause| ShardError::Io {
             path: path.display().to_string(),
             cause,
         })?;
@@ -79,9 +78,7 @@ impl ShardWriter {
             .chunk_size(Some(CHUNK_BYTES))
             .profile("")
             .library(format!("farm {}", env!("CARGO_PKG_VERSION")));
-        let mut w = opts
-            .create(BufWriter::new(file))
-            .map_err(|e| mcap_err(path, e))?;
+        let mut w = opts.create(file).map_err(|e| mcap_err(path, e))?;
         let e = |e| mcap_err(path, e);
         let scenario_schema = w
             .add_schema(pb::SCENARIO_SCHEMA, "protobuf", pb::DESCRIPTOR_SET)
@@ -179,7 +176,7 @@ impl ShardWriter {
         let r = &images.randomization;
         msg.randomization = Some(fpb::Randomization {
             block_rgba: r.block_rgba.iter().flatten().copied().collect(),
-            table_texture: format!("{:?}", r.table_texture).to_lowercase(),
+            table_texture: r.table_texture.as_str().into(),
             table_colors: r.table_colors.iter().flatten().copied().collect(),
             table_period: r.table_period,
             lights: r
@@ -246,20 +243,15 @@ impl ShardWriter {
         Ok(())
     }
 
-    /// Writes the summary and footer and flushes to disk; errors are reported, not swallowed.
+    /// Writes the summary and footer, syncs the file and puts it at its path; errors are
+    /// reported, not swallowed.
     pub fn finish(mut self) -> Result<ShardInfo> {
         self.w.finish().map_err(|e| mcap_err(&self.path, e))?;
         let io = |cause| ShardError::Io {
             path: self.path.display().to_string(),
             cause,
         };
-        let file = self
-            .w
-            .into_inner()
-            .into_inner()
-            .map_err(|e| io(e.into_error()))?;
-        file.sync_all().map_err(io)?;
-        let bytes = file.metadata().map_err(io)?.len();
+        let bytes = self.w.into_inner().commit().map_err(io)?;
         Ok(ShardInfo {
             path: self.path.clone(),
             bytes,

@@ -1,4 +1,5 @@
 //! Helpers shared by the worker's physics tests.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 #![allow(dead_code)]
 
 use farm_schemas::{AgnosticLabel, Block, Scene, SceneId, SceneKey, SceneKind};
