@@ -4,6 +4,7 @@
 //! [`Coordinator::take_effects`] and fed back through [`Coordinator::apply`]); the gRPC layer
 //! holds it behind a mutex and only translates.
 
+use crate::states::{JobStateName, StoredJobState};
 use std::collections::{BTreeMap, HashMap};
 use std::path::Path;
 use std::sync::Arc;
@@ -84,8 +85,8 @@ pub struct LeaseOut {
 pub struct StatusView {
     /// The job.
     pub job: u64,
-    /// Its state name.
-    pub state: String,
+    /// Its state.
+    pub state: JobStateName,
     /// Failure message.
     pub error: String,
     /// Per phase.
@@ -105,10 +106,7 @@ pub struct StatusView {
 impl StatusView {
     /// True when no more work will happen.
     pub fn is_over(&self) -> bool {
-        matches!(
-            self.state.as_str(),
-            "finished" | "incomplete" | "failed" | "cancelled"
-        )
+        self.state.is_terminal()
     }
 }
 
@@ -173,8 +171,8 @@ impl Coordinator {
         let mut finished = BTreeMap::new();
         for row in store.jobs()? {
             let id = JobId(row.id);
-            if row.state != "running" {
-                finished.insert(id, Self::history_view(&row));
+            if let StoredJobState::Over(state) = row.state {
+                finished.insert(id, Self::history_view(&row, state));
                 continue;
             }
             let built = JobSpec::parse_stored(&format!("job {}", row.id), &row.spec_toml).and_then(
@@ -192,14 +190,14 @@ impl Coordinator {
                 Err(e) => {
                     let error = format!("cannot be resumed: {e}");
                     warn!(job = row.id, %error, "job failed at start-up");
-                    store.set_job_state(row.id, "failed", &error)?;
+                    store.set_job_state(
+                        row.id,
+                        StoredJobState::Over(JobStateName::Failed),
+                        &error,
+                    )?;
                     finished.insert(
                         id,
-                        Self::history_view(&JobRow {
-                            state: "failed".into(),
-                            error,
-                            ..row
-                        }),
+                        Self::history_view(&JobRow { error, ..row }, JobStateName::Failed),
                     );
                 }
             }
@@ -457,18 +455,16 @@ impl Coordinator {
             return Ok(());
         };
         let counts = job.table.counts();
-        let (state, error) = match &job.state {
-            JobState::Finished => ("finished", String::new()),
-            JobState::Incomplete => ("incomplete", String::new()),
-            JobState::Failed(e) => ("failed", e.clone()),
-            JobState::Cancelled => ("cancelled", String::new()),
-            _ => {
-                self.set_gauges(id, counts);
-                return Ok(());
-            }
+        let (kind, error) = match &job.state {
+            JobState::Failed(e) => (job.state.kind(), e.clone()),
+            other => (other.kind(), String::new()),
         };
         self.set_gauges(id, counts);
-        self.store.set_job_state(id.0, state, &error)?;
+        if !kind.is_terminal() {
+            return Ok(());
+        }
+        self.store
+            .set_job_state(id.0, StoredJobState::Over(kind), &error)?;
         if let Some(job) = self.jobs.remove(&id) {
             let view = self.view(&job, self.now(), 0);
             self.finished.insert(id, view);
@@ -846,7 +842,7 @@ impl Coordinator {
     fn view(&self, job: &Job, now: u64, workers: u32) -> StatusView {
         StatusView {
             job: job.id.0,
-            state: job.state.name().into(),
+            state: job.state.kind(),
             error: match &job.state {
                 JobState::Failed(e) => e.clone(),
                 _ => String::new(),
@@ -860,10 +856,10 @@ impl Coordinator {
         }
     }
 
-    fn history_view(row: &JobRow) -> StatusView {
+    fn history_view(row: &JobRow, state: JobStateName) -> StatusView {
         StatusView {
             job: row.id,
-            state: row.state.clone(),
+            state,
             error: row.error.clone(),
             phases: Vec::new(),
             workers: 0,

@@ -5,6 +5,7 @@
 //! blocks on I/O. A job is rebuilt after a restart from its spec and its committed task rows
 //! alone: planning is deterministic.
 
+use crate::states::{JobStateName, StoredTaskState};
 use std::collections::BTreeMap;
 
 use farm_dataset::{Manifest, ShardEntry, Store};
@@ -41,25 +42,27 @@ pub enum JobState {
 }
 
 impl JobState {
+    /// Which state, without its data.
+    pub fn kind(&self) -> JobStateName {
+        match self {
+            JobState::Labelling => JobStateName::Labelling,
+            JobState::Rendering => JobStateName::Rendering,
+            JobState::Publishing => JobStateName::Publishing,
+            JobState::Finished => JobStateName::Finished,
+            JobState::Incomplete => JobStateName::Incomplete,
+            JobState::Failed(_) => JobStateName::Failed,
+            JobState::Cancelled => JobStateName::Cancelled,
+        }
+    }
+
     /// Lower-case name.
     pub fn name(&self) -> &'static str {
-        match self {
-            JobState::Labelling => "labelling",
-            JobState::Rendering => "rendering",
-            JobState::Publishing => "publishing",
-            JobState::Finished => "finished",
-            JobState::Incomplete => "incomplete",
-            JobState::Failed(_) => "failed",
-            JobState::Cancelled => "cancelled",
-        }
+        self.kind().as_str()
     }
 
     /// True when no more work will happen.
     pub fn is_terminal(&self) -> bool {
-        matches!(
-            self,
-            JobState::Finished | JobState::Incomplete | JobState::Failed(_) | JobState::Cancelled
-        )
+        self.kind().is_terminal()
     }
 }
 
@@ -189,19 +192,19 @@ impl Job {
             self.table.insert(id, TaskState::Pending, 0);
             return Ok(());
         };
-        match row.state.as_str() {
-            "done" => {
+        match row.state {
+            StoredTaskState::Done => {
                 self.restore_result(id, &row.result)?;
                 self.table.insert(id, TaskState::Done, row.failures);
             }
-            "quarantined" => self.table.insert(
+            StoredTaskState::Quarantined => self.table.insert(
                 id,
                 TaskState::Quarantined {
                     error: row.error.clone(),
                 },
                 row.failures,
             ),
-            _ => self.table.insert(id, TaskState::Pending, row.failures),
+            StoredTaskState::Pending => self.table.insert(id, TaskState::Pending, row.failures),
         }
         Ok(())
     }
@@ -297,7 +300,7 @@ impl Job {
     fn done_row(&self, id: TaskId, result: Vec<u8>) -> TaskRow {
         TaskRow {
             task: id.0,
-            state: "done".into(),
+            state: StoredTaskState::Done,
             failures: self.table.get(id).map_or(0, |t| t.failures),
             result,
             error: String::new(),
@@ -562,12 +565,15 @@ impl Job {
     pub fn quarantine_row(&self, id: TaskId) -> Option<TaskRow> {
         let t = self.table.get(id)?;
         let (state, error) = match &t.state {
-            TaskState::Quarantined { error } => ("quarantined", error.clone()),
-            _ => ("pending", t.last_error.clone().unwrap_or_default()),
+            TaskState::Quarantined { error } => (StoredTaskState::Quarantined, error.clone()),
+            _ => (
+                StoredTaskState::Pending,
+                t.last_error.clone().unwrap_or_default(),
+            ),
         };
         Some(TaskRow {
             task: id.0,
-            state: state.into(),
+            state,
             failures: t.failures,
             result: Vec::new(),
             error,

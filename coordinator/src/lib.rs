@@ -18,6 +18,7 @@ pub mod roots;
 pub mod server;
 pub mod service;
 pub mod spec;
+pub mod states;
 pub mod store;
 pub mod tasks;
 

@@ -2,6 +2,7 @@
 //! real gRPC over loopback with a fresh token; progress through a callback; on a stop request
 //! (Ctrl-C) the workers hand their leases back and the job can be resumed from the state directory (`<out>/.farm` by default).
 
+use crate::states::JobStateName;
 use std::path::PathBuf;
 use std::process::Stdio;
 use std::sync::{Arc, Mutex};
@@ -243,18 +244,18 @@ pub async fn run_local(
     let manifest = || -> Result<Box<Manifest>> {
         Ok(Box::new(Manifest::read_from(&Store::open(&cfg.spec.out)?)?))
     };
-    match final_state.state.as_str() {
-        "finished" => Ok(LocalOutcome::Finished {
+    match final_state.state {
+        JobStateName::Finished => Ok(LocalOutcome::Finished {
             manifest: manifest()?,
             elapsed: started.elapsed(),
             phases,
         }),
-        "incomplete" => Ok(LocalOutcome::Incomplete {
+        JobStateName::Incomplete => Ok(LocalOutcome::Incomplete {
             manifest: manifest()?,
             elapsed: started.elapsed(),
             phases,
         }),
-        "cancelled" => Ok(LocalOutcome::Cancelled),
+        JobStateName::Cancelled => Ok(LocalOutcome::Cancelled),
         _ => Ok(LocalOutcome::Failed(final_state.error)),
     }
 }

@@ -143,7 +143,7 @@ pub fn status_of(e: CoordError) -> Status {
 pub fn view_to_pb(v: StatusView) -> rpc::JobStatus {
     rpc::JobStatus {
         job_id: v.job,
-        state: v.state,
+        state: v.state.to_proto() as i32,
         phases: v
             .phases
             .into_iter()

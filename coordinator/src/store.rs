@@ -4,6 +4,7 @@
 //! issued before the crash stale, and re-leases whatever was not committed. Committed tasks are
 //! never redone.
 
+use crate::states::{StoredJobState, StoredTaskState};
 use std::path::{Path, PathBuf};
 
 use rusqlite::{params, Connection, OptionalExtension};
@@ -19,8 +20,8 @@ pub struct JobRow {
     pub spec_toml: String,
     /// Its output root.
     pub out: String,
-    /// `running`, `finished`, `incomplete`, `failed` or `cancelled`.
-    pub state: String,
+    /// Running, or how it ended.
+    pub state: StoredJobState,
     /// Why it failed.
     pub error: String,
     /// Share of leases.
@@ -32,8 +33,8 @@ pub struct JobRow {
 pub struct TaskRow {
     /// The task.
     pub task: u64,
-    /// `done`, `quarantined` or `pending` (failures counted, not settled).
-    pub state: String,
+    /// Done, quarantined or pending (failures counted, not settled).
+    pub state: StoredTaskState,
     /// Failures so far.
     pub failures: u32,
     /// The result document (done).
@@ -122,8 +123,8 @@ impl Store {
     pub fn insert_job(&self, spec_toml: &str, out: &str, priority: u32) -> Result<u64> {
         self.conn
             .execute(
-                "INSERT INTO jobs (spec_toml, out, state, priority) VALUES (?1, ?2, 'running', ?3)",
-                params![spec_toml, out, priority],
+                "INSERT INTO jobs (spec_toml, out, state, priority) VALUES (?1, ?2, ?3, ?4)",
+                params![spec_toml, out, StoredJobState::Running, priority],
             )
             .map_err(|e| self.err(e))?;
         Ok(self.conn.last_insert_rowid() as u64)
@@ -152,7 +153,7 @@ impl Store {
     }
 
     /// Sets a job's state.
-    pub fn set_job_state(&self, job: u64, state: &str, error: &str) -> Result<()> {
+    pub fn set_job_state(&self, job: u64, state: StoredJobState, error: &str) -> Result<()> {
         self.conn
             .prepare_cached("UPDATE jobs SET state = ?2, error = ?3 WHERE id = ?1")
             .and_then(|mut st| st.execute(params![job as i64, state, error]))
@@ -231,7 +232,7 @@ mod tests {
                 j,
                 &TaskRow {
                     task: 3,
-                    state: "done".into(),
+                    state: StoredTaskState::Done,
                     failures: 1,
                     result: b"{}".to_vec(),
                     error: String::new(),
@@ -247,8 +248,8 @@ mod tests {
         let t = s.tasks(jobs[0].id).unwrap();
         assert_eq!(t.len(), 1);
         assert_eq!(
-            (t[0].task, t[0].state.as_str(), t[0].failures),
-            (3, "done", 1)
+            (t[0].task, t[0].state, t[0].failures),
+            (3, StoredTaskState::Done, 1)
         );
     }
 }

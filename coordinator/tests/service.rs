@@ -238,7 +238,7 @@ async fn requests_are_authenticated_validated_and_never_crash_the_server() {
         .await
         .unwrap()
         .into_inner();
-    assert_eq!(st.state, "labelling");
+    assert_eq!(st.state(), rpc::JobState::Labelling);
     assert_eq!(st.phases[0].done, 0);
 
     // Oversized messages are refused.
@@ -629,14 +629,14 @@ async fn an_unbuildable_job_fails_at_start_up_and_the_others_run() {
         .await
         .unwrap()
         .into_inner();
-    assert_eq!(bad.state, "failed");
+    assert_eq!(bad.state(), rpc::JobState::Failed);
     assert!(bad.error.contains("cannot be resumed"), "{}", bad.error);
     let good = op
         .status(rpc::StatusRequest { job_id: 1 })
         .await
         .unwrap()
         .into_inner();
-    assert_eq!(good.state, "labelling");
+    assert_eq!(good.state(), rpc::JobState::Labelling);
     let mut c = connect(&client_cfg(server.addr, Some("op-worker")))
         .await
         .unwrap();

@@ -21,7 +21,7 @@ pub mod rpc {
 
 /// Version of the worker–coordinator protocol, checked at registration; bumped on any
 /// incompatible change of the service or its JSON task documents.
-pub const PROTOCOL_VERSION: u32 = 2;
+pub const PROTOCOL_VERSION: u32 = 3;
 
 /// FileDescriptorSet of every file in `proto/` and its imports, protobuf-encoded: what an MCAP
 /// schema record with encoding `protobuf` carries.

@@ -14,6 +14,7 @@ use farm_coordinator::core::{Limits, StatusView};
 use farm_coordinator::local::{run_local, LocalConfig, LocalOutcome};
 use farm_coordinator::server::{start, ServerConfig, TlsFiles, Tokens};
 use farm_coordinator::spec::JobSpec;
+use farm_coordinator::states::JobStateName;
 use farm_dataset::Location;
 use farm_schemas::pb::rpc;
 
@@ -305,10 +306,17 @@ pub struct StatusArgs {
     watch: bool,
 }
 
-fn pb_view(s: rpc::JobStatus) -> StatusView {
-    StatusView {
+fn pb_view(s: rpc::JobStatus) -> anyhow::Result<StatusView> {
+    let state = JobStateName::from_proto(s.state).ok_or_else(|| {
+        anyhow::anyhow!(
+            "job {}: the coordinator sent job state {}, which this farm does not know: run the same farm version on both",
+            s.job_id,
+            s.state
+        )
+    })?;
+    Ok(StatusView {
         job: s.job_id,
-        state: s.state,
+        state,
         error: s.error,
         phases: s
             .phases
@@ -327,21 +335,21 @@ fn pb_view(s: rpc::JobStatus) -> StatusView {
         summary_json: s.summary_json,
         priority: s.priority,
         quarantined: s.quarantined,
-    }
+    })
 }
 
 /// An error for a job that ended without a whole dataset (exit status 1).
 fn check_over(s: &StatusView) -> anyhow::Result<()> {
-    match s.state.as_str() {
-        "finished" => Ok(()),
-        "incomplete" => Err(anyhow::anyhow!(
+    match s.state {
+        JobStateName::Finished => Ok(()),
+        JobStateName::Incomplete => Err(anyhow::anyhow!(
             "job {} incomplete: {} tasks quarantined (see the manifest's `quarantined`)",
             s.job,
             s.quarantined
         )),
-        "failed" => Err(anyhow::anyhow!("job {} failed: {}", s.job, s.error)),
-        "cancelled" => Err(anyhow::anyhow!("job {} was cancelled", s.job)),
-        _ => Ok(()),
+        JobStateName::Failed => Err(anyhow::anyhow!("job {} failed: {}", s.job, s.error)),
+        JobStateName::Cancelled => Err(anyhow::anyhow!("job {} was cancelled", s.job)),
+        JobStateName::Labelling | JobStateName::Rendering | JobStateName::Publishing => Ok(()),
     }
 }
 
@@ -363,7 +371,7 @@ pub fn status(args: StatusArgs) -> anyhow::Result<()> {
                 println!("no jobs");
             }
             for j in jobs {
-                let s = pb_view(j);
+                let s = pb_view(j)?;
                 let (done, total) = s
                     .phases
                     .iter()
@@ -381,7 +389,7 @@ pub fn status(args: StatusArgs) -> anyhow::Result<()> {
                     .await
                     .map_err(rpc_err)?
                     .into_inner(),
-            );
+            )?;
             print_status(&s);
             return Ok(());
         }
@@ -396,7 +404,7 @@ pub fn status(args: StatusArgs) -> anyhow::Result<()> {
         let bars = Bars::new();
         let mut last = None;
         while let Some(s) = stream.message().await.map_err(rpc_err)? {
-            let v = pb_view(s);
+            let v = pb_view(s)?;
             bars.update(&v);
             last = Some(v);
         }
