@@ -25,26 +25,31 @@ pub struct AtomicFile {
     dest: PathBuf,
 }
 
+/// A fresh temporary name beside `dest` (whose parent directories are created).
+fn temp_beside(dest: &Path) -> std::io::Result<PathBuf> {
+    let name = dest.file_name().ok_or_else(|| {
+        std::io::Error::new(
+            std::io::ErrorKind::InvalidInput,
+            format!("{}: expected a file name", dest.display()),
+        )
+    })?;
+    if let Some(parent) = dest.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent)?;
+    }
+    let mut tmp_name = std::ffi::OsString::from(".");
+    tmp_name.push(name);
+    tmp_name.push(format!(
+        ".tmp-{}-{}",
+        std::process::id(),
+        NEXT.fetch_add(1, Ordering::Relaxed)
+    ));
+    Ok(dest.with_file_name(tmp_name))
+}
+
 impl AtomicFile {
     /// Starts writing `dest`, creating its parent directories.
     pub fn create(dest: &Path) -> std::io::Result<Self> {
-        let name = dest.file_name().ok_or_else(|| {
-            std::io::Error::new(
-                std::io::ErrorKind::InvalidInput,
-                format!("{}: expected a file name", dest.display()),
-            )
-        })?;
-        if let Some(parent) = dest.parent().filter(|p| !p.as_os_str().is_empty()) {
-            std::fs::create_dir_all(parent)?;
-        }
-        let mut tmp_name = std::ffi::OsString::from(".");
-        tmp_name.push(name);
-        tmp_name.push(format!(
-            ".tmp-{}-{}",
-            std::process::id(),
-            NEXT.fetch_add(1, Ordering::Relaxed)
-        ));
-        let tmp = dest.with_file_name(tmp_name);
+        let tmp = temp_beside(dest)?;
         let file = File::create(&tmp)?;
         Ok(AtomicFile {
             file: Some(BufWriter::new(file)),
@@ -120,6 +125,20 @@ pub fn write(dest: &Path, bytes: &[u8]) -> std::io::Result<()> {
     f.commit().map(|_| ())
 }
 
+/// Replaces `dest` with what `write` puts at the path it is given, for libraries that only
+/// write to a path (safetensors): the same temporary, fsync, rename and directory fsync.
+pub fn write_via(
+    dest: &Path,
+    write: impl FnOnce(&Path) -> std::io::Result<()>,
+) -> std::io::Result<()> {
+    let tmp = temp_beside(dest)?;
+    let done = write(&tmp).and_then(|()| rename(&tmp, dest));
+    if done.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    done
+}
+
 /// Renames `from` over `to` durably: the file's bytes, then its new name, reach the disk before
 /// this returns (a caller commits "published" right after and must not find a hole after a power
 /// cut).
@@ -175,6 +194,22 @@ mod tests {
         }
         assert_eq!(std::fs::read(&dest).unwrap(), b"old");
         assert_eq!(entries(dir.path()), ["a.bin"]);
+    }
+
+    #[test]
+    fn write_via_publishes_what_the_library_wrote_and_nothing_on_failure() {
+        let dir = tempfile::tempdir().unwrap();
+        let dest = dir.path().join("m.safetensors");
+        write_via(&dest, |p| std::fs::write(p, b"weights")).unwrap();
+        assert_eq!(std::fs::read(&dest).unwrap(), b"weights");
+        let e = write_via(&dest, |p| {
+            std::fs::write(p, b"half")?;
+            Err(std::io::Error::other("disk full"))
+        })
+        .unwrap_err();
+        assert_eq!(e.to_string(), "disk full");
+        assert_eq!(std::fs::read(&dest).unwrap(), b"weights");
+        assert_eq!(entries(dir.path()), ["m.safetensors"]);
     }
 
     #[test]

@@ -11,7 +11,6 @@ pub mod error;
 pub mod manifest;
 pub mod outcome;
 pub mod render;
-pub mod rng;
 pub mod spec;
 pub mod split;
 pub mod summary;
@@ -19,9 +18,17 @@ pub mod task_doc;
 
 pub use config::{LabelConfig, PhysicsConfig, SkillMode};
 pub use error::{PlanError, Result};
+pub use farm_schemas::rng;
 pub use outcome::SceneOutcome;
 pub use spec::{GenSpec, Preset, SceneSource};
 pub use summary::Summary;
 
-/// Version of the generator and labeller; goes into every output so data can be traced.
-pub const GENERATOR_VERSION: &str = env!("CARGO_PKG_VERSION");
+/// Version of the data the generator makes; goes into every shard and manifest so data can be
+/// traced. The same job spec under the same generator version gives the same labels, split
+/// plan and shards, byte for byte. Any change of code that changes those bytes bumps it, in the
+/// same commit as the golden digests it breaks (`tests/golden.rs`; ARCHITECTURE.md, "Pinned
+/// outputs"). It is not the crate version: a release that changes no data keeps it.
+///
+/// History: `0.1.0` (the crate version, until 2026-12), `2` (the `kinematic` extraction model
+/// as the default, table texture names spelled out, digests pinned).
+pub const GENERATOR_VERSION: &str = "2";

@@ -2,13 +2,16 @@
 //!
 //! Everything here is plain data with serde derives and validation; the dataset-format work maps
 //! these one-to-one onto protobuf messages, so fields are flat, named in snake_case, use SI units
-//! and avoid Rust-only shapes (no tuples, no untagged enums).
+//! and avoid Rust-only shapes (no tuples, no untagged enums). The random streams every dataset
+//! and every training order derive from live here too (`rng`): they are as much part of the
+//! contract as the types.
 
 pub mod convert;
 pub mod error;
 pub mod ids;
 pub mod label;
 pub mod pb;
+pub mod rng;
 pub mod scene;
 pub mod scene_file;
 

@@ -1,11 +1,12 @@
-//! Samples to model inputs: which scenarios a task learns from, their targets, and stacking
-//! views into one `[B, V, 5, H, W]` tensor.
+//! Samples to model inputs and back: which scenarios a task learns from, their targets,
+//! stacking views into one `[B, V, 5, H, W]` tensor, and a stacked batch's predictions as rows
+//! (the one prediction path of training's validation and of evaluation).
 
 use candle_core::{Device, Tensor};
 use farm_schemas::{Friction, ScenarioLabel};
 
 use crate::error::{Result, TrainerError};
-use crate::model::{scale_view, Task};
+use crate::model::{scale_view, Mvcnn, Task};
 use crate::tensor::{Sample, ViewTensor, CHANNELS};
 
 /// The friction the binary direction labels assume known (thesis §4.2.2: "assuming a high
@@ -128,6 +129,11 @@ pub fn single_view_rows(samples: &[(Sample, Vec<f32>)]) -> Vec<(Vec<&ViewTensor>
         .iter()
         .flat_map(|(s, t)| s.views.iter().map(move |v| (vec![v], t.clone())))
         .collect()
+}
+
+/// Predictions in [0, 1] of a stacked batch, as rows.
+pub fn predict_rows(model: &Mvcnn, batch: &Batch) -> Result<Vec<Vec<f32>>> {
+    Ok(model.predict(&batch.views)?.to_vec2::<f32>()?)
 }
 
 #[cfg(test)]

@@ -1,6 +1,8 @@
 //! Evaluation as thesis §5.2–5.3 reports it, on one split: the multi-view network (MVCNN),
 //! each single view through the same network, the post-training mean of the single-view
 //! predictions (§3.1.2), and the Random Assignment and Pick Any baselines on the same labels.
+//! Owns loading a run's best model ([`load`]) and [`Evaluation`]; uses [`crate::run`] and
+//! [`crate::run_dir`], never [`crate::train`].
 
 use std::path::Path;
 
@@ -10,21 +12,19 @@ use candle_core::{DType, Device};
 use candle_nn::{VarBuilder, VarMap};
 use serde::{Deserialize, Serialize};
 
-use crate::batch::{multi_view_rows, single_view_rows, stack, target, Batch};
+use crate::batch::{multi_view_rows, single_view_rows, stack, target};
 use crate::error::{Result, TrainerError};
 use crate::metrics::{pick_any, random_assignment, report, Report};
 use crate::model::{Mvcnn, Task};
+use crate::run::{open_split, selection_score, RunInfo, ViewMode};
 use crate::run_dir::{read_info, BEST};
 use crate::tensor::Sample;
-use crate::train::{open_split, selection_score, RunInfo, ViewMode};
+
+// Defined in [`crate::batch`] (training's validation predicts the same way); kept at its old path.
+pub use crate::batch::predict_rows;
 
 /// Labels or predictions, one row per scenario.
 type Rows = Vec<Vec<f32>>;
-
-/// Predictions in [0, 1] of a stacked batch, as rows.
-pub fn predict_rows(model: &Mvcnn, batch: &Batch) -> Result<Vec<Vec<f32>>> {
-    Ok(model.predict(&batch.views)?.to_vec2::<f32>()?)
-}
 
 /// Loads a run's best model.
 pub fn load(run: &Path, device: &Device) -> Result<(Mvcnn, RunInfo)> {

@@ -2,6 +2,33 @@
 //! of MCAP shards into RGB-D-M tensors per view (thesis Fig. 3.1) with labels, shuffled per
 //! epoch from a seed, partitioned across ranks, resumable mid-epoch, with bounded memory; and
 //! the thesis' MVCNN ([`model`]) trained ([`train`]) and evaluated ([`eval`]) on candle.
+//!
+//! # Module layering
+//!
+//! The module graph has no cycle: a module may use only the modules its row lists, all in
+//! lower layers; nothing uses a module of its own or a higher layer. Random streams are the
+//! farm's one generator, `farm_schemas::rng`, shared with the worker.
+//!
+//! | layer | module | owns | may use |
+//! |---|---|---|---|
+//! | 0 | [`error`] | [`TrainerError`], [`Result`] | — |
+//! | 0 | [`tensor`] | [`Sample`], [`ViewTensor`], RGB-D-M layout | — |
+//! | 0 | [`plot`] | PNG learning curves | — |
+//! | 1 | [`order`] | [`EpochPlan`], [`Partition`]: the epoch's order | `error`, `farm_schemas::rng` |
+//! | 1 | [`metrics`] | F1, Hamming, MSE, baselines, [`metrics::Report`] | `farm_schemas::rng` |
+//! | 1 | [`model`] | the MVCNN, tasks, losses, initialisation | `error`, `tensor`, `farm_schemas::rng` |
+//! | 2 | [`loader`] | [`Loader`]: streaming a split | `error`, `order`, `tensor` |
+//! | 2 | [`batch`] | targets, stacking, a batch's predictions | `error`, `model`, `tensor` |
+//! | 2 | [`model_bench`] | `farm bench train` | `error`, `model`, `tensor` |
+//! | 3 | [`mod@bench`] | `farm bench read` | `error`, `loader` |
+//! | 3 | [`run`] | a run as data: [`run::ViewMode`], [`run::TrainConfig`], [`run::RunInfo`], [`run::EpochRow`], model selection, opening a split | `error`, `loader`, `metrics`, `model` |
+//! | 4 | [`run_dir`] | a run's files: names, atomic writes, `metrics.csv`, `config.json` | `error`, `model`, `plot`, `run` |
+//! | 5 | [`train`] | the epoch loop, [`train::Progress`] | `batch`, `error`, `loader`, `metrics`, `model`, `run`, `run_dir`, `tensor` |
+//! | 5 | [`eval`] | loading a run's best model, [`eval::Evaluation`] | `batch`, `error`, `metrics`, `model`, `run`, `run_dir`, `tensor` |
+//!
+//! `train` and `eval` are siblings: neither uses the other. For the paths the CLI and tests
+//! use, `train` re-exports [`run::ViewMode`], [`run::TrainConfig`], [`run::RunInfo`] and
+//! [`run::EpochRow`], and `eval` re-exports [`batch::predict_rows`]; each is defined once.
 
 pub mod batch;
 pub mod bench;
@@ -13,7 +40,7 @@ pub mod model;
 pub mod model_bench;
 pub mod order;
 pub mod plot;
-pub mod rng;
+pub mod run;
 pub mod run_dir;
 pub mod tensor;
 pub mod train;

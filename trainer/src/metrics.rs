@@ -2,7 +2,7 @@
 //! per-class F1 weighted by class support), Hamming loss, mean squared error, and the Random
 //! Assignment and Pick Any baselines (§5.2.3). Pure functions over plain slices.
 
-use crate::rng::Stream;
+use farm_schemas::rng::Stream;
 
 /// F1 of one class (`positive`) of a binary problem; 0 when it is never predicted or present.
 pub fn f1_class(truth: &[bool], pred: &[bool], positive: bool) -> f64 {
@@ -122,7 +122,7 @@ pub fn pick_any(truth: &[Vec<f32>]) -> Report {
 /// value in [0, 1] for continuous labels), averaged over `rounds` assignments (100 in the
 /// thesis), seeded so it repeats.
 pub fn random_assignment(truth: &[Vec<f32>], continuous: bool, rounds: u32, seed: u64) -> Report {
-    let mut rng = Stream::new(&[seed, 0x6261_7365]);
+    let mut rng = Stream::from_words(&[seed, 0x6261_7365]);
     let rounds = rounds.max(1);
     let mut acc = Report {
         samples: truth.len(),

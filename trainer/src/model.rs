@@ -10,8 +10,8 @@ use candle_nn::{
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Result, TrainerError};
-use crate::rng::Stream;
 use crate::tensor::CHANNELS;
+use farm_schemas::rng::Stream;
 
 /// What the model predicts (thesis §4.2.1–4.2.2).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -152,7 +152,7 @@ const INPUT_SCALE: [(f32, f32); CHANNELS] = [
     (1.0, 0.0),
 ];
 
-/// Applies [`INPUT_SCALE`] in place to one `[5, H, W]` view.
+/// Applies `INPUT_SCALE` in place to one `[5, H, W]` view.
 pub fn scale_view(rgbdm: &mut [f32]) {
     let n = rgbdm.len() / CHANNELS;
     for (c, chunk) in rgbdm.chunks_exact_mut(n).enumerate() {
@@ -267,7 +267,7 @@ impl Mvcnn {
     fn dropout(&self, x: &Tensor) -> Result<Tensor> {
         let pass = self.passes.get();
         self.passes.set(pass + 1);
-        let mut rng = Stream::new(&[self.seed.get(), 0x64726f70, pass]);
+        let mut rng = Stream::from_words(&[self.seed.get(), 0x64726f70, pass]);
         let keep = 1.0 - DROPOUT;
         let mask: Vec<f32> = (0..x.elem_count())
             .map(|_| {
@@ -421,12 +421,12 @@ fn run_layers(layers: &[Layer], x: &Tensor, train: bool) -> candle_core::Result<
             Layer::Conv(c) => c.forward(&x)?,
             Layer::Im2col(c) => c.forward(&x)?,
             Layer::Relu => x.relu()?,
-            Layer::SpaceToDepth => {
-                let (n, c, h, w) = x.dims4()?;
-                x.reshape((n, c, h / 2, 2, w / 2, 2))?
-                    .permute((0, 1, 3, 5, 2, 4))?
-                    .reshape((n, 4 * c, h / 2, w / 2))?
-            }
+            // candle's pixel unshuffle is the reshape–permute–reshape this layer was written as
+            // by hand (channel `4c + 2·(y mod 2) + x mod 2`): the same ops, so the same output
+            // and gradient bits (test `candles_pixel_unshuffle_is_the_hand_written_space_to_depth
+            // _and_its_gradient`) and the same time (`--example candle_ops`, forward + backward
+            // of 96 × 5 × 64²: 51–86 ms by hand, 48–102 ms candle's, the shared machine's noise).
+            Layer::SpaceToDepth => candle_nn::ops::pixel_unshuffle(&x, 2)?,
             Layer::Pool(k, s) => x.max_pool2d_with_stride(*k, *s)?,
         };
     }
@@ -435,19 +435,36 @@ fn run_layers(layers: &[Layer], x: &Tensor, train: bool) -> candle_core::Result<
 
 /// Mean binary cross-entropy on logits (thesis eq. 4.1/4.2), in the form that never takes the
 /// log of 0: `max(x, 0) − x·y + log(1 + e^−|x|)`.
+///
+/// Kept by hand, because it is safer: candle 0.11.1's
+/// [`candle_nn::loss::binary_cross_entropy_with_logit`] takes the log of the sigmoid and of one
+/// minus it, so a logit whose sigmoid rounds to 1 or 0 in f32 makes the loss infinite or NaN
+/// (measured: logit 80 with label 0 → inf, logit −120 with label 0 → NaN; this one gives 80 and
+/// 0; test `the_hand_written_bce_stays_finite_where_candles_does_not`). Speed is no reason
+/// either way: forward + backward on a 32 × 5 head, median of 2 001 calls, 36–43 µs by hand
+/// against 33–54 µs candle's, 28–44 against 26–41 µs on 32 × 1 (three runs of
+/// `cargo run -p farm-trainer --example candle_ops`, Intel(R) Xeon(R) Processor @ 2.00GHz, two
+/// cores shared with other builds).
 pub fn bce_with_logits(logits: &Tensor, targets: &Tensor) -> Result<Tensor> {
     let softplus = logits.abs()?.neg()?.exp()?.affine(1.0, 1.0)?.log()?;
     let l = ((logits.relu()? - (logits * targets)?)? + softplus)?;
     Ok(l.mean_all()?)
 }
 
-/// Mean Huber (smooth L1, δ = 1) loss (thesis eq. 4.3): with `m = min(|d|, 1)`,
-/// `0.5·m² + (|d| − m)` is `0.5·d²` inside and `|d| − 0.5` outside.
+/// Mean Huber (smooth L1, δ = 1) loss (thesis eq. 4.3): `0.5·d²` where `|d| ≤ 1`, `|d| − 0.5`
+/// outside — candle's [`candle_nn::loss::huber`]. It replaced a hand-written
+/// `0.5·min(|d|, 1)² + (|d| − min(|d|, 1))`, and matches it: the same bits inside δ (where a
+/// sigmoid in [0, 1] against a target in [0, 1] always falls), within float rounding outside;
+/// gradients within float rounding, except at an exact tie of prediction and target, where
+/// the hand-written clamp's tie gave 0.5 / N instead of the true 0 (in training such a tie is
+/// almost only a sigmoid saturated at a label of 0 or 1, whose backward multiplies by 0); test
+/// `candles_huber_matches_the_hand_written_one_and_its_gradient`. It is also faster (fewer
+/// ops, and no clamp whose backward builds masks): forward + backward on a 32 × 5 head, median
+/// of 2 001 calls, 32–39 µs against 49–62 µs by hand (three runs of
+/// `cargo run -p farm-trainer --example candle_ops`, Intel(R) Xeon(R) Processor @ 2.00GHz, two
+/// cores shared with other builds).
 pub fn huber(pred: &Tensor, targets: &Tensor) -> Result<Tensor> {
-    let d = (pred - targets)?.abs()?;
-    let m = d.clamp(0f32, 1f32)?;
-    let l = ((m.sqr()? * 0.5)? + (d - &m)?)?;
-    Ok(l.mean_all()?)
+    Ok(candle_nn::loss::huber(pred, targets, 1.0)?)
 }
 
 /// Keeps freed tensor buffers in the process instead of handing them back to the kernel after
@@ -457,7 +474,10 @@ pub fn huber(pred: &Tensor, targets: &Tensor) -> Result<Tensor> {
 /// for the small model with these settings (32 MiB is glibc's largest mmap threshold).
 pub fn tune_allocator() {
     #[cfg(target_env = "gnu")]
-    // SAFETY: mallopt only changes allocator parameters; called before the work starts.
+    // SAFETY: `mallopt` takes two integers (no pointers), is thread-safe in glibc (it takes
+    // the main arena's lock), and rejects an out-of-range value by returning 0 with the setting
+    // unchanged; it changes only when freed memory goes back to the kernel, never a live
+    // allocation. No candle op replaces it: the cost it removes is glibc's, under every op.
     unsafe {
         libc::mallopt(libc::M_MMAP_THRESHOLD, 32 << 20);
         libc::mallopt(libc::M_TRIM_THRESHOLD, i32::MAX);
@@ -484,8 +504,8 @@ pub fn fresh(cfg: ModelConfig, device: &Device, seed: u64) -> Result<(VarMap, Mv
         let values = if dims.len() >= 2 {
             let fan_in: usize = dims[1..].iter().product();
             let sigma = (2.0 / fan_in as f64).sqrt();
-            let mut rng = Stream::new(&[seed, i as u64]);
-            (0..n).map(|_| (sigma * normal(&mut rng)) as f32).collect()
+            let mut rng = Stream::from_words(&[seed, i as u64]);
+            (0..n).map(|_| (sigma * rng.normal()) as f32).collect()
         } else if name.ends_with("running_var")
             || (name.contains(".bn") && name.ends_with(".weight"))
         {
@@ -498,13 +518,6 @@ pub fn fresh(cfg: ModelConfig, device: &Device, seed: u64) -> Result<(VarMap, Mv
     }
     drop(data);
     Ok((vars, model))
-}
-
-/// A standard normal draw (Box–Muller).
-fn normal(rng: &mut Stream) -> f64 {
-    let u = |r: &mut Stream| ((r.next_u64() >> 11) as f64 + 0.5) / (1u64 << 53) as f64;
-    let (a, b) = (u(rng), u(rng));
-    (-2.0 * a.ln()).sqrt() * (std::f64::consts::TAU * b).cos()
 }
 
 #[cfg(test)]
@@ -556,6 +569,115 @@ mod tests {
             seen.iter().all(|&s| s),
             "lossless: every output is some pixel"
         );
+    }
+
+    /// The space-to-depth this layer computed by hand before candle's pixel unshuffle.
+    fn space_to_depth_by_hand(x: &Tensor) -> candle_core::Result<Tensor> {
+        let (n, c, h, w) = x.dims4()?;
+        x.reshape((n, c, h / 2, 2, w / 2, 2))?
+            .permute((0, 1, 3, 5, 2, 4))?
+            .reshape((n, 4 * c, h / 2, w / 2))
+    }
+
+    /// The Huber loss as written by hand before candle's.
+    fn huber_by_hand(pred: &Tensor, targets: &Tensor) -> candle_core::Result<Tensor> {
+        let d = (pred - targets)?.abs()?;
+        let m = d.clamp(0f32, 1f32)?;
+        ((m.sqr()? * 0.5)? + (d - &m)?)?.mean_all()
+    }
+
+    fn values(t: &Tensor) -> Vec<f32> {
+        t.flatten_all().unwrap().to_vec1::<f32>().unwrap()
+    }
+
+    #[test]
+    fn candles_pixel_unshuffle_is_the_hand_written_space_to_depth_and_its_gradient() {
+        let dev = Device::Cpu;
+        let x = candle_core::Var::rand(-1f32, 1f32, (3, CHANNELS, 8, 6), &dev).unwrap();
+        // A random upstream gradient, so every position's gradient is told apart.
+        let up = Tensor::rand(-1f32, 1f32, (3, 4 * CHANNELS, 4, 3), &dev).unwrap();
+        let by_hand = space_to_depth_by_hand(x.as_tensor()).unwrap();
+        let candle = run_layers(&[Layer::SpaceToDepth], x.as_tensor(), false)
+            .unwrap()
+            .reshape(by_hand.dims())
+            .unwrap();
+        assert_eq!(values(&candle), values(&by_hand), "same bits");
+        let grad = |y: &Tensor| {
+            let g = (y * &up).unwrap().sum_all().unwrap().backward().unwrap();
+            values(g.get(x.as_tensor()).unwrap())
+        };
+        assert_eq!(grad(&candle), grad(&by_hand), "same gradient bits");
+    }
+
+    #[test]
+    fn candles_huber_matches_the_hand_written_one_and_its_gradient() {
+        let dev = Device::Cpu;
+        // Predictions and targets in [0, 1] (every training batch: a sigmoid against labels in
+        // [0, 1]), then differences up to 4 to reach the linear part.
+        for (lo, hi) in [(0f32, 1f32), (-2f32, 2f32)] {
+            let pred = candle_core::Var::rand(lo, hi, (64, 5), &dev).unwrap();
+            let targets = Tensor::rand(lo, hi, (64, 5), &dev).unwrap();
+            let a = huber(pred.as_tensor(), &targets).unwrap();
+            let b = huber_by_hand(pred.as_tensor(), &targets).unwrap();
+            let (va, vb) = (a.to_scalar::<f32>().unwrap(), b.to_scalar::<f32>().unwrap());
+            if hi <= 1.0 {
+                assert_eq!(va, vb, "inside δ the two are the same bits");
+            } else {
+                assert!((va - vb).abs() <= 1e-6 * vb.abs(), "{va} against {vb}");
+            }
+            let ga = values(a.backward().unwrap().get(pred.as_tensor()).unwrap());
+            let gb = values(b.backward().unwrap().get(pred.as_tensor()).unwrap());
+            for (x, y) in ga.iter().zip(&gb) {
+                // d / N with N = 320: float rounding of the hand-written sum only.
+                assert!((x - y).abs() <= 1e-8, "gradient {x} against {y}");
+            }
+        }
+        // Where prediction equals target candle's gradient is 0, the hand-written one's 0.5 / N
+        // (the clamp's tie at 0 splits its gradient in half).
+        let pred = candle_core::Var::new(&[[0.25f32, 1.0]], &dev).unwrap();
+        let targets = Tensor::new(&[[0.5f32, 1.0]], &dev).unwrap();
+        let g = huber(pred.as_tensor(), &targets)
+            .unwrap()
+            .backward()
+            .unwrap();
+        assert_eq!(values(g.get(pred.as_tensor()).unwrap()), [-0.125, 0.0]);
+        let g = huber_by_hand(pred.as_tensor(), &targets)
+            .unwrap()
+            .backward()
+            .unwrap();
+        assert_eq!(values(g.get(pred.as_tensor()).unwrap()), [-0.125, 0.25]);
+    }
+
+    #[test]
+    fn the_hand_written_bce_stays_finite_where_candles_does_not() {
+        let dev = Device::Cpu;
+        let t = |v: &[f32]| Tensor::from_slice(v, (v.len(), 1), &dev).unwrap();
+        let scalar = |l: Tensor| l.to_scalar::<f32>().unwrap();
+        // Moderate logits: the same loss up to float rounding.
+        let logits = Tensor::rand(-6f32, 6f32, (64, 5), &dev).unwrap();
+        let labels = Tensor::rand(0f32, 1f32, (64, 5), &dev)
+            .unwrap()
+            .round()
+            .unwrap();
+        let ours = scalar(bce_with_logits(&logits, &labels).unwrap());
+        let theirs =
+            scalar(candle_nn::loss::binary_cross_entropy_with_logit(&logits, &labels).unwrap());
+        assert!(
+            (ours - theirs).abs() <= 1e-5 * ours,
+            "{ours} against {theirs}"
+        );
+        // candle's takes the log of a sigmoid that rounds to 1 (logit 80) or 0 (logit −120).
+        for (x, y) in [(80f32, 0f32), (-120.0, 1.0), (-120.0, 0.0)] {
+            let ours = scalar(bce_with_logits(&t(&[x]), &t(&[y])).unwrap());
+            let theirs = scalar(
+                candle_nn::loss::binary_cross_entropy_with_logit(&t(&[x]), &t(&[y])).unwrap(),
+            );
+            assert!(ours.is_finite(), "logit {x}, label {y}: {ours}");
+            assert!(
+                !theirs.is_finite(),
+                "logit {x}, label {y}: candle gave {theirs}"
+            );
+        }
     }
 
     #[test]

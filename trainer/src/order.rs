@@ -12,7 +12,7 @@
 //! (fewer than `world` samples; a different set each epoch because the order changes).
 
 use crate::error::{Result, TrainerError};
-use crate::rng::Stream;
+use farm_schemas::rng::Stream;
 
 const SHARD_ORDER: u64 = 1;
 const WINDOW_ORDER: u64 = 2;
@@ -86,7 +86,7 @@ impl EpochPlan {
     /// Plans epoch `epoch` over shards holding `counts` scenarios each.
     pub fn new(counts: &[u64], seed: u64, epoch: u64, buffer: u64) -> Self {
         let mut order: Vec<usize> = (0..counts.len()).collect();
-        Stream::new(&[seed, epoch, SHARD_ORDER]).shuffle(&mut order);
+        Stream::from_words(&[seed, epoch, SHARD_ORDER]).shuffle(&mut order);
         let mut windows = Vec::new();
         let mut cur = Window {
             shards: Vec::new(),
@@ -147,7 +147,7 @@ impl EpochPlan {
             .iter()
             .flat_map(|&s| (0..self.counts[s]).map(move |index| SampleRef { shard: s, index }))
             .collect();
-        Stream::new(&[self.seed, self.epoch, WINDOW_ORDER, w as u64]).shuffle(&mut items);
+        Stream::from_words(&[self.seed, self.epoch, WINDOW_ORDER, w as u64]).shuffle(&mut items);
         items
     }
 

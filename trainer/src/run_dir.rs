@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use crate::error::{Result, TrainerError};
 use crate::model::Task;
 use crate::plot::{plot_curves, Series};
-use crate::train::{EpochRow, RunInfo};
+use crate::run::{EpochRow, RunInfo};
 
 /// Best checkpoint's name.
 pub const BEST: &str = "model.safetensors";
@@ -83,9 +83,8 @@ impl RunFiles {
                 r.val.hamming, r.val.mse, r.elapsed_s
             );
         }
-        write_atomically(&self.csv, |tmp| {
-            std::fs::write(tmp, csv.as_bytes()).map_err(|e| TrainerError::io(tmp, e))
-        })?;
+        farm_dataset::atomic::write(&self.csv, csv.as_bytes())
+            .map_err(|e| TrainerError::io(&self.csv, e))?;
         let epochs: Vec<f64> = rows.iter().map(|r| f64::from(r.epoch)).collect();
         let pick = |f: &dyn Fn(&EpochRow) -> f64| -> Vec<(f64, f64)> {
             epochs.iter().copied().zip(rows.iter().map(f)).collect()
@@ -100,30 +99,15 @@ impl RunFiles {
             pick(&|r| r.val.mean_f1),
         )];
         let png = plot_curves(&[("LOSS", &losses[..]), ("WEIGHTED F1", &scores[..])]);
-        write_atomically(&self.plot, |tmp| {
-            std::fs::write(tmp, &png).map_err(|e| TrainerError::io(tmp, e))
-        })
+        farm_dataset::atomic::write(&self.plot, &png).map_err(|e| TrainerError::io(&self.plot, e))
     }
 
     /// Rewrites `config.json`.
     pub fn write_info(&self, info: &RunInfo) -> Result<()> {
         let json = serde_json::to_vec_pretty(info)
             .map_err(|e| TrainerError::config("config.json", e.to_string()))?;
-        write_atomically(&self.info, |tmp| {
-            std::fs::write(tmp, &json).map_err(|e| TrainerError::io(tmp, e))
-        })
+        farm_dataset::atomic::write(&self.info, &json).map_err(|e| TrainerError::io(&self.info, e))
     }
-}
-
-/// Writes `path` through a temporary beside it and a rename.
-pub fn write_atomically(path: &Path, write: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let tmp = path.with_file_name(format!(".{name}.tmp"));
-    write(&tmp)?;
-    std::fs::rename(&tmp, path).map_err(|e| TrainerError::io(path, e))
 }
 
 /// Reads a run's `config.json`.

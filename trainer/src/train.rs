@@ -3,168 +3,28 @@
 //! the agnostic task, lowest Hamming loss for directions, lowest MSE for continuous labels),
 //! and leave a run directory a user can read: `config.json`, `metrics.csv`, `curves.png`,
 //! `model.safetensors` (best) and `last.safetensors`.
+//!
+//! Owns the epoch loop and [`Progress`]; what a run is (settings, `config.json`, rows of
+//! `metrics.csv`, model selection, opening a split) is [`crate::run`]'s, its files
+//! [`crate::run_dir`]'s.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::time::Instant;
 
 use candle_core::Device;
 use candle_nn::{AdamW, Optimizer, ParamsAdamW, VarMap};
-use farm_dataset::Location;
-use serde::{Deserialize, Serialize};
 
-use crate::batch::{borderline, multi_view_rows, single_view_rows, stack, target};
+use crate::batch::{borderline, multi_view_rows, predict_rows, single_view_rows, stack, target};
 use crate::error::{Result, TrainerError};
-use crate::eval::predict_rows;
-use crate::loader::{Loader, LoaderConfig};
+use crate::loader::Loader;
 use crate::metrics::{report, Report};
-use crate::model::{fresh, ModelConfig, Mvcnn, Task, Variant};
-use crate::run_dir::{write_atomically, RunFiles};
+use crate::model::{fresh, ModelConfig, Mvcnn, Task};
+use crate::run::{open_split, selection_score};
+use crate::run_dir::RunFiles;
 use crate::tensor::Sample;
 
-/// How views reach the network.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum ViewMode {
-    /// MVCNN: every view of a scenario at once, max-pooled.
-    Multi,
-    /// One view at a time (the thesis' single-view models, trained on every view).
-    Single,
-}
-
-/// A training run's settings.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct TrainConfig {
-    /// Dataset root (holds `manifest.json`): a directory or an `s3://` / `gs://` prefix.
-    pub data: Location,
-    /// Run directory (created).
-    pub out: PathBuf,
-    /// What to learn.
-    pub task: Task,
-    /// Network size.
-    pub variant: Variant,
-    /// Multi- or single-view.
-    pub views: ViewMode,
-    /// Most epochs (80 in the thesis).
-    pub epochs: u32,
-    /// Stop after this much training time (minutes), evaluating the partial epoch.
-    pub minutes: Option<f64>,
-    /// Scenarios per step (32 in the thesis).
-    pub batch: usize,
-    /// Adam learning rate (1e-4 in the thesis).
-    pub lr: f64,
-    /// Seed of the weights and of the shuffle.
-    pub seed: u64,
-    /// Shuffle window (scenarios).
-    pub buffer: u64,
-    /// Fraction of the run (of `minutes` when set, else of `epochs`) at the end over which the
-    /// learning rate falls linearly to 2 % of `lr`; 0 keeps it constant, as the thesis did.
-    #[serde(default)]
-    pub decay: f64,
-    /// Leave out of training the scenarios whose labels for the task are borderline
-    /// ([`crate::batch::borderline`]); validation and evaluation still score every scenario,
-    /// so runs with and without it compare on the same splits.
-    #[serde(default)]
-    pub drop_borderline: bool,
-}
-
-impl TrainConfig {
-    /// Thesis defaults (§4.2.1) for a dataset and run directory.
-    pub fn new(data: Location, out: PathBuf, task: Task) -> Self {
-        TrainConfig {
-            data,
-            out,
-            task,
-            variant: Variant::Small,
-            views: ViewMode::Multi,
-            epochs: 80,
-            minutes: None,
-            batch: 32,
-            lr: 1e-4,
-            seed: 0,
-            buffer: 2048,
-            decay: 0.0,
-            drop_borderline: false,
-        }
-    }
-
-    /// The learning rate at progress `p` ∈ [0, 1] of the run: constant, then (with `decay`) a
-    /// linear fall over the last `decay` of it. Why: at a rate high enough to learn fast in a
-    /// short budget the validation figure is noisy from step to step; annealing at the end
-    /// settles it (the warmup-stable-decay recipe, without the warm-up Adam does not need here).
-    pub fn lr_at(&self, p: f64) -> f64 {
-        if self.decay <= 0.0 || p < 1.0 - self.decay {
-            return self.lr;
-        }
-        let left = ((1.0 - p) / self.decay).clamp(0.0, 1.0);
-        self.lr * (0.02 + 0.98 * left)
-    }
-
-    fn validate(&self) -> Result<()> {
-        if self.batch == 0 || self.batch > 4096 {
-            return Err(TrainerError::config("batch", "expected 1..=4096 scenarios"));
-        }
-        if !(self.lr.is_finite() && self.lr > 0.0 && self.lr < 1.0) {
-            return Err(TrainerError::config(
-                "lr",
-                "expected a learning rate in (0, 1)",
-            ));
-        }
-        if !(self.decay.is_finite() && (0.0..=1.0).contains(&self.decay)) {
-            return Err(TrainerError::config(
-                "decay",
-                "expected a fraction in [0, 1]",
-            ));
-        }
-        if self.epochs == 0 {
-            return Err(TrainerError::config("epochs", "expected at least 1"));
-        }
-        if let Some(m) = self.minutes {
-            if !(m.is_finite() && m > 0.0) {
-                return Err(TrainerError::config(
-                    "minutes",
-                    "expected a positive number",
-                ));
-            }
-        }
-        Ok(())
-    }
-}
-
-/// What a run writes beside its weights (`config.json`).
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct RunInfo {
-    /// How it was trained.
-    pub train: TrainConfig,
-    /// How to rebuild the network.
-    pub model: ModelConfig,
-    /// Epoch of `model.safetensors`.
-    pub best_epoch: u32,
-    /// Its validation figures.
-    pub best_val: Option<Report>,
-    /// Training time (s), evaluation excluded.
-    pub train_seconds: f64,
-    /// For a directional task, the extraction model of the labels it learned (the dataset
-    /// manifest's): a model is only comparable with runs on the same model's labels.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub extraction_model: Option<String>,
-}
-
-/// One row of `metrics.csv`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct EpochRow {
-    /// 1-based epoch.
-    pub epoch: u32,
-    /// Scenarios trained on this epoch (fewer when the time limit cut it).
-    pub scenarios: u64,
-    /// Mean training loss.
-    pub train_loss: f64,
-    /// Mean validation loss.
-    pub val_loss: f64,
-    /// Validation figures.
-    pub val: Report,
-    /// Training time so far (s).
-    pub elapsed_s: f64,
-}
+// The run's types, defined in [`crate::run`], under the paths the CLI and tests name them by.
+pub use crate::run::{EpochRow, RunInfo, TrainConfig, ViewMode};
 
 /// Receives progress (the CLI draws bars; tests ignore it).
 pub trait Progress {
@@ -179,29 +39,6 @@ pub trait Progress {
 /// Ignores progress.
 pub struct Quiet;
 impl Progress for Quiet {}
-
-/// Better-is-which for the task's model selection figure.
-pub fn selection_score(task: Task, r: &Report) -> f64 {
-    match task {
-        Task::Agnostic => r.mean_f1,
-        Task::Directions => -r.hamming,
-        Task::DirectionsContinuous => -r.mse,
-    }
-}
-
-/// Opens a split for reading in a run.
-pub fn open_split(data: &Location, split: &str, seed: u64, buffer: u64) -> Result<Loader> {
-    Loader::open_at(
-        data,
-        LoaderConfig {
-            split: split.into(),
-            seed,
-            buffer,
-            threads: 1,
-            ..LoaderConfig::default()
-        },
-    )
-}
 
 /// The first usable sample's view size.
 fn view_size(loader: &Loader, task: Task) -> Result<(usize, usize)> {
@@ -409,30 +246,6 @@ fn validate(
 }
 
 fn save(vars: &VarMap, path: &Path) -> Result<()> {
-    write_atomically(path, |tmp| Ok(vars.save(tmp)?))
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn the_learning_rate_holds_then_falls_linearly_to_two_percent() {
-        let mut c = TrainConfig::new(Location::Local("d".into()), "o".into(), Task::Agnostic);
-        c.lr = 1e-3;
-        assert_eq!(c.lr_at(0.0), 1e-3);
-        assert_eq!(c.lr_at(1.0), 1e-3, "no decay by default (the thesis)");
-        c.decay = 0.25;
-        assert_eq!(c.lr_at(0.75), 1e-3);
-        assert!((c.lr_at(0.875) - 1e-3 * (0.02 + 0.98 * 0.5)).abs() < 1e-12);
-        assert!((c.lr_at(1.0) - 2e-5).abs() < 1e-12);
-        assert!(
-            (c.lr_at(1.5) - 2e-5).abs() < 1e-12,
-            "past the budget it stays at the floor"
-        );
-        c.decay = 1.5;
-        assert!(
-            matches!(c.validate(), Err(TrainerError::Config { field, .. }) if field == "decay")
-        );
-    }
+    farm_dataset::atomic::write_via(path, |tmp| vars.save(tmp).map_err(std::io::Error::other))
+        .map_err(|e| TrainerError::io(path, e))
 }

@@ -77,7 +77,9 @@ impl ShardWriter {
             .compression(Some(mcap::Compression::Zstd))
             .chunk_size(Some(CHUNK_BYTES))
             .profile("")
-            .library(format!("farm {}", env!("CARGO_PKG_VERSION")));
+            // The data's version, not the crate's: a release that changes no data must not
+            // change a shard's bytes (tests/golden.rs).
+            .library(format!("farm generator {}", crate::GENERATOR_VERSION));
         let mut w = opts.create(file).map_err(|e| mcap_err(path, e))?;
         let e = |e| mcap_err(path, e);
         let scenario_schema = w

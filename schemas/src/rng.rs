@@ -1,7 +1,13 @@
-//! Counter-based random streams: every draw derives from (job seed, scene key, purpose, ...),
-//! never from scheduling order, so a dataset does not depend on how work was split.
+//! The farm's one random-number generator, shared by the worker (scenes, noise, rendering), the
+//! planner (splits, shard order) and the trainer (shuffles, initialisation, dropout).
+//!
+//! Counter-based streams: every draw derives from a key of words (job seed, scene key, purpose,
+//! ...) and a counter, never from scheduling order, so a dataset or an epoch's order does not
+//! depend on how work was split. The draws are part of the data contract: changing a constant
+//! here changes every dataset, which `tests/golden.rs` catches (see ARCHITECTURE.md, "Pinned
+//! outputs").
 
-use farm_schemas::SceneKey;
+use crate::SceneKey;
 
 /// What a stream is used for; part of its key so purposes never share draws.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -82,6 +88,14 @@ impl Stream {
         debug_assert!(n > 0);
         // Lemire's multiply-shift: bias below 2^-64 * n, irrelevant here.
         ((u128::from(self.next_u64()) * u128::from(n)) >> 64) as u64
+    }
+
+    /// Fisher–Yates shuffle in place.
+    pub fn shuffle<T>(&mut self, items: &mut [T]) {
+        for i in (1..items.len()).rev() {
+            let j = self.below(i as u64 + 1) as usize;
+            items.swap(i, j);
+        }
     }
 
     /// Standard normal draw (Box–Muller; one value per call keeps the stream stateless).
