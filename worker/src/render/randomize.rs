@@ -11,14 +11,18 @@ use super::mjcf::{FIRST_BLOCK_GEOM, LIGHTS, TEXTURE_SIZE};
 use crate::rng::{Purpose, Stream};
 
 /// Procedural table texture families.
+// The serialised names (render sidecar JSON) are spelled out like `as_str`'s, so renaming a
+// variant changes no output.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
 pub enum TableTexture {
     /// One colour.
+    #[serde(rename = "solid")]
     Solid,
     /// Two-colour checkerboard.
+    #[serde(rename = "checker")]
     Checker,
     /// Wood-like rings with noise.
+    #[serde(rename = "wood")]
     Wood,
 }
 
