@@ -84,7 +84,7 @@ fn label(v: f64) -> String {
 }
 
 /// Draws side-by-side panels, each a title and its series over x = epoch, as a PNG file's bytes.
-pub fn plot_curves(panels: &[(&str, &[Series])]) -> Vec<u8> {
+pub fn plot_curves(panels: &[(&str, &[Series])]) -> std::io::Result<Vec<u8>> {
     let w = PANEL_W * panels.len().max(1);
     let mut c = Canvas {
         w,
@@ -154,18 +154,18 @@ pub fn plot_curves(panels: &[(&str, &[Series])]) -> Vec<u8> {
     encode_png(w, &c.px)
 }
 
-fn encode_png(w: usize, rgb: &[u8]) -> Vec<u8> {
+/// A failed encode is an error: an empty `curves.png` would look like a run with no curves.
+fn encode_png(w: usize, rgb: &[u8]) -> std::io::Result<Vec<u8>> {
     let mut out = Vec::new();
     {
         let mut enc = png::Encoder::new(&mut out, w as u32, H as u32);
         enc.set_color(png::ColorType::Rgb);
         enc.set_depth(png::BitDepth::Eight);
-        // Writing into a Vec cannot fail for a buffer of the declared size.
-        if let Ok(mut wr) = enc.write_header() {
-            let _ = wr.write_image_data(rgb);
-        }
+        let mut wr = enc.write_header().map_err(std::io::Error::other)?;
+        wr.write_image_data(rgb).map_err(std::io::Error::other)?;
+        wr.finish().map_err(std::io::Error::other)?;
     }
-    out
+    Ok(out)
 }
 
 /// 5×7 glyphs, one byte per row, high bit = left column.
@@ -220,7 +220,7 @@ mod tests {
             [200, 0, 0],
             vec![(1.0, 0.7), (2.0, 0.5), (3.0, 0.2)],
         )];
-        let bytes = plot_curves(&[("LOSS", &s[..]), ("F1", &s[..])]);
+        let bytes = plot_curves(&[("LOSS", &s[..]), ("F1", &s[..])]).unwrap();
         let dec = png::Decoder::new(std::io::Cursor::new(bytes));
         let mut r = dec.read_info().expect("a PNG");
         let mut buf = vec![0; r.output_buffer_size()];

@@ -98,7 +98,8 @@ impl RunFiles {
             [44, 160, 44],
             pick(&|r| r.val.mean_f1),
         )];
-        let png = plot_curves(&[("LOSS", &losses[..]), ("WEIGHTED F1", &scores[..])]);
+        let png = plot_curves(&[("LOSS", &losses[..]), ("WEIGHTED F1", &scores[..])])
+            .map_err(|e| TrainerError::io(&self.plot, e))?;
         farm_dataset::atomic::write(&self.plot, &png).map_err(|e| TrainerError::io(&self.plot, e))
     }
 
