@@ -1,0 +1,216 @@
+//! `farm_dataset._native`: the Rust [`Loader`] as a Python extension module. Order, rank
+//! partitioning, resume, checksum checks and tensor decoding are the trainer crate's own; this
+//! module only moves its samples into numpy arrays (one copy, no per-pixel Python work) and its
+//! errors into Python exceptions. The Python package (`python/farm_dataset/`) wraps it.
+
+use std::sync::Mutex;
+
+use numpy::ndarray::{Array3, Array4};
+use numpy::{IntoPyArray, PyArray3, PyArray4};
+use pyo3::create_exception;
+use pyo3::exceptions::{PyException, PyValueError};
+use pyo3::prelude::*;
+
+use farm_dataset::{Location, Manifest, Store};
+use farm_trainer::loader::{EpochIter, Loader as RustLoader, LoaderConfig, LoaderState};
+use farm_trainer::tensor::CHANNELS;
+use farm_trainer::TrainerError;
+
+create_exception!(
+    _native,
+    FarmError,
+    PyException,
+    "A farm dataset could not be read: unfinished, damaged (the message names the file), or unreachable."
+);
+
+/// A bad argument is a `ValueError` naming it; anything the data did is a [`FarmError`].
+fn to_py(e: TrainerError) -> PyErr {
+    match e {
+        TrainerError::Config { .. } => PyValueError::new_err(e.to_string()),
+        other => FarmError::new_err(other.to_string()),
+    }
+}
+
+/// One split of a dataset, opened with a fixed seed, rank and world.
+#[pyclass(module = "farm_dataset._native", frozen)]
+struct Loader {
+    inner: RustLoader,
+    manifest_json: String,
+}
+
+#[pymethods]
+impl Loader {
+    #[new]
+    #[pyo3(signature = (location, split, seed, rank, world, buffer, verify, threads))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        py: Python<'_>,
+        location: &str,
+        split: &str,
+        seed: u64,
+        rank: u64,
+        world: u64,
+        buffer: u64,
+        verify: bool,
+        threads: usize,
+    ) -> PyResult<Self> {
+        let cfg = LoaderConfig {
+            split: split.to_string(),
+            seed,
+            buffer,
+            rank,
+            world,
+            threads,
+            verify_sha256: verify,
+        };
+        py.detach(|| {
+            let root = Location::parse(location)
+                .map_err(|e| PyValueError::new_err(format!("path_or_url: {e}")))?;
+            let inner = RustLoader::open_at(&root, cfg).map_err(to_py)?;
+            let store = Store::open(&root).map_err(|e| FarmError::new_err(e.to_string()))?;
+            let manifest =
+                Manifest::read_from(&store).map_err(|e| FarmError::new_err(e.to_string()))?;
+            let manifest_json = serde_json::to_string(&manifest)
+                .map_err(|e| FarmError::new_err(format!("manifest: {e}")))?;
+            Ok(Loader {
+                inner,
+                manifest_json,
+            })
+        })
+    }
+
+    /// Samples this rank yields per epoch.
+    fn per_rank(&self) -> u64 {
+        self.inner.per_rank()
+    }
+
+    /// Scenarios in the split.
+    fn total(&self) -> u64 {
+        self.inner.total()
+    }
+
+    /// The extraction model behind the directional labels.
+    fn extraction_model(&self) -> String {
+        self.inner.extraction_model().to_string()
+    }
+
+    /// The manifest, as JSON.
+    fn manifest_json(&self) -> String {
+        self.manifest_json.clone()
+    }
+
+    /// Streams epoch `epoch` from its start.
+    fn epoch(&self, py: Python<'_>, epoch: u64) -> PyResult<Epoch> {
+        let it = py.detach(|| self.inner.epoch(epoch)).map_err(to_py)?;
+        Ok(Epoch::new(it))
+    }
+
+    /// Streams the rest of the epoch a state (from `Epoch.state_json`) was taken in.
+    fn resume(&self, py: Python<'_>, state_json: &str) -> PyResult<Epoch> {
+        let state: LoaderState = serde_json::from_str(state_json)
+            .map_err(|e| PyValueError::new_err(format!("state: {e}")))?;
+        let it = py.detach(|| self.inner.resume(&state)).map_err(to_py)?;
+        Ok(Epoch::new(it))
+    }
+}
+
+/// One epoch of one rank: an iterator of samples.
+#[pyclass(module = "farm_dataset._native", frozen)]
+struct Epoch {
+    // The GIL is released while a sample is awaited, so the iterator sits behind a lock of its
+    // own (a pyclass must be Sync).
+    inner: Mutex<EpochIter>,
+}
+
+impl Epoch {
+    fn new(it: EpochIter) -> Self {
+        Epoch {
+            inner: Mutex::new(it),
+        }
+    }
+
+    fn lock(&self) -> PyResult<std::sync::MutexGuard<'_, EpochIter>> {
+        self.inner
+            .lock()
+            .map_err(|_| FarmError::new_err("the reader failed earlier (a panic in another thread)"))
+    }
+}
+
+/// What `__next__` hands the Python wrapper: the label (JSON), RGB-D-M `[V, 5, H, W]`, effect
+/// masks `[V, H, W]`, the shard, the position in it and in the epoch's global order.
+type Item<'py> = (
+    String,
+    Bound<'py, PyArray4<f32>>,
+    Bound<'py, PyArray3<f32>>,
+    String,
+    u64,
+    u64,
+);
+
+#[pymethods]
+impl Epoch {
+    fn __iter__(slf: PyRef<'_, Self>) -> PyRef<'_, Self> {
+        slf
+    }
+
+    fn __next__<'py>(&self, py: Python<'py>) -> PyResult<Option<Item<'py>>> {
+        let next = py.detach(|| -> PyResult<_> {
+            let mut it = self.lock()?;
+            let Some(s) = it.next() else {
+                return Ok(None);
+            };
+            let s = s.map_err(to_py)?;
+            let label = serde_json::to_string(&s.label)
+                .map_err(|e| FarmError::new_err(format!("label: {e}")))?;
+            let (h, w) = s.views.first().map_or((0, 0), |v| (v.height, v.width));
+            let v = s.views.len();
+            let mut rgbdm = Vec::with_capacity(v * CHANNELS * h * w);
+            let mut effect = Vec::with_capacity(v * h * w);
+            for view in &s.views {
+                if (view.height, view.width) != (h, w) {
+                    return Err(FarmError::new_err(format!(
+                        "{}: scenario {}: views of different sizes",
+                        s.shard, s.index
+                    )));
+                }
+                rgbdm.extend_from_slice(&view.rgbdm);
+                effect.extend_from_slice(&view.effect);
+            }
+            let rgbdm = Array4::from_shape_vec((v, CHANNELS, h, w), rgbdm)
+                .map_err(|e| FarmError::new_err(format!("views: {e}")))?;
+            let effect = Array3::from_shape_vec((v, h, w), effect)
+                .map_err(|e| FarmError::new_err(format!("effect: {e}")))?;
+            Ok(Some((label, rgbdm, effect, s.shard, s.index, s.global_position)))
+        })?;
+        Ok(next.map(|(label, rgbdm, effect, shard, index, global)| {
+            (
+                label,
+                rgbdm.into_pyarray(py),
+                effect.into_pyarray(py),
+                shard,
+                index,
+                global,
+            )
+        }))
+    }
+
+    /// Where this iterator stands, as JSON: resume from it to get exactly the rest.
+    fn state_json(&self) -> PyResult<String> {
+        let state = self.lock()?.state();
+        serde_json::to_string(&state).map_err(|e| FarmError::new_err(format!("state: {e}")))
+    }
+
+    /// Samples left in the epoch for this rank.
+    fn remaining(&self) -> PyResult<u64> {
+        Ok(self.lock()?.remaining())
+    }
+}
+
+/// The module.
+#[pymodule]
+fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<Loader>()?;
+    m.add_class::<Epoch>()?;
+    m.add("FarmError", m.py().get_type::<FarmError>())?;
+    Ok(())
+}
