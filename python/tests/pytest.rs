@@ -97,7 +97,10 @@ fn expectations(data: &Path) -> serde_json::Value {
 
 #[test]
 fn the_python_package_reads_what_the_rust_loader_reads() {
-    let python = repo().join(".cache/pyvenv/bin/python");
+    // FARM_PYTHON runs the suite under another interpreter (one with torch, say); it needs
+    // numpy and pytest.
+    let python = std::env::var_os("FARM_PYTHON")
+        .map_or_else(|| repo().join(".cache/pyvenv/bin/python"), PathBuf::from);
     assert!(
         python.exists(),
         "{} missing: run scripts/setup.sh",
