@@ -130,9 +130,9 @@ impl Epoch {
     }
 
     fn lock(&self) -> PyResult<std::sync::MutexGuard<'_, EpochIter>> {
-        self.inner
-            .lock()
-            .map_err(|_| FarmError::new_err("the reader failed earlier (a panic in another thread)"))
+        self.inner.lock().map_err(|_| {
+            FarmError::new_err("the reader failed earlier (a panic in another thread)")
+        })
     }
 }
 
@@ -180,7 +180,14 @@ impl Epoch {
                 .map_err(|e| FarmError::new_err(format!("views: {e}")))?;
             let effect = Array3::from_shape_vec((v, h, w), effect)
                 .map_err(|e| FarmError::new_err(format!("effect: {e}")))?;
-            Ok(Some((label, rgbdm, effect, s.shard, s.index, s.global_position)))
+            Ok(Some((
+                label,
+                rgbdm,
+                effect,
+                s.shard,
+                s.index,
+                s.global_position,
+            )))
         })?;
         Ok(next.map(|(label, rgbdm, effect, shard, index, global)| {
             (

@@ -14,7 +14,10 @@ use farm_trainer::loader::{Loader, LoaderConfig};
 use sha2::{Digest, Sha256};
 
 fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap()
+        .to_path_buf()
 }
 
 /// The cdylib cargo built with this test: `target/<profile>/deps/lib_native.so`, beside the
@@ -145,7 +148,14 @@ fn the_python_package_reads_what_the_rust_loader_reads() {
     }
 
     let out = Command::new(&python)
-        .args(["-m", "pytest", "-q", "-p", "no:cacheprovider", "--import-mode=importlib"])
+        .args([
+            "-m",
+            "pytest",
+            "-q",
+            "-p",
+            "no:cacheprovider",
+            "--import-mode=importlib",
+        ])
         .arg("--rootdir")
         .arg(dir.path())
         .arg(&tests)
