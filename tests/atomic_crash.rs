@@ -21,6 +21,15 @@ fn farm() -> Command {
     c
 }
 
+/// `words` then `path`, as a command line.
+fn argv(words: &[&str], path: &Path) -> Vec<String> {
+    words
+        .iter()
+        .map(|s| s.to_string())
+        .chain([path.display().to_string()])
+        .collect()
+}
+
 /// Runs to the end; returns how long it took.
 fn complete(args: &[String]) -> Duration {
     let t = Instant::now();
@@ -155,14 +164,13 @@ fn label_files_are_old_or_new_after_sigkill() {
 #[test]
 fn contact_sheets_are_old_or_new_after_sigkill() {
     let dir = tempfile::tempdir().unwrap();
-    let run = |seed: &'static str, to: &Path| -> Vec<String> {
-        [
-            "render", "--preset", "smoke", "--seed", seed, "--limit", "3", "--out",
-        ]
-        .iter()
-        .map(|s| s.to_string())
-        .chain([to.display().to_string()])
-        .collect()
+    let run = |seed: &str, to: &Path| {
+        argv(
+            &[
+                "render", "--preset", "smoke", "--seed", seed, "--limit", "3", "--out",
+            ],
+            to,
+        )
     };
     let out = dir.path().join("live");
     complete(&run("1", &out));
@@ -180,12 +188,11 @@ fn contact_sheets_are_old_or_new_after_sigkill() {
 #[test]
 fn shards_and_manifest_are_whole_or_absent_after_sigkill() {
     let dir = tempfile::tempdir().unwrap();
-    let gen = |to: &Path| -> Vec<String> {
-        ["generate", "--preset", "smoke", "--seed", "3", "--out"]
-            .iter()
-            .map(|s| s.to_string())
-            .chain([to.display().to_string()])
-            .collect()
+    let gen = |to: &Path| {
+        argv(
+            &["generate", "--preset", "smoke", "--seed", "3", "--out"],
+            to,
+        )
     };
     let reference = dir.path().join("reference");
     let full = complete(&gen(&reference));

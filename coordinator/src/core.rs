@@ -455,9 +455,10 @@ impl Coordinator {
             return Ok(());
         };
         let counts = job.table.counts();
-        let (kind, error) = match &job.state {
-            JobState::Failed(e) => (job.state.kind(), e.clone()),
-            other => (other.kind(), String::new()),
+        let kind = job.state.kind();
+        let error = match &job.state {
+            JobState::Failed(e) => e.clone(),
+            _ => String::new(),
         };
         self.set_gauges(id, counts);
         if !kind.is_terminal() {

@@ -11,7 +11,7 @@ use pyo3::create_exception;
 use pyo3::exceptions::{PyException, PyValueError};
 use pyo3::prelude::*;
 
-use farm_dataset::{Location, Manifest, Store};
+use farm_dataset::Location;
 use farm_trainer::loader::{EpochIter, Loader as RustLoader, LoaderConfig, LoaderState};
 use farm_trainer::tensor::CHANNELS;
 use farm_trainer::TrainerError;
@@ -67,10 +67,8 @@ impl Loader {
             let root = Location::parse(location)
                 .map_err(|e| PyValueError::new_err(format!("path_or_url: {e}")))?;
             let inner = RustLoader::open_at(&root, cfg).map_err(to_py)?;
-            let store = Store::open(&root).map_err(|e| FarmError::new_err(e.to_string()))?;
-            let manifest =
-                Manifest::read_from(&store).map_err(|e| FarmError::new_err(e.to_string()))?;
-            let manifest_json = serde_json::to_string(&manifest)
+            // The manifest the loader read: one read (one GET on object storage), not two.
+            let manifest_json = serde_json::to_string(inner.manifest())
                 .map_err(|e| FarmError::new_err(format!("manifest: {e}")))?;
             Ok(Loader {
                 inner,

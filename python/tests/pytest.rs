@@ -33,6 +33,16 @@ fn native_module() -> PathBuf {
     so
 }
 
+/// Copies the `.py` files of `from` into `to`.
+fn copy_py(from: &Path, to: &Path) {
+    for e in std::fs::read_dir(from).unwrap() {
+        let p = e.unwrap().path();
+        if p.extension().is_some_and(|x| x == "py") {
+            std::fs::copy(&p, to.join(p.file_name().unwrap())).unwrap();
+        }
+    }
+}
+
 fn f32_bytes(v: &[f32]) -> Vec<u8> {
     v.iter().flat_map(|x| x.to_le_bytes()).collect()
 }
@@ -129,23 +139,13 @@ fn the_python_package_reads_what_the_rust_loader_reads() {
     // The package as it is in the tree, with the module cargo built.
     let pkg = dir.path().join("pkg/farm_dataset");
     std::fs::create_dir_all(&pkg).unwrap();
-    for e in std::fs::read_dir(repo().join("python/farm_dataset")).unwrap() {
-        let p = e.unwrap().path();
-        if p.extension().is_some_and(|x| x == "py") {
-            std::fs::copy(&p, pkg.join(p.file_name().unwrap())).unwrap();
-        }
-    }
+    copy_py(&repo().join("python/farm_dataset"), &pkg);
     std::fs::copy(native_module(), pkg.join("_native.abi3.so")).unwrap();
     // The tests run from a copy, in pytest's importlib mode: nothing puts the source tree (whose
     // package has no compiled module) on the import path ahead of PYTHONPATH.
     let tests = dir.path().join("tests");
     std::fs::create_dir_all(&tests).unwrap();
-    for e in std::fs::read_dir(repo().join("python/tests")).unwrap() {
-        let p = e.unwrap().path();
-        if p.extension().is_some_and(|x| x == "py") {
-            std::fs::copy(&p, tests.join(p.file_name().unwrap())).unwrap();
-        }
-    }
+    copy_py(&repo().join("python/tests"), &tests);
 
     let out = Command::new(&python)
         .args([

@@ -81,7 +81,7 @@ pub struct Loader {
     counts: Vec<u64>,
     cfg: LoaderConfig,
     part: Partition,
-    extraction_model: String,
+    manifest: Manifest,
 }
 
 impl Loader {
@@ -113,13 +113,18 @@ impl Loader {
             counts,
             cfg,
             part,
-            extraction_model: manifest.extraction_model,
+            manifest,
         })
     }
 
     /// The extraction model behind the dataset's directional labels (its manifest's).
     pub fn extraction_model(&self) -> &str {
-        &self.extraction_model
+        &self.manifest.extraction_model
+    }
+
+    /// The dataset's manifest, as read when the loader opened.
+    pub fn manifest(&self) -> &Manifest {
+        &self.manifest
     }
 
     /// Scenarios in the split.
