@@ -3,7 +3,8 @@
 #   - Debian packages: a C toolchain, OSMesa (CPU rendering), Mesa EGL (surfaceless rendering).
 #   - The MuJoCo 3.17.0 shared library, taken from the PyPI wheel into .cache/mujoco/lib
 #     (the build finds it through .cargo/config.toml; binaries carry an rpath to it).
-#   - A Python venv with the MCAP tools and the deploy linters the tests run.
+#   - A Python venv with the MCAP tools and the deploy linters the tests run, and the
+#     farm_dataset package installed into it in development mode (the module cargo builds).
 # `setup.sh --runtime` installs only what a built `farm` needs to run (the container image's
 # runtime stage): the OSMesa and Mesa EGL libraries; no compiler, no Rust, no venv.
 set -euo pipefail
@@ -88,4 +89,17 @@ if [ ! -x "$venv/bin/python" ] || ! "$venv/bin/python" -c "import mcap_protobuf.
     "numpy==2.4.6" "pytest==9.2.0" \
     || { say "error: pip could not install the Python tools from PyPI"; exit 1; }
 fi
-say "ok: MuJoCo $MUJOCO_VERSION in $lib_dir, OSMesa and EGL, Python MCAP tools in $venv"
+# The farm_dataset package (python/), installed into the venv in development mode: a .pth
+# entry for .cache/pydev, whose farm_dataset/ links the package's Python files and the extension
+# module cargo builds (target/debug/deps/lib_native.so, refreshed by every `cargo build` or
+# `cargo test` of the workspace). So the venv imports the module of the last build, never a
+# stale copy; nothing is written into python/, which `pip install ./python` (maturin) builds
+# from. python/tests/pytest.rs does not rely on it: it imports the module its own build made.
+dev="$root/.cache/pydev/farm_dataset"
+mkdir -p "$dev"
+find "$dev" -maxdepth 1 -type l -delete
+for f in "$root"/python/farm_dataset/*.py; do ln -sf "$f" "$dev/$(basename "$f")"; done
+ln -sf "${CARGO_TARGET_DIR:-$root/target}/debug/deps/lib_native.so" "$dev/_native.abi3.so"
+site="$("$venv/bin/python" -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')"
+echo "$root/.cache/pydev" > "$site/farm_dataset_dev.pth"
+say "ok: MuJoCo $MUJOCO_VERSION in $lib_dir, OSMesa and EGL, Python MCAP tools and farm_dataset (after a cargo build) in $venv"

@@ -222,7 +222,10 @@ fn a_job_writes_its_dataset_to_s3_and_the_reader_streams_it_back() {
     assert_eq!(a.len() as u64, m_s3.splits["train"].scenarios);
     assert!(!a.is_empty());
     for (x, y) in a.iter().zip(&b) {
-        assert_eq!((&x.label, &x.views), (&y.label, &y.views));
+        assert_eq!(
+            (&x.label, &x.rgbdm, &x.effect),
+            (&y.label, &y.rgbdm, &y.effect)
+        );
     }
 
     // A prefix without a manifest is an unfinished dataset, never a partial one.

@@ -1,5 +1,5 @@
 """Read throughput from Python: samples/s and MB/s of tensors over one split, with the same
-settings as `farm bench read` (shuffle window 256, one loading thread, SHA-256 not checked), so
+settings as `farm bench read` (shuffle window 64, one loading thread, SHA-256 not checked), so
 the two figures can be set side by side from one run (docs/benchmarks.md).
 
     python python/examples/bench_read.py DATASET_DIR [--split train] [--passes 2]
@@ -16,7 +16,7 @@ def main():
     p = argparse.ArgumentParser()
     p.add_argument("data")
     p.add_argument("--split", default="train")
-    p.add_argument("--buffer", type=int, default=256)
+    p.add_argument("--buffer", type=int, default=64)
     p.add_argument("--passes", type=int, default=2)
     a = p.parse_args()
     ds = farm_dataset.open(a.data, split=a.split, buffer=a.buffer, verify=False, threads=1)

@@ -1,7 +1,7 @@
 //! `farm_dataset._native`: the Rust [`Loader`] as a Python extension module. Order, rank
 //! partitioning, resume, checksum checks and tensor decoding are the trainer crate's own; this
-//! module only moves its samples into numpy arrays (one copy, no per-pixel Python work) and its
-//! errors into Python exceptions. The Python package (`python/farm_dataset/`) wraps it.
+//! module hands its samples to numpy without copying them (the loader decodes a sample's views
+//! into one buffer; no per-pixel Python work) and its errors into Python exceptions. The Python package (`python/farm_dataset/`) wraps it.
 
 use std::sync::Mutex;
 
@@ -160,23 +160,11 @@ impl Epoch {
             let s = s.map_err(to_py)?;
             let label = serde_json::to_string(&s.label)
                 .map_err(|e| FarmError::new_err(format!("label: {e}")))?;
-            let (h, w) = s.views.first().map_or((0, 0), |v| (v.height, v.width));
-            let v = s.views.len();
-            let mut rgbdm = Vec::with_capacity(v * CHANNELS * h * w);
-            let mut effect = Vec::with_capacity(v * h * w);
-            for view in &s.views {
-                if (view.height, view.width) != (h, w) {
-                    return Err(FarmError::new_err(format!(
-                        "{}: scenario {}: views of different sizes",
-                        s.shard, s.index
-                    )));
-                }
-                rgbdm.extend_from_slice(&view.rgbdm);
-                effect.extend_from_slice(&view.effect);
-            }
-            let rgbdm = Array4::from_shape_vec((v, CHANNELS, h, w), rgbdm)
+            // The loader decodes every view into one buffer: numpy takes it over, no copy.
+            let v = s.view_count();
+            let rgbdm = Array4::from_shape_vec((v, CHANNELS, s.height, s.width), s.rgbdm)
                 .map_err(|e| FarmError::new_err(format!("views: {e}")))?;
-            let effect = Array3::from_shape_vec((v, h, w), effect)
+            let effect = Array3::from_shape_vec((v, s.height, s.width), s.effect)
                 .map_err(|e| FarmError::new_err(format!("effect: {e}")))?;
             Ok(Some((
                 label,

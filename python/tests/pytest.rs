@@ -89,10 +89,8 @@ fn expectations(data: &Path) -> serde_json::Value {
         .map(|s| {
             let s = s.unwrap();
             let (mut views, mut effect) = (Sha256::new(), Sha256::new());
-            for v in &s.views {
-                views.update(f32_bytes(&v.rgbdm));
-                effect.update(f32_bytes(&v.effect));
-            }
+            views.update(f32_bytes(&s.rgbdm));
+            effect.update(f32_bytes(&s.effect));
             let hex = |d: Sha256| {
                 d.finalize()
                     .iter()
@@ -164,6 +162,7 @@ fn the_python_package_reads_what_the_rust_loader_reads() {
         .env("FARM_TEST_DATA", &data)
         .env("FARM_TEST_EXPECTED", &expected)
         .env("FARM_TEST_TMP", dir.path())
+        .env("FARM_TEST_README", repo().join("README.md"))
         .output()
         .unwrap();
     let text = format!(

@@ -23,6 +23,21 @@ TMP = Path(os.environ["FARM_TEST_TMP"])
 BUFFER = EXPECTED["buffer"]
 
 
+def test_the_package_under_test_is_this_builds_copy():
+    # The venv also has a development install (scripts/setup.sh); PYTHONPATH must win over it.
+    assert Path(farm_dataset.__file__).resolve().is_relative_to(TMP.resolve())
+
+
+def test_the_readme_training_example_runs(capsys):
+    text = Path(os.environ["FARM_TEST_README"]).read_text()
+    blocks = [b.split("\n", 1)[1] for b in text.split("```python")[1:]]
+    block = next(b.split("```")[0] for b in blocks if "train.set_epoch(epoch)" in b)
+    exec(compile(block.replace('"out/demo"', repr(DATA)), "README.md", "exec"), {})
+    out = capsys.readouterr().out
+    assert out.startswith("val accuracy "), out
+    assert 0.0 <= float(out.split()[-1]) <= 1.0
+
+
 def pairs(samples):
     return [[s["scene"], s["target"]] for s in samples]
 

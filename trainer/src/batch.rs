@@ -73,7 +73,7 @@ pub struct Batch {
 /// Stacks rows of views with their targets. Rows with fewer views than the longest are padded
 /// by repeating their own views: the element-wise max over a multiset of views equals the max
 /// over its distinct views, so padding changes nothing the network computes.
-pub fn stack(rows: &[(Vec<&ViewTensor>, Vec<f32>)], device: &Device) -> Result<Batch> {
+pub fn stack(rows: &[(Vec<ViewTensor<'_>>, Vec<f32>)], device: &Device) -> Result<Batch> {
     let Some((first, _)) = rows.first() else {
         return Err(TrainerError::config("batch", "no scenarios to stack"));
     };
@@ -101,7 +101,7 @@ pub fn stack(rows: &[(Vec<&ViewTensor>, Vec<f32>)], device: &Device) -> Result<B
                 ));
             }
             let start = data.len();
-            data.extend_from_slice(&v.rgbdm);
+            data.extend_from_slice(v.rgbdm);
             scale_view(&mut data[start..]);
         }
         truth.push(t.clone());
@@ -116,18 +116,18 @@ pub fn stack(rows: &[(Vec<&ViewTensor>, Vec<f32>)], device: &Device) -> Result<B
 }
 
 /// Rows for multi-view training: one per scenario, all its views.
-pub fn multi_view_rows(samples: &[(Sample, Vec<f32>)]) -> Vec<(Vec<&ViewTensor>, Vec<f32>)> {
+pub fn multi_view_rows(samples: &[(Sample, Vec<f32>)]) -> Vec<(Vec<ViewTensor<'_>>, Vec<f32>)> {
     samples
         .iter()
-        .map(|(s, t)| (s.views.iter().collect(), t.clone()))
+        .map(|(s, t)| (s.views().collect(), t.clone()))
         .collect()
 }
 
 /// Rows for single-view training: one per (scenario, view).
-pub fn single_view_rows(samples: &[(Sample, Vec<f32>)]) -> Vec<(Vec<&ViewTensor>, Vec<f32>)> {
+pub fn single_view_rows(samples: &[(Sample, Vec<f32>)]) -> Vec<(Vec<ViewTensor<'_>>, Vec<f32>)> {
     samples
         .iter()
-        .flat_map(|(s, t)| s.views.iter().map(move |v| (vec![v], t.clone())))
+        .flat_map(|(s, t)| s.views().map(move |v| (vec![v], t.clone())))
         .collect()
 }
 

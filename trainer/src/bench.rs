@@ -29,6 +29,8 @@ pub struct ReadBench {
     pub loader_samples_per_s: f64,
     /// The loader: MB/s of decoded tensors (f32 RGB-D-M plus effect mask).
     pub loader_tensor_mbps: f64,
+    /// The loader: seconds until its first sample (the first window's shards loaded).
+    pub loader_first_sample_s: f64,
     /// Peak resident set size of the process (MiB) after both passes.
     pub peak_rss_mib: f64,
 }
@@ -78,8 +80,10 @@ pub fn read(dir: &Path, split: &str, buffer: u64) -> Result<ReadBench> {
     let t = Instant::now();
     let mut ln = 0u64;
     let mut tensor = 0usize;
+    let mut first = None;
     for s in loader.epoch(0)? {
         let s = s?;
+        first.get_or_insert_with(|| t.elapsed().as_secs_f64());
         tensor += s.tensor_bytes();
         ln += 1;
         std::hint::black_box(&s);
@@ -93,6 +97,7 @@ pub fn read(dir: &Path, split: &str, buffer: u64) -> Result<ReadBench> {
         decode_mbps: bytes as f64 / 1e6 / decode_s,
         loader_samples_per_s: ln as f64 / load_s,
         loader_tensor_mbps: tensor as f64 / 1e6 / load_s,
+        loader_first_sample_s: first.unwrap_or(load_s),
         peak_rss_mib: peak_rss_mib(),
     })
 }

@@ -96,7 +96,7 @@ pub fn evaluate(
         let preds = predict_rows(model, &stack(&per_view, device)?)?;
         let mut at = 0;
         for (s, t) in chunk.iter() {
-            let v = s.views.len();
+            let v = s.view_count();
             let mine = &preds[at..at + v];
             at += v;
             let k = t.len();

@@ -262,9 +262,7 @@ impl Iterator for EpochIter {
             self.state.consumed * self.state.world + self.state.rank
         );
         self.state.consumed += 1;
-        Some(Ok(from_shard_sample(
-            &r.sample, r.global, &r.shard, r.index,
-        )))
+        Some(from_shard_sample(&r.sample, r.global, &r.shard, r.index))
     }
 }
 

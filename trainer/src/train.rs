@@ -44,10 +44,8 @@ impl Progress for Quiet {}
 fn view_size(loader: &Loader, task: Task) -> Result<(usize, usize)> {
     for s in loader.epoch(0)? {
         let s = s?;
-        if target(task, &s.label).is_some() {
-            if let Some(v) = s.views.first() {
-                return Ok((v.height, v.width));
-            }
+        if target(task, &s.label).is_some() && s.view_count() > 0 {
+            return Ok((s.height, s.width));
         }
     }
     Err(TrainerError::config(

@@ -132,8 +132,8 @@ fn tensors_hold_the_shard_field_for_field() {
                 .find(|s| s.shard == entry.path && s.index == i as u64)
                 .expect("sample missing");
             assert_eq!(s.label, r.label);
-            assert_eq!(s.views.len(), r.views.len());
-            for (t, v) in s.views.iter().zip(&r.views) {
+            assert_eq!(s.view_count(), r.views.len());
+            for (t, v) in s.views().zip(&r.views) {
                 let n = t.width * t.height;
                 assert_eq!(t.rgbdm.len(), 5 * n);
                 for px in 0..n {
