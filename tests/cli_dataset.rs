@@ -92,6 +92,50 @@ fn a_generated_dataset_is_complete_disjoint_and_verifiable() {
     assert_eq!(pngs.len() as u64, m.splits["train"].shards[0].scenarios);
     assert!(pngs.iter().all(|p| p.starts_with(b"\x89PNG")));
 
+    // `farm train` for one epoch, then `farm eval` prints every method of the table.
+    let run = dir.path().join("run");
+    let o = farm(&[
+        "train",
+        "--data",
+        out.to_str().unwrap(),
+        "--out",
+        run.to_str().unwrap(),
+        "--epochs",
+        "1",
+        "--batch",
+        "8",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let o = farm(&[
+        "eval",
+        "--data",
+        out.to_str().unwrap(),
+        "--run",
+        run.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let table = String::from_utf8_lossy(&o.stdout).to_string();
+    for method in [
+        "multi-view (MVCNN)",
+        "multi-view (mean)",
+        "single-view (best: cam",
+        "geometry-based (SEA)",
+        "random assignment",
+        "pick any",
+    ] {
+        let line = table
+            .lines()
+            .find(|l| l.starts_with(method))
+            .unwrap_or_else(|| panic!("no {method} row in:\n{table}"));
+        let f1: f64 = line[28..]
+            .split_whitespace()
+            .next()
+            .unwrap()
+            .parse()
+            .unwrap();
+        assert!((0.0..=1.0).contains(&f1), "{line}");
+    }
+
     // A second run into the same directory is refused; nothing is overwritten.
     let before = std::fs::read(out.join("manifest.json")).unwrap();
     let o = farm(&[

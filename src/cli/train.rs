@@ -223,6 +223,7 @@ fn print_table(e: &Evaluation) {
             )
         );
     }
+    println!("{}", row("geometry-based (SEA)", &e.geometry, directions));
     println!("{}", row("random assignment", &e.random, directions));
     println!("{}", row("pick any", &e.pick_any, directions));
 }

@@ -14,6 +14,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::batch::{multi_view_rows, single_view_rows, stack, target};
 use crate::error::{Result, TrainerError};
+use crate::geometry::{deletable, direction_safe, SupportGraph};
 use crate::metrics::{pick_any, random_assignment, report, Report};
 use crate::model::{Mvcnn, Task};
 use crate::run::{open_split, selection_score, RunInfo, ViewMode};
@@ -64,10 +65,33 @@ pub struct Evaluation {
     pub single_view: Vec<Report>,
     /// Index of the best camera in `single_view` (by the task's selection figure).
     pub best_single_view: usize,
+    /// The geometry-based baseline ([`crate::geometry`]): labels from the settled poses alone.
+    pub geometry: Report,
     /// Random Assignment, mean of 100 assignments.
     pub random: Report,
     /// Pick Any.
     pub pick_any: Report,
+}
+
+/// The geometry-based baseline's prediction for a scenario, laid out as the task's target.
+fn geometry_row(task: Task, s: &Sample) -> Vec<f32> {
+    let g = SupportGraph::new(&s.blocks);
+    let target = s.label.target as usize;
+    let b = |v: bool| f32::from(u8::from(v));
+    if target >= s.blocks.len() {
+        debug_assert!(false, "target {target} of {} blocks", s.blocks.len());
+        return vec![0.0; if task == Task::Agnostic { 1 } else { 5 }];
+    }
+    match task {
+        Task::Agnostic => vec![b(deletable(&g, target))],
+        Task::Directions | Task::DirectionsContinuous => s
+            .label
+            .skill
+            .iter()
+            .flat_map(|k| &k.directions)
+            .map(|d| b(direction_safe(&g, target, d.direction)))
+            .collect(),
+    }
 }
 
 /// Evaluates `model` on `split` of `data`.
@@ -84,6 +108,7 @@ pub fn evaluate(
     let mut multi: Vec<Vec<f32>> = Vec::new();
     let mut mean: Vec<Vec<f32>> = Vec::new();
     let mut single: Vec<(Rows, Rows)> = Vec::new();
+    let mut geometry: Rows = Vec::new();
     let mut chunk: Vec<(Sample, Vec<f32>)> = Vec::new();
     let mut flush = |chunk: &mut Vec<(Sample, Vec<f32>)>| -> Result<()> {
         if chunk.is_empty() {
@@ -112,6 +137,7 @@ pub fn evaluate(
                 single[cam].0.push(t.clone());
                 single[cam].1.push(p.clone());
             }
+            geometry.push(geometry_row(task, s));
             truth.push(t.clone());
         }
         chunk.clear();
@@ -152,6 +178,7 @@ pub fn evaluate(
         mean_aggregation: report(&truth, &mean),
         single_view,
         best_single_view,
+        geometry: report(&truth, &geometry),
         random: random_assignment(&truth, task == Task::DirectionsContinuous, 100, 0),
         pick_any: pick_any(&truth),
     })

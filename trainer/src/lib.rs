@@ -14,6 +14,7 @@
 //! | 0 | [`error`] | [`TrainerError`], [`Result`] | — |
 //! | 0 | [`tensor`] | [`Sample`], [`ViewTensor`], RGB-D-M layout | — |
 //! | 0 | [`plot`] | PNG learning curves | — |
+//! | 0 | [`geometry`] | the geometry-based baseline (support relations, balance, free paths) | — |
 //! | 1 | [`order`] | [`EpochPlan`], [`Partition`]: the epoch's order | `error`, `farm_schemas::rng` |
 //! | 1 | [`metrics`] | F1, Hamming, MSE, baselines, [`metrics::Report`] | `farm_schemas::rng` |
 //! | 1 | [`model`] | the MVCNN, tasks, losses, initialisation | `error`, `tensor`, `farm_schemas::rng` |
@@ -24,7 +25,7 @@
 //! | 3 | [`run`] | a run as data: [`run::ViewMode`], [`run::TrainConfig`], [`run::RunInfo`], [`run::EpochRow`], model selection, opening a split | `error`, `loader`, `metrics`, `model` |
 //! | 4 | [`run_dir`] | a run's files: names, atomic writes, `metrics.csv`, `config.json` | `error`, `model`, `plot`, `run` |
 //! | 5 | [`train`] | the epoch loop, [`train::Progress`] | `batch`, `error`, `loader`, `metrics`, `model`, `run`, `run_dir`, `tensor` |
-//! | 5 | [`eval`] | loading a run's best model, [`eval::Evaluation`] | `batch`, `error`, `metrics`, `model`, `run`, `run_dir`, `tensor` |
+//! | 5 | [`eval`] | loading a run's best model, [`eval::Evaluation`] | `batch`, `error`, `geometry`, `metrics`, `model`, `run`, `run_dir`, `tensor` |
 //!
 //! `train` and `eval` are siblings: neither uses the other. For the paths the CLI and tests
 //! use, `train` re-exports [`run::ViewMode`], [`run::TrainConfig`], [`run::RunInfo`] and
@@ -34,6 +35,7 @@ pub mod batch;
 pub mod bench;
 pub mod error;
 pub mod eval;
+pub mod geometry;
 pub mod loader;
 pub mod metrics;
 pub mod model;

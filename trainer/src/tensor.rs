@@ -5,7 +5,7 @@
 //! so a reader that hands a whole sample on (numpy, a batch) moves it instead of gathering it.
 
 use farm_dataset::ShardSample;
-use farm_schemas::ScenarioLabel;
+use farm_schemas::{Block, ScenarioLabel};
 
 use crate::error::{Result, TrainerError};
 
@@ -38,6 +38,8 @@ pub struct Sample {
     pub rgbdm: Vec<f32>,
     /// `[V, H, W]`: every view's effect mask, in camera order.
     pub effect: Vec<f32>,
+    /// The scene's settled blocks (what the geometry-based baseline reads).
+    pub blocks: Vec<Block>,
     /// Position in the epoch's global order (the same for every world size).
     pub global_position: u64,
     /// The shard it came from (manifest-relative path) and its position there.
@@ -137,6 +139,7 @@ pub fn from_shard_sample(
         height: h,
         rgbdm,
         effect,
+        blocks: s.blocks.clone(),
         global_position,
         shard: shard.to_string(),
         index,

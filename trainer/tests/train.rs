@@ -94,6 +94,9 @@ fn a_short_run_lowers_the_loss_and_eval_reads_the_best_model_back() {
     // Smoke mixes 5-view towers/clutter and 3-view Jenga: five cameras are scored.
     assert_eq!(e.single_view.len(), 5);
     assert_eq!(e.pick_any.samples, e.multi_view.samples);
+    // The geometry baseline scores the same scenarios, from their poses.
+    assert_eq!(e.geometry.samples, e.multi_view.samples);
+    assert!((0.0..=1.0).contains(&e.geometry.mean_f1));
 
     // A second run into the same directory is refused rather than mixed in.
     let err = train(&cfg, &Device::Cpu, &mut Quiet).expect_err("refused");
