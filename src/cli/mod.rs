@@ -1,5 +1,6 @@
 //! Subcommands and the mapping from errors to exit codes (2 = bad input, 1 = anything else).
 
+mod baselines;
 mod bench;
 mod choices;
 mod cluster;

@@ -11,6 +11,7 @@ use farm_trainer::eval::{evaluate, load, Evaluation};
 use farm_trainer::metrics::Report;
 use farm_trainer::model::{Task, Variant};
 use farm_trainer::train::{train, EpochRow, Progress, TrainConfig, ViewMode};
+use farm_worker::perceived::PerceptionNoise;
 
 use farm_dataset::Location;
 
@@ -68,6 +69,17 @@ pub struct TrainArgs {
     device: DeviceArg,
 }
 
+/// Which perception-noise levels `farm eval` runs the simulation-based baseline at.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum SimulationArg {
+    /// True poses, half the default noise, the default, twice the default.
+    Sweep,
+    /// The default noise only.
+    Default,
+    /// Skip the simulation-based baseline.
+    None,
+}
+
 /// Arguments of `farm eval`.
 #[derive(Debug, Args)]
 pub struct EvalArgs {
@@ -83,6 +95,15 @@ pub struct EvalArgs {
     /// Print the figures as JSON instead of a table.
     #[arg(long)]
     json: bool,
+    /// Perception-noise levels of the simulation-based baseline (the farm's labeller run again
+    /// on perturbed settled poses): `sweep` = true poses, half the default noise, the default
+    /// and twice it; `default`; `none` skips it.
+    #[arg(long, value_enum, default_value_t = SimulationArg::Sweep)]
+    simulation: SimulationArg,
+    /// Score the simulation-based baseline on the first N scenarios of the split (by scene and
+    /// target) only: it labels every scenario again (15 extractions per directional one).
+    #[arg(long, value_name = "N")]
+    simulation_limit: Option<usize>,
     /// Where to evaluate.
     #[arg(long, value_enum, default_value_t = DeviceArg::Cpu)]
     device: DeviceArg,
@@ -183,8 +204,11 @@ pub fn train_cmd(args: TrainArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// Width of the method column of `farm eval`'s table.
+const METHOD_COLUMN: usize = 56;
+
 fn row(name: &str, r: &Report, directions: bool) -> String {
-    let mut s = format!("{name:<28} {:>8.3}", r.mean_f1);
+    let mut s = format!("{name:<METHOD_COLUMN$} {:>8.3}", r.mean_f1);
     if directions {
         for f in &r.f1 {
             s.push_str(&format!(" {f:>6.3}"));
@@ -197,7 +221,7 @@ fn row(name: &str, r: &Report, directions: bool) -> String {
 fn print_table(e: &Evaluation) {
     let directions = e.task != Task::Agnostic;
     let mut head = format!(
-        "{:<28} {:>8}",
+        "{:<METHOD_COLUMN$} {:>8}",
         format!("{} split, {} scenarios", e.split, e.multi_view.samples),
         "w-F1"
     );
@@ -223,6 +247,14 @@ fn print_table(e: &Evaluation) {
             )
         );
     }
+    for s in &e.simulation {
+        let name = if s.report.samples == e.multi_view.samples {
+            s.name.clone()
+        } else {
+            format!("{} [{}]", s.name, s.report.samples)
+        };
+        println!("{}", row(&name, &s.report, directions));
+    }
     println!("{}", row("geometry-based (SEA)", &e.geometry, directions));
     println!("{}", row("random assignment", &e.random, directions));
     println!("{}", row("pick any", &e.pick_any, directions));
@@ -233,7 +265,19 @@ pub fn eval_cmd(args: EvalArgs) -> anyhow::Result<()> {
     let dev = device(args.device)?;
     farm_trainer::model::tune_allocator();
     let (model, info) = load(&args.run, &dev)?;
-    let e = evaluate(&model, &info, &args.data, &args.split, &dev)?;
+    let mut e = evaluate(&model, &info, &args.data, &args.split, &dev)?;
+    let noises: Vec<PerceptionNoise> = match args.simulation {
+        SimulationArg::Sweep => PerceptionNoise::sweep().to_vec(),
+        SimulationArg::Default => vec![PerceptionNoise::DEFAULT],
+        SimulationArg::None => Vec::new(),
+    };
+    e.simulation = super::baselines::simulation_rows(
+        &args.data,
+        &args.split,
+        e.task,
+        &noises,
+        args.simulation_limit,
+    )?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&e)?);
     } else {

@@ -67,6 +67,10 @@ pub struct Evaluation {
     pub best_single_view: usize,
     /// The geometry-based baseline ([`crate::geometry`]): labels from the settled poses alone.
     pub geometry: Report,
+    /// The simulation-based baseline at each perception-noise level, when the caller ran it
+    /// (`farm eval` does; it needs the labeller, which this crate does not link).
+    #[serde(default)]
+    pub simulation: Vec<NamedReport>,
     /// Random Assignment, mean of 100 assignments.
     pub random: Report,
     /// Pick Any.
@@ -92,6 +96,15 @@ fn geometry_row(task: Task, s: &Sample) -> Vec<f32> {
             .map(|d| b(direction_safe(&g, target, d.direction)))
             .collect(),
     }
+}
+
+/// One row of a table: a method's name and its figures.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct NamedReport {
+    /// The method, e.g. `simulation-based (σ 2.50 mm, 2.0°, 5 % missed)`.
+    pub name: String,
+    /// Its figures.
+    pub report: Report,
 }
 
 /// Evaluates `model` on `split` of `data`.
@@ -179,6 +192,7 @@ pub fn evaluate(
         single_view,
         best_single_view,
         geometry: report(&truth, &geometry),
+        simulation: Vec::new(),
         random: random_assignment(&truth, task == Task::DirectionsContinuous, 100, 0),
         pick_any: pick_any(&truth),
     })

@@ -9,6 +9,7 @@ pub mod error;
 pub mod failpoint;
 pub mod label;
 mod mujoco;
+pub mod perceived;
 pub mod physics;
 pub mod referee;
 pub mod render;

@@ -1,0 +1,131 @@
+//! The simulation-based baseline rows of `farm eval`: every scenario of the split the task is
+//! scored on, labelled again by the farm's own Rapier labeller from perceived poses
+//! ([`farm_worker::perceived`]) at each noise level, scored against the true labels.
+
+use std::collections::BTreeMap;
+
+use farm_dataset::Location;
+use farm_schemas::{ScenarioLabel, SceneId};
+use farm_trainer::batch::{target, KNOWN_FRICTION};
+use farm_trainer::eval::NamedReport;
+use farm_trainer::metrics::report;
+use farm_trainer::model::Task;
+use farm_trainer::run::open_split;
+use farm_worker::perceived::{label_perceived, PerceptionNoise, Prediction};
+use farm_worker::GenSpec;
+
+use super::InputError;
+
+/// Predicted rows of one labelling thread: (scenario index, row).
+type Rows = Vec<(usize, Vec<f32>)>;
+
+/// A prediction laid out as the task's target (an extraction the collapsed scene never got to
+/// is unsafe).
+fn row(task: Task, label: &ScenarioLabel, p: &Prediction) -> Vec<f32> {
+    let b = |v: bool| f32::from(u8::from(v));
+    match task {
+        Task::Agnostic => vec![b(p.stable)],
+        Task::Directions | Task::DirectionsContinuous => label
+            .skill
+            .iter()
+            .flat_map(|s| &s.directions)
+            .map(|d| {
+                let mine = p
+                    .skill
+                    .as_ref()
+                    .and_then(|s| s.directions.iter().find(|x| x.direction == d.direction));
+                match (task, mine) {
+                    (_, None) => 0.0,
+                    (Task::Directions, Some(m)) => m
+                        .outcomes
+                        .iter()
+                        .find(|o| o.friction == KNOWN_FRICTION)
+                        .map_or(0.0, |o| b(o.safe)),
+                    (_, Some(m)) => m.continuous as f32,
+                }
+            })
+            .collect(),
+    }
+}
+
+/// Scores the simulation-based baseline on `split` of `data` at each of `noises`, over the first
+/// `limit` scenarios of the split (in shard order) when given. Uses both cores.
+pub fn simulation_rows(
+    data: &Location,
+    split: &str,
+    task: Task,
+    noises: &[PerceptionNoise],
+    limit: Option<usize>,
+) -> anyhow::Result<Vec<NamedReport>> {
+    if noises.is_empty() {
+        return Ok(Vec::new());
+    }
+    let loader = open_split(data, split, 0, 256)?;
+    let spec: GenSpec = serde_json::from_value(loader.manifest().job_spec.clone()).map_err(|e| {
+        InputError(format!(
+            "{data}: the manifest's job_spec is not a job spec this farm can regenerate scenes from ({e}); the simulation-based baseline needs it"
+        ))
+    })?;
+    let mut labels: Vec<ScenarioLabel> = Vec::new();
+    for s in loader.epoch(0)? {
+        let s = s?;
+        if target(task, &s.label).is_some() {
+            labels.push(s.label);
+        }
+    }
+    // The epoch order is shuffled; scenes in id order make the limit and the report stable.
+    labels.sort_by_key(|l| (l.scene.0, l.target));
+    if let Some(n) = limit {
+        labels.truncate(n);
+    }
+    let truth: Vec<Vec<f32>> = labels.iter().filter_map(|l| target(task, l)).collect();
+    let mut by_scene: BTreeMap<SceneId, Vec<usize>> = BTreeMap::new();
+    for (i, l) in labels.iter().enumerate() {
+        by_scene.entry(l.scene).or_default().push(i);
+    }
+    let scenes: Vec<(SceneId, Vec<usize>)> = by_scene.into_iter().collect();
+    let skill = task != Task::Agnostic;
+    let mut out = Vec::with_capacity(noises.len());
+    for noise in noises {
+        let next = std::sync::atomic::AtomicUsize::new(0);
+        let results: Vec<anyhow::Result<Rows>> = std::thread::scope(|scope| {
+            let handles: Vec<_> = (0..2)
+                .map(|_| {
+                    scope.spawn(|| -> anyhow::Result<Rows> {
+                        let mut mine = Vec::new();
+                        loop {
+                            let k = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                            let Some((id, rows)) = scenes.get(k) else {
+                                return Ok(mine);
+                            };
+                            let targets: Vec<u32> =
+                                rows.iter().map(|&i| labels[i].target).collect();
+                            let preds = label_perceived(&spec, *id, &targets, noise, skill, 0)?;
+                            for (&i, p) in rows.iter().zip(&preds) {
+                                mine.push((i, row(task, &labels[i], p)));
+                            }
+                        }
+                    })
+                })
+                .collect();
+            handles
+                .into_iter()
+                .map(|h| {
+                    h.join()
+                        .unwrap_or_else(|_| Err(anyhow::anyhow!("a labelling thread panicked")))
+                })
+                .collect()
+        });
+        let mut pred = vec![Vec::new(); labels.len()];
+        for r in results {
+            for (i, p) in r? {
+                pred[i] = p;
+            }
+        }
+        out.push(NamedReport {
+            name: format!("simulation-based ({})", noise.name()),
+            report: report(&truth, &pred),
+        });
+    }
+    Ok(out)
+}
