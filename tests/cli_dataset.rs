@@ -115,25 +115,56 @@ fn a_generated_dataset_is_complete_disjoint_and_verifiable() {
     ]);
     assert!(o.status.success(), "{}", text(&o));
     let table = String::from_utf8_lossy(&o.stdout).to_string();
-    for method in [
-        "multi-view (MVCNN)",
-        "multi-view (mean)",
-        "single-view (best: cam",
-        "geometry-based (SEA)",
-        "random assignment",
-        "pick any",
-    ] {
+    let f1 = |table: &str, method: &str| -> f64 {
         let line = table
             .lines()
             .find(|l| l.starts_with(method))
             .unwrap_or_else(|| panic!("no {method} row in:\n{table}"));
-        let f1: f64 = line[28..]
+        line[56..]
             .split_whitespace()
             .next()
             .unwrap()
             .parse()
-            .unwrap();
-        assert!((0.0..=1.0).contains(&f1), "{line}");
+            .unwrap()
+    };
+    for method in [
+        "multi-view (MVCNN)",
+        "multi-view (mean)",
+        "single-view (best: cam",
+        "simulation-based (σ 1.25 mm, 1.0°, 2.5 % missed)",
+        "simulation-based (σ 2.50 mm, 2.0°, 5.0 % missed)",
+        "simulation-based (σ 5.00 mm, 4.0°, 10.0 % missed)",
+        "geometry-based (SEA)",
+        "random assignment",
+        "pick any",
+    ] {
+        assert!(
+            (0.0..=1.0).contains(&f1(&table, method)),
+            "{method}:\n{table}"
+        );
+    }
+    // With the true poses the simulator is the labeller: every label right.
+    assert_eq!(f1(&table, "simulation-based (true poses)"), 1.0, "{table}");
+    // Without a run, `--task` scores the baselines alone, with the same figures.
+    let o = farm(&[
+        "eval",
+        "--data",
+        out.to_str().unwrap(),
+        "--task",
+        "agnostic",
+        "--simulation",
+        "none",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let alone = String::from_utf8_lossy(&o.stdout).to_string();
+    let rows: Vec<&str> = alone.lines().skip(1).map(|l| l[..56].trim_end()).collect();
+    assert_eq!(
+        rows,
+        ["geometry-based (SEA)", "random assignment", "pick any"],
+        "{alone}"
+    );
+    for method in ["geometry-based (SEA)", "pick any"] {
+        assert_eq!(f1(&alone, method), f1(&table, method), "{alone}\n{table}");
     }
 
     // A second run into the same directory is refused; nothing is overwritten.

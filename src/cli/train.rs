@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 
-use farm_trainer::eval::{evaluate, load, Evaluation};
+use farm_trainer::eval::{evaluate, evaluate_baselines, load, Evaluation, NamedReport};
 use farm_trainer::metrics::Report;
 use farm_trainer::model::{Task, Variant};
 use farm_trainer::train::{train, EpochRow, Progress, TrainConfig, ViewMode};
@@ -86,9 +86,13 @@ pub struct EvalArgs {
     /// Dataset root: a directory or an s3:// / gs:// prefix.
     #[arg(long, value_name = "DIR|URL", value_parser = parse_location)]
     data: Location,
-    /// A run directory made by `farm train`.
-    #[arg(long, value_name = "DIR")]
-    run: PathBuf,
+    /// A run directory made by `farm train`. Without it, `--task` names the task and only the
+    /// baselines are scored.
+    #[arg(long, value_name = "DIR", required_unless_present = "task")]
+    run: Option<PathBuf>,
+    /// The task whose baselines to score when there is no `--run` (a run knows its task).
+    #[arg(long, value_enum, conflicts_with = "run")]
+    task: Option<TaskArg>,
     /// Split to evaluate.
     #[arg(long, default_value = "test")]
     split: String,
@@ -218,11 +222,12 @@ fn row(name: &str, r: &Report, directions: bool) -> String {
     s
 }
 
-fn print_table(e: &Evaluation) {
-    let directions = e.task != Task::Agnostic;
+/// Prints a table of (method, figures) rows.
+fn print_rows(split: &str, samples: usize, task: Task, rows: &[(String, &Report)]) {
+    let directions = task != Task::Agnostic;
     let mut head = format!(
         "{:<METHOD_COLUMN$} {:>8}",
-        format!("{} split, {} scenarios", e.split, e.multi_view.samples),
+        format!("{split} split, {samples} scenarios"),
         "w-F1"
     );
     if directions {
@@ -232,52 +237,88 @@ fn print_table(e: &Evaluation) {
     }
     head.push_str(&format!(" {:>8} {:>8}", "hamming", "mse"));
     println!("{head}");
-    println!("{}", row("multi-view (MVCNN)", &e.multi_view, directions));
-    println!(
-        "{}",
-        row("multi-view (mean)", &e.mean_aggregation, directions)
-    );
-    if let Some(best) = e.single_view.get(e.best_single_view) {
-        println!(
-            "{}",
-            row(
-                &format!("single-view (best: cam {})", e.best_single_view),
-                best,
-                directions
-            )
-        );
-    }
-    for s in &e.simulation {
-        let name = if s.report.samples == e.multi_view.samples {
-            s.name.clone()
+    for (name, r) in rows {
+        // A row scored on fewer scenarios than the table (`--simulation-limit`) says how many.
+        let name = if r.samples == samples {
+            name.clone()
         } else {
-            format!("{} [{}]", s.name, s.report.samples)
+            format!("{name} [{}]", r.samples)
         };
-        println!("{}", row(&name, &s.report, directions));
+        println!("{}", row(&name, r, directions));
     }
-    println!("{}", row("geometry-based (SEA)", &e.geometry, directions));
-    println!("{}", row("random assignment", &e.random, directions));
-    println!("{}", row("pick any", &e.pick_any, directions));
+}
+
+/// The rows every table ends with: simulation-based, geometry-based, Random, Pick Any.
+fn baseline_rows<'a>(
+    simulation: &'a [NamedReport],
+    geometry: &'a Report,
+    random: &'a Report,
+    pick_any: &'a Report,
+) -> Vec<(String, &'a Report)> {
+    let mut rows: Vec<(String, &Report)> = simulation
+        .iter()
+        .map(|s| (s.name.clone(), &s.report))
+        .collect();
+    rows.push(("geometry-based (SEA)".into(), geometry));
+    rows.push(("random assignment".into(), random));
+    rows.push(("pick any".into(), pick_any));
+    rows
+}
+
+fn print_table(e: &Evaluation) {
+    let mut rows = vec![
+        ("multi-view (MVCNN)".to_string(), &e.multi_view),
+        ("multi-view (mean)".to_string(), &e.mean_aggregation),
+    ];
+    if let Some(best) = e.single_view.get(e.best_single_view) {
+        rows.push((
+            format!("single-view (best: cam {})", e.best_single_view),
+            best,
+        ));
+    }
+    rows.extend(baseline_rows(
+        &e.simulation,
+        &e.geometry,
+        &e.random,
+        &e.pick_any,
+    ));
+    print_rows(&e.split, e.multi_view.samples, e.task, &rows);
 }
 
 /// Runs `farm eval`.
 pub fn eval_cmd(args: EvalArgs) -> anyhow::Result<()> {
-    let dev = device(args.device)?;
-    farm_trainer::model::tune_allocator();
-    let (model, info) = load(&args.run, &dev)?;
-    let mut e = evaluate(&model, &info, &args.data, &args.split, &dev)?;
     let noises: Vec<PerceptionNoise> = match args.simulation {
         SimulationArg::Sweep => PerceptionNoise::sweep().to_vec(),
         SimulationArg::Default => vec![PerceptionNoise::DEFAULT],
         SimulationArg::None => Vec::new(),
     };
-    e.simulation = super::baselines::simulation_rows(
-        &args.data,
-        &args.split,
-        e.task,
-        &noises,
-        args.simulation_limit,
-    )?;
+    let simulation = |task: Task| {
+        super::baselines::simulation_rows(
+            &args.data,
+            &args.split,
+            task,
+            &noises,
+            args.simulation_limit,
+        )
+    };
+    let Some(run) = &args.run else {
+        // No model: the baselines alone (clap requires --task without --run).
+        let task = Task::from(args.task.unwrap_or(TaskArg::Agnostic));
+        let mut b = evaluate_baselines(&args.data, &args.split, task)?;
+        b.simulation = simulation(task)?;
+        if args.json {
+            println!("{}", serde_json::to_string_pretty(&b)?);
+        } else {
+            let rows = baseline_rows(&b.simulation, &b.geometry, &b.random, &b.pick_any);
+            print_rows(&b.split, b.samples, b.task, &rows);
+        }
+        return Ok(());
+    };
+    let dev = device(args.device)?;
+    farm_trainer::model::tune_allocator();
+    let (model, info) = load(run, &dev)?;
+    let mut e = evaluate(&model, &info, &args.data, &args.split, &dev)?;
+    e.simulation = simulation(e.task)?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&e)?);
     } else {

@@ -98,6 +98,57 @@ fn geometry_row(task: Task, s: &Sample) -> Vec<f32> {
     }
 }
 
+/// The baselines alone, without a model: what `farm eval --task T` prints for a dataset.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Baselines {
+    /// Split evaluated.
+    pub split: String,
+    /// Task.
+    pub task: Task,
+    /// Scenarios the task is scored on.
+    pub samples: usize,
+    /// The geometry-based baseline.
+    pub geometry: Report,
+    /// The simulation-based baseline per noise level, when the caller ran it.
+    #[serde(default)]
+    pub simulation: Vec<NamedReport>,
+    /// Random Assignment, mean of 100 assignments.
+    pub random: Report,
+    /// Pick Any.
+    pub pick_any: Report,
+}
+
+/// Scores the model-free baselines of `task` on `split` of `data`.
+pub fn evaluate_baselines(data: &Location, split: &str, task: Task) -> Result<Baselines> {
+    let loader = open_split(data, split, 0, 256)?;
+    let (mut truth, mut geometry) = (Vec::new(), Vec::new());
+    for s in loader.epoch(0)? {
+        let s = s?;
+        if let Some(t) = target(task, &s.label) {
+            geometry.push(geometry_row(task, &s));
+            truth.push(t);
+        }
+    }
+    if truth.is_empty() {
+        return Err(TrainerError::config(
+            "split",
+            format!(
+                "the {split} split has no scenario the `{}` task is evaluated on",
+                task.name()
+            ),
+        ));
+    }
+    Ok(Baselines {
+        split: split.into(),
+        task,
+        samples: truth.len(),
+        geometry: report(&truth, &geometry),
+        simulation: Vec::new(),
+        random: random_assignment(&truth, task == Task::DirectionsContinuous, 100, 0),
+        pick_any: pick_any(&truth),
+    })
+}
+
 /// One row of a table: a method's name and its figures.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct NamedReport {
