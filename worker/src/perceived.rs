@@ -95,6 +95,16 @@ pub enum PerceivedError {
     /// The labeller rejects the scene itself (it cannot be in a dataset).
     #[error("scene {0}: the labeller rejects it ({1})")]
     Rejected(u64, String),
+    /// A target the regenerated scene does not have: the dataset was not made by this spec.
+    #[error("scene {scene}: target {target} of {blocks} blocks; the dataset does not match its job spec")]
+    NoSuchTarget {
+        /// The scene.
+        scene: u64,
+        /// The target asked for.
+        target: u32,
+        /// Blocks in the regenerated scene.
+        blocks: usize,
+    },
 }
 
 /// Rotates `q` (w, x, y, z) by `angle` about the unit `axis` (world frame).
@@ -167,6 +177,13 @@ pub fn label_perceived(
     let rejected = |r: farm_schemas::RejectReason| PerceivedError::Rejected(id.0, format!("{r:?}"));
     let scene =
         scenes::generate(spec.seed, id, key, &spec.noise, &spec.physics).map_err(rejected)?;
+    if let Some(&target) = targets.iter().find(|&&t| t as usize >= scene.blocks.len()) {
+        return Err(PerceivedError::NoSuchTarget {
+            scene: id.0,
+            target,
+            blocks: scene.blocks.len(),
+        });
+    }
     let (physics, label) = (&spec.physics, &spec.label);
     let mut sim = SimWorld::build(&scene, physics);
     if let SettleOutcome::Rejected(r) = settle(&mut sim, physics) {

@@ -119,4 +119,6 @@ fn noisy_predictions_are_reproducible_and_unknown_scenes_are_refused() {
     )
     .unwrap_err();
     assert!(e.to_string().contains("scene 999999"), "{e}");
+    let e = label_perceived(&spec, source.id(), &[999], &noise, false, 5).unwrap_err();
+    assert!(e.to_string().contains("target 999 of"), "{e}");
 }
