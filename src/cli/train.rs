@@ -292,14 +292,23 @@ pub fn eval_cmd(args: EvalArgs) -> anyhow::Result<()> {
         SimulationArg::Default => vec![PerceptionNoise::DEFAULT],
         SimulationArg::None => Vec::new(),
     };
-    let simulation = |task: Task| {
-        super::baselines::simulation_rows(
+    // A dataset the labeller cannot regenerate (made from scene files, or by a farm whose job
+    // spec this one does not read) still gets every other row: the rows are skipped, with why.
+    let simulation = |task: Task| -> anyhow::Result<Vec<NamedReport>> {
+        match super::baselines::simulation_rows(
             &args.data,
             &args.split,
             task,
             &noises,
             args.simulation_limit,
-        )
+        ) {
+            Ok(rows) => Ok(rows),
+            Err(e) if e.downcast_ref::<farm_trainer::TrainerError>().is_some() => Err(e),
+            Err(e) => {
+                eprintln!("farm eval: the simulation-based baseline is skipped: {e:#}");
+                Ok(Vec::new())
+            }
+        }
     };
     let Some(run) = &args.run else {
         // No model: the baselines alone (clap requires --task without --run).
