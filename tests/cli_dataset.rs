@@ -22,6 +22,18 @@ fn text(o: &Output) -> String {
     )
 }
 
+fn copy_dir(from: &std::path::Path, to: &std::path::Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let e = e.unwrap();
+        if e.file_type().unwrap().is_dir() {
+            copy_dir(&e.path(), &to.join(e.file_name()));
+        } else {
+            std::fs::copy(e.path(), to.join(e.file_name())).unwrap();
+        }
+    }
+}
+
 #[test]
 fn a_generated_dataset_is_complete_disjoint_and_verifiable() {
     let dir = tempfile::tempdir().unwrap();
@@ -166,6 +178,34 @@ fn a_generated_dataset_is_complete_disjoint_and_verifiable() {
     for method in ["geometry-based (SEA)", "pick any"] {
         assert_eq!(f1(&alone, method), f1(&table, method), "{alone}\n{table}");
     }
+    // A dataset whose job spec this farm cannot regenerate scenes from keeps every other row,
+    // and says why the simulation rows are missing.
+    let odd = dir.path().join("odd");
+    copy_dir(&out, &odd);
+    let mut spec_json: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(odd.join("manifest.json")).unwrap()).unwrap();
+    spec_json["job_spec"]["from_a_newer_farm"] = serde_json::json!(1);
+    std::fs::write(odd.join("manifest.json"), spec_json.to_string()).unwrap();
+    let o = farm(&[
+        "eval",
+        "--data",
+        odd.to_str().unwrap(),
+        "--task",
+        "agnostic",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("simulation-based baseline is skipped")
+            && text(&o).contains("from_a_newer_farm"),
+        "{}",
+        text(&o)
+    );
+    let odd_table = String::from_utf8_lossy(&o.stdout).to_string();
+    assert!(!odd_table.contains("simulation-based"), "{odd_table}");
+    assert_eq!(
+        f1(&odd_table, "geometry-based (SEA)"),
+        f1(&table, "geometry-based (SEA)")
+    );
 
     // A second run into the same directory is refused; nothing is overwritten.
     let before = std::fs::read(out.join("manifest.json")).unwrap();
