@@ -118,6 +118,17 @@ pub struct Baselines {
     pub pick_any: Report,
 }
 
+/// The error for a split with no scenario the task is scored on.
+fn nothing_to_score(split: &str, task: Task) -> TrainerError {
+    TrainerError::config(
+        "split",
+        format!(
+            "the {split} split has no scenario the `{}` task is evaluated on",
+            task.name()
+        ),
+    )
+}
+
 /// Scores the model-free baselines of `task` on `split` of `data`.
 pub fn evaluate_baselines(data: &Location, split: &str, task: Task) -> Result<Baselines> {
     let loader = open_split(data, split, 0, 256)?;
@@ -130,13 +141,7 @@ pub fn evaluate_baselines(data: &Location, split: &str, task: Task) -> Result<Ba
         }
     }
     if truth.is_empty() {
-        return Err(TrainerError::config(
-            "split",
-            format!(
-                "the {split} split has no scenario the `{}` task is evaluated on",
-                task.name()
-            ),
-        ));
+        return Err(nothing_to_score(split, task));
     }
     Ok(Baselines {
         split: split.into(),
@@ -218,13 +223,7 @@ pub fn evaluate(
     }
     flush(&mut chunk)?;
     if truth.is_empty() {
-        return Err(TrainerError::config(
-            "split",
-            format!(
-                "the {split} split has no scenario the `{}` task is evaluated on",
-                task.name()
-            ),
-        ));
+        return Err(nothing_to_score(split, task));
     }
     // Scene types have different camera counts: camera k is scored on the scenarios that have it.
     let single_view: Vec<Report> = single.iter().map(|(t, p)| report(t, p)).collect();
