@@ -8,9 +8,9 @@
 use farm_schemas::{Block, Direction};
 
 /// Largest vertical gap (m) between a block's bottom and a supporter's top that still counts as
-/// contact: half the labeller's 5 mm displacement threshold. Settled poses of the smoke and
-/// thesis presets put touching faces within 0.1–1 mm of each other (Rapier's contact margin), so
-/// every real contact is inside it and a block one layer (15 mm) higher is far outside.
+/// contact: half the labeller's 5 mm displacement threshold, chosen, not tuned. A block one
+/// Jenga layer (15 mm) higher is far outside it; the hand-built towers of the tests and the
+/// 0.995 deletion score on the jenga-500 test split (docs/results.md) are what supports it.
 pub const CONTACT_GAP_M: f64 = 0.0025;
 
 /// How far a pulled target travels (m): the labeller's extraction distance.
