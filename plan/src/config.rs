@@ -52,6 +52,23 @@ pub struct PhysicsConfig {
     pub settle_max_drift_m: f64,
     /// Any speed above this (m/s) is a numerical blow-up, not physics (a 1 m fall gives 4.4 m/s).
     pub blow_up_speed_mps: f64,
+    /// Rapier's contact recycling: a pair whose relative pose drifted less than
+    /// 0.05 × `length_unit` (1 m here, so 50 mm) since its last full narrow-phase update keeps
+    /// its old contact points. Sized for metre-scale bodies, that window is two thirds of a
+    /// Jenga block: measured (2026-12-17, docs/physics.md "Contact recycling"), an edge block
+    /// pulled along its axis kept its four contact points with its support, unchanged, until it
+    /// had travelled 50 mm, and stayed level with its centre 37 mm past the support's edge.
+    /// Off since then. A serialized config without this field was written before it existed,
+    /// with recycling on, and reads so ([`legacy_contact_recycling`]): a resumed job or a
+    /// regenerated dataset keeps the physics its labels were made with.
+    #[serde(default = "legacy_contact_recycling")]
+    pub contact_recycling: bool,
+}
+
+/// Contact recycling as configs written before [`PhysicsConfig::contact_recycling`] existed
+/// had it: on (Rapier's default).
+pub fn legacy_contact_recycling() -> bool {
+    true
 }
 
 impl Default for PhysicsConfig {
@@ -73,6 +90,7 @@ impl Default for PhysicsConfig {
             settle_max_s: 4.0,
             settle_max_drift_m: 0.005,
             blow_up_speed_mps: 50.0,
+            contact_recycling: false,
         }
     }
 }

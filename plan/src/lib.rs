@@ -30,5 +30,6 @@ pub use summary::Summary;
 /// outputs"). It is not the crate version: a release that changes no data keeps it.
 ///
 /// History: `0.1.0` (the crate version, until 2026-12), `2` (the `kinematic` extraction model
-/// as the default, table texture names spelled out, digests pinned).
-pub const GENERATOR_VERSION: &str = "2";
+/// as the default, table texture names spelled out, digests pinned), `3` (Rapier's contact
+/// recycling off: contact points recomputed every step, `PhysicsConfig::contact_recycling`).
+pub const GENERATOR_VERSION: &str = "3";

@@ -59,6 +59,24 @@ fn main() {
             Direction::Fw,
         ),
         (
+            "5 full layers, middle of layer 2, along its axis",
+            tower(&[0b111; 5]),
+            7,
+            Direction::Lf,
+        ),
+        (
+            "8 full layers, middle of layer 6 (under the top layer), along its axis",
+            tower(&[0b111; 8]),
+            19,
+            Direction::Rt,
+        ),
+        (
+            "2 full layers, middle of layer 0, along its axis",
+            tower(&[0b111; 2]),
+            1,
+            Direction::Rt,
+        ),
+        (
             "8 full layers, middle of layer 3, sideways",
             tower(&[0b111; 8]),
             10,

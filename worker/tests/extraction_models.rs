@@ -7,7 +7,7 @@ mod common;
 
 use common::{block_index, stack, tower};
 use farm_schemas::{Direction, ExtractionModel, Scene};
-use farm_worker::physics::{extract_and_measure, settle, SimWorld};
+use farm_worker::physics::{extract_and_measure, extract_to_end, settle, SimWorld};
 use farm_worker::referee::Referee;
 use farm_worker::{LabelConfig, PhysicsConfig};
 
@@ -88,11 +88,11 @@ fn gripper_and_pull_slide_a_loaded_middle_block_out_along_its_axis() {
 
 #[test]
 fn a_kinematic_target_drags_the_loaded_layers_above_in_rapier_only() {
-    // A known disagreement class of the default model (docs/physics.md): an infinite-mass
-    // target pulled along its axis at µ ≥ 0.5 carries the 4 layers above with it in Rapier; in
-    // MuJoCo, driven with infinite mass too, the layers above stay (≤ 3 mm measured). Our
-    // reading, not measured: Rapier's rigid contacts put the layer's load on the one support
-    // that cannot yield, MuJoCo's soft ones share it between the layer's three blocks.
+    // A known disagreement class of the `kinematic` model (docs/physics.md): an infinite-mass
+    // target pulled along its axis carries the 4 layers above with it in Rapier at every µ
+    // (200 mm measured); in MuJoCo, driven with infinite mass too, they stay (≤ 3 mm). Measured
+    // in Rapier on 2 full layers: the rigid target's share of the load above grows from 1/3 to
+    // 53 % within 0.2 s of it turning kinematic, past the half at which friction drags.
     let patterns = [0b111; 8];
     let target = block_index(&patterns, 3, 1);
     let m = measure(
@@ -101,52 +101,78 @@ fn a_kinematic_target_drags_the_loaded_layers_above_in_rapier_only() {
         Direction::Fw,
         ExtractionModel::Kinematic,
     );
-    assert!(m[1].1 >= UNSAFE_MIN_M, "µ 0.5: rapier {}", m[1].1);
-    assert!(m[2].1 >= UNSAFE_MIN_M, "µ 0.8: rapier {}", m[2].1);
-    assert!(m[1].2 <= 0.005 && m[2].2 <= 0.005, "mujoco {m:?}");
-    // At µ 0.2 both engines slide it out.
-    assert!(m[0].1 <= SAFE_MAX_M && m[0].2 <= SAFE_MAX_M, "{m:?}");
+    for (mu, ours, theirs) in m {
+        assert!(ours >= UNSAFE_MIN_M, "µ {mu}: rapier {ours}");
+        assert!(theirs <= 0.005, "µ {mu}: mujoco {theirs}");
+    }
+}
+
+#[test]
+fn gripper_and_pull_put_a_five_layer_middle_block_in_the_band_in_both_engines() {
+    // The middle block of layer 2 of 5 full layers, along its axis: both engines move the
+    // block above one of its ends a few millimetres (Rapier 4.4–8.7 mm, MuJoCo 5.7–8.2 mm at
+    // µ ≤ 0.5), so the label is borderline in both, not confidently either way.
+    let patterns = [0b111; 5];
+    let target = block_index(&patterns, 2, 1);
+    for model in [ExtractionModel::Gripper, ExtractionModel::Pull] {
+        for (mu, ours, theirs) in measure(&tower(&patterns), target, Direction::Lf, model)[..2]
+            .iter()
+            .copied()
+        {
+            for (engine, d) in [("rapier", ours), ("mujoco", theirs)] {
+                assert!(
+                    (SAFE_MAX_M..=UNSAFE_MIN_M).contains(&d),
+                    "{model:?} µ {mu}: {engine} {d}"
+                );
+            }
+        }
+    }
 }
 
 #[test]
 fn the_edge_block_of_a_layer_on_one_centred_block() {
     // A full layer resting on a single centred block, a 2-block layer on top; the edge block
-    // pulled along its long axis. The gripper keeps it level in Rapier; in MuJoCo the pulled
-    // block tips and lifts the layer above (docs/physics.md, "disagreement classes"). Driven
-    // as infinite mass at µ ≥ 0.5 it drags that layer in both engines.
+    // pulled along its long axis. Under `pull` it tips once its centre is past its support in
+    // both engines (the tipping case); in MuJoCo it tips after ~18 mm, while still under the block resting on its
+    // far end, and lifts it (≥ 8 mm at every µ); in Rapier after ~28 mm, when that end has
+    // left the block (25 mm), so the others move 2.6 mm at µ ≤ 0.5. Driven as infinite mass at
+    // µ ≥ 0.5 it drags that layer in both engines.
     let patterns = [0b010, 0b111, 0b101];
     let target = block_index(&patterns, 1, 0);
-    for (mu, ours, _) in measure(
-        &tower(&patterns),
-        target,
-        Direction::Fw,
-        ExtractionModel::Gripper,
-    ) {
-        assert!(ours <= SAFE_MAX_M, "gripper µ {mu}: rapier {ours}");
+    let scene = tower(&patterns);
+    let p = PhysicsConfig::default();
+    let mut sim = SimWorld::build(&scene, &p);
+    settle(&mut sim, &p);
+    let z0 = sim.pose(target).translation.z;
+    // Rapier's `gripper` damps the target's spin (100 s⁻¹) but does not lock it, so its target
+    // tips off too, more slowly; in MuJoCo neither stays level either (gripper 11–33 mm).
+    for model in [ExtractionModel::Pull, ExtractionModel::Gripper] {
+        let l = LabelConfig {
+            extraction: model,
+            ..LabelConfig::default()
+        };
+        let (_, end) =
+            extract_to_end(&sim, target, Direction::Fw, 0.2, &p, &l).expect("no blow-up");
+        let drop = z0 - end.pose(target).translation.z;
+        // A block that tips off its support lands on the table, a layer (15 mm) lower.
+        assert!(drop > 0.010, "{model:?}: dropped {drop} m");
     }
-    let pull = measure(
-        &tower(&patterns),
-        target,
-        Direction::Fw,
-        ExtractionModel::Pull,
-    )[0];
-    assert!(pull.2 >= UNSAFE_MIN_M, "pull µ 0.2: mujoco {}", pull.2);
-    let kinematic = measure(
-        &tower(&patterns),
-        target,
-        Direction::Fw,
-        ExtractionModel::Kinematic,
-    )[1];
+    let pull = measure(&scene, target, Direction::Fw, ExtractionModel::Pull);
+    for (mu, ours, theirs) in &pull {
+        assert!(*theirs >= 0.008, "pull µ {mu}: mujoco {theirs}");
+        if *mu <= 0.5 {
+            assert!(*ours < 0.005, "pull µ {mu}: rapier {ours}");
+        }
+    }
+    let kinematic = measure(&scene, target, Direction::Fw, ExtractionModel::Kinematic);
     assert!(
-        kinematic.1 >= UNSAFE_MIN_M,
-        "kinematic µ 0.5: rapier {}",
-        kinematic.1
+        kinematic[0].1 <= SAFE_MAX_M && kinematic[0].2 <= SAFE_MAX_M,
+        "{kinematic:?}"
     );
-    assert!(
-        kinematic.2 >= UNSAFE_MIN_M,
-        "kinematic µ 0.5: mujoco {}",
-        kinematic.2
-    );
+    for &(mu, ours, theirs) in &kinematic[1..] {
+        assert!(ours >= UNSAFE_MIN_M, "kinematic µ {mu}: rapier {ours}");
+        assert!(theirs >= UNSAFE_MIN_M, "kinematic µ {mu}: mujoco {theirs}");
+    }
 }
 
 #[test]

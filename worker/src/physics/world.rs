@@ -50,6 +50,7 @@ impl SimWorld {
             SpringCoefficients::new(cfg.contact_hz as f32, cfg.contact_damping as f32);
         ip.static_contact_softness =
             SpringCoefficients::new(cfg.static_contact_hz as f32, cfg.contact_damping as f32);
+        ip.contact_recycling = cfg.contact_recycling;
 
         let half = cfg.table_half_extent_m as f32;
         world.insert(
