@@ -159,22 +159,24 @@ impl JobSpec {
     /// Parses a spec the state store kept, as [`JobSpec::parse`] does, except that a spec
     /// stored before the extraction models were named (no `generation.label.extraction`) keeps
     /// the model its finished tasks were labelled with
-    /// ([`farm_plan::config::ExtractionModel::LEGACY`]): a resumed job never changes model
-    /// halfway through its dataset.
+    /// ([`farm_plan::config::ExtractionModel::LEGACY`]), and one stored before contact
+    /// recycling was turned off (no `generation.physics.contact_recycling`) keeps it on: a
+    /// resumed job never changes its physics halfway through its dataset.
     pub fn parse_stored(path: &str, text: &str) -> Result<Self> {
         let mut spec = Self::parse(path, text)?;
-        let named = text
-            .parse::<toml::Table>()
-            .ok()
-            .and_then(|t| {
-                t.get("generation")?
-                    .get("label")?
-                    .get("extraction")
-                    .cloned()
-            })
-            .is_some();
-        if !named {
+        let table = text.parse::<toml::Table>().ok();
+        let stored = |section: &str, key: &str| {
+            table
+                .as_ref()
+                .and_then(|t| t.get("generation")?.get(section)?.get(key))
+                .is_some()
+        };
+        if !stored("label", "extraction") {
             spec.generation.label.extraction = farm_plan::config::ExtractionModel::LEGACY;
+        }
+        if !stored("physics", "contact_recycling") {
+            spec.generation.physics.contact_recycling =
+                farm_plan::config::legacy_contact_recycling();
         }
         Ok(spec)
     }
@@ -497,6 +499,21 @@ mod tests {
             farm_plan::config::ExtractionModel::Gripper
         );
         assert_eq!(JobSpec::parse_stored("again", &stored).unwrap(), s);
+        // Likewise a spec stored before contact recycling was turned off keeps it on.
+        assert!(!s.generation.physics.contact_recycling);
+        let before_recycling: String = stored
+            .lines()
+            .filter(|l| !l.starts_with("contact_recycling ="))
+            .map(|l| format!("{l}\n"))
+            .collect();
+        assert_ne!(before_recycling, stored);
+        assert!(
+            JobSpec::parse_stored("old", &before_recycling)
+                .unwrap()
+                .generation
+                .physics
+                .contact_recycling
+        );
         let fresh = JobSpec::parse("new.toml", "out = \"/tmp/x\"\npreset = \"smoke\"\n").unwrap();
         assert_eq!(
             fresh.generation.label.extraction,
