@@ -311,3 +311,73 @@ fn an_unknown_extraction_model_is_refused_naming_the_choices() {
         "{err}"
     );
 }
+
+#[test]
+fn contact_recycling_can_be_turned_back_on_to_reproduce_old_labels() {
+    // The issue's tipping case: a full layer on one centred block, a 2-block layer on top; the
+    // edge block pulled along its axis under `pull`. With contact points recomputed every step
+    // it tips off its support and the blocks above move 2.6 mm; with Rapier's recycling (as
+    // generator versions ≤ 2 labelled) its contacts stayed 50 mm stale and it slid out level
+    // (0.16 mm measured).
+    let dir = tempfile::tempdir().unwrap();
+    let scenes = dir.path().join("tipping.json");
+    let b = |x: f64, y: f64, z: f64, across: bool| {
+        let q = if across {
+            "[0.7071067811865476,0,0,0.7071067811865476]"
+        } else {
+            "[1,0,0,0]"
+        };
+        format!(r#"{{"size":[0.075,0.025,0.015],"position":[{x},{y},{z}],"quaternion":{q}}}"#)
+    };
+    let blocks = [
+        b(0.0, 0.0, 0.0075, false),
+        b(0.0255, 0.0, 0.0225, true),
+        b(0.0, 0.0, 0.0225, true),
+        b(-0.0255, 0.0, 0.0225, true),
+        b(0.0, -0.0255, 0.0375, false),
+        b(0.0, 0.0255, 0.0375, false),
+    ];
+    std::fs::write(
+        &scenes,
+        format!(
+            r#"{{"scenes":[{{"name":"tipping","blocks":[{}]}}]}}"#,
+            blocks.join(",")
+        ),
+    )
+    .unwrap();
+    let fw_low = |extra: &[&str]| -> f64 {
+        let out = dir.path().join("labels.jsonl");
+        let mut args = vec![
+            "label",
+            "--quiet",
+            "--scenes",
+            scenes.to_str().unwrap(),
+            "--skill-specific",
+            "--extraction",
+            "pull",
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        let o = farm(&args);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let text = std::fs::read_to_string(&out).unwrap();
+        let r: serde_json::Value = text
+            .lines()
+            .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap())
+            .find(|r| r["target"] == 1)
+            .expect("a record for the edge block");
+        let fw = r["skill"]["directions"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|d| d["direction"] == "FW")
+            .expect("FW")
+            .clone();
+        fw["outcomes"][0]["max_displacement_m"].as_f64().unwrap()
+    };
+    let now = fw_low(&[]);
+    let recycled = fw_low(&["--contact-recycling"]);
+    assert!(now > 0.001, "recomputed contacts: {now} m");
+    assert!(recycled < 0.0005, "recycled contacts: {recycled} m");
+}

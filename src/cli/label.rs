@@ -67,6 +67,11 @@ pub struct LabelArgs {
     /// physics; prints the agreement and marks disagreeing labels borderline.
     #[arg(long, value_name = "N")]
     cross_check: Option<u32>,
+    /// Turn Rapier's contact recycling back on, as generator versions ≤ 2 labelled (contact
+    /// points up to 50 mm stale; docs/physics.md "Contact recycling"): to compare with or
+    /// reproduce labels made before it was turned off.
+    #[arg(long)]
+    contact_recycling: bool,
     /// Write one JSON record per scenario here (written whole, then renamed into place).
     #[arg(long, value_name = "FILE")]
     out: Option<PathBuf>,
@@ -148,6 +153,9 @@ pub fn run(args: LabelArgs) -> anyhow::Result<()> {
     }
     if let Some(n) = args.cross_check {
         spec.label.cross_check_scenes_per_param = n;
+    }
+    if args.contact_recycling {
+        spec.physics.contact_recycling = true;
     }
     spec.validate()?;
     let threads = args
