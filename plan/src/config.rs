@@ -128,8 +128,10 @@ pub struct LabelConfig {
     /// consistent reading of the thesis' "0.2 m ... 0.1 m/s² ... in 2 seconds".
     pub extraction_accel_mps2: f64,
     /// Extraction: another block is disturbed above this final corner displacement (m).
-    /// Measured (examples/extraction_cases.rs, docs/physics.md): safe cases ≤ 2.3 mm at
-    /// µ ≤ 0.5, unsafe cases ≥ 200 mm.
+    /// Measured (examples/extraction_models.rs, docs/physics.md; contact recycling off): the
+    /// clearly safe hand-built cases ≤ 0.12 mm in Rapier and ≤ 3.8 mm in MuJoCo, the clearly
+    /// unsafe ones ≥ 190 mm and ≥ 23 mm; a middle block under 3 full layers lands at 2–9 mm in
+    /// both engines, inside the borderline band.
     pub extraction_threshold_m: f64,
     /// Friction coefficients for the low / medium / high settings.
     pub frictions: [f64; 3],
@@ -141,9 +143,10 @@ pub struct LabelConfig {
     #[serde(default = "ExtractionModel::legacy")]
     pub extraction: ExtractionModel,
     /// A label is borderline when its deciding magnitude lies within this factor of its
-    /// threshold (between threshold / r and threshold × r). 2: the Rapier hand-built safe
-    /// cases measure below 0.5× (extraction ≤ 2.3 mm, full-tower deletions ≤ 1.62 mm, against
-    /// 5 mm) and the unsafe ones above 2× (deletion ≥ 3×, extraction ≥ 200 mm).
+    /// threshold (between threshold / r and threshold × r). 2: the Rapier hand-built clear
+    /// cases measure below 0.5× (extraction ≤ 0.12 mm, full-tower deletions ≤ 1/3 ×, against
+    /// 5 mm) and the unsafe ones above 2× (deletion ≥ 3×, extraction ≥ 190 mm), while the
+    /// cases the engines call marginal (a middle block under 3 layers: 2–9 mm) fall inside.
     pub borderline_ratio: f64,
     /// Cross-check every scenario of the first N scenes of each (type, param) in MuJoCo
     /// physics (job spec `[labels] cross_check`, `farm label --cross-check N`); 0 = off.

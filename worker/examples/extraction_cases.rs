@@ -1,5 +1,5 @@
-//! The extraction cases behind docs/physics.md: prints, per case and friction, the largest
-//! displacement of any other block (m). Run: `cargo run --release -p farm-worker --example
+//! The `gripper` extraction cases behind docs/physics.md: prints, per case and friction, the
+//! largest displacement of any other block (m). Run: `cargo run --release -p farm-worker --example
 //! extraction_cases`.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
@@ -24,7 +24,12 @@ fn scene(kind: SceneKind, blocks: Vec<Block>) -> Scene {
 
 fn main() {
     let p = PhysicsConfig::default();
-    let l = LabelConfig::default();
+    // The `gripper` model, which docs/physics.md's "Skill-specific (extraction)" table measures
+    // (the default has been `kinematic` since issue 18; examples/extraction_models.rs has all).
+    let l = LabelConfig {
+        extraction: farm_schemas::ExtractionModel::Gripper,
+        ..LabelConfig::default()
+    };
     let full = |layers: usize| {
         scene(
             SceneKind::Jenga,

@@ -14,6 +14,9 @@ use crate::config::{LabelConfig, PhysicsConfig};
 /// but not swing or tumble once it slides off its support. Measured on the extraction cases of
 /// docs/physics.md: 5 → the top layer is still dragged 139 mm when the middle block under it
 /// is pulled; 50 → 5.1 mm; 100–1000 → 2.3–2.5 mm; every other case is unchanged from 50 to 1000.
+/// Those figures were taken with Rapier's contact recycling on (contacts up to 50 mm stale,
+/// `PhysicsConfig::contact_recycling`); with it off that top layer is dragged 190–250 mm at
+/// 100 s⁻¹, in MuJoCo too, and the value has not been re-tuned.
 pub const TARGET_ANGULAR_DAMPING: f32 = 100.0;
 
 /// What one extraction did to the other blocks.
