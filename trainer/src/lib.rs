@@ -33,6 +33,7 @@
 
 pub mod batch;
 pub mod bench;
+pub mod effect;
 pub mod error;
 pub mod eval;
 pub mod geometry;

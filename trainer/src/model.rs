@@ -331,7 +331,7 @@ impl Mvcnn {
 /// direct `conv_transpose2d`; measured with `farm bench train` (small model, 32 × 3 views of
 /// 64 px, two cores) it made a training step 7.5× slower than the forward pass. Slices, stacks
 /// and matrix products have cheap gradients.
-struct Im2col {
+pub(crate) struct Im2col {
     weight: Tensor,
     bias: Option<Tensor>,
     k: usize,
@@ -339,7 +339,7 @@ struct Im2col {
 }
 
 impl Im2col {
-    fn new(conv: &Conv2d, k: usize, padding: usize) -> candle_core::Result<Self> {
+    pub(crate) fn new(conv: &Conv2d, k: usize, padding: usize) -> candle_core::Result<Self> {
         let (cout, cin, kh, kw) = conv.weight().dims4()?;
         debug_assert_eq!((kh, kw), (k, k));
         Ok(Im2col {
@@ -350,7 +350,7 @@ impl Im2col {
         })
     }
 
-    fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
+    pub(crate) fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
         let (n, c, h, w) = x.dims4()?;
         // Keep every buffer under glibc's largest mmap threshold (32 MiB, see
         // [`tune_allocator`]): bigger ones are mmapped and page-faulted afresh on every step.
@@ -491,6 +491,13 @@ pub fn fresh(cfg: ModelConfig, device: &Device, seed: u64) -> Result<(VarMap, Mv
     let vars = VarMap::new();
     let vb = VarBuilder::from_varmap(&vars, DType::F32, device);
     let model = Mvcnn::new(cfg, vb)?;
+    init_vars(&vars, device, seed)?;
+    Ok((vars, model))
+}
+
+/// Seeds every variable of `vars`: He-normal weights from the farm's own stream (candle's CPU
+/// generator cannot be seeded), zero biases, identity batch normalisation.
+pub(crate) fn init_vars(vars: &VarMap, device: &Device, seed: u64) -> Result<()> {
     let data = vars
         .data()
         .lock()
@@ -516,8 +523,7 @@ pub fn fresh(cfg: ModelConfig, device: &Device, seed: u64) -> Result<(VarMap, Mv
         };
         var.set(&Tensor::from_vec(values, dims, device)?)?;
     }
-    drop(data);
-    Ok((vars, model))
+    Ok(())
 }
 
 #[cfg(test)]

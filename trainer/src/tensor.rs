@@ -38,6 +38,8 @@ pub struct Sample {
     pub rgbdm: Vec<f32>,
     /// `[V, H, W]`: every view's effect mask, in camera order.
     pub effect: Vec<f32>,
+    /// `[V, H, W]`: every view's instance segmentation (0 = background, k + 1 = block k).
+    pub segmentation: Vec<u8>,
     /// The scene's settled blocks (what the geometry-based baseline reads).
     pub blocks: Vec<Block>,
     /// Position in the epoch's global order (the same for every world size).
@@ -97,6 +99,7 @@ pub fn from_shard_sample(
     let n = w * h;
     let mut rgbdm = vec![0f32; s.views.len() * CHANNELS * n];
     let mut effect = vec![0f32; s.views.len() * n];
+    let mut segmentation = Vec::with_capacity(s.views.len() * n);
     // A table gives exactly v / 255 (a multiply by 1/255 differs in the last bit).
     let unit: [f32; 256] = std::array::from_fn(|v| v as f32 / 255.0);
     for ((v, t), e) in s
@@ -128,6 +131,7 @@ pub fn from_shard_sample(
             b[i] = unit[px[2] as usize];
         }
         d.copy_from_slice(&v.depth);
+        segmentation.extend_from_slice(&v.segmentation);
         for (i, &id) in v.segmentation.iter().enumerate() {
             m[i] = f32::from(u8::from(u32::from(id) == target_id));
             e[i] = f32::from(u8::from(moves[id as usize]));
@@ -139,6 +143,7 @@ pub fn from_shard_sample(
         height: h,
         rgbdm,
         effect,
+        segmentation,
         blocks: s.blocks.clone(),
         global_position,
         shard: shard.to_string(),
