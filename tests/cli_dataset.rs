@@ -178,6 +178,61 @@ fn a_generated_dataset_is_complete_disjoint_and_verifiable() {
     for method in ["geometry-based (SEA)", "pick any"] {
         assert_eq!(f1(&alone, method), f1(&table, method), "{alone}\n{table}");
     }
+    // The effect-mask head: one epoch, then its table beside the two baselines.
+    let effect_run = dir.path().join("effect-run");
+    let o = farm(&[
+        "train",
+        "--data",
+        out.to_str().unwrap(),
+        "--task",
+        "effect-mask",
+        "--out",
+        effect_run.to_str().unwrap(),
+        "--epochs",
+        "1",
+        "--batch",
+        "4",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let csv = std::fs::read_to_string(effect_run.join("metrics.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 2, "{csv}");
+    assert!(std::fs::read(effect_run.join("curves.png"))
+        .unwrap()
+        .starts_with(b"\x89PNG"));
+    let json = |o: &Output| -> serde_json::Value {
+        assert!(o.status.success(), "{}", text(o));
+        serde_json::from_slice(&o.stdout).unwrap()
+    };
+    let with_model = json(&farm(&[
+        "eval",
+        "--data",
+        out.to_str().unwrap(),
+        "--run",
+        effect_run.to_str().unwrap(),
+        "--json",
+    ]));
+    for method in ["model", "empty", "above"] {
+        for figure in ["precision", "recall", "iou"] {
+            let v = with_model[method][figure].as_f64().unwrap();
+            assert!((0.0..=1.0).contains(&v), "{method} {figure}: {with_model}");
+        }
+    }
+    let pixels = &with_model["empty"]["pixels"];
+    assert_eq!(pixels["tp"], 0, "{with_model}");
+    assert_eq!(pixels["fp"], 0, "{with_model}");
+    // Every true effect pixel is missed by the empty mask, and there are some to miss.
+    assert!(pixels["fn_"].as_u64().unwrap() > 0, "{with_model}");
+    let alone = json(&farm(&[
+        "eval",
+        "--data",
+        out.to_str().unwrap(),
+        "--task",
+        "effect-mask",
+        "--json",
+    ]));
+    assert!(alone["model"].is_null(), "{alone}");
+    assert_eq!(alone["above"], with_model["above"]);
+
     // A dataset whose job spec this farm cannot regenerate scenes from keeps every other row,
     // and says why the simulation rows are missing.
     let odd = dir.path().join("odd");

@@ -33,14 +33,20 @@ pub enum TaskArg {
     Directions,
     /// The five directions' mean over the three frictions (Huber loss).
     DirectionsContinuous,
+    /// Per view and pixel, the blocks that move when the target is deleted (thesis §3.3; a
+    /// fully convolutional head, weighted per-pixel cross-entropy).
+    EffectMask,
 }
 
-impl From<TaskArg> for farm_trainer::model::Task {
-    fn from(a: TaskArg) -> Self {
-        match a {
-            TaskArg::Agnostic => Self::Agnostic,
-            TaskArg::Directions => Self::Directions,
-            TaskArg::DirectionsContinuous => Self::DirectionsContinuous,
+impl TaskArg {
+    /// The MVCNN's task; `None` for the effect-mask head, a network of its own.
+    pub fn mvcnn(self) -> Option<farm_trainer::model::Task> {
+        use farm_trainer::model::Task;
+        match self {
+            TaskArg::Agnostic => Some(Task::Agnostic),
+            TaskArg::Directions => Some(Task::Directions),
+            TaskArg::DirectionsContinuous => Some(Task::DirectionsContinuous),
+            TaskArg::EffectMask => None,
         }
     }
 }

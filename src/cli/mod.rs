@@ -5,6 +5,7 @@ mod bench;
 mod choices;
 mod cluster;
 mod dataset;
+mod effect;
 mod label;
 mod render;
 mod train;

@@ -28,13 +28,13 @@ pub struct TrainArgs {
     /// Dataset root (a finished farm dataset: holds manifest.json): a directory, or
     /// s3://bucket/prefix, gs://bucket/prefix (credentials from AWS_* / GOOGLE_* variables).
     #[arg(long, value_name = "DIR|URL", value_parser = parse_location)]
-    data: Location,
+    pub(super) data: Location,
     /// What to learn.
     #[arg(long, value_enum, default_value_t = TaskArg::Agnostic)]
-    task: TaskArg,
+    pub(super) task: TaskArg,
     /// Run directory to create (checkpoints, metrics.csv, curves.png, config.json).
     #[arg(long, value_name = "DIR")]
-    out: PathBuf,
+    pub(super) out: PathBuf,
     /// Network size.
     #[arg(long, value_enum, default_value_t = ModelArg::Small)]
     model: ModelArg,
@@ -43,19 +43,19 @@ pub struct TrainArgs {
     views: ViewsArg,
     /// Most epochs.
     #[arg(long, default_value_t = 80)]
-    epochs: u32,
+    pub(super) epochs: u32,
     /// Stop after this many minutes of training (the epoch in progress is evaluated).
     #[arg(long)]
-    minutes: Option<f64>,
+    pub(super) minutes: Option<f64>,
     /// Scenarios per step.
     #[arg(long, default_value_t = 32)]
-    batch: usize,
+    pub(super) batch: usize,
     /// Adam learning rate.
     #[arg(long, default_value_t = 1e-4)]
-    lr: f64,
+    pub(super) lr: f64,
     /// Seed of the weights and the shuffle.
     #[arg(long, default_value_t = 0)]
-    seed: u64,
+    pub(super) seed: u64,
     /// Let the learning rate fall linearly to 2 % over this final fraction of the run (of
     /// --minutes when given, else of --epochs); 0 keeps it constant (the thesis).
     #[arg(long, default_value_t = 0.0)]
@@ -66,7 +66,7 @@ pub struct TrainArgs {
     drop_borderline: bool,
     /// Where to train.
     #[arg(long, value_enum, default_value_t = DeviceArg::Cpu)]
-    device: DeviceArg,
+    pub(super) device: DeviceArg,
 }
 
 /// Which perception-noise levels `farm eval` runs the simulation-based baseline at.
@@ -113,7 +113,7 @@ pub struct EvalArgs {
     device: DeviceArg,
 }
 
-fn device(d: DeviceArg) -> anyhow::Result<candle_core::Device> {
+pub(super) fn device(d: DeviceArg) -> anyhow::Result<candle_core::Device> {
     match d {
         DeviceArg::Cpu => Ok(candle_core::Device::Cpu),
         DeviceArg::Cuda if candle_core::utils::cuda_is_available() => {
@@ -163,13 +163,15 @@ impl Progress for Bars {
 
 /// Runs `farm train`.
 pub fn train_cmd(args: TrainArgs) -> anyhow::Result<()> {
-    let task = Task::from(args.task);
-    let views = ViewMode::from(args.views);
     super::local_only(
         "--out",
         &args.out,
         "a run directory is local (the dataset, --data, may be a URL)",
     )?;
+    let Some(task) = args.task.mvcnn() else {
+        return super::effect::train_effect_cmd(args);
+    };
+    let views = ViewMode::from(args.views);
     let mut cfg = TrainConfig::new(args.data, args.out, task);
     cfg.variant = Variant::from(args.model);
     cfg.views = views;
@@ -310,9 +312,22 @@ pub fn eval_cmd(args: EvalArgs) -> anyhow::Result<()> {
             }
         }
     };
+    let effect_run = args
+        .run
+        .as_deref()
+        .is_some_and(farm_trainer::effect_run::is_effect_run);
+    if effect_run || args.task == Some(TaskArg::EffectMask) {
+        return super::effect::eval_effect_cmd(
+            &args.data,
+            args.run.as_deref(),
+            &args.split,
+            args.json,
+            device(args.device)?,
+        );
+    }
     let Some(run) = &args.run else {
         // No model: the baselines alone (clap requires --task without --run).
-        let task = Task::from(args.task.unwrap_or(TaskArg::Agnostic));
+        let task = args.task.and_then(TaskArg::mvcnn).unwrap_or(Task::Agnostic);
         let mut b = evaluate_baselines(&args.data, &args.split, task)?;
         b.simulation = simulation(task)?;
         if args.json {

@@ -34,6 +34,7 @@
 pub mod batch;
 pub mod bench;
 pub mod effect;
+pub mod effect_run;
 pub mod error;
 pub mod eval;
 pub mod geometry;

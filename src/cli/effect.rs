@@ -1,0 +1,93 @@
+//! `farm train --task effect-mask` and `farm eval` on such a run (or `--task effect-mask`
+//! alone for the baselines): the effect-mask head of `farm_trainer::effect_run`.
+
+use std::path::Path;
+
+use farm_dataset::Location;
+use farm_trainer::effect_run::{
+    evaluate_effect, load_effect, train_effect, EffectConfig, EffectEvaluation, EffectScores,
+};
+
+use super::train::{device, TrainArgs};
+
+/// Runs `farm train --task effect-mask`.
+pub fn train_effect_cmd(args: TrainArgs) -> anyhow::Result<()> {
+    let cfg = EffectConfig {
+        data: args.data,
+        out: args.out,
+        epochs: args.epochs,
+        minutes: args.minutes,
+        batch: args.batch,
+        lr: args.lr,
+        seed: args.seed,
+    };
+    let dev = device(args.device)?;
+    farm_trainer::model::tune_allocator();
+    let info = train_effect(&cfg, &dev, &mut |r, best| {
+        eprintln!(
+            "epoch {:>3}  loss {:.4}  val precision {:.3} recall {:.3} IoU {:.3}  {:.0} s{}",
+            r.epoch,
+            r.train_loss,
+            r.val.precision,
+            r.val.recall,
+            r.val.iou,
+            r.elapsed_s,
+            if best { "  (best)" } else { "" }
+        );
+    })?;
+    println!(
+        "trained {:.1} min; best epoch {} (val IoU {:.3}); run in {}",
+        info.train_seconds / 60.0,
+        info.best_epoch,
+        info.best_val.map_or(0.0, |v| v.iou),
+        cfg.out.display()
+    );
+    Ok(())
+}
+
+fn row(name: &str, s: &EffectScores) -> String {
+    format!(
+        "{name:<44} {:>9.3} {:>9.3} {:>9.3}",
+        s.precision, s.recall, s.iou
+    )
+}
+
+fn print_table(e: &EffectEvaluation) {
+    println!(
+        "effect masks, `{}` split, {} scenarios (pixel figures over every view)",
+        e.split, e.scenarios
+    );
+    println!(
+        "{:<44} {:>9} {:>9} {:>9}",
+        "method", "precision", "recall", "IoU"
+    );
+    if let Some(m) = &e.model {
+        println!("{}", row("effect-mask head (per view)", m));
+    }
+    println!("{}", row("empty mask", &e.empty));
+    println!(
+        "{}",
+        row("every block above the target's top face", &e.above)
+    );
+}
+
+/// Runs `farm eval` for the effect-mask task: the run's head (if `run`) and both baselines.
+pub fn eval_effect_cmd(
+    data: &Location,
+    run: Option<&Path>,
+    split: &str,
+    json: bool,
+    dev: candle_core::Device,
+) -> anyhow::Result<()> {
+    let net = match run {
+        Some(r) => Some(load_effect(r, &dev)?.0),
+        None => None,
+    };
+    let e = evaluate_effect(net.as_ref(), data, split, &dev)?;
+    if json {
+        println!("{}", serde_json::to_string_pretty(&e)?);
+    } else {
+        print_table(&e);
+    }
+    Ok(())
+}

@@ -1,0 +1,348 @@
+//! Runs of the effect-mask head ([`crate::effect`]): `farm train --task effect-mask` (stream
+//! the train split, step Adam on every view, score the validation split after each epoch, keep
+//! the best by pixel IoU) and `farm eval` on such a run, beside the empty-mask and
+//! above-the-target baselines. The run directory is laid out as the MVCNN's
+//! ([`crate::run_dir::RunFiles`]); its `config.json` says `"kind": "effect-mask"`.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use candle_core::{DType, Device};
+use candle_nn::{AdamW, Optimizer, ParamsAdamW, VarBuilder, VarMap};
+use serde::{Deserialize, Serialize};
+
+use crate::effect::{above_masks, fresh, view_batch, EffectNet, PixelCounts};
+use crate::error::{Result, TrainerError};
+use crate::loader::Loader;
+use crate::plot::{plot_curves, Series};
+use crate::run::open_split;
+use crate::run_dir::RunFiles;
+use crate::tensor::Sample;
+use farm_dataset::Location;
+
+/// What `config.json` of an effect-mask run says it is.
+pub const KIND: &str = "effect-mask";
+
+/// Settings of an effect-mask run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EffectConfig {
+    /// Dataset root.
+    pub data: Location,
+    /// Run directory.
+    pub out: PathBuf,
+    /// Most epochs.
+    pub epochs: u32,
+    /// Stop after this many minutes of training (the epoch in progress is scored).
+    pub minutes: Option<f64>,
+    /// Scenarios per step (every view of each is a row).
+    pub batch: usize,
+    /// Adam learning rate.
+    pub lr: f64,
+    /// Seed of the weights and the shuffle.
+    pub seed: u64,
+}
+
+/// Pixel figures of one method on one split.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct EffectScores {
+    /// Pixel precision.
+    pub precision: f64,
+    /// Pixel recall.
+    pub recall: f64,
+    /// Intersection over union of all predicted and true pixels.
+    pub iou: f64,
+    /// The counts behind them.
+    pub pixels: PixelCounts,
+}
+
+impl From<PixelCounts> for EffectScores {
+    fn from(c: PixelCounts) -> Self {
+        EffectScores {
+            precision: c.precision(),
+            recall: c.recall(),
+            iou: c.iou(),
+            pixels: c,
+        }
+    }
+}
+
+/// One epoch of a run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EffectEpoch {
+    /// 1-based.
+    pub epoch: u32,
+    /// Mean training loss.
+    pub train_loss: f64,
+    /// Validation figures.
+    pub val: EffectScores,
+    /// Seconds of training so far.
+    pub elapsed_s: f64,
+}
+
+/// What `config.json` records.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EffectRunInfo {
+    /// Always [`KIND`].
+    pub kind: String,
+    /// The settings.
+    pub train: EffectConfig,
+    /// View height (px).
+    pub height: usize,
+    /// View width (px).
+    pub width: usize,
+    /// Epoch of the kept model.
+    pub best_epoch: u32,
+    /// Its validation figures.
+    pub best_val: Option<EffectScores>,
+    /// Seconds of training.
+    pub train_seconds: f64,
+}
+
+/// Trains the head; `on_epoch` sees each epoch's row (the CLI prints it).
+pub fn train_effect(
+    cfg: &EffectConfig,
+    device: &Device,
+    on_epoch: &mut dyn FnMut(&EffectEpoch, bool),
+) -> Result<EffectRunInfo> {
+    if cfg.batch == 0 || cfg.epochs == 0 || !(cfg.lr > 0.0 && cfg.lr.is_finite()) {
+        return Err(TrainerError::config(
+            "train",
+            "batch and epochs must be at least 1 and the learning rate positive",
+        ));
+    }
+    let files = RunFiles::create(&cfg.out)?;
+    let train_split = open_split(&cfg.data, "train", cfg.seed, 2048)?;
+    let val_split = open_split(&cfg.data, "val", cfg.seed, 2048)?;
+    let (height, width) = first_view_size(&train_split)?;
+    let (vars, net) = fresh(height, width, device, cfg.seed)?;
+    let mut opt = AdamW::new(
+        vars.all_vars(),
+        ParamsAdamW {
+            lr: cfg.lr,
+            weight_decay: 0.0,
+            ..ParamsAdamW::default()
+        },
+    )?;
+    let mut info = EffectRunInfo {
+        kind: KIND.into(),
+        train: cfg.clone(),
+        height,
+        width,
+        best_epoch: 0,
+        best_val: None,
+        train_seconds: 0.0,
+    };
+    let mut rows: Vec<EffectEpoch> = Vec::new();
+    for epoch in 1..=cfg.epochs {
+        let start = Instant::now();
+        let (mut loss_sum, mut steps) = (0f64, 0u64);
+        let mut pending: Vec<Sample> = Vec::with_capacity(cfg.batch);
+        let mut out_of_time = false;
+        for s in train_split.epoch(u64::from(epoch - 1))? {
+            pending.push(s?);
+            if pending.len() == cfg.batch {
+                loss_sum += step(&net, &mut opt, &pending, device)?;
+                steps += 1;
+                pending.clear();
+                if let Some(m) = cfg.minutes {
+                    if info.train_seconds + start.elapsed().as_secs_f64() >= m * 60.0 {
+                        out_of_time = true;
+                        break;
+                    }
+                }
+            }
+        }
+        if !pending.is_empty() && !out_of_time {
+            loss_sum += step(&net, &mut opt, &pending, device)?;
+            steps += 1;
+        }
+        info.train_seconds += start.elapsed().as_secs_f64();
+        net.store_stats(&vars)?;
+        let val = score(&val_split, |views| predict(&net, views, device))?;
+        let row = EffectEpoch {
+            epoch,
+            train_loss: loss_sum / steps.max(1) as f64,
+            val,
+            elapsed_s: info.train_seconds,
+        };
+        let best = info.best_val.is_none_or(|b| val.iou > b.iou);
+        save(&vars, &files.last)?;
+        if best {
+            save(&vars, &files.best)?;
+            info.best_epoch = epoch;
+            info.best_val = Some(val);
+        }
+        on_epoch(&row, best);
+        rows.push(row);
+        write_metrics(&files, &rows)?;
+        write_info(&files.info, &info)?;
+        if out_of_time {
+            break;
+        }
+    }
+    Ok(info)
+}
+
+fn first_view_size(loader: &Loader) -> Result<(usize, usize)> {
+    for s in loader.epoch(0)? {
+        let s = s?;
+        if s.view_count() > 0 {
+            return Ok((s.height, s.width));
+        }
+    }
+    Err(TrainerError::config(
+        "data",
+        "the train split has no scenario with views",
+    ))
+}
+
+fn step(net: &EffectNet, opt: &mut AdamW, samples: &[Sample], device: &Device) -> Result<f64> {
+    let refs: Vec<&Sample> = samples.iter().collect();
+    let (x, m) = view_batch(&refs, device)?;
+    let loss = net.loss(&x, &m, true)?;
+    opt.backward_step(&loss)?;
+    Ok(f64::from(loss.to_scalar::<f32>()?))
+}
+
+/// Predicted masks in [0, 1] of a sample's views, `[V, H, W]` flattened.
+fn predict(net: &EffectNet, s: &Sample, device: &Device) -> Result<Vec<f32>> {
+    let (x, _) = view_batch(&[s], device)?;
+    let p = candle_nn::ops::sigmoid(&net.forward(&x, false)?)?;
+    Ok(p.flatten_all()?.to_vec1::<f32>()?)
+}
+
+/// Scores `masks` (one `[V, H, W]` prediction per sample) against every sample of a split.
+fn score(
+    split: &Loader,
+    mut masks: impl FnMut(&Sample) -> Result<Vec<f32>>,
+) -> Result<EffectScores> {
+    let mut counts = PixelCounts::default();
+    for s in split.epoch(0)? {
+        let s = s?;
+        counts.add(&masks(&s)?, &s.effect);
+    }
+    Ok(counts.into())
+}
+
+fn save(vars: &VarMap, path: &Path) -> Result<()> {
+    farm_dataset::atomic::write_via(path, |tmp| vars.save(tmp).map_err(std::io::Error::other))
+        .map_err(|e| TrainerError::io(path, e))
+}
+
+fn write_info(path: &Path, info: &EffectRunInfo) -> Result<()> {
+    let text = serde_json::to_vec_pretty(info)
+        .map_err(|e| TrainerError::config("config.json", e.to_string()))?;
+    farm_dataset::atomic::write_via(path, |tmp| std::fs::write(tmp, &text))
+        .map_err(|e| TrainerError::io(path, e))
+}
+
+fn write_metrics(files: &RunFiles, rows: &[EffectEpoch]) -> Result<()> {
+    let mut csv = String::from("epoch,train_loss,val_precision,val_recall,val_iou,elapsed_s\n");
+    for r in rows {
+        csv.push_str(&format!(
+            "{},{:.6},{:.4},{:.4},{:.4},{:.1}\n",
+            r.epoch, r.train_loss, r.val.precision, r.val.recall, r.val.iou, r.elapsed_s
+        ));
+    }
+    farm_dataset::atomic::write_via(&files.csv, |tmp| std::fs::write(tmp, &csv))
+        .map_err(|e| TrainerError::io(&files.csv, e))?;
+    let points = |f: fn(&EffectEpoch) -> f64| -> Vec<(f64, f64)> {
+        rows.iter().map(|r| (f64::from(r.epoch), f(r))).collect()
+    };
+    let loss = [Series::new(
+        "train loss",
+        [200, 60, 40],
+        points(|r| r.train_loss),
+    )];
+    let val = [
+        Series::new("val IoU", [40, 110, 200], points(|r| r.val.iou)),
+        Series::new("val precision", [60, 160, 60], points(|r| r.val.precision)),
+        Series::new("val recall", [160, 90, 170], points(|r| r.val.recall)),
+    ];
+    let png = plot_curves(&[("loss", &loss[..]), ("validation", &val[..])])
+        .map_err(|e| TrainerError::io(&files.plot, e))?;
+    farm_dataset::atomic::write_via(&files.plot, |tmp| std::fs::write(tmp, &png))
+        .map_err(|e| TrainerError::io(&files.plot, e))
+}
+
+/// Whether `run` is an effect-mask run (its `config.json` says so).
+pub fn is_effect_run(run: &Path) -> bool {
+    std::fs::read(RunFiles::at(run).info)
+        .ok()
+        .and_then(|b| serde_json::from_slice::<serde_json::Value>(&b).ok())
+        .is_some_and(|v| v.get("kind").and_then(|k| k.as_str()) == Some(KIND))
+}
+
+/// Loads an effect-mask run's best model.
+pub fn load_effect(run: &Path, device: &Device) -> Result<(EffectNet, EffectRunInfo)> {
+    let files = RunFiles::at(run);
+    let bytes = std::fs::read(&files.info).map_err(|e| TrainerError::io(&files.info, e))?;
+    let info: EffectRunInfo = serde_json::from_slice(&bytes).map_err(|e| {
+        TrainerError::config(
+            "run",
+            format!("{}: not an effect-mask run: {e}", files.info.display()),
+        )
+    })?;
+    let mut vars = VarMap::new();
+    let net = EffectNet::new(
+        info.height,
+        info.width,
+        VarBuilder::from_varmap(&vars, DType::F32, device),
+    )?;
+    vars.load(&files.best)
+        .map_err(|e| TrainerError::config("run", format!("{}: {e}", files.best.display())))?;
+    Ok((net, info))
+}
+
+/// An effect-mask table: the model (when there is one) and the two baselines on a split.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EffectEvaluation {
+    /// Split scored.
+    pub split: String,
+    /// Scenarios scored.
+    pub scenarios: u64,
+    /// The head's figures (none when only the baselines were asked for).
+    pub model: Option<EffectScores>,
+    /// The empty mask.
+    pub empty: EffectScores,
+    /// Every block whose centre is above the target's top face.
+    pub above: EffectScores,
+}
+
+/// Scores the head (if any) and both baselines on `split` in one pass.
+pub fn evaluate_effect(
+    net: Option<&EffectNet>,
+    data: &Location,
+    split: &str,
+    device: &Device,
+) -> Result<EffectEvaluation> {
+    let loader = open_split(data, split, 0, 64)?;
+    let (mut model, mut empty, mut above) = (
+        PixelCounts::default(),
+        PixelCounts::default(),
+        PixelCounts::default(),
+    );
+    let mut scenarios = 0u64;
+    for s in loader.epoch(0)? {
+        let s = s?;
+        scenarios += 1;
+        if let Some(net) = net {
+            model.add(&predict(net, &s, device)?, &s.effect);
+        }
+        empty.add(&vec![0.0; s.effect.len()], &s.effect);
+        above.add(&above_masks(&s), &s.effect);
+    }
+    if scenarios == 0 {
+        return Err(TrainerError::config(
+            "split",
+            format!("the `{split}` split has no scenarios to score"),
+        ));
+    }
+    Ok(EffectEvaluation {
+        split: split.into(),
+        scenarios,
+        model: net.map(|_| model.into()),
+        empty: empty.into(),
+        above: above.into(),
+    })
+}
