@@ -21,11 +21,13 @@
 //! | 2 | [`loader`] | [`Loader`]: streaming a split | `error`, `order`, `tensor` |
 //! | 2 | [`batch`] | targets, stacking, a batch's predictions | `error`, `model`, `tensor` |
 //! | 2 | [`model_bench`] | `farm bench train` | `error`, `model`, `tensor` |
+//! | 2 | [`effect`] | the effect-mask head, its loss, pixel counts, the above-the-target baseline | `error`, `model`, `tensor` |
 //! | 3 | [`mod@bench`] | `farm bench read` | `error`, `loader` |
 //! | 3 | [`run`] | a run as data: [`run::ViewMode`], [`run::TrainConfig`], [`run::RunInfo`], [`run::EpochRow`], model selection, opening a split | `error`, `loader`, `metrics`, `model` |
 //! | 4 | [`run_dir`] | a run's files: names, atomic writes, `metrics.csv`, `config.json` | `error`, `model`, `plot`, `run` |
 //! | 5 | [`train`] | the epoch loop, [`train::Progress`] | `batch`, `error`, `loader`, `metrics`, `model`, `run`, `run_dir`, `tensor` |
 //! | 5 | [`eval`] | loading a run's best model, [`eval::Evaluation`] | `batch`, `error`, `geometry`, `metrics`, `model`, `run`, `run_dir`, `tensor` |
+//! | 5 | [`effect_run`] | effect-mask runs: training, loading, [`effect_run::EffectEvaluation`] | `effect`, `error`, `loader`, `plot`, `run`, `run_dir`, `tensor` |
 //!
 //! `train` and `eval` are siblings: neither uses the other. For the paths the CLI and tests
 //! use, `train` re-exports [`run::ViewMode`], [`run::TrainConfig`], [`run::RunInfo`] and
