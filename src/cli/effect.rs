@@ -5,7 +5,8 @@ use std::path::Path;
 
 use farm_dataset::Location;
 use farm_trainer::effect_run::{
-    evaluate_effect, load_effect, train_effect, EffectConfig, EffectEvaluation, EffectScores,
+    evaluate_effect, load_effect, run_threshold, train_effect, EffectConfig, EffectEvaluation,
+    EffectScores,
 };
 
 use super::train::{device, TrainArgs};
@@ -25,9 +26,10 @@ pub fn train_effect_cmd(args: TrainArgs) -> anyhow::Result<()> {
     farm_trainer::model::tune_allocator();
     let info = train_effect(&cfg, &dev, &mut |r, best| {
         eprintln!(
-            "epoch {:>3}  loss {:.4}  val precision {:.3} recall {:.3} IoU {:.3}  {:.0} s{}",
+            "epoch {:>3}  loss {:.4}  val (cut at {}) precision {:.3} recall {:.3} IoU {:.3}  {:.0} s{}",
             r.epoch,
             r.train_loss,
+            r.val.threshold,
             r.val.precision,
             r.val.recall,
             r.val.iou,
@@ -62,7 +64,8 @@ fn print_table(e: &EffectEvaluation) {
         "method", "precision", "recall", "IoU"
     );
     if let Some(m) = &e.model {
-        println!("{}", row("effect-mask head (per view)", m));
+        let name = format!("effect-mask head (per view, cut at {})", m.threshold);
+        println!("{}", row(&name, m));
     }
     println!("{}", row("empty mask", &e.empty));
     println!(
@@ -80,10 +83,14 @@ pub fn eval_effect_cmd(
     dev: candle_core::Device,
 ) -> anyhow::Result<()> {
     let net = match run {
-        Some(r) => Some(load_effect(r, &dev)?.0),
+        Some(r) => {
+            let (net, info) = load_effect(r, &dev)?;
+            let threshold = run_threshold(&net, &info, data, &dev)?;
+            Some((net, threshold))
+        }
         None => None,
     };
-    let e = evaluate_effect(net.as_ref(), data, split, &dev)?;
+    let e = evaluate_effect(net.as_ref().map(|(n, t)| (n, *t)), data, split, &dev)?;
     if json {
         println!("{}", serde_json::to_string_pretty(&e)?);
     } else {

@@ -20,6 +20,12 @@ use farm_schemas::Block;
 /// effect pixels does not swamp the rest. Chosen, not tuned.
 pub const MAX_POSITIVE_WEIGHT: f64 = 20.0;
 
+/// The thresholds a run's masks are cut at, the one with the best validation IoU kept. Why
+/// not 0.5: the weighting above moves the network's 0.5 to a true chance of about 1/21
+/// (measured on the Jenga 500 set: at 0.5 it marks every moving pixel and as many that do not,
+/// docs/results.md), so the cut is chosen on the validation split, as the model is.
+pub const THRESHOLDS: [f32; 8] = [0.5, 0.6, 0.7, 0.8, 0.9, 0.95, 0.98, 0.99];
+
 /// The network: a 2×2 space-to-depth, a three-level encoder (3×3 convolutions with batch
 /// normalisation, 2×2 max pooling between levels), a decoder that upsamples and concatenates
 /// the encoder's level of the same size (a small U-Net), and a 2×2 depth-to-space back to the
@@ -200,9 +206,14 @@ pub struct PixelCounts {
 impl PixelCounts {
     /// Adds one mask pair (`pred` thresholded at 0.5, `truth` in {0, 1}).
     pub fn add(&mut self, pred: &[f32], truth: &[f32]) {
+        self.add_at(pred, truth, 0.5);
+    }
+
+    /// Adds one mask pair, `pred` marked where it is at least `threshold`.
+    pub fn add_at(&mut self, pred: &[f32], truth: &[f32], threshold: f32) {
         debug_assert_eq!(pred.len(), truth.len());
         for (&p, &t) in pred.iter().zip(truth) {
-            match (p >= 0.5, t >= 0.5) {
+            match (p >= threshold, t >= 0.5) {
                 (true, true) => self.tp += 1,
                 (true, false) => self.fp += 1,
                 (false, true) => self.fn_ += 1,
@@ -344,6 +355,10 @@ mod tests {
         let mut e = PixelCounts::default();
         e.add(&[0.0; 3], &[1.0, 0.0, 1.0]);
         assert_eq!((e.precision(), e.recall(), e.iou()), (0.0, 0.0, 0.0));
+        // A higher cut drops the unsure pixel, right or wrong.
+        let mut h = PixelCounts::default();
+        h.add_at(&[0.99, 0.7, 0.7, 0.1], &[1.0, 1.0, 0.0, 0.0], 0.9);
+        assert_eq!((h.tp, h.fp, h.fn_, h.tn), (1, 0, 1, 2));
     }
 
     #[test]

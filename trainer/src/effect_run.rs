@@ -11,7 +11,7 @@ use candle_core::{DType, Device};
 use candle_nn::{AdamW, Optimizer, ParamsAdamW, VarBuilder, VarMap};
 use serde::{Deserialize, Serialize};
 
-use crate::effect::{above_masks, fresh, view_batch, EffectNet, PixelCounts};
+use crate::effect::{above_masks, fresh, view_batch, EffectNet, PixelCounts, THRESHOLDS};
 use crate::error::{Result, TrainerError};
 use crate::loader::Loader;
 use crate::plot::{plot_curves, Series};
@@ -53,15 +53,29 @@ pub struct EffectScores {
     pub iou: f64,
     /// The counts behind them.
     pub pixels: PixelCounts,
+    /// The threshold a predicted mask was cut at (0.5 for the baselines' 0/1 masks).
+    #[serde(default = "half")]
+    pub threshold: f32,
+}
+
+fn half() -> f32 {
+    0.5
 }
 
 impl From<PixelCounts> for EffectScores {
     fn from(c: PixelCounts) -> Self {
+        EffectScores::at(c, 0.5)
+    }
+}
+
+impl EffectScores {
+    fn at(c: PixelCounts, threshold: f32) -> Self {
         EffectScores {
             precision: c.precision(),
             recall: c.recall(),
             iou: c.iou(),
             pixels: c,
+            threshold,
         }
     }
 }
@@ -96,6 +110,10 @@ pub struct EffectRunInfo {
     pub best_val: Option<EffectScores>,
     /// Seconds of training.
     pub train_seconds: f64,
+    /// Whether `best_val.threshold` was chosen on the validation split (runs from before
+    /// that read false: their figures are at 0.5).
+    #[serde(default)]
+    pub threshold_chosen: bool,
 }
 
 /// Trains the head; `on_epoch` sees each epoch's row (the CLI prints it).
@@ -131,6 +149,7 @@ pub fn train_effect(
         best_epoch: 0,
         best_val: None,
         train_seconds: 0.0,
+        threshold_chosen: true,
     };
     let mut rows: Vec<EffectEpoch> = Vec::new();
     for epoch in 1..=cfg.epochs {
@@ -158,7 +177,7 @@ pub fn train_effect(
         }
         info.train_seconds += start.elapsed().as_secs_f64();
         net.store_stats(&vars)?;
-        let val = score(&val_split, |views| predict(&net, views, device))?;
+        let val = best_cut(&val_split, &net, device)?;
         let row = EffectEpoch {
             epoch,
             train_loss: loss_sum / steps.max(1) as f64,
@@ -211,17 +230,33 @@ fn predict(net: &EffectNet, s: &Sample, device: &Device) -> Result<Vec<f32>> {
     Ok(p.flatten_all()?.to_vec1::<f32>()?)
 }
 
-/// Scores `masks` (one `[V, H, W]` prediction per sample) against every sample of a split.
-fn score(
-    split: &Loader,
-    mut masks: impl FnMut(&Sample) -> Result<Vec<f32>>,
-) -> Result<EffectScores> {
-    let mut counts = PixelCounts::default();
+/// The head's figures on every sample of a split at each of [`THRESHOLDS`], in one pass.
+fn cuts(split: &Loader, net: &EffectNet, device: &Device) -> Result<Vec<EffectScores>> {
+    let mut counts = [PixelCounts::default(); THRESHOLDS.len()];
     for s in split.epoch(0)? {
         let s = s?;
-        counts.add(&masks(&s)?, &s.effect);
+        let p = predict(net, &s, device)?;
+        for (c, &t) in counts.iter_mut().zip(&THRESHOLDS) {
+            c.add_at(&p, &s.effect, t);
+        }
     }
-    Ok(counts.into())
+    Ok(counts
+        .iter()
+        .zip(THRESHOLDS)
+        .map(|(&c, t)| EffectScores::at(c, t))
+        .collect())
+}
+
+/// The threshold with the best IoU on `split` (the validation split), and its figures.
+fn best_cut(split: &Loader, net: &EffectNet, device: &Device) -> Result<EffectScores> {
+    let all = cuts(split, net, device)?;
+    let mut best = all[0];
+    for s in &all[1..] {
+        if s.iou > best.iou {
+            best = *s;
+        }
+    }
+    Ok(best)
 }
 
 fn save(vars: &VarMap, path: &Path) -> Result<()> {
@@ -237,11 +272,18 @@ fn write_info(path: &Path, info: &EffectRunInfo) -> Result<()> {
 }
 
 fn write_metrics(files: &RunFiles, rows: &[EffectEpoch]) -> Result<()> {
-    let mut csv = String::from("epoch,train_loss,val_precision,val_recall,val_iou,elapsed_s\n");
+    let mut csv =
+        String::from("epoch,train_loss,val_threshold,val_precision,val_recall,val_iou,elapsed_s\n");
     for r in rows {
         csv.push_str(&format!(
-            "{},{:.6},{:.4},{:.4},{:.4},{:.1}\n",
-            r.epoch, r.train_loss, r.val.precision, r.val.recall, r.val.iou, r.elapsed_s
+            "{},{:.6},{},{:.4},{:.4},{:.4},{:.1}\n",
+            r.epoch,
+            r.train_loss,
+            r.val.threshold,
+            r.val.precision,
+            r.val.recall,
+            r.val.iou,
+            r.elapsed_s
         ));
     }
     farm_dataset::atomic::write_via(&files.csv, |tmp| std::fs::write(tmp, &csv))
@@ -271,6 +313,20 @@ pub fn is_effect_run(run: &Path) -> bool {
         .ok()
         .and_then(|b| serde_json::from_slice::<serde_json::Value>(&b).ok())
         .is_some_and(|v| v.get("kind").and_then(|k| k.as_str()) == Some(KIND))
+}
+
+/// The threshold a run's masks are cut at: its best epoch's, or, for a run from before
+/// thresholds were chosen (its figures at 0.5), the best on `data`'s validation split now.
+pub fn run_threshold(
+    net: &EffectNet,
+    info: &EffectRunInfo,
+    data: &Location,
+    device: &Device,
+) -> Result<f32> {
+    match info.best_val {
+        Some(v) if v.threshold != 0.5 || info.threshold_chosen => Ok(v.threshold),
+        _ => Ok(best_cut(&open_split(data, "val", 0, 64)?, net, device)?.threshold),
+    }
 }
 
 /// Loads an effect-mask run's best model.
@@ -311,7 +367,7 @@ pub struct EffectEvaluation {
 
 /// Scores the head (if any) and both baselines on `split` in one pass.
 pub fn evaluate_effect(
-    net: Option<&EffectNet>,
+    net: Option<(&EffectNet, f32)>,
     data: &Location,
     split: &str,
     device: &Device,
@@ -326,8 +382,8 @@ pub fn evaluate_effect(
     for s in loader.epoch(0)? {
         let s = s?;
         scenarios += 1;
-        if let Some(net) = net {
-            model.add(&predict(net, &s, device)?, &s.effect);
+        if let Some((net, threshold)) = net {
+            model.add_at(&predict(net, &s, device)?, &s.effect, threshold);
         }
         empty.add(&vec![0.0; s.effect.len()], &s.effect);
         above.add(&above_masks(&s), &s.effect);
@@ -341,7 +397,7 @@ pub fn evaluate_effect(
     Ok(EffectEvaluation {
         split: split.into(),
         scenarios,
-        model: net.map(|_| model.into()),
+        model: net.map(|(_, t)| EffectScores::at(model, t)),
         empty: empty.into(),
         above: above.into(),
     })
