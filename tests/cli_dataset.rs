@@ -217,6 +217,12 @@ fn a_generated_dataset_is_complete_disjoint_and_verifiable() {
             assert!((0.0..=1.0).contains(&v), "{method} {figure}: {with_model}");
         }
     }
+    // The head's masks are cut where validation liked them best, and eval keeps that cut.
+    let row: Vec<&str> = csv.lines().nth(1).unwrap().split(',').collect();
+    let cut: f64 = row[2].parse().unwrap();
+    assert!((0.5..=0.99 + 1e-6).contains(&cut), "{csv}");
+    let eval_cut = with_model["model"]["threshold"].as_f64().unwrap();
+    assert!((eval_cut - cut).abs() < 1e-6, "{csv}\n{with_model}");
     let pixels = &with_model["empty"]["pixels"];
     assert_eq!(pixels["tp"], 0, "{with_model}");
     assert_eq!(pixels["fp"], 0, "{with_model}");
