@@ -455,6 +455,29 @@ mod tests {
     }
 
     #[test]
+    fn every_example_job_file_parses_and_the_degraded_copy_differs_only_in_its_images() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples");
+        let mut seen = 0;
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let path = entry.unwrap().path();
+            if path.extension().is_some_and(|e| e == "toml") {
+                JobSpec::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+                seen += 1;
+            }
+        }
+        assert!(seen >= 3, "{seen} job files in {}", dir.display());
+        // Same scenes and labels, so the same splits: only the render noise may differ.
+        let clean = JobSpec::read(&dir.join("clutter-4000.toml")).unwrap();
+        let mut degraded = JobSpec::read(&dir.join("clutter-4000-degraded.toml")).unwrap();
+        assert!(degraded.render.camera_jitter_m > 0.0 && degraded.render.depth_noise_m > 0.0);
+        assert_ne!(degraded.out, clean.out);
+        degraded.render.camera_jitter_m = clean.render.camera_jitter_m;
+        degraded.render.depth_noise_m = clean.render.depth_noise_m;
+        degraded.out = clean.out.clone();
+        assert_eq!(degraded, clean);
+    }
+
+    #[test]
     fn presets_and_overrides_parse() {
         let s = JobSpec::parse(
             "job.toml",
