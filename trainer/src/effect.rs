@@ -9,7 +9,7 @@ use candle_nn::{batch_norm, conv2d, BatchNorm, BatchNormConfig, ModuleT, VarBuil
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Result, TrainerError};
-use crate::model::{init_vars, scale_view, Im2col};
+use crate::model::{init_vars, scale_view, store_norm_stats, Im2col};
 use crate::tensor::{Sample, CHANNELS};
 use farm_schemas::Block;
 
@@ -122,23 +122,12 @@ impl EffectNet {
     /// Copies batch normalisation's running statistics into `vars` (see
     /// [`crate::model::Mvcnn::store_stats`]).
     pub fn store_stats(&self, vars: &VarMap) -> Result<()> {
-        let data = vars
-            .data()
-            .lock()
-            .map_err(|_| TrainerError::config("model", "weights lock poisoned"))?;
-        for (_, bn) in &self.convs {
-            if let Some((bn, name)) = bn {
-                for (suffix, t) in [
-                    ("running_mean", bn.running_mean()),
-                    ("running_var", bn.running_var()),
-                ] {
-                    if let Some(v) = data.get(&format!("{name}.{suffix}")) {
-                        v.set(&t.copy()?)?;
-                    }
-                }
-            }
-        }
-        Ok(())
+        store_norm_stats(
+            vars,
+            self.convs
+                .iter()
+                .filter_map(|(_, bn)| bn.as_ref().map(|(bn, name)| (bn, name.as_str()))),
+        )
     }
 }
 

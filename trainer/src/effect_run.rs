@@ -8,14 +8,14 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use candle_core::{DType, Device};
-use candle_nn::{AdamW, Optimizer, ParamsAdamW, VarBuilder, VarMap};
+use candle_nn::{AdamW, Optimizer, VarBuilder, VarMap};
 use serde::{Deserialize, Serialize};
 
 use crate::effect::{above_masks, fresh, view_batch, EffectNet, PixelCounts, THRESHOLDS};
 use crate::error::{Result, TrainerError};
 use crate::loader::Loader;
 use crate::plot::{plot_curves, Series};
-use crate::run::open_split;
+use crate::run::{adam, open_split, save_vars as save};
 use crate::run_dir::RunFiles;
 use crate::tensor::Sample;
 use farm_dataset::Location;
@@ -133,14 +133,7 @@ pub fn train_effect(
     let val_split = open_split(&cfg.data, "val", cfg.seed, 2048)?;
     let (height, width) = first_view_size(&train_split)?;
     let (vars, net) = fresh(height, width, device, cfg.seed)?;
-    let mut opt = AdamW::new(
-        vars.all_vars(),
-        ParamsAdamW {
-            lr: cfg.lr,
-            weight_decay: 0.0,
-            ..ParamsAdamW::default()
-        },
-    )?;
+    let mut opt = adam(&vars, cfg.lr)?;
     let mut info = EffectRunInfo {
         kind: KIND.into(),
         train: cfg.clone(),
@@ -257,11 +250,6 @@ fn best_cut(split: &Loader, net: &EffectNet, device: &Device) -> Result<EffectSc
         }
     }
     Ok(best)
-}
-
-fn save(vars: &VarMap, path: &Path) -> Result<()> {
-    farm_dataset::atomic::write_via(path, |tmp| vars.save(tmp).map_err(std::io::Error::other))
-        .map_err(|e| TrainerError::io(path, e))
 }
 
 fn write_info(path: &Path, info: &EffectRunInfo) -> Result<()> {

@@ -392,24 +392,13 @@ impl Mvcnn {
     /// Copies the running statistics of batch normalisation into `vars`, so a checkpoint
     /// holds them (candle keeps them in variables of the layer's own, outside the map).
     pub fn store_stats(&self, vars: &VarMap) -> Result<()> {
-        let data = vars
-            .data()
-            .lock()
-            .map_err(|_| TrainerError::config("model", "weights lock poisoned"))?;
-        for layer in &self.layers {
-            if let Layer::Norm(bn, name) = layer {
-                for (suffix, t) in [
-                    ("running_mean", bn.running_mean()),
-                    ("running_var", bn.running_var()),
-                ] {
-                    if let Some(v) = data.get(&format!("{name}.{suffix}")) {
-                        // A copy: the two may share storage, and candle refuses a self-set.
-                        v.set(&t.copy()?)?;
-                    }
-                }
-            }
-        }
-        Ok(())
+        store_norm_stats(
+            vars,
+            self.layers.iter().filter_map(|l| match l {
+                Layer::Norm(bn, name) => Some((bn, name.as_str())),
+                _ => None,
+            }),
+        )
     }
 }
 
@@ -522,6 +511,30 @@ pub(crate) fn init_vars(vars: &VarMap, device: &Device, seed: u64) -> Result<()>
             vec![0f32; n]
         };
         var.set(&Tensor::from_vec(values, dims, device)?)?;
+    }
+    Ok(())
+}
+
+/// Copies each named batch normalisation's running mean and variance into `vars` (the MVCNN's
+/// and the effect-mask head's checkpoints both need them).
+pub(crate) fn store_norm_stats<'a>(
+    vars: &VarMap,
+    norms: impl IntoIterator<Item = (&'a candle_nn::BatchNorm, &'a str)>,
+) -> Result<()> {
+    let data = vars
+        .data()
+        .lock()
+        .map_err(|_| TrainerError::config("model", "weights lock poisoned"))?;
+    for (bn, name) in norms {
+        for (suffix, t) in [
+            ("running_mean", bn.running_mean()),
+            ("running_var", bn.running_var()),
+        ] {
+            if let Some(v) = data.get(&format!("{name}.{suffix}")) {
+                // A copy: the two may share storage, and candle refuses a self-set.
+                v.set(&t.copy()?)?;
+            }
+        }
     }
     Ok(())
 }

@@ -3,7 +3,9 @@
 //! records ([`RunInfo`]), one row of `metrics.csv` ([`EpochRow`]), the model-selection figure
 //! and how a run opens a split of its dataset.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+
+use candle_nn::{AdamW, Optimizer, ParamsAdamW, VarMap};
 
 use farm_dataset::Location;
 use serde::{Deserialize, Serialize};
@@ -180,6 +182,25 @@ pub fn open_split(data: &Location, split: &str, seed: u64, buffer: u64) -> Resul
             ..LoaderConfig::default()
         },
     )
+}
+
+/// Adam as in the thesis (no decoupled weight decay) over every variable of `vars`; both the
+/// MVCNN and the effect-mask head train with it.
+pub(crate) fn adam(vars: &VarMap, lr: f64) -> Result<AdamW> {
+    Ok(AdamW::new(
+        vars.all_vars(),
+        ParamsAdamW {
+            lr,
+            weight_decay: 0.0,
+            ..ParamsAdamW::default()
+        },
+    )?)
+}
+
+/// Writes a checkpoint atomically: a crash leaves the previous one whole.
+pub(crate) fn save_vars(vars: &VarMap, path: &Path) -> Result<()> {
+    farm_dataset::atomic::write_via(path, |tmp| vars.save(tmp).map_err(std::io::Error::other))
+        .map_err(|e| TrainerError::io(path, e))
 }
 
 #[cfg(test)]

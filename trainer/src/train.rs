@@ -8,18 +8,17 @@
 //! `metrics.csv`, model selection, opening a split) is [`crate::run`]'s, its files
 //! [`crate::run_dir`]'s.
 
-use std::path::Path;
 use std::time::Instant;
 
 use candle_core::Device;
-use candle_nn::{AdamW, Optimizer, ParamsAdamW, VarMap};
+use candle_nn::{AdamW, Optimizer};
 
 use crate::batch::{borderline, multi_view_rows, predict_rows, single_view_rows, stack, target};
 use crate::error::{Result, TrainerError};
 use crate::loader::Loader;
 use crate::metrics::{report, Report};
 use crate::model::{fresh, ModelConfig, Mvcnn, Task};
-use crate::run::{open_split, selection_score};
+use crate::run::{adam, open_split, save_vars as save, selection_score};
 use crate::run_dir::RunFiles;
 use crate::tensor::Sample;
 
@@ -70,15 +69,7 @@ pub fn train(cfg: &TrainConfig, device: &Device, progress: &mut dyn Progress) ->
     };
     let (vars, model) = fresh(model_cfg.clone(), device, cfg.seed)?;
     model.seed_dropout(cfg.seed);
-    let mut opt = AdamW::new(
-        vars.all_vars(),
-        ParamsAdamW {
-            lr: cfg.lr,
-            // Adam as in the thesis: no decoupled weight decay.
-            weight_decay: 0.0,
-            ..ParamsAdamW::default()
-        },
-    )?;
+    let mut opt = adam(&vars, cfg.lr)?;
     let mut info = RunInfo {
         train: cfg.clone(),
         model: model_cfg,
@@ -241,9 +232,4 @@ fn validate(
     }
     flush(&mut chunk)?;
     Ok((report(&truth, &pred), loss_sum / n.max(1) as f64))
-}
-
-fn save(vars: &VarMap, path: &Path) -> Result<()> {
-    farm_dataset::atomic::write_via(path, |tmp| vars.save(tmp).map_err(std::io::Error::other))
-        .map_err(|e| TrainerError::io(path, e))
 }
