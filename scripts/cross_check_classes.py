@@ -22,7 +22,14 @@ def band(v, thr):
     return thr / RATIO <= v <= thr * RATIO
 
 
-def count(totals, kind, label, clear, agree):
+def robust(safe, skewed):
+    """Whether the friction-skew check (when it ran) keeps the verdict."""
+    return skewed is None or all((m <= EXT) == safe for m in skewed)
+
+
+def count(totals, kind, label, clear, agree, robust_both=True):
+    totals[(kind, label, "robust")] += clear and robust_both
+    totals[(kind, label, "robust_agreed")] += clear and robust_both and agree
     totals[(kind, label, "compared")] += 1
     totals[(kind, label, "agreed")] += agree
     totals[(kind, label, "clear")] += clear
@@ -68,9 +75,14 @@ def main():
                 continue
             clear = not band(o["max_displacement_m"], EXT) and not band(x["max_displacement_m"], EXT)
             agree = x["agrees"]
-            count(totals, kind, "directions", clear, agree)
+            both = robust(o["safe"], o.get("skewed_displacement_m")) and robust(
+                x["safe"], x.get("skewed_displacement_m"))
+            count(totals, kind, "directions", clear, agree, both)
+            if clear and not both:
+                totals[(kind, "directions", "skew_flipped")] += 1
             if clear and not agree:
                 who = "ours safe" if o["safe"] else "referee safe"
+                who += "" if both else " (skew flips)"
                 classes[(kind, "directions", f'{x["direction"]} {x["friction"]} {who}')].append(
                     (r["scene"], r["target"], o["max_displacement_m"], x["max_displacement_m"]))
     for kind in sorted({t[0] for t in totals}):
@@ -80,6 +92,10 @@ def main():
                 continue
             cl = totals[(kind, label, "clear")]
             extra = f"  not comparable {totals[(kind, label, 'restless')]}" if label == "directions" else ""
+            if totals[(kind, label, "skew_flipped")]:
+                r = totals[(kind, label, "robust")]
+                extra += (f"  skew-robust in both {r:5}  agree {100 * totals[(kind, label, 'robust_agreed')] / max(r, 1):5.1f} %"
+                          f"  (flipped {totals[(kind, label, 'skew_flipped')]})")
             print(f"{kind:8} {label:10} compared {n:5}  agree {100 * totals[(kind, label, 'agreed')] / n:5.1f} %"
                   f"  outside band {cl:5}  agree {100 * totals[(kind, label, 'clear_agreed')] / max(cl, 1):5.1f} %{extra}")
     for kind in sorted({k for k, _ in scenes}):

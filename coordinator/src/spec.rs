@@ -100,6 +100,9 @@ struct LabelsSection {
     /// Cross-check the first N scenes of each (type, param) in MuJoCo physics.
     #[serde(default)]
     cross_check: Option<u32>,
+    /// The friction-skew check's relative skew (0 = off, docs/physics.md).
+    #[serde(default)]
+    friction_skew: Option<f64>,
 }
 
 /// The file as written.
@@ -232,6 +235,9 @@ impl JobSpec {
             }
             if let Some(n) = labels.cross_check {
                 generation.label.cross_check_scenes_per_param = n;
+            }
+            if let Some(d) = labels.friction_skew {
+                generation.label.friction_skew = d;
             }
         }
         generation
@@ -495,12 +501,13 @@ mod tests {
     fn the_labels_section_names_the_extraction_model_and_the_cross_check() {
         let s = JobSpec::parse(
             "job.toml",
-            "out = \"/tmp/x\"\npreset = \"smoke\"\n[labels]\nextraction = \"pull\"\ncross_check = 3\n",
+            "out = \"/tmp/x\"\npreset = \"smoke\"\n[labels]\nextraction = \"pull\"\ncross_check = 3\nfriction_skew = 0.05\n",
         )
         .unwrap();
         let l = &s.generation.label;
         assert_eq!(l.extraction, farm_plan::config::ExtractionModel::Pull);
         assert_eq!(l.cross_check_scenes_per_param, 3);
+        assert_eq!(l.friction_skew, 0.05);
         // Stored and rebuilt through the full TOML, as the coordinator's state store does.
         let again = JobSpec::parse("again", &s.to_toml().unwrap()).unwrap();
         assert_eq!(again, s);
@@ -595,6 +602,10 @@ mod tests {
             (
                 "out = \"x\"\n[labels]\ncross_check = 999999999\n",
                 "cross_check_scenes_per_param",
+            ),
+            (
+                "out = \"x\"\n[labels]\nfriction_skew = 0.7\n",
+                "label.friction_skew",
             ),
         ];
         for (text, field) in cases {

@@ -151,6 +151,20 @@ pub struct LabelConfig {
     /// Cross-check every scenario of the first N scenes of each (type, param) in MuJoCo
     /// physics (job spec `[labels] cross_check`, `farm label --cross-check N`); 0 = off.
     pub cross_check_scenes_per_param: u32,
+    /// The friction-skew check (job spec `[labels] friction_skew`, `farm label --friction-skew
+    /// D`; 0 = off): every extraction is run twice more, once with the target's contacts at
+    /// µ(1 + D) and every other contact at µ(1 − D), once the other way round, and a label whose
+    /// verdict changes is borderline. Why: when the target is driven, whether a block resting on
+    /// it comes along is decided by how that block's weight splits between the target and its
+    /// other supports; with one µ everywhere the split is statically indeterminate, and the two
+    /// engines settle it differently (docs/physics.md, disagreement classes 2 and 3). A label
+    /// that a few per cent of friction skew flips is one neither engine can vouch for.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub friction_skew: f64,
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
 }
 
 impl Default for LabelConfig {
@@ -167,6 +181,7 @@ impl Default for LabelConfig {
             extraction: ExtractionModel::default(),
             borderline_ratio: 2.0,
             cross_check_scenes_per_param: 0,
+            friction_skew: 0.0,
         }
     }
 }
@@ -191,6 +206,16 @@ impl LabelConfig {
     pub fn is_borderline(&self, value: f64, threshold: f64) -> bool {
         let r = self.borderline_ratio;
         value >= threshold / r && value <= threshold * r
+    }
+
+    /// The (target, rest) friction pairs of the friction-skew check at `mu`: target high, then
+    /// target low; empty when the check is off.
+    pub fn skewed_frictions(&self, mu: f64) -> Vec<(f64, f64)> {
+        let d = self.friction_skew;
+        if d == 0.0 {
+            return Vec::new();
+        }
+        vec![(mu * (1.0 + d), mu * (1.0 - d)), (mu * (1.0 - d), mu * (1.0 + d))]
     }
 
     /// Time to cover the extraction distance from rest at the configured acceleration (s).
@@ -229,6 +254,15 @@ impl LabelConfig {
                 format!(
                     "expected at most 100000 scenes per param, got {}",
                     self.cross_check_scenes_per_param
+                ),
+            ));
+        }
+        if !(self.friction_skew.is_finite() && (0.0..0.5).contains(&self.friction_skew)) {
+            return Err(PlanError::config(
+                "label.friction_skew",
+                format!(
+                    "expected a relative skew in [0, 0.5), got {}",
+                    self.friction_skew
                 ),
             ));
         }

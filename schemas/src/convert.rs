@@ -206,6 +206,7 @@ pub fn scenario_from_pb(source: &str, m: &pb::Scenario) -> Result<(ScenarioLabel
                 max_displacement_m: o.max_displacement_m,
                 effect: o.effect.clone(),
                 borderline: o.borderline,
+                skewed_displacement_m: None,
             });
         }
         directions.push(DirectionLabel {
@@ -266,6 +267,7 @@ pub fn scenario_from_pb(source: &str, m: &pb::Scenario) -> Result<(ScenarioLabel
                         safe: o.safe,
                         max_displacement_m: o.max_displacement_m,
                         agrees: o.agrees,
+                        skewed_displacement_m: None,
                     });
                 }
                 Some(CrossCheck {
@@ -347,6 +349,7 @@ mod tests {
                                 max_displacement_m: 0.01,
                                 effect: vec![1],
                                 borderline: friction == Friction::Medium,
+                                skewed_displacement_m: None,
                             })
                             .collect(),
                         continuous: 1.0 / 3.0,
@@ -365,6 +368,7 @@ mod tests {
                     safe: false,
                     max_displacement_m: 0.02,
                     agrees: true,
+                    skewed_displacement_m: None,
                 }],
             }),
         };

@@ -167,6 +167,22 @@ pub struct CrossCheckOutcome {
     pub max_displacement_m: f64,
     /// Whether it agrees with the record's label.
     pub agrees: bool,
+    /// The referee's displacements under the friction-skew check (m; target's friction high,
+    /// then low: `LabelConfig::friction_skew`), when it ran. Not carried in shards.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub skewed_displacement_m: Option<[f64; 2]>,
+}
+
+impl CrossCheckOutcome {
+    /// Whether the referee's verdict survives the friction-skew check (true when it did not run).
+    pub fn skew_robust(&self, threshold_m: f64) -> bool {
+        skew_robust(self.safe, self.skewed_displacement_m, threshold_m)
+    }
+}
+
+/// Whether every skewed run gives `safe`'s verdict at `threshold_m`.
+fn skew_robust(safe: bool, skewed: Option<[f64; 2]>, threshold_m: f64) -> bool {
+    skewed.is_none_or(|d| d.iter().all(|&m| (m <= threshold_m) == safe))
 }
 
 /// Skill-agnostic label: what happens when the target is deleted (thesis §4.1.2).
@@ -199,10 +215,22 @@ pub struct ExtractionOutcome {
     pub max_displacement_m: f64,
     /// Indices of the blocks disturbed by the extraction.
     pub effect: Vec<u32>,
-    /// The displacement lies within the borderline band of the threshold, or the referee
-    /// engine disagrees.
+    /// The displacement lies within the borderline band of the threshold, the referee engine
+    /// disagrees, or the friction-skew check flips the verdict.
     #[serde(default)]
     pub borderline: bool,
+    /// Displacements under the friction-skew check (m; target's friction high, then low:
+    /// `LabelConfig::friction_skew`), when it ran. Not carried in shards (their `borderline`
+    /// is).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub skewed_displacement_m: Option<[f64; 2]>,
+}
+
+impl ExtractionOutcome {
+    /// Whether the verdict survives the friction-skew check (true when it did not run).
+    pub fn skew_robust(&self, threshold_m: f64) -> bool {
+        skew_robust(self.safe, self.skewed_displacement_m, threshold_m)
+    }
 }
 
 /// Skill-specific labels for one direction.

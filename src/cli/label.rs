@@ -67,6 +67,11 @@ pub struct LabelArgs {
     /// physics; prints the agreement and marks disagreeing labels borderline.
     #[arg(long, value_name = "N")]
     cross_check: Option<u32>,
+    /// Run every extraction twice more with the target's friction skewed by ±D against the
+    /// rest's ∓D (in both engines when cross-checking), and mark a label whose verdict changes
+    /// borderline (docs/physics.md "Friction-skew check"); e.g. 0.05.
+    #[arg(long, value_name = "D")]
+    friction_skew: Option<f64>,
     /// Turn Rapier's contact recycling back on, as generator versions ≤ 2 labelled (contact
     /// points up to 50 mm stale; docs/physics.md "Contact recycling"): to compare with or
     /// reproduce labels made before it was turned off.
@@ -153,6 +158,9 @@ pub fn run(args: LabelArgs) -> anyhow::Result<()> {
     }
     if let Some(n) = args.cross_check {
         spec.label.cross_check_scenes_per_param = n;
+    }
+    if let Some(d) = args.friction_skew {
+        spec.label.friction_skew = d;
     }
     if args.contact_recycling {
         spec.physics.contact_recycling = true;

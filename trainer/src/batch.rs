@@ -157,6 +157,7 @@ mod tests {
                         max_displacement_m: 0.0,
                         effect: vec![],
                         borderline: direction == Direction::Fw && Some(friction) == borderline_at,
+                        skewed_displacement_m: None,
                     })
                     .collect(),
                 continuous: 1.0,

@@ -7,7 +7,9 @@ use farm_schemas::{
 };
 
 use crate::config::{LabelConfig, PhysicsConfig, SkillMode};
-use crate::physics::{delete_and_measure, extract_and_measure, settle, SettleOutcome, SimWorld};
+use crate::physics::{
+    delete_and_measure, extract_and_measure, extract_skewed, settle, SettleOutcome, SimWorld,
+};
 use crate::scenes;
 use crate::spec::{GenSpec, SceneSource};
 
@@ -116,13 +118,24 @@ pub fn skill_labels(
         for friction in Friction::ALL {
             let mu = label.mu(friction);
             let m = extract_and_measure(settled, target, direction, mu, physics, label)?;
-            outcomes.push(ExtractionOutcome {
+            let mut skewed = Vec::with_capacity(2);
+            for pair in label.skewed_frictions(mu) {
+                let s = extract_skewed(settled, target, direction, pair, physics, label)?;
+                skewed.push(s.max_displacement_m);
+            }
+            let outcome = ExtractionOutcome {
                 friction,
                 mu,
                 safe: m.effect.is_empty(),
                 max_displacement_m: m.max_displacement_m,
                 borderline: label.is_borderline(m.max_displacement_m, label.extraction_threshold_m),
                 effect: m.effect,
+                skewed_displacement_m: <[f64; 2]>::try_from(skewed).ok(),
+            };
+            let robust = outcome.skew_robust(label.extraction_threshold_m);
+            outcomes.push(ExtractionOutcome {
+                borderline: outcome.borderline || !robust,
+                ..outcome
             });
         }
         let continuous = outcomes.iter().filter(|o| o.safe).count() as f64 / outcomes.len() as f64;

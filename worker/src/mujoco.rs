@@ -271,6 +271,15 @@ impl Model {
         f[3 * geom] = mu;
     }
 
+    /// Sets the contact priority of `geom`: of two geoms in contact, the one with the higher
+    /// priority gives the contact its friction (equal priorities take the larger friction).
+    pub(crate) fn set_geom_priority(&mut self, geom: usize, priority: i32) {
+        let n = self.ngeom();
+        // SAFETY: `geom_priority` holds one int per geom, exclusive through `&mut self`.
+        let p = unsafe { array_mut(self.m_mut().geom_priority, n, 1) };
+        p[geom] = priority;
+    }
+
     /// Sets the collision filter bits of `geom` (0 and 0 take it out of collisions).
     pub(crate) fn set_geom_contact_filter(&mut self, geom: usize, contype: i32, conaffinity: i32) {
         let n = self.ngeom();
@@ -289,6 +298,15 @@ impl Model {
         // not written while `self` is borrowed.
         let contacts = unsafe { array(self.d().contact, n, 1) };
         contacts.iter().map(|ct| ct.geom)
+    }
+
+    /// The two geoms and the sliding friction of every contact after the last step or forward.
+    #[cfg(test)]
+    pub(crate) fn contact_frictions(&self) -> Vec<([i32; 2], f64)> {
+        let n = usize::try_from(self.d().ncon).unwrap_or(0);
+        // SAFETY: as in `contact_geoms`.
+        let contacts = unsafe { array(self.d().contact, n, 1) };
+        contacts.iter().map(|ct| (ct.geom, ct.friction[0])).collect()
     }
 
     /// `mj_resetData`: time 0, the model's default state, no applied forces or warm start.

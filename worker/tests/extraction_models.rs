@@ -7,9 +7,11 @@ mod common;
 
 use common::{block_index, stack, tower};
 use farm_schemas::{Direction, ExtractionModel, Scene};
-use farm_worker::physics::{extract_and_measure, extract_to_end, settle, SimWorld};
+use farm_worker::physics::{
+    extract_and_measure, extract_skewed, extract_to_end, settle, SimWorld,
+};
 use farm_worker::referee::Referee;
-use farm_worker::{LabelConfig, PhysicsConfig};
+use farm_worker::{label_scene, LabelConfig, PhysicsConfig, SceneOutcome, SkillMode};
 
 /// Largest displacement of another block (m) per friction, in (Rapier, MuJoCo).
 fn measure(s: &Scene, target: usize, d: Direction, model: ExtractionModel) -> Vec<(f64, f64, f64)> {
@@ -240,4 +242,57 @@ fn the_referee_judges_extractions_only_at_frictions_where_the_untouched_scene_re
     );
     let mut full = Referee::new(&tower(&[0b111; 8]), &p).expect("settles");
     assert!(l.frictions.iter().all(|&mu| full.quiet_at(mu, &l)));
+}
+
+#[test]
+fn the_friction_skew_check_reruns_every_extraction_and_marks_the_flips_borderline() {
+    let p = PhysicsConfig::default();
+    let l = LabelConfig {
+        extraction: ExtractionModel::Kinematic,
+        skill_mode: SkillMode::All,
+        friction_skew: 0.05,
+        ..LabelConfig::default()
+    };
+    let t = l.extraction_threshold_m;
+    let SceneOutcome::Labelled { scenarios, .. } = label_scene(&stack(3), &p, &l, true) else {
+        panic!("a 3-block stack is not rejected");
+    };
+    let mut outcomes = 0;
+    for s in &scenarios {
+        for d in &s.skill.as_ref().expect("skill labels asked for").directions {
+            for o in &d.outcomes {
+                let skewed = o.skewed_displacement_m.expect("both skewed runs recorded");
+                let flips = skewed.iter().any(|&m| (m <= t) != o.safe);
+                assert_eq!(
+                    o.borderline,
+                    l.is_borderline(o.max_displacement_m, t) || flips,
+                    "target {} {:?} {:?}: {o:?}",
+                    s.target,
+                    d.direction,
+                    o.friction
+                );
+                outcomes += 1;
+            }
+        }
+    }
+    assert_eq!(outcomes, 3 * 5 * 3);
+    // Unskewed, the check's extraction is the labeller's, bit for bit.
+    let mut sim = SimWorld::build(&stack(2), &p);
+    settle(&mut sim, &p);
+    let plain = extract_and_measure(&sim, 0, Direction::Rt, 0.5, &p, &l).expect("no blow-up");
+    let same = extract_skewed(&sim, 0, Direction::Rt, (0.5, 0.5), &p, &l).expect("no blow-up");
+    assert_eq!(plain, same);
+    // With the check off nothing extra is recorded.
+    let off = LabelConfig {
+        friction_skew: 0.0,
+        ..l.clone()
+    };
+    let SceneOutcome::Labelled { scenarios, .. } = label_scene(&stack(2), &p, &off, true) else {
+        panic!("a 2-block stack is not rejected");
+    };
+    assert!(scenarios
+        .iter()
+        .flat_map(|s| &s.skill.as_ref().expect("skill labels").directions)
+        .flat_map(|d| &d.outcomes)
+        .all(|o| o.skewed_displacement_m.is_none()));
 }

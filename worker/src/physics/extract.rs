@@ -68,6 +68,21 @@ pub fn extract_and_measure(
     extract_to_end(settled, target, direction, mu, physics, label).map(|(m, _)| m)
 }
 
+/// [`extract_and_measure`] with the target's contacts at `mu_target` and every other contact
+/// at `mu_rest` (the friction-skew check, `LabelConfig::friction_skew`).
+pub fn extract_skewed(
+    settled: &SimWorld,
+    target: usize,
+    direction: Direction,
+    (mu_target, mu_rest): (f64, f64),
+    physics: &PhysicsConfig,
+    label: &LabelConfig,
+) -> Option<ExtractionMeasure> {
+    let mut sim = settled.fork();
+    sim.set_target_friction(target, mu_target, mu_rest);
+    extract_in(sim, target, direction, physics, label).map(|(m, _)| m)
+}
+
 /// [`extract_and_measure`], also returning the world at the end of the extraction (to show
 /// what moved: `examples/referee_pictures.rs`).
 pub fn extract_to_end(
@@ -78,10 +93,21 @@ pub fn extract_to_end(
     physics: &PhysicsConfig,
     label: &LabelConfig,
 ) -> Option<(ExtractionMeasure, SimWorld)> {
-    debug_assert!(target < settled.len());
-    let model = label.extraction;
     let mut sim = settled.fork();
     sim.set_friction(mu);
+    extract_in(sim, target, direction, physics, label)
+}
+
+/// The extraction itself, on a fork whose frictions are already set.
+fn extract_in(
+    mut sim: SimWorld,
+    target: usize,
+    direction: Direction,
+    physics: &PhysicsConfig,
+    label: &LabelConfig,
+) -> Option<(ExtractionMeasure, SimWorld)> {
+    debug_assert!(target < sim.len());
+    let model = label.extraction;
     let others: Vec<usize> = (0..sim.len())
         .filter(|&i| i != target && sim.has(i))
         .collect();

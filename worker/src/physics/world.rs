@@ -188,6 +188,34 @@ impl SimWorld {
         }
     }
 
+    /// Gives every contact of block `target` friction `mu_target` and every other contact
+    /// `mu_rest` (the friction-skew check, `LabelConfig::friction_skew`). Rapier combines two
+    /// colliders' rules by the higher one (Max > Min > Average), so the target's rule decides
+    /// its pairs and the others' Average leaves theirs at `mu_rest`.
+    pub fn set_target_friction(&mut self, target: usize, mu_target: f64, mu_rest: f64) {
+        self.set_friction(mu_rest);
+        let rule = if mu_target >= mu_rest {
+            CoefficientCombineRule::Max
+        } else {
+            CoefficientCombineRule::Min
+        };
+        let Some(body) = self.bodies.get(target).copied() else {
+            return;
+        };
+        let colliders: Vec<_> = self
+            .world
+            .bodies
+            .get(body)
+            .map(|b| b.colliders().to_vec())
+            .unwrap_or_default();
+        for c in colliders {
+            if let Some(c) = self.world.colliders.get_mut(c) {
+                c.set_friction(mu_target as f32);
+                c.set_friction_combine_rule(rule);
+            }
+        }
+    }
+
     /// The settled poses written back into a copy of the scene's blocks.
     pub fn blocks_at_current_pose(&self, blocks: &[Block]) -> Vec<Block> {
         blocks
@@ -218,4 +246,71 @@ pub fn max_corner_distance(a: &[Vector; 8], b: &[Vector; 8]) -> f64 {
         .zip(b)
         .map(|(p, q)| f64::from(p.distance(*q)))
         .fold(0.0, f64::max)
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+    use farm_schemas::{SceneId, SceneKey, SceneKind, JENGA_BLOCK_SIZE};
+
+    /// Three blocks stacked on the table: block `k` at height k.
+    pub(crate) fn stack3() -> Scene {
+        let h = JENGA_BLOCK_SIZE[2];
+        let blocks = (0..3)
+            .map(|k| {
+                crate::scenes::block(
+                    JENGA_BLOCK_SIZE,
+                    [0.0, 0.0, h * (k as f64 + 0.5)],
+                    [1.0, 0.0, 0.0, 0.0],
+                )
+            })
+            .collect();
+        Scene {
+            id: SceneId(0),
+            key: SceneKey {
+                kind: SceneKind::Tower,
+                param: 3,
+                ordinal: 0,
+            },
+            name: None,
+            blocks,
+        }
+    }
+
+    /// Friction of every touching manifold: (involves the target, coefficient).
+    fn manifold_frictions(sim: &SimWorld, target: usize) -> Vec<(bool, f32)> {
+        let mine = sim.world.bodies[sim.bodies[target]].colliders().to_vec();
+        sim.world
+            .contact_pairs()
+            .flat_map(|p| {
+                let t = mine.contains(&p.collider1) || mine.contains(&p.collider2);
+                p.manifolds()
+                    .iter()
+                    .filter(|m| !m.points.is_empty())
+                    .map(move |m| (t, m.data.friction))
+                    .collect::<Vec<_>>()
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_skewed_target_gives_its_own_contacts_its_friction_whichever_is_larger() {
+        let p = PhysicsConfig::default();
+        for (mu_t, mu_r) in [(0.525, 0.475), (0.475, 0.525)] {
+            let mut sim = SimWorld::build(&stack3(), &p);
+            sim.set_target_friction(1, mu_t, mu_r);
+            for _ in 0..3 {
+                sim.step();
+            }
+            let f = manifold_frictions(&sim, 1);
+            // The middle block touches both others; the bottom one also touches the table
+            // (a box pair may hold more than one manifold).
+            assert!(f.iter().filter(|(t, _)| *t).count() >= 2, "{f:?}");
+            assert!(f.iter().any(|(t, _)| !*t), "{f:?}");
+            for (t, mu) in f {
+                let want = if t { mu_t } else { mu_r };
+                assert!((f64::from(mu) - want).abs() < 1e-6, "{t}: {mu} against {want}");
+            }
+        }
+    }
 }

@@ -102,7 +102,18 @@ impl MjSim {
     pub fn set_friction(&mut self, mu: f64) {
         for g in 0..=self.blocks {
             self.model.set_geom_sliding_friction(g, mu);
+            self.model.set_geom_priority(g, 0);
         }
+    }
+
+    /// Gives every contact of block `k` friction `mu_target` and every other contact `mu_rest`
+    /// (the friction-skew check): block `k`'s geom outranks the others, so its friction decides
+    /// its contacts whichever is larger.
+    pub fn set_target_friction(&mut self, k: usize, mu_target: f64, mu_rest: f64) {
+        debug_assert!(k < self.blocks);
+        self.set_friction(mu_rest);
+        self.model.set_geom_sliding_friction(k + 1, mu_target);
+        self.model.set_geom_priority(k + 1, 1);
     }
 
     /// Turns block `k`'s collisions off or on (deletion).
@@ -131,5 +142,35 @@ impl MjSim {
     /// Advances one time step.
     pub fn step(&mut self) {
         self.model.step();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::PhysicsConfig;
+
+    #[test]
+    fn a_skewed_target_gives_its_own_contacts_its_friction_whichever_is_larger() {
+        let scene = crate::physics::world::tests::stack3();
+        let xml = crate::referee::mjcf::build(&scene, &PhysicsConfig::default());
+        for (mu_t, mu_r) in [(0.525, 0.475), (0.475, 0.525)] {
+            let mut sim = MjSim::new(&xml, 3).unwrap();
+            sim.set_target_friction(1, mu_t, mu_r);
+            sim.step();
+            let f = sim.model.contact_frictions();
+            // Block 1 is geom 2: it touches geoms 1 and 3; geom 1 also touches the table.
+            let mine = |g: [i32; 2]| g.contains(&2);
+            assert!(f.iter().any(|(g, _)| mine(*g)), "{f:?}");
+            assert!(f.iter().any(|(g, _)| !mine(*g)), "{f:?}");
+            for (g, mu) in f {
+                let want = if mine(g) { mu_t } else { mu_r };
+                assert!((mu - want).abs() < 1e-9, "{g:?}: {mu} against {want}");
+            }
+            // Back to one friction everywhere.
+            sim.set_friction(0.5);
+            sim.step();
+            assert!(sim.model.contact_frictions().iter().all(|(_, mu)| *mu == 0.5));
+        }
     }
 }

@@ -264,9 +264,26 @@ impl Referee {
         label: &LabelConfig,
         gravity: f64,
     ) -> Option<Measure> {
+        self.extract_skewed(target, direction, (mu, mu), label, gravity)
+    }
+
+    /// [`Referee::extract`] with the target's contacts at `mu_target` and every other contact
+    /// at `mu_rest` (the friction-skew check, `LabelConfig::friction_skew`).
+    pub fn extract_skewed(
+        &mut self,
+        target: usize,
+        direction: Direction,
+        (mu_target, mu_rest): (f64, f64),
+        label: &LabelConfig,
+        gravity: f64,
+    ) -> Option<Measure> {
         let n = self.sim.blocks();
         self.sim.reset(&self.qpos, &self.qvel);
-        self.sim.set_friction(mu);
+        if mu_target == mu_rest {
+            self.sim.set_friction(mu_rest);
+        } else {
+            self.sim.set_target_friction(target, mu_target, mu_rest);
+        }
         let others: Vec<usize> = (0..n).filter(|&k| k != target).collect();
         let start: Vec<_> = others.iter().map(|&k| self.corners(k)).collect();
         let u = direction.unit();
@@ -387,7 +404,7 @@ pub fn cross_check_outcome(
             let engine = engine();
             for s in &mut scenarios {
                 if let Some(c) = check_scenario(&mut referee, s, physics, label, &engine) {
-                    apply(s, c);
+                    apply(s, c, label);
                 }
             }
         }
@@ -428,12 +445,19 @@ pub fn check_scenario(
                 }
                 let m = referee.extract(target, d.direction, o.mu, label, physics.gravity_mps2)?;
                 let safe = m.max_displacement_m <= label.extraction_threshold_m;
+                let mut skewed = Vec::with_capacity(2);
+                for pair in label.skewed_frictions(o.mu) {
+                    let g = physics.gravity_mps2;
+                    let s = referee.extract_skewed(target, d.direction, pair, label, g)?;
+                    skewed.push(s.max_displacement_m);
+                }
                 directions.push(CrossCheckOutcome {
                     direction: d.direction,
                     friction: o.friction,
                     safe,
                     max_displacement_m: m.max_displacement_m,
                     agrees: safe == o.safe,
+                    skewed_displacement_m: <[f64; 2]>::try_from(skewed).ok(),
                 });
             }
         }
@@ -447,18 +471,21 @@ pub fn check_scenario(
     })
 }
 
-/// Records a cross-check in its scenario: a disagreement makes the label borderline.
-pub fn apply(s: &mut ScenarioLabel, c: CrossCheck) {
+/// Records a cross-check in its scenario: a disagreement, or a referee verdict the
+/// friction-skew check flips, makes the label borderline.
+pub fn apply(s: &mut ScenarioLabel, c: CrossCheck, label: &LabelConfig) {
     if !c.agnostic_agrees {
         s.agnostic.borderline = true;
     }
     if let Some(skill) = &mut s.skill {
         for d in &mut skill.directions {
             for o in &mut d.outcomes {
-                if c.directions
-                    .iter()
-                    .any(|r| r.direction == d.direction && r.friction == o.friction && !r.agrees)
-                {
+                let threshold = label.extraction_threshold_m;
+                if c.directions.iter().any(|r| {
+                    r.direction == d.direction
+                        && r.friction == o.friction
+                        && (!r.agrees || !r.skew_robust(threshold))
+                }) {
                     o.borderline = true;
                 }
             }
