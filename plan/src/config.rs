@@ -215,7 +215,10 @@ impl LabelConfig {
         if d == 0.0 {
             return Vec::new();
         }
-        vec![(mu * (1.0 + d), mu * (1.0 - d)), (mu * (1.0 - d), mu * (1.0 + d))]
+        vec![
+            (mu * (1.0 + d), mu * (1.0 - d)),
+            (mu * (1.0 - d), mu * (1.0 + d)),
+        ]
     }
 
     /// Time to cover the extraction distance from rest at the configured acceleration (s).

@@ -306,7 +306,10 @@ impl Model {
         let n = usize::try_from(self.d().ncon).unwrap_or(0);
         // SAFETY: as in `contact_geoms`.
         let contacts = unsafe { array(self.d().contact, n, 1) };
-        contacts.iter().map(|ct| (ct.geom, ct.friction[0])).collect()
+        contacts
+            .iter()
+            .map(|ct| (ct.geom, ct.friction[0]))
+            .collect()
     }
 
     /// `mj_resetData`: time 0, the model's default state, no applied forces or warm start.

@@ -7,9 +7,7 @@ mod common;
 
 use common::{block_index, stack, tower};
 use farm_schemas::{Direction, ExtractionModel, Scene};
-use farm_worker::physics::{
-    extract_and_measure, extract_skewed, extract_to_end, settle, SimWorld,
-};
+use farm_worker::physics::{extract_and_measure, extract_skewed, extract_to_end, settle, SimWorld};
 use farm_worker::referee::Referee;
 use farm_worker::{label_scene, LabelConfig, PhysicsConfig, SceneOutcome, SkillMode};
 

@@ -309,7 +309,10 @@ pub(crate) mod tests {
             assert!(f.iter().any(|(t, _)| !*t), "{f:?}");
             for (t, mu) in f {
                 let want = if t { mu_t } else { mu_r };
-                assert!((f64::from(mu) - want).abs() < 1e-6, "{t}: {mu} against {want}");
+                assert!(
+                    (f64::from(mu) - want).abs() < 1e-6,
+                    "{t}: {mu} against {want}"
+                );
             }
         }
     }

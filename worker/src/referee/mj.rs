@@ -170,7 +170,11 @@ mod tests {
             // Back to one friction everywhere.
             sim.set_friction(0.5);
             sim.step();
-            assert!(sim.model.contact_frictions().iter().all(|(_, mu)| *mu == 0.5));
+            assert!(sim
+                .model
+                .contact_frictions()
+                .iter()
+                .all(|(_, mu)| *mu == 0.5));
         }
     }
 }
