@@ -6,7 +6,10 @@ Usage: scripts/cross_check_classes.py LABELS.jsonl [--examples K]
 Prints, per scene type and label kind, how many labels were compared and agreed (overall and
 outside the borderline band, as `farm label` does), then the disagreements outside the band
 grouped by (direction, friction, which engine says safe), with the scene/target of the first K
-cases of each class, so a case can be re-run or rendered.  Standard library only.
+cases of each class, so a case can be re-run or rendered.  A file labelled with
+`--friction-skew D` also gets the directional agreement over the triples whose verdict neither
+engine's skewed runs flip, and its classes say "(skew flips)" where one did.  Standard library
+only.
 """
 import collections
 import json
