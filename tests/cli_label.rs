@@ -217,12 +217,11 @@ fn out_directories_are_created() {
     assert!(out.is_file() && summary.is_file());
 }
 
-#[test]
-fn cross_checked_labels_carry_the_referee_verdict_and_the_model() {
-    // A 3-block stack and a block standing beside a 2-stack: small scenes, so the MuJoCo
-    // referee runs every deletion and all 15 extractions of each scenario in seconds.
-    let dir = tempfile::tempdir().unwrap();
-    let scenes = dir.path().join("scenes.json");
+/// Writes a 3-block stack and a block standing beside a 2-stack to `dir/scenes.json`: small
+/// scenes, so the MuJoCo referee runs every deletion and all 15 extractions of each scenario in
+/// seconds.
+fn stack_and_pair(dir: &std::path::Path) -> std::path::PathBuf {
+    let scenes = dir.join("scenes.json");
     let b = |x: f64, z: f64| {
         format!(r#"{{"size":[0.075,0.025,0.015],"position":[{x},0,{z}],"quaternion":[1,0,0,0]}}"#)
     };
@@ -239,6 +238,13 @@ fn cross_checked_labels_carry_the_referee_verdict_and_the_model() {
         ),
     )
     .unwrap();
+    scenes
+}
+
+#[test]
+fn cross_checked_labels_carry_the_referee_verdict_and_the_model() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenes = stack_and_pair(dir.path());
     let out = dir.path().join("labels.jsonl");
     let summary = dir.path().join("summary.json");
     let o = farm(&[
@@ -299,6 +305,73 @@ fn cross_checked_labels_carry_the_referee_verdict_and_the_model() {
         serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
     let agreement = &s["kinds"]["explicit"]["cross_check_directions"];
     assert_eq!(agreement["compared"], 6 * 15, "{s}");
+}
+
+#[test]
+fn the_friction_skew_check_runs_in_both_engines_and_narrows_the_clear_labels() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenes = stack_and_pair(dir.path());
+    let out = dir.path().join("labels.jsonl");
+    let summary = dir.path().join("summary.json");
+    let o = farm(&[
+        "label",
+        "--quiet",
+        "--scenes",
+        scenes.to_str().unwrap(),
+        "--skill-specific",
+        "--cross-check",
+        "2",
+        "--friction-skew",
+        "0.05",
+        "--out",
+        out.to_str().unwrap(),
+        "--summary",
+        summary.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let (t, band) = (0.005, |v: f64| (0.0025..=0.01).contains(&v));
+    let flips = |safe: bool, skewed: &serde_json::Value| {
+        let k = skewed.as_array().expect("two skewed magnitudes");
+        assert_eq!(k.len(), 2);
+        k.iter().any(|m| (m.as_f64().unwrap() <= t) != safe)
+    };
+    let mut clear = 0;
+    for line in std::fs::read_to_string(&out).unwrap().lines() {
+        let r: serde_json::Value = serde_json::from_str(line).unwrap();
+        for c in r["cross_check"]["directions"].as_array().unwrap() {
+            let d = r["skill"]["directions"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .find(|d| d["direction"] == c["direction"])
+                .unwrap();
+            let o = d["outcomes"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .find(|o| o["friction"] == c["friction"])
+                .unwrap();
+            let ours_flips = flips(o["safe"].as_bool().unwrap(), &o["skewed_displacement_m"]);
+            let theirs_flips = flips(c["safe"].as_bool().unwrap(), &c["skewed_displacement_m"]);
+            let (mine, theirs) = (
+                o["max_displacement_m"].as_f64().unwrap(),
+                c["max_displacement_m"].as_f64().unwrap(),
+            );
+            if ours_flips || theirs_flips {
+                assert_eq!(o["borderline"], true, "{r}");
+            }
+            clear += u64::from(!band(mine) && !band(theirs) && !ours_flips && !theirs_flips);
+        }
+    }
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
+    let agreement = &s["kinds"]["explicit"]["cross_check_directions"];
+    assert_eq!(agreement["compared"], 6 * 15, "{s}");
+    assert_eq!(agreement["clear"], clear, "{s}");
+    // A skew outside [0, 0.5) is refused, naming the field.
+    let bad = farm(&["label", "--quiet", "--friction-skew", "0.7"]);
+    assert!(!bad.status.success());
+    assert!(stderr(&bad).contains("friction_skew"), "{}", stderr(&bad));
 }
 
 #[test]
