@@ -239,14 +239,39 @@ fn print_rows(split: &str, samples: usize, task: Task, rows: &[(String, &Report)
     }
     head.push_str(&format!(" {:>8} {:>8}", "hamming", "mse"));
     println!("{head}");
-    for (name, r) in rows {
-        // A row scored on fewer scenarios than the table (`--simulation-limit`) says how many.
-        let name = if r.samples == samples {
-            name.clone()
-        } else {
-            format!("{name} [{}]", r.samples)
-        };
-        println!("{}", row(&name, r, directions));
+    // A row scored on fewer scenarios than the table (`--simulation-limit`) says how many.
+    let rows: Vec<(String, &Report)> = rows
+        .iter()
+        .map(|(name, r)| {
+            let name = if r.samples == samples {
+                name.clone()
+            } else {
+                format!("{name} [{}]", r.samples)
+            };
+            (name, *r)
+        })
+        .collect();
+    for (name, r) in &rows {
+        println!("{}", row(name, r, directions));
+    }
+    if task == Task::DirectionsContinuous {
+        // Table 5.5 is laid out in mean squared error per direction.
+        let mut head = format!(
+            "{:<METHOD_COLUMN$} {:>8}",
+            format!("{split} split, mean squared error"),
+            "mean"
+        );
+        for d in ["UP", "FW", "BK", "LF", "RT"] {
+            head.push_str(&format!(" {d:>6}"));
+        }
+        println!("\n{head}");
+        for (name, r) in &rows {
+            let mut s = format!("{name:<METHOD_COLUMN$} {:>8.4}", r.mse);
+            for m in &r.mse_per_output {
+                s.push_str(&format!(" {m:>6.4}"));
+            }
+            println!("{s}");
+        }
     }
 }
 

@@ -84,6 +84,9 @@ pub struct Report {
     pub hamming: f64,
     /// Mean squared error of the predictions in [0, 1] against the labels.
     pub mse: f64,
+    /// Mean squared error per output (Table 5.5 gives it per direction).
+    #[serde(default)]
+    pub mse_per_output: Vec<f64>,
 }
 
 /// Evaluates predictions in [0, 1] against labels in [0, 1] (rows are scenarios).
@@ -103,12 +106,20 @@ pub fn report(truth: &[Vec<f32>], pred: &[Vec<f32>]) -> Report {
     } else {
         f1.iter().sum::<f64>() / f1.len() as f64
     };
+    let one = |rows: &[Vec<f32>], j: usize| -> Vec<Vec<f32>> {
+        rows.iter()
+            .map(|r| r.get(j).copied().into_iter().collect())
+            .collect()
+    };
     Report {
         samples: truth.len(),
         f1,
         mean_f1,
         hamming: hamming_loss(&tb, &pb),
         mse: mse(truth, pred),
+        mse_per_output: (0..outputs)
+            .map(|j| mse(&one(truth, j), &one(pred, j)))
+            .collect(),
     }
 }
 
@@ -130,6 +141,7 @@ pub fn random_assignment(truth: &[Vec<f32>], continuous: bool, rounds: u32, seed
         mean_f1: 0.0,
         hamming: 0.0,
         mse: 0.0,
+        mse_per_output: vec![0.0; truth.first().map_or(0, Vec::len)],
     };
     for _ in 0..rounds {
         let pred: Vec<Vec<f32>> = truth
@@ -154,6 +166,9 @@ pub fn random_assignment(truth: &[Vec<f32>], continuous: bool, rounds: u32, seed
         acc.mean_f1 += r.mean_f1 / f64::from(rounds);
         acc.hamming += r.hamming / f64::from(rounds);
         acc.mse += r.mse / f64::from(rounds);
+        for (x, y) in acc.mse_per_output.iter_mut().zip(&r.mse_per_output) {
+            *x += y / f64::from(rounds);
+        }
     }
     acc
 }
@@ -161,6 +176,16 @@ pub fn random_assignment(truth: &[Vec<f32>], continuous: bool, rounds: u32, seed
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn mse_is_reported_per_output_and_overall() {
+        // Output 0 off by 0.5 on one of two rows, output 1 exact: 0.125 and 0, overall 0.0625.
+        let truth = vec![vec![1.0, 0.0], vec![0.0, 1.0]];
+        let pred = vec![vec![0.5, 0.0], vec![0.0, 1.0]];
+        let r = report(&truth, &pred);
+        assert_eq!(r.mse_per_output, vec![0.125, 0.0]);
+        assert!((r.mse - 0.0625).abs() < 1e-12);
+    }
 
     #[test]
     fn weighted_f1_on_an_imbalanced_example_matches_the_hand_computed_value() {
