@@ -13,6 +13,7 @@
 //! [split]                   # fractions = [0.7, 0.15, 0.15], balance = "none" | "equal"
 //! [shards]                  # scenarios_per_shard = 64, target_mib = 128
 //! [tasks]                   # scenes_per_task = 4, lease_s = 60, max_failures = 3
+//! [labels]                  # extraction = "kinematic", cross_check = N, friction_skew = D
 //! ```
 //!
 //!
