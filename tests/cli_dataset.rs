@@ -223,6 +223,25 @@ fn a_generated_dataset_is_complete_disjoint_and_verifiable() {
     assert!((0.5..=0.99 + 1e-6).contains(&cut), "{csv}");
     let eval_cut = with_model["model"]["threshold"].as_f64().unwrap();
     assert!((eval_cut - cut).abs() < 1e-6, "{csv}\n{with_model}");
+    // The head at every cut: the row at the kept cut is the head's row, and a higher cut marks
+    // no more pixels.
+    let cuts = with_model["model_by_cut"].as_array().unwrap();
+    assert_eq!(cuts.len(), 8, "{with_model}");
+    let kept = cuts
+        .iter()
+        .find(|c| (c["threshold"].as_f64().unwrap() - cut).abs() < 1e-6)
+        .unwrap();
+    assert_eq!(
+        kept["pixels"], with_model["model"]["pixels"],
+        "{with_model}"
+    );
+    let marked = |c: &serde_json::Value| {
+        c["pixels"]["tp"].as_u64().unwrap() + c["pixels"]["fp"].as_u64().unwrap()
+    };
+    assert!(
+        cuts.windows(2).all(|w| marked(&w[1]) <= marked(&w[0])),
+        "{with_model}"
+    );
     let pixels = &with_model["empty"]["pixels"];
     assert_eq!(pixels["tp"], 0, "{with_model}");
     assert_eq!(pixels["fp"], 0, "{with_model}");

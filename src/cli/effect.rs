@@ -72,6 +72,12 @@ fn print_table(e: &EffectEvaluation) {
         "{}",
         row("every block above the target's top face", &e.above)
     );
+    if !e.model_by_cut.is_empty() {
+        println!("\nthe head at every cut (its precision / recall trade-off)");
+        for m in &e.model_by_cut {
+            println!("{}", row(&format!("  cut at {}", m.threshold), m));
+        }
+    }
 }
 
 /// Runs `farm eval` for the effect-mask task: the run's head (if `run`) and both baselines.

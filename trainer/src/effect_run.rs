@@ -347,6 +347,10 @@ pub struct EffectEvaluation {
     pub scenarios: u64,
     /// The head's figures (none when only the baselines were asked for).
     pub model: Option<EffectScores>,
+    /// The head at every cut of [`crate::effect::THRESHOLDS`]: its precision / recall trade-off,
+    /// so it can be read at another operating point (the thesis kept its most precise model).
+    #[serde(default)]
+    pub model_by_cut: Vec<EffectScores>,
     /// The empty mask.
     pub empty: EffectScores,
     /// Every block whose centre is above the target's top face.
@@ -366,12 +370,17 @@ pub fn evaluate_effect(
         PixelCounts::default(),
         PixelCounts::default(),
     );
+    let mut by_cut = [PixelCounts::default(); crate::effect::THRESHOLDS.len()];
     let mut scenarios = 0u64;
     for s in loader.epoch(0)? {
         let s = s?;
         scenarios += 1;
         if let Some((net, threshold)) = net {
-            model.add_at(&predict(net, &s, device)?, &s.effect, threshold);
+            let p = predict(net, &s, device)?;
+            model.add_at(&p, &s.effect, threshold);
+            for (c, &t) in by_cut.iter_mut().zip(&crate::effect::THRESHOLDS) {
+                c.add_at(&p, &s.effect, t);
+            }
         }
         empty.add(&vec![0.0; s.effect.len()], &s.effect);
         above.add(&above_masks(&s), &s.effect);
@@ -386,6 +395,14 @@ pub fn evaluate_effect(
         split: split.into(),
         scenarios,
         model: net.map(|(_, t)| EffectScores::at(model, t)),
+        model_by_cut: match net {
+            Some(_) => by_cut
+                .iter()
+                .zip(&crate::effect::THRESHOLDS)
+                .map(|(&c, &t)| EffectScores::at(c, t))
+                .collect(),
+            None => Vec::new(),
+        },
         empty: empty.into(),
         above: above.into(),
     })
