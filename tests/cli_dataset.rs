@@ -242,6 +242,22 @@ fn a_generated_dataset_is_complete_disjoint_and_verifiable() {
         cuts.windows(2).all(|w| marked(&w[1]) <= marked(&w[0])),
         "{with_model}"
     );
+    // On the unstable scenarios alone the head loses no true pixel (stable ones have none)
+    // and marks no more than on the whole split.
+    let (all, unstable) = (
+        &with_model["model"]["pixels"],
+        &with_model["model_unstable"]["pixels"],
+    );
+    assert_eq!(unstable["tp"], all["tp"], "{with_model}");
+    assert_eq!(unstable["fn_"], all["fn_"], "{with_model}");
+    assert!(
+        unstable["fp"].as_u64() <= all["fp"].as_u64(),
+        "{with_model}"
+    );
+    assert!(
+        with_model["unstable_scenarios"].as_u64().unwrap() > 0,
+        "{with_model}"
+    );
     let pixels = &with_model["empty"]["pixels"];
     assert_eq!(pixels["tp"], 0, "{with_model}");
     assert_eq!(pixels["fp"], 0, "{with_model}");

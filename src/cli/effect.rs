@@ -72,6 +72,18 @@ fn print_table(e: &EffectEvaluation) {
         "{}",
         row("every block above the target's top face", &e.above)
     );
+    println!(
+        "\non the {} unstable scenarios alone (stable ones have no effect pixels)",
+        e.unstable_scenarios
+    );
+    if let Some(m) = &e.model_unstable {
+        let name = format!("effect-mask head (per view, cut at {})", m.threshold);
+        println!("{}", row(&name, m));
+    }
+    println!(
+        "{}",
+        row("every block above the target's top face", &e.above_unstable)
+    );
     if !e.model_by_cut.is_empty() {
         println!("\nthe head at every cut (its precision / recall trade-off)");
         for m in &e.model_by_cut {

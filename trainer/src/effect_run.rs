@@ -355,6 +355,16 @@ pub struct EffectEvaluation {
     pub empty: EffectScores,
     /// Every block whose centre is above the target's top face.
     pub above: EffectScores,
+    /// Scenarios whose deletion is unstable (the only ones with effect pixels to find).
+    #[serde(default)]
+    pub unstable_scenarios: u64,
+    /// The head on the unstable scenarios alone, at its cut: the figures without the stable
+    /// scenarios' views, where every marked pixel is a false positive.
+    #[serde(default)]
+    pub model_unstable: Option<EffectScores>,
+    /// The above-the-target rule on the unstable scenarios alone.
+    #[serde(default)]
+    pub above_unstable: EffectScores,
 }
 
 /// Scores the head (if any) and both baselines on `split` in one pass.
@@ -371,19 +381,29 @@ pub fn evaluate_effect(
         PixelCounts::default(),
     );
     let mut by_cut = [PixelCounts::default(); crate::effect::THRESHOLDS.len()];
-    let mut scenarios = 0u64;
+    let (mut model_u, mut above_u) = (PixelCounts::default(), PixelCounts::default());
+    let (mut scenarios, mut unstable) = (0u64, 0u64);
     for s in loader.epoch(0)? {
         let s = s?;
         scenarios += 1;
+        let moves = !s.label.agnostic.stable;
+        unstable += u64::from(moves);
         if let Some((net, threshold)) = net {
             let p = predict(net, &s, device)?;
             model.add_at(&p, &s.effect, threshold);
+            if moves {
+                model_u.add_at(&p, &s.effect, threshold);
+            }
             for (c, &t) in by_cut.iter_mut().zip(&crate::effect::THRESHOLDS) {
                 c.add_at(&p, &s.effect, t);
             }
         }
         empty.add(&vec![0.0; s.effect.len()], &s.effect);
-        above.add(&above_masks(&s), &s.effect);
+        let a = above_masks(&s);
+        above.add(&a, &s.effect);
+        if moves {
+            above_u.add(&a, &s.effect);
+        }
     }
     if scenarios == 0 {
         return Err(TrainerError::config(
@@ -405,5 +425,8 @@ pub fn evaluate_effect(
         },
         empty: empty.into(),
         above: above.into(),
+        unstable_scenarios: unstable,
+        model_unstable: net.map(|(_, t)| EffectScores::at(model_u, t)),
+        above_unstable: above_u.into(),
     })
 }
