@@ -1,7 +1,7 @@
 //! `farm label` as a user runs it: real processes, real files.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 fn farm(args: &[&str]) -> Output {
@@ -220,7 +220,7 @@ fn out_directories_are_created() {
 /// Writes a 3-block stack and a block standing beside a 2-stack to `dir/scenes.json`: small
 /// scenes, so the MuJoCo referee runs every deletion and all 15 extractions of each scenario in
 /// seconds.
-fn stack_and_pair(dir: &std::path::Path) -> std::path::PathBuf {
+fn stack_and_pair(dir: &Path) -> PathBuf {
     let scenes = dir.join("scenes.json");
     let b = |x: f64, z: f64| {
         format!(r#"{{"size":[0.075,0.025,0.015],"position":[{x},0,{z}],"quaternion":[1,0,0,0]}}"#)
@@ -241,27 +241,33 @@ fn stack_and_pair(dir: &std::path::Path) -> std::path::PathBuf {
     scenes
 }
 
-#[test]
-fn cross_checked_labels_carry_the_referee_verdict_and_the_model() {
-    let dir = tempfile::tempdir().unwrap();
-    let scenes = stack_and_pair(dir.path());
-    let out = dir.path().join("labels.jsonl");
-    let summary = dir.path().join("summary.json");
-    let o = farm(&[
+/// Labels [`stack_and_pair`] with directional labels, every scenario cross-checked, and
+/// `extra` flags; returns the output, the label file and the summary file.
+fn label_stack_and_pair(dir: &Path, extra: &[&str]) -> (Output, PathBuf, PathBuf) {
+    let scenes = stack_and_pair(dir);
+    let out = dir.join("labels.jsonl");
+    let summary = dir.join("summary.json");
+    let mut args = vec![
         "label",
         "--quiet",
         "--scenes",
         scenes.to_str().unwrap(),
         "--skill-specific",
-        "--extraction",
-        "pull",
         "--cross-check",
         "2",
         "--out",
         out.to_str().unwrap(),
         "--summary",
         summary.to_str().unwrap(),
-    ]);
+    ];
+    args.extend_from_slice(extra);
+    (farm(&args), out, summary)
+}
+
+#[test]
+fn cross_checked_labels_carry_the_referee_verdict_and_the_model() {
+    let dir = tempfile::tempdir().unwrap();
+    let (o, out, summary) = label_stack_and_pair(dir.path(), &["--extraction", "pull"]);
     let text = String::from_utf8_lossy(&o.stdout).into_owned();
     assert!(o.status.success(), "{text}\n{}", stderr(&o));
     assert!(text.contains("referee agrees: deletion"), "{text}");
@@ -309,25 +315,10 @@ fn cross_checked_labels_carry_the_referee_verdict_and_the_model() {
 
 #[test]
 fn the_friction_skew_check_runs_in_both_engines_and_narrows_the_clear_labels() {
+    // A large skew, so that some verdicts flip on these small scenes (measured: 21 of 90 in
+    // Rapier at 0.45, none at 0.05) and the flip path is exercised.
     let dir = tempfile::tempdir().unwrap();
-    let scenes = stack_and_pair(dir.path());
-    let out = dir.path().join("labels.jsonl");
-    let summary = dir.path().join("summary.json");
-    let o = farm(&[
-        "label",
-        "--quiet",
-        "--scenes",
-        scenes.to_str().unwrap(),
-        "--skill-specific",
-        "--cross-check",
-        "2",
-        "--friction-skew",
-        "0.05",
-        "--out",
-        out.to_str().unwrap(),
-        "--summary",
-        summary.to_str().unwrap(),
-    ]);
+    let (o, out, summary) = label_stack_and_pair(dir.path(), &["--friction-skew", "0.45"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let (t, band) = (0.005, |v: f64| (0.0025..=0.01).contains(&v));
     let flips = |safe: bool, skewed: &serde_json::Value| {
@@ -335,7 +326,7 @@ fn the_friction_skew_check_runs_in_both_engines_and_narrows_the_clear_labels() {
         assert_eq!(k.len(), 2);
         k.iter().any(|m| (m.as_f64().unwrap() <= t) != safe)
     };
-    let mut clear = 0;
+    let (mut clear, mut flipped) = (0, 0);
     for line in std::fs::read_to_string(&out).unwrap().lines() {
         let r: serde_json::Value = serde_json::from_str(line).unwrap();
         for c in r["cross_check"]["directions"].as_array().unwrap() {
@@ -359,6 +350,7 @@ fn the_friction_skew_check_runs_in_both_engines_and_narrows_the_clear_labels() {
             );
             if ours_flips || theirs_flips {
                 assert_eq!(o["borderline"], true, "{r}");
+                flipped += 1;
             }
             clear += u64::from(!band(mine) && !band(theirs) && !ours_flips && !theirs_flips);
         }
@@ -368,6 +360,7 @@ fn the_friction_skew_check_runs_in_both_engines_and_narrows_the_clear_labels() {
     let agreement = &s["kinds"]["explicit"]["cross_check_directions"];
     assert_eq!(agreement["compared"], 6 * 15, "{s}");
     assert_eq!(agreement["clear"], clear, "{s}");
+    assert!(flipped > 0, "no verdict flipped: the check went untested");
     // A skew outside [0, 0.5) is refused, naming the field.
     let bad = farm(&["label", "--quiet", "--friction-skew", "0.7"]);
     assert!(!bad.status.success());
