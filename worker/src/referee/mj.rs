@@ -150,6 +150,42 @@ mod tests {
     use super::*;
     use crate::config::PhysicsConfig;
 
+    /// A block pushed along the table at `share` of its friction limit µmg, after 0.5 s of rest:
+    /// how far it has gone 2 s later (m).
+    fn pushed_block_travel(share: f64) -> f64 {
+        let mut scene = crate::physics::world::tests::stack3();
+        scene.blocks.truncate(1);
+        let xml = crate::referee::mjcf::build(&scene, &PhysicsConfig::default());
+        let mut sim = MjSim::new(&xml, 1).unwrap();
+        let mu = 0.8;
+        sim.set_friction(mu);
+        let dt = sim.timestep();
+        let steps = |s: f64| (s / dt).round() as usize;
+        for _ in 0..steps(0.5) {
+            sim.step();
+        }
+        let x0 = sim.pose(0).0[0];
+        let push = share * mu * sim.mass(0) * PhysicsConfig::default().gravity_mps2;
+        sim.set_force(0, [push, 0.0, 0.0]);
+        for _ in 0..steps(2.0) {
+            sim.step();
+        }
+        sim.pose(0).0[0] - x0
+    }
+
+    #[test]
+    fn static_friction_holds_a_block_below_its_limit_and_lets_it_go_above() {
+        // MuJoCo's soft friction lets a block held below its limit creep: 4.6 mm in 2 s at
+        // 0.9 µmg and µ 0.8 (1.4 mm at 0.5 µmg), under the extraction threshold (5 mm). Stiffer
+        // friction (`impratio` 10: 0.46 mm) was measured and not adopted (docs/physics.md
+        // "Friction creep"), so this pins the creep the referee's verdicts are made with.
+        let held = pushed_block_travel(0.9);
+        assert!(held.abs() < 5e-3, "crept {held} m at 0.9 µmg");
+        // Past µmg it slides: 0.1 µg for 2 s is 1.6 m.
+        let slid = pushed_block_travel(1.1);
+        assert!(slid > 0.5, "slid only {slid} m at 1.1 µmg");
+    }
+
     #[test]
     fn a_skewed_target_gives_its_own_contacts_its_friction_whichever_is_larger() {
         let scene = crate::physics::world::tests::stack3();

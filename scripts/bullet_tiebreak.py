@@ -1,0 +1,272 @@
+#!/usr/bin/env python3
+"""A third engine on the Rapier/MuJoCo disagreements: Bullet (pybullet) re-runs the kinematic
+extraction of cross-checked Jenga triples and says which engine it sides with.
+
+Usage: scripts/bullet_tiebreak.py SCENES.jsonl LABELS.jsonl [--agreements K] [--seed S] [--rows]
+       scripts/bullet_tiebreak.py SCENES.jsonl LABELS.jsonl --population K [--seed S]
+
+SCENES.jsonl: the settled scenes (`cargo run -p farm-worker --example settled_scenes -- OUT SEED
+JENGA CLUTTER`, the same cut as the labels); LABELS.jsonl: `farm label --cross-check N
+--extraction kinematic --out` of that cut. Every Jenga direction triple outside the borderline
+band on which the engines disagree is re-run, and K (default 200) random triples on which they
+agree, as a control; `--rows` prints every case. With `--population K` it instead compares
+Rapier and Bullet alone on K random Jenga direction triples, the referee's verdict or not. Needs `pip install pybullet` (not part of the farm; a measurement tool,
+docs/physics.md "A third engine on the disagreements").
+
+Bullet is set up as the referee is: the settled poses on a fixed table; it rests 0.5 s and a
+scene whose corners move more than 5 mm is not comparable; per friction a null experiment (2 s
+untouched, > 2.5 mm: no verdict); the target an infinite-mass body (mass and inertia x 1e6, its
+weight cancelled) whose pose and velocity are overwritten before every step along
+s(t) = a t^2 / 2 (0.1 m/s^2, 0.2 m, 2 s); the verdict is the largest corner displacement of any
+other block, safe at <= 5 mm. Bullet multiplies the two bodies' frictions, so each body gets
+sqrt(mu); damping and sleeping are off; 1 ms steps with 100 solver iterations.
+"""
+import collections
+import json
+import math
+import random
+import sys
+
+import pybullet as pb
+
+EXT, RATIO = 0.005, 2.0
+DT, ITER = 1e-3, 100
+ACCEL, DIST = 0.1, 0.2
+SETTLE_S, REST_TOL, DRIFT_TOL = 0.5, EXT / 2, 0.005
+DENSITY, G, HEAVY = 500.0, 9.81, 1e6
+SIDES = ("with rapier", "with mujoco", "with both", "against both", "band", "moves at rest",
+         "scene not reproduced")
+UNIT = {"UP": (0, 0, 1), "FW": (0, 1, 0), "BK": (0, -1, 0), "LF": (-1, 0, 0), "RT": (1, 0, 0)}
+
+
+def band(v):
+    return EXT / RATIO <= v <= EXT * RATIO
+
+
+class World:
+    """One scene in Bullet, settled once and restored before every experiment."""
+
+    def __init__(self, scene):
+        self.c = pb.connect(pb.DIRECT)
+        pb.setGravity(0, 0, -G, physicsClientId=self.c)
+        pb.setPhysicsEngineParameter(fixedTimeStep=DT, numSolverIterations=ITER, physicsClientId=self.c)
+        table = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=[1, 1, 0.05], physicsClientId=self.c)
+        self.table = pb.createMultiBody(0, table, basePosition=[0, 0, -0.05], physicsClientId=self.c)
+        self.ids, self.half, self.mass = [], [], []
+        for b in scene["blocks"]:
+            h = [s / 2 for s in b["size"]]
+            m = b.get("mass") or DENSITY * b["size"][0] * b["size"][1] * b["size"][2]
+            w, x, y, z = b["quaternion"]
+            shape = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=h, physicsClientId=self.c)
+            i = pb.createMultiBody(m, shape, basePosition=b["position"], baseOrientation=[x, y, z, w],
+                                   physicsClientId=self.c)
+            pb.changeDynamics(i, -1, restitution=0, rollingFriction=0, spinningFriction=0,
+                              linearDamping=0, angularDamping=0,
+                              activationState=pb.ACTIVATION_STATE_DISABLE_SLEEPING, physicsClientId=self.c)
+            self.ids.append(i)
+            self.half.append(h)
+            self.mass.append(m)
+        self.inertia = [pb.getDynamicsInfo(i, -1, physicsClientId=self.c)[2] for i in self.ids]
+        start = self.corners()
+        self.friction(0.5)
+        self.run(SETTLE_S)
+        self.drift = max(dist(a, b) for a, b in zip(start, self.corners()))
+        for i in self.ids:
+            pb.resetBaseVelocity(i, [0, 0, 0], [0, 0, 0], physicsClientId=self.c)
+        self.state = pb.saveState(physicsClientId=self.c)
+
+    def friction(self, mu):
+        for i in [self.table] + self.ids:
+            pb.changeDynamics(i, -1, lateralFriction=math.sqrt(mu), physicsClientId=self.c)
+
+    def corners(self):
+        out = []
+        for i, h in zip(self.ids, self.half):
+            p, q = pb.getBasePositionAndOrientation(i, physicsClientId=self.c)
+            r = pb.getMatrixFromQuaternion(q)
+            pts = []
+            for sx in (-1, 1):
+                for sy in (-1, 1):
+                    for sz in (-1, 1):
+                        l = (sx * h[0], sy * h[1], sz * h[2])
+                        pts.append(tuple(p[j] + r[3 * j] * l[0] + r[3 * j + 1] * l[1] + r[3 * j + 2] * l[2]
+                                         for j in range(3)))
+            out.append(pts)
+        return out
+
+    def run(self, seconds, each=None):
+        for k in range(round(seconds / DT)):
+            if each:
+                each(k * DT)
+            pb.stepSimulation(physicsClientId=self.c)
+
+    def moved(self, skip=None):
+        """Largest corner displacement (m) of any block but `skip` since the settled state."""
+        now = self.corners()
+        return max((dist(a, b) for k, (a, b) in enumerate(zip(self.start, now)) if k != skip), default=0.0)
+
+    def restore(self, mu):
+        pb.restoreState(self.state, physicsClientId=self.c)
+        self.friction(mu)
+        self.start = self.corners()
+
+    def rest(self, mu):
+        self.restore(mu)
+        self.run(math.sqrt(2 * DIST / ACCEL))
+        return self.moved()
+
+    def extract(self, target, direction, mu):
+        self.restore(mu)
+        i = self.ids[target]
+        p0, q0 = pb.getBasePositionAndOrientation(i, physicsClientId=self.c)
+        u = UNIT[direction]
+        m = self.mass[target] * HEAVY
+        pb.changeDynamics(i, -1, mass=m, localInertiaDiagonal=[v * HEAVY for v in self.inertia[target]],
+                          physicsClientId=self.c)
+
+        def drive(t):
+            s = min(0.5 * ACCEL * t * t, DIST)
+            v = ACCEL * t if 0.5 * ACCEL * t * t < DIST else 0.0
+            pb.resetBasePositionAndOrientation(i, [p0[j] + u[j] * s for j in range(3)], q0, physicsClientId=self.c)
+            pb.resetBaseVelocity(i, [u[j] * v for j in range(3)], [0, 0, 0], physicsClientId=self.c)
+            pb.applyExternalForce(i, -1, [0, 0, m * G], [0, 0, 0], pb.LINK_FRAME, physicsClientId=self.c)
+
+        self.run(math.sqrt(2 * DIST / ACCEL), drive)
+        d = self.moved(skip=target)
+        pb.changeDynamics(i, -1, mass=self.mass[target], localInertiaDiagonal=self.inertia[target],
+                          physicsClientId=self.c)
+        return d
+
+    def close(self):
+        pb.disconnect(physicsClientId=self.c)
+
+
+def dist(a, b):
+    return max(math.dist(x, y) for x, y in zip(a, b))
+
+
+def population(labels):
+    """Every skill-labelled Jenga direction triple (scene, target, direction, friction, mu, ours
+    m), whether or not the referee could judge it."""
+    out = []
+    for line in open(labels):
+        r = json.loads(line)
+        if r["key"]["kind"] != "jenga":
+            continue
+        for d in (r.get("skill") or {}).get("directions", []):
+            for o in d["outcomes"]:
+                out.append((r["scene"], r["target"], d["direction"], o["friction"], o["mu"],
+                            o["max_displacement_m"]))
+    return out
+
+
+def main_population(scenes, labels, k, seed):
+    """Rapier against Bullet on K random triples of the whole population, outside both bands."""
+    pop = population(labels)
+    random.Random(seed).shuffle(pop)
+    by_scene = collections.defaultdict(list)
+    for t in pop[:k]:
+        by_scene[t[0]].append(t)
+    tally = collections.Counter()
+    for sid in sorted(by_scene):
+        w = World(scenes[sid])
+        rest = {}
+        for _, target, direction, _, mu, ours in by_scene[sid]:
+            if w.drift > DRIFT_TOL:
+                tally["scene not reproduced"] += 1
+                continue
+            if mu not in rest:
+                rest[mu] = w.rest(mu)
+            if rest[mu] > REST_TOL:
+                tally["moves at rest"] += 1
+                continue
+            b = w.extract(target, direction, mu)
+            if band(ours) or band(b):
+                tally["band"] += 1
+            else:
+                tally["agree" if (b <= EXT) == (ours <= EXT) else
+                      "ours safe, bullet not" if ours <= EXT else "bullet safe, ours not"] += 1
+        w.close()
+    clear = tally["agree"] + tally["ours safe, bullet not"] + tally["bullet safe, ours not"]
+    print(f"random Jenga direction triples: {min(k, len(pop))} of {len(pop)}; " + ", ".join(
+        f"{n} {v}" for n, v in sorted(tally.items())))
+    print(f"rapier and bullet agree on {tally['agree'] / max(1, clear):.1%} of the {clear} outside both bands")
+
+
+def triples(labels):
+    """(scene, target, direction, friction, mu, ours m, referee m) of the Jenga direction triples
+    outside the band, split into disagreements and agreements."""
+    dis, agr = [], []
+    for line in open(labels):
+        r = json.loads(line)
+        c = r.get("cross_check")
+        if not c or r["key"]["kind"] != "jenga" or r.get("extraction", "kinematic") != "kinematic":
+            continue
+        ours = {}
+        for d in (r.get("skill") or {}).get("directions", []):
+            for o in d["outcomes"]:
+                ours[(d["direction"], o["friction"])] = o
+        for x in c.get("directions", []):
+            o = ours.get((x["direction"], x["friction"]))
+            if o is None or band(o["max_displacement_m"]) or band(x["max_displacement_m"]):
+                continue
+            t = (r["scene"], r["target"], x["direction"], x["friction"], o["mu"],
+                 o["max_displacement_m"], x["max_displacement_m"])
+            (agr if x["agrees"] else dis).append(t)
+    return dis, agr
+
+
+def main():
+    scenes_path, labels = sys.argv[1], sys.argv[2]
+    k = int(sys.argv[sys.argv.index("--agreements") + 1]) if "--agreements" in sys.argv else 200
+    seed = int(sys.argv[sys.argv.index("--seed") + 1]) if "--seed" in sys.argv else 0
+    scenes = {s["id"]: s for s in map(json.loads, open(scenes_path))}
+    if "--population" in sys.argv:
+        return main_population(scenes, labels, int(sys.argv[sys.argv.index("--population") + 1]), seed)
+    dis, agr = triples(labels)
+    random.Random(seed).shuffle(agr)
+    cases = [(t, "disagree") for t in dis] + [(t, "agree") for t in agr[:k]]
+    by_scene = collections.defaultdict(list)
+    for t, kind in cases:
+        by_scene[t[0]].append((t, kind))
+    tally = collections.Counter()
+    rows = []
+    for sid in sorted(by_scene):
+        w = World(scenes[sid])
+        rest = {}
+        for t, kind in by_scene[sid]:
+            _, target, direction, fr, mu, ours, ref = t
+            ours_safe, ref_safe = ours <= EXT, ref <= EXT
+            cls = kind if kind == "agree" else ("ours safe" if ours_safe else "referee safe")
+            if w.drift > DRIFT_TOL:
+                tally[(cls, "scene not reproduced")] += 1
+                continue
+            if mu not in rest:
+                rest[mu] = w.rest(mu)
+            if rest[mu] > REST_TOL:
+                tally[(cls, "moves at rest")] += 1
+                continue
+            b = w.extract(target, direction, mu)
+            mine = b <= EXT
+            if band(b):
+                side = "band"
+            elif ours_safe == ref_safe:
+                side = "with both" if mine == ours_safe else "against both"
+            else:
+                side = "with rapier" if mine == ours_safe else "with mujoco"
+            tally[(cls, side)] += 1
+            rows.append((sid, target, direction, fr, ours * 1e3, ref * 1e3, b * 1e3, cls, side))
+        w.close()
+    print("class (outside the band)   bullet: " + " / ".join(
+        SIDES))
+    for cls in ("ours safe", "referee safe", "agree"):
+        n = sum(v for (c, _), v in tally.items() if c == cls)
+        cells = [tally[(cls, s)] for s in SIDES]
+        print(f"  {cls:14s} {n:5d} cases: " + " / ".join(map(str, cells)))
+    if "--rows" in sys.argv:
+        for r in rows:
+            print("  scene %d target %d %s %s: rapier %.2f mm, mujoco %.2f mm, bullet %.2f mm (%s, %s)" % r)
+
+
+if __name__ == "__main__":
+    main()
