@@ -168,6 +168,7 @@ def main_population(scenes, labels, k, seed):
     for t in pop[:k]:
         by_scene[t[0]].append(t)
     tally = collections.Counter()
+    safe = collections.Counter()
     for sid in sorted(by_scene):
         w = World(scenes[sid])
         rest = {}
@@ -181,6 +182,10 @@ def main_population(scenes, labels, k, seed):
                 tally["moves at rest"] += 1
                 continue
             b = w.extract(target, direction, mu)
+            side = "UP" if direction == "UP" else "sideways"
+            safe[(side, "judged")] += 1
+            safe[(side, "rapier")] += ours <= EXT
+            safe[(side, "bullet")] += b <= EXT
             if band(ours) or band(b):
                 tally["band"] += 1
             else:
@@ -191,6 +196,10 @@ def main_population(scenes, labels, k, seed):
     print(f"random Jenga direction triples: {min(k, len(pop))} of {len(pop)}; " + ", ".join(
         f"{n} {v}" for n, v in sorted(tally.items())))
     print(f"rapier and bullet agree on {tally['agree'] / max(1, clear):.1%} of the {clear} outside both bands")
+    for side in ("UP", "sideways"):
+        n = max(1, safe[(side, "judged")])
+        print(f"  {side}: {safe[(side, 'judged')]} judged, safe in rapier {safe[(side, 'rapier')] / n:.1%}, "
+              f"in bullet {safe[(side, 'bullet')] / n:.1%}")
 
 
 def triples(labels):
