@@ -75,12 +75,6 @@ impl SimWorld {
         sim
     }
 
-    /// Takes `cfg`'s step and solver settings from here on, the bodies where they are: to ask
-    /// whether an experiment on a settled scene converges in them (`examples/convergence.rs`).
-    pub fn retune(&mut self, cfg: &PhysicsConfig) {
-        set_solver(&mut self.world.integration_parameters, cfg);
-    }
-
     /// Adds one dynamic block at rest; it becomes block `len() - 1`.
     pub fn add_block(&mut self, block: &Block, cfg: &PhysicsConfig) {
         let s = block.size;
