@@ -38,23 +38,19 @@ pub fn local_corners(size: [f64; 3]) -> [Vector; 8] {
     out
 }
 
-/// The step, solver and contact settings of `cfg`.
-fn set_solver(ip: &mut IntegrationParameters, cfg: &PhysicsConfig) {
-    ip.dt = cfg.dt_s as f32;
-    ip.num_solver_iterations = cfg.solver_iterations;
-    ip.contact_softness =
-        SpringCoefficients::new(cfg.contact_hz as f32, cfg.contact_damping as f32);
-    ip.static_contact_softness =
-        SpringCoefficients::new(cfg.static_contact_hz as f32, cfg.contact_damping as f32);
-    ip.contact_recycling = cfg.contact_recycling;
-}
-
 impl SimWorld {
     /// Builds the world: the table plus one dynamic body per block, at rest.
     pub fn build(scene: &Scene, cfg: &PhysicsConfig) -> Self {
         let mut world = PhysicsWorld::new();
         world.gravity = Vector::new(0.0, 0.0, -(cfg.gravity_mps2 as f32));
-        set_solver(&mut world.integration_parameters, cfg);
+        let ip = &mut world.integration_parameters;
+        ip.dt = cfg.dt_s as f32;
+        ip.num_solver_iterations = cfg.solver_iterations;
+        ip.contact_softness =
+            SpringCoefficients::new(cfg.contact_hz as f32, cfg.contact_damping as f32);
+        ip.static_contact_softness =
+            SpringCoefficients::new(cfg.static_contact_hz as f32, cfg.contact_damping as f32);
+        ip.contact_recycling = cfg.contact_recycling;
 
         let half = cfg.table_half_extent_m as f32;
         world.insert(

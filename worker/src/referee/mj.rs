@@ -177,8 +177,9 @@ mod tests {
     fn static_friction_holds_a_block_below_its_limit_and_lets_it_go_above() {
         // MuJoCo's soft friction lets a block held below its limit creep: 4.6 mm in 2 s at
         // 0.9 µmg and µ 0.8 (1.4 mm at 0.5 µmg), under the extraction threshold (5 mm). Stiffer
-        // friction (`impratio` 10: 0.46 mm) was measured and not adopted (docs/physics.md
-        // "Friction creep"), so this pins the creep the referee's verdicts are made with.
+        // friction (`impratio` 10: 0.46 mm) changed no verdict and was not adopted
+        // (docs/physics.md "stiffer friction in the referee"), so this pins the creep the
+        // referee's verdicts are made with.
         let held = pushed_block_travel(0.9);
         assert!(held.abs() < 5e-3, "crept {held} m at 0.9 µmg");
         // Past µmg it slides: 0.1 µg for 2 s is 1.6 m.
