@@ -140,6 +140,33 @@ impl SimWorld {
         self.world.remove_body(self.bodies[i]);
     }
 
+    /// The normal force (N) with which blocks `a` and `b` press on each other over the last step:
+    /// how a load is split among supports (`examples/contact_split.rs`).
+    pub fn normal_force(&self, a: usize, b: usize) -> f64 {
+        let first = |i: usize| {
+            self.world
+                .bodies
+                .get(self.bodies[i])
+                .and_then(|r| r.colliders().first().copied())
+        };
+        let (Some(ca), Some(cb)) = (first(a), first(b)) else {
+            return 0.0;
+        };
+        self.world
+            .contact_pair(ca, cb)
+            .map_or(0.0, |p| f64::from(p.total_impulse().length()))
+            / f64::from(self.world.integration_parameters.dt)
+    }
+
+    /// Holds block `i` where it is, as the `kinematic` extraction model does at its start: an
+    /// infinite-mass body that no contact moves.
+    pub fn hold(&mut self, i: usize) {
+        let body = &mut self.world.bodies[self.bodies[i]];
+        body.set_body_type(RigidBodyType::KinematicPositionBased, true);
+        body.set_linvel(Vector::ZERO, true);
+        body.set_angvel(Vector::ZERO, true);
+    }
+
     /// World-frame pose of block `i` (must be present).
     pub fn pose(&self, i: usize) -> Pose {
         *self.world.bodies[self.bodies[i]].position()
