@@ -321,6 +321,39 @@ pub(crate) mod tests {
     }
 
     #[test]
+    fn a_stack_presses_on_each_block_with_the_weight_above_it_and_a_held_block_stays_put() {
+        let p = PhysicsConfig::default();
+        let scene = stack3();
+        let mut sim = SimWorld::build(&scene, &p);
+        for _ in 0..p.steps_for(0.5) {
+            sim.step();
+        }
+        let w = scene.blocks[2].mass_kg() * p.gravity_mps2;
+        let (top, middle) = (sim.normal_force(1, 2), sim.normal_force(0, 1));
+        assert!(
+            (top / w - 1.0).abs() < 0.05,
+            "{top} N on the top block's support, weight {w}"
+        );
+        assert!(
+            (middle / (2.0 * w) - 1.0).abs() < 0.05,
+            "{middle} N under two blocks"
+        );
+        assert_eq!(sim.normal_force(0, 2), 0.0, "blocks 0 and 2 do not touch");
+        let before = sim.pose(1).translation;
+        sim.remove(0);
+        sim.hold(1);
+        for _ in 0..p.steps_for(0.5) {
+            sim.step();
+        }
+        let moved = (sim.pose(1).translation - before).length();
+        assert!(
+            moved < 1e-6,
+            "the held block moved {moved} m with its support gone"
+        );
+        assert!((sim.normal_force(1, 2) / w - 1.0).abs() < 0.05);
+    }
+
+    #[test]
     fn a_skewed_target_gives_its_own_contacts_its_friction_whichever_is_larger() {
         let p = PhysicsConfig::default();
         for (mu_t, mu_r) in [(0.525, 0.475), (0.475, 0.525)] {
