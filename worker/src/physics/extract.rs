@@ -119,10 +119,7 @@ fn extract_in(
     // The body the trajectory drives: a hand tied to the target, or the target itself.
     let driven = match model {
         ExtractionModel::Kinematic => {
-            let body = &mut sim.world.bodies[handle];
-            body.set_body_type(RigidBodyType::KinematicPositionBased, true);
-            body.set_linvel(Vector::ZERO, true);
-            body.set_angvel(Vector::ZERO, true);
+            sim.hold(target);
             handle
         }
         ExtractionModel::Gripper | ExtractionModel::Pull => {
