@@ -74,6 +74,7 @@ class World:
         for i in self.ids:
             pb.resetBaseVelocity(i, [0, 0, 0], [0, 0, 0], physicsClientId=self.c)
         self.state = pb.saveState(physicsClientId=self.c)
+        self.rest_m = {}
 
     def friction(self, mu):
         for i in [self.table] + self.ids:
@@ -137,8 +138,27 @@ class World:
                           physicsClientId=self.c)
         return d
 
+    def judge(self, target, direction, mu):
+        """The extraction's largest displacement of another block (m), or why Bullet cannot
+        judge it here: the scene or, at this friction, its null experiment moves."""
+        if self.drift > DRIFT_TOL:
+            return "scene not reproduced"
+        if mu not in self.rest_m:
+            self.rest_m[mu] = self.rest(mu)
+        if self.rest_m[mu] > REST_TOL:
+            return "moves at rest"
+        return self.extract(target, direction, mu)
+
     def close(self):
         pb.disconnect(physicsClientId=self.c)
+
+
+def by_scene(items, scene_of):
+    """`items` grouped by scene, in scene order."""
+    out = collections.defaultdict(list)
+    for it in items:
+        out[scene_of(it)].append(it)
+    return sorted(out.items())
 
 
 def dist(a, b):
@@ -164,24 +184,15 @@ def main_population(scenes, labels, k, seed):
     """Rapier against Bullet on K random triples of the whole population, outside both bands."""
     pop = population(labels)
     random.Random(seed).shuffle(pop)
-    by_scene = collections.defaultdict(list)
-    for t in pop[:k]:
-        by_scene[t[0]].append(t)
     tally = collections.Counter()
     safe = collections.Counter()
-    for sid in sorted(by_scene):
+    for sid, triples_of_scene in by_scene(pop[:k], lambda t: t[0]):
         w = World(scenes[sid])
-        rest = {}
-        for _, target, direction, _, mu, ours in by_scene[sid]:
-            if w.drift > DRIFT_TOL:
-                tally["scene not reproduced"] += 1
+        for _, target, direction, _, mu, ours in triples_of_scene:
+            b = w.judge(target, direction, mu)
+            if isinstance(b, str):
+                tally[b] += 1
                 continue
-            if mu not in rest:
-                rest[mu] = w.rest(mu)
-            if rest[mu] > REST_TOL:
-                tally["moves at rest"] += 1
-                continue
-            b = w.extract(target, direction, mu)
             side = "UP" if direction == "UP" else "sideways"
             safe[(side, "judged")] += 1
             safe[(side, "rapier")] += ours <= EXT
@@ -235,27 +246,18 @@ def main():
     dis, agr = triples(labels)
     random.Random(seed).shuffle(agr)
     cases = [(t, "disagree") for t in dis] + [(t, "agree") for t in agr[:k]]
-    by_scene = collections.defaultdict(list)
-    for t, kind in cases:
-        by_scene[t[0]].append((t, kind))
     tally = collections.Counter()
     rows = []
-    for sid in sorted(by_scene):
+    for sid, cases_of_scene in by_scene(cases, lambda c: c[0][0]):
         w = World(scenes[sid])
-        rest = {}
-        for t, kind in by_scene[sid]:
+        for t, kind in cases_of_scene:
             _, target, direction, fr, mu, ours, ref = t
             ours_safe, ref_safe = ours <= EXT, ref <= EXT
             cls = kind if kind == "agree" else ("ours safe" if ours_safe else "referee safe")
-            if w.drift > DRIFT_TOL:
-                tally[(cls, "scene not reproduced")] += 1
+            b = w.judge(target, direction, mu)
+            if isinstance(b, str):
+                tally[(cls, b)] += 1
                 continue
-            if mu not in rest:
-                rest[mu] = w.rest(mu)
-            if rest[mu] > REST_TOL:
-                tally[(cls, "moves at rest")] += 1
-                continue
-            b = w.extract(target, direction, mu)
             mine = b <= EXT
             if band(b):
                 side = "band"
