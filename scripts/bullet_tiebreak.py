@@ -2,14 +2,15 @@
 """A third engine on the Rapier/MuJoCo disagreements: Bullet (pybullet) re-runs the kinematic
 extraction of cross-checked Jenga triples and says which engine it sides with.
 
-Usage: scripts/bullet_tiebreak.py SCENES.jsonl LABELS.jsonl [--agreements K] [--seed S] [--rows]
+Usage: scripts/bullet_tiebreak.py SCENES.jsonl LABELS.jsonl [--agreements K] [--seed S] [--rows [--shares]]
        scripts/bullet_tiebreak.py SCENES.jsonl LABELS.jsonl --population K [--seed S]
 
 SCENES.jsonl: the settled scenes (`cargo run -p farm-worker --example settled_scenes -- OUT SEED
 JENGA CLUTTER`, the same cut as the labels); LABELS.jsonl: `farm label --cross-check N
 --extraction kinematic --out` of that cut. Every Jenga direction triple outside the borderline
 band on which the engines disagree is re-run, and K (default 200) random triples on which they
-agree, as a control; `--rows` prints every case. With `--population K` it instead compares
+agree, as a control; `--rows` prints every case, and `--shares` adds to each the held target's
+share of the load resting on it in Bullet (`World.share`). With `--population K` it instead compares
 Rapier and Bullet alone on K random Jenga direction triples, the referee's verdict or not. Needs `pip install pybullet` (not part of the farm; a measurement tool,
 docs/physics.md "A third engine on the disagreements").
 
@@ -137,6 +138,41 @@ class World:
         pb.changeDynamics(i, -1, mass=self.mass[target], localInertiaDiagonal=self.inertia[target],
                           physicsClientId=self.c)
         return d
+
+    def share(self, target, mu, hold_s=0.3):
+        """After the target has been held still for `hold_s` as `extract` holds it, the largest
+        share of any block resting on it of that block's support (normal force from the blocks
+        below it) that the target carries; None when nothing rests on it. Bullet's side of
+        `examples/load_share.rs`."""
+        self.restore(mu)
+        i = self.ids[target]
+        p0, q0 = pb.getBasePositionAndOrientation(i, physicsClientId=self.c)
+        m = self.mass[target] * HEAVY
+        pb.changeDynamics(i, -1, mass=m, localInertiaDiagonal=[v * HEAVY for v in self.inertia[target]],
+                          physicsClientId=self.c)
+
+        def hold(_):
+            pb.resetBasePositionAndOrientation(i, p0, q0, physicsClientId=self.c)
+            pb.resetBaseVelocity(i, [0, 0, 0], [0, 0, 0], physicsClientId=self.c)
+            pb.applyExternalForce(i, -1, [0, 0, m * G], [0, 0, 0], pb.LINK_FRAME, physicsClientId=self.c)
+
+        self.run(hold_s, hold)
+        z = [pb.getBasePositionAndOrientation(b, physicsClientId=self.c)[0][2] for b in self.ids]
+
+        def normal(a, b):
+            return sum(c[9] for c in pb.getContactPoints(bodyA=a, bodyB=b, physicsClientId=self.c))
+
+        best = None
+        for j, bj in enumerate(self.ids):
+            on_target = normal(i, bj)
+            if j == target or z[j] <= z[target] or on_target < 1e-6:
+                continue
+            support = sum(normal(bk, bj) for k, bk in enumerate(self.ids) if k != j and z[k] < z[j])
+            s = on_target / max(support, 1e-12)
+            best = s if best is None else max(best, s)
+        pb.changeDynamics(i, -1, mass=self.mass[target], localInertiaDiagonal=self.inertia[target],
+                          physicsClientId=self.c)
+        return best
 
     def judge(self, target, direction, mu):
         """The extraction's largest displacement of another block (m), or why Bullet cannot
@@ -266,7 +302,9 @@ def main():
             else:
                 side = "with rapier" if mine == ours_safe else "with mujoco"
             tally[(cls, side)] += 1
-            rows.append((sid, target, direction, fr, ours * 1e3, ref * 1e3, b * 1e3, cls, side))
+            share = w.share(target, mu) if "--shares" in sys.argv else None
+            rows.append((sid, target, direction, fr, ours * 1e3, ref * 1e3, b * 1e3, cls, side,
+                         "-" if share is None else f"{share:.3f}"))
         w.close()
     print("class (outside the band)   bullet: " + " / ".join(
         SIDES))
@@ -276,7 +314,8 @@ def main():
         print(f"  {cls:14s} {n:5d} cases: " + " / ".join(map(str, cells)))
     if "--rows" in sys.argv:
         for r in rows:
-            print("  scene %d target %d %s %s: rapier %.2f mm, mujoco %.2f mm, bullet %.2f mm (%s, %s)" % r)
+            print("  scene %d target %d %s %s: rapier %.2f mm, mujoco %.2f mm, bullet %.2f mm (%s, %s)"
+                  " bullet share %s" % r)
 
 
 if __name__ == "__main__":
