@@ -3,7 +3,7 @@
 extraction of cross-checked Jenga triples and says which engine it sides with.
 
 Usage: scripts/bullet_tiebreak.py SCENES.jsonl LABELS.jsonl [--agreements K] [--seed S] [--rows [--shares]]
-       scripts/bullet_tiebreak.py SCENES.jsonl LABELS.jsonl --population K [--seed S]
+       scripts/bullet_tiebreak.py SCENES.jsonl LABELS.jsonl --population K [--seed S] [--rows [--shares]]
 
 SCENES.jsonl: the settled scenes (`cargo run -p farm-worker --example settled_scenes -- OUT SEED
 JENGA CLUTTER`, the same cut as the labels); LABELS.jsonl: `farm label --cross-check N
@@ -222,13 +222,16 @@ def main_population(scenes, labels, k, seed):
     random.Random(seed).shuffle(pop)
     tally = collections.Counter()
     safe = collections.Counter()
+    rows = []
     for sid, triples_of_scene in by_scene(pop[:k], lambda t: t[0]):
         w = World(scenes[sid])
-        for _, target, direction, _, mu, ours in triples_of_scene:
+        for _, target, direction, fr, mu, ours in triples_of_scene:
             b = w.judge(target, direction, mu)
             if isinstance(b, str):
                 tally[b] += 1
                 continue
+            share = w.share(target, mu) if "--shares" in sys.argv else None
+            rows.append((sid, target, direction, fr, ours * 1e3, b * 1e3, "-" if share is None else f"{share:.3f}"))
             side = "UP" if direction == "UP" else "sideways"
             safe[(side, "judged")] += 1
             safe[(side, "rapier")] += ours <= EXT
@@ -247,6 +250,9 @@ def main_population(scenes, labels, k, seed):
         n = max(1, safe[(side, "judged")])
         print(f"  {side}: {safe[(side, 'judged')]} judged, safe in rapier {safe[(side, 'rapier')] / n:.1%}, "
               f"in bullet {safe[(side, 'bullet')] / n:.1%}")
+    if "--rows" in sys.argv:
+        for r in rows:
+            print("  scene %d target %d %s %s: rapier %.2f mm, bullet %.2f mm, bullet share %s" % r)
 
 
 def triples(labels):

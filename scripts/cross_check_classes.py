@@ -1,15 +1,17 @@
 #!/usr/bin/env python3
 """Disagreement classes of a cross-checked label file (`farm label --cross-check N --out F`).
 
-Usage: scripts/cross_check_classes.py LABELS.jsonl [--examples K]
+Usage: scripts/cross_check_classes.py LABELS.jsonl [--examples K] [--load-share-margin M]
 
 Prints, per scene type and label kind, how many labels were compared and agreed (overall and
 outside the borderline band, as `farm label` does), then the disagreements outside the band
 grouped by (direction, friction, which engine says safe), with the scene/target of the first K
 cases of each class, so a case can be re-run or rendered.  A file labelled with
 `--friction-skew D` also gets the directional agreement over the triples whose verdict neither
-engine's skewed runs flip, and its classes say "(skew flips)" where one did.  Standard library
-only.
+engine's skewed runs flip, and its classes say "(skew flips)" where one did.  A file labelled
+with `--load-share-margin M` needs the same M here: our side of a triple is then in the band as
+`LabelConfig::extraction_in_band` says (a label the rule made unsafe is judged by its share), and
+its classes say "(by share)" where the rule decided.  Standard library only.
 """
 import collections
 import json
@@ -19,6 +21,20 @@ import sys
 # velocity_threshold_mps, extraction_threshold_m. A file labelled with other values needs them here.
 RATIO = 2.0
 DEL_DISP, DEL_DV, EXT = 0.005, 0.08, 0.005
+
+
+LOAD_SHARE_BAND = 0.05  # plan/src/config.rs
+
+
+def ours_in_band(o, margin):
+    """`LabelConfig::extraction_in_band`: our side of a directional triple in the band, and
+    whether the load-share rule decided it."""
+    share = o.get("load_share")
+    if not margin or share is None:
+        return band(o["max_displacement_m"], EXT), False
+    cut = 0.5 - margin
+    decided = share >= cut and o["max_displacement_m"] <= EXT
+    return abs(share - cut) < LOAD_SHARE_BAND or (not decided and band(o["max_displacement_m"], EXT)), decided
 
 
 def band(v, thr):
@@ -42,6 +58,7 @@ def count(totals, kind, label, clear, agree, robust_both=True):
 def main():
     path = sys.argv[1]
     k = int(sys.argv[sys.argv.index("--examples") + 1]) if "--examples" in sys.argv else 3
+    margin = float(sys.argv[sys.argv.index("--load-share-margin") + 1]) if "--load-share-margin" in sys.argv else 0.0
     totals = collections.Counter()
     classes = collections.defaultdict(list)
     scenes = collections.Counter()
@@ -76,7 +93,8 @@ def main():
             o = ours.get((x["direction"], x["friction"]))
             if o is None:
                 continue
-            clear = not band(o["max_displacement_m"], EXT) and not band(x["max_displacement_m"], EXT)
+            ours_band, by_share = ours_in_band(o, margin)
+            clear = not ours_band and not band(x["max_displacement_m"], EXT)
             agree = x["agrees"]
             both = robust(o["safe"], o.get("skewed_displacement_m")) and robust(
                 x["safe"], x.get("skewed_displacement_m"))
@@ -86,6 +104,7 @@ def main():
             if clear and not agree:
                 who = "ours safe" if o["safe"] else "referee safe"
                 who += "" if both else " (skew flips)"
+                who += " (by share)" if by_share else ""
                 classes[(kind, "directions", f'{x["direction"]} {x["friction"]} {who}')].append(
                     (r["scene"], r["target"], o["max_displacement_m"], x["max_displacement_m"]))
     for kind in sorted({t[0] for t in totals}):

@@ -13,7 +13,8 @@
 //! [split]                   # fractions = [0.7, 0.15, 0.15], balance = "none" | "equal"
 //! [shards]                  # scenarios_per_shard = 64, target_mib = 128
 //! [tasks]                   # scenes_per_task = 4, lease_s = 60, max_failures = 3
-//! [labels]                  # extraction = "kinematic", cross_check = N, friction_skew = D
+//! [labels]                  # extraction = "kinematic", cross_check = N, friction_skew = D,
+//!                           # load_share_margin = M
 //! ```
 //!
 //!
@@ -104,6 +105,9 @@ struct LabelsSection {
     /// The friction-skew check's relative skew (0 = off, docs/physics.md).
     #[serde(default)]
     friction_skew: Option<f64>,
+    /// The load-share rule's margin (0 = off, `kinematic` only; docs/physics.md).
+    #[serde(default)]
+    load_share_margin: Option<f64>,
 }
 
 /// The file as written.
@@ -239,6 +243,9 @@ impl JobSpec {
             }
             if let Some(d) = labels.friction_skew {
                 generation.label.friction_skew = d;
+            }
+            if let Some(m) = labels.load_share_margin {
+                generation.label.load_share_margin = m;
             }
         }
         generation
@@ -509,6 +516,13 @@ mod tests {
         assert_eq!(l.extraction, farm_plan::config::ExtractionModel::Pull);
         assert_eq!(l.cross_check_scenes_per_param, 3);
         assert_eq!(l.friction_skew, 0.05);
+        let k = JobSpec::parse(
+            "job.toml",
+            "out = \"/tmp/x\"\npreset = \"smoke\"\n[labels]\nload_share_margin = 0.2\n",
+        )
+        .unwrap();
+        assert_eq!(k.generation.label.load_share_margin, 0.2);
+        assert_eq!(JobSpec::parse("again", &k.to_toml().unwrap()).unwrap(), k);
         // Stored and rebuilt through the full TOML, as the coordinator's state store does.
         let again = JobSpec::parse("again", &s.to_toml().unwrap()).unwrap();
         assert_eq!(again, s);
@@ -607,6 +621,18 @@ mod tests {
             (
                 "out = \"x\"\n[labels]\nfriction_skew = 0.7\n",
                 "label.friction_skew",
+            ),
+            (
+                "out = \"x\"\n[labels]\nload_share_margin = 0.5\n",
+                "label.load_share_margin",
+            ),
+            (
+                "out = \"x\"\n[labels]\nextraction = \"gripper\"\nload_share_margin = 0.2\n",
+                "label.load_share_margin",
+            ),
+            (
+                "out = \"x\"\n[labels]\nfriction_skew = 0.05\nload_share_margin = 0.2\n",
+                "label.load_share_margin",
             ),
         ];
         for (text, field) in cases {

@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{PlanError, Result};
 pub use farm_schemas::ExtractionModel;
-use farm_schemas::Friction;
+use farm_schemas::{ExtractionOutcome, Friction};
 
 /// Rapier world settings shared by settling, deletion and extraction.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -161,7 +161,29 @@ pub struct LabelConfig {
     /// that a few per cent of friction skew flips is one neither engine can vouch for.
     #[serde(skip_serializing_if = "is_zero")]
     pub friction_skew: f64,
+    /// The load-share rule (job spec `[labels] load_share_margin`, `farm label
+    /// --load-share-margin M`; 0 = off; `kinematic` only): before the sideways pulls at each
+    /// friction the target is held still for [`LOAD_SHARE_HOLD_S`], and a block resting on it
+    /// whose support the target then carries at least ½ − M of counts as dragged, whatever its
+    /// displacement — a sideways pull is safe only if it stays safe when the target carries up
+    /// to M more of the load above it. Why: a driven target drags a block resting on it once
+    /// it carries more than half of that block's support (equal friction everywhere), and that
+    /// split is statically indeterminate: from the same poses Bullet's held target carries a
+    /// median 0.26 more of it than Rapier's on the disagreements with MuJoCo (docs/physics.md,
+    /// "Rules on the load share"), and which split real blocks take is set by tolerances no
+    /// engine models.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub load_share_margin: f64,
 }
+
+/// How long the target is held still before its load shares are read (s): in the five-block
+/// case of docs/physics.md the shares settle within 0.02 s and are unchanged at 0.3 s.
+pub const LOAD_SHARE_HOLD_S: f64 = 0.3;
+
+/// Half-width of the borderline band around the load-share rule's cut (a share, absolute).
+/// A choice, not a measurement: the rule's own resolution, a tenth of the share range
+/// between an unloaded target (0) and a target carrying half.
+pub const LOAD_SHARE_BAND: f64 = 0.05;
 
 fn is_zero(v: &f64) -> bool {
     *v == 0.0
@@ -182,6 +204,7 @@ impl Default for LabelConfig {
             borderline_ratio: 2.0,
             cross_check_scenes_per_param: 0,
             friction_skew: 0.0,
+            load_share_margin: 0.0,
         }
     }
 }
@@ -219,6 +242,27 @@ impl LabelConfig {
             (mu * (1.0 + d), mu * (1.0 - d)),
             (mu * (1.0 - d), mu * (1.0 + d)),
         ]
+    }
+
+    /// The load share at or above which a block resting on the held target counts as dragged
+    /// (`load_share_margin`); `None` when the rule is off.
+    pub fn load_share_cut(&self) -> Option<f64> {
+        (self.load_share_margin > 0.0).then(|| 0.5 - self.load_share_margin)
+    }
+
+    /// Whether the labeller's side of a directional outcome is in the borderline band: the
+    /// share within [`LOAD_SHARE_BAND`] of the load-share rule's cut, or, unless the rule made
+    /// the label unsafe, the displacement within the band of its threshold.
+    pub fn extraction_in_band(&self, o: &ExtractionOutcome) -> bool {
+        let t = self.extraction_threshold_m;
+        let (near_cut, decided) = match (self.load_share_cut(), o.load_share) {
+            (Some(cut), Some(s)) => (
+                (s - cut).abs() < LOAD_SHARE_BAND,
+                s >= cut && o.max_displacement_m <= t,
+            ),
+            _ => (false, false),
+        };
+        near_cut || (!decided && self.is_borderline(o.max_displacement_m, t))
     }
 
     /// Time to cover the extraction distance from rest at the configured acceleration (s).
@@ -267,6 +311,30 @@ impl LabelConfig {
                     "expected a relative skew in [0, 0.5), got {}",
                     self.friction_skew
                 ),
+            ));
+        }
+        if !(self.load_share_margin.is_finite() && (0.0..0.5).contains(&self.load_share_margin)) {
+            return Err(PlanError::config(
+                "label.load_share_margin",
+                format!(
+                    "expected a share margin in [0, 0.5), got {}",
+                    self.load_share_margin
+                ),
+            ));
+        }
+        if self.load_share_margin > 0.0 && self.extraction != ExtractionModel::Kinematic {
+            return Err(PlanError::config(
+                "label.load_share_margin",
+                format!(
+                    "the rule holds the target as the kinematic model does; got extraction = {}",
+                    self.extraction.as_str()
+                ),
+            ));
+        }
+        if self.load_share_margin > 0.0 && self.friction_skew > 0.0 {
+            return Err(PlanError::config(
+                "label.load_share_margin",
+                "cannot be combined with label.friction_skew (both judge the same load split)",
             ));
         }
         if self.extraction_duration_s() > 30.0 {

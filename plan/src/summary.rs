@@ -163,12 +163,14 @@ impl Summary {
                                 .and_then(|sk| sk.get(r.direction))
                                 .and_then(|d| d.outcomes.iter().find(|o| o.friction == r.friction));
                             if let Some(o) = mine {
-                                // Outside the band: neither magnitude near the threshold, and
+                                // Outside the band: neither deciding magnitude near its
+                                // threshold (ours may be a load share, `load_share_margin`), and
                                 // neither verdict flipped by the friction-skew check (when it ran).
                                 let t = label.extraction_threshold_m;
                                 k.cross_check_directions.add(
                                     r.agrees,
-                                    clear(o.max_displacement_m, r.max_displacement_m, t)
+                                    !label.extraction_in_band(o)
+                                        && !label.is_borderline(r.max_displacement_m, t)
                                         && o.skew_robust(t)
                                         && r.skew_robust(t),
                                 );

@@ -207,6 +207,7 @@ pub fn scenario_from_pb(source: &str, m: &pb::Scenario) -> Result<(ScenarioLabel
                 effect: o.effect.clone(),
                 borderline: o.borderline,
                 skewed_displacement_m: None,
+                load_share: None,
             });
         }
         directions.push(DirectionLabel {
@@ -350,6 +351,7 @@ mod tests {
                                 effect: vec![1],
                                 borderline: friction == Friction::Medium,
                                 skewed_displacement_m: None,
+                                load_share: None,
                             })
                             .collect(),
                         continuous: 1.0 / 3.0,

@@ -224,6 +224,12 @@ pub struct ExtractionOutcome {
     /// is).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub skewed_displacement_m: Option<[f64; 2]>,
+    /// Under the load-share rule (`LabelConfig::load_share_margin`), on a sideways pull: the
+    /// largest share of any block resting on the held target of that block's support that the
+    /// target carries (0 when nothing rests on it). Not carried in shards (their `safe`,
+    /// `effect` and `borderline` are).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub load_share: Option<f64>,
 }
 
 impl ExtractionOutcome {

@@ -72,6 +72,11 @@ pub struct LabelArgs {
     /// borderline (docs/physics.md "Friction-skew check"); e.g. 0.05.
     #[arg(long, value_name = "D")]
     friction_skew: Option<f64>,
+    /// The load-share rule (`kinematic` only): a sideways pull is unsafe when the held target
+    /// carries at least ½ − M of the support of a block resting on it, whatever that block's
+    /// displacement (docs/physics.md "Rules on the load share"); e.g. 0.2.
+    #[arg(long, value_name = "M")]
+    load_share_margin: Option<f64>,
     /// Turn Rapier's contact recycling back on, as generator versions ≤ 2 labelled (contact
     /// points up to 50 mm stale; docs/physics.md "Contact recycling"): to compare with or
     /// reproduce labels made before it was turned off.
@@ -161,6 +166,9 @@ pub fn run(args: LabelArgs) -> anyhow::Result<()> {
     }
     if let Some(d) = args.friction_skew {
         spec.label.friction_skew = d;
+    }
+    if let Some(m) = args.load_share_margin {
+        spec.label.load_share_margin = m;
     }
     if args.contact_recycling {
         spec.physics.contact_recycling = true;

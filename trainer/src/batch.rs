@@ -158,6 +158,7 @@ mod tests {
                         effect: vec![],
                         borderline: direction == Direction::Fw && Some(friction) == borderline_at,
                         skewed_displacement_m: None,
+                        load_share: None,
                     })
                     .collect(),
                 continuous: 1.0,

@@ -2,8 +2,8 @@
 //! class 2 of docs/physics.md turns on. Each case's scene is settled as the labeller settles it,
 //! the target is held still at the case's friction as the `kinematic` model holds it, and after
 //! 0.3 s the example prints, for the block resting on the target whose support the target
-//! carries most of, the target's share of that block's support (normal force from the blocks
-//! below it). Cases are `SCENE/TARGET/DIRECTION/FRICTION` of the thesis-preset cut, one per line
+//! carries most of, the target's share of that block's support (`held_load_shares`: normal
+//! force from the bodies below it, the table included), as `--load-share-margin` judges it. Cases are `SCENE/TARGET/DIRECTION/FRICTION` of the thesis-preset cut, one per line
 //! on stdin. Run:
 //! `cargo run -p farm-worker --example load_share -- SEED JENGA CLUTTER < CASES`.
 
@@ -11,7 +11,7 @@ use std::collections::HashMap;
 use std::io::BufRead;
 
 use farm_schemas::Friction;
-use farm_worker::physics::{settle, SettleOutcome, SimWorld};
+use farm_worker::physics::{held_load_shares, settle, SettleOutcome, SimWorld};
 use farm_worker::{scenes, Preset, SceneSource};
 
 type Res<T> = Result<T, Box<dyn std::error::Error>>;
@@ -53,32 +53,9 @@ fn main() -> Res<()> {
             println!("{case}: rejected");
             continue;
         };
-        let mut w = sim.fork();
-        w.set_friction(mu);
-        w.hold(target);
-        for _ in 0..physics.steps_for(0.3) {
-            w.step();
-        }
-        let z = |i: usize| f64::from(w.pose(i).translation.z);
-        let present: Vec<usize> = (0..w.len()).filter(|&i| w.has(i)).collect();
-        let mut best = (0.0f64, None, 0.0f64);
-        for &j in &present {
-            let on_target = w.normal_force(target, j);
-            if j == target || z(j) <= z(target) || on_target < 1e-6 {
-                continue;
-            }
-            let support: f64 = present
-                .iter()
-                .filter(|&&k| k != j && z(k) < z(j))
-                .map(|&k| w.normal_force(k, j))
-                .sum();
-            let share = on_target / support.max(1e-12);
-            if share > best.0 {
-                best = (share, Some(j), support);
-            }
-        }
-        match best.1 {
-            Some(j) => println!("{case}: {:.3} (block {j}, support {:.3} N)", best.0, best.2),
+        let shares = held_load_shares(sim, target, mu, &physics);
+        match shares.iter().max_by(|a, b| a.1.total_cmp(&b.1)) {
+            Some((j, share)) => println!("{case}: {share:.3} (block {j})"),
             None => println!("{case}: nothing rests on the target"),
         }
     }

@@ -8,7 +8,8 @@ use farm_schemas::{
 
 use crate::config::{LabelConfig, PhysicsConfig, SkillMode};
 use crate::physics::{
-    delete_and_measure, extract_and_measure, extract_skewed, settle, SettleOutcome, SimWorld,
+    delete_and_measure, extract_and_measure, extract_skewed, held_load_shares, settle,
+    SettleOutcome, SimWorld,
 };
 use crate::scenes;
 use crate::spec::{GenSpec, SceneSource};
@@ -112,12 +113,31 @@ pub fn skill_labels(
     physics: &PhysicsConfig,
     label: &LabelConfig,
 ) -> Option<SkillLabels> {
+    // The load-share rule's shares, per friction (they do not depend on the direction).
+    let shares: Vec<Vec<(u32, f64)>> = match label.load_share_cut() {
+        Some(_) => Friction::ALL
+            .iter()
+            .map(|&f| held_load_shares(settled, target, label.mu(f), physics))
+            .collect(),
+        None => Vec::new(),
+    };
     let mut directions = Vec::with_capacity(Direction::ALL.len());
     for direction in Direction::ALL {
         let mut outcomes = Vec::with_capacity(Friction::ALL.len());
         for friction in Friction::ALL {
             let mu = label.mu(friction);
-            let m = extract_and_measure(settled, target, direction, mu, physics, label)?;
+            let mut m = extract_and_measure(settled, target, direction, mu, physics, label)?;
+            // Lifting carries what rests on the target whatever its share: sideways only.
+            let load_share = match (label.load_share_cut(), shares.get(friction as usize)) {
+                (Some(cut), Some(s)) if direction != Direction::Up => {
+                    m.effect
+                        .extend(s.iter().filter(|(_, v)| *v >= cut).map(|(j, _)| *j));
+                    m.effect.sort_unstable();
+                    m.effect.dedup();
+                    Some(s.iter().map(|(_, v)| *v).fold(0.0, f64::max))
+                }
+                _ => None,
+            };
             let mut skewed = Vec::with_capacity(2);
             for pair in label.skewed_frictions(mu) {
                 let s = extract_skewed(settled, target, direction, pair, physics, label)?;
@@ -128,13 +148,15 @@ pub fn skill_labels(
                 mu,
                 safe: m.effect.is_empty(),
                 max_displacement_m: m.max_displacement_m,
-                borderline: label.is_borderline(m.max_displacement_m, label.extraction_threshold_m),
+                borderline: false,
                 effect: m.effect,
                 skewed_displacement_m: <[f64; 2]>::try_from(skewed).ok(),
+                load_share,
             };
+            let in_band = label.extraction_in_band(&outcome);
             let robust = outcome.skew_robust(label.extraction_threshold_m);
             outcomes.push(ExtractionOutcome {
-                borderline: outcome.borderline || !robust,
+                borderline: in_band || !robust,
                 ..outcome
             });
         }

@@ -294,3 +294,81 @@ fn the_friction_skew_check_reruns_every_extraction_and_marks_the_flips_borderlin
         .flat_map(|d| &d.outcomes)
         .all(|o| o.skewed_displacement_m.is_none()));
 }
+
+#[test]
+fn the_load_share_rule_drags_what_a_held_target_carries_enough_of_and_changes_no_physics() {
+    // Class 2 in five blocks (docs/physics.md): pulling see-saw 3 along its axis moves the top
+    // block 0.1 mm in Rapier, while it carries 0.37 of that block's support once held.
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../docs/cases/class2-five-blocks.json");
+    let scene = farm_worker::scenes::explicit::load_scene_file(&path, 0)
+        .expect("the committed case loads")
+        .remove(0);
+    let p = PhysicsConfig::default();
+    let with = |margin: f64| {
+        let l = LabelConfig {
+            extraction: ExtractionModel::Kinematic,
+            skill_mode: SkillMode::All,
+            load_share_margin: margin,
+            ..LabelConfig::default()
+        };
+        let SceneOutcome::Labelled { scenarios, .. } = label_scene(&scene, &p, &l, true) else {
+            panic!("the five-block case is not rejected");
+        };
+        (l, scenarios)
+    };
+    let (_, off) = with(0.0);
+    for margin in [0.2, 0.1] {
+        let (l, on) = with(margin);
+        let cut = l.load_share_cut().expect("the rule is on");
+        for (a, b) in off.iter().zip(&on) {
+            let (da, db) = (
+                &a.skill.as_ref().unwrap().directions,
+                &b.skill.as_ref().unwrap().directions,
+            );
+            for (x, y) in da.iter().zip(db) {
+                for (o, r) in x.outcomes.iter().zip(&y.outcomes) {
+                    let case = format!("target {} {:?} {:?}", a.target, x.direction, o.friction);
+                    // The rule judges; it does not simulate differently.
+                    assert_eq!(o.max_displacement_m, r.max_displacement_m, "{case}");
+                    assert_eq!(o.load_share, None, "{case}: off records no share");
+                    assert_eq!(
+                        r.load_share.is_some(),
+                        x.direction != Direction::Up,
+                        "{case}"
+                    );
+                    let share = r.load_share.unwrap_or(0.0);
+                    assert_eq!(r.safe, o.safe && share < cut, "{case}: share {share}");
+                    assert_eq!(r.borderline, l.extraction_in_band(r), "{case}");
+                }
+            }
+        }
+        let fw = &on[3]
+            .skill
+            .as_ref()
+            .unwrap()
+            .get(Direction::Fw)
+            .unwrap()
+            .outcomes;
+        for o in fw {
+            let share = o.load_share.expect("a sideways pull under the rule");
+            assert!((0.3..0.45).contains(&share), "held see-saw's share {share}");
+            assert!(o.max_displacement_m < SAFE_MAX_M, "{o:?}");
+            if margin == 0.2 {
+                assert!(!o.safe && o.effect == vec![4] && !o.borderline, "{o:?}");
+            } else {
+                // Cut 0.4: safe, but the share is within the band of the cut.
+                assert!(o.safe && o.borderline, "{o:?}");
+            }
+        }
+        // Nothing rests on the top block.
+        let top = &on[4]
+            .skill
+            .as_ref()
+            .unwrap()
+            .get(Direction::Lf)
+            .unwrap()
+            .outcomes;
+        assert!(top.iter().all(|o| o.load_share == Some(0.0)), "{top:?}");
+    }
+}

@@ -7,7 +7,7 @@ use farm_schemas::{Direction, ExtractionModel};
 
 use super::settle::max_speeds;
 use super::world::{max_corner_distance, SimWorld};
-use crate::config::{LabelConfig, PhysicsConfig};
+use crate::config::{LabelConfig, PhysicsConfig, LOAD_SHARE_HOLD_S};
 
 /// Angular damping (1/s) of the pulled block: a compliant wrist. The block must be able to tilt
 /// by micro-radians so loads on it equalise (a rotation-locked target drags the layer above),
@@ -96,6 +96,32 @@ pub fn extract_to_end(
     let mut sim = settled.fork();
     sim.set_friction(mu);
     extract_in(sim, target, direction, physics, label)
+}
+
+/// The blocks resting on `target` (centre above the target's, touching it) and the share of
+/// each one's support that the target carries, after it has been held still at friction `mu`
+/// as the `kinematic` model holds it, for [`LOAD_SHARE_HOLD_S`]: the quantity the load-share
+/// rule judges (`LabelConfig::load_share_margin`, `examples/load_share.rs`).
+pub fn held_load_shares(
+    settled: &SimWorld,
+    target: usize,
+    mu: f64,
+    physics: &PhysicsConfig,
+) -> Vec<(u32, f64)> {
+    let mut sim = settled.fork();
+    sim.set_friction(mu);
+    sim.hold(target);
+    for _ in 0..physics.steps_for(LOAD_SHARE_HOLD_S) {
+        sim.step();
+    }
+    let z = |i: usize| sim.pose(i).translation.z;
+    (0..sim.len())
+        .filter(|&j| j != target && sim.has(j) && z(j) > z(target))
+        .filter_map(|j| {
+            let share = sim.support_share(j, target);
+            (share > 0.0).then_some((j as u32, share))
+        })
+        .collect()
 }
 
 /// The extraction itself, on a fork whose frictions are already set.

@@ -7,6 +7,8 @@ pub mod settle;
 pub mod world;
 
 pub use agnostic::delete_and_measure;
-pub use extract::{extract_and_measure, extract_skewed, extract_to_end, TARGET_ANGULAR_DAMPING};
+pub use extract::{
+    extract_and_measure, extract_skewed, extract_to_end, held_load_shares, TARGET_ANGULAR_DAMPING,
+};
 pub use settle::{settle, SettleOutcome};
 pub use world::SimWorld;

@@ -158,6 +158,53 @@ impl SimWorld {
             / f64::from(self.world.integration_parameters.dt)
     }
 
+    /// The share of block `j`'s support that block `by` gives: the normal force between them over
+    /// the normal force from every body whose centre lies below `j`'s, the table included (0 when
+    /// they do not touch). With several supports that split is statically indeterminate, and it
+    /// decides whether a driven support drags `j` (`LabelConfig::load_share_margin`).
+    pub fn support_share(&self, j: usize, by: usize) -> f64 {
+        let collider = |i: usize| {
+            self.world
+                .bodies
+                .get(self.bodies[i])
+                .and_then(|r| r.colliders().first().copied())
+        };
+        let (Some(cj), Some(cby)) = (collider(j), collider(by)) else {
+            return 0.0;
+        };
+        let height = |c: ColliderHandle| {
+            self.world
+                .colliders
+                .get(c)
+                .and_then(|c| c.parent())
+                .and_then(|b| self.world.bodies.get(b))
+                .map(|b| b.position().translation.z)
+        };
+        let Some(zj) = height(cj) else {
+            return 0.0;
+        };
+        let (mut from_by, mut support) = (0.0f64, 0.0f64);
+        for pair in self.world.contact_pairs_with(cj) {
+            let other = if pair.collider1 == cj {
+                pair.collider2
+            } else {
+                pair.collider1
+            };
+            if height(other).is_some_and(|z| z < zj) {
+                let f = f64::from(pair.total_impulse().length());
+                support += f;
+                if other == cby {
+                    from_by += f;
+                }
+            }
+        }
+        if support > 0.0 {
+            from_by / support
+        } else {
+            0.0
+        }
+    }
+
     /// Holds block `i` where it is, as the `kinematic` extraction model does at its start: an
     /// infinite-mass body that no contact moves.
     pub fn hold(&mut self, i: usize) {
@@ -351,6 +398,60 @@ pub(crate) mod tests {
             "the held block moved {moved} m with its support gone"
         );
         assert!((sim.normal_force(1, 2) / w - 1.0).abs() < 0.05);
+    }
+
+    #[test]
+    fn a_block_bridging_two_supports_takes_its_share_from_each() {
+        let p = PhysicsConfig::default();
+        let h = JENGA_BLOCK_SIZE[2];
+        let across = [
+            std::f64::consts::FRAC_1_SQRT_2,
+            0.0,
+            0.0,
+            std::f64::consts::FRAC_1_SQRT_2,
+        ];
+        let bridge = |left: f64, right: f64| {
+            let mut scene = stack3();
+            scene.blocks = vec![
+                crate::scenes::block(JENGA_BLOCK_SIZE, [left, 0.0, h / 2.0], across),
+                crate::scenes::block(JENGA_BLOCK_SIZE, [right, 0.0, h / 2.0], across),
+                crate::scenes::block(JENGA_BLOCK_SIZE, [0.0, 0.0, 1.5 * h], [1.0, 0.0, 0.0, 0.0]),
+            ];
+            let mut sim = SimWorld::build(&scene, &p);
+            for _ in 0..p.steps_for(0.5) {
+                sim.step();
+            }
+            (sim.support_share(2, 0), sim.support_share(2, 1), sim)
+        };
+        let (a, b, sim) = bridge(-0.025, 0.025);
+        assert!(
+            (a - 0.5).abs() < 0.05 && (b - 0.5).abs() < 0.05,
+            "{a} / {b}"
+        );
+        assert!(
+            (a + b - 1.0).abs() < 1e-6,
+            "{a} + {b}: the table gives the top block nothing"
+        );
+        assert_eq!(
+            sim.support_share(0, 2),
+            0.0,
+            "the top block is not below its support"
+        );
+        assert!((sim.support_share(0, 0)).abs() < 1e-12);
+        // Off centre, the nearer support carries more: by the lever rule ~3/4 here (the contact
+        // patches are 25 mm wide, so not exactly).
+        let (a, b, _) = bridge(-0.03, 0.01);
+        assert!(
+            b > 0.6 && a < 0.4 && (a + b - 1.0).abs() < 1e-6,
+            "{a} / {b}"
+        );
+        // A stack's middle block rests on the bottom one alone.
+        let mut sim = SimWorld::build(&stack3(), &p);
+        for _ in 0..p.steps_for(0.5) {
+            sim.step();
+        }
+        assert!((sim.support_share(1, 0) - 1.0).abs() < 1e-6);
+        assert!(sim.support_share(0, 1) == 0.0 && sim.support_share(2, 0) == 0.0);
     }
 
     #[test]
