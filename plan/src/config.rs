@@ -247,7 +247,7 @@ impl LabelConfig {
     /// The load share at or above which a block resting on the held target counts as dragged
     /// (`load_share_margin`); `None` when the rule is off.
     pub fn load_share_cut(&self) -> Option<f64> {
-        (self.load_share_margin > 0.0).then(|| 0.5 - self.load_share_margin)
+        (self.load_share_margin > 0.0).then_some(0.5 - self.load_share_margin)
     }
 
     /// Whether the labeller's side of a directional outcome is in the borderline band: the
