@@ -1,18 +1,24 @@
 #!/usr/bin/env python3
 """What rules on the held target's load share would do to the Jenga directional labels and to
-their agreement with the referee: the measurement behind docs/physics.md "Rules on the load
-share". Standard library only.
+their agreement with the other engines: the measurement behind docs/physics.md "Rules on the
+load share". Standard library only.
 
-Usage: scripts/load_share_rules.py LABELS.jsonl SHARES.txt
+Usage: scripts/load_share_rules.py LABELS.jsonl SHARES.txt [--bullet ROWS.txt]
 
-LABELS.jsonl: `farm label --cross-check N --extraction kinematic --out` of a thesis-preset cut;
-SHARES.txt: `cargo run -p farm-worker --example load_share -- SEED JENGA CLUTTER` of the same
-cut, fed every Jenga (scene/target/direction/friction) of LABELS.jsonl. Two rules, each at
-margins m, on sideways pulls only (UP lifts what rests on the target whatever its share):
+LABELS.jsonl: `farm label --cross-check N --extraction kinematic --out` of a thesis-preset cut
+(the rule off); SHARES.txt: `cargo run -p farm-worker --example load_share -- SEED JENGA CLUTTER`
+of the same cut, fed every Jenga scene/target/direction/friction of LABELS.jsonl; ROWS.txt:
+`scripts/bullet_tiebreak.py SCENES LABELS --population K --rows --shares` of the same cut. Rules,
+on sideways pulls only (UP lifts what rests on the target whatever its share), at margins m:
 
 - flag: a label whose share lies within m of 1/2 is borderline (left out of "outside the band");
-- conservative: a safe label whose share is at least 1/2 - m becomes unsafe (it is safe only if
-  it stays safe when the target carries up to m more of the load).
+- rule: `--load-share-margin m` as the labeller applies it (LabelConfig::extraction_in_band):
+  a safe label whose share is at least 1/2 - m becomes unsafe, and a share within
+  LOAD_SHARE_BAND of that cut is borderline; "rule, no share band" leaves the band out.
+
+For each it prints agreement with the MuJoCo referee outside the band (and, with --bullet, with
+Bullet on the random triples), the share of sideways triples it touches (flags or relabels) and
+the safe fraction per direction.
 """
 import collections
 import json
@@ -20,6 +26,7 @@ import re
 import sys
 
 EXT, RATIO = 0.005, 2.0
+LOAD_SHARE_BAND = 0.05  # plan/src/config.rs
 
 
 def band(v):
@@ -31,54 +38,76 @@ def shares(path):
     for line in open(path):
         case, rest = line.split(": ", 1)
         m = re.match(r"([\d.]+)", rest)
-        out[case] = float(m.group(1)) if m else None
+        out[case] = float(m.group(1)) if m else 0.0
     return out
 
 
-def run(recs, sh, rule, m):
-    """(triples outside the band, agreed, disagreement classes, safe fraction per direction)."""
-    clear = agreed = 0
-    classes = collections.Counter()
-    safe, n = collections.Counter(), collections.Counter()
-    flagged = sideways = 0
-    for r in recs:
-        ours = {}
-        for d in r["skill"]["directions"]:
-            for o in d["outcomes"]:
-                s = sh.get(f'{r["scene"]}/{r["target"]}/{d["direction"]}/{o["friction"]}')
-                side = d["direction"] != "UP" and s is not None
-                flag = rule == "flag" and side and abs(s - 0.5) < m
-                flip = rule == "conservative" and side and o["safe"] and s >= 0.5 - m
-                ours[(d["direction"], o["friction"])] = (o, o["safe"] and not flip, flag, flip)
-                safe[d["direction"]] += o["safe"] and not flip
-                n[d["direction"]] += 1
-                if d["direction"] != "UP":
-                    sideways += 1
-                    flagged += flag or flip
-        for x in (r.get("cross_check") or {}).get("directions", []):
-            o, ours_safe, flag, flip = ours[(x["direction"], x["friction"])]
-            # A relabelled triple is decided by the share, not by its displacement.
-            if band(x["max_displacement_m"]) or flag or (not flip and band(o["max_displacement_m"])):
-                continue
-            clear += 1
-            if ours_safe == x["safe"]:
-                agreed += 1
-            else:
-                classes["ours safe" if ours_safe else "referee safe"] += 1
-    return clear, agreed, classes, {d: safe[d] / max(1, n[d]) for d in n}, flagged / max(1, sideways)
+def judge(rule, m, direction, disp, share):
+    """(safe, in band, touched) of our side of one triple under a rule."""
+    safe = disp <= EXT
+    if direction == "UP" or rule == "none":
+        return safe, band(disp), False
+    if rule == "flag":
+        near = abs(share - 0.5) < m
+        return safe, band(disp) or near, near
+    cut = 0.5 - m
+    decided = safe and share >= cut
+    near = rule == "rule" and abs(share - cut) < LOAD_SHARE_BAND
+    return safe and not decided, near or (not decided and band(disp)), decided
+
+
+RULES = [("none", 0.0)] + [("flag", m) for m in (0.1, 0.2, 0.25)] + [
+    (r, m) for r in ("rule", "rule, no share band") for m in (0.1, 0.15, 0.2, 0.25)]
 
 
 def main():
     recs = [r for r in map(json.loads, open(sys.argv[1])) if r["key"]["kind"] == "jenga" and r.get("skill")]
     sh = shares(sys.argv[2])
-    print("rule          m     outside  agree    ours safe / referee safe   sideways touched   safe UP FW BK LF RT")
-    for rule, margins in (("none", [0.0]), ("flag", [0.1, 0.15, 0.2, 0.25]),
-                          ("conservative", [0.05, 0.1, 0.15, 0.2, 0.25])):
-        for m in margins:
-            clear, agreed, cls, safe, touched = run(recs, sh, rule, m)
-            print(f"{rule:12s} {m:5.2f}  {clear:7d}  {100 * agreed / max(1, clear):5.1f} %  "
-                  f"{cls['ours safe']:9d} / {cls['referee safe']:<12d}  {100 * touched:10.1f} %     " +
-                  " ".join(f"{100 * safe[d]:3.0f}" for d in ("UP", "FW", "BK", "LF", "RT")))
+    bullet = []
+    if "--bullet" in sys.argv:
+        pat = re.compile(r"\s*scene (\d+) target (\d+) (\w+) (\w+): rapier ([\d.]+) mm, bullet ([\d.]+) mm")
+        for line in open(sys.argv[sys.argv.index("--bullet") + 1]):
+            g = pat.match(line)
+            if g:
+                s, t, d, f, ours, b = g.groups()
+                bullet.append((f"{s}/{t}/{d}/{f}", d, float(ours) / 1e3, float(b) / 1e3))
+    print("rule                   m   | MuJoCo: outside agree  (ours safe / its safe) | Bullet: outside agree"
+          "  | sideways touched | safe UP FW BK LF RT")
+    for rule, m in RULES:
+        clear = agreed = 0
+        cls = collections.Counter()
+        safe, n = collections.Counter(), collections.Counter()
+        touched = sideways = 0
+        for r in recs:
+            ours = {}
+            for d in r["skill"]["directions"]:
+                for o in d["outcomes"]:
+                    s = sh.get(f'{r["scene"]}/{r["target"]}/{d["direction"]}/{o["friction"]}', 0.0)
+                    v = judge(rule, m, d["direction"], o["max_displacement_m"], s)
+                    ours[(d["direction"], o["friction"])] = v
+                    safe[d["direction"]] += v[0]
+                    n[d["direction"]] += 1
+                    if d["direction"] != "UP":
+                        sideways += 1
+                        touched += v[2]
+            for x in (r.get("cross_check") or {}).get("directions", []):
+                ok, in_band, _ = ours[(x["direction"], x["friction"])]
+                if in_band or band(x["max_displacement_m"]):
+                    continue
+                clear += 1
+                agreed += ok == x["safe"]
+                cls["ours safe" if ok and not x["safe"] else "its safe" if x["safe"] and not ok else "="] += 1
+        b_clear = b_agreed = 0
+        for case, d, disp, b in bullet:
+            ok, in_band, _ = judge(rule, m, d, disp, sh.get(case, 0.0))
+            if in_band or band(b):
+                continue
+            b_clear += 1
+            b_agreed += ok == (b <= EXT)
+        bcell = f"{b_clear:4d}  {100 * b_agreed / max(1, b_clear):5.1f} %" if bullet else "    -"
+        print(f"{rule:20s} {m:4.2f}  | {clear:12d}  {100 * agreed / max(1, clear):5.1f} %  "
+              f"({cls['ours safe']:4d} / {cls['its safe']:<4d})        | {bcell:>20s} | {100 * touched / max(1, sideways):13.1f} %  | "
+              + " ".join(f"{100 * safe[d] / max(1, n[d]):3.0f}" for d in ("UP", "FW", "BK", "LF", "RT")))
 
 
 if __name__ == "__main__":

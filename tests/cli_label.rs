@@ -447,3 +447,69 @@ fn contact_recycling_can_be_turned_back_on_to_reproduce_old_labels() {
     assert!(now > 0.001, "recomputed contacts: {now} m");
     assert!(recycled < 0.0005, "recycled contacts: {recycled} m");
 }
+
+#[test]
+fn the_load_share_rule_is_recorded_and_refused_where_it_does_not_apply() {
+    let case = Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/cases/class2-five-blocks.json");
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("labels.jsonl");
+    let run = |extra: &[&str]| {
+        let mut args = vec![
+            "label",
+            "--scenes",
+            case.to_str().unwrap(),
+            "--skill-specific",
+            "--quiet",
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        farm(&args)
+    };
+    let o = run(&["--load-share-margin", "0.2"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = std::fs::read_to_string(&out).unwrap();
+    let r: serde_json::Value = text
+        .lines()
+        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap())
+        .find(|r| r["target"] == 3)
+        .expect("a record for the held see-saw");
+    let fw = r["skill"]["directions"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|d| d["direction"] == "FW")
+        .expect("FW")
+        .clone();
+    for o in fw["outcomes"].as_array().unwrap() {
+        let share = o["load_share"].as_f64().expect("a recorded share");
+        assert!(share > 0.3, "{o}");
+        assert_eq!(o["safe"], false, "{o}");
+        assert_eq!(o["effect"], serde_json::json!([4]), "{o}");
+    }
+    // Bad values and the other models are refused with the field named, and nothing is written.
+    for (extra, needle) in [
+        (
+            &["--load-share-margin", "0.5"][..],
+            "expected a share margin in [0, 0.5)",
+        ),
+        (
+            &["--load-share-margin", "0.2", "--extraction", "gripper"][..],
+            "got extraction = gripper",
+        ),
+        (
+            &["--load-share-margin", "0.2", "--friction-skew", "0.05"][..],
+            "cannot be combined with label.friction_skew",
+        ),
+    ] {
+        std::fs::remove_file(&out).unwrap_or(());
+        let o = run(extra);
+        assert_eq!(o.status.code(), Some(2), "{extra:?}: {}", stderr(&o));
+        let e = stderr(&o);
+        assert!(
+            e.contains("label.load_share_margin") && e.contains(needle),
+            "{e}"
+        );
+        assert!(!out.exists(), "{extra:?} wrote {}", out.display());
+    }
+}
