@@ -33,7 +33,9 @@ def ours_in_band(o, margin):
     if not margin or share is None:
         return band(o["max_displacement_m"], EXT), False
     cut = 0.5 - margin
-    decided = share >= cut and o["max_displacement_m"] <= EXT
+    if o["max_displacement_m"] > EXT:
+        return band(o["max_displacement_m"], EXT), False
+    decided = share >= cut
     return abs(share - cut) < LOAD_SHARE_BAND or (not decided and band(o["max_displacement_m"], EXT)), decided
 
 

@@ -51,9 +51,11 @@ def judge(rule, m, direction, disp, share):
         near = abs(share - 0.5) < m
         return safe, band(disp) or near, near
     cut = 0.5 - m
-    decided = safe and share >= cut
+    if not safe:
+        return False, band(disp), False
+    decided = share >= cut
     near = rule == "rule" and abs(share - cut) < LOAD_SHARE_BAND
-    return safe and not decided, near or (not decided and band(disp)), decided
+    return not decided, near or (not decided and band(disp)), decided
 
 
 RULES = [("none", 0.0)] + [("flag", m) for m in (0.1, 0.2, 0.25)] + [

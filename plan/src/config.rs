@@ -250,19 +250,19 @@ impl LabelConfig {
         (self.load_share_margin > 0.0).then_some(0.5 - self.load_share_margin)
     }
 
-    /// Whether the labeller's side of a directional outcome is in the borderline band: the
-    /// share within [`LOAD_SHARE_BAND`] of the load-share rule's cut, or, unless the rule made
-    /// the label unsafe, the displacement within the band of its threshold.
+    /// Whether the labeller's side of a directional outcome is in the borderline band. A label
+    /// its displacement already makes unsafe is judged by that displacement alone. Otherwise,
+    /// under the load-share rule, the share within [`LOAD_SHARE_BAND`] of the cut is; and a
+    /// label the share made unsafe is judged by its share only.
     pub fn extraction_in_band(&self, o: &ExtractionOutcome) -> bool {
         let t = self.extraction_threshold_m;
-        let (near_cut, decided) = match (self.load_share_cut(), o.load_share) {
-            (Some(cut), Some(s)) => (
-                (s - cut).abs() < LOAD_SHARE_BAND,
-                s >= cut && o.max_displacement_m <= t,
-            ),
-            _ => (false, false),
-        };
-        near_cut || (!decided && self.is_borderline(o.max_displacement_m, t))
+        let by_displacement = self.is_borderline(o.max_displacement_m, t);
+        match (self.load_share_cut(), o.load_share) {
+            (Some(cut), Some(s)) if o.max_displacement_m <= t => {
+                (s - cut).abs() < LOAD_SHARE_BAND || (s < cut && by_displacement)
+            }
+            _ => by_displacement,
+        }
     }
 
     /// Time to cover the extraction distance from rest at the configured acceleration (s).
