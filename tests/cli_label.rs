@@ -108,6 +108,23 @@ fn a_missing_scene_file_is_an_error_naming_it() {
     assert!(err.contains("/nonexistent/scenes.json"), "{err}");
 }
 
+/// The FW direction label of `target`'s record in a labels file.
+fn fw_of(labels: &Path, target: u32) -> serde_json::Value {
+    let text = std::fs::read_to_string(labels).unwrap();
+    let r: serde_json::Value = text
+        .lines()
+        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap())
+        .find(|r| r["target"] == target)
+        .unwrap_or_else(|| panic!("a record for target {target}"));
+    r["skill"]["directions"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|d| d["direction"] == "FW")
+        .expect("FW")
+        .clone()
+}
+
 fn label_to(dir: &Path, name: &str, extra: &[&str]) -> Vec<u8> {
     let out = dir.join(name);
     let mut args = vec![
@@ -427,20 +444,9 @@ fn contact_recycling_can_be_turned_back_on_to_reproduce_old_labels() {
         args.extend_from_slice(extra);
         let o = farm(&args);
         assert!(o.status.success(), "{}", stderr(&o));
-        let text = std::fs::read_to_string(&out).unwrap();
-        let r: serde_json::Value = text
-            .lines()
-            .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap())
-            .find(|r| r["target"] == 1)
-            .expect("a record for the edge block");
-        let fw = r["skill"]["directions"]
-            .as_array()
+        fw_of(&out, 1)["outcomes"][0]["max_displacement_m"]
+            .as_f64()
             .unwrap()
-            .iter()
-            .find(|d| d["direction"] == "FW")
-            .expect("FW")
-            .clone();
-        fw["outcomes"][0]["max_displacement_m"].as_f64().unwrap()
     };
     let now = fw_low(&[]);
     let recycled = fw_low(&["--contact-recycling"]);
@@ -468,19 +474,7 @@ fn the_load_share_rule_is_recorded_and_refused_where_it_does_not_apply() {
     };
     let o = run(&["--load-share-margin", "0.2"]);
     assert!(o.status.success(), "{}", stderr(&o));
-    let text = std::fs::read_to_string(&out).unwrap();
-    let r: serde_json::Value = text
-        .lines()
-        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap())
-        .find(|r| r["target"] == 3)
-        .expect("a record for the held see-saw");
-    let fw = r["skill"]["directions"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|d| d["direction"] == "FW")
-        .expect("FW")
-        .clone();
+    let fw = fw_of(&out, 3);
     for o in fw["outcomes"].as_array().unwrap() {
         let share = o["load_share"].as_f64().expect("a recorded share");
         assert!(share > 0.3, "{o}");

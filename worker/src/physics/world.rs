@@ -140,16 +140,18 @@ impl SimWorld {
         self.world.remove_body(self.bodies[i]);
     }
 
+    /// Block `i`'s collider, while it is in the world.
+    fn collider(&self, i: usize) -> Option<ColliderHandle> {
+        self.world
+            .bodies
+            .get(self.bodies[i])
+            .and_then(|r| r.colliders().first().copied())
+    }
+
     /// The normal force (N) with which blocks `a` and `b` press on each other over the last step:
     /// how a load is split among supports (`examples/contact_split.rs`).
     pub fn normal_force(&self, a: usize, b: usize) -> f64 {
-        let first = |i: usize| {
-            self.world
-                .bodies
-                .get(self.bodies[i])
-                .and_then(|r| r.colliders().first().copied())
-        };
-        let (Some(ca), Some(cb)) = (first(a), first(b)) else {
+        let (Some(ca), Some(cb)) = (self.collider(a), self.collider(b)) else {
             return 0.0;
         };
         self.world
@@ -163,13 +165,7 @@ impl SimWorld {
     /// they do not touch). With several supports that split is statically indeterminate, and it
     /// decides whether a driven support drags `j` (`LabelConfig::load_share_margin`).
     pub fn support_share(&self, j: usize, by: usize) -> f64 {
-        let collider = |i: usize| {
-            self.world
-                .bodies
-                .get(self.bodies[i])
-                .and_then(|r| r.colliders().first().copied())
-        };
-        let (Some(cj), Some(cby)) = (collider(j), collider(by)) else {
+        let (Some(cj), Some(cby)) = (self.collider(j), self.collider(by)) else {
             return 0.0;
         };
         let height = |c: ColliderHandle| {
