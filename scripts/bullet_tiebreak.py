@@ -141,8 +141,8 @@ class World:
 
     def share(self, target, mu, hold_s=0.3):
         """After the target has been held still for `hold_s` as `extract` holds it, the largest
-        share of any block resting on it of that block's support (normal force from the blocks
-        below it) that the target carries; None when nothing rests on it. Bullet's side of
+        share of any block resting on it of that block's support (the vertical part of the contact
+        force from the bodies below it, the table included) that the target carries; None when nothing rests on it. Bullet's side of
         `examples/load_share.rs`."""
         self.restore(mu)
         i = self.ids[target]
@@ -160,14 +160,16 @@ class World:
         z = [pb.getBasePositionAndOrientation(b, physicsClientId=self.c)[0][2] for b in self.ids]
 
         def normal(a, b):
-            return sum(c[9] for c in pb.getContactPoints(bodyA=a, bodyB=b, physicsClientId=self.c))
+            # The vertical part, as SimWorld::support_share takes it.
+            return sum(c[9] * abs(c[7][2]) for c in pb.getContactPoints(bodyA=a, bodyB=b, physicsClientId=self.c))
 
         best = None
         for j, bj in enumerate(self.ids):
             on_target = normal(i, bj)
             if j == target or z[j] <= z[target] or on_target < 1e-6:
                 continue
-            support = sum(normal(bk, bj) for k, bk in enumerate(self.ids) if k != j and z[k] < z[j])
+            support = normal(self.table, bj) + sum(
+                normal(bk, bj) for k, bk in enumerate(self.ids) if k != j and z[k] < z[j])
             s = on_target / max(support, 1e-12)
             best = s if best is None else max(best, s)
         pb.changeDynamics(i, -1, mass=self.mass[target], localInertiaDiagonal=self.inertia[target],
@@ -187,6 +189,17 @@ class World:
 
     def close(self):
         pb.disconnect(physicsClientId=self.c)
+
+
+def fill_shares(w, rows, later):
+    """With `--shares`, each row's Bullet share as its last cell, taken after every judgement of
+    the scene: a share experiment run between two extractions changes the later one slightly
+    (`restoreState` does not bring back everything a step depends on)."""
+    if "--shares" not in sys.argv:
+        return
+    for i, target, mu in later:
+        s = w.share(target, mu)
+        rows[i][-1] = "-" if s is None else f"{s:.4f}"
 
 
 def by_scene(items, scene_of):
@@ -225,13 +238,14 @@ def main_population(scenes, labels, k, seed):
     rows = []
     for sid, triples_of_scene in by_scene(pop[:k], lambda t: t[0]):
         w = World(scenes[sid])
+        later = []
         for _, target, direction, fr, mu, ours in triples_of_scene:
             b = w.judge(target, direction, mu)
             if isinstance(b, str):
                 tally[b] += 1
                 continue
-            share = w.share(target, mu) if "--shares" in sys.argv else None
-            rows.append((sid, target, direction, fr, ours * 1e3, b * 1e3, "-" if share is None else f"{share:.3f}"))
+            rows.append([sid, target, direction, fr, ours * 1e3, b * 1e3, "-"])
+            later.append((len(rows) - 1, target, mu))
             side = "UP" if direction == "UP" else "sideways"
             safe[(side, "judged")] += 1
             safe[(side, "rapier")] += ours <= EXT
@@ -241,6 +255,7 @@ def main_population(scenes, labels, k, seed):
             else:
                 tally["agree" if (b <= EXT) == (ours <= EXT) else
                       "ours safe, bullet not" if ours <= EXT else "bullet safe, ours not"] += 1
+        fill_shares(w, rows, later)
         w.close()
     clear = tally["agree"] + tally["ours safe, bullet not"] + tally["bullet safe, ours not"]
     print(f"random Jenga direction triples: {min(k, len(pop))} of {len(pop)}; " + ", ".join(
@@ -252,7 +267,7 @@ def main_population(scenes, labels, k, seed):
               f"in bullet {safe[(side, 'bullet')] / n:.1%}")
     if "--rows" in sys.argv:
         for r in rows:
-            print("  scene %d target %d %s %s: rapier %.2f mm, bullet %.2f mm, bullet share %s" % r)
+            print("  scene %d target %d %s %s: rapier %.2f mm, bullet %.2f mm, bullet share %s" % tuple(r))
 
 
 def triples(labels):
@@ -292,6 +307,7 @@ def main():
     rows = []
     for sid, cases_of_scene in by_scene(cases, lambda c: c[0][0]):
         w = World(scenes[sid])
+        later = []
         for t, kind in cases_of_scene:
             _, target, direction, fr, mu, ours, ref = t
             ours_safe, ref_safe = ours <= EXT, ref <= EXT
@@ -308,9 +324,9 @@ def main():
             else:
                 side = "with rapier" if mine == ours_safe else "with mujoco"
             tally[(cls, side)] += 1
-            share = w.share(target, mu) if "--shares" in sys.argv else None
-            rows.append((sid, target, direction, fr, ours * 1e3, ref * 1e3, b * 1e3, cls, side,
-                         "-" if share is None else f"{share:.3f}"))
+            rows.append([sid, target, direction, fr, ours * 1e3, ref * 1e3, b * 1e3, cls, side, "-"])
+            later.append((len(rows) - 1, target, mu))
+        fill_shares(w, rows, later)
         w.close()
     print("class (outside the band)   bullet: " + " / ".join(
         SIDES))
@@ -321,7 +337,7 @@ def main():
     if "--rows" in sys.argv:
         for r in rows:
             print("  scene %d target %d %s %s: rapier %.2f mm, mujoco %.2f mm, bullet %.2f mm (%s, %s)"
-                  " bullet share %s" % r)
+                  " bullet share %s" % tuple(r))
 
 
 if __name__ == "__main__":

@@ -400,3 +400,89 @@ fn positive(field: &str, v: f64) -> Result<()> {
         ))
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn outcome(displacement_mm: f64, share: Option<f64>) -> ExtractionOutcome {
+        ExtractionOutcome {
+            friction: Friction::Low,
+            mu: 0.2,
+            safe: displacement_mm <= 5.0,
+            max_displacement_m: displacement_mm * 1e-3,
+            effect: Vec::new(),
+            borderline: false,
+            skewed_displacement_m: None,
+            load_share: share,
+        }
+    }
+
+    #[test]
+    fn the_band_judges_a_label_by_what_decided_it() {
+        let off = LabelConfig::default();
+        let on = LabelConfig {
+            extraction: ExtractionModel::Kinematic,
+            load_share_margin: 0.15,
+            ..LabelConfig::default()
+        };
+        assert_eq!(on.load_share_cut(), Some(0.35));
+        assert_eq!(off.load_share_cut(), None);
+        let cases = [
+            // (mm, share, in band without the rule, with it)
+            (0.3, None, false, false),
+            (3.0, None, true, true),
+            // Safe by displacement, share near the cut on either side: the share decides.
+            (0.3, Some(0.33), false, true),
+            (0.3, Some(0.38), false, true),
+            // Clear of the cut: above it the share made it unsafe, and a displacement in the
+            // band no longer matters; below it the displacement's band still does.
+            (0.3, Some(0.6), false, false),
+            (3.0, Some(0.6), true, false),
+            (3.0, Some(0.1), true, true),
+            // Unsafe by displacement: judged by the displacement alone, share or not.
+            (200.0, Some(0.35), false, false),
+            (8.0, Some(0.6), true, true),
+        ];
+        for (mm, share, want_off, want_on) in cases {
+            let o = outcome(mm, share);
+            assert_eq!(
+                off.extraction_in_band(&o),
+                want_off,
+                "off: {mm} mm, {share:?}"
+            );
+            assert_eq!(on.extraction_in_band(&o), want_on, "on: {mm} mm, {share:?}");
+        }
+    }
+
+    #[test]
+    fn the_load_share_rule_is_validated_with_the_field_named() {
+        let ok = LabelConfig {
+            extraction: ExtractionModel::Kinematic,
+            load_share_margin: 0.15,
+            ..LabelConfig::default()
+        };
+        assert!(ok.validate().is_ok());
+        for bad in [
+            LabelConfig {
+                load_share_margin: -0.1,
+                ..ok.clone()
+            },
+            LabelConfig {
+                load_share_margin: f64::NAN,
+                ..ok.clone()
+            },
+            LabelConfig {
+                extraction: ExtractionModel::Pull,
+                ..ok.clone()
+            },
+            LabelConfig {
+                friction_skew: 0.05,
+                ..ok.clone()
+            },
+        ] {
+            let e = bad.validate().expect_err("refused").to_string();
+            assert!(e.contains("label.load_share_margin"), "{e}");
+        }
+    }
+}

@@ -55,7 +55,7 @@ fn main() -> Res<()> {
         };
         let shares = held_load_shares(sim, target, mu, &physics);
         match shares.iter().max_by(|a, b| a.1.total_cmp(&b.1)) {
-            Some((j, share)) => println!("{case}: {share:.3} (block {j})"),
+            Some((j, share)) => println!("{case}: {share} (block {j})"),
             None => println!("{case}: nothing rests on the target"),
         }
     }

@@ -343,7 +343,10 @@ fn the_load_share_rule_drags_what_a_held_target_carries_enough_of_and_changes_no
                 }
             }
         }
-        let fw = &on[3]
+        let fw = &on
+            .iter()
+            .find(|s| s.target == 3)
+            .expect("target 3")
             .skill
             .as_ref()
             .unwrap()
@@ -362,7 +365,10 @@ fn the_load_share_rule_drags_what_a_held_target_carries_enough_of_and_changes_no
             }
         }
         // Nothing rests on the top block.
-        let top = &on[4]
+        let top = &on
+            .iter()
+            .find(|s| s.target == 4)
+            .expect("target 4")
             .skill
             .as_ref()
             .unwrap()

@@ -111,6 +111,9 @@ pub fn held_load_shares(
     let mut sim = settled.fork();
     sim.set_friction(mu);
     sim.hold(target);
+    // A settle may end with the blocks asleep, and a sleeping block's contacts keep their
+    // last solve.
+    sim.world.wake_up_all(true);
     for _ in 0..physics.steps_for(LOAD_SHARE_HOLD_S) {
         sim.step();
     }

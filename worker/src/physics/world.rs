@@ -160,9 +160,9 @@ impl SimWorld {
             / f64::from(self.world.integration_parameters.dt)
     }
 
-    /// The share of block `j`'s support that block `by` gives: the normal force between them over
-    /// the normal force from every body whose centre lies below `j`'s, the table included (0 when
-    /// they do not touch). With several supports that split is statically indeterminate, and it
+    /// The share of block `j`'s support that block `by` gives: the vertical part of the contact
+    /// force between them over that from every body whose centre lies below `j`'s, the table
+    /// included (0 when they do not touch). With several supports that split is statically indeterminate, and it
     /// decides whether a driven support drags `j` (`LabelConfig::load_share_margin`).
     pub fn support_share(&self, j: usize, by: usize) -> f64 {
         let (Some(cj), Some(cby)) = (self.collider(j), self.collider(by)) else {
@@ -187,7 +187,9 @@ impl SimWorld {
                 pair.collider1
             };
             if height(other).is_some_and(|z| z < zj) {
-                let f = f64::from(pair.total_impulse().length());
+                // The vertical part: a touching neighbour a hair lower in the same layer
+                // presses sideways and holds nothing up.
+                let f = f64::from(pair.total_impulse().z.abs());
                 support += f;
                 if other == cby {
                     from_by += f;
@@ -426,14 +428,13 @@ pub(crate) mod tests {
         );
         assert!(
             (a + b - 1.0).abs() < 1e-6,
-            "{a} + {b}: the table gives the top block nothing"
+            "{a} + {b}: nothing else holds the top block up"
         );
         assert_eq!(
             sim.support_share(0, 2),
             0.0,
             "the top block is not below its support"
         );
-        assert!((sim.support_share(0, 0)).abs() < 1e-12);
         // Off centre, the nearer support carries more: by the lever rule ~3/4 here (the contact
         // patches are 25 mm wide, so not exactly).
         let (a, b, _) = bridge(-0.03, 0.01);
@@ -448,6 +449,22 @@ pub(crate) mod tests {
         }
         assert!((sim.support_share(1, 0) - 1.0).abs() < 1e-6);
         assert!(sim.support_share(0, 1) == 0.0 && sim.support_share(2, 0) == 0.0);
+        // A block that tips off a low block onto the table leans on both: the table counts.
+        let mut scene = stack3();
+        scene.blocks = vec![
+            crate::scenes::block(JENGA_BLOCK_SIZE, [0.03, 0.0, h / 2.0], across),
+            crate::scenes::block(JENGA_BLOCK_SIZE, [0.0, 0.0, 1.5 * h], [1.0, 0.0, 0.0, 0.0]),
+        ];
+        let mut sim = SimWorld::build(&scene, &p);
+        for _ in 0..p.steps_for(1.5) {
+            sim.step();
+        }
+        let leaning = sim.support_share(1, 0);
+        let tilt = sim.pose(1).rotation.to_scaled_axis().length();
+        assert!(
+            tilt > 0.1 && (0.1..0.9).contains(&leaning),
+            "share {leaning} of a block leaning (tilt {tilt} rad) on the table and a block"
+        );
     }
 
     #[test]
