@@ -168,10 +168,10 @@ pub struct LabelConfig {
     /// displacement — a sideways pull is safe only if it stays safe when the target carries up
     /// to M more of the load above it. Why: a driven target drags a block resting on it once
     /// it carries more than half of that block's support (equal friction everywhere), and that
-    /// split is statically indeterminate: from the same poses Bullet's held target carries a
-    /// median 0.26 more of it than Rapier's on the disagreements with MuJoCo (docs/physics.md,
-    /// "Rules on the load share"), and which split real blocks take is set by tolerances no
-    /// engine models.
+    /// split is statically indeterminate: from the same poses Bullet's held target carries more
+    /// of it than Rapier's on 179 of 187 random loaded sideways triples, by a median of 0.26
+    /// (docs/physics.md, "Rules on the load share"), and which split real blocks take is set by
+    /// tolerances no engine models.
     #[serde(skip_serializing_if = "is_zero")]
     pub load_share_margin: f64,
 }
