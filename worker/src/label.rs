@@ -143,7 +143,7 @@ pub fn skill_labels(
                 let s = extract_skewed(settled, target, direction, pair, physics, label)?;
                 skewed.push(s.max_displacement_m);
             }
-            let outcome = ExtractionOutcome {
+            let mut outcome = ExtractionOutcome {
                 friction,
                 mu,
                 safe: m.effect.is_empty(),
@@ -153,12 +153,9 @@ pub fn skill_labels(
                 skewed_displacement_m: <[f64; 2]>::try_from(skewed).ok(),
                 load_share,
             };
-            let in_band = label.extraction_in_band(&outcome);
-            let robust = outcome.skew_robust(label.extraction_threshold_m);
-            outcomes.push(ExtractionOutcome {
-                borderline: in_band || !robust,
-                ..outcome
-            });
+            outcome.borderline = label.extraction_in_band(&outcome)
+                || !outcome.skew_robust(label.extraction_threshold_m);
+            outcomes.push(outcome);
         }
         let continuous = outcomes.iter().filter(|o| o.safe).count() as f64 / outcomes.len() as f64;
         directions.push(DirectionLabel {

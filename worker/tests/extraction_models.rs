@@ -343,16 +343,14 @@ fn the_load_share_rule_drags_what_a_held_target_carries_enough_of_and_changes_no
                 }
             }
         }
-        let fw = &on
-            .iter()
-            .find(|s| s.target == 3)
-            .expect("target 3")
-            .skill
-            .as_ref()
-            .unwrap()
-            .get(Direction::Fw)
-            .unwrap()
-            .outcomes;
+        let outcomes = |target: u32, d: Direction| {
+            let s = on
+                .iter()
+                .find(|s| s.target == target)
+                .expect("a record per target");
+            s.skill.as_ref().unwrap().get(d).unwrap().outcomes.clone()
+        };
+        let fw = outcomes(3, Direction::Fw);
         for o in fw {
             let share = o.load_share.expect("a sideways pull under the rule");
             assert!((0.3..0.45).contains(&share), "held see-saw's share {share}");
@@ -365,16 +363,7 @@ fn the_load_share_rule_drags_what_a_held_target_carries_enough_of_and_changes_no
             }
         }
         // Nothing rests on the top block.
-        let top = &on
-            .iter()
-            .find(|s| s.target == 4)
-            .expect("target 4")
-            .skill
-            .as_ref()
-            .unwrap()
-            .get(Direction::Lf)
-            .unwrap()
-            .outcomes;
+        let top = outcomes(4, Direction::Lf);
         assert!(top.iter().all(|o| o.load_share == Some(0.0)), "{top:?}");
     }
 }
