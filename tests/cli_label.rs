@@ -335,7 +335,11 @@ fn the_friction_skew_check_runs_in_both_engines_and_narrows_the_clear_labels() {
     // A large skew, so that some verdicts flip on these small scenes (measured: 21 of 90 in
     // Rapier at 0.45, none at 0.05) and the flip path is exercised.
     let dir = tempfile::tempdir().unwrap();
-    let (o, out, summary) = label_stack_and_pair(dir.path(), &["--friction-skew", "0.45"]);
+    // The default's load-share rule judges the same split, so it is turned off for the check.
+    let (o, out, summary) = label_stack_and_pair(
+        dir.path(),
+        &["--friction-skew", "0.45", "--load-share-margin", "0"],
+    );
     assert!(o.status.success(), "{}", stderr(&o));
     let (t, band) = (0.005, |v: f64| (0.0025..=0.01).contains(&v));
     let flips = |safe: bool, skewed: &serde_json::Value| {
@@ -481,6 +485,29 @@ fn the_load_share_rule_is_recorded_and_refused_where_it_does_not_apply() {
         assert_eq!(o["safe"], false, "{o}");
         assert_eq!(o["effect"], serde_json::json!([4]), "{o}");
     }
+    // The default model labels with the rule at 0.15 unless told otherwise; the held see-saw's
+    // 0.36–0.37 passes the cut (0.35) within the band: unsafe, borderline.
+    let o = run(&[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    for o in fw_of(&out, 3)["outcomes"].as_array().unwrap() {
+        assert!(o["load_share"].as_f64().is_some(), "{o}");
+        assert_eq!(
+            (&o["safe"], &o["borderline"]),
+            (&false.into(), &true.into()),
+            "{o}"
+        );
+    }
+    // Another model, or the margin set to 0, labels without it and records no share.
+    for extra in [
+        &["--extraction", "gripper"][..],
+        &["--load-share-margin", "0"][..],
+    ] {
+        let o = run(extra);
+        assert!(o.status.success(), "{extra:?}: {}", stderr(&o));
+        for o in fw_of(&out, 3)["outcomes"].as_array().unwrap() {
+            assert!(o.get("load_share").is_none(), "{extra:?}: {o}");
+        }
+    }
     // Bad values and the other models are refused with the field named, and nothing is written.
     for (extra, needle) in [
         (
@@ -494,6 +521,11 @@ fn the_load_share_rule_is_recorded_and_refused_where_it_does_not_apply() {
         (
             &["--load-share-margin", "0.2", "--friction-skew", "0.05"][..],
             "cannot be combined with label.friction_skew",
+        ),
+        // The rule is the default's, so the skew check alone is refused too, with the way out.
+        (
+            &["--friction-skew", "0.05"][..],
+            "set load_share_margin = 0",
         ),
     ] {
         std::fs::remove_file(&out).unwrap_or(());

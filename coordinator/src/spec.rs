@@ -168,8 +168,10 @@ impl JobSpec {
     /// stored before the extraction models were named (no `generation.label.extraction`) keeps
     /// the model its finished tasks were labelled with
     /// ([`farm_plan::config::ExtractionModel::LEGACY`]), and one stored before contact
-    /// recycling was turned off (no `generation.physics.contact_recycling`) keeps it on: a
-    /// resumed job never changes its physics halfway through its dataset.
+    /// recycling was turned off (no `generation.physics.contact_recycling`) keeps it on, and one
+    /// stored before the load-share rule was the default (no
+    /// `generation.label.load_share_margin`) keeps it off: a resumed job never changes its
+    /// physics or its labelling halfway through its dataset.
     pub fn parse_stored(path: &str, text: &str) -> Result<Self> {
         let mut spec = Self::parse(path, text)?;
         let table = text.parse::<toml::Table>().ok();
@@ -185,6 +187,10 @@ impl JobSpec {
         if !stored("physics", "contact_recycling") {
             spec.generation.physics.contact_recycling =
                 farm_plan::config::legacy_contact_recycling();
+        }
+        if !stored("label", "load_share_margin") {
+            // Stored before the load-share rule was the default (generator version 4).
+            spec.generation.label.load_share_margin = 0.0;
         }
         Ok(spec)
     }
@@ -215,6 +221,10 @@ impl JobSpec {
                 .map_err(|e| spec_err(path, "generation", e.to_string()))?;
             let over = serde_json::to_value(over)
                 .map_err(|e| spec_err(path, "generation", e.to_string()))?;
+            let names = |key: &str| over.pointer(&format!("/label/{key}")).is_some();
+            // A model named without a margin gets that model's own (the preset's is the
+            // default model's).
+            let model_alone = names("extraction") && !names("load_share_margin");
             merge(&mut base, over);
             generation = serde_path_to_error::deserialize(base).map_err(|e| {
                 spec_err(
@@ -223,20 +233,25 @@ impl JobSpec {
                     e.inner().to_string(),
                 )
             })?;
+            if model_alone {
+                let model = generation.label.extraction;
+                generation.label.set_extraction(model);
+            }
         }
         if let Some(seed) = raw.seed {
             generation.seed = seed;
         }
         if let Some(labels) = &raw.labels {
             if let Some(name) = &labels.extraction {
-                generation.label.extraction = farm_plan::config::ExtractionModel::from_name(name)
-                    .ok_or_else(|| {
-                    spec_err(
-                        path,
-                        "labels.extraction",
-                        format!("expected gripper, pull or kinematic, got {name:?}"),
-                    )
-                })?;
+                let model =
+                    farm_plan::config::ExtractionModel::from_name(name).ok_or_else(|| {
+                        spec_err(
+                            path,
+                            "labels.extraction",
+                            format!("expected gripper, pull or kinematic, got {name:?}"),
+                        )
+                    })?;
+                generation.label.set_extraction(model);
             }
             if let Some(n) = labels.cross_check {
                 generation.label.cross_check_scenes_per_param = n;
@@ -544,6 +559,44 @@ mod tests {
             farm_plan::config::ExtractionModel::Gripper
         );
         assert_eq!(JobSpec::parse_stored("again", &stored).unwrap(), s);
+        // A pull spec is stored with the rule off, and resumes so.
+        assert!(stored.contains("load_share_margin = 0.0"), "{stored}");
+        assert_eq!(s.generation.label.load_share_margin, 0.0);
+        // A spec stored before the rule was the default has no margin: it resumes without it,
+        // whatever its model; a new one naming the default model gets the rule.
+        let fresh_k = JobSpec::parse("new.toml", "out = \"/tmp/x\"\npreset = \"smoke\"\n")
+            .unwrap()
+            .to_toml()
+            .unwrap();
+        let before_rule: String = fresh_k
+            .lines()
+            .filter(|l| !l.starts_with("load_share_margin ="))
+            .map(|l| format!("{l}\n"))
+            .collect();
+        assert_ne!(before_rule, fresh_k);
+        let resumed = JobSpec::parse_stored("old", &before_rule)
+            .unwrap()
+            .generation
+            .label;
+        assert_eq!(
+            (resumed.load_share_margin, resumed.load_share_cut()),
+            (0.0, None)
+        );
+        let again = JobSpec::parse_stored("again", &fresh_k)
+            .unwrap()
+            .generation
+            .label;
+        assert_eq!(
+            again.load_share_margin,
+            farm_plan::config::DEFAULT_LOAD_SHARE_MARGIN
+        );
+        // The model named in [generation.label] without a margin takes that model's.
+        let g = JobSpec::parse(
+            "g.toml",
+            "out = \"/tmp/x\"\n[generation.label]\nextraction = \"gripper\"\n",
+        )
+        .unwrap();
+        assert_eq!(g.generation.label.load_share_margin, 0.0);
         // Likewise a spec stored before contact recycling was turned off keeps it on.
         assert!(!s.generation.physics.contact_recycling);
         let before_recycling: String = stored

@@ -172,9 +172,23 @@ pub struct LabelConfig {
     /// of it than Rapier's on 179 of 187 random loaded sideways triples, by a median of 0.26
     /// (docs/physics.md, "Rules on the load share"), and which split real blocks take is set by
     /// tolerances no engine models.
-    #[serde(skip_serializing_if = "is_zero")]
+    ///
+    /// On by default for `kinematic` ([`DEFAULT_LOAD_SHARE_MARGIN`], generator version 4): its
+    /// per-direction safe fractions come closest to the thesis' Table 4.2, and it brings Jenga
+    /// directional agreement with Bullet from 77 % to 96–98 % and with MuJoCo from 76–77 % to
+    /// 86–91 %. Off for the other models, which do not hold the target. A stored spec without
+    /// the field predates the default and keeps the rule off, so a resumed old job does not
+    /// change labels halfway.
+    #[serde(default)]
     pub load_share_margin: f64,
 }
+
+/// The load-share rule's margin for `kinematic` unless a spec says otherwise: the margin whose
+/// Jenga safe fractions come closest to Table 4.2 on the thesis preset (38 points summed over
+/// directions and frictions, against 52 at 0.1, 64 at 0.2 and 103 without the rule), and the
+/// one at which our sideways safe fraction matches Bullet's (docs/physics.md, "Rules on the
+/// load share").
+pub const DEFAULT_LOAD_SHARE_MARGIN: f64 = 0.15;
 
 /// How long the target is held still before its load shares are read (s): in the five-block
 /// case of docs/physics.md the shares settle within 0.02 s and are unchanged at 0.3 s.
@@ -204,12 +218,35 @@ impl Default for LabelConfig {
             borderline_ratio: 2.0,
             cross_check_scenes_per_param: 0,
             friction_skew: 0.0,
-            load_share_margin: 0.0,
+            load_share_margin: default_load_share_margin(ExtractionModel::default()),
         }
     }
 }
 
+/// The load-share margin a model labels with unless a spec sets one: the rule holds the target
+/// as `kinematic` does, so it is on for that model only.
+pub fn default_load_share_margin(model: ExtractionModel) -> f64 {
+    match model {
+        ExtractionModel::Kinematic => DEFAULT_LOAD_SHARE_MARGIN,
+        ExtractionModel::Gripper | ExtractionModel::Pull => 0.0,
+    }
+}
+
 impl LabelConfig {
+    /// The default configuration labelling with `model`, its own load-share default included.
+    pub fn for_model(model: ExtractionModel) -> Self {
+        let mut c = LabelConfig::default();
+        c.set_extraction(model);
+        c
+    }
+
+    /// Chooses the extraction model, and with it that model's load-share default
+    /// ([`default_load_share_margin`]); a margin set explicitly goes after this.
+    pub fn set_extraction(&mut self, model: ExtractionModel) {
+        self.extraction = model;
+        self.load_share_margin = default_load_share_margin(model);
+    }
+
     /// Friction coefficient of a setting.
     pub fn mu(&self, f: Friction) -> f64 {
         match f {
@@ -247,7 +284,9 @@ impl LabelConfig {
     /// The load share at or above which a block resting on the held target counts as dragged
     /// (`load_share_margin`); `None` when the rule is off.
     pub fn load_share_cut(&self) -> Option<f64> {
-        (self.load_share_margin > 0.0).then_some(0.5 - self.load_share_margin)
+        // Only `kinematic` holds the target (`validate` refuses the rule with another model).
+        (self.load_share_margin > 0.0 && self.extraction == ExtractionModel::Kinematic)
+            .then_some(0.5 - self.load_share_margin)
     }
 
     /// Whether the labeller's side of a directional outcome is in the borderline band. A label
@@ -255,10 +294,20 @@ impl LabelConfig {
     /// under the load-share rule, the share within [`LOAD_SHARE_BAND`] of the cut is; and a
     /// label the share made unsafe is judged by its share only.
     pub fn extraction_in_band(&self, o: &ExtractionOutcome) -> bool {
+        self.extraction_magnitudes_in_band(o.max_displacement_m, o.load_share)
+    }
+
+    /// [`LabelConfig::extraction_in_band`] on the two deciding magnitudes themselves, so the
+    /// referee's verdict (`CrossCheckOutcome`) is judged by the same band.
+    pub fn extraction_magnitudes_in_band(
+        &self,
+        max_displacement_m: f64,
+        load_share: Option<f64>,
+    ) -> bool {
         let t = self.extraction_threshold_m;
-        let by_displacement = self.is_borderline(o.max_displacement_m, t);
-        match (self.load_share_cut(), o.load_share) {
-            (Some(cut), Some(s)) if o.max_displacement_m <= t => {
+        let by_displacement = self.is_borderline(max_displacement_m, t);
+        match (self.load_share_cut(), load_share) {
+            (Some(cut), Some(s)) if max_displacement_m <= t => {
                 (s - cut).abs() < LOAD_SHARE_BAND || (s < cut && by_displacement)
             }
             _ => by_displacement,
@@ -334,7 +383,8 @@ impl LabelConfig {
         if self.load_share_margin > 0.0 && self.friction_skew > 0.0 {
             return Err(PlanError::config(
                 "label.load_share_margin",
-                "cannot be combined with label.friction_skew (both judge the same load split)",
+                "cannot be combined with label.friction_skew (both judge the same load split); \
+                 set load_share_margin = 0 to run the friction-skew check",
             ));
         }
         if self.extraction_duration_s() > 30.0 {
@@ -420,12 +470,16 @@ mod tests {
 
     #[test]
     fn the_band_judges_a_label_by_what_decided_it() {
-        let off = LabelConfig::default();
-        let on = LabelConfig {
-            extraction: ExtractionModel::Kinematic,
-            load_share_margin: 0.15,
+        let off = LabelConfig {
+            load_share_margin: 0.0,
             ..LabelConfig::default()
         };
+        let on = LabelConfig::default();
+        assert_eq!(
+            on.extraction,
+            ExtractionModel::Kinematic,
+            "the default model"
+        );
         assert_eq!(on.load_share_cut(), Some(0.35));
         assert_eq!(off.load_share_cut(), None);
         let cases = [

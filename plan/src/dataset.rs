@@ -190,7 +190,23 @@ pub fn shard_metadata(spec_json: &str, split: Split) -> BTreeMap<String, String>
             "extraction_model".to_string(),
             extraction_model(spec_json).as_str().to_string(),
         ),
+        (
+            "load_share_margin".to_string(),
+            load_share_margin(spec_json).to_string(),
+        ),
     ])
+}
+
+/// The load-share margin a job spec (as JSON) labels with: 0 (the rule off) when the spec has
+/// none, as every spec from before the rule (`LabelConfig::load_share_margin`).
+pub fn load_share_margin(spec_json: &str) -> f64 {
+    serde_json::from_str::<serde_json::Value>(spec_json)
+        .ok()
+        .and_then(|v| {
+            v.pointer("/label/load_share_margin")
+                .and_then(|m| m.as_f64())
+        })
+        .unwrap_or(0.0)
 }
 
 /// The extraction model a job spec (as JSON) names; specs from before the models were named
@@ -279,5 +295,37 @@ mod tests {
         }))
         .unwrap();
         assert_eq!(record.extraction, ExtractionModel::Gripper);
+    }
+
+    #[test]
+    fn new_specs_carry_the_load_share_rule_and_old_ones_keep_it_off() {
+        let new = crate::spec::Preset::Smoke.spec();
+        let json = serde_json::to_string(&new).unwrap();
+        assert_eq!(
+            load_share_margin(&json),
+            crate::config::DEFAULT_LOAD_SHARE_MARGIN
+        );
+        let meta = shard_metadata(&json, Split::Train);
+        assert_eq!(meta["load_share_margin"], "0.15");
+        // A spec stored before the rule was the default has no field (0 was not written): a
+        // resumed job goes on without the rule, in its records and its shards alike.
+        let mut old: serde_json::Value = serde_json::from_str(&json).unwrap();
+        old["label"]
+            .as_object_mut()
+            .unwrap()
+            .remove("load_share_margin");
+        let old_json = old.to_string();
+        assert_eq!(load_share_margin(&old_json), 0.0);
+        let parsed: crate::spec::GenSpec = serde_json::from_str(&old_json).unwrap();
+        assert_eq!(parsed.label.load_share_margin, 0.0);
+        assert_eq!(parsed.label.load_share_cut(), None);
+        assert_eq!(
+            shard_metadata(&old_json, Split::Train)["load_share_margin"],
+            "0"
+        );
+        // Another model labels without it unless told.
+        let g = crate::config::LabelConfig::for_model(ExtractionModel::Gripper);
+        assert_eq!((g.load_share_margin, g.load_share_cut()), (0.0, None));
+        g.validate().unwrap();
     }
 }

@@ -31,5 +31,7 @@ pub use summary::Summary;
 ///
 /// History: `0.1.0` (the crate version, until 2026-12), `2` (the `kinematic` extraction model
 /// as the default, table texture names spelled out, digests pinned), `3` (Rapier's contact
-/// recycling off: contact points recomputed every step, `PhysicsConfig::contact_recycling`).
-pub const GENERATOR_VERSION: &str = "3";
+/// recycling off: contact points recomputed every step, `PhysicsConfig::contact_recycling`), `4`
+/// (the load-share rule on by default for `kinematic`, `LabelConfig::load_share_margin` 0.15;
+/// shards name the margin).
+pub const GENERATOR_VERSION: &str = "4";

@@ -163,14 +163,18 @@ impl Summary {
                                 .and_then(|sk| sk.get(r.direction))
                                 .and_then(|d| d.outcomes.iter().find(|o| o.friction == r.friction));
                             if let Some(o) = mine {
-                                // Outside the band: neither deciding magnitude near its
-                                // threshold (ours may be a load share, `load_share_margin`), and
-                                // neither verdict flipped by the friction-skew check (when it ran).
+                                // Outside the band: neither side's deciding magnitude near
+                                // its threshold (either may be a load share,
+                                // `load_share_margin`), and neither verdict flipped by the
+                                // friction-skew check (when it ran).
                                 let t = label.extraction_threshold_m;
                                 k.cross_check_directions.add(
                                     r.agrees,
                                     !label.extraction_in_band(o)
-                                        && !label.is_borderline(r.max_displacement_m, t)
+                                        && !label.extraction_magnitudes_in_band(
+                                            r.max_displacement_m,
+                                            r.load_share,
+                                        )
                                         && o.skew_robust(t)
                                         && r.skew_robust(t),
                                 );

@@ -269,6 +269,7 @@ pub fn scenario_from_pb(source: &str, m: &pb::Scenario) -> Result<(ScenarioLabel
                         max_displacement_m: o.max_displacement_m,
                         agrees: o.agrees,
                         skewed_displacement_m: None,
+                        load_share: None,
                     });
                 }
                 Some(CrossCheck {
@@ -371,6 +372,7 @@ mod tests {
                     max_displacement_m: 0.02,
                     agrees: true,
                     skewed_displacement_m: None,
+                    load_share: None,
                 }],
             }),
         };

@@ -171,6 +171,11 @@ pub struct CrossCheckOutcome {
     /// then low: `LabelConfig::friction_skew`), when it ran. Not carried in shards.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub skewed_displacement_m: Option<[f64; 2]>,
+    /// Under the load-share rule, on a sideways pull: the largest share of a resting block's
+    /// support the held target gives in the referee's physics, which decides its verdict as
+    /// the labeller's does. Not carried in shards.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub load_share: Option<f64>,
 }
 
 impl CrossCheckOutcome {

@@ -159,7 +159,7 @@ pub fn run(args: LabelArgs) -> anyhow::Result<()> {
         (true, true) => SkillMode::AgnosticStable,
     };
     if let Some(m) = args.extraction {
-        spec.label.extraction = m.into();
+        spec.label.set_extraction(m.into());
     }
     if let Some(n) = args.cross_check {
         spec.label.cross_check_scenes_per_param = n;

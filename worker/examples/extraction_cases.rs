@@ -26,10 +26,7 @@ fn main() {
     let p = PhysicsConfig::default();
     // The `gripper` model, which docs/physics.md's "Skill-specific (extraction)" table measures
     // (the default has been `kinematic` since issue 18; examples/extraction_models.rs has all).
-    let l = LabelConfig {
-        extraction: farm_schemas::ExtractionModel::Gripper,
-        ..LabelConfig::default()
-    };
+    let l = LabelConfig::for_model(farm_schemas::ExtractionModel::Gripper);
     let full = |layers: usize| {
         scene(
             SceneKind::Jenga,

@@ -105,10 +105,7 @@ fn main() {
         };
         let mut referee = Referee::new(&settled, &p).ok();
         for model in ExtractionModel::ALL {
-            let l = LabelConfig {
-                extraction: model,
-                ..LabelConfig::default()
-            };
+            let l = LabelConfig::for_model(model);
             print!("  {:<10}", model.as_str());
             for mu in l.frictions {
                 let m = extract_and_measure(&sim, *target, *dir, mu, &p, &l);

@@ -151,10 +151,8 @@ pub fn physics(scenes: u32, targets: u32) -> PhysicsBench {
     let extraction15_ms_by_model = farm_schemas::ExtractionModel::ALL
         .into_iter()
         .map(|m| {
-            let lm = LabelConfig {
-                extraction: m,
-                ..l.clone()
-            };
+            let mut lm = l.clone();
+            lm.set_extraction(m);
             (m.as_str().to_string(), extraction15(&lm))
         })
         .collect();

@@ -300,6 +300,26 @@ impl Model {
         contacts.iter().map(|ct| ct.geom)
     }
 
+    /// The two geoms and the world-frame force of every contact after the last step or
+    /// forward (`mj_contactForce` rotated out of the contact frame; its sign is MuJoCo's, which
+    /// callers that want a magnitude discard).
+    pub(crate) fn contact_forces(&self) -> Vec<([i32; 2], [f64; 3])> {
+        let n = usize::try_from(self.d().ncon).unwrap_or(0);
+        // SAFETY: as in `contact_geoms`.
+        let contacts = unsafe { array(self.d().contact, n, 1) };
+        let mut out = Vec::with_capacity(n);
+        for (i, ct) in contacts.iter().enumerate() {
+            let mut f = [0.0f64; 6];
+            // SAFETY: `i < ncon`, both pointers are live, and `f` holds the 6 numbers written.
+            unsafe { c::mj_contactForce(self.m(), self.d(), i as i32, &mut f) };
+            // The frame's rows are the normal and the two tangents, in world coordinates.
+            let r = &ct.frame;
+            let world = [0, 1, 2].map(|a| f[0] * r[a] + f[1] * r[3 + a] + f[2] * r[6 + a]);
+            out.push((ct.geom, world));
+        }
+        out
+    }
+
     /// The two geoms and the sliding friction of every contact after the last step or forward.
     #[cfg(test)]
     pub(crate) fn contact_frictions(&self) -> Vec<([i32; 2], f64)> {

@@ -14,10 +14,7 @@ use farm_worker::{label_scene, LabelConfig, PhysicsConfig, SceneOutcome, SkillMo
 /// Largest displacement of another block (m) per friction, in (Rapier, MuJoCo).
 fn measure(s: &Scene, target: usize, d: Direction, model: ExtractionModel) -> Vec<(f64, f64, f64)> {
     let p = PhysicsConfig::default();
-    let l = LabelConfig {
-        extraction: model,
-        ..LabelConfig::default()
-    };
+    let l = LabelConfig::for_model(model);
     let mut sim = SimWorld::build(s, &p);
     settle(&mut sim, &p);
     let settled = Scene {
@@ -147,10 +144,7 @@ fn the_edge_block_of_a_layer_on_one_centred_block() {
     // Rapier's `gripper` damps the target's spin (100 s⁻¹) but does not lock it, so its target
     // tips off too, more slowly; in MuJoCo neither stays level either (gripper 11–33 mm).
     for model in [ExtractionModel::Pull, ExtractionModel::Gripper] {
-        let l = LabelConfig {
-            extraction: model,
-            ..LabelConfig::default()
-        };
+        let l = LabelConfig::for_model(model);
         let (_, end) =
             extract_to_end(&sim, target, Direction::Fw, 0.2, &p, &l).expect("no blow-up");
         let drop = z0 - end.pose(target).translation.z;
@@ -249,6 +243,8 @@ fn the_friction_skew_check_reruns_every_extraction_and_marks_the_flips_borderlin
         extraction: ExtractionModel::Kinematic,
         skill_mode: SkillMode::All,
         friction_skew: 0.05,
+        // The skew check and the load-share rule judge the same split; this test is the check's.
+        load_share_margin: 0.0,
         ..LabelConfig::default()
     };
     let t = l.extraction_threshold_m;
@@ -366,4 +362,77 @@ fn the_load_share_rule_drags_what_a_held_target_carries_enough_of_and_changes_no
         let top = outcomes(4, Direction::Lf);
         assert!(top.iter().all(|o| o.load_share == Some(0.0)), "{top:?}");
     }
+}
+
+#[test]
+fn the_referee_judges_by_the_load_share_rule_on_its_own_shares() {
+    // The same five-block case: with the rule on, the referee holds the target as the labeller
+    // does, measures its own shares, and judges each sideways pull by displacement and share
+    // alike; UP by displacement alone.
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../docs/cases/class2-five-blocks.json");
+    let scene = farm_worker::scenes::explicit::load_scene_file(&path, 0)
+        .expect("the committed case loads")
+        .remove(0);
+    let p = PhysicsConfig::default();
+    let l = LabelConfig {
+        extraction: ExtractionModel::Kinematic,
+        skill_mode: SkillMode::All,
+        load_share_margin: 0.2,
+        ..LabelConfig::default()
+    };
+    let cut = l.load_share_cut().expect("the rule is on");
+    let SceneOutcome::Labelled {
+        scene, scenarios, ..
+    } = label_scene(&scene, &p, &l, true)
+    else {
+        panic!("the five-block case is not rejected");
+    };
+    let mut referee = Referee::new(&scene, &p).expect("the referee reproduces the scene");
+    let engine = farm_worker::referee::engine();
+    let mut shares = Vec::new();
+    for s in &scenarios {
+        let c = farm_worker::referee::check_scenario(&mut referee, s, &p, &l, &engine)
+            .expect("no blow-up");
+        assert!(
+            !c.directions.is_empty(),
+            "target {}: nothing judged",
+            s.target
+        );
+        for r in &c.directions {
+            let case = format!("target {} {:?} {:?}", s.target, r.direction, r.friction);
+            assert_eq!(
+                r.load_share.is_some(),
+                r.direction != Direction::Up,
+                "{case}"
+            );
+            let share = r.load_share.unwrap_or(0.0);
+            assert!((0.0..=1.0).contains(&share), "{case}: {share}");
+            let by_displacement = r.max_displacement_m <= l.extraction_threshold_m;
+            assert_eq!(r.safe, by_displacement && share < cut, "{case}: {r:?}");
+            let ours = s.skill.as_ref().unwrap().get(r.direction).unwrap();
+            let o = ours
+                .outcomes
+                .iter()
+                .find(|o| o.friction == r.friction)
+                .unwrap();
+            assert_eq!(r.agrees, r.safe == o.safe, "{case}");
+            if s.target == 3 && r.direction == Direction::Fw {
+                shares.push(share);
+            }
+        }
+        // Nothing rests on the top block in MuJoCo either.
+        if s.target == 4 {
+            assert!(c
+                .directions
+                .iter()
+                .all(|r| r.load_share.unwrap_or(0.0) == 0.0));
+        }
+    }
+    // The held see-saw carries part of the top block in MuJoCo too, but not a steady part:
+    // 0.0 / 0.46 / 0.10 at µ 0.2 / 0.5 / 0.8 (Rapier 0.36–0.37 at each), the indeterminate split
+    // of docs/physics.md resolved by MuJoCo's own contacts.
+    assert_eq!(shares.len(), 3, "FW judged at every friction: {shares:?}");
+    assert!((0.3..0.6).contains(&shares[1]), "{shares:?}");
+    assert!(shares[0] < 0.1 && shares[2] < 0.2, "{shares:?}");
 }

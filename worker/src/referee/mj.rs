@@ -129,6 +129,46 @@ impl MjSim {
         self.model.contact_geoms().any(|[a, b]| a == g || b == g)
     }
 
+    /// The share of block `j`'s support that block `by` gives after the last step: the
+    /// vertical part of the contact forces between them over that from every body whose centre
+    /// lies below `j`'s, the table included (0 when they do not touch). The referee's side of
+    /// `SimWorld::support_share`, by the same definition.
+    pub fn support_share(&self, j: usize, by: usize) -> f64 {
+        let (from_by, support) = self.support_forces(j, by);
+        if support > 0.0 {
+            from_by / support
+        } else {
+            0.0
+        }
+    }
+
+    /// The two sums [`MjSim::support_share`] divides: the vertical contact force block `by`
+    /// gives block `j`, and that from every body below `j` (N).
+    pub fn support_forces(&self, j: usize, by: usize) -> (f64, f64) {
+        debug_assert!(j < self.blocks && by < self.blocks);
+        let height = |g: i32| match usize::try_from(g) {
+            Ok(0) | Err(_) => f64::NEG_INFINITY,
+            Ok(g) => self.model.xpos(g)[2],
+        };
+        let (gj, gby) = ((j + 1) as i32, (by + 1) as i32);
+        let zj = height(gj);
+        let (mut from_by, mut support) = (0.0f64, 0.0f64);
+        for ([a, b], f) in self.model.contact_forces() {
+            let other = match (a == gj, b == gj) {
+                (true, false) => b,
+                (false, true) => a,
+                _ => continue,
+            };
+            if height(other) < zj {
+                support += f[2].abs();
+                if other == gby {
+                    from_by += f[2].abs();
+                }
+            }
+        }
+        (from_by, support)
+    }
+
     /// Starts over from `qpos` / `qvel` (time 0, no warm start, no applied forces).
     pub fn reset(&mut self, qpos: &[f64], qvel: &[f64]) {
         debug_assert_eq!(qpos.len(), 7 * self.blocks);
@@ -185,6 +225,50 @@ mod tests {
         // Past µmg it slides: 0.1 µg for 2 s is 1.6 m.
         let slid = pushed_block_travel(1.1);
         assert!(slid > 0.5, "slid only {slid} m at 1.1 µmg");
+    }
+
+    #[test]
+    fn a_block_bridging_two_supports_takes_its_share_from_each_in_mujoco_too() {
+        let p = PhysicsConfig::default();
+        let size = farm_schemas::JENGA_BLOCK_SIZE;
+        let h = size[2];
+        let across = [
+            std::f64::consts::FRAC_1_SQRT_2,
+            0.0,
+            0.0,
+            std::f64::consts::FRAC_1_SQRT_2,
+        ];
+        let bridge = |left: f64, right: f64| {
+            let mut scene = crate::physics::world::tests::stack3();
+            scene.blocks = vec![
+                crate::scenes::block(size, [left, 0.0, h / 2.0], across),
+                crate::scenes::block(size, [right, 0.0, h / 2.0], across),
+                crate::scenes::block(size, [0.0, 0.0, 1.5 * h], [1.0, 0.0, 0.0, 0.0]),
+            ];
+            let mut sim = MjSim::new(&crate::referee::mjcf::build(&scene, &p), 3).unwrap();
+            for _ in 0..(0.5 / sim.timestep()) as usize {
+                sim.step();
+            }
+            (sim.support_share(2, 0), sim.support_share(2, 1), sim)
+        };
+        let (a, b, sim) = bridge(-0.025, 0.025);
+        assert!(
+            (a - 0.5).abs() < 0.05 && (b - 0.5).abs() < 0.05,
+            "{a} / {b}"
+        );
+        assert!(
+            (a + b - 1.0).abs() < 1e-6,
+            "{a} + {b}: nothing else holds it up"
+        );
+        assert_eq!(sim.support_share(0, 2), 0.0, "the top block is not below");
+        // The lower supports stand on the table alone.
+        assert!((0..2).all(|k| sim.support_share(k, 1 - k) == 0.0));
+        // Off centre the nearer support carries more, as in Rapier (0.32 / 0.68 there).
+        let (a, b, _) = bridge(-0.03, 0.01);
+        assert!(
+            b > 0.6 && a < 0.4 && (a + b - 1.0).abs() < 1e-6,
+            "{a} / {b}"
+        );
     }
 
     #[test]

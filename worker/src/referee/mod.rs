@@ -6,10 +6,10 @@ pub mod mj;
 pub mod mjcf;
 
 use farm_schemas::{
-    CrossCheck, CrossCheckOutcome, Direction, ExtractionModel, ScenarioLabel, Scene,
+    CrossCheck, CrossCheckOutcome, Direction, ExtractionModel, Friction, ScenarioLabel, Scene,
 };
 
-use crate::config::{LabelConfig, PhysicsConfig};
+use crate::config::{LabelConfig, PhysicsConfig, LOAD_SHARE_HOLD_S};
 use crate::label::SceneOutcome;
 use mj::MjSim;
 
@@ -26,6 +26,14 @@ pub const KINEMATIC_MASS_SCALE: f64 = 1e6;
 /// for a single step (peak |v| 0.1–0.3 m/s while it moves 1–4 mm in all); Rapier's velocity
 /// carries no such spike. 20 ms is five referee steps.
 pub const VELOCITY_WINDOW_S: f64 = 0.02;
+
+/// Window over which the referee averages a held target's load share (s), the last part of
+/// the [`LOAD_SHARE_HOLD_S`] hold. MuJoCo's soft contacts chatter under a block resting on three
+/// supports: on the five-block case (`docs/cases/class2-five-blocks.json`, see-saw 3 held) the
+/// share read at single steps jumps between 0 and 0.86 from one 4 ms step to the next at µ 0.5
+/// and 0.8, and a single final step read 0.0 / 0.43 / 0.10 at µ 0.2 / 0.5 / 0.8. Rapier's share
+/// on the same case is steady (0.36–0.37), so the labeller reads it once at the end.
+pub const SHARE_WINDOW_S: f64 = 0.15;
 
 /// The referee's measurements of one experiment.
 #[derive(Debug, Clone, PartialEq)]
@@ -253,6 +261,63 @@ impl Referee {
         self.sim.qvel_mut()[6 * k..6 * k + 6].fill(0.0);
     }
 
+    /// The load-share rule's measurement (`LabelConfig::load_share_margin`), as the Rapier
+    /// labeller's `physics::held_load_shares`: `target` held still as the `kinematic` model
+    /// holds it at its start, at friction `mu`, for [`LOAD_SHARE_HOLD_S`]; then, for every block
+    /// whose centre lies above the target's, the share of its support the target gives (those
+    /// with none left out), averaged over the last [`SHARE_WINDOW_S`] of the hold. `None` if it
+    /// blew up.
+    pub fn held_load_shares(
+        &mut self,
+        target: usize,
+        mu: f64,
+        gravity: f64,
+    ) -> Option<Vec<(u32, f64)>> {
+        let n = self.sim.blocks();
+        self.sim.reset(&self.qpos, &self.qvel);
+        self.sim.set_friction(mu);
+        let held: Vec<f64> = self.qpos[7 * target..7 * target + 7].to_vec();
+        // As the `kinematic` extraction below: infinite mass in the contact solve, weight
+        // cancelled, pose and velocity imposed before every step.
+        self.sim.scale_mass(target, KINEMATIC_MASS_SCALE);
+        let w = self.sim.mass(target) * gravity;
+        self.sim.set_force(target, [0.0, 0.0, w]);
+        let z0 = self.qpos[7 * target + 2];
+        let above: Vec<usize> = (0..n)
+            .filter(|&j| j != target && self.qpos[7 * j + 2] > z0)
+            .collect();
+        // Per block above: the summed force from the target, and from every support.
+        let mut sums = vec![(0.0f64, 0.0f64); above.len()];
+        let (steps, window) = (self.steps(LOAD_SHARE_HOLD_S), self.steps(SHARE_WINDOW_S));
+        let mut ok = true;
+        for k in 0..steps {
+            self.sim.qpos_mut()[7 * target..7 * target + 7].copy_from_slice(&held);
+            self.sim.qvel_mut()[6 * target..6 * target + 6].fill(0.0);
+            self.sim.step();
+            if !self.calm() {
+                ok = false;
+                break;
+            }
+            if k + window >= steps {
+                for (s, &j) in sums.iter_mut().zip(&above) {
+                    let (from, all) = self.sim.support_forces(j, target);
+                    s.0 += from;
+                    s.1 += all;
+                }
+            }
+        }
+        self.sim.set_force(target, [0.0; 3]);
+        self.sim.scale_mass(target, 1.0);
+        ok.then(|| {
+            above
+                .iter()
+                .zip(&sums)
+                .filter(|(_, (from, all))| *from > 0.0 && *all > 0.0)
+                .map(|(&j, (from, all))| (j as u32, from / all))
+                .collect()
+        })
+    }
+
     /// Extracts `target` along `direction` at friction `mu` under `label.extraction`, imposing
     /// the motion by overwriting the driven coordinates before every step (an infinite-mass
     /// drive on those coordinates; the others stay dynamic).
@@ -436,6 +501,9 @@ pub fn check_scenario(
     let stable = del.max_displacement_m <= label.displacement_threshold_m
         && del.peak_dv_mps <= label.velocity_threshold_mps;
     let mut directions = Vec::new();
+    // The load-share rule's shares per friction, measured once (they do not depend on the
+    // direction).
+    let mut shares: Vec<(Friction, Vec<(u32, f64)>)> = Vec::new();
     if let Some(skill) = &s.skill {
         for d in &skill.directions {
             for o in &d.outcomes {
@@ -444,7 +512,25 @@ pub fn check_scenario(
                     continue;
                 }
                 let m = referee.extract(target, d.direction, o.mu, label, physics.gravity_mps2)?;
-                let safe = m.max_displacement_m <= label.extraction_threshold_m;
+                let mut safe = m.max_displacement_m <= label.extraction_threshold_m;
+                // The same rule as the labeller's, on the referee's own shares: sideways only.
+                let load_share = match label.load_share_cut() {
+                    Some(cut) if d.direction != Direction::Up => {
+                        if !shares.iter().any(|(f, _)| *f == o.friction) {
+                            let held =
+                                referee.held_load_shares(target, o.mu, physics.gravity_mps2)?;
+                            shares.push((o.friction, held));
+                        }
+                        let top = shares
+                            .iter()
+                            .find(|(f, _)| *f == o.friction)
+                            .map(|(_, v)| v.iter().map(|(_, s)| *s).fold(0.0, f64::max))
+                            .unwrap_or(0.0);
+                        safe &= top < cut;
+                        Some(top)
+                    }
+                    _ => None,
+                };
                 let mut skewed = Vec::with_capacity(2);
                 for pair in label.skewed_frictions(o.mu) {
                     let g = physics.gravity_mps2;
@@ -458,6 +544,7 @@ pub fn check_scenario(
                     max_displacement_m: m.max_displacement_m,
                     agrees: safe == o.safe,
                     skewed_displacement_m: <[f64; 2]>::try_from(skewed).ok(),
+                    load_share,
                 });
             }
         }

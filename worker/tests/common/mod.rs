@@ -44,10 +44,7 @@ pub fn block_index(patterns: &[u8], layer: usize, slot: u8) -> usize {
 /// Labels every scenario; `skill` turns on the 5 × 3 extractions. Under the `gripper` model:
 /// these are its sanity cases (worker/tests/extraction_models.rs covers every model).
 pub fn labels(scene: &Scene, skill: bool) -> Vec<farm_schemas::ScenarioLabel> {
-    let mut label = LabelConfig {
-        extraction: farm_schemas::ExtractionModel::Gripper,
-        ..LabelConfig::default()
-    };
+    let mut label = LabelConfig::for_model(farm_schemas::ExtractionModel::Gripper);
     if skill {
         label.skill_mode = SkillMode::All;
     }
