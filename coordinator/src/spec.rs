@@ -14,7 +14,7 @@
 //! [shards]                  # scenarios_per_shard = 64, target_mib = 128
 //! [tasks]                   # scenes_per_task = 4, lease_s = 60, max_failures = 3
 //! [labels]                  # extraction = "kinematic", cross_check = N, friction_skew = D,
-//!                           # load_share_margin = M
+//!                           # load_share_margin = M (kinematic: 0.15 unless set; 0 = off)
 //! ```
 //!
 //!
@@ -105,7 +105,8 @@ struct LabelsSection {
     /// The friction-skew check's relative skew (0 = off, docs/physics.md).
     #[serde(default)]
     friction_skew: Option<f64>,
-    /// The load-share rule's margin (0 = off, `kinematic` only; docs/physics.md).
+    /// The load-share rule's margin (0 = off, `kinematic` only, 0.15 for it unless set;
+    /// docs/physics.md).
     #[serde(default)]
     load_share_margin: Option<f64>,
 }

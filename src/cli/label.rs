@@ -72,9 +72,10 @@ pub struct LabelArgs {
     /// borderline (docs/physics.md "Friction-skew check"); e.g. 0.05.
     #[arg(long, value_name = "D")]
     friction_skew: Option<f64>,
-    /// The load-share rule (`kinematic` only): a sideways pull is unsafe when the held target
-    /// carries at least ½ − M of the support of a block resting on it, whatever that block's
-    /// displacement (docs/physics.md "Rules on the load share"); e.g. 0.2.
+    /// The load-share rule (`kinematic` only, on at 0.15 unless set; 0 turns it off): a
+    /// sideways pull is unsafe when the held target carries at least ½ − M of the support of a
+    /// block resting on it, whatever that block's displacement (docs/physics.md "Rules on the
+    /// load share").
     #[arg(long, value_name = "M")]
     load_share_margin: Option<f64>,
     /// Turn Rapier's contact recycling back on, as generator versions ≤ 2 labelled (contact

@@ -1,6 +1,7 @@
 //! One picture per disagreement case: the scene as both engines start it, after Rapier's
 //! experiment, and after the MuJoCo referee's (rows; columns RGB, depth, segmentation, target,
-//! blocks displaced beyond the threshold by that engine). The target is drawn at its start pose
+//! blocks displaced beyond the threshold by that engine, or dragged by the load-share rule on its
+//! own shares, `LabelConfig::load_share_margin`). The target is drawn at its start pose
 //! in every row, so the cameras, aimed at the scene's bounding box, stay put. Cases are
 //! `SCENE/TARGET/DIRECTION/FRICTION` of the thesis preset cut to `JENGA` / `CLUTTER` scenes per
 //! parameter (as `scripts/cross_check_classes.py` prints them); `DIRECTION` may also be `DEL`
@@ -10,7 +11,7 @@
 //! `cargo run -p farm-worker --example referee_pictures -- OUT_DIR MODEL JENGA CLUTTER CASE…`.
 
 use farm_schemas::{Direction, ExtractionModel, Friction, Scene};
-use farm_worker::physics::{extract_to_end, settle, SettleOutcome, SimWorld};
+use farm_worker::physics::{extract_to_end, held_load_shares, settle, SettleOutcome, SimWorld};
 use farm_worker::referee::Referee;
 use farm_worker::render::{sheet, RenderConfig, Renderer};
 use farm_worker::{scenes, Preset, SceneSource};
@@ -36,7 +37,7 @@ fn main() -> Res<()> {
     spec.tower.scenes_per_param = 0;
     spec.jenga.scenes_per_param = args[2].parse()?;
     spec.clutter.scenes_per_param = args[3].parse()?;
-    spec.label.extraction = model;
+    spec.label.set_extraction(model);
     let cfg = RenderConfig {
         width: 192,
         height: 192,
@@ -130,6 +131,23 @@ fn picture(
     if !ok {
         return Err("referee blew up".into());
     }
+    // Under the load-share rule a sideways pull also drags what the held target carries enough
+    // of, moved or not: those blocks are marked as the engine's verdict has them.
+    let mut by_share: [Vec<u32>; 2] = [Vec::new(), Vec::new()];
+    if let (Some(cut), Mode::Extract(d)) = (spec.label.load_share_cut(), mode) {
+        if d != Direction::Up {
+            let over =
+                |v: Vec<(u32, f64)>| v.into_iter().filter(|(_, s)| *s >= cut).map(|(j, _)| j);
+            by_share[0] = over(held_load_shares(&sim, target, mu, &spec.physics)).collect();
+            let g = spec.physics.gravity_mps2;
+            by_share[1] = over(
+                referee
+                    .held_load_shares(target, mu, g)
+                    .ok_or("referee blew up")?,
+            )
+            .collect();
+        }
+    }
     let mut mujoco_after = before.clone();
     for (k, (b, (p, q))) in mujoco_after
         .blocks
@@ -162,6 +180,11 @@ fn picture(
         .enumerate()
     {
         let mut moved = moved(s);
+        if k > 0 {
+            moved.extend(&by_share[k - 1]);
+            moved.sort_unstable();
+            moved.dedup();
+        }
         report.push(moved.clone());
         let mut s = s.clone();
         let mut shown = target as u32;
@@ -196,8 +219,9 @@ fn picture(
     );
     sheet::save_png(&out.join(&name), &px, w, h)?;
     println!(
-        "{name}: {:?} h{} target {target} {dir} µ {mu}: moved beyond the threshold: rapier {:?}, mujoco {:?}",
-        key.kind, key.param, report[1], report[2]
+        "{name}: {:?} h{} target {target} {dir} µ {mu}: disturbed: rapier {:?}, mujoco {:?} \
+         (of which by the load-share rule: rapier {:?}, mujoco {:?})",
+        key.kind, key.param, report[1], report[2], by_share[0], by_share[1]
     );
     Ok(())
 }

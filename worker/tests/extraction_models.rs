@@ -107,8 +107,9 @@ fn a_kinematic_target_drags_the_loaded_layers_above_in_rapier_only() {
 #[test]
 fn gripper_and_pull_put_a_five_layer_middle_block_in_the_band_in_both_engines() {
     // The middle block of layer 2 of 5 full layers, along its axis: both engines move the
-    // block above one of its ends a few millimetres (Rapier 4.4–8.7 mm, MuJoCo 5.7–8.2 mm at
-    // µ ≤ 0.5), so the label is borderline in both, not confidently either way.
+    // block above one of its ends a few millimetres (Rapier 4.4–8.7 mm, MuJoCo 4.5–10.7 mm at
+    // µ ≤ 0.5), so the label is borderline in Rapier and in or just past the band in MuJoCo
+    // (10.7 mm: gripper at µ 0.2), not confidently either way.
     let patterns = [0b111; 5];
     let target = block_index(&patterns, 2, 1);
     for model in [ExtractionModel::Gripper, ExtractionModel::Pull] {
@@ -116,9 +117,9 @@ fn gripper_and_pull_put_a_five_layer_middle_block_in_the_band_in_both_engines() 
             .iter()
             .copied()
         {
-            for (engine, d) in [("rapier", ours), ("mujoco", theirs)] {
+            for (engine, d, hi) in [("rapier", ours, UNSAFE_MIN_M), ("mujoco", theirs, 0.015)] {
                 assert!(
-                    (SAFE_MAX_M..=UNSAFE_MIN_M).contains(&d),
+                    (SAFE_MAX_M..=hi).contains(&d),
                     "{model:?} µ {mu}: {engine} {d}"
                 );
             }
@@ -130,10 +131,12 @@ fn gripper_and_pull_put_a_five_layer_middle_block_in_the_band_in_both_engines() 
 fn the_edge_block_of_a_layer_on_one_centred_block() {
     // A full layer resting on a single centred block, a 2-block layer on top; the edge block
     // pulled along its long axis. Under `pull` it tips once its centre is past its support in
-    // both engines (the tipping case); in MuJoCo it tips after ~18 mm, while still under the block resting on its
-    // far end, and lifts it (≥ 8 mm at every µ); in Rapier after ~28 mm, when that end has
-    // left the block (25 mm), so the others move 2.6 mm at µ ≤ 0.5. Driven as infinite mass at
-    // µ ≥ 0.5 it drags that layer in both engines.
+    // both engines (the tipping case); in MuJoCo it tips after ~18 mm, while still
+    // under the block resting on its far end, and lifts it (≥ 7.8 mm at every µ); in Rapier
+    // after ~28 mm, when that end has left the block (25 mm), so the others move 2.6 mm at
+    // µ ≤ 0.5. Driven as infinite mass at µ ≥ 0.5 it drags that layer in both engines; at µ 0.2
+    // in MuJoCo only (108 mm against Rapier's 0.17: with the elliptic cone MuJoCo's held target
+    // carries that block, as it does not with the pyramidal one, 0.08 mm).
     let patterns = [0b010, 0b111, 0b101];
     let target = block_index(&patterns, 1, 0);
     let scene = tower(&patterns);
@@ -153,14 +156,14 @@ fn the_edge_block_of_a_layer_on_one_centred_block() {
     }
     let pull = measure(&scene, target, Direction::Fw, ExtractionModel::Pull);
     for (mu, ours, theirs) in &pull {
-        assert!(*theirs >= 0.008, "pull µ {mu}: mujoco {theirs}");
+        assert!(*theirs >= 0.0075, "pull µ {mu}: mujoco {theirs}");
         if *mu <= 0.5 {
             assert!(*ours < 0.005, "pull µ {mu}: rapier {ours}");
         }
     }
     let kinematic = measure(&scene, target, Direction::Fw, ExtractionModel::Kinematic);
     assert!(
-        kinematic[0].1 <= SAFE_MAX_M && kinematic[0].2 <= SAFE_MAX_M,
+        kinematic[0].1 <= SAFE_MAX_M && kinematic[0].2 >= UNSAFE_MIN_M,
         "{kinematic:?}"
     );
     for &(mu, ours, theirs) in &kinematic[1..] {
@@ -429,10 +432,13 @@ fn the_referee_judges_by_the_load_share_rule_on_its_own_shares() {
                 .all(|r| r.load_share.unwrap_or(0.0) == 0.0));
         }
     }
-    // The held see-saw carries part of the top block in MuJoCo too, but not a steady part:
-    // 0.0 / 0.46 / 0.10 at µ 0.2 / 0.5 / 0.8 (Rapier 0.36–0.37 at each), the indeterminate split
-    // of docs/physics.md resolved by MuJoCo's own contacts.
+    // The held see-saw carries part of the top block in MuJoCo too: 0.40 / 0.46 / 0.31 at
+    // µ 0.2 / 0.5 / 0.8 (Rapier 0.36–0.37 at each). With MuJoCo's pyramidal cone, which the
+    // referee used before generator version 4, it read 0.0 / 0.46 / 0.10: the split moved with
+    // µ (`referee::mjcf::SOLVER`).
     assert_eq!(shares.len(), 3, "FW judged at every friction: {shares:?}");
-    assert!((0.3..0.6).contains(&shares[1]), "{shares:?}");
-    assert!(shares[0] < 0.1 && shares[2] < 0.2, "{shares:?}");
+    assert!(
+        shares.iter().all(|s| (0.25..0.55).contains(s)),
+        "{shares:?}"
+    );
 }

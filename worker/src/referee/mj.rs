@@ -215,13 +215,14 @@ mod tests {
 
     #[test]
     fn static_friction_holds_a_block_below_its_limit_and_lets_it_go_above() {
-        // MuJoCo's soft friction lets a block held below its limit creep: 4.6 mm in 2 s at
-        // 0.9 µmg and µ 0.8 (1.4 mm at 0.5 µmg), under the extraction threshold (5 mm). Stiffer
-        // friction (`impratio` 10: 0.46 mm) changed no verdict and was not adopted
-        // (docs/physics.md "stiffer friction in the referee"), so this pins the creep the
-        // referee's verdicts are made with.
+        // MuJoCo's soft friction lets a block held below its limit creep: 1.6 mm in 2 s at
+        // 0.9 µmg and µ 0.8 (0.8 mm at 0.5 µmg) with the referee's elliptic cone, 4.6 mm
+        // (1.4 mm) with the pyramidal one it used before generator version 4; under the
+        // extraction threshold (5 mm) either way. Stiffer friction (`impratio` 10) changed no
+        // verdict and was not adopted (docs/physics.md "stiffer friction in the referee"), so
+        // this pins the creep the referee's verdicts are made with.
         let held = pushed_block_travel(0.9);
-        assert!(held.abs() < 5e-3, "crept {held} m at 0.9 µmg");
+        assert!(held.abs() < 2.5e-3, "crept {held} m at 0.9 µmg");
         // Past µmg it slides: 0.1 µg for 2 s is 1.6 m.
         let slid = pushed_block_travel(1.1);
         assert!(slid > 0.5, "slid only {slid} m at 1.1 µmg");

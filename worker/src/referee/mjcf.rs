@@ -18,9 +18,18 @@ pub const TIMESTEP_S: f64 = 0.004;
 /// 0.45 mm in 1 s at a 2 ms step.
 pub const SOLREF: &str = "0.008 1";
 
-/// Solver settings: Newton (MuJoCo's default) with at most 20 iterations. Measured on the same
-/// tower: PGS 11×, CG 4× slower per step; an elliptic cone with `impratio` 10 drifts 2.4 mm.
-pub const SOLVER: &str = r#"solver="Newton" iterations="20""#;
+/// Solver settings: Newton (MuJoCo's default) with at most 20 iterations, and elliptic friction
+/// cones. Measured on the same tower: PGS 11×, CG 4× slower per step; the elliptic cone drifts
+/// 0.46 mm in 1 s (the pyramidal 0.07 mm, `impratio` 10 on the elliptic one 2.4 mm).
+///
+/// Why elliptic (generator version 4, docs/physics.md "The referee's friction cone"): with
+/// MuJoCo's default pyramidal cone each contact's normal force is carried by the pyramid's edges,
+/// coupled to friction, and how a load resting on three supports splits among them then depends
+/// on µ — a held Jenga target's share of the block resting on it read a median 0.04 / 0.36 / 0.13
+/// at µ 0.2 / 0.5 / 0.8 on the thesis-preset cut (Rapier 0.41 at each; in statics it should not
+/// depend on µ at all). With the elliptic cone it reads 0.37 at every µ, and the referee's
+/// Jenga directional verdicts agree with the labeller's on 96 % outside the band instead of 90 %.
+pub const SOLVER: &str = r#"solver="Newton" iterations="20" cone="elliptic""#;
 
 /// Builds the referee model of `scene` (settled poses). Geom 0 is the table; block `k` is body
 /// `k + 1` with a free joint and geom `k + 1`.
