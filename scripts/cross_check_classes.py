@@ -9,9 +9,12 @@ grouped by (direction, friction, which engine says safe), with the scene/target 
 cases of each class, so a case can be re-run or rendered.  A file labelled with
 `--friction-skew D` also gets the directional agreement over the triples whose verdict neither
 engine's skewed runs flip, and its classes say "(skew flips)" where one did.  A file labelled
-with `--load-share-margin M` needs the same M here: our side of a triple is then in the band as
-`LabelConfig::extraction_in_band` says (a label the rule made unsafe is judged by its share), and
-its classes say "(by share)" where the rule decided.  Standard library only.
+with the load-share rule (the default's, M = 0.15 unless told; `--load-share-margin M` when it
+was labelled with another M) has each side of a triple in the band as
+`LabelConfig::extraction_in_band` says (a label the rule made unsafe is judged by its share; the
+referee records its own share since it runs the same rule), and its classes say "(by share)"
+where the rule decided our side, "(referee by share)" where it decided the referee's.  Standard
+library only.
 """
 import collections
 import json
@@ -60,7 +63,13 @@ def count(totals, kind, label, clear, agree, robust_both=True):
 def main():
     path = sys.argv[1]
     k = int(sys.argv[sys.argv.index("--examples") + 1]) if "--examples" in sys.argv else 3
-    margin = float(sys.argv[sys.argv.index("--load-share-margin") + 1]) if "--load-share-margin" in sys.argv else 0.0
+    if "--load-share-margin" in sys.argv:
+        margin = float(sys.argv[sys.argv.index("--load-share-margin") + 1])
+    else:
+        # The rule records a share on every sideways outcome; the default's margin is 0.15.
+        with open(path) as f:
+            margin = 0.15 if any('"load_share"' in line for line in f) else 0.0
+        print(f"load-share margin {margin} (pass --load-share-margin M for another)")
     totals = collections.Counter()
     classes = collections.defaultdict(list)
     scenes = collections.Counter()
@@ -96,7 +105,8 @@ def main():
             if o is None:
                 continue
             ours_band, by_share = ours_in_band(o, margin)
-            clear = not ours_band and not band(x["max_displacement_m"], EXT)
+            theirs_band, theirs_by_share = ours_in_band(x, margin)
+            clear = not ours_band and not theirs_band
             agree = x["agrees"]
             both = robust(o["safe"], o.get("skewed_displacement_m")) and robust(
                 x["safe"], x.get("skewed_displacement_m"))
@@ -107,6 +117,7 @@ def main():
                 who = "ours safe" if o["safe"] else "referee safe"
                 who += "" if both else " (skew flips)"
                 who += " (by share)" if by_share else ""
+                who += " (referee by share)" if theirs_by_share else ""
                 classes[(kind, "directions", f'{x["direction"]} {x["friction"]} {who}')].append(
                     (r["scene"], r["target"], o["max_displacement_m"], x["max_displacement_m"]))
     for kind in sorted({t[0] for t in totals}):

@@ -33,5 +33,6 @@ pub use summary::Summary;
 /// as the default, table texture names spelled out, digests pinned), `3` (Rapier's contact
 /// recycling off: contact points recomputed every step, `PhysicsConfig::contact_recycling`), `4`
 /// (the load-share rule on by default for `kinematic`, `LabelConfig::load_share_margin` 0.15;
-/// shards name the margin).
+/// shards name the margin; the MuJoCo referee, whose disagreements mark labels borderline, on
+/// elliptic friction cones and judging by the same rule).
 pub const GENERATOR_VERSION: &str = "4";

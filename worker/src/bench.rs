@@ -35,12 +35,15 @@ pub struct PhysicsBench {
     /// The same under each extraction model (name, ms), in one run: the default's cost beside
     /// the others'.
     pub extraction15_ms_by_model: Vec<(String, f64)>,
+    /// The default model with its load-share rule turned off (ms), in the same run: the
+    /// labelling cost before generator version 4 beside the default's.
+    pub extraction15_ms_rule_off: f64,
     /// MuJoCo referee, 8-layer tower: building and settling the scene once (ms).
     pub referee_scene_ms: f64,
     /// Its deletion of one target (ms).
     pub referee_deletion_ms: f64,
-    /// Its 15 extractions of one target (ms): with the deletion, the cross-check cost of one
-    /// scenario with directional labels.
+    /// Its 15 extractions of one target and, under the load-share rule, its three holds (ms):
+    /// with the deletion, the cross-check cost of one scenario with directional labels.
     pub referee_extraction15_ms: f64,
 }
 
@@ -52,7 +55,7 @@ impl PhysicsBench {
              settle (24-block tower)        {:>9.1} ms\n\
              fork settled world (24 blocks) {:>9.1} µs\n\
              deletion scenario (Jenga)      {:>9.2} ms  = {:.0} scenarios/s/core over {} scenes, {} scenarios\n\
-             15 extractions of one target   {:>9.1} ms  ({})\n\
+             15 extractions of one target   {:>9.1} ms  ({}; default without its load-share rule {:.1} ms)\n\
              referee: scene build + settle  {:>9.1} ms\n\
              referee: one deletion          {:>9.1} ms\n\
              referee: 15 extractions        {:>9.1} ms\n",
@@ -69,6 +72,7 @@ impl PhysicsBench {
                 .map(|(m, ms)| format!("{m} {ms:.1} ms"))
                 .collect::<Vec<_>>()
                 .join(", "),
+            self.extraction15_ms_rule_off,
             self.referee_scene_ms,
             self.referee_deletion_ms,
             self.referee_extraction15_ms
@@ -156,6 +160,10 @@ pub fn physics(scenes: u32, targets: u32) -> PhysicsBench {
             (m.as_str().to_string(), extraction15(&lm))
         })
         .collect();
+    let extraction15_ms_rule_off = extraction15(&LabelConfig {
+        load_share_margin: 0.0,
+        ..l.clone()
+    });
 
     // The referee on the same settled tower and the same targets.
     let settled_scene = Scene {
@@ -178,6 +186,12 @@ pub fn physics(scenes: u32, targets: u32) -> PhysicsBench {
                     let _ = r.extract(target, d, mu, &l, p.gravity_mps2);
                 }
             }
+            // The referee runs the labeller's load-share rule too: one hold per friction.
+            if l.load_share_cut().is_some() {
+                for mu in l.frictions {
+                    let _ = r.held_load_shares(target, mu, p.gravity_mps2);
+                }
+            }
             ext_s += t.elapsed().as_secs_f64();
             n += 1;
         }
@@ -193,6 +207,7 @@ pub fn physics(scenes: u32, targets: u32) -> PhysicsBench {
         deletion_per_s: scenarios as f64 / deletion_s.max(1e-9),
         extraction15_ms,
         extraction15_ms_by_model,
+        extraction15_ms_rule_off,
         referee_scene_ms,
         referee_deletion_ms: del_s * 1e3 / f64::from(n.max(1)),
         referee_extraction15_ms: ext_s * 1e3 / f64::from(n.max(1)),
