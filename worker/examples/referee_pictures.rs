@@ -121,18 +121,9 @@ fn picture(
         }
     }
     let mut referee = Referee::new(&before, &spec.physics).map_err(|e| format!("{e:?}"))?;
-    let ok = match mode {
-        Mode::Extract(d) => referee
-            .extract(target, d, mu, &spec.label, spec.physics.gravity_mps2)
-            .is_some(),
-        Mode::Delete => referee.delete(target, &spec.label).is_some(),
-        Mode::Rest => referee.rest(mu, &spec.label).is_some(),
-    };
-    if !ok {
-        return Err("referee blew up".into());
-    }
     // Under the load-share rule a sideways pull also drags what the held target carries enough
-    // of, moved or not: those blocks are marked as the engine's verdict has them.
+    // of, moved or not: those blocks are marked as the engine's verdict has them. Measured
+    // before the referee's experiment, whose end poses are drawn.
     let mut by_share: [Vec<u32>; 2] = [Vec::new(), Vec::new()];
     if let (Some(cut), Mode::Extract(d)) = (spec.label.load_share_cut(), mode) {
         if d != Direction::Up {
@@ -147,6 +138,16 @@ fn picture(
             )
             .collect();
         }
+    }
+    let ok = match mode {
+        Mode::Extract(d) => referee
+            .extract(target, d, mu, &spec.label, spec.physics.gravity_mps2)
+            .is_some(),
+        Mode::Delete => referee.delete(target, &spec.label).is_some(),
+        Mode::Rest => referee.rest(mu, &spec.label).is_some(),
+    };
+    if !ok {
+        return Err("referee blew up".into());
     }
     let mut mujoco_after = before.clone();
     for (k, (b, (p, q))) in mujoco_after
