@@ -294,15 +294,20 @@ fn the_friction_skew_check_reruns_every_extraction_and_marks_the_flips_borderlin
         .all(|o| o.skewed_displacement_m.is_none()));
 }
 
+/// Class 2 in five blocks, the committed case of docs/physics.md.
+fn five_blocks() -> Scene {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../docs/cases/class2-five-blocks.json");
+    farm_worker::scenes::explicit::load_scene_file(&path, 0)
+        .expect("the committed case loads")
+        .remove(0)
+}
+
 #[test]
 fn the_load_share_rule_drags_what_a_held_target_carries_enough_of_and_changes_no_physics() {
     // Class 2 in five blocks (docs/physics.md): pulling see-saw 3 along its axis moves the top
     // block 0.1 mm in Rapier, while it carries 0.37 of that block's support once held.
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../docs/cases/class2-five-blocks.json");
-    let scene = farm_worker::scenes::explicit::load_scene_file(&path, 0)
-        .expect("the committed case loads")
-        .remove(0);
+    let scene = five_blocks();
     let p = PhysicsConfig::default();
     let with = |margin: f64| {
         let l = LabelConfig {
@@ -372,11 +377,7 @@ fn the_referee_judges_by_the_load_share_rule_on_its_own_shares() {
     // The same five-block case: with the rule on, the referee holds the target as the labeller
     // does, measures its own shares, and judges each sideways pull by displacement and share
     // alike; UP by displacement alone.
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../docs/cases/class2-five-blocks.json");
-    let scene = farm_worker::scenes::explicit::load_scene_file(&path, 0)
-        .expect("the committed case loads")
-        .remove(0);
+    let scene = five_blocks();
     let p = PhysicsConfig::default();
     let l = LabelConfig {
         extraction: ExtractionModel::Kinematic,

@@ -398,6 +398,25 @@ pub(crate) mod tests {
         assert!((sim.normal_force(1, 2) / w - 1.0).abs() < 0.05);
     }
 
+    /// Two blocks across the x axis at `left` and `right`, a third along it resting on both:
+    /// block 2's support is split between blocks 0 and 1 (the load-share tests of both engines).
+    pub(crate) fn bridge(left: f64, right: f64) -> Scene {
+        let h = JENGA_BLOCK_SIZE[2];
+        let across = [
+            std::f64::consts::FRAC_1_SQRT_2,
+            0.0,
+            0.0,
+            std::f64::consts::FRAC_1_SQRT_2,
+        ];
+        let mut scene = stack3();
+        scene.blocks = vec![
+            crate::scenes::block(JENGA_BLOCK_SIZE, [left, 0.0, h / 2.0], across),
+            crate::scenes::block(JENGA_BLOCK_SIZE, [right, 0.0, h / 2.0], across),
+            crate::scenes::block(JENGA_BLOCK_SIZE, [0.0, 0.0, 1.5 * h], [1.0, 0.0, 0.0, 0.0]),
+        ];
+        scene
+    }
+
     #[test]
     fn a_block_bridging_two_supports_takes_its_share_from_each() {
         let p = PhysicsConfig::default();
@@ -409,13 +428,7 @@ pub(crate) mod tests {
             std::f64::consts::FRAC_1_SQRT_2,
         ];
         let bridge = |left: f64, right: f64| {
-            let mut scene = stack3();
-            scene.blocks = vec![
-                crate::scenes::block(JENGA_BLOCK_SIZE, [left, 0.0, h / 2.0], across),
-                crate::scenes::block(JENGA_BLOCK_SIZE, [right, 0.0, h / 2.0], across),
-                crate::scenes::block(JENGA_BLOCK_SIZE, [0.0, 0.0, 1.5 * h], [1.0, 0.0, 0.0, 0.0]),
-            ];
-            let mut sim = SimWorld::build(&scene, &p);
+            let mut sim = SimWorld::build(&bridge(left, right), &p);
             for _ in 0..p.steps_for(0.5) {
                 sim.step();
             }

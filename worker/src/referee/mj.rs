@@ -231,21 +231,8 @@ mod tests {
     #[test]
     fn a_block_bridging_two_supports_takes_its_share_from_each_in_mujoco_too() {
         let p = PhysicsConfig::default();
-        let size = farm_schemas::JENGA_BLOCK_SIZE;
-        let h = size[2];
-        let across = [
-            std::f64::consts::FRAC_1_SQRT_2,
-            0.0,
-            0.0,
-            std::f64::consts::FRAC_1_SQRT_2,
-        ];
         let bridge = |left: f64, right: f64| {
-            let mut scene = crate::physics::world::tests::stack3();
-            scene.blocks = vec![
-                crate::scenes::block(size, [left, 0.0, h / 2.0], across),
-                crate::scenes::block(size, [right, 0.0, h / 2.0], across),
-                crate::scenes::block(size, [0.0, 0.0, 1.5 * h], [1.0, 0.0, 0.0, 0.0]),
-            ];
+            let scene = crate::physics::world::tests::bridge(left, right);
             let mut sim = MjSim::new(&crate::referee::mjcf::build(&scene, &p), 3).unwrap();
             for _ in 0..(0.5 / sim.timestep()) as usize {
                 sim.step();
