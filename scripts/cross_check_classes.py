@@ -29,9 +29,10 @@ DEL_DISP, DEL_DV, EXT = 0.005, 0.08, 0.005
 LOAD_SHARE_BAND = 0.05  # plan/src/config.rs
 
 
-def ours_in_band(o, margin):
-    """`LabelConfig::extraction_in_band`: our side of a directional triple in the band, and
-    whether the load-share rule decided it."""
+def in_band(o, margin):
+    """`LabelConfig::extraction_in_band`: one side of a directional triple (ours or the
+    referee's, which records the same magnitudes) in the band, and whether the load-share rule
+    decided it."""
     share = o.get("load_share")
     if not margin or share is None:
         return band(o["max_displacement_m"], EXT), False
@@ -104,8 +105,8 @@ def main():
             o = ours.get((x["direction"], x["friction"]))
             if o is None:
                 continue
-            ours_band, by_share = ours_in_band(o, margin)
-            theirs_band, theirs_by_share = ours_in_band(x, margin)
+            ours_band, by_share = in_band(o, margin)
+            theirs_band, theirs_by_share = in_band(x, margin)
             clear = not ours_band and not theirs_band
             agree = x["agrees"]
             both = robust(o["safe"], o.get("skewed_displacement_m")) and robust(

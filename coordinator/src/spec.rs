@@ -480,6 +480,18 @@ fn merge(base: &mut serde_json::Value, over: serde_json::Value) {
 mod tests {
     use super::*;
 
+    /// A stored spec as an older version wrote it: every `key = …` line dropped (there must
+    /// be one).
+    fn without_key(stored: &str, key: &str) -> String {
+        let old: String = stored
+            .lines()
+            .filter(|l| !l.starts_with(&format!("{key} =")))
+            .map(|l| format!("{l}\n"))
+            .collect();
+        assert_ne!(old, stored, "no {key} line to drop");
+        old
+    }
+
     fn err(text: &str) -> String {
         JobSpec::parse("job.toml", text).unwrap_err().to_string()
     }
@@ -545,12 +557,7 @@ mod tests {
         // A spec stored before the models were named resumes with the gripper it was labelled
         // with; a new spec without a [labels] section gets the default.
         let stored = s.to_toml().unwrap();
-        let old: String = stored
-            .lines()
-            .filter(|l| !l.starts_with("extraction ="))
-            .map(|l| format!("{l}\n"))
-            .collect();
-        assert_ne!(old, stored);
+        let old = without_key(&stored, "extraction");
         assert_eq!(
             JobSpec::parse_stored("old", &old)
                 .unwrap()
@@ -569,12 +576,7 @@ mod tests {
             .unwrap()
             .to_toml()
             .unwrap();
-        let before_rule: String = fresh_k
-            .lines()
-            .filter(|l| !l.starts_with("load_share_margin ="))
-            .map(|l| format!("{l}\n"))
-            .collect();
-        assert_ne!(before_rule, fresh_k);
+        let before_rule = without_key(&fresh_k, "load_share_margin");
         let resumed = JobSpec::parse_stored("old", &before_rule)
             .unwrap()
             .generation
@@ -600,12 +602,7 @@ mod tests {
         assert_eq!(g.generation.label.load_share_margin, 0.0);
         // Likewise a spec stored before contact recycling was turned off keeps it on.
         assert!(!s.generation.physics.contact_recycling);
-        let before_recycling: String = stored
-            .lines()
-            .filter(|l| !l.starts_with("contact_recycling ="))
-            .map(|l| format!("{l}\n"))
-            .collect();
-        assert_ne!(before_recycling, stored);
+        let before_recycling = without_key(&stored, "contact_recycling");
         assert!(
             JobSpec::parse_stored("old", &before_recycling)
                 .unwrap()

@@ -175,8 +175,9 @@ pub struct LabelConfig {
     ///
     /// On by default for `kinematic` ([`DEFAULT_LOAD_SHARE_MARGIN`], generator version 4): its
     /// per-direction safe fractions come closest to the thesis' Table 4.2, and it brings Jenga
-    /// directional agreement with Bullet from 77 % to 96–98 % and with MuJoCo from 76–77 % to
-    /// 86–91 %. Off for the other models, which do not hold the target. A stored spec without
+    /// directional agreement with Bullet from 77 % to 96–98 % and with the MuJoCo referee (which
+    /// judges by the same rule on its own shares) from 76–77 % to 96–97 % outside the band.
+    /// Off for the other models, which do not hold the target. A stored spec without
     /// the field predates the default and keeps the rule off, so a resumed old job does not
     /// change labels halfway.
     #[serde(default)]

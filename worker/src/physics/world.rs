@@ -398,43 +398,33 @@ pub(crate) mod tests {
         assert!((sim.normal_force(1, 2) / w - 1.0).abs() < 0.05);
     }
 
+    /// A block turned a quarter about z: lying across the x axis.
+    const ACROSS: [f64; 4] = [
+        std::f64::consts::FRAC_1_SQRT_2,
+        0.0,
+        0.0,
+        std::f64::consts::FRAC_1_SQRT_2,
+    ];
+
     /// Two blocks across the x axis at `left` and `right`, a third along it resting on both:
     /// block 2's support is split between blocks 0 and 1 (the load-share tests of both engines).
     pub(crate) fn bridge(left: f64, right: f64) -> Scene {
         let h = JENGA_BLOCK_SIZE[2];
-        let across = [
-            std::f64::consts::FRAC_1_SQRT_2,
-            0.0,
-            0.0,
-            std::f64::consts::FRAC_1_SQRT_2,
-        ];
         let mut scene = stack3();
         scene.blocks = vec![
-            crate::scenes::block(JENGA_BLOCK_SIZE, [left, 0.0, h / 2.0], across),
-            crate::scenes::block(JENGA_BLOCK_SIZE, [right, 0.0, h / 2.0], across),
+            crate::scenes::block(JENGA_BLOCK_SIZE, [left, 0.0, h / 2.0], ACROSS),
+            crate::scenes::block(JENGA_BLOCK_SIZE, [right, 0.0, h / 2.0], ACROSS),
             crate::scenes::block(JENGA_BLOCK_SIZE, [0.0, 0.0, 1.5 * h], [1.0, 0.0, 0.0, 0.0]),
         ];
         scene
     }
 
-    #[test]
-    fn a_block_bridging_two_supports_takes_its_share_from_each() {
-        let p = PhysicsConfig::default();
-        let h = JENGA_BLOCK_SIZE[2];
-        let across = [
-            std::f64::consts::FRAC_1_SQRT_2,
-            0.0,
-            0.0,
-            std::f64::consts::FRAC_1_SQRT_2,
-        ];
-        let bridge = |left: f64, right: f64| {
-            let mut sim = SimWorld::build(&bridge(left, right), &p);
-            for _ in 0..p.steps_for(0.5) {
-                sim.step();
-            }
-            (sim.support_share(2, 0), sim.support_share(2, 1), sim)
-        };
-        let (a, b, sim) = bridge(-0.025, 0.025);
+    /// The split both engines must give on [`bridge`]: centred (-25, +25 mm), each support
+    /// carries half and nothing else holds the top block up; off centre (-30, +10 mm), the
+    /// nearer support carries more (by the lever rule ~3/4 here; the contact patches are 25 mm
+    /// wide, so not exactly).
+    pub(crate) fn assert_bridge_split(centred: (f64, f64), off_centre: (f64, f64)) {
+        let (a, b) = centred;
         assert!(
             (a - 0.5).abs() < 0.05 && (b - 0.5).abs() < 0.05,
             "{a} / {b}"
@@ -443,18 +433,32 @@ pub(crate) mod tests {
             (a + b - 1.0).abs() < 1e-6,
             "{a} + {b}: nothing else holds the top block up"
         );
+        let (a, b) = off_centre;
+        assert!(
+            b > 0.6 && a < 0.4 && (a + b - 1.0).abs() < 1e-6,
+            "{a} / {b}"
+        );
+    }
+
+    #[test]
+    fn a_block_bridging_two_supports_takes_its_share_from_each() {
+        let p = PhysicsConfig::default();
+        let h = JENGA_BLOCK_SIZE[2];
+        let bridge = |left: f64, right: f64| {
+            let mut sim = SimWorld::build(&bridge(left, right), &p);
+            for _ in 0..p.steps_for(0.5) {
+                sim.step();
+            }
+            (sim.support_share(2, 0), sim.support_share(2, 1), sim)
+        };
+        let (a, b, sim) = bridge(-0.025, 0.025);
         assert_eq!(
             sim.support_share(0, 2),
             0.0,
             "the top block is not below its support"
         );
-        // Off centre, the nearer support carries more: by the lever rule ~3/4 here (the contact
-        // patches are 25 mm wide, so not exactly).
-        let (a, b, _) = bridge(-0.03, 0.01);
-        assert!(
-            b > 0.6 && a < 0.4 && (a + b - 1.0).abs() < 1e-6,
-            "{a} / {b}"
-        );
+        let (c, d, _) = bridge(-0.03, 0.01);
+        assert_bridge_split((a, b), (c, d));
         // A stack's middle block rests on the bottom one alone.
         let mut sim = SimWorld::build(&stack3(), &p);
         for _ in 0..p.steps_for(0.5) {
@@ -465,7 +469,7 @@ pub(crate) mod tests {
         // A block that tips off a low block onto the table leans on both: the table counts.
         let mut scene = stack3();
         scene.blocks = vec![
-            crate::scenes::block(JENGA_BLOCK_SIZE, [0.03, 0.0, h / 2.0], across),
+            crate::scenes::block(JENGA_BLOCK_SIZE, [0.03, 0.0, h / 2.0], ACROSS),
             crate::scenes::block(JENGA_BLOCK_SIZE, [0.0, 0.0, 1.5 * h], [1.0, 0.0, 0.0, 0.0]),
         ];
         let mut sim = SimWorld::build(&scene, &p);

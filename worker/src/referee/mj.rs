@@ -134,7 +134,7 @@ impl MjSim {
     /// lies below `j`'s, the table included (0 when they do not touch). The referee's side of
     /// `SimWorld::support_share`, by the same definition.
     pub fn support_share(&self, j: usize, by: usize) -> f64 {
-        let (from_by, support) = self.support_forces(j, by);
+        let (from_by, support) = self.support_forces(&[j], by)[0];
         if support > 0.0 {
             from_by / support
         } else {
@@ -142,31 +142,39 @@ impl MjSim {
         }
     }
 
-    /// The two sums [`MjSim::support_share`] divides: the vertical contact force block `by`
-    /// gives block `j`, and that from every body below `j` (N).
-    pub fn support_forces(&self, j: usize, by: usize) -> (f64, f64) {
-        debug_assert!(j < self.blocks && by < self.blocks);
+    /// The two sums [`MjSim::support_share`] divides, for each block of `blocks` (in order):
+    /// the vertical contact force block `by` gives it, and that from every body below it (N).
+    /// The contact forces are read once for all of them.
+    pub fn support_forces(&self, blocks: &[usize], by: usize) -> Vec<(f64, f64)> {
+        debug_assert!(by < self.blocks && blocks.iter().all(|&j| j < self.blocks));
         let height = |g: i32| match usize::try_from(g) {
             Ok(0) | Err(_) => f64::NEG_INFINITY,
             Ok(g) => self.model.xpos(g)[2],
         };
-        let (gj, gby) = ((j + 1) as i32, (by + 1) as i32);
-        let zj = height(gj);
-        let (mut from_by, mut support) = (0.0f64, 0.0f64);
-        for ([a, b], f) in self.model.contact_forces() {
-            let other = match (a == gj, b == gj) {
-                (true, false) => b,
-                (false, true) => a,
-                _ => continue,
-            };
-            if height(other) < zj {
-                support += f[2].abs();
-                if other == gby {
-                    from_by += f[2].abs();
+        let gby = (by + 1) as i32;
+        let forces = self.model.contact_forces();
+        blocks
+            .iter()
+            .map(|&j| {
+                let gj = (j + 1) as i32;
+                let zj = height(gj);
+                let (mut from_by, mut support) = (0.0f64, 0.0f64);
+                for ([a, b], f) in &forces {
+                    let other = match (*a == gj, *b == gj) {
+                        (true, false) => *b,
+                        (false, true) => *a,
+                        _ => continue,
+                    };
+                    if height(other) < zj {
+                        support += f[2].abs();
+                        if other == gby {
+                            from_by += f[2].abs();
+                        }
+                    }
                 }
-            }
-        }
-        (from_by, support)
+                (from_by, support)
+            })
+            .collect()
     }
 
     /// Starts over from `qpos` / `qvel` (time 0, no warm start, no applied forces).
@@ -240,23 +248,12 @@ mod tests {
             (sim.support_share(2, 0), sim.support_share(2, 1), sim)
         };
         let (a, b, sim) = bridge(-0.025, 0.025);
-        assert!(
-            (a - 0.5).abs() < 0.05 && (b - 0.5).abs() < 0.05,
-            "{a} / {b}"
-        );
-        assert!(
-            (a + b - 1.0).abs() < 1e-6,
-            "{a} + {b}: nothing else holds it up"
-        );
         assert_eq!(sim.support_share(0, 2), 0.0, "the top block is not below");
         // The lower supports stand on the table alone.
         assert!((0..2).all(|k| sim.support_share(k, 1 - k) == 0.0));
         // Off centre the nearer support carries more, as in Rapier (0.32 / 0.68 there).
-        let (a, b, _) = bridge(-0.03, 0.01);
-        assert!(
-            b > 0.6 && a < 0.4 && (a + b - 1.0).abs() < 1e-6,
-            "{a} / {b}"
-        );
+        let (c, d, _) = bridge(-0.03, 0.01);
+        crate::physics::world::tests::assert_bridge_split((a, b), (c, d));
     }
 
     #[test]

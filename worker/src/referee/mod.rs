@@ -27,8 +27,9 @@ pub const KINEMATIC_MASS_SCALE: f64 = 1e6;
 /// carries no such spike. 20 ms is five referee steps.
 pub const VELOCITY_WINDOW_S: f64 = 0.02;
 
-/// Window over which the referee averages a held target's load share (s), the last part of
-/// the [`LOAD_SHARE_HOLD_S`] hold. MuJoCo's soft contacts chatter under a block resting on three
+/// Window over which the referee averages a held target's load share (s): the last half of
+/// the [`LOAD_SHARE_HOLD_S`] hold, a choice, not tuned (averaged against read at the last step,
+/// the seed-0 cut's Jenga agreement moved from 90.1 to 89.6 %, docs/physics.md). MuJoCo's soft contacts chatter under a block resting on three
 /// supports: on the five-block case (`docs/cases/class2-five-blocks.json`, see-saw 3 held) the
 /// share read at single steps jumps between 0 and 0.86 from one 4 ms step to the next at µ 0.5
 /// and 0.8, and a single final step read 0.0 / 0.43 / 0.10 at µ 0.2 / 0.5 / 0.8. Rapier's share
@@ -299,8 +300,8 @@ impl Referee {
                 break;
             }
             if k + window >= steps {
-                for (s, &j) in sums.iter_mut().zip(&above) {
-                    let (from, all) = self.sim.support_forces(j, target);
+                for (s, (from, all)) in sums.iter_mut().zip(self.sim.support_forces(&above, target))
+                {
                     s.0 += from;
                     s.1 += all;
                 }
@@ -503,7 +504,7 @@ pub fn check_scenario(
     let mut directions = Vec::new();
     // The load-share rule's shares per friction, measured once (they do not depend on the
     // direction).
-    let mut shares: Vec<(Friction, Vec<(u32, f64)>)> = Vec::new();
+    let mut top_shares: Vec<(Friction, f64)> = Vec::new();
     if let Some(skill) = &s.skill {
         for d in &skill.directions {
             for o in &d.outcomes {
@@ -516,16 +517,17 @@ pub fn check_scenario(
                 // The same rule as the labeller's, on the referee's own shares: sideways only.
                 let load_share = match label.load_share_cut() {
                     Some(cut) if d.direction != Direction::Up => {
-                        if !shares.iter().any(|(f, _)| *f == o.friction) {
-                            let held =
-                                referee.held_load_shares(target, o.mu, physics.gravity_mps2)?;
-                            shares.push((o.friction, held));
-                        }
-                        let top = shares
-                            .iter()
-                            .find(|(f, _)| *f == o.friction)
-                            .map(|(_, v)| v.iter().map(|(_, s)| *s).fold(0.0, f64::max))
-                            .unwrap_or(0.0);
+                        let cached = top_shares.iter().find(|(f, _)| *f == o.friction);
+                        let top = match cached {
+                            Some(&(_, top)) => top,
+                            None => {
+                                let held =
+                                    referee.held_load_shares(target, o.mu, physics.gravity_mps2)?;
+                                let top = held.iter().map(|(_, s)| *s).fold(0.0, f64::max);
+                                top_shares.push((o.friction, top));
+                                top
+                            }
+                        };
                         safe &= top < cut;
                         Some(top)
                     }
