@@ -42,7 +42,9 @@ fn rpc(root: &std::path::Path) {
             std::process::exit(1);
         }
     };
+    // The farm.v1 messages it imports are the ones `pb::farm` already holds.
     tonic_prost_build::configure()
+        .extern_path(".farm.v1", "crate::pb::farm")
         .compile_fds(fds)
         .expect("generate the gRPC service from the descriptor set");
 }

@@ -5,6 +5,8 @@
 //! killed writer leaves at most hidden temporaries.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+mod common;
+
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -15,8 +17,9 @@ use farm_schemas::rng::Stream;
 /// Kills per kind of file.
 const KILLS: u64 = 6;
 
-fn farm() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_farm"));
+/// `farm` with its output discarded and its errors kept.
+fn quiet_farm() -> Command {
+    let mut c = common::farm_cmd();
     c.stdout(Stdio::null()).stderr(Stdio::piped());
     c
 }
@@ -33,7 +36,7 @@ fn argv(words: &[&str], path: &Path) -> Vec<String> {
 /// Runs to the end; returns how long it took.
 fn complete(args: &[String]) -> Duration {
     let t = Instant::now();
-    let o = farm().args(args).output().unwrap();
+    let o = quiet_farm().args(args).output().unwrap();
     assert!(
         o.status.success(),
         "farm {args:?}: {}",
@@ -44,7 +47,7 @@ fn complete(args: &[String]) -> Duration {
 
 /// Starts `args` and SIGKILLs it after `after` (or lets it end first).
 fn kill_after(args: &[String], after: Duration) {
-    let mut child = farm().args(args).spawn().unwrap();
+    let mut child = quiet_farm().args(args).spawn().unwrap();
     let t = Instant::now();
     while t.elapsed() < after {
         if child.try_wait().unwrap().is_some() {

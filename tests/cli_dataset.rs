@@ -1,26 +1,14 @@
 //! `farm generate` and `farm inspect` as a user runs them: a real dataset of the smoke preset.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+mod common;
+use common::{farm, text};
+
 use std::collections::BTreeMap;
-use std::process::{Command, Output};
+use std::process::Output;
 
-use farm_worker::dataset::Manifest;
+use farm_dataset::Manifest;
 use farm_worker::shard::read_shard;
-
-fn farm(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_farm"))
-        .args(args)
-        .output()
-        .expect("run farm")
-}
-
-fn text(o: &Output) -> String {
-    format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
-}
 
 fn copy_dir(from: &std::path::Path, to: &std::path::Path) {
     std::fs::create_dir_all(to).unwrap();

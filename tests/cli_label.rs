@@ -1,19 +1,11 @@
 //! `farm label` as a user runs it: real processes, real files.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+mod common;
+use common::{farm, stderr};
+
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn farm(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_farm"))
-        .args(args)
-        .output()
-        .expect("run farm")
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
+use std::process::Output;
 
 /// Runs `farm label` on a scene file with `text` and expects exit 2 with `needle` in stderr.
 fn bad_scene_file(text: &str, needle: &str) {

@@ -3,6 +3,9 @@
 //! specs, and Ctrl-C followed by `--resume`.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+mod common;
+use common::{farm, text};
+
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -10,21 +13,6 @@ use std::time::{Duration, Instant};
 
 use farm_dataset::Manifest;
 use farm_trainer::{Loader, LoaderConfig};
-
-fn farm(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_farm"))
-        .args(args)
-        .output()
-        .expect("run farm")
-}
-
-fn text(o: &Output) -> String {
-    format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
-}
 
 /// A smoke job with small tasks and shards, so both phases have several tasks per worker.
 fn job(dir: &Path, extra: &str) -> PathBuf {

@@ -1,14 +1,8 @@
 //! `farm render` as a user runs it: real MuJoCo renders in child processes.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use std::process::{Command, Output};
-
-fn farm(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_farm"))
-        .args(args)
-        .output()
-        .expect("run farm")
-}
+mod common;
+use common::farm;
 
 fn render(dir: &std::path::Path, backend: &str) -> Vec<(String, Vec<u8>)> {
     let o = farm(&[

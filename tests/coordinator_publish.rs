@@ -9,10 +9,11 @@ use std::sync::Arc;
 use farm_coordinator::clock::FakeClock;
 use farm_coordinator::core::{Completion, Coordinator, Limits};
 use farm_coordinator::roots::AllowedRoots;
-use farm_coordinator::spec::JobSpec;
 use farm_dataset::Location;
+use farm_plan::task_doc::{ShardResult, TaskDoc, TaskResult};
+use farm_plan::JobSpec;
 use farm_schemas::pb::PROTOCOL_VERSION;
-use farm_worker::task_doc::{run_label, TaskDoc};
+use farm_worker::task_run::run_label;
 
 fn job_toml(out: &std::path::Path) -> String {
     format!(
@@ -31,14 +32,14 @@ fn open(state: &std::path::Path, clock: &FakeClock) -> Coordinator {
 fn a_shard_is_checked_outside_the_lock_against_the_report_and_the_lease() {
     let dir = tempfile::tempdir().unwrap();
     let clock = FakeClock::default();
-    let spec = JobSpec::parse("job", &job_toml(&dir.path().join("out"))).unwrap();
+    let spec = JobSpec::parse_resolved("job", &job_toml(&dir.path().join("out"))).unwrap();
     let mut c = open(&dir.path().join("state"), &clock);
     c.submit(spec, false, 1).unwrap();
     let w = c.register(PROTOCOL_VERSION, "w", 1).unwrap();
     // Phase 1 for real; then the first shard lease.
     let shard = loop {
         let l = c.lease(w).unwrap().expect("a task");
-        match serde_json::from_slice::<TaskDoc>(&l.payload).unwrap() {
+        match l.doc.clone() {
             TaskDoc::Label {
                 generation,
                 first,
@@ -50,7 +51,7 @@ fn a_shard_is_checked_outside_the_lock_against_the_report_and_the_lease() {
                     l.job,
                     l.grant.task,
                     l.grant.lease,
-                    &serde_json::to_vec(&r).unwrap(),
+                    Ok(TaskResult::Label(r)),
                 );
                 assert!(matches!(res.unwrap(), Completion::Committed));
             }
@@ -62,19 +63,29 @@ fn a_shard_is_checked_outside_the_lock_against_the_report_and_the_lease() {
     let store = farm_dataset::Store::open(&parent).unwrap();
     store.write(&name, b"not a shard".to_vec()).unwrap();
     // The worker's report disagrees with what is stored: refused, nothing published.
-    let report = serde_json::json!({"bytes": 11, "sha256": "0".repeat(64), "scenarios": scenarios, "positives": 0});
-    let report = report.to_string();
+    let report = TaskResult::Shard(ShardResult {
+        bytes: 11,
+        sha256: "0".repeat(64),
+        scenarios: scenarios as u64,
+        positives: 0,
+    });
     let other = c.register(PROTOCOL_VERSION, "other", 1).unwrap();
     // Another worker presenting this lease gets nothing published either.
     let r = c
-        .complete(other, l.job, l.grant.task, l.grant.lease, report.as_bytes())
+        .complete(
+            other,
+            l.job,
+            l.grant.task,
+            l.grant.lease,
+            Ok(report.clone()),
+        )
         .unwrap();
     assert!(
         matches!(&r, Completion::Refused(m) if m.contains("another worker")),
         "{r:?}"
     );
     let r = c
-        .complete(w, l.job, l.grant.task, l.grant.lease, report.as_bytes())
+        .complete(w, l.job, l.grant.task, l.grant.lease, Ok(report))
         .unwrap();
     let Completion::Publish(r) = r else {
         panic!("{r:?}");

@@ -8,7 +8,7 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use farm_coordinator::spec::JobSpec;
+use farm_plan::JobSpec;
 
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -130,7 +130,7 @@ fn the_configmaps_carry_valid_job_specs() {
     ] {
         let text = std::fs::read_to_string(root().join(f)).unwrap();
         for spec in job_specs(&text) {
-            let s = JobSpec::parse(f, &spec).unwrap_or_else(|e| panic!("{e}\n{spec}"));
+            let s = JobSpec::parse_resolved(f, &spec).unwrap_or_else(|e| panic!("{e}\n{spec}"));
             assert!(
                 match s.out.as_local() {
                     Some(p) => p.starts_with("/data"),

@@ -6,7 +6,7 @@
 
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Child, Stdio};
 use std::time::{Duration, Instant};
 
 use farm_dataset::Manifest;
@@ -21,16 +21,9 @@ fn reference(dir: &Path) -> Manifest {
 const TOKEN: &str = "fault-test-token";
 const WORKER_TOKEN: &str = "fault-test-token-worker";
 
-fn farm() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_farm"));
-    c.env("FARM_OPERATOR_TOKEN", TOKEN)
-        .env("FARM_WORKER_TOKEN", WORKER_TOKEN);
-    c
-}
-
 /// Starts `farm coordinator` and returns it with its address.
 fn coordinator(state: &Path, listen: &str) -> (Child, String) {
-    let mut child = farm()
+    let mut child = common::farm_with_tokens(TOKEN, WORKER_TOKEN)
         .args([
             "coordinator",
             "--allow-out",
@@ -57,7 +50,7 @@ fn coordinator(state: &Path, listen: &str) -> (Child, String) {
 }
 
 fn worker(endpoint: &str, name: &str) -> Child {
-    farm()
+    common::farm_with_tokens(TOKEN, WORKER_TOKEN)
         .args([
             "worker",
             "--coordinator",
@@ -74,7 +67,7 @@ fn worker(endpoint: &str, name: &str) -> Child {
 }
 
 fn status(endpoint: &str) -> String {
-    let o = farm()
+    let o = common::farm_with_tokens(TOKEN, WORKER_TOKEN)
         .args(["status", "1", "--coordinator", endpoint])
         .output()
         .unwrap();
@@ -95,7 +88,7 @@ fn job_file(dir: &Path, out: &Path) -> PathBuf {
 }
 
 fn submit(endpoint: &str, job: &Path) {
-    let o = farm()
+    let o = common::farm_with_tokens(TOKEN, WORKER_TOKEN)
         .args(["submit", job.to_str().unwrap(), "--coordinator", endpoint])
         .output()
         .unwrap();
@@ -204,7 +197,7 @@ fn a_killed_coordinator_restarts_on_its_state_without_redoing_committed_work() {
     coord.wait().unwrap();
     std::thread::sleep(Duration::from_millis(500));
     let (mut coord, endpoint) = {
-        let mut c = farm()
+        let mut c = common::farm_with_tokens(TOKEN, WORKER_TOKEN)
             .args([
                 "coordinator",
                 "--allow-out",

@@ -6,8 +6,8 @@
 use std::collections::BTreeMap;
 use std::panic::{catch_unwind, AssertUnwindSafe};
 
-use farm_coordinator::spec::JobSpec;
 use farm_dataset::ShardFile;
+use farm_plan::JobSpec;
 
 const CASES: usize = 100_000;
 
@@ -111,7 +111,7 @@ fn job_spec_parser_survives_mutation() {
     ];
     run("job spec", &corpus, tokens, 0x1234_5678, |input| {
         let text = String::from_utf8_lossy(input);
-        if let Err(e) = JobSpec::parse("job.toml", &text) {
+        if let Err(e) = JobSpec::parse_resolved("job.toml", &text) {
             assert!(e.to_string().starts_with("job.toml: "), "{e}");
         }
     });
@@ -159,11 +159,12 @@ fn scene_file_parser_survives_mutation() {
 
 /// A real two-scenario shard.
 fn shard_bytes() -> Vec<u8> {
-    use farm_worker::render::{RenderConfig, Renderer};
+    use farm_plan::render_config::RenderConfig;
+    use farm_worker::render::Renderer;
     use farm_worker::shard::ShardWriter;
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("s.mcap");
-    let mut spec = farm_worker::Preset::Smoke.spec();
+    let mut spec = farm_plan::Preset::Smoke.spec();
     spec.seed = 1;
     let renderer = Renderer::new(RenderConfig {
         width: 32,
@@ -173,7 +174,7 @@ fn shard_bytes() -> Vec<u8> {
     .unwrap();
     let mut w = ShardWriter::create(&path, BTreeMap::new()).unwrap();
     let src = &spec.scenes()[0];
-    let farm_worker::SceneOutcome::Labelled {
+    let farm_plan::SceneOutcome::Labelled {
         scene, scenarios, ..
     } = farm_worker::label_source(&spec, src)
     else {

@@ -14,6 +14,9 @@
 //!   pinned on (named in the file), and reported, not failed, elsewhere.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+mod common;
+use common::farm_ok;
+
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -21,13 +24,13 @@ use std::process::Command;
 use serde::{Deserialize, Serialize};
 
 use farm_dataset::{sha256_hex, Manifest};
-use farm_plan::dataset::classes;
+use farm_plan::render_config::Backend;
 use farm_plan::rng::{Purpose, Stream};
+use farm_plan::shard_plan::classes;
 use farm_plan::split::{plan, SplitConfig};
+use farm_plan::{Preset, GENERATOR_VERSION};
 use farm_schemas::{SceneKey, SceneKind};
-use farm_worker::dataset::label_all;
-use farm_worker::render::Backend;
-use farm_worker::{Preset, GENERATOR_VERSION};
+use farm_worker::generate::label_all;
 
 /// The seed every pinned output is made from.
 const SEED: u64 = 11;
@@ -98,23 +101,11 @@ fn trainer_order(out: &mut BTreeMap<String, String>) {
     );
 }
 
-fn farm(args: &[&str]) {
-    let o = Command::new(env!("CARGO_BIN_EXE_farm"))
-        .args(args)
-        .output()
-        .unwrap();
-    assert!(
-        o.status.success(),
-        "farm {args:?}: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-}
-
 /// Labels (JSONL from `farm label`, directions included) and the split plan of the smoke preset.
 fn labels_and_split(dir: &Path, out: &mut BTreeMap<String, String>) {
     let jsonl = dir.join("labels.jsonl");
     let seed = SEED.to_string();
-    farm(&[
+    farm_ok(&[
         "label",
         "--preset",
         "smoke",
@@ -176,7 +167,7 @@ fn frames(dir: &Path, out: &mut BTreeMap<String, String>) {
     let seed = SEED.to_string();
     for backend in [Backend::Osmesa, Backend::Egl] {
         let sheets = dir.join(format!("sheets-{}", backend.as_str()));
-        farm(&[
+        farm_ok(&[
             "render",
             "--preset",
             "smoke",
@@ -208,7 +199,7 @@ fn frames(dir: &Path, out: &mut BTreeMap<String, String>) {
 fn shards(dir: &Path, out: &mut BTreeMap<String, String>) {
     let root = dir.join("dataset");
     let seed = SEED.to_string();
-    farm(&[
+    farm_ok(&[
         "generate",
         "--preset",
         "smoke",

@@ -12,32 +12,16 @@
 
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Output, Stdio};
+use std::process::{Child, Output, Stdio};
 use std::time::{Duration, Instant};
 
 use farm_dataset::Manifest;
 
 mod common;
-use common::{final_names_are_valid, scrape, shas};
+use common::{final_names_are_valid, scrape, shas, text};
 
 const OPERATOR: &str = "many-jobs-operator";
 const WORKER: &str = "many-jobs-worker";
-
-fn farm() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_farm"));
-    c.env("FARM_OPERATOR_TOKEN", OPERATOR)
-        .env("FARM_WORKER_TOKEN", WORKER)
-        .env_remove("FARM_FAILPOINTS");
-    c
-}
-
-fn text(o: &Output) -> String {
-    format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
-}
 
 /// The four jobs: (seed, preset, extra TOML). Small tasks so every job has several of each.
 const JOBS: [(u64, &str, &str); 4] = [
@@ -78,7 +62,7 @@ fn metric(text: &str, name: &str) -> u64 {
 }
 
 fn status(endpoint: &str, job: Option<u64>) -> Output {
-    let mut c = farm();
+    let mut c = common::farm_with_tokens(OPERATOR, WORKER);
     c.arg("status");
     if let Some(j) = job {
         c.arg(j.to_string());
@@ -116,7 +100,7 @@ fn jobs_submitted_together_each_equal_the_job_run_alone_and_a_cancel_touches_onl
     for k in 0..3 {
         let out = root.join(format!("alone-{k}"));
         let job = write_job(dir.path(), k, &out);
-        let o = farm()
+        let o = common::farm_with_tokens(OPERATOR, WORKER)
             .args(["local", "--job", job.to_str().unwrap(), "--workers", "2"])
             .output()
             .unwrap();
@@ -124,7 +108,7 @@ fn jobs_submitted_together_each_equal_the_job_run_alone_and_a_cancel_touches_onl
         refs.push(Manifest::read(&out).unwrap());
     }
 
-    let mut coord = farm()
+    let mut coord = common::farm_with_tokens(OPERATOR, WORKER)
         .args([
             "coordinator",
             "--listen",
@@ -150,7 +134,7 @@ fn jobs_submitted_together_each_equal_the_job_run_alone_and_a_cancel_touches_onl
 
     // An output outside the allowed root is refused naming `out`, before any work.
     let evil = write_job(dir.path(), 0, &dir.path().join("outside"));
-    let o = farm()
+    let o = common::farm_with_tokens(OPERATOR, WORKER)
         .args(["submit", evil.to_str().unwrap(), "--coordinator", &endpoint])
         .output()
         .unwrap();
@@ -171,7 +155,7 @@ fn jobs_submitted_together_each_equal_the_job_run_alone_and_a_cancel_touches_onl
         ),
     )
     .unwrap();
-    let o = farm()
+    let o = common::farm_with_tokens(OPERATOR, WORKER)
         .args(["submit", huge.to_str().unwrap(), "--coordinator", &endpoint])
         .output()
         .unwrap();
@@ -182,7 +166,7 @@ fn jobs_submitted_together_each_equal_the_job_run_alone_and_a_cancel_touches_onl
         text(&o)
     );
     // A worker's token cannot submit.
-    let o = farm()
+    let o = common::farm_with_tokens(OPERATOR, WORKER)
         .env("FARM_OPERATOR_TOKEN", WORKER)
         .args(["submit", evil.to_str().unwrap(), "--coordinator", &endpoint])
         .output()
@@ -192,7 +176,7 @@ fn jobs_submitted_together_each_equal_the_job_run_alone_and_a_cancel_touches_onl
 
     for k in 0..3 {
         children.0.push(
-            farm()
+            common::farm_with_tokens(OPERATOR, WORKER)
                 .args([
                     "worker",
                     "--coordinator",
@@ -211,7 +195,7 @@ fn jobs_submitted_together_each_equal_the_job_run_alone_and_a_cancel_touches_onl
     let outs: Vec<PathBuf> = (0..4).map(|k| root.join(format!("together-{k}"))).collect();
     for (k, out) in outs.iter().enumerate() {
         let job = write_job(dir.path(), k, out);
-        let o = farm()
+        let o = common::farm_with_tokens(OPERATOR, WORKER)
             .args(["submit", job.to_str().unwrap(), "--coordinator", &endpoint])
             .output()
             .unwrap();
@@ -240,7 +224,7 @@ fn jobs_submitted_together_each_equal_the_job_run_alone_and_a_cancel_touches_onl
         assert!(started.elapsed() < Duration::from_secs(120), "{t}");
         std::thread::sleep(Duration::from_millis(100));
     }
-    let o = farm()
+    let o = common::farm_with_tokens(OPERATOR, WORKER)
         .args(["cancel", "4", "--coordinator", &endpoint])
         .output()
         .unwrap();
@@ -248,7 +232,7 @@ fn jobs_submitted_together_each_equal_the_job_run_alone_and_a_cancel_touches_onl
 
     // The others finish, each `farm status --watch` exiting 0.
     for job in 1..=3u64 {
-        let o = farm()
+        let o = common::farm_with_tokens(OPERATOR, WORKER)
             .args([
                 "status",
                 &job.to_string(),
@@ -262,7 +246,7 @@ fn jobs_submitted_together_each_equal_the_job_run_alone_and_a_cancel_touches_onl
         assert_eq!(state_of(&endpoint, job), "finished");
     }
     assert_eq!(state_of(&endpoint, 4), "cancelled");
-    let o = farm()
+    let o = common::farm_with_tokens(OPERATOR, WORKER)
         .args(["status", "4", "--watch", "--coordinator", &endpoint])
         .output()
         .unwrap();

@@ -16,6 +16,7 @@ use farm_dataset::{Location, Manifest};
 use farm_trainer::{Loader, LoaderConfig};
 
 mod common;
+use common::text;
 
 const KEY: &str = "testing";
 
@@ -95,18 +96,10 @@ fn boto(endpoint: &str, body: &str) -> String {
     String::from_utf8(o.stdout).unwrap()
 }
 
-fn farm(args: &[&str], endpoint: &str) -> Output {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_farm"));
+fn farm_s3(args: &[&str], endpoint: &str) -> Output {
+    let mut c = common::farm_cmd();
     c.args(args);
     s3_env(&mut c, endpoint).output().unwrap()
-}
-
-fn text(o: &Output) -> String {
-    format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
 }
 
 #[test]
@@ -118,7 +111,7 @@ fn a_job_writes_its_dataset_to_s3_and_the_reader_streams_it_back() {
 
     let url = "s3://farm/datasets/smoke";
     let state = dir.path().join("state");
-    let o = farm(
+    let o = farm_s3(
         &[
             "local",
             "--preset",
@@ -141,7 +134,7 @@ fn a_job_writes_its_dataset_to_s3_and_the_reader_streams_it_back() {
 
     // The same job on a local directory: object storage changes where bytes go, not what.
     let local = dir.path().join("local");
-    let o = farm(
+    let o = farm_s3(
         &[
             "local",
             "--preset",
@@ -192,7 +185,7 @@ fn a_job_writes_its_dataset_to_s3_and_the_reader_streams_it_back() {
     }
 
     // `farm inspect` verifies every shard straight from the bucket.
-    let o = farm(&["inspect", url], &ep);
+    let o = farm_s3(&["inspect", url], &ep);
     assert!(o.status.success(), "{}", text(&o));
     assert!(text(&o).contains("verified"), "{}", text(&o));
 
@@ -229,12 +222,12 @@ fn a_job_writes_its_dataset_to_s3_and_the_reader_streams_it_back() {
     }
 
     // A prefix without a manifest is an unfinished dataset, never a partial one.
-    let o = farm(&["inspect", "s3://farm/datasets"], &ep);
+    let o = farm_s3(&["inspect", "s3://farm/datasets"], &ep);
     assert!(!o.status.success());
     assert!(text(&o).contains("unfinished"), "{}", text(&o));
 
     // A bucket that does not exist fails the job up front, naming the field.
-    let o = farm(
+    let o = farm_s3(
         &[
             "local",
             "--preset",
@@ -253,7 +246,7 @@ fn a_job_writes_its_dataset_to_s3_and_the_reader_streams_it_back() {
         text(&o)
     );
     // A malformed URL is refused by the CLI with what was expected.
-    let o = farm(
+    let o = farm_s3(
         &["local", "--preset", "smoke", "--out", "s3://Bad_Bucket/x"],
         &ep,
     );

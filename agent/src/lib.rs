@@ -12,12 +12,14 @@ use tokio::sync::{oneshot, watch};
 use tracing::{info, warn};
 
 use farm_dataset::Location;
+use farm_plan::render_config::RenderConfig;
+use farm_plan::task_doc::{TaskDoc, TaskResult};
 use farm_schemas::pb::{rpc, PROTOCOL_VERSION};
-use farm_worker::render::{RenderConfig, Renderer};
-use farm_worker::task_doc::{discard, run_label, run_shard, TaskDoc};
+use farm_worker::render::Renderer;
+use farm_worker::task_run::{discard, run_label, run_shard};
 use farm_worker::WorkerError;
 
-use farm_coordinator::client::{connect, Client, ClientConfig};
+use farm_rpc::client::{connect, Client, ClientConfig};
 
 /// Why a worker stopped with an error.
 #[derive(Debug, thiserror::Error)]
@@ -27,8 +29,8 @@ pub enum AgentError {
     Coordinator(String),
 }
 
-impl From<farm_coordinator::CoordError> for AgentError {
-    fn from(e: farm_coordinator::CoordError) -> Self {
+impl From<farm_rpc::RpcError> for AgentError {
+    fn from(e: farm_rpc::RpcError) -> Self {
         AgentError::Coordinator(e.to_string())
     }
 }
@@ -92,7 +94,7 @@ impl From<String> for Failure {
 
 type Job = (
     TaskDoc,
-    oneshot::Sender<std::result::Result<Vec<u8>, Failure>>,
+    oneshot::Sender<std::result::Result<TaskResult, Failure>>,
 );
 
 /// The executor thread: owns the renderer, runs one task at a time.
@@ -115,10 +117,7 @@ fn run_doc(
     doc: &TaskDoc,
     threads: usize,
     renderer: &mut Option<(RenderConfig, Renderer)>,
-) -> std::result::Result<Vec<u8>, Failure> {
-    let json = |v: std::result::Result<Vec<u8>, serde_json::Error>| {
-        v.map_err(|e| Failure::from(e.to_string()))
-    };
+) -> std::result::Result<TaskResult, Failure> {
     match doc {
         TaskDoc::Label {
             generation,
@@ -126,7 +125,7 @@ fn run_doc(
             count,
         } => {
             let r = run_label(generation, *first, *count, threads).map_err(|e| Failure::of(&e))?;
-            json(serde_json::to_vec(&r))
+            Ok(TaskResult::Label(r))
         }
         TaskDoc::Shard {
             generation,
@@ -147,7 +146,7 @@ fn run_doc(
                 discard(tmp);
                 Failure::of(&e)
             })?;
-            json(serde_json::to_vec(&res))
+            Ok(TaskResult::Shard(res))
         }
     }
 }
@@ -260,7 +259,7 @@ async fn one_task(
         handed_back,
         environmental: false,
     };
-    let doc: TaskDoc = match serde_json::from_slice(&lease.payload) {
+    let doc: TaskDoc = match farm_rpc::wire::task_from_pb(lease.task.as_ref()) {
         Ok(d) => d,
         Err(e) => {
             stats.failed += 1;
@@ -318,7 +317,7 @@ async fn one_task(
                     job_id,
                     task_id,
                     lease_id,
-                    result,
+                    result: Some(farm_rpc::wire::result_to_pb(&result)),
                 })
                 .await
             {

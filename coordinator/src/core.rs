@@ -4,7 +4,8 @@
 //! [`Coordinator::take_effects`] and fed back through [`Coordinator::apply`]); the gRPC layer
 //! holds it behind a mutex and only translates.
 
-use crate::states::{JobStateName, StoredJobState};
+use crate::states::StoredJobState;
+use farm_rpc::view::{JobStateName, StatusView};
 use std::collections::{BTreeMap, HashMap};
 use std::path::Path;
 use std::sync::Arc;
@@ -17,14 +18,16 @@ use crate::clock::Clock;
 use crate::effects::{self, Done, Effect, PublishShard};
 use crate::error::{CoordError, Result};
 use crate::ids::{random_u64, JobId};
-use crate::job::{Job, JobState, PhaseView};
+use crate::job::{Job, JobState};
 use crate::metrics::{JobGauges, Metrics};
+use crate::output::check_output;
 use crate::roots::AllowedRoots;
-use crate::spec::JobSpec;
-use crate::store::{JobRow, Store};
+use crate::state_db::{JobRow, Store};
 use crate::tasks::{FailKind, FailOutcome, Grant, LeaseId, Refusal, TaskId, WorkerId};
+use farm_plan::task_doc::{TaskDoc, TaskResult};
+use farm_plan::ResolvedSpec;
 
-/// Coordinator-side admission limits (on top of the per-field bounds of [`JobSpec::parse`]).
+/// Coordinator-side admission limits (on top of the per-field bounds of [`farm_plan::JobSpec::resolve`]).
 #[derive(Debug, Clone)]
 pub struct Limits {
     /// Most scenes one job may ask for.
@@ -76,38 +79,8 @@ pub struct LeaseOut {
     pub grant: Grant,
     /// Phase 1 (label) or phase 2 (shard).
     pub is_label: bool,
-    /// The JSON task document.
-    pub payload: Vec<u8>,
-}
-
-/// A job's status.
-#[derive(Debug, Clone)]
-pub struct StatusView {
-    /// The job.
-    pub job: u64,
-    /// Its state.
-    pub state: JobStateName,
-    /// Failure message.
-    pub error: String,
-    /// Per phase.
-    pub phases: Vec<PhaseView>,
-    /// Workers seen recently.
-    pub workers: u32,
-    /// Output root.
-    pub out: String,
-    /// Per-split summary (finished jobs).
-    pub summary_json: String,
-    /// Share of leases.
-    pub priority: u32,
-    /// Tasks quarantined.
-    pub quarantined: u64,
-}
-
-impl StatusView {
-    /// True when no more work will happen.
-    pub fn is_over(&self) -> bool {
-        self.state.is_terminal()
-    }
+    /// The task document.
+    pub doc: TaskDoc,
 }
 
 /// What a completion became.
@@ -128,7 +101,7 @@ pub enum Admission {
     Resume(JobId),
     /// A new job: check the output and build it outside the lock, then
     /// [`Coordinator::commit_submit`].
-    New(Box<JobSpec>),
+    New(Box<ResolvedSpec>),
 }
 
 /// The coordinator.
@@ -175,12 +148,12 @@ impl Coordinator {
                 finished.insert(id, Self::history_view(&row, state));
                 continue;
             }
-            let built = JobSpec::parse_stored(&format!("job {}", row.id), &row.spec_toml).and_then(
-                |spec| {
+            let built = ResolvedSpec::from_stored(&format!("job {}", row.id), &row.spec_toml)
+                .map_err(CoordError::from)
+                .and_then(|spec| {
                     let rows = store.tasks(row.id)?;
                     Job::build(spec, row.priority, &rows, now)
-                },
-            );
+                });
             match built {
                 Ok(mut job) => {
                     job.id = id;
@@ -349,7 +322,7 @@ impl Coordinator {
     /// The checks a submission passes before any work, once its output was admitted by
     /// [`AllowedRoots::admit`]: the coordinator's limits, no unfinished job for the same output
     /// unless resuming. Memory only.
-    pub fn prepare_submit(&self, spec: JobSpec, resume: bool) -> Result<Admission> {
+    pub fn prepare_submit(&self, spec: ResolvedSpec, resume: bool) -> Result<Admission> {
         let refuse = |field: &str, message: String| CoordError::Spec {
             path: "<request>".into(),
             field: field.into(),
@@ -394,7 +367,7 @@ impl Coordinator {
             Admission::Resume(id) => return Ok((id, true)),
             Admission::New(_) => {}
         }
-        let toml = job.spec.to_toml()?;
+        let toml = job.spec.to_stored()?;
         let id = JobId(
             self.store
                 .insert_job(&toml, &job.spec.out.to_string(), job.priority)?,
@@ -411,7 +384,7 @@ impl Coordinator {
     /// `farm local` admit, check the output and build the job outside the lock).
     pub fn submit(
         &mut self,
-        mut spec: JobSpec,
+        mut spec: ResolvedSpec,
         resume: bool,
         priority: u32,
     ) -> Result<(JobId, bool)> {
@@ -419,7 +392,7 @@ impl Coordinator {
         match self.prepare_submit(spec, resume)? {
             Admission::Resume(id) => Ok((id, true)),
             Admission::New(spec) => {
-                spec.check_output()?;
+                check_output(&spec)?;
                 let job = Job::build(*spec, priority, &[], self.now())?;
                 self.commit_submit(job, resume)
             }
@@ -575,7 +548,7 @@ impl Coordinator {
         let base = job.pass.max(vt);
         job.pass = base + STRIDE / u64::from(job.priority.max(1));
         self.vtime = base;
-        let (is_label, payload) = job.payload(grant.task, grant.lease)?;
+        let (is_label, doc) = job.document(grant.task, grant.lease)?;
         self.metrics.leases.inc();
         let counts = job.table.counts();
         self.set_gauges(id, counts);
@@ -583,7 +556,7 @@ impl Coordinator {
             job: id,
             grant,
             is_label,
-            payload,
+            doc,
         }))
     }
 
@@ -638,7 +611,7 @@ impl Coordinator {
         job: JobId,
         task: TaskId,
         lease: LeaseId,
-        result: &[u8],
+        result: std::result::Result<TaskResult, CoordError>,
     ) -> Result<Completion> {
         self.seen(worker, "complete")?;
         let now = self.now();
@@ -649,8 +622,18 @@ impl Coordinator {
         if let Err(r) = j.table.check(task, lease, worker, now) {
             return Ok(Completion::Refused(self.refused("complete", job, task, &r)));
         }
+        // Fenced first: a result that does not decode is this attempt's failure, and only the
+        // lease holder's attempt can fail.
+        let result = match result {
+            Ok(r) => r,
+            Err(e) => return self.bad_result(job, task, lease, worker, e, now),
+        };
         if j.is_shard_task(task) {
-            return match j.publish_effect(task, lease, worker, result) {
+            let TaskResult::Shard(result) = result else {
+                let e = CoordError::request("result", "a label result for a shard task");
+                return self.bad_result(job, task, lease, worker, e, now);
+            };
+            return match j.publish_effect(task, lease, worker, &result) {
                 Ok(p) => {
                     // Checked just above, under the same lock: cannot be refused.
                     let _ = j.table.begin_publish(task, lease, worker, now);
@@ -851,7 +834,7 @@ impl Coordinator {
             phases: job.phases(now),
             workers,
             out: job.spec.out.to_string(),
-            summary_json: job.summary_json().to_string(),
+            splits: job.splits().to_vec(),
             priority: job.priority,
             quarantined: job.table.counts().quarantined,
         }
@@ -865,7 +848,7 @@ impl Coordinator {
             phases: Vec::new(),
             workers: 0,
             out: row.out.clone(),
-            summary_json: String::new(),
+            splits: Vec::new(),
             priority: row.priority,
             quarantined: 0,
         }

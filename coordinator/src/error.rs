@@ -39,7 +39,7 @@ pub enum CoordError {
     },
     /// A setting is out of range, or planning the dataset failed.
     #[error(transparent)]
-    Plan(#[from] farm_plan::PlanError),
+    Plan(farm_plan::PlanError),
     /// Reading back a dataset artefact failed.
     #[error(transparent)]
     Dataset(#[from] farm_dataset::DatasetError),
@@ -49,6 +49,24 @@ pub enum CoordError {
     /// A coordinator limit is reached (running jobs, registered workers): try again later.
     #[error("busy: {0}")]
     Busy(String),
+}
+
+impl From<farm_plan::PlanError> for CoordError {
+    /// A job-spec error stays a spec error (refused as bad input); the rest are plan errors.
+    fn from(e: farm_plan::PlanError) -> Self {
+        match e {
+            farm_plan::PlanError::Spec {
+                path,
+                field,
+                message,
+            } => CoordError::Spec {
+                path,
+                field,
+                message,
+            },
+            other => CoordError::Plan(other),
+        }
+    }
 }
 
 impl CoordError {

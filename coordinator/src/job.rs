@@ -5,22 +5,22 @@
 //! blocks on I/O. A job is rebuilt after a restart from its spec and its committed task rows
 //! alone: planning is deterministic.
 
-use crate::states::{JobStateName, StoredTaskState};
+use crate::states::StoredTaskState;
+use farm_rpc::view::{JobStateName, PhaseView, SplitSummary};
 use std::collections::BTreeMap;
 
 use farm_dataset::{Manifest, ShardEntry, Store};
-use farm_plan::dataset::{self as ds, LabelledScenes, ShardTask};
-use farm_plan::manifest::assemble;
+use farm_plan::shard_plan::{self as ds, LabelledScenes, ShardTask};
 use farm_plan::split::{plan, Split, SplitPlan};
-use farm_plan::task_doc::{LabelResult, ShardResult, TaskDoc};
+use farm_plan::task_doc::{LabelResult, ShardResult, TaskDoc, TaskResult};
 use farm_plan::{SceneOutcome, Summary};
 
 use crate::effects::{Effect, Finalize, PublishShard};
 use crate::error::{CoordError, Result};
 use crate::ids::{JobId, WorkerId};
-use crate::spec::JobSpec;
-use crate::store::TaskRow;
+use crate::state_db::TaskRow;
 use crate::tasks::{LeaseId, TaskId, TaskState, TaskTable};
+use farm_plan::ResolvedSpec;
 
 /// Where a job stands.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -78,38 +78,21 @@ enum Work {
     Shard(Box<ShardTask>),
 }
 
-/// Progress of one phase.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct PhaseView {
-    /// `label` or `shard`.
-    pub name: String,
-    /// Tasks.
-    pub total: u64,
-    /// Committed.
-    pub done: u64,
-    /// Leased now.
-    pub running: u64,
-    /// Given up.
-    pub quarantined: u64,
-    /// Seconds since the phase started (to its end once over).
-    pub elapsed_s: f64,
-}
-
 /// A job.
 #[derive(Debug)]
 pub struct Job {
     /// Its id (0 until the state store assigns one).
     pub id: JobId,
     /// The validated spec.
-    pub spec: JobSpec,
+    pub spec: ResolvedSpec,
     /// Share of leases against other running jobs (1..=100).
     pub priority: u32,
     /// The fair-share scheduler's pass (see `core::Coordinator::lease`).
     pub pass: u64,
     /// Its output, opened (a directory or an object-store prefix).
     store: Store,
-    /// The finished job's summary, made from the manifest it wrote (never read back).
-    summary: String,
+    /// The finished job's per-split summary, made from the manifest it wrote.
+    summary: Vec<SplitSummary>,
     /// The final files: in flight, or when they may be tried again, and attempts so far.
     finalize_in_flight: bool,
     finalize_retry_at: u64,
@@ -133,13 +116,13 @@ impl Job {
     /// A new job, or one rebuilt from its committed task rows; the id is set by the caller.
     /// Only memory: the spec's size was bounded at admission, and nothing here touches the
     /// output.
-    pub fn build(spec: JobSpec, priority: u32, rows: &[TaskRow], now_ms: u64) -> Result<Self> {
+    pub fn build(spec: ResolvedSpec, priority: u32, rows: &[TaskRow], now_ms: u64) -> Result<Self> {
         // Bounded at parse time (tasks.lease_s ≤ one day), so this cannot overflow.
         let lease_ms = (spec.tasks.lease_s * 1000.0) as u64;
         let store = Store::open(&spec.out)?;
         let mut job = Job {
             store,
-            summary: String::new(),
+            summary: Vec::new(),
             finalize_in_flight: false,
             finalize_retry_at: 0,
             finalize_attempts: 0,
@@ -209,8 +192,8 @@ impl Job {
         Ok(())
     }
 
-    /// The JSON document of a task.
-    pub fn payload(&self, id: TaskId, attempt: LeaseId) -> Result<(bool, Vec<u8>)> {
+    /// The document of a task.
+    pub fn document(&self, id: TaskId, attempt: LeaseId) -> Result<(bool, TaskDoc)> {
         let work = self
             .work
             .get(&id)
@@ -228,10 +211,7 @@ impl Job {
                 task: (**task).clone(),
             },
         };
-        let is_label = matches!(work, Work::Label { .. });
-        let bytes =
-            serde_json::to_vec(&doc).map_err(|e| CoordError::request("payload", e.to_string()))?;
-        Ok((is_label, bytes))
+        Ok((matches!(work, Work::Label { .. }), doc))
     }
 
     /// Unique to (task, attempt): a retried or duplicated task never writes over another's file.
@@ -243,7 +223,11 @@ impl Job {
     fn restore_result(&mut self, id: TaskId, result: &[u8]) -> Result<()> {
         let bad = |m: String| CoordError::request("result", m);
         match self.work.get(&id) {
-            Some(Work::Label { .. }) => self.take_label(id, result),
+            Some(Work::Label { .. }) => {
+                let r: LabelResult = serde_json::from_slice(result)
+                    .map_err(|e| bad(format!("not a label result: {e}")))?;
+                self.take_label(id, r)
+            }
             Some(Work::Shard(task)) => {
                 let e: ShardEntry = serde_json::from_slice(result)
                     .map_err(|e| bad(format!("not a shard entry: {e}")))?;
@@ -261,14 +245,12 @@ impl Job {
     }
 
     /// Validates a label result against its task's scene range and keeps it.
-    fn take_label(&mut self, id: TaskId, result: &[u8]) -> Result<()> {
+    fn take_label(&mut self, id: TaskId, r: LabelResult) -> Result<()> {
         let bad = |m: String| CoordError::request("result", m);
         let Some(Work::Label { first, count }) = self.work.get(&id) else {
             return Err(bad(format!("task {} is not a label task", id.0)));
         };
         let (first, count) = (*first, *count);
-        let r: LabelResult =
-            serde_json::from_slice(result).map_err(|e| bad(format!("not a label result: {e}")))?;
         let in_order = r.outcomes.len() as u64 == count
             && r.outcomes
                 .iter()
@@ -291,10 +273,19 @@ impl Job {
         matches!(self.work.get(&id), Some(Work::Shard(_)))
     }
 
-    /// A label task's result: validated and returned as the row to commit.
-    pub fn accept_label(&mut self, id: TaskId, result: &[u8]) -> Result<TaskRow> {
-        self.take_label(id, result)?;
-        Ok(self.done_row(id, result.to_vec()))
+    /// A label task's result: validated and returned as the row to commit (the state store
+    /// keeps it as JSON).
+    pub fn accept_label(&mut self, id: TaskId, result: TaskResult) -> Result<TaskRow> {
+        let TaskResult::Label(r) = result else {
+            return Err(CoordError::request(
+                "result",
+                "a shard result for a label task",
+            ));
+        };
+        let bytes =
+            serde_json::to_vec(&r).map_err(|e| CoordError::request("result", e.to_string()))?;
+        self.take_label(id, r)?;
+        Ok(self.done_row(id, bytes))
     }
 
     fn done_row(&self, id: TaskId, result: Vec<u8>) -> TaskRow {
@@ -314,14 +305,12 @@ impl Job {
         id: TaskId,
         lease: LeaseId,
         worker: WorkerId,
-        result: &[u8],
+        r: &ShardResult,
     ) -> Result<PublishShard> {
         let bad = |m: String| CoordError::request("result", m);
         let Some(Work::Shard(task)) = self.work.get(&id) else {
             return Err(bad(format!("task {} is not a shard task", id.0)));
         };
-        let r: ShardResult =
-            serde_json::from_slice(result).map_err(|e| bad(format!("not a shard result: {e}")))?;
         if r.scenarios != task.scenarios() as u64 || r.positives > r.scenarios {
             return Err(bad(format!(
                 "{} scenarios ({} stable), the task lists {}",
@@ -395,7 +384,7 @@ impl Job {
     /// The final files were written: the job is over.
     pub fn finalized(&mut self, manifest: &Manifest) {
         self.finalize_in_flight = false;
-        self.summary = summary_of(manifest);
+        self.summary = SplitSummary::of_manifest(manifest);
         self.state = if manifest.quarantined.is_empty() {
             JobState::Finished
         } else {
@@ -450,7 +439,7 @@ impl Job {
             self.split_plan = Some(split_plan);
             return Ok(());
         }
-        let tasks = ds::plan_shards(seed, &scenes, &split_plan, &self.spec.dataset_config());
+        let tasks = ds::plan_shards(seed, &scenes, &split_plan, &self.spec.dataset_config(1));
         for (i, t) in tasks.into_iter().enumerate() {
             let id = TaskId(self.first_shard_task + i as u64);
             self.work.insert(id, Work::Shard(Box::new(t)));
@@ -505,14 +494,13 @@ impl Job {
             }
         }
         let splits = ds::split_entries(split_plan, &shards);
-        let spec_json = ds::spec_json(&self.spec.generation)?;
-        let manifest = assemble(
-            &spec_json,
+        let manifest = farm_plan::metadata::manifest(
+            &self.spec.generation,
             splits,
             &summary,
             split_plan.max_gap_pp,
             self.quarantined(),
-        );
+        )?;
         let labels = if self.spec.labels_only {
             Some(Self::labels_jsonl(&scenes)?)
         } else {
@@ -556,8 +544,8 @@ impl Job {
         out
     }
 
-    /// Per-split counts for the final summary (JSON); empty before the manifest is written.
-    pub fn summary_json(&self) -> &str {
+    /// Per-split counts of the published dataset; empty before the manifest is written.
+    pub fn splits(&self) -> &[SplitSummary] {
         &self.summary
     }
 
@@ -579,28 +567,4 @@ impl Job {
             error,
         })
     }
-}
-
-/// The per-split counts `farm status` shows, from a manifest.
-pub fn summary_of(m: &Manifest) -> String {
-    let splits: BTreeMap<&String, serde_json::Value> = m
-        .splits
-        .iter()
-        .map(|(k, s)| {
-            (
-                k,
-                serde_json::json!({"scenes": s.scenes, "scenarios": s.scenarios,
-                        "positives": s.positives, "shards": s.shards.len(),
-                        "bytes": s.shards.iter().map(|x| x.bytes).sum::<u64>()}),
-            )
-        })
-        .collect();
-    serde_json::json!({
-        "splits": splits,
-        "total_scenarios": m.total_scenarios,
-        "total_positives": m.total_positives,
-        "quarantined": m.quarantined,
-        "labelling": m.labelling,
-    })
-    .to_string()
 }

@@ -4,8 +4,6 @@
 //! credentials, health, metrics) that exposes them. It plans with `farm-plan` only: no physics,
 //! no renderer. The worker's pull loop is `farm-agent`.
 
-pub mod bench;
-pub mod client;
 pub mod clock;
 pub mod core;
 pub mod effects;
@@ -14,12 +12,12 @@ pub mod ids;
 pub mod job;
 pub mod local;
 pub mod metrics;
+pub mod output;
 pub mod roots;
 pub mod server;
 pub mod service;
-pub mod spec;
+pub mod state_db;
 pub mod states;
-pub mod store;
 pub mod tasks;
 
 pub use error::{CoordError, Result};

@@ -2,7 +2,7 @@
 //! real gRPC over loopback with a fresh token; progress through a callback; on a stop request
 //! (Ctrl-C) the workers hand their leases back and the job can be resumed from the state directory (`<out>/.farm` by default).
 
-use crate::states::JobStateName;
+use farm_rpc::view::{JobStateName, StatusView};
 use std::path::PathBuf;
 use std::process::Stdio;
 use std::sync::{Arc, Mutex};
@@ -13,12 +13,13 @@ use tracing::{info, warn};
 
 use farm_dataset::{Location, Manifest, Store};
 
-use crate::core::{Admission, Coordinator, StatusView};
+use crate::core::{Admission, Coordinator};
 use crate::error::{CoordError, Result};
 use crate::ids::{random_u64, JobId};
 use crate::job::Job;
+use crate::output::check_output;
 use crate::server::{start, ServerConfig, Tokens};
-use crate::spec::JobSpec;
+use farm_plan::ResolvedSpec;
 
 /// Worker restarts after which a local job gives up (a crash loop, not a poison scene: each
 /// poison scene costs at most `max_failures` restarts).
@@ -28,7 +29,7 @@ const MAX_RESTARTS: usize = 64;
 #[derive(Debug, Clone)]
 pub struct LocalConfig {
     /// The job.
-    pub spec: JobSpec,
+    pub spec: ResolvedSpec,
     /// Worker processes.
     pub workers: usize,
     /// Threads per worker for label tasks.
@@ -118,7 +119,7 @@ pub async fn run_local(
     stop: impl std::future::Future<Output = ()>,
 ) -> Result<LocalOutcome> {
     let started = Instant::now();
-    cfg.spec.check_output()?;
+    check_output(&cfg.spec)?;
     let state_dir = cfg
         .state_dir
         .clone()

@@ -25,8 +25,7 @@ use crate::metrics::Metrics;
 use crate::roots::AllowedRoots;
 use crate::service::{Executor, Role, Service};
 
-/// Largest gRPC message accepted (label results of big tasks fit; anything larger is refused).
-pub const MAX_MESSAGE_BYTES: usize = 16 << 20;
+use farm_rpc::client::MAX_MESSAGE_BYTES;
 
 /// Certificate and key files (PEM).
 #[derive(Debug, Clone)]

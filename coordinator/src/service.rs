@@ -12,14 +12,15 @@ use tonic::{Request, Response, Status};
 
 use farm_schemas::pb::rpc::{self, coordinator_server};
 
-use crate::core::{Admission, Completion, Coordinator, StatusView};
+use crate::core::{Admission, Completion, Coordinator};
 use crate::effects::{self, Effect};
 use crate::error::CoordError;
 use crate::ids::JobId;
 use crate::job::Job;
 use crate::metrics::Metrics;
-use crate::spec::JobSpec;
+use crate::output::check_output;
 use crate::tasks::{FailKind, LeaseId, TaskId, WorkerId};
+use farm_plan::JobSpec;
 
 /// Longest long-poll a worker may ask for.
 pub const MAX_WAIT_MS: u64 = 30_000;
@@ -139,32 +140,6 @@ pub fn status_of(e: CoordError) -> Status {
     }
 }
 
-/// A status as it goes on the wire.
-pub fn view_to_pb(v: StatusView) -> rpc::JobStatus {
-    rpc::JobStatus {
-        job_id: v.job,
-        state: v.state.to_proto() as i32,
-        phases: v
-            .phases
-            .into_iter()
-            .map(|p| rpc::PhaseProgress {
-                name: p.name,
-                total: p.total,
-                done: p.done,
-                running: p.running,
-                quarantined: p.quarantined,
-                elapsed_s: p.elapsed_s,
-            })
-            .collect(),
-        workers: v.workers,
-        out: v.out,
-        error: v.error,
-        summary_json: v.summary_json,
-        priority: v.priority,
-        quarantined: v.quarantined,
-    }
-}
-
 fn fail_kind(r: &rpc::FailRequest) -> FailKind {
     if r.handed_back {
         FailKind::HandedBack
@@ -227,7 +202,7 @@ impl coordinator_server::Coordinator for Service {
                         lease_id: l.grant.lease.0,
                         deadline_ms: l.grant.deadline_ms,
                         kind: kind as i32,
-                        payload: l.payload,
+                        task: Some(farm_rpc::wire::task_to_pb(&l.doc)),
                     }),
                 }));
             }
@@ -279,7 +254,8 @@ impl coordinator_server::Coordinator for Service {
                     JobId(r.job_id),
                     TaskId(r.task_id),
                     LeaseId(r.lease_id),
-                    &r.result,
+                    farm_rpc::wire::result_from_pb(r.result.as_ref())
+                        .map_err(|e| CoordError::request("result", e.to_string())),
                 )
                 .map_err(status_of)?;
             (c, core.take_effects())
@@ -362,7 +338,8 @@ impl coordinator_server::Coordinator for Service {
             )));
         }
         let priority = r.priority.max(1);
-        let mut spec = JobSpec::parse("<request>", &r.spec_toml).map_err(refuse)?;
+        let mut spec = JobSpec::parse_resolved("<request>", &r.spec_toml)
+            .map_err(|e| refuse(CoordError::from(e)))?;
         // Normalising `out` reads the file system: without the lock.
         let roots = self.core()?.roots().clone();
         spec.out = roots.admit(&spec.out).map_err(refuse)?;
@@ -383,7 +360,7 @@ impl coordinator_server::Coordinator for Service {
         // job's build (every task of a large job) run with the lock released.
         let now = self.core()?.now_ms();
         let job = tokio::task::spawn_blocking(move || {
-            spec.check_output()?;
+            check_output(&spec)?;
             Job::build(*spec, priority, &[], now)
         })
         .await
@@ -407,7 +384,7 @@ impl coordinator_server::Coordinator for Service {
         let r = req.into_inner();
         let v = self.core()?.status(JobId(r.job_id)).map_err(status_of)?;
         self.metrics.time("status", t0);
-        Ok(Response::new(view_to_pb(v)))
+        Ok(Response::new(rpc::JobStatus::from(v)))
     }
 
     async fn list_jobs(
@@ -415,7 +392,12 @@ impl coordinator_server::Coordinator for Service {
         req: Request<rpc::ListJobsRequest>,
     ) -> Result<Response<rpc::ListJobsResponse>, Status> {
         self.require(&req, Role::Operator, "list_jobs")?;
-        let jobs = self.core()?.list().into_iter().map(view_to_pb).collect();
+        let jobs = self
+            .core()?
+            .list()
+            .into_iter()
+            .map(rpc::JobStatus::from)
+            .collect();
         Ok(Response::new(rpc::ListJobsResponse { jobs }))
     }
 
@@ -438,7 +420,7 @@ impl coordinator_server::Coordinator for Service {
             loop {
                 if let Some(v) = next.take() {
                     let over = v.is_over();
-                    let pb = view_to_pb(v);
+                    let pb = rpc::JobStatus::from(v);
                     if last.as_ref() != Some(&pb) {
                         last = Some(pb.clone());
                         if tx.send(Ok(pb)).await.is_err() {

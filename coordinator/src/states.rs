@@ -1,99 +1,9 @@
-//! The names of job and task states: one enum for what a job's status shows (and the gRPC
-//! service sends), one each for what the SQLite tables record. The only place their text and
-//! protobuf values are spelled.
+//! The names of job and task states as the SQLite tables record them (what a job's status
+//! shows, and the gRPC service sends, is `farm_rpc::view::JobStateName`). The only place
+//! their column text is spelled.
 
-use farm_schemas::pb::rpc;
+use farm_rpc::view::JobStateName;
 use rusqlite::types::{FromSql, FromSqlError, FromSqlResult, ToSql, ToSqlOutput, ValueRef};
-
-/// Where a job is, as `farm status` shows it.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum JobStateName {
-    /// Phase 1.
-    Labelling,
-    /// Phase 2.
-    Rendering,
-    /// Writing the final files.
-    Publishing,
-    /// Published whole.
-    Finished,
-    /// Published without the quarantined tasks' data.
-    Incomplete,
-    /// Gave up.
-    Failed,
-    /// Stopped by an operator.
-    Cancelled,
-}
-
-impl JobStateName {
-    /// Every state, in order.
-    pub const ALL: [JobStateName; 7] = [
-        JobStateName::Labelling,
-        JobStateName::Rendering,
-        JobStateName::Publishing,
-        JobStateName::Finished,
-        JobStateName::Incomplete,
-        JobStateName::Failed,
-        JobStateName::Cancelled,
-    ];
-
-    /// Lower-case name, as printed.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            JobStateName::Labelling => "labelling",
-            JobStateName::Rendering => "rendering",
-            JobStateName::Publishing => "publishing",
-            JobStateName::Finished => "finished",
-            JobStateName::Incomplete => "incomplete",
-            JobStateName::Failed => "failed",
-            JobStateName::Cancelled => "cancelled",
-        }
-    }
-
-    /// True when no more work will happen.
-    pub fn is_terminal(self) -> bool {
-        matches!(
-            self,
-            JobStateName::Finished
-                | JobStateName::Incomplete
-                | JobStateName::Failed
-                | JobStateName::Cancelled
-        )
-    }
-
-    /// The protobuf value.
-    pub fn to_proto(self) -> rpc::JobState {
-        match self {
-            JobStateName::Labelling => rpc::JobState::Labelling,
-            JobStateName::Rendering => rpc::JobState::Rendering,
-            JobStateName::Publishing => rpc::JobState::Publishing,
-            JobStateName::Finished => rpc::JobState::Finished,
-            JobStateName::Incomplete => rpc::JobState::Incomplete,
-            JobStateName::Failed => rpc::JobState::Failed,
-            JobStateName::Cancelled => rpc::JobState::Cancelled,
-        }
-    }
-
-    /// From the protobuf value; `None` for an unset or unknown one (a newer server).
-    pub fn from_proto(v: i32) -> Option<Self> {
-        let s = match rpc::JobState::try_from(v).ok()? {
-            rpc::JobState::Unspecified => return None,
-            rpc::JobState::Labelling => JobStateName::Labelling,
-            rpc::JobState::Rendering => JobStateName::Rendering,
-            rpc::JobState::Publishing => JobStateName::Publishing,
-            rpc::JobState::Finished => JobStateName::Finished,
-            rpc::JobState::Incomplete => JobStateName::Incomplete,
-            rpc::JobState::Failed => JobStateName::Failed,
-            rpc::JobState::Cancelled => JobStateName::Cancelled,
-        };
-        Some(s)
-    }
-}
-
-impl std::fmt::Display for JobStateName {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.pad(self.as_str())
-    }
-}
 
 /// A job's state in the `jobs` table: running (resumed at start-up) or how it ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -193,9 +103,8 @@ mod tests {
     use super::*;
 
     #[test]
-    fn every_name_round_trips_through_proto_and_sql() {
+    fn every_name_round_trips_through_sql() {
         for n in JobStateName::ALL {
-            assert_eq!(JobStateName::from_proto(n.to_proto() as i32), Some(n));
             if n.is_terminal() {
                 let s = StoredJobState::Over(n);
                 assert_eq!(StoredJobState::from_sql(s.as_sql()), Some(s));
@@ -207,8 +116,6 @@ mod tests {
             StoredJobState::from_sql("running"),
             Some(StoredJobState::Running)
         );
-        assert_eq!(JobStateName::from_proto(0), None);
-        assert_eq!(JobStateName::from_proto(99), None);
         for t in [
             StoredTaskState::Pending,
             StoredTaskState::Done,

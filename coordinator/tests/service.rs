@@ -4,15 +4,15 @@
 
 use std::sync::Arc;
 
-use farm_coordinator::client::{connect, ClientConfig};
 use farm_coordinator::clock::{Clock, FakeClock};
 use farm_coordinator::core::{Completion, Coordinator, Limits};
 use farm_coordinator::roots::AllowedRoots;
 use farm_coordinator::server::{start, ServerConfig, Tokens};
-use farm_coordinator::spec::JobSpec;
 use farm_dataset::Location;
-use farm_plan::task_doc::{LabelResult, TaskDoc};
+use farm_plan::task_doc::{LabelResult, TaskDoc, TaskResult};
+use farm_plan::JobSpec;
 use farm_plan::SceneOutcome;
+use farm_rpc::client::{connect, ClientConfig};
 use farm_schemas::pb::{rpc, PROTOCOL_VERSION};
 
 /// A loopback coordinator with metrics whose jobs may write under `state`'s parent; with
@@ -190,9 +190,15 @@ async fn requests_are_authenticated_validated_and_never_crash_the_server() {
         .into_inner()
         .worker_id;
     let mut lease = None;
+    // No result, a label result without the task's scenes, a shard result for a label task.
     for garbage in [
-        b"\xff\xfe not json".to_vec(),
-        b"{\"outcomes\": []}".to_vec(),
+        None,
+        Some(rpc::complete_request::Result::Label(
+            rpc::LabelResult::default(),
+        )),
+        Some(rpc::complete_request::Result::Shard(
+            rpc::ShardResult::default(),
+        )),
     ] {
         let l = c
             .lease(rpc::LeaseRequest {
@@ -227,7 +233,7 @@ async fn requests_are_authenticated_validated_and_never_crash_the_server() {
             job_id: lease.job_id,
             task_id: lease.task_id,
             lease_id: lease.lease_id,
-            result: vec![],
+            result: None,
         })
         .await
         .unwrap()
@@ -290,9 +296,9 @@ async fn requests_are_authenticated_validated_and_never_crash_the_server() {
     })
     .await
     .unwrap();
-    assert!(text.contains("farm_leases_total 2"), "{text}");
+    assert!(text.contains("farm_leases_total 3"), "{text}");
     for line in [
-        "farm_requests_refused_total{rpc=\"complete\",reason=\"bad_result\"} 2",
+        "farm_requests_refused_total{rpc=\"complete\",reason=\"bad_result\"} 3",
         "farm_requests_refused_total{rpc=\"complete\",reason=\"stale\"} 1",
         "farm_requests_refused_total{rpc=\"register\",reason=\"protocol_version\"} 1",
         "farm_requests_refused_total{rpc=\"submit\",reason=\"wrong_role\"} 1",
@@ -327,12 +333,12 @@ async fn a_public_address_needs_a_token_unless_insecure() {
 
 /// A valid label result for a label task document: every scene of its range, rejected (the
 /// coordinator's tests need no physics).
-fn rejected(doc: &[u8]) -> LabelResult {
+fn rejected(doc: &TaskDoc) -> LabelResult {
     let TaskDoc::Label {
         generation,
         first,
         count,
-    } = serde_json::from_slice(doc).unwrap()
+    } = doc.clone()
     else {
         panic!("expected a label task");
     };
@@ -356,14 +362,14 @@ fn rejected(doc: &[u8]) -> LabelResult {
 /// Completes a leased label task with a valid result.
 fn complete_label(c: &mut Coordinator, worker: farm_coordinator::tasks::WorkerId) -> (u64, u64) {
     let l = c.lease(worker).unwrap().expect("a label task");
-    let r = rejected(&l.payload);
+    let r = rejected(&l.doc);
     let res = c
         .complete(
             worker,
             l.job,
             l.grant.task,
             l.grant.lease,
-            &serde_json::to_vec(&r).unwrap(),
+            Ok(TaskResult::Label(r)),
         )
         .unwrap();
     assert!(matches!(res, Completion::Committed), "{res:?}");
@@ -375,8 +381,8 @@ fn a_restarted_coordinator_keeps_committed_tasks_and_refuses_old_leases() {
     let dir = tempfile::tempdir().unwrap();
     let state = dir.path().join("state");
     let clock = FakeClock::default();
-    let spec = JobSpec::parse("job", &job_toml(&dir.path().join("out"))).unwrap();
-    let (job, old_task, old_lease) = {
+    let spec = JobSpec::parse_resolved("job", &job_toml(&dir.path().join("out"))).unwrap();
+    let (job, old_task, old_lease, old_doc) = {
         let mut c = open(&state, &clock);
         let (job, _) = c.submit(spec.clone(), false, 1).unwrap();
         let w = c.register(PROTOCOL_VERSION, "w", 1).unwrap();
@@ -385,7 +391,7 @@ fn a_restarted_coordinator_keeps_committed_tasks_and_refuses_old_leases() {
         let pending = c.lease(w).unwrap().unwrap(); // leased, never completed: the crash
         let st = c.status(job).unwrap();
         assert_eq!((st.phases[0].done, st.phases[0].running), (2, 1));
-        (job, pending.grant.task, pending.grant.lease)
+        (job, pending.grant.task, pending.grant.lease, pending.doc)
     };
     let mut c = open(&state, &clock);
     assert_eq!(c.generation(), 2);
@@ -393,11 +399,27 @@ fn a_restarted_coordinator_keeps_committed_tasks_and_refuses_old_leases() {
     assert_eq!(st.phases[0].done, 2, "committed tasks survive the restart");
     assert_eq!(st.phases[0].running, 0, "leases do not survive it");
     let w = c.register(PROTOCOL_VERSION, "w2", 1).unwrap();
-    let r = c.complete(w, job, old_task, old_lease, b"{}").unwrap();
+    // A result that would be accepted from a live lease: refused only because its lease
+    // did not survive the restart.
+    let valid = Ok(TaskResult::Label(rejected(&old_doc)));
+    let r = c.complete(w, job, old_task, old_lease, valid).unwrap();
     assert!(
-        matches!(r, Completion::Refused(_)),
-        "a lease from before the restart must be refused"
+        matches!(&r, Completion::Refused(m) if !m.contains("result")),
+        "a lease from before the restart must be refused by its fencing: {r:?}"
     );
+    // The same result on a fresh lease of that task is committed.
+    let fresh = c.lease(w).unwrap().expect("the task again");
+    assert_eq!(fresh.grant.task, old_task);
+    let r = c
+        .complete(
+            w,
+            job,
+            fresh.grant.task,
+            fresh.grant.lease,
+            Ok(TaskResult::Label(rejected(&fresh.doc))),
+        )
+        .unwrap();
+    assert!(matches!(r, Completion::Committed), "{r:?}");
     // Resubmitting the same output without resume is refused; with resume it continues.
     let e = c.submit(spec.clone(), false, 1).unwrap_err().to_string();
     assert!(e.contains("unfinished"), "{e}");
@@ -549,7 +571,9 @@ async fn a_lease_is_refused_to_other_workers_and_other_jobs() {
                 job_id: job,
                 task_id: l1.task_id,
                 lease_id: l1.lease_id,
-                result: b"{\"outcomes\": []}".to_vec(),
+                result: Some(rpc::complete_request::Result::Label(
+                    rpc::LabelResult::default(),
+                )),
             })
             .await
             .unwrap()
@@ -614,11 +638,11 @@ async fn an_unbuildable_job_fails_at_start_up_and_the_others_run() {
     {
         let clock = FakeClock::default();
         let mut c = open(&state, &clock);
-        let spec = JobSpec::parse("job", &job_toml(&dir.path().join("good"))).unwrap();
+        let spec = JobSpec::parse_resolved("job", &job_toml(&dir.path().join("good"))).unwrap();
         c.submit(spec, false, 1).unwrap();
     }
     // A row a newer or damaged coordinator left: it no longer parses.
-    farm_coordinator::store::Store::open(&state)
+    farm_coordinator::state_db::Store::open(&state)
         .unwrap()
         .insert_job("out = \"x\"\n[generation]\nbogus = 1\n", "x", 1)
         .unwrap();

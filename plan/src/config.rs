@@ -1,7 +1,6 @@
-//! Every physics and labelling constant, in one place, each with the measurement behind it.
-//!
-//! Measurements: rapier3d 0.36.1 (`enhanced-determinism`), 2-core machine; see
-//! `docs/physics.md` and `farm bench physics` for how they were taken.
+//! Every physics and labelling setting with its default, in one place; each says why, and the
+//! doc section that holds the measurement behind it (docs/labels.md defines the labels,
+//! docs/physics.md holds the measurements).
 
 use serde::{Deserialize, Serialize};
 
@@ -9,9 +8,11 @@ use crate::error::{PlanError, Result};
 pub use farm_schemas::ExtractionModel;
 use farm_schemas::{ExtractionOutcome, Friction};
 
-/// Rapier world settings shared by settling, deletion and extraction.
+/// Rapier world settings shared by settling, deletion and extraction. Every field is read
+/// from a spec: a stored spec of an earlier generator version is upgraded first
+/// (`versions::StoredGeneration::upgrade`), so no field has a serde default.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
+#[serde(deny_unknown_fields)]
 pub struct PhysicsConfig {
     /// Time step (s). 1/240 with the softness below keeps an 8-layer Jenga tower within 0.6 mm of
     /// its built height; Rapier's default (1/60, 30 Hz contacts) sinks it ≈7 mm, which drowns the
@@ -54,21 +55,10 @@ pub struct PhysicsConfig {
     pub blow_up_speed_mps: f64,
     /// Rapier's contact recycling: a pair whose relative pose drifted less than
     /// 0.05 × `length_unit` (1 m here, so 50 mm) since its last full narrow-phase update keeps
-    /// its old contact points. Sized for metre-scale bodies, that window is two thirds of a
-    /// Jenga block: measured (2026-12-17, docs/physics.md "Contact recycling"), an edge block
-    /// pulled along its axis kept its four contact points with its support, unchanged, until it
-    /// had travelled 50 mm, and stayed level with its centre 37 mm past the support's edge.
-    /// Off since then. A serialized config without this field was written before it existed,
-    /// with recycling on, and reads so ([`legacy_contact_recycling`]): a resumed job or a
-    /// regenerated dataset keeps the physics its labels were made with.
-    #[serde(default = "legacy_contact_recycling")]
+    /// its old contact points — two thirds of a Jenga block, so off (docs/physics.md "Contact
+    /// recycling"). Specs stored before the field existed ran with it on
+    /// (`versions::GeneratorVersion::V3`).
     pub contact_recycling: bool,
-}
-
-/// Contact recycling as configs written before [`PhysicsConfig::contact_recycling`] existed
-/// had it: on (Rapier's default).
-pub fn legacy_contact_recycling() -> bool {
-    true
 }
 
 impl Default for PhysicsConfig {
@@ -108,9 +98,22 @@ pub enum SkillMode {
     AgnosticStable,
 }
 
-/// Label thresholds, durations and frictions; defaults are the thesis' values.
+impl SkillMode {
+    /// The name job specs write.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            SkillMode::Off => "off",
+            SkillMode::All => "all",
+            SkillMode::AgnosticStable => "agnostic_stable",
+        }
+    }
+}
+
+/// Label thresholds, durations and frictions (docs/labels.md); defaults are the thesis'
+/// values. As [`PhysicsConfig`], no field has a serde default but `friction_skew`, which is
+/// written only when on.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
+#[serde(deny_unknown_fields)]
 pub struct LabelConfig {
     /// Deletion window (s), thesis §4.1.2. Labels read the peak over the window, not its end:
     /// fallen blocks are often at rest again by 0.25 s.
@@ -137,10 +140,8 @@ pub struct LabelConfig {
     pub frictions: [f64; 3],
     /// Which scenarios get skill-specific labels.
     pub skill_mode: SkillMode,
-    /// How an extraction is simulated (job spec `[labels] extraction`). A stored spec without
-    /// it predates the named models and keeps labelling with theirs
-    /// ([`ExtractionModel::LEGACY`]), so a resumed old job does not change model halfway.
-    #[serde(default = "ExtractionModel::legacy")]
+    /// How an extraction is simulated (job spec `[labels] extraction`; docs/labels.md
+    /// "Extraction models").
     pub extraction: ExtractionModel,
     /// A label is borderline when its deciding magnitude lies within this factor of its
     /// threshold (between threshold / r and threshold × r). 2: the Rapier hand-built clear
@@ -159,40 +160,28 @@ pub struct LabelConfig {
     /// other supports; with one µ everywhere the split is statically indeterminate, and the two
     /// engines settle it differently (docs/physics.md, disagreement classes 2 and 3). A label
     /// that a few per cent of friction skew flips is one neither engine can vouch for.
-    #[serde(skip_serializing_if = "is_zero")]
+    #[serde(default, skip_serializing_if = "is_zero")]
     pub friction_skew: f64,
     /// The load-share rule (job spec `[labels] load_share_margin`, `farm label
     /// --load-share-margin M`; 0 = off; `kinematic` only): before the sideways pulls at each
     /// friction the target is held still for [`LOAD_SHARE_HOLD_S`], and a block resting on it
     /// whose support the target then carries at least ½ − M of counts as dragged, whatever its
-    /// displacement — a sideways pull is safe only if it stays safe when the target carries up
-    /// to M more of the load above it. Why: a driven target drags a block resting on it once
-    /// it carries more than half of that block's support (equal friction everywhere), and that
-    /// split is statically indeterminate: from the same poses Bullet's held target carries more
-    /// of it than Rapier's on 179 of 187 random loaded sideways triples, by a median of 0.26
-    /// (docs/physics.md, "Rules on the load share"), and which split real blocks take is set by
-    /// tolerances no engine models.
-    ///
-    /// On by default for `kinematic` ([`DEFAULT_LOAD_SHARE_MARGIN`], generator version 4): its
-    /// per-direction safe fractions come closest to the thesis' Table 4.2, and it brings Jenga
-    /// directional agreement with Bullet from 77 % to 96–98 % and with the MuJoCo referee (which
-    /// judges by the same rule on its own shares) from 76–77 % to 96–97 % outside the band.
-    /// Off for the other models, which do not hold the target. A stored spec without
-    /// the field predates the default and keeps the rule off, so a resumed old job does not
-    /// change labels halfway.
-    #[serde(default)]
+    /// displacement. Why: a driven target drags a block resting on it once it carries more
+    /// than half of that block's support, and that split is statically indeterminate — engines
+    /// and real tolerances settle it differently — so a sideways pull is called safe only if
+    /// it stays safe when the target carries up to M more (docs/labels.md "The load-share
+    /// rule"; the measurements behind the default: docs/physics.md "Rules on the load share").
+    /// Unset in a spec, the model's default ([`default_load_share_margin`]).
     pub load_share_margin: f64,
 }
 
 /// The load-share rule's margin for `kinematic` unless a spec says otherwise: the margin whose
-/// Jenga safe fractions come closest to Table 4.2 on the thesis preset (38 points summed over
-/// directions and frictions, against 52 at 0.1, 64 at 0.2 and 103 without the rule), and the
-/// one at which our sideways safe fraction matches Bullet's (docs/physics.md, "Rules on the
+/// Jenga safe fractions come closest to the thesis' Table 4.2 (docs/physics.md, "Rules on the
 /// load share").
 pub const DEFAULT_LOAD_SHARE_MARGIN: f64 = 0.15;
 
-/// How long the target is held still before its load shares are read (s): in the five-block
-/// case of docs/physics.md the shares settle within 0.02 s and are unchanged at 0.3 s.
+/// How long the target is held still before its load shares are read (s): long past the time
+/// the shares take to settle (docs/physics.md, "Rules on the load share").
 pub const LOAD_SHARE_HOLD_S: f64 = 0.3;
 
 /// Half-width of the borderline band around the load-share rule's cut (a share, absolute).
@@ -224,8 +213,9 @@ impl Default for LabelConfig {
     }
 }
 
-/// The load-share margin a model labels with unless a spec sets one: the rule holds the target
-/// as `kinematic` does, so it is on for that model only.
+/// The load-share margin a model labels with unless a spec sets one — the one place this
+/// default lives (`JobSpec::resolve_generation` and [`LabelConfig::for_model`] use it): the
+/// rule holds the target as `kinematic` does, so it is on for that model only.
 pub fn default_load_share_margin(model: ExtractionModel) -> f64 {
     match model {
         ExtractionModel::Kinematic => DEFAULT_LOAD_SHARE_MARGIN,
@@ -236,16 +226,11 @@ pub fn default_load_share_margin(model: ExtractionModel) -> f64 {
 impl LabelConfig {
     /// The default configuration labelling with `model`, its own load-share default included.
     pub fn for_model(model: ExtractionModel) -> Self {
-        let mut c = LabelConfig::default();
-        c.set_extraction(model);
-        c
-    }
-
-    /// Chooses the extraction model, and with it that model's load-share default
-    /// ([`default_load_share_margin`]); a margin set explicitly goes after this.
-    pub fn set_extraction(&mut self, model: ExtractionModel) {
-        self.extraction = model;
-        self.load_share_margin = default_load_share_margin(model);
+        LabelConfig {
+            extraction: model,
+            load_share_margin: default_load_share_margin(model),
+            ..LabelConfig::default()
+        }
     }
 
     /// Friction coefficient of a setting.

@@ -3,6 +3,16 @@
 /// Errors from specs, settings and planning.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum PlanError {
+    /// A job spec is invalid: names the spec (a file, `<request>`, `<command line>`) and key.
+    #[error("{path}: {field}: {message}")]
+    Spec {
+        /// The spec file (or `<request>`, `<command line>`).
+        path: String,
+        /// The offending key, e.g. `shards.scenarios_per_shard`.
+        field: String,
+        /// What was expected.
+        message: String,
+    },
     /// A generation, labelling, render or split setting is out of range (names the setting).
     #[error("invalid setting {field}: {message}")]
     Config {
@@ -14,6 +24,15 @@ pub enum PlanError {
 }
 
 impl PlanError {
+    /// A job-spec error.
+    pub fn spec(path: &str, field: &str, message: impl Into<String>) -> Self {
+        PlanError::Spec {
+            path: path.to_string(),
+            field: field.to_string(),
+            message: message.into(),
+        }
+    }
+
     /// A setting error.
     pub fn config(field: &str, message: impl Into<String>) -> Self {
         PlanError::Config {

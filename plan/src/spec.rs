@@ -37,7 +37,9 @@ pub struct NoiseConfig {
     pub clutter_size_jitter: f64,
 }
 
-/// A labelling job over generated scenes.
+/// A labelling job over generated scenes: the resolved generation part of a job spec
+/// (`job_spec::JobSpec::resolve_generation`); every field is written when serialized, and an
+/// older version's is upgraded before it is read (`versions`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct GenSpec {
@@ -50,17 +52,14 @@ pub struct GenSpec {
     /// Jenga scenes.
     pub jenga: KindSpec,
     /// Noise options.
-    #[serde(default)]
     pub noise: NoiseConfig,
     /// With skill-specific labels on, only scenes whose ordinal is below this get them
     /// (the thesis used a 200-scene subset per type: 50 per height); `None` = every scene.
     #[serde(default)]
     pub skill_scenes_per_param: Option<u32>,
     /// Physics settings.
-    #[serde(default)]
     pub physics: PhysicsConfig,
     /// Label settings.
-    #[serde(default)]
     pub label: LabelConfig,
 }
 

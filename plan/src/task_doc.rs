@@ -1,13 +1,14 @@
-//! The JSON documents a coordinator and its workers exchange inside the gRPC messages (design
-//! §1): a task as leased, and the results of the two kinds of task. Running them is
-//! `farm_worker::task_doc`.
+//! The documents a coordinator and its workers exchange (design §1): a task as leased, and
+//! the results of the two kinds of task. Their protobuf form and its conversions are
+//! `farm_rpc::wire`; running them is `farm_worker::task_run`. The coordinator's state store
+//! keeps committed results as their JSON.
 
 use farm_dataset::Location;
 use serde::{Deserialize, Serialize};
 
-use crate::dataset::ShardTask;
 use crate::outcome::SceneOutcome;
-use crate::render::RenderConfig;
+use crate::render_config::RenderConfig;
+use crate::shard_plan::ShardTask;
 use crate::spec::GenSpec;
 
 /// A task as leased.
@@ -57,4 +58,13 @@ pub struct ShardResult {
     pub scenarios: u64,
     /// Of which stable.
     pub positives: u64,
+}
+
+/// A task's result, of either kind, as it arrives with a completion.
+#[derive(Debug, Clone, PartialEq)]
+pub enum TaskResult {
+    /// A phase-1 result.
+    Label(LabelResult),
+    /// A phase-2 result.
+    Shard(ShardResult),
 }

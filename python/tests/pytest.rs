@@ -7,8 +7,8 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use farm_plan::dataset::DatasetConfig;
-use farm_plan::render::RenderConfig;
+use farm_plan::render_config::RenderConfig;
+use farm_plan::shard_plan::DatasetConfig;
 use farm_plan::split::SplitConfig;
 use farm_trainer::loader::{Loader, LoaderConfig};
 use sha2::{Digest, Sha256};
@@ -121,7 +121,7 @@ fn the_python_package_reads_what_the_rust_loader_reads() {
 
     // A smoke dataset cut into several shards, so that order and partition have work to do.
     let data = dir.path().join("data");
-    let mut spec = farm_worker::Preset::Smoke.spec();
+    let mut spec = farm_plan::Preset::Smoke.spec();
     spec.seed = 5;
     let cfg = DatasetConfig {
         render: RenderConfig::default(),
@@ -130,7 +130,7 @@ fn the_python_package_reads_what_the_rust_loader_reads() {
         shard_target_bytes: u64::MAX,
         threads: 2,
     };
-    farm_worker::dataset::build(&spec, &cfg, &data).unwrap();
+    farm_worker::generate::build(&spec, &cfg, &data).unwrap();
     let expected = dir.path().join("expected.json");
     std::fs::write(&expected, expectations(&data).to_string()).unwrap();
 

@@ -10,7 +10,8 @@ use crate::pb::farm as pb;
 use crate::scene::{Block, Scene, SceneKind};
 use crate::{SceneId, SceneKey};
 
-fn kind_to_pb(k: SceneKind) -> pb::SceneKind {
+/// The protobuf value (shards and the coordinator protocol share the enums).
+pub fn kind_to_pb(k: SceneKind) -> pb::SceneKind {
     match k {
         SceneKind::Tower => pb::SceneKind::Tower,
         SceneKind::Clutter => pb::SceneKind::Clutter,
@@ -19,7 +20,8 @@ fn kind_to_pb(k: SceneKind) -> pb::SceneKind {
     }
 }
 
-fn direction_to_pb(d: Direction) -> pb::Direction {
+/// The protobuf value (shards and the coordinator protocol share the enums).
+pub fn direction_to_pb(d: Direction) -> pb::Direction {
     match d {
         Direction::Up => pb::Direction::Up,
         Direction::Fw => pb::Direction::Fw,
@@ -29,7 +31,8 @@ fn direction_to_pb(d: Direction) -> pb::Direction {
     }
 }
 
-fn friction_to_pb(f: Friction) -> pb::Friction {
+/// The protobuf value (shards and the coordinator protocol share the enums).
+pub fn friction_to_pb(f: Friction) -> pb::Friction {
     match f {
         Friction::Low => pb::Friction::Low,
         Friction::Medium => pb::Friction::Medium,
@@ -109,7 +112,8 @@ pub fn scenario_to_pb(label: &ScenarioLabel, scene: &Scene) -> pb::Scenario {
     }
 }
 
-fn model_to_pb(m: ExtractionModel) -> pb::ExtractionModel {
+/// The protobuf value (shards and the coordinator protocol share the enums).
+pub fn model_to_pb(m: ExtractionModel) -> pb::ExtractionModel {
     match m {
         ExtractionModel::Gripper => pb::ExtractionModel::Gripper,
         ExtractionModel::Pull => pb::ExtractionModel::Pull,
@@ -117,7 +121,8 @@ fn model_to_pb(m: ExtractionModel) -> pb::ExtractionModel {
     }
 }
 
-fn direction_from_pb(source: &str, field: &str, v: i32) -> Result<Direction> {
+/// From the protobuf value; an unset or unknown one is an error naming `field` of `source`.
+pub fn direction_from_pb(source: &str, field: &str, v: i32) -> Result<Direction> {
     match pb::Direction::try_from(v) {
         Ok(pb::Direction::Up) => Ok(Direction::Up),
         Ok(pb::Direction::Fw) => Ok(Direction::Fw),
@@ -128,7 +133,8 @@ fn direction_from_pb(source: &str, field: &str, v: i32) -> Result<Direction> {
     }
 }
 
-fn friction_from_pb(source: &str, field: &str, v: i32) -> Result<Friction> {
+/// From the protobuf value; an unset or unknown one is an error naming `field` of `source`.
+pub fn friction_from_pb(source: &str, field: &str, v: i32) -> Result<Friction> {
     match pb::Friction::try_from(v) {
         Ok(pb::Friction::Low) => Ok(Friction::Low),
         Ok(pb::Friction::Medium) => Ok(Friction::Medium),
@@ -145,7 +151,8 @@ fn bad(source: &str, field: &str, message: String) -> SchemaError {
     }
 }
 
-fn array<const N: usize>(source: &str, field: &str, v: &[f64]) -> Result<[f64; N]> {
+/// A fixed-length array from a repeated field; a wrong length names `field` of `source`.
+pub fn array<const N: usize>(source: &str, field: &str, v: &[f64]) -> Result<[f64; N]> {
     v.try_into().map_err(|_| {
         bad(
             source,
@@ -155,25 +162,37 @@ fn array<const N: usize>(source: &str, field: &str, v: &[f64]) -> Result<[f64; N
     })
 }
 
+/// From the protobuf value; an unset or unknown one is an error naming `field` of `source`.
+pub fn kind_from_pb(source: &str, field: &str, v: i32) -> Result<SceneKind> {
+    match pb::SceneKind::try_from(v) {
+        Ok(pb::SceneKind::Tower) => Ok(SceneKind::Tower),
+        Ok(pb::SceneKind::Clutter) => Ok(SceneKind::Clutter),
+        Ok(pb::SceneKind::Jenga) => Ok(SceneKind::Jenga),
+        Ok(pb::SceneKind::Explicit) => Ok(SceneKind::Explicit),
+        _ => Err(bad(source, field, format!("unknown scene kind {v}"))),
+    }
+}
+
+/// From the protobuf value. Unset reads as the gripper: shards written before the models were
+/// named used it (`ExtractionModel::LEGACY`).
+pub fn model_from_pb(source: &str, field: &str, v: i32) -> Result<ExtractionModel> {
+    match pb::ExtractionModel::try_from(v) {
+        Ok(pb::ExtractionModel::Gripper | pb::ExtractionModel::Unspecified) => {
+            Ok(ExtractionModel::Gripper)
+        }
+        Ok(pb::ExtractionModel::Pull) => Ok(ExtractionModel::Pull),
+        Ok(pb::ExtractionModel::Kinematic) => Ok(ExtractionModel::Kinematic),
+        Err(_) => Err(bad(source, field, format!("unknown extraction model {v}"))),
+    }
+}
+
 /// The label and scene blocks carried by a scenario message; `source` names the shard.
 pub fn scenario_from_pb(source: &str, m: &pb::Scenario) -> Result<(ScenarioLabel, Vec<Block>)> {
     let key = m
         .key
         .as_ref()
         .ok_or_else(|| bad(source, "key", "missing".into()))?;
-    let kind = match pb::SceneKind::try_from(key.kind) {
-        Ok(pb::SceneKind::Tower) => SceneKind::Tower,
-        Ok(pb::SceneKind::Clutter) => SceneKind::Clutter,
-        Ok(pb::SceneKind::Jenga) => SceneKind::Jenga,
-        Ok(pb::SceneKind::Explicit) => SceneKind::Explicit,
-        _ => {
-            return Err(bad(
-                source,
-                "key.kind",
-                format!("unknown scene kind {}", key.kind),
-            ))
-        }
-    };
+    let kind = kind_from_pb(source, "key.kind", key.kind)?;
     let mut blocks = Vec::with_capacity(m.blocks.len());
     for (i, b) in m.blocks.iter().enumerate() {
         blocks.push(Block {
@@ -234,21 +253,7 @@ pub fn scenario_from_pb(source: &str, m: &pb::Scenario) -> Result<(ScenarioLabel
             borderline: a.borderline,
         },
         skill: (!directions.is_empty()).then_some(SkillLabels { directions }),
-        extraction: match pb::ExtractionModel::try_from(m.extraction) {
-            // Shards written before the models were named used the gripper (LEGACY).
-            Ok(pb::ExtractionModel::Gripper | pb::ExtractionModel::Unspecified) => {
-                ExtractionModel::Gripper
-            }
-            Ok(pb::ExtractionModel::Pull) => ExtractionModel::Pull,
-            Ok(pb::ExtractionModel::Kinematic) => ExtractionModel::Kinematic,
-            Err(_) => {
-                return Err(bad(
-                    source,
-                    "extraction",
-                    format!("unknown extraction model {}", m.extraction),
-                ))
-            }
-        },
+        extraction: model_from_pb(source, "extraction", m.extraction)?,
         cross_check: match &m.cross_check {
             None => None,
             Some(c) => {

@@ -20,8 +20,9 @@ pub mod rpc {
 }
 
 /// Version of the worker–coordinator protocol, checked at registration; bumped on any
-/// incompatible change of the service or its JSON task documents.
-pub const PROTOCOL_VERSION: u32 = 3;
+/// incompatible change of the service or its task documents. 4: typed task documents,
+/// results and job summaries (was JSON inside the messages).
+pub const PROTOCOL_VERSION: u32 = 4;
 
 /// FileDescriptorSet of every file in `proto/` and its imports, protobuf-encoded: what an MCAP
 /// schema record with encoding `protobuf` carries.

@@ -5,6 +5,7 @@
 use std::collections::BTreeMap;
 
 use farm_dataset::Location;
+use farm_plan::GenSpec;
 use farm_schemas::{ScenarioLabel, SceneId};
 use farm_trainer::batch::{target, KNOWN_FRICTION};
 use farm_trainer::eval::NamedReport;
@@ -12,7 +13,6 @@ use farm_trainer::metrics::report;
 use farm_trainer::model::Task;
 use farm_trainer::run::open_split;
 use farm_worker::perceived::{label_perceived, PerceptionNoise, Prediction};
-use farm_worker::GenSpec;
 
 use super::InputError;
 

@@ -103,7 +103,7 @@ enum Stage {
 pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     match args.stage {
         Stage::Physics => {
-            let r = farm_worker::bench::physics(args.scenes, args.targets);
+            let r = farm_lab::bench::physics::physics(args.scenes, args.targets);
             if args.json {
                 println!("{}", serde_json::to_string_pretty(&r)?);
             } else {
@@ -111,12 +111,12 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             }
         }
         Stage::Encode => {
-            let r = farm_worker::render::encode_bench::encode(Default::default(), 8)?;
+            let r = farm_lab::bench::encode::encode(Default::default(), 8)?;
             println!("{}", serde_json::to_string_pretty(&r)?);
         }
         Stage::Write => {
             let dir = tempfile::tempdir()?;
-            let r = farm_worker::shard::bench::write(dir.path(), args.samples, 5)?;
+            let r = farm_lab::bench::write::write(dir.path(), args.samples, 5)?;
             println!("{}", serde_json::to_string_pretty(&r)?);
         }
         Stage::Read => {
@@ -125,16 +125,16 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             })?;
             let tmp = tempfile::tempdir()?;
             let dir = if args.repeat > 1 {
-                farm_trainer::bench::replicate(&data, args.repeat, tmp.path())?;
+                farm_lab::bench::read::replicate(&data, args.repeat, tmp.path())?;
                 tmp.path().to_path_buf()
             } else {
                 data
             };
-            let r = farm_trainer::bench::read(&dir, &args.split, args.buffer)?;
+            let r = farm_lab::bench::read::read(&dir, &args.split, args.buffer)?;
             println!("{}", serde_json::to_string_pretty(&r)?);
         }
         Stage::Coordinator => {
-            let r = farm_coordinator::bench::run_blocking(
+            let r = farm_lab::bench::coordinator::run_blocking(
                 args.sim_workers,
                 args.connections,
                 args.jobs,
@@ -146,19 +146,19 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         Stage::Train => {
             let variant = farm_trainer::model::Variant::from(args.model);
             farm_trainer::model::tune_allocator();
-            let r = farm_trainer::model_bench::bench_model(
+            let r = farm_lab::bench::train::bench_model(
                 variant, args.batch, args.views, args.side, args.steps,
             )?;
             println!("{}", serde_json::to_string_pretty(&r)?);
         }
         Stage::Render => {
-            let cfg = farm_worker::render::RenderConfig {
-                backend: farm_worker::render::Backend::from(args.backend),
+            let cfg = farm_plan::render_config::RenderConfig {
+                backend: farm_plan::render_config::Backend::from(args.backend),
                 shadow_size: args.shadow_size,
                 msaa_samples: args.msaa,
                 ..Default::default()
             };
-            let r = farm_worker::render::bench::render(cfg, args.frames.max(10))?;
+            let r = farm_lab::bench::render::render(cfg, args.frames.max(10))?;
             if args.json {
                 println!("{}", serde_json::to_string_pretty(&r)?);
             } else {

@@ -96,7 +96,7 @@ pub enum DeviceArg {
     Cuda,
 }
 
-/// `--backend`: the OpenGL implementations of `farm_worker::render::Backend`.
+/// `--backend`: the OpenGL implementations of `farm_plan::render_config::Backend`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum BackendArg {
     /// Mesa's off-screen software rasteriser (CPU).
@@ -105,7 +105,7 @@ pub enum BackendArg {
     Egl,
 }
 
-impl From<BackendArg> for farm_worker::render::Backend {
+impl From<BackendArg> for farm_plan::render_config::Backend {
     fn from(a: BackendArg) -> Self {
         match a {
             BackendArg::Osmesa => Self::Osmesa,

@@ -9,13 +9,14 @@ use clap::Args;
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
 
 use farm_agent::{self as agent, AgentConfig};
-use farm_coordinator::client::{connect, ClientConfig};
-use farm_coordinator::core::{Limits, StatusView};
+use farm_coordinator::core::Limits;
 use farm_coordinator::local::{run_local, LocalConfig, LocalOutcome};
 use farm_coordinator::server::{start, ServerConfig, TlsFiles, Tokens};
-use farm_coordinator::spec::JobSpec;
-use farm_coordinator::states::JobStateName;
 use farm_dataset::Location;
+use farm_plan::JobSpec;
+use farm_rpc::client::{connect, ClientConfig};
+use farm_rpc::view::JobStateName;
+use farm_rpc::view::StatusView;
 use farm_schemas::pb::rpc;
 
 use super::InputError;
@@ -264,7 +265,7 @@ pub struct SubmitArgs {
 pub fn submit(args: SubmitArgs) -> anyhow::Result<()> {
     let text = std::fs::read_to_string(&args.job)
         .map_err(|e| InputError(format!("{}: {e}", args.job.display())))?;
-    JobSpec::parse(&args.job.display().to_string(), &text)
+    JobSpec::parse_resolved(&args.job.display().to_string(), &text)
         .map_err(|e| InputError(e.to_string()))?;
     runtime()?.block_on(async move {
         let mut c = connect(&args.connect.config(Role::Operator)?).await?;
@@ -307,35 +308,7 @@ pub struct StatusArgs {
 }
 
 fn pb_view(s: rpc::JobStatus) -> anyhow::Result<StatusView> {
-    let state = JobStateName::from_proto(s.state).ok_or_else(|| {
-        anyhow::anyhow!(
-            "job {}: the coordinator sent job state {}, which this farm does not know: run the same farm version on both",
-            s.job_id,
-            s.state
-        )
-    })?;
-    Ok(StatusView {
-        job: s.job_id,
-        state,
-        error: s.error,
-        phases: s
-            .phases
-            .into_iter()
-            .map(|p| farm_coordinator::job::PhaseView {
-                name: p.name,
-                total: p.total,
-                done: p.done,
-                running: p.running,
-                quarantined: p.quarantined,
-                elapsed_s: p.elapsed_s,
-            })
-            .collect(),
-        workers: s.workers,
-        out: s.out,
-        summary_json: s.summary_json,
-        priority: s.priority,
-        quarantined: s.quarantined,
-    })
+    Ok(StatusView::try_from(s)?)
 }
 
 /// An error for a job that ended without a whole dataset (exit status 1).
@@ -542,28 +515,30 @@ pub struct LocalArgs {
 
 /// Runs `farm local`.
 pub fn local(args: LocalArgs) -> anyhow::Result<()> {
-    let out_arg = args
-        .out
-        .as_deref()
-        .map(Location::parse)
-        .transpose()
-        .map_err(|e| InputError(format!("--out: {e}")))?;
-    let mut spec = match (&args.job, &args.preset) {
-        (Some(file), _) => JobSpec::read(file).map_err(|e| InputError(e.to_string()))?,
-        (None, preset) => {
-            let out = out_arg
-                .clone()
-                .ok_or_else(|| InputError("farm local --preset needs --out DIR".into()))?;
-            JobSpec::preset(preset.as_deref().unwrap_or("demo"), &out)
-                .map_err(|e| InputError(e.to_string()))?
-        }
+    let mut job = match &args.job {
+        Some(file) => JobSpec::read(file).map_err(|e| InputError(e.to_string()))?,
+        None => JobSpec::for_preset(
+            args.preset
+                .as_deref()
+                .unwrap_or(farm_plan::job_spec::DEFAULT_PRESET),
+        ),
     };
-    if let Some(out) = out_arg {
-        spec.out = out;
+    if args.out.is_some() {
+        job.out = args.out.clone();
     }
-    if let Some(seed) = args.seed {
-        spec.generation.seed = seed;
+    if job.out.is_none() {
+        return Err(
+            InputError("farm local needs --out DIR (or a job file with `out`)".into()).into(),
+        );
     }
+    if args.seed.is_some() {
+        job.seed = args.seed;
+    }
+    let shown = args
+        .job
+        .as_ref()
+        .map_or_else(|| "<command line>".to_string(), |p| p.display().to_string());
+    let spec = job.resolve(&shown).map_err(|e| InputError(e.to_string()))?;
     let workers = args
         .workers
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
@@ -637,7 +612,7 @@ fn print_summary(
         .map_or(0, |k| {
             k.values().filter_map(|v| v.get("scenes")?.as_u64()).sum()
         });
-    super::dataset::print_manifest(m);
+    super::inspect::print_manifest(m);
     let secs = elapsed.as_secs_f64();
     let phase_text: Vec<String> = phases
         .iter()

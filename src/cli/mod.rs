@@ -4,8 +4,10 @@ mod baselines;
 mod bench;
 mod choices;
 mod cluster;
-mod dataset;
 mod effect;
+mod generate;
+mod inspect;
+mod job_args;
 mod label;
 mod render;
 mod train;
@@ -27,11 +29,11 @@ enum Command {
     /// Label scenes, render every scenario in MuJoCo and write PNG contact sheets.
     Render(render::RenderArgs),
     /// Generate a whole dataset in this process: labels, splits, rendered MCAP shards, manifest.
-    Generate(dataset::GenerateArgs),
+    Generate(generate::GenerateArgs),
     /// Show what a dataset or shard holds and verify its checksums and content.
-    Inspect(dataset::InspectArgs),
+    Inspect(inspect::InspectArgs),
     /// Write a shard's scenarios as PNG contact sheets.
-    ExportPng(dataset::ExportPngArgs),
+    ExportPng(inspect::ExportPngArgs),
     /// Measure the speed of the pipeline's stages.
     Bench(bench::BenchArgs),
     /// Run a whole job on this machine: a coordinator and N worker processes.
@@ -57,9 +59,9 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Label(args) => label::run(args),
         Command::Render(args) => render::run(args),
-        Command::Generate(args) => dataset::generate(args),
-        Command::Inspect(args) => dataset::inspect(args),
-        Command::ExportPng(args) => dataset::export_png(args),
+        Command::Generate(args) => generate::generate(args),
+        Command::Inspect(args) => inspect::inspect(args),
+        Command::ExportPng(args) => inspect::export_png(args),
         Command::Bench(args) => bench::run(args),
         Command::Local(args) => cluster::local(args),
         Command::Coordinator(args) => cluster::coordinator(args),

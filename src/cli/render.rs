@@ -5,11 +5,13 @@ use std::time::Instant;
 
 use clap::Args;
 
-use farm_worker::render::{sheet, Backend, RenderConfig, Renderer};
-use farm_worker::{label_source, SceneOutcome, WorkerError};
+use farm_worker::render::{sheet, Renderer};
+
+use farm_plan::SceneOutcome;
+use farm_worker::{label_source, WorkerError};
 
 use super::choices::BackendArg;
-use super::label::{build_spec, SceneArgs};
+use super::job_args::SceneArgs;
 
 /// Arguments of `farm render`.
 #[derive(Debug, Args)]
@@ -22,40 +24,52 @@ pub struct RenderArgs {
     /// Render at most this many scenes (every scenario of each).
     #[arg(long, default_value_t = 6)]
     limit: usize,
-    /// OpenGL backend.
-    #[arg(long, value_enum, default_value_t = BackendArg::Osmesa)]
-    backend: BackendArg,
-    /// Views per scene (default 5, 3 for Jenga).
+    /// OpenGL backend (`render.backend`).
+    #[arg(long, value_enum)]
+    backend: Option<BackendArg>,
+    /// Views per scene (`render.views`; default 5, 3 for Jenga).
     #[arg(long)]
     views: Option<u32>,
-    /// Image width and height (px).
-    #[arg(long, default_value_t = 224)]
-    size: u32,
-    /// Shadow map size (texels).
-    #[arg(long, default_value_t = 512)]
-    shadow_size: u32,
-    /// σ of per-scene camera jitter (m).
-    #[arg(long, default_value_t = 0.0)]
-    camera_jitter: f64,
-    /// σ of depth noise (m).
-    #[arg(long, default_value_t = 0.0)]
-    depth_noise: f64,
+    /// Image width and height in px (`render.width`, `render.height`).
+    #[arg(long)]
+    size: Option<u32>,
+    /// Shadow map size in texels (`render.shadow_size`).
+    #[arg(long)]
+    shadow_size: Option<u32>,
+    /// σ of per-scene camera jitter in m (`render.camera_jitter_m`).
+    #[arg(long)]
+    camera_jitter: Option<f64>,
+    /// σ of depth noise in m (`render.depth_noise_m`).
+    #[arg(long)]
+    depth_noise: Option<f64>,
 }
 
 /// Runs `farm render`.
 pub fn run(args: RenderArgs) -> anyhow::Result<()> {
-    let (spec, sources) = build_spec(&args.scene)?;
-    let cfg = RenderConfig {
-        backend: Backend::from(args.backend),
-        width: args.size,
-        height: args.size,
-        views: args.views,
-        shadow_size: args.shadow_size,
-        camera_jitter_m: args.camera_jitter,
-        depth_noise_m: args.depth_noise,
-        ..RenderConfig::default()
-    };
-    cfg.validate()?;
+    let mut job = args.scene.job_spec()?;
+    let r = &mut job.render;
+    if let Some(b) = args.backend {
+        r.backend = b.into();
+    }
+    if args.views.is_some() {
+        r.views = args.views;
+    }
+    if let Some(px) = args.size {
+        (r.width, r.height) = (px, px);
+    }
+    if let Some(n) = args.shadow_size {
+        r.shadow_size = n;
+    }
+    if let Some(m) = args.camera_jitter {
+        r.camera_jitter_m = m;
+    }
+    if let Some(m) = args.depth_noise {
+        r.depth_noise_m = m;
+    }
+    let (spec, sources) = args.scene.resolve_with(&job)?;
+    let cfg = job
+        .resolve_render(&args.scene.shown())
+        .map_err(anyhow::Error::from)?;
     std::fs::create_dir_all(&args.out).map_err(|source| WorkerError::Io {
         path: args.out.display().to_string(),
         source,

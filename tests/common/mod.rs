@@ -1,12 +1,58 @@
-//! Helpers shared by the process-level tests: the single-process reference dataset, shard
-//! checksums, and the "nothing invalid under a final name" check.
+//! Helpers shared by the process-level tests: running the `farm` binary, the single-process
+//! reference dataset, shard checksums, and the "nothing invalid under a final name" check.
+//! Every test binary's helpers live here; a test file defines only what is its own.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 #![allow(dead_code)] // each test binary uses a subset
 
 use std::path::Path;
-use std::process::Command;
+use std::process::{Command, Output};
 
 use farm_dataset::Manifest;
+
+/// The `farm` binary cargo built for these tests, with no fail points inherited.
+pub fn farm_cmd() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_farm"));
+    c.env_remove("FARM_FAILPOINTS");
+    c
+}
+
+/// [`farm_cmd`] holding an operator and a worker token, as a cluster test's processes do.
+pub fn farm_with_tokens(operator: &str, worker: &str) -> Command {
+    let mut c = farm_cmd();
+    c.env("FARM_OPERATOR_TOKEN", operator)
+        .env("FARM_WORKER_TOKEN", worker);
+    c
+}
+
+/// Runs `farm ARGS` to completion.
+pub fn farm(args: &[&str]) -> Output {
+    farm_cmd().args(args).output().expect("run farm")
+}
+
+/// Runs `farm ARGS` and fails the test unless it succeeds.
+pub fn farm_ok(args: &[&str]) -> Output {
+    let o = farm(args);
+    assert!(
+        o.status.success(),
+        "farm {args:?}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    o
+}
+
+/// A run's standard output then standard error.
+pub fn text(o: &Output) -> String {
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+/// A run's standard error.
+pub fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
 
 /// The dataset `farm generate` makes of `preset` with `seed` and `per_shard` scenarios per
 /// shard: what a job with the same spec must reproduce byte for byte.

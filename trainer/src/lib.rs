@@ -20,9 +20,7 @@
 //! | 1 | [`model`] | the MVCNN, tasks, losses, initialisation | `error`, `tensor`, `farm_schemas::rng` |
 //! | 2 | [`loader`] | [`Loader`]: streaming a split | `error`, `order`, `tensor` |
 //! | 2 | [`batch`] | targets, stacking, a batch's predictions | `error`, `model`, `tensor` |
-//! | 2 | [`model_bench`] | `farm bench train` | `error`, `model`, `tensor` |
 //! | 2 | [`effect`] | the effect-mask head, its loss, pixel counts, the above-the-target baseline | `error`, `model`, `tensor` |
-//! | 3 | [`mod@bench`] | `farm bench read` | `error`, `loader` |
 //! | 3 | [`run`] | a run as data: [`run::ViewMode`], [`run::TrainConfig`], [`run::RunInfo`], [`run::EpochRow`], model selection, opening a split | `error`, `loader`, `metrics`, `model` |
 //! | 4 | [`run_dir`] | a run's files: names, atomic writes, `metrics.csv`, `config.json` | `error`, `model`, `plot`, `run` |
 //! | 5 | [`train`] | the epoch loop, [`train::Progress`] | `batch`, `error`, `loader`, `metrics`, `model`, `run`, `run_dir`, `tensor` |
@@ -34,7 +32,6 @@
 //! [`run::EpochRow`], and `eval` re-exports [`batch::predict_rows`]; each is defined once.
 
 pub mod batch;
-pub mod bench;
 pub mod effect;
 pub mod effect_run;
 pub mod error;
@@ -43,7 +40,6 @@ pub mod geometry;
 pub mod loader;
 pub mod metrics;
 pub mod model;
-pub mod model_bench;
 pub mod order;
 pub mod plot;
 pub mod run;

@@ -85,7 +85,14 @@ impl WorkerError {
 
 impl From<farm_plan::PlanError> for WorkerError {
     fn from(e: farm_plan::PlanError) -> Self {
-        let farm_plan::PlanError::Config { field, message } = e;
+        let (field, message) = match e {
+            farm_plan::PlanError::Config { field, message } => (field, message),
+            farm_plan::PlanError::Spec {
+                path,
+                field,
+                message,
+            } => (format!("{path}: {field}"), message),
+        };
         WorkerError::Config { field, message }
     }
 }

@@ -6,15 +6,15 @@ use farm_schemas::{
     SkillLabels,
 };
 
-use crate::config::{LabelConfig, PhysicsConfig, SkillMode};
 use crate::physics::{
     delete_and_measure, extract_and_measure, extract_skewed, held_load_shares, settle,
     SettleOutcome, SimWorld,
 };
 use crate::scenes;
-use crate::spec::{GenSpec, SceneSource};
+use farm_plan::config::{LabelConfig, PhysicsConfig, SkillMode};
+use farm_plan::spec::{GenSpec, SceneSource};
 
-pub use farm_plan::SceneOutcome;
+use farm_plan::SceneOutcome;
 
 /// Labels one scene of a job; a pure function of the spec and the source. Skill-specific labels
 /// follow `spec.label.skill_mode` and `spec.skill_scenes_per_param`.

@@ -1,12 +1,10 @@
 //! The farm worker: scene generation (Tower, Clutter, Jenga, explicit files), physics labels in
 //! Rapier, rendering in MuJoCo, shard writing, and running the coordinator's task documents.
-//! What a job *is* (specs, settings, split and shard planning, documents) is `farm-plan`,
-//! re-exported here under its old paths.
+//! What a job *is* (specs, settings, split and shard planning, documents) is `farm-plan`.
 
-pub mod bench;
-pub mod dataset;
 pub mod error;
 pub mod failpoint;
+pub mod generate;
 pub mod label;
 mod mujoco;
 pub mod perceived;
@@ -16,13 +14,8 @@ pub mod render;
 pub mod run;
 pub mod scenes;
 pub mod shard;
-pub mod task_doc;
+pub mod task_run;
 
-pub use farm_plan::{config, rng, spec, split, summary, GENERATOR_VERSION};
-
-pub use config::{LabelConfig, PhysicsConfig, SkillMode};
 pub use error::{Result, WorkerError};
-pub use label::{label_scene, label_source, SceneOutcome};
+pub use label::{label_scene, label_source};
 pub use run::run_scenes;
-pub use spec::{GenSpec, Preset, SceneSource};
-pub use summary::Summary;

@@ -11,8 +11,8 @@ use farm_schemas::rng::Stream;
 use farm_schemas::{Block, SceneId, SkillLabels};
 
 use crate::physics::{delete_and_measure, settle, SettleOutcome, SimWorld};
-use crate::spec::{GenSpec, SceneSource};
 use crate::{label::skill_labels, scenes};
+use farm_plan::spec::{GenSpec, SceneSource};
 
 /// A perception pipeline's errors, per block.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -210,7 +210,7 @@ pub fn label_perceived(
     // The perceived scene may settle anywhere: the drift limit that rejects generated scenes does
     // not apply (a block perceived 3 mm too high simply drops); one that does not come to rest
     // in the labeller's time limit, or blows up, has collapsed.
-    let resettle = crate::config::PhysicsConfig {
+    let resettle = farm_plan::config::PhysicsConfig {
         settle_max_drift_m: f64::INFINITY,
         ..physics.clone()
     };

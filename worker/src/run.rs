@@ -5,8 +5,9 @@ use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::mpsc;
 
-use crate::label::{label_source, SceneOutcome};
-use crate::spec::{GenSpec, SceneSource};
+use crate::label::label_source;
+use farm_plan::spec::{GenSpec, SceneSource};
+use farm_plan::SceneOutcome;
 
 /// Labels `sources` on `threads` worker threads and calls `sink` with each outcome in order.
 /// `sink` runs on the calling thread; returning an error stops the run early.

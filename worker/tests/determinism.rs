@@ -2,8 +2,9 @@
 //! their order, or the thread count.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+use farm_plan::{GenSpec, Preset, SceneOutcome, SkillMode};
 use farm_schemas::{ScenarioLabel, SceneKind};
-use farm_worker::{run_scenes, GenSpec, Preset, SceneOutcome, SkillMode};
+use farm_worker::run_scenes;
 
 fn labels_by_key(
     spec: &GenSpec,

@@ -6,10 +6,11 @@
 mod common;
 
 use common::{block_index, stack, tower};
+use farm_plan::{LabelConfig, PhysicsConfig, SceneOutcome, SkillMode};
 use farm_schemas::{Direction, ExtractionModel, Scene};
+use farm_worker::label_scene;
 use farm_worker::physics::{extract_and_measure, extract_skewed, extract_to_end, settle, SimWorld};
 use farm_worker::referee::Referee;
-use farm_worker::{label_scene, LabelConfig, PhysicsConfig, SceneOutcome, SkillMode};
 
 /// Largest displacement of another block (m) per friction, in (Rapier, MuJoCo).
 fn measure(s: &Scene, target: usize, d: Direction, model: ExtractionModel) -> Vec<(f64, f64, f64)> {

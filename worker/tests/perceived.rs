@@ -2,9 +2,10 @@
 //! is the ground truth exactly; with every other block missed each target stands alone; the
 //! noise draws are reproducible.
 
+use farm_plan::{GenSpec, Preset, SceneOutcome, SceneSource};
 use farm_schemas::{ScenarioLabel, SceneKind};
 use farm_worker::perceived::{label_perceived, PerceptionNoise, Prediction};
-use farm_worker::{label_scene, scenes, GenSpec, Preset, SceneOutcome, SceneSource};
+use farm_worker::{label_scene, scenes};
 
 /// The smoke preset's first scene of each kind with at most `max_blocks` blocks (directional
 /// labels cost 15 extractions per target), with its ground truth.
@@ -42,7 +43,7 @@ fn scenes_with_truth(
 
 fn smoke() -> GenSpec {
     let mut spec = Preset::Smoke.spec();
-    spec.label.skill_mode = farm_worker::SkillMode::All;
+    spec.label.skill_mode = farm_plan::SkillMode::All;
     spec
 }
 

@@ -1,8 +1,10 @@
 //! Real MuJoCo renders on OSMesa: geometry, masks, determinism, randomisation, bad settings.
 
+use farm_plan::render_config::RenderConfig;
+use farm_plan::{GenSpec, Preset, SceneOutcome};
 use farm_schemas::{ScenarioLabel, Scene};
-use farm_worker::render::{target_mask, RenderConfig, RenderError, Renderer, ViewGeometry};
-use farm_worker::{label_source, GenSpec, Preset, SceneOutcome};
+use farm_worker::label_source;
+use farm_worker::render::{target_mask, RenderError, Renderer, ViewGeometry};
 
 /// Settled smoke-preset scenes with their labels: towers, clutter and Jenga.
 fn scenes() -> (GenSpec, Vec<(Scene, Vec<ScenarioLabel>)>) {
@@ -195,7 +197,7 @@ fn bad_render_settings_are_refused_with_the_field() {
         let e = Renderer::new(cfg).err().expect("must fail").to_string();
         assert!(e.contains(field), "{e}");
     }
-    let e = farm_worker::render::Backend::from_name("vulkan")
+    let e = farm_plan::render_config::Backend::from_name("vulkan")
         .unwrap_err()
         .to_string();
     assert!(e.contains("unknown backend `vulkan`"), "{e}");

@@ -1,7 +1,8 @@
 //! Thesis sanity set: in generated towers only the top block is removable.
 
-use farm_worker::spec::KindSpec;
-use farm_worker::{run_scenes, GenSpec, Preset, SceneOutcome};
+use farm_plan::spec::KindSpec;
+use farm_plan::{GenSpec, Preset, SceneOutcome};
+use farm_worker::run_scenes;
 
 #[test]
 fn only_the_top_block_of_a_tower_is_removable() {

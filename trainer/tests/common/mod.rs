@@ -3,10 +3,11 @@
 
 use std::path::PathBuf;
 
-use farm_worker::dataset::{build, DatasetConfig};
-use farm_worker::render::RenderConfig;
-use farm_worker::split::SplitConfig;
-use farm_worker::Preset;
+use farm_plan::render_config::RenderConfig;
+use farm_plan::shard_plan::DatasetConfig;
+use farm_plan::split::SplitConfig;
+use farm_plan::Preset;
+use farm_worker::generate::build;
 
 /// Builds the smoke preset (job seed `seed`) with `side`-px views and `per_shard` scenarios per
 /// shard into a temporary directory; returns the directory (keep it alive) and the dataset root.

@@ -4,7 +4,7 @@ use farm_schemas::AgnosticLabel;
 
 use super::settle::max_speeds;
 use super::world::{max_corner_distance, SimWorld};
-use crate::config::{LabelConfig, PhysicsConfig};
+use farm_plan::config::{LabelConfig, PhysicsConfig};
 
 /// Deletes `target` from a fork of the settled world and measures, for every other block, the
 /// largest corner displacement and the largest velocity change over the window. Peaks, not

@@ -7,7 +7,7 @@ use farm_schemas::{Direction, ExtractionModel};
 
 use super::settle::max_speeds;
 use super::world::{max_corner_distance, SimWorld};
-use crate::config::{LabelConfig, PhysicsConfig, LOAD_SHARE_HOLD_S};
+use farm_plan::config::{LabelConfig, PhysicsConfig, LOAD_SHARE_HOLD_S};
 
 /// Angular damping (1/s) of the pulled block: a compliant wrist. The block must be able to tilt
 /// by micro-radians so loads on it equalise (a rotation-locked target drags the layer above),

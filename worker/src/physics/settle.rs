@@ -3,7 +3,7 @@
 use farm_schemas::RejectReason;
 
 use super::world::{max_corner_distance, SimWorld};
-use crate::config::PhysicsConfig;
+use farm_plan::config::PhysicsConfig;
 
 /// Result of settling a scene.
 #[derive(Debug, Clone, PartialEq)]

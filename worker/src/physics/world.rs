@@ -4,7 +4,7 @@ use rapier3d::prelude::*;
 
 use farm_schemas::{Block, Scene};
 
-use crate::config::PhysicsConfig;
+use farm_plan::config::PhysicsConfig;
 
 /// Thickness of the fixed table slab (m); its top face is z = 0.
 const TABLE_THICKNESS_M: f32 = 0.1;

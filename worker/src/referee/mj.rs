@@ -196,7 +196,7 @@ impl MjSim {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::config::PhysicsConfig;
+    use farm_plan::config::PhysicsConfig;
 
     /// A block pushed along the table at `share` of its friction limit µmg, after 0.5 s of rest:
     /// how far it has gone 2 s later (m).

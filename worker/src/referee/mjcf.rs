@@ -5,7 +5,7 @@ use std::fmt::Write;
 
 use farm_schemas::Scene;
 
-use crate::config::PhysicsConfig;
+use farm_plan::config::PhysicsConfig;
 
 /// Time step (s). Measured with `examples/referee_tune.rs` on a full 8-layer Jenga tower (24
 /// blocks, Xeon @ 2.00GHz): 4 ms with the contact settings below holds every block within

@@ -9,8 +9,8 @@ use farm_schemas::{
     CrossCheck, CrossCheckOutcome, Direction, ExtractionModel, Friction, ScenarioLabel, Scene,
 };
 
-use crate::config::{LabelConfig, PhysicsConfig, LOAD_SHARE_HOLD_S};
-use crate::label::SceneOutcome;
+use farm_plan::config::{LabelConfig, PhysicsConfig, LOAD_SHARE_HOLD_S};
+use farm_plan::SceneOutcome;
 use mj::MjSim;
 
 /// How long the referee lets the Rapier-settled scene rest before any experiment (s): the two

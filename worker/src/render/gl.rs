@@ -7,7 +7,7 @@ use std::sync::OnceLock;
 
 use super::{RenderError, Result};
 
-pub use farm_plan::render::Backend;
+pub use farm_plan::render_config::Backend;
 
 /// MuJoCo finds GL functions through whichever `*GetProcAddress` the process has loaded
 /// globally, so a process commits to one backend: the first one opened.

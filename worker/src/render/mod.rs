@@ -2,9 +2,7 @@
 //! domain randomisation, and per scene and view one segmentation pass that gives instance ids
 //! and metric depth. OSMesa on CPU, EGL on GPU nodes.
 
-pub mod bench;
 pub mod cameras;
-pub mod encode_bench;
 pub mod gl;
 mod mj;
 pub mod mjcf;
@@ -14,10 +12,10 @@ pub mod sheet;
 use farm_schemas::Scene;
 
 pub use cameras::{CameraPose, Intrinsics};
-pub use farm_plan::render::{Backend, RenderConfig, MAX_IMAGE_SIDE};
+use farm_plan::render_config::RenderConfig;
 pub use randomize::Randomization;
 
-use crate::rng::{Purpose, Stream};
+use farm_plan::rng::{Purpose, Stream};
 
 /// Errors from rendering.
 #[derive(Debug, thiserror::Error)]
@@ -40,7 +38,14 @@ pub enum RenderError {
 
 impl From<farm_plan::PlanError> for RenderError {
     fn from(e: farm_plan::PlanError) -> Self {
-        let farm_plan::PlanError::Config { field, message } = e;
+        let (field, message) = match e {
+            farm_plan::PlanError::Config { field, message } => (field, message),
+            farm_plan::PlanError::Spec {
+                path,
+                field,
+                message,
+            } => (format!("{path}: {field}"), message),
+        };
         RenderError::Config { field, message }
     }
 }

@@ -4,10 +4,10 @@
 use farm_schemas::{Block, RejectReason, Scene, SceneId, SceneKey, JENGA_BLOCK_SIZE};
 
 use super::{block, SCENE_AREA_HALF_M};
-use crate::config::PhysicsConfig;
 use crate::physics::settle::max_speeds;
 use crate::physics::SimWorld;
-use crate::rng::{Purpose, Stream};
+use farm_plan::config::PhysicsConfig;
+use farm_plan::rng::{Purpose, Stream};
 
 /// Half side of the square the drop points are drawn from (m). Small enough that blocks land on
 /// each other and form support relations (the thesis' Clutter is 37 % unstable); measured stable

@@ -8,8 +8,8 @@ pub mod tower;
 
 use farm_schemas::{Block, RejectReason, Scene, SceneId, SceneKey, SceneKind};
 
-use crate::config::PhysicsConfig;
-use crate::spec::NoiseConfig;
+use farm_plan::config::PhysicsConfig;
+use farm_plan::spec::NoiseConfig;
 
 /// Half side (m) of the table region scenes are generated in (the thesis' constant base plane).
 /// The physics table is larger (see `PhysicsConfig::table_half_extent_m`).

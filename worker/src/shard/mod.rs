@@ -1,7 +1,6 @@
 //! Writing MCAP shards in the layout `farm_dataset::layout` defines (design §6); reading them is
 //! `farm_dataset`'s, which has no MuJoCo behind it.
 
-pub mod bench;
 pub mod writer;
 
 pub use farm_dataset::{read_shard, DatasetError as ShardError, ShardSample};

@@ -79,7 +79,7 @@ impl ShardWriter {
             .profile("")
             // The data's version, not the crate's: a release that changes no data must not
             // change a shard's bytes (tests/golden.rs).
-            .library(format!("farm generator {}", crate::GENERATOR_VERSION));
+            .library(format!("farm generator {}", farm_plan::GENERATOR_VERSION));
         let mut w = opts.create(file).map_err(|e| mcap_err(path, e))?;
         let e = |e| mcap_err(path, e);
         let scenario_schema = w

@@ -2,10 +2,11 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 #![allow(dead_code)]
 
+use farm_plan::rng::Stream;
+use farm_plan::{LabelConfig, PhysicsConfig, SceneOutcome, SkillMode};
 use farm_schemas::{AgnosticLabel, Block, Scene, SceneId, SceneKey, SceneKind};
-use farm_worker::rng::Stream;
+use farm_worker::label_scene;
 use farm_worker::scenes::jenga;
-use farm_worker::{label_scene, LabelConfig, PhysicsConfig, SceneOutcome, SkillMode};
 
 /// A hand-built Jenga tower from layer masks (bit 1 = centre slot), bottom first.
 pub fn tower(patterns: &[u8]) -> Scene {

@@ -1,0 +1,187 @@
+//! Every earlier generator version, in one place: a generation spec stored by any of them (a
+//! coordinator's job row, a manifest's `job_spec`, a shard's `job_spec` metadata) is read as a
+//! [`StoredGeneration`] and brought to the current version by its one
+//! [`StoredGeneration::upgrade`]. Two kinds of field can be missing from an older spec:
+//! - a field whose absence *meant* something — the extraction model (version 2), contact
+//!   recycling (3), the load-share margin (4) — gets the value the versions before it labelled
+//!   with ([`GeneratorVersion::added_field`]);
+//! - any other field was added without changing what an older spec labelled (a check that was
+//!   off, a setting at its then value) and gets its current default.
+//!
+//! A spec of the current version is read as written, with no field filled in.
+
+use serde_json::{Map, Value};
+
+use crate::config::{LabelConfig, PhysicsConfig};
+use crate::error::{PlanError, Result};
+use crate::spec::{GenSpec, NoiseConfig};
+
+/// A generator version (ARCHITECTURE.md, "Pinned outputs").
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum GeneratorVersion {
+    /// `0.1.0`: the crate version, before the data had its own; labelled with the gripper.
+    V0_1,
+    /// `2`: the extraction models named, `kinematic` the default.
+    V2,
+    /// `3`: Rapier's contact recycling off.
+    V3,
+    /// `4`: the load-share rule on by default for `kinematic`.
+    V4,
+}
+
+impl GeneratorVersion {
+    /// The version this build writes.
+    pub const CURRENT: GeneratorVersion = GeneratorVersion::V4;
+    /// Every version, oldest first.
+    pub const ALL: [GeneratorVersion; 4] = [
+        GeneratorVersion::V0_1,
+        GeneratorVersion::V2,
+        GeneratorVersion::V3,
+        GeneratorVersion::V4,
+    ];
+
+    /// The name shards, manifests and stored specs write.
+    pub const fn as_str(self) -> &'static str {
+        match self {
+            GeneratorVersion::V0_1 => "0.1.0",
+            GeneratorVersion::V2 => "2",
+            GeneratorVersion::V3 => "3",
+            GeneratorVersion::V4 => "4",
+        }
+    }
+
+    /// Looks a version up by its name.
+    pub fn parse(name: &str) -> Result<Self> {
+        Self::ALL
+            .into_iter()
+            .find(|v| v.as_str() == name)
+            .ok_or_else(|| {
+                PlanError::config(
+                    "generator_version",
+                    format!(
+                        "unknown generator version {name:?}; this build reads {}",
+                        Self::ALL.map(|v| v.as_str()).join(", ")
+                    ),
+                )
+            })
+    }
+
+    /// The field this version added to a generation spec, with the value every earlier
+    /// version labelled with (the field's absence meant it); `None` for the first version.
+    pub fn added_field(self) -> Option<(&'static str, &'static str, Value)> {
+        match self {
+            GeneratorVersion::V0_1 => None,
+            // Before the models were named every extraction used the gripper.
+            GeneratorVersion::V2 => Some(("label", "extraction", Value::from("gripper"))),
+            // Rapier's default, which every earlier version ran with.
+            GeneratorVersion::V3 => Some(("physics", "contact_recycling", Value::Bool(true))),
+            // The rule did not exist: no label was judged by it.
+            GeneratorVersion::V4 => Some(("label", "load_share_margin", Value::from(0.0))),
+        }
+    }
+}
+
+/// A generation spec as some generator version wrote it (JSON, or TOML turned into JSON).
+#[derive(Debug, Clone, PartialEq)]
+pub struct StoredGeneration {
+    /// The version that wrote it.
+    pub version: GeneratorVersion,
+    /// The spec as written.
+    pub json: Value,
+}
+
+fn has(json: &Value, section: &str, key: &str) -> bool {
+    json.get(section).and_then(|s| s.get(key)).is_some()
+}
+
+impl StoredGeneration {
+    /// A spec stored without its version (job rows written before stored specs named one):
+    /// the version is the newest whose added fields it has, since each version wrote all of
+    /// its own.
+    pub fn unversioned(json: Value) -> Self {
+        let version = GeneratorVersion::ALL
+            .into_iter()
+            .take_while(|v| {
+                v.added_field()
+                    .is_none_or(|(section, key, _)| has(&json, section, key))
+            })
+            .last()
+            .unwrap_or(GeneratorVersion::V0_1);
+        StoredGeneration { version, json }
+    }
+
+    /// The spec as the current version writes it, still as JSON.
+    pub fn upgraded_json(self) -> Result<Value> {
+        let mut json = self.json;
+        let Some(root) = json.as_object_mut() else {
+            return Err(PlanError::config("generation", "expected a table"));
+        };
+        if self.version == GeneratorVersion::CURRENT {
+            return Ok(json);
+        }
+        let mut fill = |section: &str, defaults: Map<String, Value>| {
+            let slot = root
+                .entry(section)
+                .or_insert_with(|| Value::Object(Map::new()));
+            if let Some(t) = slot.as_object_mut() {
+                for (k, v) in defaults {
+                    t.entry(k).or_insert(v);
+                }
+            }
+        };
+        for later in GeneratorVersion::ALL
+            .into_iter()
+            .filter(|v| *v > self.version)
+        {
+            if let Some((section, key, value)) = later.added_field() {
+                fill(section, Map::from_iter([(key.to_string(), value)]));
+            }
+        }
+        for (section, defaults) in [
+            ("physics", serde_json::to_value(PhysicsConfig::default())),
+            ("label", serde_json::to_value(LabelConfig::default())),
+            ("noise", serde_json::to_value(NoiseConfig::default())),
+        ] {
+            if let Ok(Value::Object(defaults)) = defaults {
+                fill(section, defaults);
+            }
+        }
+        Ok(json)
+    }
+
+    /// The spec brought to the current version.
+    pub fn upgrade(self) -> Result<GenSpec> {
+        let json = self.upgraded_json()?;
+        serde_path_to_error::deserialize(json).map_err(|e| {
+            PlanError::config(&format!("generation.{}", e.path()), e.inner().to_string())
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_current_version_is_the_one_data_names() {
+        assert_eq!(GeneratorVersion::CURRENT.as_str(), crate::GENERATOR_VERSION);
+        for v in GeneratorVersion::ALL {
+            assert_eq!(GeneratorVersion::parse(v.as_str()).unwrap(), v);
+        }
+        let e = GeneratorVersion::parse("9").unwrap_err().to_string();
+        assert!(
+            e.contains("generator_version") && e.contains("\"9\""),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn a_current_spec_is_unchanged_by_its_upgrade() {
+        let spec = crate::Preset::Smoke.spec();
+        let json = serde_json::to_value(&spec).unwrap();
+        let stored = StoredGeneration::unversioned(json.clone());
+        assert_eq!(stored.version, GeneratorVersion::CURRENT);
+        assert_eq!(stored.clone().upgraded_json().unwrap(), json);
+        assert_eq!(stored.upgrade().unwrap(), spec);
+    }
+}

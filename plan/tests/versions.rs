@@ -1,0 +1,97 @@
+//! Stored specs and manifests of every earlier generator version, read through the one
+//! upgrade: each resumes (or is read) with what that version labelled with.
+
+use std::path::Path;
+
+use farm_dataset::Manifest;
+use farm_plan::config::ExtractionModel;
+use farm_plan::metadata::manifest_generation;
+use farm_plan::spec::GenSpec;
+use farm_plan::versions::GeneratorVersion;
+use farm_plan::ResolvedSpec;
+
+fn fixture(name: &str) -> String {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/fixtures")
+        .join(name);
+    std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+/// What each earlier version labelled with: (extraction model, contact recycling, margin).
+fn expected(version: GeneratorVersion) -> (ExtractionModel, bool, f64) {
+    match version {
+        GeneratorVersion::V0_1 => (ExtractionModel::Gripper, true, 0.0),
+        GeneratorVersion::V2 => (ExtractionModel::Kinematic, true, 0.0),
+        GeneratorVersion::V3 => (ExtractionModel::Kinematic, false, 0.0),
+        GeneratorVersion::V4 => unreachable!("the current version has no fixture"),
+    }
+}
+
+fn check(version: GeneratorVersion, g: &GenSpec, what: &str) {
+    let (model, recycling, margin) = expected(version);
+    let l = &g.label;
+    assert_eq!(l.extraction, model, "{what}");
+    assert_eq!(g.physics.contact_recycling, recycling, "{what}");
+    assert_eq!(l.load_share_margin, margin, "{what}");
+    assert_eq!(
+        l.load_share_cut(),
+        None,
+        "{what}: no earlier version judged by the rule"
+    );
+    // A field the version did not have, and whose absence meant nothing, takes its default.
+    assert_eq!(l.borderline_ratio, 2.0, "{what}");
+    assert_eq!(l.friction_skew, 0.0, "{what}");
+    assert_eq!(
+        (g.seed, g.tower.params.as_slice()),
+        (7, &[2, 3][..]),
+        "{what}"
+    );
+}
+
+#[test]
+fn every_earlier_stored_spec_resumes_with_what_it_labelled_with() {
+    for version in GeneratorVersion::ALL {
+        if version == GeneratorVersion::CURRENT {
+            continue;
+        }
+        let name = format!("stored-spec-v{}.toml", version.as_str());
+        let spec = ResolvedSpec::from_stored(&name, &fixture(&name))
+            .unwrap_or_else(|e| panic!("{name}: {e}"));
+        check(version, &spec.generation, &name);
+        // Stored again, it now names the current version and reads back unchanged.
+        let again = spec.to_stored().unwrap();
+        assert!(again.starts_with("generator_version = \"4\""), "{again}");
+        assert_eq!(ResolvedSpec::from_stored("again", &again).unwrap(), spec);
+    }
+}
+
+#[test]
+fn every_earlier_manifest_reads_as_the_current_version() {
+    for version in GeneratorVersion::ALL {
+        if version == GeneratorVersion::CURRENT {
+            continue;
+        }
+        let name = format!("manifest-v{}.json", version.as_str());
+        let m: Manifest = serde_json::from_str(&fixture(&name)).unwrap();
+        assert_eq!(m.generator_version, version.as_str());
+        let g = manifest_generation(&m).unwrap_or_else(|e| panic!("{name}: {e}"));
+        check(version, &g, &name);
+        assert_eq!(m.extraction_model, g.label.extraction.as_str(), "{name}");
+    }
+}
+
+#[test]
+fn a_manifest_of_an_unknown_version_is_refused_by_name() {
+    let mut m: Manifest = serde_json::from_str(&fixture("manifest-v3.json")).unwrap();
+    m.generator_version = "5".into();
+    let e = manifest_generation(&m).unwrap_err().to_string();
+    assert!(
+        e.contains("generator_version") && e.contains("\"5\""),
+        "{e}"
+    );
+    // A current-version manifest is read strictly: a missing field is an error, not a default.
+    let mut m: Manifest = serde_json::from_str(&fixture("manifest-v3.json")).unwrap();
+    m.generator_version = "4".into();
+    let e = manifest_generation(&m).unwrap_err().to_string();
+    assert!(e.contains("load_share_margin"), "{e}");
+}

@@ -1,0 +1,261 @@
+//! Every field of a task document and a result survives the wire, bytes included; malformed
+//! messages are refused with the field named.
+
+use prost::Message;
+
+use super::*;
+use farm_schemas::{Direction, ExtractionModel, Friction, SceneKind};
+
+fn key(kind: SceneKind) -> SceneKey {
+    SceneKey {
+        kind,
+        param: 3,
+        ordinal: 7,
+    }
+}
+
+fn scene() -> Scene {
+    Scene {
+        id: SceneId(12),
+        key: key(SceneKind::Clutter),
+        name: Some("pile".into()),
+        blocks: vec![
+            Block {
+                size: [0.075, 0.025, 0.015],
+                position: [0.0, 0.1, 0.0075],
+                quaternion: [1.0, 0.0, 0.0, 0.0],
+                mass: None,
+                friction: Some(0.4),
+            },
+            Block {
+                size: [0.05, 0.05, 0.05],
+                position: [0.01, 0.0, 0.04],
+                quaternion: [0.5, 0.5, 0.5, 0.5],
+                mass: Some(0.1 + 0.2),
+                friction: None,
+            },
+        ],
+    }
+}
+
+fn label(target: u32) -> ScenarioLabel {
+    let outcome = |friction, safe| ExtractionOutcome {
+        friction,
+        mu: 0.2,
+        safe,
+        max_displacement_m: 1.0 / 3.0,
+        effect: vec![1],
+        borderline: !safe,
+        skewed_displacement_m: Some([0.001, 0.002]),
+        load_share: Some(0.35),
+    };
+    ScenarioLabel {
+        scene: SceneId(12),
+        key: key(SceneKind::Clutter),
+        name: Some("pile".into()),
+        target,
+        num_blocks: 2,
+        agnostic: AgnosticLabel {
+            stable: false,
+            max_corner_displacement_m: 0.012,
+            peak_dv_mps: 0.3,
+            effect: vec![0, 1],
+            borderline: true,
+        },
+        skill: Some(SkillLabels {
+            directions: vec![DirectionLabel {
+                direction: Direction::Lf,
+                outcomes: vec![outcome(Friction::Low, true), outcome(Friction::High, false)],
+                continuous: 2.0 / 3.0,
+            }],
+        }),
+        extraction: ExtractionModel::Kinematic,
+        cross_check: Some(CrossCheck {
+            engine: "mujoco 3.17.0".into(),
+            agnostic_stable: true,
+            agnostic_max_displacement_m: 0.0001,
+            agnostic_agrees: false,
+            directions: vec![CrossCheckOutcome {
+                direction: Direction::Up,
+                friction: Friction::Medium,
+                safe: true,
+                max_displacement_m: 0.0,
+                agrees: true,
+                skewed_displacement_m: None,
+                load_share: Some(0.1),
+            }],
+        }),
+    }
+}
+
+fn generation() -> GenSpec {
+    let mut g = farm_plan::Preset::Thesis.spec();
+    g.seed = u64::MAX;
+    g.noise.jenga_position_jitter_m = 0.001;
+    g.label.cross_check_scenes_per_param = 2;
+    g.label.frictions = [0.1, 0.2 + 0.1, 0.7];
+    g
+}
+
+fn through_bytes<M: Message + Default>(m: &M) -> M {
+    M::decode(m.encode_to_vec().as_slice()).unwrap()
+}
+
+#[test]
+fn task_documents_round_trip_field_for_field() {
+    let docs = [
+        TaskDoc::Label {
+            generation: generation(),
+            first: 40,
+            count: 4,
+        },
+        TaskDoc::Shard {
+            generation: farm_plan::Preset::Smoke.spec(),
+            render: RenderConfig {
+                backend: Backend::Egl,
+                views: Some(4),
+                camera_jitter_m: 0.002,
+                ..RenderConfig::default()
+            },
+            tmp: Location::parse("s3://bucket/prefix/train/.shard-00001.mcap.a1f.tmp").unwrap(),
+            task: ShardTask {
+                split: Split::Val,
+                index: 1,
+                path: "val/shard-00001.mcap".into(),
+                scenes: vec![ShardScene {
+                    scene: scene(),
+                    labels: vec![label(0), label(1)],
+                }],
+            },
+        },
+    ];
+    for doc in docs {
+        let lease = rpc::Lease {
+            task: Some(task_to_pb(&doc)),
+            ..rpc::Lease::default()
+        };
+        let back = through_bytes(&lease);
+        assert_eq!(task_from_pb(back.task.as_ref()).unwrap(), doc);
+    }
+}
+
+#[test]
+fn results_round_trip_field_for_field() {
+    let results = [
+        TaskResult::Label(LabelResult {
+            outcomes: vec![
+                SceneOutcome::Labelled {
+                    scene: scene(),
+                    settle_steps: 61,
+                    scenarios: vec![label(0), label(1)],
+                },
+                SceneOutcome::Rejected {
+                    id: SceneId(13),
+                    key: key(SceneKind::Tower),
+                    reason: RejectReason::NotSettled {
+                        max_speed_mps: 0.01,
+                        max_spin_radps: 0.2,
+                    },
+                },
+                SceneOutcome::Rejected {
+                    id: SceneId(14),
+                    key: key(SceneKind::Jenga),
+                    reason: RejectReason::Drifted { max_drift_m: 0.006 },
+                },
+                SceneOutcome::Rejected {
+                    id: SceneId(15),
+                    key: key(SceneKind::Clutter),
+                    reason: RejectReason::NoBlocks,
+                },
+                SceneOutcome::Rejected {
+                    id: SceneId(16),
+                    key: key(SceneKind::Explicit),
+                    reason: RejectReason::PhysicsBlowUp,
+                },
+            ],
+        }),
+        TaskResult::Shard(ShardResult {
+            bytes: 1 << 40,
+            sha256: "ab".repeat(32),
+            scenarios: 64,
+            positives: 30,
+        }),
+    ];
+    for r in results {
+        let req = rpc::CompleteRequest {
+            result: Some(result_to_pb(&r)),
+            ..rpc::CompleteRequest::default()
+        };
+        let back = through_bytes(&req);
+        assert_eq!(result_from_pb(back.result.as_ref()).unwrap(), r);
+    }
+}
+
+#[test]
+fn malformed_messages_are_refused_with_the_field_named() {
+    let err = |t: rpc::lease::Task| task_from_pb(Some(&t)).unwrap_err().to_string();
+    let rpc::lease::Task::Label(good) = task_to_pb(&TaskDoc::Label {
+        generation: generation(),
+        first: 0,
+        count: 1,
+    }) else {
+        unreachable!("a label task");
+    };
+    let mut no_label = good.clone();
+    if let Some(g) = no_label.generation.as_mut() {
+        g.label = None;
+    }
+    assert!(err(rpc::lease::Task::Label(no_label)).contains("generation.label: missing"));
+    let mut two_frictions = good.clone();
+    if let Some(l) = two_frictions
+        .generation
+        .as_mut()
+        .and_then(|g| g.label.as_mut())
+    {
+        l.frictions.pop();
+    }
+    assert!(err(rpc::lease::Task::Label(two_frictions)).contains("generation.label.frictions"));
+    let mut bad_dt = good.clone();
+    if let Some(p) = bad_dt.generation.as_mut().and_then(|g| g.physics.as_mut()) {
+        p.dt_s = f64::NAN;
+    }
+    assert!(err(rpc::lease::Task::Label(bad_dt)).contains("physics.dt_s"));
+    assert!(task_from_pb(None)
+        .unwrap_err()
+        .to_string()
+        .contains("task: missing"));
+
+    let rpc::complete_request::Result::Label(mut r) =
+        result_to_pb(&TaskResult::Label(LabelResult {
+            outcomes: vec![SceneOutcome::Labelled {
+                scene: scene(),
+                settle_steps: 1,
+                scenarios: vec![label(0)],
+            }],
+        }))
+    else {
+        unreachable!("a label result");
+    };
+    if let Some(rpc::scene_outcome::Outcome::Labelled(l)) = r.outcomes[0].outcome.as_mut() {
+        l.scenarios[0].skill.as_mut().unwrap().directions[0].direction = 99;
+        l.scene.as_mut().unwrap().blocks[1].size.pop();
+    }
+    let e = result_from_pb(Some(&rpc::complete_request::Result::Label(r.clone())))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("result.outcomes[0].scenarios[0].skill.directions[0].direction"),
+        "{e}"
+    );
+    if let Some(rpc::scene_outcome::Outcome::Labelled(l)) = r.outcomes[0].outcome.as_mut() {
+        l.scenarios[0].skill = None;
+    }
+    let e = result_from_pb(Some(&rpc::complete_request::Result::Label(r)))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("result.outcomes[0].scene.blocks[1].size"), "{e}");
+    assert!(result_from_pb(None)
+        .unwrap_err()
+        .to_string()
+        .contains("result: missing"));
+}

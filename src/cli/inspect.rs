@@ -1,0 +1,132 @@
+//! `farm inspect` (what a dataset or shard holds, with checksum verification) and
+//! `farm export-png` (a shard's scenarios as contact sheets).
+
+use std::path::PathBuf;
+
+use clap::Args;
+
+use farm_dataset::{read_shard, Location, Manifest, ShardFile, Store};
+
+use super::InputError;
+
+/// The per-split table of a manifest (shared with `farm local`'s summary).
+pub(crate) fn print_manifest(m: &Manifest) {
+    println!(
+        "{:<6} {:>7} {:>10} {:>8} {:>7} {:>11}",
+        "split", "scenes", "scenarios", "stable", "shards", "bytes/scen"
+    );
+    for (name, s) in &m.splits {
+        let bytes: u64 = s.shards.iter().map(|x| x.bytes).sum();
+        let frac = if s.scenarios > 0 {
+            100.0 * s.positives as f64 / s.scenarios as f64
+        } else {
+            0.0
+        };
+        println!(
+            "{:<6} {:>7} {:>10} {:>7.1}% {:>7} {:>11}",
+            name,
+            s.scenes,
+            s.scenarios,
+            frac,
+            s.shards.len(),
+            bytes.checked_div(s.scenarios).unwrap_or(0)
+        );
+    }
+}
+
+/// Arguments of `farm inspect`.
+#[derive(Debug, Args)]
+pub struct InspectArgs {
+    /// A dataset directory, an s3:// or gs:// dataset prefix, or one shard (.mcap).
+    path: String,
+}
+
+/// Runs `farm inspect`: every shard is read whole (CRCs checked) and its checksum compared.
+pub fn inspect(args: InspectArgs) -> anyhow::Result<()> {
+    let root = Location::parse(&args.path).map_err(|e| InputError(e.to_string()))?;
+    if let Some(file) = root.as_local().filter(|p| p.is_file()) {
+        let samples = read_shard(file)?;
+        let stable = samples.iter().filter(|s| s.label.agnostic.stable).count();
+        println!(
+            "{}: {} scenarios, {} stable, readable",
+            file.display(),
+            samples.len(),
+            stable
+        );
+        return Ok(());
+    }
+    let store = Store::open(&root)?;
+    let m = Manifest::read_from(&store)?;
+    print_manifest(&m);
+    let mut bad = Vec::new();
+    for s in m.splits.values() {
+        for shard in &s.shards {
+            let read = ShardFile::fetch(&store, &shard.path, Some(&shard.sha256))
+                .and_then(|f| f.samples());
+            match read {
+                Ok(samples) if samples.len() as u64 == shard.scenarios => {}
+                Ok(samples) => bad.push(format!(
+                    "{}: {} scenarios, manifest says {}",
+                    store.shown(&shard.path),
+                    samples.len(),
+                    shard.scenarios
+                )),
+                Err(e) => bad.push(e.to_string()),
+            }
+        }
+    }
+    if bad.is_empty() {
+        println!(
+            "all {} shards verified (sha256 and content)",
+            m.splits.values().map(|s| s.shards.len()).sum::<usize>()
+        );
+        Ok(())
+    } else {
+        for b in &bad {
+            eprintln!("damaged: {b}");
+        }
+        Err(anyhow::anyhow!("{} damaged shard(s)", bad.len()))
+    }
+}
+
+/// Arguments of `farm export-png`.
+#[derive(Debug, Args)]
+pub struct ExportPngArgs {
+    /// The shard to look into.
+    shard: PathBuf,
+    /// Directory for one contact sheet per scenario (created if missing).
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+}
+
+/// Runs `farm export-png`: the same contact sheets as `farm render`, decoded from a shard.
+pub fn export_png(args: ExportPngArgs) -> anyhow::Result<()> {
+    use farm_worker::render::sheet;
+    let samples = read_shard(&args.shard)?;
+    std::fs::create_dir_all(&args.out)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", args.out.display()))?;
+    for (k, s) in samples.iter().enumerate() {
+        let views: Vec<sheet::SheetView<'_>> = s
+            .views
+            .iter()
+            .map(|v| sheet::SheetView {
+                rgb: &v.rgb,
+                depth: &v.depth,
+                segmentation: &v.segmentation,
+            })
+            .collect();
+        let (w, h) = s
+            .views
+            .first()
+            .map_or((0, 0), |v| (v.width as usize, v.height as usize));
+        let (px, sw, shh) = sheet::compose(&views, s.label.target, &s.label.agnostic.effect, w, h);
+        let path = args.out.join(format!(
+            "{k:05}-scene{:05}-target{:02}.png",
+            s.label.scene.0, s.label.target
+        ));
+        sheet::save_png(&path, &px, sw, shh)
+            .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    }
+    println!("{} contact sheets: {}", samples.len(), args.out.display());
+    Ok(())
+}
