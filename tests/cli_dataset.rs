@@ -75,6 +75,54 @@ fn a_generated_dataset_is_complete_disjoint_and_verifiable() {
     assert!(o.status.success(), "{}", text(&o));
     assert!(text(&o).contains("verified"), "{}", text(&o));
 
+    // Every scene the dataset holds, written back as a scene file, is labelled again the same
+    // way: the settled poses pass the scene-file checks.
+    let scenes = dir.path().join("scenes.json");
+    let o = farm(&[
+        "inspect",
+        out.to_str().unwrap(),
+        "--scenes",
+        scenes.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let relabelled = dir.path().join("relabelled.jsonl");
+    let o = farm(&[
+        "label",
+        "--scenes",
+        scenes.to_str().unwrap(),
+        "--quiet",
+        "--out",
+        relabelled.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let mut published: BTreeMap<(String, u32), bool> = BTreeMap::new();
+    for split in m.splits.values() {
+        for shard in &split.shards {
+            for s in read_shard(&out.join(&shard.path)).unwrap() {
+                let name = format!(
+                    "scene-{}-{}{}-{}",
+                    s.label.scene.0, s.label.key.kind, s.label.key.param, s.label.key.ordinal
+                );
+                published.insert((name, s.label.target), s.label.agnostic.stable);
+            }
+        }
+    }
+    let again: BTreeMap<(String, u32), bool> = std::fs::read_to_string(&relabelled)
+        .unwrap()
+        .lines()
+        .map(|l| {
+            let r: farm_schemas::ScenarioLabel = serde_json::from_str(l).unwrap();
+            ((r.name.unwrap(), r.target), r.agnostic.stable)
+        })
+        .filter(|k| published.contains_key(&k.0))
+        .collect();
+    assert_eq!(
+        again.len(),
+        published.len(),
+        "every published scenario relabelled"
+    );
+    assert_eq!(again, published);
+
     // Looking inside a shard: one contact sheet per scenario.
     let sheets = dir.path().join("sheets");
     let shard0 = out.join(&m.splits["train"].shards[0].path);

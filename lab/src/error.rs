@@ -6,9 +6,6 @@ pub enum LabError {
     /// Labelling, rendering or shard writing failed.
     #[error(transparent)]
     Worker(#[from] farm_worker::WorkerError),
-    /// Rendering failed.
-    #[error(transparent)]
-    Render(#[from] farm_worker::render::RenderError),
     /// The coordinator failed.
     #[error(transparent)]
     Coordinator(#[from] farm_coordinator::CoordError),

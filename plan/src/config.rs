@@ -14,13 +14,13 @@ use farm_schemas::{ExtractionOutcome, Friction};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PhysicsConfig {
-    /// Time step (s). 1/240 with the softness below keeps an 8-layer Jenga tower within 0.6 mm of
-    /// its built height; Rapier's default (1/60, 30 Hz contacts) sinks it ≈7 mm, which drowns the
-    /// 5 mm label threshold. Stiffer contacts at a larger step creep and jitter.
+    /// Time step (s): with the contact softness below, a tall tower sinks far less than the
+    /// label thresholds; Rapier's default step sinks it past them (docs/physics.md "World").
     pub dt_s: f64,
-    /// Solver iterations per step. 4 suffice at 1/240 s (8 were needed at 300 Hz contacts).
+    /// Solver iterations per step: enough at this step and softness (docs/physics.md "World").
     pub solver_iterations: usize,
-    /// Contact spring frequency between dynamic bodies (Hz). 100 Hz: 0.6 mm sink, µm drift.
+    /// Contact spring frequency between dynamic bodies (Hz): sub-millimetre sink, no creep
+    /// (docs/physics.md "World").
     pub contact_hz: f64,
     /// Contact spring frequency against the fixed table (Hz): twice the block-block value, as
     /// Rapier does by default, so piles do not push into the floor.
@@ -45,8 +45,8 @@ pub struct PhysicsConfig {
     pub settle_window_s: f64,
     /// Simulate at least this long before testing for rest (s): at t = 0 every speed is zero.
     pub settle_min_s: f64,
-    /// Give up settling after this long (s). Generous: a full 8-layer tower is calm after the
-    /// 0.25 s minimum; 1 of the 6000 thesis-preset scenes hit this limit.
+    /// Give up settling after this long (s): generous, far past what a full tower needs
+    /// (docs/physics.md "Scene rejection").
     pub settle_max_s: f64,
     /// Reject a scene whose settled pose is farther than this from its generated pose (m, max
     /// corner displacement): it is not the scene that was asked for.
@@ -118,23 +118,21 @@ pub struct LabelConfig {
     /// Deletion window (s), thesis §4.1.2. Labels read the peak over the window, not its end:
     /// fallen blocks are often at rest again by 0.25 s.
     pub agnostic_duration_s: f64,
-    /// Deletion: a block is disturbed above this max corner displacement (m). Measured here: all
-    /// 24 deletions of a full 8-layer tower ≤ 1.62 mm; the unstable hand-built cases ≥ 3× this
-    /// (worker/tests/jenga_cases.rs); 3.1 % of thesis-preset Jenga deletions fall within 3×.
+    /// Deletion: a block is disturbed above this max corner displacement (m): well above what
+    /// a stable tower's deletions move, well below the unstable cases (docs/physics.md
+    /// "Skill-agnostic (deletion)").
     pub displacement_threshold_m: f64,
-    /// Deletion: a block is disturbed above this peak |Δv| (m/s). Measured here: full-tower
-    /// deletions ≤ 0.029 m/s; unstable hand-built cases ≥ 3×.
+    /// Deletion: a block is disturbed above this peak |Δv| (m/s), chosen as the displacement
+    /// threshold is (docs/physics.md "Skill-agnostic (deletion)").
     pub velocity_threshold_mps: f64,
     /// Extraction distance (m), thesis §4.1.2.
     pub extraction_distance_m: f64,
     /// Extraction acceleration from rest (m/s²): 0.1 m/s² covers exactly 0.2 m in 2 s, the
     /// consistent reading of the thesis' "0.2 m ... 0.1 m/s² ... in 2 seconds".
     pub extraction_accel_mps2: f64,
-    /// Extraction: another block is disturbed above this final corner displacement (m).
-    /// Measured (examples/extraction_models.rs, docs/physics.md; contact recycling off): the
-    /// clearly safe hand-built cases ≤ 0.12 mm in Rapier and ≤ 3.8 mm in MuJoCo, the clearly
-    /// unsafe ones ≥ 190 mm and ≥ 23 mm; a middle block under 3 full layers lands at 2–9 mm in
-    /// both engines, inside the borderline band.
+    /// Extraction: another block is disturbed above this final corner displacement (m): it
+    /// separates the clearly safe from the clearly unsafe hand-built cases in both engines
+    /// (docs/physics.md "Skill-specific (extraction)").
     pub extraction_threshold_m: f64,
     /// Friction coefficients for the low / medium / high settings.
     pub frictions: [f64; 3],
@@ -144,10 +142,9 @@ pub struct LabelConfig {
     /// "Extraction models").
     pub extraction: ExtractionModel,
     /// A label is borderline when its deciding magnitude lies within this factor of its
-    /// threshold (between threshold / r and threshold × r). 2: the Rapier hand-built clear
-    /// cases measure below 0.5× (extraction ≤ 0.12 mm, full-tower deletions ≤ 1/3 ×, against
-    /// 5 mm) and the unsafe ones above 2× (deletion ≥ 3×, extraction ≥ 190 mm), while the
-    /// cases the engines call marginal (a middle block under 3 layers: 2–9 mm) fall inside.
+    /// threshold (between threshold / r and threshold × r): the clear hand-built cases fall
+    /// outside the band and the ones the engines call marginal inside (docs/labels.md
+    /// "Borderline").
     pub borderline_ratio: f64,
     /// Cross-check every scenario of the first N scenes of each (type, param) in MuJoCo
     /// physics (job spec `[labels] cross_check`, `farm label --cross-check N`); 0 = off.
@@ -155,11 +152,9 @@ pub struct LabelConfig {
     /// The friction-skew check (job spec `[labels] friction_skew`, `farm label --friction-skew
     /// D`; 0 = off): every extraction is run twice more, once with the target's contacts at
     /// µ(1 + D) and every other contact at µ(1 − D), once the other way round, and a label whose
-    /// verdict changes is borderline. Why: when the target is driven, whether a block resting on
-    /// it comes along is decided by how that block's weight splits between the target and its
-    /// other supports; with one µ everywhere the split is statically indeterminate, and the two
-    /// engines settle it differently (docs/physics.md, disagreement classes 2 and 3). A label
-    /// that a few per cent of friction skew flips is one neither engine can vouch for.
+    /// verdict changes is borderline. Why: whether a block resting on the driven target comes
+    /// along depends on a statically indeterminate split of its weight, which a few per cent
+    /// of friction can flip (docs/labels.md "The friction-skew check").
     #[serde(default, skip_serializing_if = "is_zero")]
     pub friction_skew: f64,
     /// The load-share rule (job spec `[labels] load_share_margin`, `farm label

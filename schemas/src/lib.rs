@@ -22,7 +22,7 @@ pub use label::{
     ExtractionOutcome, Friction, RejectReason, ScenarioLabel, SkillLabels,
 };
 pub use scene::{Block, Scene, SceneKind, BLOCK_DENSITY, JENGA_BLOCK_SIZE};
-pub use scene_file::{parse_scene_file, SceneFile};
+pub use scene_file::{parse_scene_file, FileScene, SceneFile};
 
 /// Version of the scene and label contract; bumped on any incompatible change.
 pub const SCHEMA_VERSION: u32 = 1;

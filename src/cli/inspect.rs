@@ -1,11 +1,13 @@
 //! `farm inspect` (what a dataset or shard holds, with checksum verification) and
 //! `farm export-png` (a shard's scenarios as contact sheets).
 
-use std::path::PathBuf;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
 
 use clap::Args;
 
-use farm_dataset::{read_shard, Location, Manifest, ShardFile, Store};
+use farm_dataset::{read_shard, Location, Manifest, ShardFile, ShardSample, Store};
+use farm_schemas::{FileScene, SceneFile};
 
 use super::InputError;
 
@@ -39,13 +41,48 @@ pub(crate) fn print_manifest(m: &Manifest) {
 pub struct InspectArgs {
     /// A dataset directory, an s3:// or gs:// dataset prefix, or one shard (.mcap).
     path: String,
+    /// Also write every scene it holds, at its settled pose, as a scene file (in scene order):
+    /// `farm label --scenes FILE` labels them again.
+    #[arg(long, value_name = "OUT.json")]
+    scenes: Option<PathBuf>,
+}
+
+/// Every scene of the samples, once each, in scene order, as a scene file's entries.
+fn scene_entries(samples: &[ShardSample], into: &mut BTreeMap<u64, FileScene>) {
+    for s in samples {
+        let l = &s.label;
+        into.entry(l.scene.0).or_insert_with(|| FileScene {
+            name: Some(l.name.clone().unwrap_or_else(|| {
+                format!(
+                    "scene-{}-{}{}-{}",
+                    l.scene.0, l.key.kind, l.key.param, l.key.ordinal
+                )
+            })),
+            kind: Some(l.key.kind),
+            blocks: s.blocks.clone(),
+        });
+    }
+}
+
+fn write_scenes(path: &Path, scenes: BTreeMap<u64, FileScene>) -> anyhow::Result<()> {
+    let n = scenes.len();
+    let file = SceneFile {
+        scenes: scenes.into_values().collect(),
+    };
+    let text = serde_json::to_vec_pretty(&file)?;
+    farm_dataset::atomic::write(path, &text)
+        .map_err(|e| anyhow::anyhow!("cannot write {}: {e}", path.display()))?;
+    println!("{n} scenes: {}", path.display());
+    Ok(())
 }
 
 /// Runs `farm inspect`: every shard is read whole (CRCs checked) and its checksum compared.
 pub fn inspect(args: InspectArgs) -> anyhow::Result<()> {
     let root = Location::parse(&args.path).map_err(|e| InputError(e.to_string()))?;
+    let mut scenes = BTreeMap::new();
     if let Some(file) = root.as_local().filter(|p| p.is_file()) {
         let samples = read_shard(file)?;
+        scene_entries(&samples, &mut scenes);
         let stable = samples.iter().filter(|s| s.label.agnostic.stable).count();
         println!(
             "{}: {} scenarios, {} stable, readable",
@@ -53,6 +90,9 @@ pub fn inspect(args: InspectArgs) -> anyhow::Result<()> {
             samples.len(),
             stable
         );
+        if let Some(out) = &args.scenes {
+            write_scenes(out, scenes)?;
+        }
         return Ok(());
     }
     let store = Store::open(&root)?;
@@ -64,7 +104,9 @@ pub fn inspect(args: InspectArgs) -> anyhow::Result<()> {
             let read = ShardFile::fetch(&store, &shard.path, Some(&shard.sha256))
                 .and_then(|f| f.samples());
             match read {
-                Ok(samples) if samples.len() as u64 == shard.scenarios => {}
+                Ok(samples) if samples.len() as u64 == shard.scenarios => {
+                    scene_entries(&samples, &mut scenes);
+                }
                 Ok(samples) => bad.push(format!(
                     "{}: {} scenarios, manifest says {}",
                     store.shown(&shard.path),
@@ -80,6 +122,9 @@ pub fn inspect(args: InspectArgs) -> anyhow::Result<()> {
             "all {} shards verified (sha256 and content)",
             m.splits.values().map(|s| s.shards.len()).sum::<usize>()
         );
+        if let Some(out) = &args.scenes {
+            write_scenes(out, scenes)?;
+        }
         Ok(())
     } else {
         for b in &bad {

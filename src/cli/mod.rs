@@ -79,12 +79,6 @@ pub fn exit_code(e: &anyhow::Error) -> u8 {
     if e.downcast_ref::<farm_plan::PlanError>().is_some() {
         return 2;
     }
-    if let Some(r) = e.downcast_ref::<farm_worker::render::RenderError>() {
-        return match r {
-            farm_worker::render::RenderError::Config { .. } => 2,
-            _ => 1,
-        };
-    }
     if let Some(d) = e.downcast_ref::<farm_dataset::DatasetError>() {
         return if matches!(d, farm_dataset::DatasetError::Io { .. }) {
             1

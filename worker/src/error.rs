@@ -26,9 +26,21 @@ pub enum WorkerError {
         /// What was expected.
         message: String,
     },
-    /// Rendering failed.
-    #[error(transparent)]
-    Render(#[from] crate::render::RenderError),
+    /// The OpenGL backend could not be started.
+    #[error("render backend: {0}")]
+    RenderBackend(String),
+    /// MuJoCo could not build the scene.
+    #[error("cannot build the scene in MuJoCo: {0}")]
+    RenderModel(String),
+    /// The simulation-based baseline was asked for a scene or target its job spec does not
+    /// have, or that the labeller rejects: the dataset does not match the spec.
+    #[error("scene {scene}: {message}")]
+    Baseline {
+        /// The scene.
+        scene: u64,
+        /// What does not match.
+        message: String,
+    },
     /// Writing or reading a shard failed.
     #[error(transparent)]
     Shard(#[from] farm_dataset::DatasetError),
@@ -48,8 +60,9 @@ impl WorkerError {
     pub fn is_input_error(&self) -> bool {
         match self {
             WorkerError::Io { .. } | WorkerError::Schema(SchemaError::Io { .. }) => false,
-            WorkerError::Render(r) => matches!(r, crate::render::RenderError::Config { .. }),
-            WorkerError::Shard(_) => false,
+            WorkerError::Shard(_) | WorkerError::RenderBackend(_) | WorkerError::RenderModel(_) => {
+                false
+            }
             _ => true,
         }
     }

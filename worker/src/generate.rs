@@ -39,7 +39,7 @@ pub fn write_shard(
     let mut w = ShardWriter::create(path, meta)?;
     for part in &task.scenes {
         if crate::failpoint::hit(crate::failpoint::Stage::Render, part.scene.id).is_some() {
-            return Err(crate::render::RenderError::Backend(format!(
+            return Err(WorkerError::RenderBackend(format!(
                 "failpoint: rendering scene {} failed",
                 part.scene.id.0
             ))

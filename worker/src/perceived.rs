@@ -10,6 +10,7 @@
 use farm_schemas::rng::Stream;
 use farm_schemas::{Block, SceneId, SkillLabels};
 
+use crate::error::WorkerError;
 use crate::physics::{delete_and_measure, settle, SettleOutcome, SimWorld};
 use crate::{label::skill_labels, scenes};
 use farm_plan::spec::{GenSpec, SceneSource};
@@ -86,27 +87,6 @@ pub struct Prediction {
     pub skill: Option<SkillLabels>,
 }
 
-/// Why a scene could not be simulated at all.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum PerceivedError {
-    /// The dataset names a scene the job spec does not generate.
-    #[error("scene {0} is not one of the job's generated scenes")]
-    UnknownScene(u64),
-    /// The labeller rejects the scene itself (it cannot be in a dataset).
-    #[error("scene {0}: the labeller rejects it ({1})")]
-    Rejected(u64, String),
-    /// A target the regenerated scene does not have: the dataset was not made by this spec.
-    #[error("scene {scene}: target {target} of {blocks} blocks; the dataset does not match its job spec")]
-    NoSuchTarget {
-        /// The scene.
-        scene: u64,
-        /// The target asked for.
-        target: u32,
-        /// Blocks in the regenerated scene.
-        blocks: usize,
-    },
-}
-
 /// Rotates `q` (w, x, y, z) by `angle` about the unit `axis` (world frame).
 fn rotate(q: [f64; 4], axis: [f64; 3], angle: f64) -> [f64; 4] {
     let (s, c) = (angle / 2.0).sin_cos();
@@ -165,7 +145,7 @@ pub fn label_perceived(
     noise: &PerceptionNoise,
     skill: bool,
     seed: u64,
-) -> Result<Vec<Prediction>, PerceivedError> {
+) -> crate::Result<Vec<Prediction>> {
     let key = spec
         .scenes()
         .into_iter()
@@ -173,15 +153,23 @@ pub fn label_perceived(
             SceneSource::Generated(i, k) if i == id => Some(k),
             _ => None,
         })
-        .ok_or(PerceivedError::UnknownScene(id.0))?;
-    let rejected = |r: farm_schemas::RejectReason| PerceivedError::Rejected(id.0, format!("{r:?}"));
+        .ok_or_else(|| WorkerError::Baseline {
+            scene: id.0,
+            message: "not one of the job's generated scenes".into(),
+        })?;
+    let rejected = |r: farm_schemas::RejectReason| WorkerError::Baseline {
+        scene: id.0,
+        message: format!("the labeller rejects it ({r:?})"),
+    };
     let scene =
         scenes::generate(spec.seed, id, key, &spec.noise, &spec.physics).map_err(rejected)?;
     if let Some(&target) = targets.iter().find(|&&t| t as usize >= scene.blocks.len()) {
-        return Err(PerceivedError::NoSuchTarget {
+        return Err(WorkerError::Baseline {
             scene: id.0,
-            target,
-            blocks: scene.blocks.len(),
+            message: format!(
+                "target {target} of {} blocks; the dataset does not match its job spec",
+                scene.blocks.len()
+            ),
         });
     }
     let (physics, label) = (&spec.physics, &spec.label);

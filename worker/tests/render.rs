@@ -4,7 +4,8 @@ use farm_plan::render_config::RenderConfig;
 use farm_plan::{GenSpec, Preset, SceneOutcome};
 use farm_schemas::{ScenarioLabel, Scene};
 use farm_worker::label_source;
-use farm_worker::render::{target_mask, RenderError, Renderer, ViewGeometry};
+use farm_worker::render::{target_mask, Renderer, ViewGeometry};
+use farm_worker::WorkerError;
 
 /// Settled smoke-preset scenes with their labels: towers, clutter and Jenga.
 fn scenes() -> (GenSpec, Vec<(Scene, Vec<ScenarioLabel>)>) {
@@ -215,7 +216,7 @@ fn bad_render_settings_are_refused_with_the_field() {
         .collect();
     let renderer = Renderer::new(RenderConfig::default()).unwrap();
     match renderer.scene(spec.seed, &big) {
-        Err(RenderError::Model(m)) => assert!(m.contains("254"), "{m}"),
+        Err(WorkerError::RenderModel(m)) => assert!(m.contains("254"), "{m}"),
         Err(e) => panic!("unexpected error {e}"),
         Ok(_) => panic!("300 blocks must be refused"),
     }

@@ -6,7 +6,8 @@ use std::time::Instant;
 use serde::Serialize;
 
 use farm_plan::render_config::RenderConfig;
-use farm_worker::render::{RenderError, Renderer};
+use farm_worker::render::Renderer;
+use farm_worker::WorkerError;
 
 use crate::error::Result;
 use farm_plan::spec::Preset;
@@ -56,13 +57,14 @@ pub fn encode(cfg: RenderConfig, scenes: usize) -> Result<EncodeBench> {
 
     // A failed encode or decode is an error, not a zero-length frame that would flatter the
     // figures.
-    let fail =
-        |what: &str, e: std::io::Error| RenderError::Backend(format!("encode bench: {what}: {e}"));
+    let fail = |what: &str, e: std::io::Error| {
+        WorkerError::RenderBackend(format!("encode bench: {what}: {e}"))
+    };
     let t = Instant::now();
     let z = frames
         .iter()
         .map(|f| zstd::bulk::compress(f, 3).map_err(|e| fail("zstd compress", e)))
-        .collect::<std::result::Result<Vec<Vec<u8>>, RenderError>>()?;
+        .collect::<std::result::Result<Vec<Vec<u8>>, WorkerError>>()?;
     let z_enc = t.elapsed().as_secs_f64();
     let t = Instant::now();
     for (c, f) in z.iter().zip(&frames) {

@@ -4,7 +4,16 @@
 use prost::Message;
 
 use super::*;
-use farm_schemas::{Direction, ExtractionModel, Friction, SceneKind};
+use farm_plan::render_config::{Backend, RenderConfig};
+use farm_plan::shard_plan::ShardScene;
+use farm_plan::spec::GenSpec;
+use farm_plan::split::Split;
+use farm_plan::SceneOutcome;
+use farm_schemas::{
+    AgnosticLabel, Block, CrossCheck, CrossCheckOutcome, Direction, DirectionLabel,
+    ExtractionModel, ExtractionOutcome, Friction, RejectReason, ScenarioLabel, Scene, SceneId,
+    SceneKey, SceneKind, SkillLabels,
+};
 
 fn key(kind: SceneKind) -> SceneKey {
     SceneKey {

@@ -5,7 +5,7 @@
 use std::ffi::{c_void, CString};
 use std::sync::OnceLock;
 
-use super::{RenderError, Result};
+use crate::error::{Result, WorkerError};
 
 pub use farm_plan::render_config::Backend;
 
@@ -24,7 +24,7 @@ fn open_global(names: &[&str], package: &str) -> Result<&'static libloading::os:
             Err(e) => last = e.to_string(),
         }
     }
-    Err(RenderError::Backend(format!(
+    Err(WorkerError::RenderBackend(format!(
         "cannot load {} ({last}); install it with `bash scripts/setup.sh` (Debian package {package})",
         names[0]
     )))
@@ -33,7 +33,7 @@ fn open_global(names: &[&str], package: &str) -> Result<&'static libloading::os:
 fn library(backend: Backend) -> Result<&'static libloading::os::unix::Library> {
     if let Some((b, lib)) = LOADED.get() {
         if *b != backend {
-            return Err(RenderError::Backend(format!(
+            return Err(WorkerError::RenderBackend(format!(
                 "this process already renders with {}; one process uses one backend",
                 b.as_str()
             )));
@@ -46,7 +46,7 @@ fn library(backend: Backend) -> Result<&'static libloading::os::unix::Library> {
     };
     let (b, lib) = LOADED.get_or_init(|| (backend, lib));
     if *b != backend {
-        return Err(RenderError::Backend(
+        return Err(WorkerError::RenderBackend(
             "render backends raced at start-up".into(),
         ));
     }
@@ -54,11 +54,11 @@ fn library(backend: Backend) -> Result<&'static libloading::os::unix::Library> {
 }
 
 fn sym<T: Copy>(lib: &libloading::os::unix::Library, name: &str) -> Result<T> {
-    let c = CString::new(name).map_err(|_| RenderError::Backend(name.into()))?;
+    let c = CString::new(name).map_err(|_| WorkerError::RenderBackend(name.into()))?;
     // SAFETY: the caller names the symbol's C signature as `T`.
     unsafe { lib.get::<T>(c.as_bytes_with_nul()) }
         .map(|s| *s)
-        .map_err(|e| RenderError::Backend(format!("{name}: {e}")))
+        .map_err(|e| WorkerError::RenderBackend(format!("{name}: {e}")))
 }
 
 /// A current OpenGL context on this thread.
@@ -124,7 +124,9 @@ impl GlContext {
         unsafe {
             let ctx = create(OSMESA_RGBA, 24, 8, 0, std::ptr::null_mut());
             if ctx.is_null() {
-                return Err(RenderError::Backend("OSMesaCreateContextExt failed".into()));
+                return Err(WorkerError::RenderBackend(
+                    "OSMesaCreateContextExt failed".into(),
+                ));
             }
             let mut buffer = vec![0u8; (width.max(1) * height.max(1) * 4) as usize];
             if make_current(
@@ -136,7 +138,9 @@ impl GlContext {
             ) == 0
             {
                 destroy(ctx);
-                return Err(RenderError::Backend("OSMesaMakeCurrent failed".into()));
+                return Err(WorkerError::RenderBackend(
+                    "OSMesaMakeCurrent failed".into(),
+                ));
             }
             Ok(Inner::Osmesa {
                 ctx,
@@ -184,11 +188,11 @@ impl GlContext {
                 display = get_display(std::ptr::null_mut());
             }
             if display.is_null() {
-                return Err(RenderError::Backend("no EGL display".into()));
+                return Err(WorkerError::RenderBackend("no EGL display".into()));
             }
             let (mut major, mut minor) = (0, 0);
             if initialize(display, &mut major, &mut minor) == 0 {
-                return Err(RenderError::Backend("eglInitialize failed".into()));
+                return Err(WorkerError::RenderBackend("eglInitialize failed".into()));
             }
             let attribs = [
                 EGL_SURFACE_TYPE,
@@ -210,19 +214,21 @@ impl GlContext {
             let mut config = std::ptr::null_mut();
             let mut n = 0;
             if choose(display, attribs.as_ptr(), &mut config, 1, &mut n) == 0 || n < 1 {
-                return Err(RenderError::Backend(
+                return Err(WorkerError::RenderBackend(
                     "eglChooseConfig found no OpenGL config".into(),
                 ));
             }
             if bind(EGL_OPENGL_API) == 0 {
-                return Err(RenderError::Backend("eglBindAPI(OpenGL) failed".into()));
+                return Err(WorkerError::RenderBackend(
+                    "eglBindAPI(OpenGL) failed".into(),
+                ));
             }
             let ctx = create(display, config, std::ptr::null_mut(), [EGL_NONE].as_ptr());
             if ctx.is_null() {
-                return Err(RenderError::Backend("eglCreateContext failed".into()));
+                return Err(WorkerError::RenderBackend("eglCreateContext failed".into()));
             }
             if make_current(display, std::ptr::null_mut(), std::ptr::null_mut(), ctx) == 0 {
-                return Err(RenderError::Backend(
+                return Err(WorkerError::RenderBackend(
                     "eglMakeCurrent (surfaceless) failed".into(),
                 ));
             }

@@ -6,7 +6,7 @@ use std::mem::MaybeUninit;
 
 use mujoco_rs::mujoco_c as c;
 
-use super::{RenderError, Result};
+use crate::error::{Result, WorkerError};
 use crate::mujoco::Model;
 
 /// MuJoCo state for one scene. Must be used on the thread whose GL context is current, which is
@@ -34,7 +34,8 @@ fn boxed<T>(init: unsafe extern "C" fn(*mut T)) -> Box<T> {
 impl MjScene {
     /// Compiles `xml` and creates render contexts for `width` × `height`.
     pub fn new(xml: &str, width: u32, height: u32, msaa: u32) -> Result<Self> {
-        let mut model = Model::from_xml(xml).map_err(|e| RenderError::Model(e.message("scene")))?;
+        let mut model =
+            Model::from_xml(xml).map_err(|e| WorkerError::RenderModel(e.message("scene")))?;
         model.forward();
 
         let mut scn = boxed(c::mjv_defaultScene);
@@ -69,7 +70,7 @@ impl MjScene {
             height: height as i32,
         };
         if off_w < width as i32 || off_h < height as i32 {
-            return Err(RenderError::Config {
+            return Err(WorkerError::Config {
                 field: "render.width/height".into(),
                 message: format!("{width}x{height} exceeds the off-screen buffer {off_w}x{off_h}"),
             });

@@ -17,41 +17,7 @@ pub use randomize::Randomization;
 
 use farm_plan::rng::{Purpose, Stream};
 
-/// Errors from rendering.
-#[derive(Debug, thiserror::Error)]
-pub enum RenderError {
-    /// A render setting is out of range (names the setting).
-    #[error("invalid setting {field}: {message}")]
-    Config {
-        /// The setting.
-        field: String,
-        /// What was expected.
-        message: String,
-    },
-    /// The OpenGL backend could not be started.
-    #[error("render backend: {0}")]
-    Backend(String),
-    /// MuJoCo could not build the scene.
-    #[error("cannot build the scene in MuJoCo: {0}")]
-    Model(String),
-}
-
-impl From<farm_plan::PlanError> for RenderError {
-    fn from(e: farm_plan::PlanError) -> Self {
-        let (field, message) = match e {
-            farm_plan::PlanError::Config { field, message } => (field, message),
-            farm_plan::PlanError::Spec {
-                path,
-                field,
-                message,
-            } => (format!("{path}: {field}"), message),
-        };
-        RenderError::Config { field, message }
-    }
-}
-
-/// Result alias for rendering.
-pub type Result<T> = std::result::Result<T, RenderError>;
+use crate::error::{Result, WorkerError};
 
 /// What one view of a scene shows regardless of randomisation.
 #[derive(Debug, Clone, PartialEq)]
@@ -101,7 +67,7 @@ impl Renderer {
     /// Builds `scene` in MuJoCo and renders its segmentation and depth from every view.
     pub fn scene(&self, seed: u64, scene: &Scene) -> Result<SceneRender<'_>> {
         if scene.blocks.len() > 254 {
-            return Err(RenderError::Model(format!(
+            return Err(WorkerError::RenderModel(format!(
                 "{} blocks: instance masks hold at most 254",
                 scene.blocks.len()
             )));
