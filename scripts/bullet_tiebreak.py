@@ -5,7 +5,7 @@ extraction of cross-checked Jenga triples and says which engine it sides with.
 Usage: scripts/bullet_tiebreak.py SCENES.jsonl LABELS.jsonl [--agreements K] [--seed S] [--rows [--shares]]
        scripts/bullet_tiebreak.py SCENES.jsonl LABELS.jsonl --population K [--seed S] [--rows [--shares]]
 
-SCENES.jsonl: the settled scenes (`cargo run -p farm-worker --example settled_scenes -- OUT SEED
+SCENES.jsonl: the settled scenes (`cargo run -p farm-lab --example settled_scenes -- OUT SEED
 JENGA CLUTTER`, the same cut as the labels); LABELS.jsonl: `farm label --cross-check N
 --extraction kinematic --out` of that cut. Every Jenga direction triple outside the borderline
 band on which the engines disagree is re-run, and K (default 200) random triples on which they

@@ -6,7 +6,7 @@ load share". Standard library only.
 Usage: scripts/load_share_rules.py LABELS.jsonl SHARES.txt [--bullet ROWS.txt]
 
 LABELS.jsonl: `farm label --cross-check N --extraction kinematic --out` of a thesis-preset cut
-(the rule off); SHARES.txt: `cargo run -p farm-worker --example load_share -- SEED JENGA CLUTTER`
+(the rule off); SHARES.txt: `cargo run -p farm-lab --example load_share -- SEED JENGA CLUTTER`
 of the same cut, fed every Jenga scene/target/direction/friction of LABELS.jsonl; ROWS.txt:
 `scripts/bullet_tiebreak.py SCENES LABELS --population K --rows --shares` of the same cut. Rules,
 on sideways pulls only (UP lifts what rests on the target whatever its share), at margins m:

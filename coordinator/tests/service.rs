@@ -104,17 +104,23 @@ async fn requests_are_authenticated_validated_and_never_crash_the_server() {
         assert_eq!(e.code(), tonic::Code::PermissionDenied, "{e:?}");
     }
 
-    // Another protocol version is refused with a message that says so.
+    // A worker of the previous protocol (3: JSON task documents) is refused with a message
+    // that names both versions, before it can lease anything it would misread.
+    assert_eq!(PROTOCOL_VERSION, 4);
     let e = c
         .register(rpc::RegisterRequest {
-            protocol_version: PROTOCOL_VERSION + 1,
+            protocol_version: 3,
             name: "old".into(),
             threads: 1,
         })
         .await
         .unwrap_err();
     assert_eq!(e.code(), tonic::Code::FailedPrecondition);
-    assert!(e.message().contains("protocol"), "{}", e.message());
+    assert!(
+        e.message().contains("protocol 3") && e.message().contains("speaks 4"),
+        "{}",
+        e.message()
+    );
 
     // Garbage: unknown worker, unknown job, a bad spec.
     let e = c

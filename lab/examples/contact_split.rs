@@ -2,7 +2,7 @@
 //! held still as the `kinematic` extraction model holds its target: the hypothesis behind
 //! class 2 in docs/physics.md ("Class 2 in five blocks"). Reads a scene file, settles it as the
 //! labeller does, and prints each support's share of the normal force on block TOP. Run:
-//! `cargo run -p farm-worker --example contact_split -- SCENES.json TOP HELD SUPPORT…`
+//! `cargo run -p farm-lab --example contact_split -- SCENES.json TOP HELD SUPPORT…`
 //! (`docs/cases/class2-five-blocks.json 4 3 1 2 3`).
 
 use farm_plan::Preset;

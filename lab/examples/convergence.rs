@@ -6,7 +6,7 @@
 //! `SCENE/TARGET/DIRECTION/FRICTION` of the thesis-preset cut (as
 //! `scripts/cross_check_classes.py` prints them), read one per line from stdin. Behind
 //! docs/physics.md "A third engine on the disagreements". Run:
-//! `cargo run -p farm-worker --example convergence -- SEED JENGA CLUTTER MODEL < CASES`.
+//! `cargo run -p farm-lab --example convergence -- SEED JENGA CLUTTER MODEL < CASES`.
 
 use std::collections::HashMap;
 use std::io::BufRead;

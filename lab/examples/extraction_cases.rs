@@ -1,5 +1,5 @@
 //! The `gripper` extraction cases behind docs/physics.md: prints, per case and friction, the
-//! largest displacement of any other block (m). Run: `cargo run --release -p farm-worker --example
+//! largest displacement of any other block (m). Run: `cargo run --release -p farm-lab --example
 //! extraction_cases`.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 

@@ -1,7 +1,7 @@
 //! The hand-built directional cases under every extraction model, in Rapier and in the MuJoCo
 //! referee: prints the largest displacement of any other block (mm) per friction. Behind
 //! docs/physics.md "Extraction models". Run:
-//! `cargo run --release -p farm-worker --example extraction_models`.
+//! `cargo run --release -p farm-lab --example extraction_models`.
 
 use farm_plan::rng::Stream;
 use farm_plan::{LabelConfig, PhysicsConfig};

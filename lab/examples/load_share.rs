@@ -5,7 +5,7 @@
 //! carries most of, the target's share of that block's support (`held_load_shares`: normal
 //! force from the bodies below it, the table included), as `--load-share-margin` judges it. Cases are `SCENE/TARGET/DIRECTION/FRICTION` of the thesis-preset cut, one per line
 //! on stdin. Run:
-//! `cargo run -p farm-worker --example load_share -- SEED JENGA CLUTTER < CASES`.
+//! `cargo run -p farm-lab --example load_share -- SEED JENGA CLUTTER < CASES`.
 
 use std::collections::HashMap;
 use std::io::BufRead;

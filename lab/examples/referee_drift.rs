@@ -4,7 +4,7 @@
 //! 2.5 s untouched at friction µ (the null experiment of an extraction). `SHRINK_MM=d` narrows
 //! every block by d mm (tests whether side contacts cause the drift: they do not); `SHOW=id`
 //! prints a scene's poses. Behind the settle and rest criteria in docs/physics.md. Run:
-//! `cargo run -p farm-worker --example referee_drift -- [SCENES_PER_HEIGHT] ['opt|def' …]`.
+//! `cargo run -p farm-lab --example referee_drift -- [SCENES_PER_HEIGHT] ['opt|def' …]`.
 
 use farm_plan::{Preset, SceneOutcome, SceneSource};
 use farm_worker::label::label_scene;

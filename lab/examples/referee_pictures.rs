@@ -8,7 +8,7 @@
 //! (the deletion; the target left out of the after rows) or `REST` (the null experiment:
 //! nothing pulled for an extraction's duration). Behind docs/physics.md "Cross-checking against
 //! MuJoCo". Run:
-//! `cargo run -p farm-worker --example referee_pictures -- OUT_DIR MODEL JENGA CLUTTER CASE…`.
+//! `cargo run -p farm-lab --example referee_pictures -- OUT_DIR MODEL JENGA CLUTTER CASE…`.
 
 use farm_plan::render_config::RenderConfig;
 use farm_plan::{Preset, SceneSource};

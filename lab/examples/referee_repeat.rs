@@ -5,7 +5,7 @@
 //! is one the engine does not determine. Behind docs/physics.md "How far the referee agrees
 //! with itself". Scenes come from `settled_scenes`; each is settled again before labelling, in
 //! both places. Run:
-//! `cargo run -p farm-worker --example referee_repeat -- SCENES.jsonl MARGIN DX_M`.
+//! `cargo run -p farm-lab --example referee_repeat -- SCENES.jsonl MARGIN DX_M`.
 
 use std::io::BufRead;
 

@@ -1,6 +1,6 @@
 //! Tuning the referee's MuJoCo options: time per step and settle drift of a full 8-layer tower
 //! for each candidate `<option>` line. Run:
-//! `cargo run --release -p farm-worker --example referee_tune`.
+//! `cargo run --release -p farm-lab --example referee_tune`.
 
 use std::time::Instant;
 

@@ -2,7 +2,7 @@
 //! `farm label`'s records), for engines outside the farm to start from the poses both the
 //! labeller and the referee start from: `scripts/bullet_tiebreak.py` reads them. Scenes the
 //! settle rejects are left out. Behind docs/physics.md "A third engine on the disagreements".
-//! Run: `cargo run -p farm-worker --example settled_scenes -- OUT.jsonl SEED JENGA CLUTTER`
+//! Run: `cargo run -p farm-lab --example settled_scenes -- OUT.jsonl SEED JENGA CLUTTER`
 //! (the cut of `farm label --preset thesis --towers 0 --jenga JENGA --clutter CLUTTER`).
 
 use std::io::Write;

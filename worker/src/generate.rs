@@ -79,11 +79,9 @@ pub fn label_all(spec: &GenSpec, threads: usize) -> Result<(LabelledScenes, Summ
     Ok((scenes, summary))
 }
 
-/// Builds the dataset for `spec` under `out` in this process. Refuses an `out` that already
-/// holds a manifest.
+/// Builds the dataset for a resolved `spec` (`farm_plan::JobSpec::resolve` validated it)
+/// under `out` in this process. Refuses an `out` that already holds a manifest.
 pub fn build(spec: &GenSpec, cfg: &DatasetConfig, out: &Path) -> Result<Manifest> {
-    spec.validate()?;
-    cfg.split.validate()?;
     if out.join(MANIFEST_NAME).exists() {
         return Err(WorkerError::config(
             "out",

@@ -16,14 +16,14 @@ use crate::generate::write_shard;
 use crate::render::Renderer;
 use crate::run::run_scenes;
 
-/// Labels a task's scenes on `threads` threads.
+/// Labels a task's scenes on `threads` threads. The generation spec is a resolved one, checked
+/// where it entered (`JobSpec::resolve`, or `farm_rpc::wire` on receipt).
 pub fn run_label(
     generation: &GenSpec,
     first: u64,
     count: u64,
     threads: usize,
 ) -> Result<LabelResult> {
-    generation.validate()?;
     crate::failpoint::delay_label(generation.seed, first, count);
     let all = generation.scenes();
     let lo = usize::try_from(first).unwrap_or(usize::MAX).min(all.len());

@@ -10,10 +10,11 @@ use farm_schemas::{parse_scene_file, Scene, SceneId, SceneKey, SceneKind, Schema
 use crate::error::{Result, WorkerError};
 use crate::physics::world::{block_pose, local_corners};
 
-/// Largest accepted overlap between two blocks, or between a block and the table (m). Poses
-/// reconstructed from a real table carry millimetre errors; more than this is a wrong pose, and
-/// the solver would fire the blocks apart.
-pub const MAX_PENETRATION_M: f64 = 0.001;
+/// Largest accepted overlap between two blocks, or between a block and the table (m): at least
+/// twice what the labeller's own settled stacks carry through their soft contacts, so any scene
+/// a dataset holds can be labelled again, and still small enough that the solver does not fire
+/// a wrong pose apart (docs/physics.md "Settled overlap").
+pub const MAX_PENETRATION_M: f64 = 0.002;
 
 /// Reads, parses and checks a scene file. Scene `k` of the file gets id `first_id + k`.
 pub fn load_scene_file(path: &std::path::Path, first_id: u64) -> Result<Vec<Scene>> {
@@ -46,6 +47,32 @@ pub fn parse_scenes(path: &str, text: &str, first_id: u64) -> Result<Vec<Scene>>
     Ok(scenes)
 }
 
+/// The deepest overlap between two of the scene's blocks: (block, block, depth in m); `None`
+/// when no two blocks touch.
+pub fn deepest_overlap(scene: &Scene) -> Option<(usize, usize, f64)> {
+    let half = |s: [f64; 3]| Cuboid::new(Vector::new(s[0] as f32, s[1] as f32, s[2] as f32) * 0.5);
+    let mut deepest: Option<(usize, usize, f64)> = None;
+    for a in 0..scene.blocks.len() {
+        for b in a + 1..scene.blocks.len() {
+            let (ba, bb) = (&scene.blocks[a], &scene.blocks[b]);
+            let contact = query::contact(
+                &block_pose(ba),
+                &half(ba.size),
+                &block_pose(bb),
+                &half(bb.size),
+                0.0,
+            );
+            if let Ok(Some(c)) = contact {
+                let depth = f64::from(-c.dist);
+                if deepest.is_none_or(|d| depth > d.2) {
+                    deepest = Some((a, b, depth));
+                }
+            }
+        }
+    }
+    deepest
+}
+
 fn check_geometry(path: &str, s: usize, scene: &Scene) -> Result<()> {
     let geometry = |field: String, message: String| WorkerError::Geometry {
         path: path.to_string(),
@@ -68,30 +95,13 @@ fn check_geometry(path: &str, s: usize, scene: &Scene) -> Result<()> {
             ));
         }
     }
-    for a in 0..scene.blocks.len() {
-        for b in a + 1..scene.blocks.len() {
-            let (ba, bb) = (&scene.blocks[a], &scene.blocks[b]);
-            let half =
-                |s: [f64; 3]| Cuboid::new(Vector::new(s[0] as f32, s[1] as f32, s[2] as f32) * 0.5);
-            let contact = query::contact(
-                &block_pose(ba),
-                &half(ba.size),
-                &block_pose(bb),
-                &half(bb.size),
-                0.0,
-            );
-            if let Ok(Some(c)) = contact {
-                if f64::from(-c.dist) > MAX_PENETRATION_M {
-                    return Err(geometry(
-                        format!("scenes[{s}].blocks[{a}] and scenes[{s}].blocks[{b}]"),
-                        format!(
-                            "blocks interpenetrate by {:.4} m at the start; expected at most {} m",
-                            -c.dist, MAX_PENETRATION_M
-                        ),
-                    ));
-                }
-            }
-        }
+    if let Some((a, b, depth)) = deepest_overlap(scene).filter(|o| o.2 > MAX_PENETRATION_M) {
+        return Err(geometry(
+            format!("scenes[{s}].blocks[{a}] and scenes[{s}].blocks[{b}]"),
+            format!(
+                "blocks interpenetrate by {depth:.4} m at the start; expected at most {MAX_PENETRATION_M} m"
+            ),
+        ));
     }
     Ok(())
 }
