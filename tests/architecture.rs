@@ -1,5 +1,6 @@
 //! ARCHITECTURE.md stays true: every path it names exists, and every module under a crate's
 //! `src/` is named in it (a new module is documented in the same change that adds it).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};

@@ -25,10 +25,10 @@ use serde::{Deserialize, Serialize};
 
 use farm_dataset::{sha256_hex, Manifest};
 use farm_plan::render_config::Backend;
-use farm_plan::rng::{Purpose, Stream};
 use farm_plan::shard_plan::classes;
 use farm_plan::split::{plan, SplitConfig};
 use farm_plan::{Preset, GENERATOR_VERSION};
+use farm_schemas::rng::{Purpose, Stream};
 use farm_schemas::{SceneKey, SceneKind};
 use farm_worker::generate::label_all;
 

@@ -245,14 +245,15 @@ fn a_job_writes_its_dataset_to_s3_and_the_reader_streams_it_back() {
         "{}",
         text(&o)
     );
-    // A malformed URL is refused by the CLI with what was expected.
+    // A malformed URL is refused by the CLI with what was expected, naming the spec key the
+    // flag sets.
     let o = farm_s3(
         &["local", "--preset", "smoke", "--out", "s3://Bad_Bucket/x"],
         &ep,
     );
     assert_eq!(o.status.code(), Some(2), "{}", text(&o));
     assert!(
-        text(&o).contains("--out") && text(&o).contains("lowercase"),
+        text(&o).contains("<command line>: out:") && text(&o).contains("lowercase"),
         "{}",
         text(&o)
     );

@@ -41,7 +41,7 @@ pub struct Limits {
 impl Default for Limits {
     fn default() -> Self {
         Limits {
-            // The thesis preset is ≈ 2 400 scenes; an operator who needs more raises it
+            // Far above the thesis preset's 6 000 scenes; an operator who needs more raises it
             // (`--max-scenes-per-job`).
             max_scenes_per_job: 1_000_000,
             max_running_jobs: 32,

@@ -262,8 +262,8 @@ pub async fn start_with_clock(cfg: ServerConfig, clock: Arc<dyn Clock>) -> Resul
             .map_err(|e| CoordError::Server(format!("tls: {e}")))?;
     }
     let (tx, rx) = tokio::sync::oneshot::channel::<()>();
-    // No Nagle: a lease round trip is two small messages; with Nagle and delayed ACKs each
-    // waits ≈ 40 ms (measured: 16 saturating workers, 361 → see docs/benchmarks.md).
+    // No Nagle: a lease round trip is two small messages, and with Nagle and delayed ACKs
+    // each waits for the peer's ACK timer (docs/benchmarks.md "The coordinator").
     let incoming = tonic::transport::server::TcpIncoming::from(listener).with_nodelay(Some(true));
     let router = builder.add_service(health).add_service(svc);
     let handle = tokio::spawn(async move {

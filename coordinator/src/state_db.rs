@@ -163,8 +163,8 @@ impl Store {
 
     /// Records a task's state (upsert).
     pub fn put_task(&self, job: u64, row: &TaskRow) -> Result<()> {
-        // Cached: parsing the statement was half of a completion's SQLite time (perf, bench
-        // 16 workers saturated).
+        // Cached: parsing the statement again for every completion was a large part of its
+        // SQLite time (docs/benchmarks.md "The coordinator").
         self.conn
             .prepare_cached(
                 "INSERT INTO tasks (job, task, state, failures, result, error)

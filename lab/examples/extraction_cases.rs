@@ -3,8 +3,8 @@
 //! extraction_cases`.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use farm_plan::rng::Stream;
 use farm_plan::{LabelConfig, PhysicsConfig};
+use farm_schemas::rng::Stream;
 use farm_schemas::{Block, Direction, Scene, SceneId, SceneKey, SceneKind, JENGA_BLOCK_SIZE};
 use farm_worker::physics::{extract_and_measure, settle, SimWorld};
 use farm_worker::scenes::{block, jenga};

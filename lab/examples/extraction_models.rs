@@ -3,8 +3,8 @@
 //! docs/physics.md "Extraction models". Run:
 //! `cargo run --release -p farm-lab --example extraction_models`.
 
-use farm_plan::rng::Stream;
 use farm_plan::{LabelConfig, PhysicsConfig};
+use farm_schemas::rng::Stream;
 use farm_schemas::{Block, Direction, ExtractionModel, Scene, SceneId, SceneKey, SceneKind};
 use farm_worker::physics::{extract_and_measure, settle, SimWorld};
 use farm_worker::referee::Referee;

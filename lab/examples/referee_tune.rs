@@ -4,8 +4,8 @@
 
 use std::time::Instant;
 
-use farm_plan::rng::Stream;
 use farm_plan::PhysicsConfig;
+use farm_schemas::rng::Stream;
 use farm_worker::referee::{mj::MjSim, mjcf};
 use farm_worker::scenes::jenga;
 

@@ -21,7 +21,6 @@ pub mod versions;
 
 pub use config::{LabelConfig, PhysicsConfig, SkillMode};
 pub use error::{PlanError, Result};
-pub use farm_schemas::rng;
 pub use job_spec::{JobSpec, ResolvedSpec};
 pub use outcome::SceneOutcome;
 pub use spec::{GenSpec, Preset, SceneSource};

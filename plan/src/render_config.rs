@@ -60,14 +60,13 @@ pub struct RenderConfig {
     pub azimuth_span_deg: f64,
     /// Vertical field of view (degrees).
     pub fovy_deg: f64,
-    /// Shadow map size (texels). Shadows dominate cost on llvmpipe (design §5: 4096 ≈ 15 fps);
-    /// measured with `farm bench render` (docs/benchmarks.md): 1024 ≈ 120–140 fps, a 5-view
-    /// scenario ≈ 40 ms; 512 ≈ 190–205 fps, ≈ 22 ms, with shadows still visible.
+    /// Shadow map size (texels). Shadows dominate the render cost on llvmpipe; 512 still shows
+    /// them at a fraction of the larger maps' cost (docs/benchmarks.md "Rendering").
     pub shadow_size: u32,
     /// Draw shadows in the RGB pass.
     pub shadows: bool,
     /// MSAA samples of the RGB pass (the segmentation pass never multisamples). Off by default:
-    /// 4× costs ≈ 25 % of the frame rate on llvmpipe (measured 99 vs 131 fps at 1024 shadows).
+    /// it costs frame rate on llvmpipe for smoother edges only (docs/benchmarks.md "Rendering").
     pub msaa_samples: u32,
     /// σ of per-scene camera position jitter (m); 0 = off.
     pub camera_jitter_m: f64,

@@ -18,8 +18,8 @@ use crate::render_config::RenderConfig;
 use crate::split::{ScenarioClass, Split, SplitConfig, SplitPlan};
 
 /// Estimated bytes on disk per view of a scenario, for turning a byte target into a scenario
-/// count before anything is rendered (shard contents are fixed at planning time). Measured on
-/// the demo preset: 190–300 kB per 3–5-view scenario, ≈ 60 kB per view (docs/benchmarks.md).
+/// count before anything is rendered (shard contents are fixed at planning time): what the
+/// demo preset's shards hold per scenario, over its views (docs/benchmarks.md "Shards").
 pub const EST_BYTES_PER_VIEW: u64 = 60_000;
 
 /// Dataset settings beyond the generation spec.
@@ -111,7 +111,7 @@ pub fn plan_shards(
         let mut order: Vec<(SceneId, Vec<u32>)> = by_scene.into_iter().collect();
         order.sort_by_key(|(id, _)| {
             (
-                crate::rng::Stream::from_words(&[seed, id.0, 0x5a4d]).next_u64(),
+                farm_schemas::rng::Stream::from_words(&[seed, id.0, 0x5a4d]).next_u64(),
                 *id,
             )
         });

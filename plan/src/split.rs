@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 use farm_schemas::SceneId;
 
 use crate::error::{PlanError, Result};
-use crate::rng::Stream;
+use farm_schemas::rng::Stream;
 
 /// The three splits.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]

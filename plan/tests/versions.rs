@@ -1,5 +1,6 @@
 //! Stored specs and manifests of every earlier generator version, read through the one
 //! upgrade: each resumes (or is read) with what that version labelled with.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::path::Path;
 

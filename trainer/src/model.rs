@@ -298,8 +298,8 @@ impl Mvcnn {
         let pooled = feats.reshape((b, v, f))?.max(1)?;
         let mut hidden = self.fc.forward(&pooled)?.relu()?;
         if train {
-            // Dropout on the hidden layer, as in AlexNet's classifier: on 500 Jenga scenes the
-            // small model overfits within 3 epochs without it (docs/results.md).
+            // Dropout on the hidden layer, as in AlexNet's classifier: without it the small
+            // model overfits a small training set within a few epochs (docs/results.md "The run").
             hidden = self.dropout(&hidden)?;
         }
         Ok(self.head.forward(&hidden)?)
@@ -328,9 +328,8 @@ impl Mvcnn {
 /// A stride-1 convolution computed as im2col (k² shifted slices of the padded input, stacked)
 /// and one batched matrix product, sharing the weights of a [`Conv2d`] (same names and shapes,
 /// so checkpoints are interchangeable). Why: candle's CPU backward of `conv2d` goes through a
-/// direct `conv_transpose2d`; measured with `farm bench train` (small model, 32 × 3 views of
-/// 64 px, two cores) it made a training step 7.5× slower than the forward pass. Slices, stacks
-/// and matrix products have cheap gradients.
+/// direct `conv_transpose2d`, which made a training step many times a forward pass; slices,
+/// stacks and matrix products have cheap gradients (docs/benchmarks.md "Training the MVCNN").
 pub(crate) struct Im2col {
     weight: Tensor,
     bias: Option<Tensor>,
@@ -413,8 +412,8 @@ fn run_layers(layers: &[Layer], x: &Tensor, train: bool) -> candle_core::Result<
             // candle's pixel unshuffle is the reshape–permute–reshape this layer was written as
             // by hand (channel `4c + 2·(y mod 2) + x mod 2`): the same ops, so the same output
             // and gradient bits (test `candles_pixel_unshuffle_is_the_hand_written_space_to_depth
-            // _and_its_gradient`) and the same time (`--example candle_ops`, forward + backward
-            // of 96 × 5 × 64²: 51–86 ms by hand, 48–102 ms candle's, the shared machine's noise).
+            // _and_its_gradient`) and the same time within noise (`--example candle_ops`;
+            // docs/benchmarks.md "Training the MVCNN").
             Layer::SpaceToDepth => candle_nn::ops::pixel_unshuffle(&x, 2)?,
             Layer::Pool(k, s) => x.max_pool2d_with_stride(*k, *s)?,
         };
@@ -428,12 +427,9 @@ fn run_layers(layers: &[Layer], x: &Tensor, train: bool) -> candle_core::Result<
 /// Kept by hand, because it is safer: candle 0.11.1's
 /// [`candle_nn::loss::binary_cross_entropy_with_logit`] takes the log of the sigmoid and of one
 /// minus it, so a logit whose sigmoid rounds to 1 or 0 in f32 makes the loss infinite or NaN
-/// (measured: logit 80 with label 0 → inf, logit −120 with label 0 → NaN; this one gives 80 and
-/// 0; test `the_hand_written_bce_stays_finite_where_candles_does_not`). Speed is no reason
-/// either way: forward + backward on a 32 × 5 head, median of 2 001 calls, 36–43 µs by hand
-/// against 33–54 µs candle's, 28–44 against 26–41 µs on 32 × 1 (three runs of
-/// `cargo run -p farm-trainer --example candle_ops`, Intel(R) Xeon(R) Processor @ 2.00GHz, two
-/// cores shared with other builds).
+/// (test `the_hand_written_bce_stays_finite_where_candles_does_not`). Speed is no reason
+/// either way: the two take the same time within noise (`cargo run -p farm-trainer --example
+/// candle_ops`; docs/benchmarks.md "Training the MVCNN").
 pub fn bce_with_logits(logits: &Tensor, targets: &Tensor) -> Result<Tensor> {
     let softplus = logits.abs()?.neg()?.exp()?.affine(1.0, 1.0)?.log()?;
     let l = ((logits.relu()? - (logits * targets)?)? + softplus)?;
@@ -448,10 +444,8 @@ pub fn bce_with_logits(logits: &Tensor, targets: &Tensor) -> Result<Tensor> {
 /// the hand-written clamp's tie gave 0.5 / N instead of the true 0 (in training such a tie is
 /// almost only a sigmoid saturated at a label of 0 or 1, whose backward multiplies by 0); test
 /// `candles_huber_matches_the_hand_written_one_and_its_gradient`. It is also faster (fewer
-/// ops, and no clamp whose backward builds masks): forward + backward on a 32 × 5 head, median
-/// of 2 001 calls, 32–39 µs against 49–62 µs by hand (three runs of
-/// `cargo run -p farm-trainer --example candle_ops`, Intel(R) Xeon(R) Processor @ 2.00GHz, two
-/// cores shared with other builds).
+/// ops, and no clamp whose backward builds masks; `cargo run -p farm-trainer --example
+/// candle_ops`, docs/benchmarks.md "Training the MVCNN").
 pub fn huber(pred: &Tensor, targets: &Tensor) -> Result<Tensor> {
     Ok(candle_nn::loss::huber(pred, targets, 1.0)?)
 }
@@ -459,8 +453,8 @@ pub fn huber(pred: &Tensor, targets: &Tensor) -> Result<Tensor> {
 /// Keeps freed tensor buffers in the process instead of handing them back to the kernel after
 /// every operation. Why: glibc returns blocks over its (adaptive) mmap threshold with `munmap`,
 /// and a training step frees and re-allocates tens of MB per layer; `perf` showed page faults
-/// and TLB shootdowns as the largest cost, and `farm bench train` measured 17 → 30 scenarios/s
-/// for the small model with these settings (32 MiB is glibc's largest mmap threshold).
+/// and TLB shootdowns as the largest cost, which these settings remove (32 MiB is glibc's
+/// largest mmap threshold; `farm bench train`, docs/benchmarks.md "Training the MVCNN").
 pub fn tune_allocator() {
     #[cfg(target_env = "gnu")]
     // SAFETY: `mallopt` takes two integers (no pointers), is thread-safe in glibc (it takes

@@ -58,13 +58,14 @@ pub enum WorkerError {
 impl WorkerError {
     /// True for errors caused by the user's input (exit code 2), false for environment failures.
     pub fn is_input_error(&self) -> bool {
-        match self {
-            WorkerError::Io { .. } | WorkerError::Schema(SchemaError::Io { .. }) => false,
-            WorkerError::Shard(_) | WorkerError::RenderBackend(_) | WorkerError::RenderModel(_) => {
-                false
-            }
-            _ => true,
-        }
+        !matches!(
+            self,
+            WorkerError::Io { .. }
+                | WorkerError::Schema(SchemaError::Io { .. })
+                | WorkerError::Shard(_)
+                | WorkerError::RenderBackend(_)
+                | WorkerError::RenderModel(_)
+        )
     }
 
     /// True when the machine, not the task, is at fault: the disk is full, over quota,

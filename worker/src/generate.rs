@@ -42,8 +42,7 @@ pub fn write_shard(
             return Err(WorkerError::RenderBackend(format!(
                 "failpoint: rendering scene {} failed",
                 part.scene.id.0
-            ))
-            .into());
+            )));
         }
         let mut sr = renderer.scene(spec.seed, &part.scene)?;
         for label in &part.labels {

@@ -101,4 +101,14 @@ fn settled_scenes_round_trip_through_a_scene_file_with_the_same_labels() {
         compared > 40 && directional > 200,
         "{compared} / {directional}"
     );
+    // Borderline flips stay rare: the band exists for them.
+    assert!(
+        borderline_flips * 20 <= compared + directional,
+        "{borderline_flips} borderline labels flipped of {}",
+        compared + directional
+    );
+    eprintln!(
+        "{compared} deletion and {directional} directional labels compared, \
+         {borderline_flips} borderline flips"
+    );
 }

@@ -7,9 +7,9 @@ use serde::Serialize;
 use farm_schemas::{Scene, SceneId, SceneKey, SceneKind};
 
 use farm_plan::config::{LabelConfig, PhysicsConfig};
-use farm_plan::rng::Stream;
 use farm_plan::spec::NoiseConfig;
 use farm_plan::SceneOutcome;
+use farm_schemas::rng::Stream;
 use farm_worker::label::{label_scene, skill_labels};
 use farm_worker::physics::{settle, SettleOutcome, SimWorld};
 use farm_worker::scenes::{self, jenga};

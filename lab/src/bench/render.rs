@@ -11,7 +11,7 @@ use farm_plan::render_config::RenderConfig;
 use farm_worker::render::Renderer;
 
 use crate::error::Result;
-use farm_plan::rng::Stream;
+use farm_schemas::rng::Stream;
 use farm_worker::scenes::jenga;
 
 /// Render benchmark results.

@@ -11,12 +11,9 @@ use farm_plan::config::{LabelConfig, PhysicsConfig, LOAD_SHARE_HOLD_S};
 
 /// Angular damping (1/s) of the pulled block: a compliant wrist. The block must be able to tilt
 /// by micro-radians so loads on it equalise (a rotation-locked target drags the layer above),
-/// but not swing or tumble once it slides off its support. Measured on the extraction cases of
-/// docs/physics.md: 5 → the top layer is still dragged 139 mm when the middle block under it
-/// is pulled; 50 → 5.1 mm; 100–1000 → 2.3–2.5 mm; every other case is unchanged from 50 to 1000.
-/// Those figures were taken with Rapier's contact recycling on (contacts up to 50 mm stale,
-/// `PhysicsConfig::contact_recycling`); with it off that top layer is dragged 190–250 mm at
-/// 100 s⁻¹, in MuJoCo too, and the value has not been re-tuned.
+/// but not swing or tumble once it slides off its support. Chosen where less damping let the
+/// target drag the layer above and more changed nothing, with contact recycling on
+/// (`PhysicsConfig::contact_recycling`); not re-tuned since (docs/physics.md "Extraction models").
 pub const TARGET_ANGULAR_DAMPING: f32 = 100.0;
 
 /// What one extraction did to the other blocks.
@@ -52,9 +49,8 @@ fn motion_axis(direction: Direction) -> JointAxesMask {
 /// - `kinematic`: the target itself becomes a kinematic body following x(t), rotation fixed:
 ///   infinite mass in the contact solve, as a V-REP script setting a shape's position.
 ///
-/// Known limit of `gripper` (docs/physics.md): at high friction (µ = 0.8) a lightly loaded
-/// layer — only the top layer above the pulled block — is still dragged 31–143 mm; at µ ≤ 0.5 it
-/// moves ≤ 2.3 mm.
+/// Known limit of `gripper`: a lightly loaded layer — only the top layer above the pulled
+/// block — is dragged along, in MuJoCo too (docs/physics.md "Skill-specific (extraction)").
 ///
 /// Returns `None` if the simulation blew up.
 pub fn extract_and_measure(

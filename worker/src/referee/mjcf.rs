@@ -1,5 +1,5 @@
 //! Scene → MJCF for the referee: free boxes on a fixed table, with the referee's own contact
-//! settings (each with the measurement behind it).
+//! settings (each with a pointer to the measurement behind it).
 
 use std::fmt::Write;
 
@@ -7,28 +7,25 @@ use farm_schemas::Scene;
 
 use farm_plan::config::PhysicsConfig;
 
-/// Time step (s). Measured with `examples/referee_tune.rs` on a full 8-layer Jenga tower (24
-/// blocks, Xeon @ 2.00GHz): 4 ms with the contact settings below holds every block within
-/// 0.07 mm of its built centre after 1 s at 1.6 ms per step; 2 ms with `solref` 0.004 holds it
-/// within 0.02 mm but costs twice the steps for the same simulated time.
+/// Time step (s): with the contact settings below a full Jenga tower stays far inside the
+/// label thresholds; half the step holds it a little better at twice the steps per simulated
+/// second (docs/physics.md "Cross-checking against MuJoCo (the referee)").
 pub const TIMESTEP_S: f64 = 0.004;
 
 /// Contact time constant and damping ratio (`solref`): twice the time step, the stiffest MuJoCo
-/// recommends, critically damped. MuJoCo's default 0.02 s is softer: the same tower sinks
-/// 0.45 mm in 1 s at a 2 ms step.
+/// recommends, critically damped; MuJoCo's default is softer and lets the tower sink
+/// (docs/physics.md "Cross-checking against MuJoCo (the referee)").
 pub const SOLREF: &str = "0.008 1";
 
 /// Solver settings: Newton (MuJoCo's default) with at most 20 iterations, and elliptic friction
-/// cones. Measured on the same tower: PGS 11×, CG 4× slower per step; the elliptic cone drifts
-/// 0.46 mm in 1 s (the pyramidal 0.07 mm, `impratio` 10 on the elliptic one 2.4 mm).
+/// cones. Newton because PGS and CG are several times slower per step on a full tower
+/// (docs/physics.md "Cross-checking against MuJoCo (the referee)").
 ///
-/// Why elliptic (generator version 4, docs/physics.md "The referee's friction cone"): with
-/// MuJoCo's default pyramidal cone each contact's normal force is carried by the pyramid's edges,
-/// coupled to friction, and how a load resting on three supports splits among them then depends
-/// on µ — a held Jenga target's share of the block resting on it read a median 0.04 / 0.36 / 0.13
-/// at µ 0.2 / 0.5 / 0.8 on the thesis-preset cut (Rapier 0.41 at each; in statics it should not
-/// depend on µ at all). With the elliptic cone it reads 0.37 at every µ, and the referee's
-/// Jenga directional verdicts agree with the labeller's on 96 % outside the band instead of 90 %.
+/// Why elliptic (generator version 4): with MuJoCo's default pyramidal cone each contact's
+/// normal force is carried by the pyramid's edges, coupled to friction, so how a load resting on
+/// three supports splits among them depends on µ, which in statics it does not. The elliptic
+/// cone's split does not, and the referee agrees with the labeller more often under it
+/// (docs/physics.md "The referee's friction cone, and the rule in both engines").
 pub const SOLVER: &str = r#"solver="Newton" iterations="20" cone="elliptic""#;
 
 /// Builds the referee model of `scene` (settled poses). Geom 0 is the table; block `k` is body

@@ -23,17 +23,15 @@ pub const KINEMATIC_MASS_SCALE: f64 = 1e6;
 
 /// Window of the referee's velocity measure (s): the centre's displacement over this window
 /// divided by it. MuJoCo's soft contacts let a block settling onto a gap spike in velocity
-/// for a single step (peak |v| 0.1–0.3 m/s while it moves 1–4 mm in all); Rapier's velocity
-/// carries no such spike. 20 ms is five referee steps.
+/// for a single step while it barely moves; Rapier's velocity carries no such spike. 20 ms is
+/// five referee steps (docs/physics.md "Cross-checking against MuJoCo (the referee)").
 pub const VELOCITY_WINDOW_S: f64 = 0.02;
 
 /// Window over which the referee averages a held target's load share (s): the last half of
-/// the [`LOAD_SHARE_HOLD_S`] hold, a choice, not tuned (averaged against read at the last step,
-/// the seed-0 cut's Jenga agreement moved from 90.1 to 89.6 %, docs/physics.md). MuJoCo's soft contacts chatter under a block resting on three
-/// supports: on the five-block case (`docs/cases/class2-five-blocks.json`, see-saw 3 held) the
-/// share read at single steps jumps between 0 and 0.86 from one 4 ms step to the next at µ 0.5
-/// and 0.8, and a single final step read 0.0 / 0.43 / 0.10 at µ 0.2 / 0.5 / 0.8. Rapier's share
-/// on the same case is steady (0.36–0.37), so the labeller reads it once at the end.
+/// the [`LOAD_SHARE_HOLD_S`] hold, a choice, not tuned. Averaged because MuJoCo's soft contacts
+/// chatter under a block resting on three supports, so a single step's share is noise
+/// (`docs/cases/class2-five-blocks.json`); Rapier's is steady, so the labeller reads it once
+/// at the end (docs/physics.md "The referee's friction cone, and the rule in both engines").
 pub const SHARE_WINDOW_S: f64 = 0.15;
 
 /// The referee's measurements of one experiment.
@@ -113,10 +111,9 @@ impl Referee {
             .map(|k| max_distance(&start[k], &r.corners(k)))
             .fold(0.0, f64::max);
         // The labeller's own tolerance for a settle: a scene that moves less is the same scene
-        // in both engines, at rest where each puts it. Measured (`examples/referee_drift.rs`, 12
-        // thesis-preset Jenga scenes, 0.5 s): 4 drift more than 2 mm, 2 more than 5 mm — those
-        // two topple (52 and 101 mm: single-block columns leaning ~1° that Rapier's contacts
-        // hold) under every solver variant tried (2 ms step, elliptic cone, noslip).
+        // in both engines, at rest where each puts it. The few that move more are leaning
+        // single-block columns that Rapier's contacts hold and MuJoCo's topple under every
+        // solver variant tried (docs/physics.md "Cross-checking against MuJoCo (the referee)").
         if drift > physics.settle_max_drift_m {
             return Err(NotComparable::Drifted(drift));
         }
@@ -168,11 +165,10 @@ impl Referee {
     /// blew up. Remembered per friction.
     ///
     /// Why: Rapier-settled Jenga towers balanced on narrow supports (a layer on one crosswise
-    /// block) stand in Rapier at µ 0.2 but rock and slide apart in MuJoCo with nothing pulled —
-    /// 8 of 12 thesis-preset Jenga scenes moved more than 2 mm at rest in 2.5 s, up to 241 mm
-    /// (`examples/referee_drift.rs` with `REST_MU=0.2`), under a 2 ms step, noslip and elliptic
-    /// cones alike. An extraction measured on a scene that moves by itself says nothing about
-    /// the extraction.
+    /// block) stand in Rapier at low friction but rock and slide apart in MuJoCo with nothing
+    /// pulled, under every solver variant tried (docs/physics.md "Cross-checking against MuJoCo
+    /// (the referee)"). An extraction measured on a scene that moves by itself says nothing
+    /// about the extraction.
     pub fn rest(&mut self, mu: f64, label: &LabelConfig) -> Option<f64> {
         if let Some((_, r)) = self.rest_m.iter().find(|(m, _)| *m == mu) {
             return *r;
@@ -373,9 +369,9 @@ impl Referee {
         if model == ExtractionModel::Kinematic {
             // Infinite mass in the contact solve, as Rapier's kinematic body: overwriting the
             // coordinates alone leaves the target its own mass within each step, so the load
-            // on it pushes it back and the friction it passes on is too small (the loaded-layer
-            // case dragged ≤ 2.7 mm here against 200 mm in Rapier before this). Its weight is
-            // cancelled, or the heavy body would press its supports through the table.
+            // on it pushes it back and the friction it passes on is too small (docs/physics.md
+            // "Cross-checking against MuJoCo (the referee)"). Its weight is cancelled, or the
+            // heavy body would press its supports through the table.
             self.sim.scale_mass(target, KINEMATIC_MASS_SCALE);
             let w = self.sim.mass(target) * gravity;
             self.sim.set_force(target, [0.0, 0.0, w]);

@@ -5,7 +5,7 @@ use serde::{Deserialize, Serialize};
 use farm_schemas::Scene;
 
 use super::RenderConfig;
-use farm_plan::rng::Stream;
+use farm_schemas::rng::Stream;
 
 /// One camera: pose in the world and pinhole intrinsics.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -47,7 +47,7 @@ impl MjScene {
 
         // Segmentation must not be multisampled: resolving MSAA blends the id colours at
         // silhouettes into other (valid-looking) ids, and depth from a multisampled buffer is
-        // wrong there by up to 0.2 m (design §5). The context copies offsamples when made.
+        // wrong there (docs/benchmarks.md "Rendering"). The context copies offsamples when made.
         model.set_offsamples(0);
         let mut con_seg = boxed(c::mjr_defaultContext);
         // SAFETY: a live model and a default-initialised context on this thread's current GL

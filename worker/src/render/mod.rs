@@ -15,7 +15,7 @@ pub use cameras::{CameraPose, Intrinsics};
 use farm_plan::render_config::RenderConfig;
 pub use randomize::Randomization;
 
-use farm_plan::rng::{Purpose, Stream};
+use farm_schemas::rng::{Purpose, Stream};
 
 use crate::error::{Result, WorkerError};
 

@@ -8,7 +8,7 @@ use farm_schemas::SceneKey;
 
 use super::mj::MjScene;
 use super::mjcf::{FIRST_BLOCK_GEOM, LIGHTS, TEXTURE_SIZE};
-use farm_plan::rng::{Purpose, Stream};
+use farm_schemas::rng::{Purpose, Stream};
 
 /// Procedural table texture families.
 // The serialised names (render sidecar JSON) are spelled out like `as_str`'s, so renaming a

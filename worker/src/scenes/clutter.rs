@@ -7,11 +7,12 @@ use super::{block, SCENE_AREA_HALF_M};
 use crate::physics::settle::max_speeds;
 use crate::physics::SimWorld;
 use farm_plan::config::PhysicsConfig;
-use farm_plan::rng::{Purpose, Stream};
+use farm_schemas::rng::{Purpose, Stream};
 
 /// Half side of the square the drop points are drawn from (m). Small enough that blocks land on
-/// each other and form support relations (the thesis' Clutter is 37 % unstable); measured stable
-/// fractions per spread are in docs/physics.md.
+/// each other and form support relations (the thesis' Clutter is 37 % unstable); the thesis
+/// gives no table size, so the spread is a choice (docs/physics.md "Thesis preset beside the
+/// thesis (Table 4.1, 4.2)").
 pub const DROP_SPREAD_M: f64 = 0.04;
 /// Clearance between a dropped block and the pile below it (m): "a small distance above".
 const DROP_CLEARANCE_M: (f64, f64) = (0.01, 0.03);

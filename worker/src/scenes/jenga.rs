@@ -8,7 +8,7 @@
 use farm_schemas::{Block, SceneKey, JENGA_BLOCK_SIZE};
 
 use super::{block, yaw_quaternion};
-use farm_plan::rng::{Purpose, Stream};
+use farm_schemas::rng::{Purpose, Stream};
 
 /// Gap between neighbouring blocks of a layer (m): real towers are not perfectly packed, and a
 /// zero gap makes neighbours touch sideways and share friction they would not have.

@@ -4,7 +4,7 @@
 use farm_schemas::{Block, SceneKey, JENGA_BLOCK_SIZE};
 
 use super::{block, quat_mul, yaw_quaternion, SCENE_AREA_HALF_M};
-use farm_plan::rng::{Purpose, Stream};
+use farm_schemas::rng::{Purpose, Stream};
 
 /// Largest xy offset of a block relative to the one below (m): "small offsets".
 const MAX_OFFSET_M: f64 = 0.005;

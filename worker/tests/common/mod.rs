@@ -2,8 +2,8 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 #![allow(dead_code)]
 
-use farm_plan::rng::Stream;
 use farm_plan::{LabelConfig, PhysicsConfig, SceneOutcome, SkillMode};
+use farm_schemas::rng::Stream;
 use farm_schemas::{AgnosticLabel, Block, Scene, SceneId, SceneKey, SceneKind};
 use farm_worker::label_scene;
 use farm_worker::scenes::jenga;
