@@ -135,8 +135,7 @@ fn run_doc(
         } => {
             if renderer.as_ref().is_none_or(|(c, _)| c != render) {
                 *renderer = None;
-                let r = Renderer::new(render.clone())
-                    .map_err(|e| Failure::of(&e))?;
+                let r = Renderer::new(render.clone()).map_err(|e| Failure::of(&e))?;
                 *renderer = Some((render.clone(), r));
             }
             let Some((_, r)) = renderer.as_ref() else {

@@ -7,7 +7,7 @@ use farm_plan::{LabelConfig, PhysicsConfig};
 use farm_schemas::rng::Stream;
 use farm_schemas::{Block, Direction, Scene, SceneId, SceneKey, SceneKind, JENGA_BLOCK_SIZE};
 use farm_worker::physics::{extract_and_measure, settle, SimWorld};
-use farm_worker::scenes::{block, jenga};
+use farm_worker::scenes::jenga;
 
 fn scene(kind: SceneKind, blocks: Vec<Block>) -> Scene {
     Scene {
@@ -37,7 +37,7 @@ fn main() {
         SceneKind::Tower,
         (0..3)
             .map(|k| {
-                block(
+                farm_schemas::Block::new(
                     JENGA_BLOCK_SIZE,
                     [0.0, 0.0, 0.015 * (k as f64 + 0.5)],
                     [1.0, 0.0, 0.0, 0.0],

@@ -8,7 +8,7 @@ use farm_schemas::rng::Stream;
 use farm_schemas::{Block, Direction, ExtractionModel, Scene, SceneId, SceneKey, SceneKind};
 use farm_worker::physics::{extract_and_measure, settle, SimWorld};
 use farm_worker::referee::Referee;
-use farm_worker::scenes::{block, jenga};
+use farm_worker::scenes::jenga;
 
 fn scene(kind: SceneKind, blocks: Vec<Block>) -> Scene {
     Scene {
@@ -36,7 +36,7 @@ fn main() {
             SceneKind::Tower,
             (0..n)
                 .map(|k| {
-                    block(
+                    farm_schemas::Block::new(
                         farm_schemas::JENGA_BLOCK_SIZE,
                         [0.0, 0.0, 0.015 * (k as f64 + 0.5)],
                         [1.0, 0.0, 0.0, 0.0],

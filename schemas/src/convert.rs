@@ -2,12 +2,13 @@
 //! enums and array lengths and names the field at fault.
 
 use crate::error::{Result, SchemaError};
+use crate::ids::SceneKind;
 use crate::label::{
     AgnosticLabel, CrossCheck, CrossCheckOutcome, Direction, DirectionLabel, ExtractionModel,
     ExtractionOutcome, Friction, ScenarioLabel, SkillLabels,
 };
 use crate::pb::farm as pb;
-use crate::scene::{Block, Scene, SceneKind};
+use crate::scene::{Block, Scene};
 use crate::{SceneId, SceneKey};
 
 /// The protobuf value (shards and the coordinator protocol share the enums).

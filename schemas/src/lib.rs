@@ -16,12 +16,12 @@ pub mod scene;
 pub mod scene_file;
 
 pub use error::{Result, SchemaError};
-pub use ids::{SceneId, SceneKey};
+pub use ids::{SceneId, SceneKey, SceneKind};
 pub use label::{
     AgnosticLabel, CrossCheck, CrossCheckOutcome, Direction, DirectionLabel, ExtractionModel,
     ExtractionOutcome, Friction, RejectReason, ScenarioLabel, SkillLabels,
 };
-pub use scene::{Block, Scene, SceneKind, BLOCK_DENSITY, JENGA_BLOCK_SIZE};
+pub use scene::{Block, Scene, BLOCK_DENSITY, JENGA_BLOCK_SIZE};
 pub use scene_file::{parse_scene_file, FileScene, SceneFile};
 
 /// Version of the scene and label contract; bumped on any incompatible change.

@@ -10,46 +10,6 @@ pub const JENGA_BLOCK_SIZE: [f64; 3] = [0.075, 0.025, 0.015];
 /// Density of the blocks (kg/m³): pine wood, which gives the standard ≈14 g Jenga block.
 pub const BLOCK_DENSITY: f64 = 500.0;
 
-/// The scene families of thesis §4.1, plus scenes given explicitly by the user.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum SceneKind {
-    /// 1–4 blocks stacked: the sanity set.
-    Tower,
-    /// 2–5 blocks dropped onto the table.
-    Clutter,
-    /// 5–8 layers of up to three blocks.
-    Jenga,
-    /// A scene read from a file.
-    Explicit,
-}
-
-impl SceneKind {
-    /// Lower-case name, as used in files and tables.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            SceneKind::Tower => "tower",
-            SceneKind::Clutter => "clutter",
-            SceneKind::Jenga => "jenga",
-            SceneKind::Explicit => "explicit",
-        }
-    }
-
-    /// Every kind, in the order jobs enumerate them.
-    pub const ALL: [SceneKind; 4] = [
-        SceneKind::Tower,
-        SceneKind::Clutter,
-        SceneKind::Jenga,
-        SceneKind::Explicit,
-    ];
-}
-
-impl std::fmt::Display for SceneKind {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.as_str())
-    }
-}
-
 /// One rigid cuboid block.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -69,6 +29,17 @@ pub struct Block {
 }
 
 impl Block {
+    /// A block with the default mass (density × volume) and the labeller's default friction.
+    pub fn new(size: [f64; 3], position: [f64; 3], quaternion: [f64; 4]) -> Self {
+        Block {
+            size,
+            position,
+            quaternion,
+            mass: None,
+            friction: None,
+        }
+    }
+
     /// Volume (m³).
     pub fn volume(&self) -> f64 {
         self.size[0] * self.size[1] * self.size[2]

@@ -7,7 +7,8 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Result, SchemaError};
-use crate::scene::{Block, SceneKind};
+use crate::ids::SceneKind;
+use crate::scene::Block;
 
 /// Largest accepted deviation of a quaternion's norm from 1.
 const QUATERNION_NORM_TOLERANCE: f64 = 1e-3;

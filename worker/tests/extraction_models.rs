@@ -204,12 +204,12 @@ fn leaning_plank() -> Scene {
         hi[0] + l / 2.0 * cos + h / 2.0 * sin,
         hi[1] - l / 2.0 * sin + h / 2.0 * cos,
     ];
-    let flat = farm_worker::scenes::block(
+    let flat = farm_schemas::Block::new(
         farm_schemas::JENGA_BLOCK_SIZE,
         [0.0, 0.0, h / 2.0],
         [1.0, 0.0, 0.0, 0.0],
     );
-    let plank = farm_worker::scenes::block(
+    let plank = farm_schemas::Block::new(
         farm_schemas::JENGA_BLOCK_SIZE,
         [centre[0], 0.0, centre[1]],
         [(theta / 2.0).cos(), 0.0, (theta / 2.0).sin(), 0.0],

@@ -33,6 +33,7 @@ fn settled_scenes_round_trip_through_a_scene_file_with_the_same_labels() {
     spec.jenga.params = vec![5, 8];
     spec.jenga.scenes_per_param = 2;
     spec.label.skill_mode = SkillMode::All;
+    spec.skill_scenes_per_param = Some(1);
     let first: Vec<(Scene, Vec<ScenarioLabel>)> = spec
         .scenes()
         .iter()
@@ -61,9 +62,14 @@ fn settled_scenes_round_trip_through_a_scene_file_with_the_same_labels() {
     let text = serde_json::to_string(&file).unwrap();
     let parsed = parse_scenes("settled.json", &text, 0).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(parsed.len(), first.len());
-    let (mut compared, mut directional, mut borderline_flips) = (0, 0, 0);
+    let (mut compared, mut directional, mut borderline_flips, mut effect_changes) = (0, 0, 0, 0);
+    // A file's scenes are numbered by their place in it: relabel every one with directions.
+    let every = farm_plan::GenSpec {
+        skill_scenes_per_param: None,
+        ..spec.clone()
+    };
     for ((scene, labels), again) in first.iter().zip(parsed) {
-        let (_, relabelled) = labelled(&spec, &SceneSource::Explicit(again))
+        let (_, relabelled) = labelled(&every, &SceneSource::Explicit(again))
             .unwrap_or_else(|| panic!("scene {} rejected on relabelling", scene.id.0));
         assert_eq!(relabelled.len(), labels.len());
         for (a, b) in labels.iter().zip(&relabelled) {
@@ -75,12 +81,20 @@ fn settled_scenes_round_trip_through_a_scene_file_with_the_same_labels() {
                 borderline_flips += usize::from(a.agnostic.stable != b.agnostic.stable);
             } else {
                 assert_eq!(a.agnostic.stable, b.agnostic.stable, "{what}");
-                assert_eq!(a.agnostic.effect, b.agnostic.effect, "{what}");
             }
-            let (Some(sa), Some(sb)) = (&a.skill, &b.skill) else {
-                assert_eq!(a.skill.is_some(), b.skill.is_some(), "{what}");
+            // Which blocks count as moved is judged block by block against the same threshold:
+            // a block near it may join or leave the effect set of an unstable deletion.
+            if a.agnostic.effect != b.agnostic.effect {
+                assert!(!a.agnostic.stable || !b.agnostic.stable, "{what}");
+                effect_changes += 1;
+            }
+            let Some(sa) = &a.skill else {
                 continue;
             };
+            let sb = b
+                .skill
+                .as_ref()
+                .unwrap_or_else(|| panic!("{what}: no directions"));
             for (da, db) in sa.directions.iter().zip(&sb.directions) {
                 for (oa, ob) in da.outcomes.iter().zip(&db.outcomes) {
                     directional += 1;
@@ -98,17 +112,21 @@ fn settled_scenes_round_trip_through_a_scene_file_with_the_same_labels() {
         }
     }
     assert!(
-        compared > 40 && directional > 200,
+        compared > 40 && directional > 150,
         "{compared} / {directional}"
     );
-    // Borderline flips stay rare: the band exists for them.
+    // Borderline flips and changed effect sets stay rare.
     assert!(
         borderline_flips * 20 <= compared + directional,
         "{borderline_flips} borderline labels flipped of {}",
         compared + directional
     );
+    assert!(
+        effect_changes * 10 <= compared,
+        "{effect_changes} of {compared} effect sets changed"
+    );
     eprintln!(
         "{compared} deletion and {directional} directional labels compared, \
-         {borderline_flips} borderline flips"
+         {borderline_flips} borderline flips, {effect_changes} effect sets changed"
     );
 }

@@ -330,7 +330,7 @@ pub(crate) mod tests {
         let h = JENGA_BLOCK_SIZE[2];
         let blocks = (0..3)
             .map(|k| {
-                crate::scenes::block(
+                farm_schemas::Block::new(
                     JENGA_BLOCK_SIZE,
                     [0.0, 0.0, h * (k as f64 + 0.5)],
                     [1.0, 0.0, 0.0, 0.0],
@@ -412,9 +412,9 @@ pub(crate) mod tests {
         let h = JENGA_BLOCK_SIZE[2];
         let mut scene = stack3();
         scene.blocks = vec![
-            crate::scenes::block(JENGA_BLOCK_SIZE, [left, 0.0, h / 2.0], ACROSS),
-            crate::scenes::block(JENGA_BLOCK_SIZE, [right, 0.0, h / 2.0], ACROSS),
-            crate::scenes::block(JENGA_BLOCK_SIZE, [0.0, 0.0, 1.5 * h], [1.0, 0.0, 0.0, 0.0]),
+            farm_schemas::Block::new(JENGA_BLOCK_SIZE, [left, 0.0, h / 2.0], ACROSS),
+            farm_schemas::Block::new(JENGA_BLOCK_SIZE, [right, 0.0, h / 2.0], ACROSS),
+            farm_schemas::Block::new(JENGA_BLOCK_SIZE, [0.0, 0.0, 1.5 * h], [1.0, 0.0, 0.0, 0.0]),
         ];
         scene
     }
@@ -469,8 +469,8 @@ pub(crate) mod tests {
         // A block that tips off a low block onto the table leans on both: the table counts.
         let mut scene = stack3();
         scene.blocks = vec![
-            crate::scenes::block(JENGA_BLOCK_SIZE, [0.03, 0.0, h / 2.0], ACROSS),
-            crate::scenes::block(JENGA_BLOCK_SIZE, [0.0, 0.0, 1.5 * h], [1.0, 0.0, 0.0, 0.0]),
+            farm_schemas::Block::new(JENGA_BLOCK_SIZE, [0.03, 0.0, h / 2.0], ACROSS),
+            farm_schemas::Block::new(JENGA_BLOCK_SIZE, [0.0, 0.0, 1.5 * h], [1.0, 0.0, 0.0, 0.0]),
         ];
         let mut sim = SimWorld::build(&scene, &p);
         for _ in 0..p.steps_for(1.5) {

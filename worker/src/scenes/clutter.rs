@@ -3,7 +3,7 @@
 
 use farm_schemas::{Block, RejectReason, Scene, SceneId, SceneKey, JENGA_BLOCK_SIZE};
 
-use super::{block, SCENE_AREA_HALF_M};
+use super::SCENE_AREA_HALF_M;
 use crate::physics::settle::max_speeds;
 use crate::physics::SimWorld;
 use farm_plan::config::PhysicsConfig;
@@ -63,7 +63,7 @@ pub fn generate(
             .fold(0.0, f64::max);
         let radius = 0.5 * (size[0] * size[0] + size[1] * size[1] + size[2] * size[2]).sqrt();
         let z = top + radius + rng.range(DROP_CLEARANCE_M.0, DROP_CLEARANCE_M.1);
-        let b = block(size, [x, y, z], q);
+        let b = Block::new(size, [x, y, z], q);
         sim.add_block(&b, physics);
         blocks.push(b);
         for _ in 0..physics.steps_for(DROP_SETTLE_S) {

@@ -7,7 +7,7 @@
 
 use farm_schemas::{Block, SceneKey, JENGA_BLOCK_SIZE};
 
-use super::{block, yaw_quaternion};
+use super::yaw_quaternion;
 use farm_schemas::rng::{Purpose, Stream};
 
 /// Gap between neighbouring blocks of a layer (m): real towers are not perfectly packed, and a
@@ -61,7 +61,7 @@ pub fn build(patterns: &[u8], quarter_turns: u64, jitter_m: f64, noise: &mut Str
             let x = c * along - s * across;
             let y = s * along + c * across;
             let z = h * (layer as f64 + 0.5);
-            blocks.push(block(JENGA_BLOCK_SIZE, [x, y, z], yaw_quaternion(yaw)));
+            blocks.push(Block::new(JENGA_BLOCK_SIZE, [x, y, z], yaw_quaternion(yaw)));
         }
     }
     blocks

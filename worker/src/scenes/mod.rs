@@ -6,7 +6,7 @@ pub mod explicit;
 pub mod jenga;
 pub mod tower;
 
-use farm_schemas::{Block, RejectReason, Scene, SceneId, SceneKey, SceneKind};
+use farm_schemas::{RejectReason, Scene, SceneId, SceneKey, SceneKind};
 
 use farm_plan::config::PhysicsConfig;
 use farm_plan::spec::NoiseConfig;
@@ -31,17 +31,6 @@ pub fn quat_mul(a: [f64; 4], b: [f64; 4]) -> [f64; 4] {
         aw * by - ax * bz + ay * bw + az * bx,
         aw * bz + ax * by - ay * bx + az * bw,
     ]
-}
-
-/// A block of the given full extents at a pose, default mass and friction.
-pub fn block(size: [f64; 3], position: [f64; 3], quaternion: [f64; 4]) -> Block {
-    Block {
-        size,
-        position,
-        quaternion,
-        mass: None,
-        friction: None,
-    }
 }
 
 /// Generates the scene for `key`. Clutter runs physics (blocks are dropped), so it needs the

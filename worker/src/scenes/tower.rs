@@ -3,7 +3,7 @@
 
 use farm_schemas::{Block, SceneKey, JENGA_BLOCK_SIZE};
 
-use super::{block, quat_mul, yaw_quaternion, SCENE_AREA_HALF_M};
+use super::{quat_mul, yaw_quaternion, SCENE_AREA_HALF_M};
 use farm_schemas::rng::{Purpose, Stream};
 
 /// Largest xy offset of a block relative to the one below (m): "small offsets".
@@ -72,7 +72,7 @@ pub fn generate(seed: u64, key: SceneKey) -> Vec<Block> {
     for k in 0..n {
         let (rest, height) = resting_face(axes[k]);
         let q = quat_mul(yaw_quaternion(yaws[k]), rest);
-        blocks.push(block(
+        blocks.push(Block::new(
             JENGA_BLOCK_SIZE,
             [xy[k][0], xy[k][1], z + height / 2.0],
             q,

@@ -65,7 +65,7 @@ pub fn stack(n: usize) -> Scene {
     let h = farm_schemas::JENGA_BLOCK_SIZE[2];
     let blocks = (0..n)
         .map(|k| {
-            farm_worker::scenes::block(
+            farm_schemas::Block::new(
                 farm_schemas::JENGA_BLOCK_SIZE,
                 [0.0, 0.0, h * (k as f64 + 0.5)],
                 [1.0, 0.0, 0.0, 0.0],
