@@ -7,8 +7,8 @@ use common::{farm, text};
 use std::collections::BTreeMap;
 use std::process::Output;
 
+use farm_dataset::read_shard;
 use farm_dataset::Manifest;
-use farm_worker::shard::read_shard;
 
 fn copy_dir(from: &std::path::Path, to: &std::path::Path) {
     std::fs::create_dir_all(to).unwrap();

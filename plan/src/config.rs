@@ -5,7 +5,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::{PlanError, Result};
-pub use farm_schemas::ExtractionModel;
+use farm_schemas::ExtractionModel;
 use farm_schemas::{ExtractionOutcome, Friction};
 
 /// Rapier world settings shared by settling, deletion and extraction. Every field is read

@@ -27,13 +27,14 @@ use serde::{Deserialize, Serialize};
 
 use farm_dataset::{DatasetError, Location};
 
-use crate::config::{default_load_share_margin, ExtractionModel};
+use crate::config::default_load_share_margin;
 use crate::error::{PlanError, Result};
 use crate::render_config::RenderConfig;
 use crate::shard_plan::DatasetConfig;
 use crate::spec::{GenSpec, Preset};
 use crate::split::SplitConfig;
 use crate::versions::{GeneratorVersion, StoredGeneration};
+use farm_schemas::ExtractionModel;
 
 /// Most scenarios in one shard.
 pub const MAX_SCENARIOS_PER_SHARD: u64 = 100_000;

@@ -5,11 +5,11 @@
 use std::path::Path;
 
 use farm_dataset::Manifest;
-use farm_plan::config::ExtractionModel;
 use farm_plan::metadata::manifest_generation;
 use farm_plan::spec::GenSpec;
 use farm_plan::versions::GeneratorVersion;
 use farm_plan::ResolvedSpec;
+use farm_schemas::ExtractionModel;
 
 fn fixture(name: &str) -> String {
     let path = Path::new(env!("CARGO_MANIFEST_DIR"))

@@ -114,4 +114,4 @@ impl From<farm_plan::PlanError> for WorkerError {
 /// Result alias for the worker crate.
 pub type Result<T> = std::result::Result<T, WorkerError>;
 
-pub use farm_dataset::io_is_environmental;
+use farm_dataset::io_is_environmental;

@@ -4,12 +4,13 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
+use farm_dataset::read_shard;
 use farm_plan::render_config::RenderConfig;
 use farm_plan::{Preset, SceneOutcome};
 use farm_schemas::pb::farm::Split;
 use farm_worker::label_source;
 use farm_worker::render::Renderer;
-use farm_worker::shard::{read_shard, ShardWriter};
+use farm_worker::shard::ShardWriter;
 
 /// What one scenario put in the shard: label, blocks, RGB, depth and segmentation per view.
 type Written = (

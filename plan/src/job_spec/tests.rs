@@ -1,7 +1,8 @@
 //! The job spec's grammar, resolution and stored form.
 
 use super::*;
-use crate::config::{ExtractionModel, DEFAULT_LOAD_SHARE_MARGIN};
+use crate::config::DEFAULT_LOAD_SHARE_MARGIN;
+use farm_schemas::ExtractionModel;
 
 fn resolve(text: &str) -> ResolvedSpec {
     JobSpec::parse_resolved("job.toml", text).unwrap_or_else(|e| panic!("{text}: {e}"))

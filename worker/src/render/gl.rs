@@ -7,7 +7,7 @@ use std::sync::OnceLock;
 
 use crate::error::{Result, WorkerError};
 
-pub use farm_plan::render_config::Backend;
+use farm_plan::render_config::Backend;
 
 /// MuJoCo finds GL functions through whichever `*GetProcAddress` the process has loaded
 /// globally, so a process commits to one backend: the first one opened.

@@ -3,7 +3,7 @@
 
 pub mod writer;
 
-pub use farm_dataset::{read_shard, DatasetError as ShardError, ShardSample};
+use farm_dataset::DatasetError as ShardError;
 pub use writer::{ShardInfo, ShardWriter};
 
 /// Result alias for shards.
