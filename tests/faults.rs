@@ -290,3 +290,57 @@ fn scrape(addr: &str, name: &str) -> u64 {
         .find_map(|l| l.strip_prefix(&format!("{name} "))?.trim().parse().ok())
         .unwrap_or_else(|| panic!("{name} not in {text}"))
 }
+
+/// A job this build cannot read fails alone; `farm status` says so in its exit status, and
+/// `farm submit --resume` continues the failed job instead of starting a second one.
+#[test]
+fn a_failed_job_shows_in_status_exit_codes_and_resumes() {
+    let dir = tempfile::tempdir().unwrap();
+    let state = dir.path().join("state");
+    let job = job_file(dir.path(), &dir.path().join("ds"));
+    let (mut coord, endpoint) = coordinator(&state, "127.0.0.1:0");
+    submit(&endpoint, &job);
+    let farm = |args: &[&str]| {
+        common::farm_with_tokens(TOKEN, WORKER_TOKEN)
+            .args(args)
+            .args(["--coordinator", &endpoint])
+            .output()
+            .unwrap()
+    };
+    assert!(farm(&["status"]).status.success());
+    assert!(farm(&["status", "1"]).status.success());
+    coord.kill().unwrap();
+    coord.wait().unwrap();
+    rusqlite::Connection::open(state.join("coordinator.sqlite"))
+        .unwrap()
+        .execute("UPDATE jobs SET state = 'paused' WHERE id = 1", [])
+        .unwrap();
+    let (mut coord, endpoint) = coordinator(&state, "127.0.0.1:0");
+    let farm = |args: &[&str]| {
+        common::farm_with_tokens(TOKEN, WORKER_TOKEN)
+            .args(args)
+            .args(["--coordinator", &endpoint])
+            .output()
+            .unwrap()
+    };
+    for args in [&["status"][..], &["status", "1"]] {
+        let o = farm(args);
+        assert_eq!(
+            o.status.code(),
+            Some(1),
+            "farm {args:?}: {}",
+            common::text(&o)
+        );
+        assert!(common::text(&o).contains("failed"), "{}", common::text(&o));
+    }
+    let o = farm(&["submit", job.to_str().unwrap(), "--resume"]);
+    assert!(o.status.success(), "{}", common::text(&o));
+    assert!(
+        common::text(&o).contains("job 1 resumed"),
+        "{}",
+        common::text(&o)
+    );
+    assert!(farm(&["status", "1"]).status.success());
+    coord.kill().unwrap();
+    coord.wait().unwrap();
+}

@@ -306,6 +306,53 @@ impl Coordinator {
             .map(|j| j.id)
     }
 
+    /// The newest failed job for `out`, if any.
+    fn failed_for(&self, out: &Location) -> Option<JobId> {
+        let out = out.to_string();
+        self.finished
+            .iter()
+            .rev()
+            .find(|(_, v)| v.state == JobStateName::Failed && v.out == out)
+            .map(|(id, _)| *id)
+    }
+
+    /// Rebuilds a failed job from its stored spec and committed task rows and runs it again;
+    /// refused (naming why) when the running-jobs limit is reached or the stored spec cannot
+    /// be read.
+    fn reopen(&mut self, id: JobId) -> Result<()> {
+        if self.running_jobs() >= self.limits.max_running_jobs {
+            return Err(CoordError::Busy(format!(
+                "{} jobs running, the limit is {}: wait for one to end or cancel one",
+                self.running_jobs(),
+                self.limits.max_running_jobs
+            )));
+        }
+        let row = self
+            .store
+            .jobs()?
+            .into_iter()
+            .find(|r| r.id == id.0)
+            .ok_or_else(|| CoordError::request("job_id", format!("unknown job {id}")))?;
+        let refuse = |e: CoordError| CoordError::Spec {
+            path: format!("job {id}"),
+            field: "resume".into(),
+            message: format!("the failed job cannot be resumed: {e}"),
+        };
+        let spec = ResolvedSpec::from_stored(&format!("job {id}"), &row.spec_toml)
+            .map_err(|e| refuse(e.into()))?;
+        let rows = self.store.tasks(id.0)?;
+        let mut job = Job::build(spec, row.priority, &rows, self.now()).map_err(refuse)?;
+        job.id = id;
+        job.pass = self.vtime;
+        self.store
+            .set_job_state(id.0, StoredJobState::Running, "")?;
+        self.finished.remove(&id);
+        info!(job = id.0, committed = rows.len(), "failed job resumed");
+        self.jobs.insert(id, job);
+        self.metrics.running_jobs.set(self.running_jobs() as i64);
+        self.advance(id)
+    }
+
     fn running_jobs(&self) -> usize {
         self.jobs
             .values()
@@ -322,7 +369,7 @@ impl Coordinator {
     /// The checks a submission passes before any work, once its output was admitted by
     /// [`AllowedRoots::admit`]: the coordinator's limits, no unfinished job for the same output
     /// unless resuming. Memory only.
-    pub fn prepare_submit(&self, spec: ResolvedSpec, resume: bool) -> Result<Admission> {
+    pub fn prepare_submit(&mut self, spec: ResolvedSpec, resume: bool) -> Result<Admission> {
         let refuse = |field: &str, message: String| CoordError::Spec {
             path: "<request>".into(),
             field: field.into(),
@@ -339,6 +386,14 @@ impl Coordinator {
                     spec.out
                 ),
             ));
+        }
+        if resume {
+            if let Some(id) = self.failed_for(&spec.out) {
+                // A failed job keeps its committed tasks: resuming rebuilds it from them and
+                // retries the rest, instead of starting a second job over the same output.
+                self.reopen(id)?;
+                return Ok(Admission::Resume(id));
+            }
         }
         let scenes = spec.generation.scene_count();
         if scenes > self.limits.max_scenes_per_job {

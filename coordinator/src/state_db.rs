@@ -5,6 +5,7 @@
 //! never redone.
 
 use crate::states::{StoredJobState, StoredTaskState};
+use farm_rpc::view::JobStateName;
 use std::path::{Path, PathBuf};
 
 use rusqlite::{params, Connection, OptionalExtension};
@@ -138,14 +139,27 @@ impl Store {
             .map_err(|e| self.err(e))?;
         let rows = st
             .query_map([], |r| {
-                Ok(JobRow {
-                    id: r.get::<_, i64>(0)? as u64,
-                    spec_toml: r.get(1)?,
-                    out: r.get(2)?,
-                    state: r.get(3)?,
-                    error: r.get(4)?,
-                    priority: r.get(5)?,
-                })
+                let id = r.get::<_, i64>(0)? as u64;
+                // A row this build cannot read (an unknown state, a damaged column) fails that
+                // job alone, with the reason; the coordinator starts and serves the rest.
+                let read = || -> rusqlite::Result<JobRow> {
+                    Ok(JobRow {
+                        id,
+                        spec_toml: r.get(1)?,
+                        out: r.get(2)?,
+                        state: r.get(3)?,
+                        error: r.get(4)?,
+                        priority: r.get(5)?,
+                    })
+                };
+                Ok(read().unwrap_or_else(|e| JobRow {
+                    id,
+                    spec_toml: r.get(1).unwrap_or_default(),
+                    out: r.get(2).unwrap_or_default(),
+                    state: StoredJobState::Over(JobStateName::Failed),
+                    error: format!("damaged row in the state database: {e}"),
+                    priority: r.get(5).unwrap_or(1),
+                }))
             })
             .map_err(|e| self.err(e))?;
         rows.collect::<rusqlite::Result<Vec<_>>>()

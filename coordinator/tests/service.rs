@@ -13,6 +13,7 @@ use farm_plan::task_doc::{LabelResult, TaskDoc, TaskResult};
 use farm_plan::JobSpec;
 use farm_plan::SceneOutcome;
 use farm_rpc::client::{connect, ClientConfig};
+use farm_rpc::view::JobStateName;
 use farm_schemas::pb::{rpc, PROTOCOL_VERSION};
 
 /// A loopback coordinator with metrics whose jobs may write under `state`'s parent; with
@@ -737,4 +738,49 @@ async fn a_poisoned_state_turns_health_not_serving() {
         );
         tokio::time::sleep(std::time::Duration::from_millis(100)).await;
     }
+}
+
+#[test]
+fn an_unreadable_row_fails_its_job_alone_and_a_failed_job_resumes_with_its_committed_tasks() {
+    let dir = tempfile::tempdir().unwrap();
+    let state = dir.path().join("state");
+    let clock = FakeClock::default();
+    let spec_a = JobSpec::parse_resolved("a", &job_toml(&dir.path().join("a"))).unwrap();
+    let spec_b = JobSpec::parse_resolved("b", &job_toml(&dir.path().join("b"))).unwrap();
+    let (a, b) = {
+        let mut c = open(&state, &clock);
+        let (a, _) = c.submit(spec_a.clone(), false, 1).unwrap();
+        let w = c.register(PROTOCOL_VERSION, "w", 1).unwrap();
+        complete_label(&mut c, w);
+        let (b, _) = c.submit(spec_b.clone(), false, 1).unwrap();
+        (a, b)
+    };
+    // Another build (or a hand edit) left a state this one does not know.
+    rusqlite::Connection::open(state.join("coordinator.sqlite"))
+        .unwrap()
+        .execute(
+            "UPDATE jobs SET state = 'paused' WHERE id = ?1",
+            [a.0 as i64],
+        )
+        .unwrap();
+    let mut c = open(&state, &clock);
+    let sa = c.status(a).unwrap();
+    assert_eq!(sa.state, JobStateName::Failed);
+    assert!(sa.error.contains("paused"), "{}", sa.error);
+    // The other job is served as before.
+    assert_eq!(c.status(b).unwrap().state, JobStateName::Labelling);
+    let w = c.register(PROTOCOL_VERSION, "w", 1).unwrap();
+    let l = c.lease(w).unwrap().expect("job b's task");
+    assert_eq!(l.job, b);
+    // Resuming the failed job continues it, its committed task kept, instead of starting a
+    // second job over the same output.
+    assert_eq!(c.submit(spec_a.clone(), true, 1).unwrap(), (a, true));
+    let sa = c.status(a).unwrap();
+    assert_eq!((sa.state, sa.phases[0].done), (JobStateName::Labelling, 1));
+    let e = c.submit(spec_a, false, 1).unwrap_err().to_string();
+    assert!(e.contains("unfinished"), "{e}");
+    // And it stays resumed across a restart.
+    drop(c);
+    let c = open(&state, &clock);
+    assert_eq!(c.status(a).unwrap().state, JobStateName::Labelling);
 }

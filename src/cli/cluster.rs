@@ -311,6 +311,25 @@ fn pb_view(s: rpc::JobStatus) -> anyhow::Result<StatusView> {
     Ok(StatusView::try_from(s)?)
 }
 
+/// An error for a listed job that failed, or lost tasks to quarantine (whether over or still
+/// running), so `farm status` exits 1; a cancelled job is an operator's choice and is not one.
+fn check_listed(s: &StatusView) -> anyhow::Result<()> {
+    match s.state {
+        JobStateName::Failed => Err(anyhow::anyhow!("job {} failed: {}", s.job, s.error)),
+        JobStateName::Incomplete => Err(anyhow::anyhow!(
+            "job {} is incomplete: its dataset lacks the quarantined tasks' data",
+            s.job
+        )),
+        _ if s.quarantined > 0 => Err(anyhow::anyhow!(
+            "job {} ({}): {} tasks quarantined",
+            s.job,
+            s.state,
+            s.quarantined
+        )),
+        _ => Ok(()),
+    }
+}
+
 /// An error for a job that ended without a whole dataset (exit status 1).
 fn check_over(s: &StatusView) -> anyhow::Result<()> {
     match s.state {
@@ -343,6 +362,7 @@ pub fn status(args: StatusArgs) -> anyhow::Result<()> {
             if jobs.is_empty() {
                 println!("no jobs");
             }
+            let mut bad = Vec::new();
             for j in jobs {
                 let s = pb_view(j)?;
                 let (done, total) = s
@@ -353,8 +373,20 @@ pub fn status(args: StatusArgs) -> anyhow::Result<()> {
                     "job {:>4}  {:<11} {:>6}/{:<6} tasks  {} quarantined  priority {}  {}",
                     s.job, s.state, done, total, s.quarantined, s.priority, s.out
                 );
+                if let Err(e) = check_listed(&s) {
+                    bad.push(e.to_string());
+                }
             }
-            return Ok(());
+            // Failures show in the exit status, not only in the text (exit 1).
+            return match bad.as_slice() {
+                [] => Ok(()),
+                [one] => Err(anyhow::anyhow!("{one}")),
+                many => Err(anyhow::anyhow!(
+                    "{} jobs failed or lost tasks:\n{}",
+                    many.len(),
+                    many.join("\n")
+                )),
+            };
         };
         if !args.watch {
             let s = pb_view(
@@ -364,7 +396,7 @@ pub fn status(args: StatusArgs) -> anyhow::Result<()> {
                     .into_inner(),
             )?;
             print_status(&s);
-            return Ok(());
+            return check_listed(&s);
         }
         let mut stream = c
             .watch(rpc::WatchRequest {
