@@ -329,9 +329,7 @@ impl Coordinator {
         }
         let row = self
             .store
-            .jobs()?
-            .into_iter()
-            .find(|r| r.id == id.0)
+            .job(id.0)?
             .ok_or_else(|| CoordError::request("job_id", format!("unknown job {id}")))?;
         let refuse = |e: CoordError| CoordError::Spec {
             path: format!("job {id}"),

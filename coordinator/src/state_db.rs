@@ -29,6 +29,30 @@ pub struct JobRow {
     pub priority: u32,
 }
 
+/// A job row. One this build cannot read (an unknown state, a damaged column) fails that job
+/// alone, with the reason, so the coordinator starts and serves the rest.
+fn job_row(r: &rusqlite::Row<'_>) -> rusqlite::Result<JobRow> {
+    let id = r.get::<_, i64>(0)? as u64;
+    let read = || -> rusqlite::Result<JobRow> {
+        Ok(JobRow {
+            id,
+            spec_toml: r.get(1)?,
+            out: r.get(2)?,
+            state: r.get(3)?,
+            error: r.get(4)?,
+            priority: r.get(5)?,
+        })
+    };
+    Ok(read().unwrap_or_else(|e| JobRow {
+        id,
+        spec_toml: r.get(1).unwrap_or_default(),
+        out: r.get(2).unwrap_or_default(),
+        state: StoredJobState::Over(JobStateName::Failed),
+        error: format!("damaged row in the state database: {e}"),
+        priority: r.get(5).unwrap_or(1),
+    }))
+}
+
 /// A recorded task outcome.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TaskRow {
@@ -137,32 +161,20 @@ impl Store {
             .conn
             .prepare("SELECT id, spec_toml, out, state, error, priority FROM jobs ORDER BY id")
             .map_err(|e| self.err(e))?;
-        let rows = st
-            .query_map([], |r| {
-                let id = r.get::<_, i64>(0)? as u64;
-                // A row this build cannot read (an unknown state, a damaged column) fails that
-                // job alone, with the reason; the coordinator starts and serves the rest.
-                let read = || -> rusqlite::Result<JobRow> {
-                    Ok(JobRow {
-                        id,
-                        spec_toml: r.get(1)?,
-                        out: r.get(2)?,
-                        state: r.get(3)?,
-                        error: r.get(4)?,
-                        priority: r.get(5)?,
-                    })
-                };
-                Ok(read().unwrap_or_else(|e| JobRow {
-                    id,
-                    spec_toml: r.get(1).unwrap_or_default(),
-                    out: r.get(2).unwrap_or_default(),
-                    state: StoredJobState::Over(JobStateName::Failed),
-                    error: format!("damaged row in the state database: {e}"),
-                    priority: r.get(5).unwrap_or(1),
-                }))
-            })
-            .map_err(|e| self.err(e))?;
+        let rows = st.query_map([], job_row).map_err(|e| self.err(e))?;
         rows.collect::<rusqlite::Result<Vec<_>>>()
+            .map_err(|e| self.err(e))
+    }
+
+    /// One job's row, read as [`Store::jobs`] reads each.
+    pub fn job(&self, id: u64) -> Result<Option<JobRow>> {
+        self.conn
+            .query_row(
+                "SELECT id, spec_toml, out, state, error, priority FROM jobs WHERE id = ?1",
+                params![id as i64],
+                job_row,
+            )
+            .optional()
             .map_err(|e| self.err(e))
     }
 

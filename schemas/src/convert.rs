@@ -45,11 +45,7 @@ pub fn friction_to_pb(f: Friction) -> pb::Friction {
 pub fn scenario_to_pb(label: &ScenarioLabel, scene: &Scene) -> pb::Scenario {
     pb::Scenario {
         scene_id: label.scene.0,
-        key: Some(pb::SceneKey {
-            kind: kind_to_pb(label.key.kind) as i32,
-            param: label.key.param,
-            ordinal: label.key.ordinal,
-        }),
+        key: Some(key_to_pb(label.key)),
         name: label.name.clone().unwrap_or_default(),
         target: label.target,
         blocks: scene
@@ -63,13 +59,7 @@ pub fn scenario_to_pb(label: &ScenarioLabel, scene: &Scene) -> pb::Scenario {
                 friction: b.friction.unwrap_or(0.0),
             })
             .collect(),
-        agnostic: Some(pb::AgnosticLabel {
-            stable: label.agnostic.stable,
-            max_corner_displacement_m: label.agnostic.max_corner_displacement_m,
-            peak_dv_mps: label.agnostic.peak_dv_mps,
-            effect: label.agnostic.effect.clone(),
-            borderline: label.agnostic.borderline,
-        }),
+        agnostic: Some(agnostic_to_pb(&label.agnostic)),
         directions: label
             .skill
             .iter()
@@ -163,6 +153,37 @@ pub fn array<const N: usize>(source: &str, field: &str, v: &[f64]) -> Result<[f6
     })
 }
 
+/// A scene key's protobuf form (shards and the coordinator protocol share it).
+pub fn key_to_pb(k: SceneKey) -> pb::SceneKey {
+    pb::SceneKey {
+        kind: kind_to_pb(k.kind) as i32,
+        param: k.param,
+        ordinal: k.ordinal,
+    }
+}
+
+/// A deletion label's protobuf form; it carries every field, so both forms share it.
+pub fn agnostic_to_pb(a: &AgnosticLabel) -> pb::AgnosticLabel {
+    pb::AgnosticLabel {
+        stable: a.stable,
+        max_corner_displacement_m: a.max_corner_displacement_m,
+        peak_dv_mps: a.peak_dv_mps,
+        effect: a.effect.clone(),
+        borderline: a.borderline,
+    }
+}
+
+/// [`agnostic_to_pb`]'s inverse.
+pub fn agnostic_from_pb(a: &pb::AgnosticLabel) -> AgnosticLabel {
+    AgnosticLabel {
+        stable: a.stable,
+        max_corner_displacement_m: a.max_corner_displacement_m,
+        peak_dv_mps: a.peak_dv_mps,
+        effect: a.effect.clone(),
+        borderline: a.borderline,
+    }
+}
+
 /// From the protobuf value; an unset or unknown one is an error naming `field` of `source`.
 pub fn kind_from_pb(source: &str, field: &str, v: i32) -> Result<SceneKind> {
     match pb::SceneKind::try_from(v) {
@@ -246,13 +267,7 @@ pub fn scenario_from_pb(source: &str, m: &pb::Scenario) -> Result<(ScenarioLabel
         name: (!m.name.is_empty()).then(|| m.name.clone()),
         target: m.target,
         num_blocks: m.blocks.len() as u32,
-        agnostic: AgnosticLabel {
-            stable: a.stable,
-            max_corner_displacement_m: a.max_corner_displacement_m,
-            peak_dv_mps: a.peak_dv_mps,
-            effect: a.effect.clone(),
-            borderline: a.borderline,
-        },
+        agnostic: agnostic_from_pb(a),
         skill: (!directions.is_empty()).then_some(SkillLabels { directions }),
         extraction: model_from_pb(source, "extraction", m.extraction)?,
         cross_check: match &m.cross_check {

@@ -566,10 +566,10 @@ pub fn local(args: LocalArgs) -> anyhow::Result<()> {
     if args.seed.is_some() {
         job.seed = args.seed;
     }
-    let shown = args
-        .job
-        .as_ref()
-        .map_or_else(|| "<command line>".to_string(), |p| p.display().to_string());
+    let shown = args.job.as_ref().map_or_else(
+        || super::job_args::COMMAND_LINE.to_string(),
+        |p| p.display().to_string(),
+    );
     let spec = job.resolve(&shown).map_err(|e| InputError(e.to_string()))?;
     let workers = args
         .workers

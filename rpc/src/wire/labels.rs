@@ -4,25 +4,17 @@ use farm_plan::shard_plan::ShardScene;
 use farm_plan::split::Split;
 use farm_plan::SceneOutcome;
 use farm_schemas::convert::{
-    array, direction_from_pb, direction_to_pb, friction_from_pb, friction_to_pb, kind_from_pb,
-    kind_to_pb, model_from_pb, model_to_pb,
+    agnostic_from_pb, agnostic_to_pb, array, direction_from_pb, direction_to_pb, friction_from_pb,
+    friction_to_pb, key_to_pb, kind_from_pb, model_from_pb, model_to_pb,
 };
 use farm_schemas::pb::{farm as data, rpc};
 use farm_schemas::{
-    AgnosticLabel, Block, CrossCheck, CrossCheckOutcome, DirectionLabel, ExtractionOutcome,
-    RejectReason, ScenarioLabel, Scene, SceneId, SceneKey, SkillLabels,
+    Block, CrossCheck, CrossCheckOutcome, DirectionLabel, ExtractionOutcome, RejectReason,
+    ScenarioLabel, Scene, SceneId, SceneKey, SkillLabels,
 };
 
 use super::{bad, need, schema, SOURCE};
 use crate::error::Result;
-
-fn key_to_pb(k: SceneKey) -> data::SceneKey {
-    data::SceneKey {
-        kind: kind_to_pb(k.kind) as i32,
-        param: k.param,
-        ordinal: k.ordinal,
-    }
-}
 
 fn key_from_pb(k: &Option<data::SceneKey>, field: &str) -> Result<SceneKey> {
     let k = need(k, field)?;
@@ -85,20 +77,13 @@ fn skewed_from_pb(v: &[f64], field: &str) -> Result<Option<[f64; 2]>> {
 }
 
 fn label_record_to_pb(l: &ScenarioLabel) -> rpc::ScenarioLabel {
-    let a = &l.agnostic;
     rpc::ScenarioLabel {
         scene: l.scene.0,
         key: Some(key_to_pb(l.key)),
         name: l.name.clone(),
         target: l.target,
         num_blocks: l.num_blocks,
-        agnostic: Some(data::AgnosticLabel {
-            stable: a.stable,
-            max_corner_displacement_m: a.max_corner_displacement_m,
-            peak_dv_mps: a.peak_dv_mps,
-            effect: a.effect.clone(),
-            borderline: a.borderline,
-        }),
+        agnostic: Some(agnostic_to_pb(&l.agnostic)),
         skill: l.skill.as_ref().map(|s| rpc::SkillLabels {
             directions: s
                 .directions
@@ -224,13 +209,7 @@ fn label_record_from_pb(l: &rpc::ScenarioLabel, field: &str) -> Result<ScenarioL
         name: l.name.clone(),
         target: l.target,
         num_blocks: l.num_blocks,
-        agnostic: AgnosticLabel {
-            stable: a.stable,
-            max_corner_displacement_m: a.max_corner_displacement_m,
-            peak_dv_mps: a.peak_dv_mps,
-            effect: a.effect.clone(),
-            borderline: a.borderline,
-        },
+        agnostic: agnostic_from_pb(a),
         skill,
         extraction: model_from_pb(SOURCE, &format!("{field}.extraction"), l.extraction)
             .map_err(schema)?,
