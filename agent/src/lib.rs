@@ -168,15 +168,36 @@ async fn connect_retrying(cfg: &AgentConfig, stop: &mut watch::Receiver<bool>) -
 }
 
 async fn register(client: &mut Client, cfg: &AgentConfig) -> Result<(u64, Duration)> {
-    let reg = client
-        .register(rpc::RegisterRequest {
-            protocol_version: PROTOCOL_VERSION,
-            name: cfg.name.clone(),
-            threads: cfg.threads as u32,
-        })
-        .await
-        .map_err(|s| AgentError::Coordinator(format!("register: {}", s.message())))?
-        .into_inner();
+    let started = tokio::time::Instant::now();
+    let mut pause = Duration::from_millis(200);
+    let reg = loop {
+        let r = client
+            .register(rpc::RegisterRequest {
+                protocol_version: PROTOCOL_VERSION,
+                name: cfg.name.clone(),
+                threads: cfg.threads as u32,
+            })
+            .await;
+        match r {
+            Ok(r) => break r.into_inner(),
+            // A coordinator at its worker limit or registration rate: the slot frees up when
+            // idle registrations expire, so wait (with back-off) rather than exit.
+            Err(s)
+                if s.code() == tonic::Code::ResourceExhausted
+                    && started.elapsed() < cfg.give_up_after =>
+            {
+                warn!(error = %s.message(), "coordinator busy; registering again shortly");
+                tokio::time::sleep(pause).await;
+                pause = (pause * 2).min(Duration::from_secs(5));
+            }
+            Err(s) => {
+                return Err(AgentError::Coordinator(format!(
+                    "register: {}",
+                    s.message()
+                )))
+            }
+        }
+    };
     info!(worker = reg.worker_id, name = %cfg.name, "registered");
     Ok((
         reg.worker_id,
@@ -222,6 +243,11 @@ pub async fn run(cfg: AgentConfig, mut stop: watch::Receiver<bool>) -> Result<Ag
             Err(s) if s.code() == tonic::Code::InvalidArgument => {
                 warn!(error = %s.message(), "lease refused; registering again");
                 (worker_id, beat) = register(&mut client, &cfg).await?;
+            }
+            // At the coordinator's lease cap for this worker: not an outage.
+            Err(s) if s.code() == tonic::Code::ResourceExhausted => {
+                warn!(error = %s.message(), "lease refused for now");
+                tokio::time::sleep(Duration::from_secs(1)).await;
             }
             Err(s) => {
                 let since = *unreachable_since.get_or_insert_with(tokio::time::Instant::now);

@@ -36,6 +36,12 @@ pub struct Limits {
     pub max_running_jobs: usize,
     /// Most registered workers (those silent for [`WORKER_FORGET_MS`] are forgotten).
     pub max_workers: usize,
+    /// Memory the running jobs may hold together, by [`Job::memory_estimate`] (bytes).
+    pub memory_budget: u64,
+    /// Longest one attempt may hold a lease, heartbeats or not (ms).
+    pub max_attempt_ms: u64,
+    /// Most leases one worker holds at once (0: twice the threads it registered with).
+    pub max_leases_per_worker: u32,
 }
 
 impl Default for Limits {
@@ -46,12 +52,29 @@ impl Default for Limits {
             max_scenes_per_job: 1_000_000,
             max_running_jobs: 32,
             max_workers: 10_000,
+            memory_budget: DEFAULT_MEMORY_BUDGET_MIB << 20,
+            // Six hours: a label task of the thesis preset takes seconds, a 4 GiB shard
+            // minutes; an attempt still running after this is stuck, not slow.
+            max_attempt_ms: 6 * 3600 * 1000,
+            max_leases_per_worker: 0,
         }
     }
 }
 
-/// A worker not heard from for this long is forgotten (its leases expired long before).
-pub const WORKER_FORGET_MS: u64 = 10 * 60 * 1000;
+/// Default of `--memory-budget-mib`: leaves a 2 GiB pod half a gigabyte for the process itself,
+/// its SQLite cache and the requests in flight.
+pub const DEFAULT_MEMORY_BUDGET_MIB: u64 = 1536;
+
+/// A worker not heard from for this long that holds no lease is forgotten: a live worker calls
+/// at least every long-poll (at most 30 s), so only dead or idle registrations go.
+pub const WORKER_FORGET_MS: u64 = 60 * 1000;
+
+/// Registrations admitted at once after a quiet spell, and per second after that: a fleet of
+/// hundreds starting together gets in within seconds, and a token holder registering in a
+/// loop cannot fill the worker table (idle ones are forgotten after [`WORKER_FORGET_MS`]).
+pub const REGISTER_BURST: f64 = 256.0;
+/// See [`REGISTER_BURST`].
+pub const REGISTER_PER_S: f64 = 64.0;
 
 /// Jobs that are over listed by `farm status` (the most recent).
 pub const MAX_LISTED_OVER: usize = 1000;
@@ -115,6 +138,8 @@ pub struct Coordinator {
     /// are dropped, so a coordinator that runs for months holds only its running jobs.
     finished: BTreeMap<JobId, StatusView>,
     workers: HashMap<WorkerId, WorkerInfo>,
+    /// Registration token bucket: tokens left, and when it was last refilled (ms).
+    register_bucket: (f64, u64),
     limits: Limits,
     roots: AllowedRoots,
     effects: Vec<Effect>,
@@ -142,6 +167,7 @@ impl Coordinator {
         metrics.generation.set(generation as i64);
         let mut jobs = BTreeMap::new();
         let mut finished = BTreeMap::new();
+        let mut committed = 0u64;
         for row in store.jobs()? {
             let id = JobId(row.id);
             if let StoredJobState::Over(state) = row.state {
@@ -151,17 +177,23 @@ impl Coordinator {
             let built = ResolvedSpec::from_stored(&format!("job {}", row.id), &row.spec_toml)
                 .map_err(CoordError::from)
                 .and_then(|spec| {
+                    // Admitted under the limits and roots of an earlier start: checked again
+                    // against today's, so narrowing them takes effect for old jobs too.
+                    readmit(&spec, &limits, &roots, committed)?;
                     let rows = store.tasks(row.id)?;
                     Job::build(spec, row.priority, &rows, now)
                 });
             match built {
                 Ok(mut job) => {
+                    committed += Job::memory_estimate(&job.spec);
+                    job.table.set_attempt_cap(limits.max_attempt_ms);
                     job.id = id;
                     info!(job = row.id, state = job.state.name(), "resumed job");
                     jobs.insert(id, job);
                 }
                 Err(e) => {
                     let error = format!("cannot be resumed: {e}");
+                    metrics.refuse("restart", "readmission");
                     warn!(job = row.id, %error, "job failed at start-up");
                     store.set_job_state(
                         row.id,
@@ -182,6 +214,7 @@ impl Coordinator {
             jobs,
             finished,
             workers: HashMap::new(),
+            register_bucket: (REGISTER_BURST, now),
             limits,
             roots,
             effects: Vec::new(),
@@ -245,9 +278,19 @@ impl Coordinator {
             ));
         }
         let now = self.now();
+        let (tokens, at) = self.register_bucket;
+        let tokens =
+            (tokens + now.saturating_sub(at) as f64 / 1000.0 * REGISTER_PER_S).min(REGISTER_BURST);
+        if tokens < 1.0 {
+            self.register_bucket = (tokens, now);
+            self.metrics.refuse("register", "rate");
+            return Err(CoordError::Busy(format!(
+                "registrations arrive faster than {REGISTER_PER_S} per second; retry in a moment"
+            )));
+        }
+        self.register_bucket = (tokens - 1.0, now);
         if self.workers.len() >= self.limits.max_workers {
-            self.workers
-                .retain(|_, w| now.saturating_sub(w.last_seen_ms) < WORKER_FORGET_MS);
+            self.forget_idle_workers(now);
         }
         if self.workers.len() >= self.limits.max_workers {
             self.metrics.refuse("register", "too_many_workers");
@@ -338,8 +381,10 @@ impl Coordinator {
         };
         let spec = ResolvedSpec::from_stored(&format!("job {id}"), &row.spec_toml)
             .map_err(|e| refuse(e.into()))?;
+        readmit(&spec, &self.limits, &self.roots, self.committed_memory())?;
         let rows = self.store.tasks(id.0)?;
         let mut job = Job::build(spec, row.priority, &rows, self.now()).map_err(refuse)?;
+        job.table.set_attempt_cap(self.limits.max_attempt_ms);
         job.id = id;
         job.pass = self.vtime;
         self.store
@@ -349,6 +394,15 @@ impl Coordinator {
         self.jobs.insert(id, job);
         self.metrics.running_jobs.set(self.running_jobs() as i64);
         self.advance(id)
+    }
+
+    /// Memory the running jobs may hold, by their admission estimates.
+    pub fn committed_memory(&self) -> u64 {
+        self.jobs
+            .values()
+            .filter(|j| !j.state.is_terminal())
+            .map(|j| Job::memory_estimate(&j.spec))
+            .sum()
     }
 
     fn running_jobs(&self) -> usize {
@@ -393,16 +447,7 @@ impl Coordinator {
                 return Ok(Admission::Resume(id));
             }
         }
-        let scenes = spec.generation.scene_count();
-        if scenes > self.limits.max_scenes_per_job {
-            return Err(refuse(
-                "generation",
-                format!(
-                    "{scenes} scenes asked for; this coordinator takes at most {} per job (params × scenes_per_param over tower, clutter and jenga)",
-                    self.limits.max_scenes_per_job
-                ),
-            ));
-        }
+        admit_limits(&spec, &self.limits, self.committed_memory())?;
         if self.running_jobs() >= self.limits.max_running_jobs {
             return Err(CoordError::Busy(format!(
                 "{} jobs running, the limit is {}: wait for one to end or cancel one",
@@ -427,6 +472,7 @@ impl Coordinator {
         );
         job.id = id;
         job.pass = self.vtime;
+        job.table.set_attempt_cap(self.limits.max_attempt_ms);
         info!(job = id.0, out = %job.spec.out, tasks = job.table.counts().total, priority = job.priority, "job submitted");
         self.jobs.insert(id, job);
         self.advance(id)?;
@@ -533,10 +579,33 @@ impl Coordinator {
         for id in ids {
             self.advance(id)?;
         }
-        self.workers
-            .retain(|_, w| now.saturating_sub(w.last_seen_ms) < WORKER_FORGET_MS);
+        self.forget_idle_workers(now);
         self.metrics.running_jobs.set(self.running_jobs() as i64);
         Ok(())
+    }
+
+    /// Leases `worker` holds across the running jobs.
+    fn held_by(&self, worker: WorkerId) -> u32 {
+        self.jobs
+            .values()
+            .filter(|j| !j.state.is_terminal())
+            .map(|j| j.table.held_by(worker))
+            .sum()
+    }
+
+    /// Forgets workers silent for [`WORKER_FORGET_MS`] that hold no lease.
+    fn forget_idle_workers(&mut self, now: u64) {
+        let silent: Vec<WorkerId> = self
+            .workers
+            .iter()
+            .filter(|(_, w)| now.saturating_sub(w.last_seen_ms) >= WORKER_FORGET_MS)
+            .map(|(id, _)| *id)
+            .collect();
+        for id in silent {
+            if self.held_by(id) == 0 {
+                self.workers.remove(&id);
+            }
+        }
     }
 
     fn after_failure(&mut self, job: JobId, task: TaskId, outcome: FailOutcome) -> Result<()> {
@@ -578,6 +647,19 @@ impl Coordinator {
         // here; advancing settled phases is the ticker's job, off the lease path.
         let now = self.now();
         self.expire_at(now)?;
+        let threads = self.workers.get(&worker).map_or(1, |w| w.threads.max(1));
+        let cap = match self.limits.max_leases_per_worker {
+            0 => threads.saturating_mul(2),
+            n => n,
+        };
+        let held = self.held_by(worker);
+        if held >= cap {
+            self.metrics.refuse("lease", "lease_cap");
+            return Err(CoordError::Busy(format!(
+                "worker {:016x} holds {held} leases, the cap is {cap} (--max-leases-per-worker; default twice its threads): finish or hand one back first",
+                worker.0
+            )));
+        }
         let vt = self.vtime;
         let pick = self
             .jobs
@@ -947,4 +1029,70 @@ impl Coordinator {
     pub fn worker_count(&self) -> usize {
         self.workers.len()
     }
+}
+
+fn mib(bytes: u64) -> u64 {
+    bytes.div_ceil(1 << 20)
+}
+
+/// The coordinator's own limits on one job: its scene count, and its memory estimate against
+/// the budget — alone (a spec this coordinator can never run, refused as bad input) and beside
+/// the running jobs' `committed` bytes (busy: it may fit once one ends).
+fn admit_limits(spec: &ResolvedSpec, limits: &Limits, committed: u64) -> Result<()> {
+    let refuse = |field: &str, message: String| CoordError::Spec {
+        path: "<request>".into(),
+        field: field.into(),
+        message,
+    };
+    let scenes = spec.generation.scene_count();
+    if scenes > limits.max_scenes_per_job {
+        return Err(refuse(
+            "generation",
+            format!(
+                "{scenes} scenes asked for; this coordinator takes at most {} per job (params × scenes_per_param over tower, clutter and jenga)",
+                limits.max_scenes_per_job
+            ),
+        ));
+    }
+    let need = Job::memory_estimate(spec);
+    if need > limits.memory_budget {
+        return Err(refuse(
+            "generation",
+            format!(
+                "{scenes} scenes need about {} MiB of coordinator memory, more than its whole budget of {} MiB (--memory-budget-mib); split the job or raise the budget",
+                mib(need),
+                mib(limits.memory_budget)
+            ),
+        ));
+    }
+    if committed.saturating_add(need) > limits.memory_budget {
+        return Err(CoordError::Busy(format!(
+            "this job needs about {} MiB of coordinator memory and the running jobs hold {} of the {} MiB budget (--memory-budget-mib): wait for one to end or cancel one",
+            mib(need),
+            mib(committed),
+            mib(limits.memory_budget)
+        )));
+    }
+    Ok(())
+}
+
+/// A stored job checked again at start-up (or on `--resume`) against today's roots and limits.
+fn readmit(
+    spec: &ResolvedSpec,
+    limits: &Limits,
+    roots: &AllowedRoots,
+    committed: u64,
+) -> Result<()> {
+    let admitted = roots.admit(&spec.out)?;
+    if admitted != spec.out {
+        return Err(CoordError::Spec {
+            path: "<stored job>".into(),
+            field: "out".into(),
+            message: format!(
+                "{} now resolves to {admitted} (a link changed since admission)",
+                spec.out
+            ),
+        });
+    }
+    admit_limits(spec, limits, committed)
 }

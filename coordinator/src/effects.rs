@@ -100,6 +100,7 @@ pub fn run(effect: Effect) -> Done {
 fn publish(p: &PublishShard) -> Result<ShardEntry> {
     let shown = p.store.shown(&p.tmp);
     let bad = |m: String| CoordError::request("result", format!("{shown}: {m}"));
+    crate::failpoint::before_publish();
     // One read measures size and hash (on object storage one GET); a failed read is an error
     // of the store, reported as such — never retried here with a second download.
     let (bytes, sha) = p
@@ -122,6 +123,7 @@ fn publish(p: &PublishShard) -> Result<ShardEntry> {
     }
     // Local: the file is synced before the rename and its folder after, so the name the
     // commit records survives a power cut (see `Store::rename`).
+    crate::failpoint::in_publish();
     p.store.rename(&p.tmp, &p.expect.path)?;
     Ok(p.expect.clone())
 }

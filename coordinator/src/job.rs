@@ -71,11 +71,12 @@ const MAX_FINALIZE_ATTEMPTS: u32 = 10;
 /// Pause before the final files are tried again after a store failure.
 const FINALIZE_BACKOFF_MS: u64 = 2_000;
 
-/// What a task is.
-#[derive(Debug, Clone)]
-enum Work {
+/// What a task is: a label task's range follows from its id (ids are dense), so a million
+/// label tasks hold no per-task work in memory.
+#[derive(Debug, Clone, Copy)]
+enum Work<'a> {
     Label { first: u64, count: u64 },
-    Shard(Box<ShardTask>),
+    Shard(&'a ShardTask),
 }
 
 /// A job.
@@ -101,7 +102,9 @@ pub struct Job {
     pub table: TaskTable,
     /// Where it stands.
     pub state: JobState,
-    work: BTreeMap<TaskId, Work>,
+    /// Phase 1 has tasks `1..=label_tasks`, each of `scenes_per_task` scenes (the last fewer).
+    label_tasks: u64,
+    shards: BTreeMap<TaskId, ShardTask>,
     outcomes: BTreeMap<TaskId, Vec<SceneOutcome>>,
     published: BTreeMap<TaskId, ShardEntry>,
     split_plan: Option<SplitPlan>,
@@ -111,6 +114,13 @@ pub struct Job {
 
 /// First task id of phase 2 is above every phase-1 id.
 const SHARD_TASK_BASE: u64 = 1 << 32;
+
+/// Coordinator memory one scene of a running job may hold: its label results are kept until
+/// phase 2 is planned and copied into the shard tasks (1.8 KB measured per demo scene, twice
+/// for the copy, rounded up; docs/benchmarks.md, "Coordinator memory").
+pub const BYTES_PER_SCENE: u64 = 4096;
+/// Per task: a slot in the lease table (4 bytes measured), rounded up.
+pub const BYTES_PER_TASK: u64 = 8;
 
 impl Job {
     /// A new job, or one rebuilt from its committed task rows; the id is set by the caller.
@@ -131,7 +141,8 @@ impl Job {
             pass: 0,
             table: TaskTable::new(lease_ms, spec.tasks.max_failures),
             state: JobState::Labelling,
-            work: BTreeMap::new(),
+            label_tasks: 0,
+            shards: BTreeMap::new(),
             outcomes: BTreeMap::new(),
             published: BTreeMap::new(),
             split_plan: None,
@@ -140,28 +151,15 @@ impl Job {
             spec,
         };
         let n = job.spec.generation.scene_count();
-        let per = u64::from(job.spec.tasks.scenes_per_task);
-        let mut first = 0;
-        let mut t = 1;
-        while first < n {
-            let count = per.min(n - first);
-            job.work.insert(TaskId(t), Work::Label { first, count });
-            first += count;
-            t += 1;
-        }
+        let per = u64::from(job.spec.tasks.scenes_per_task).max(1);
+        job.label_tasks = n.div_ceil(per);
         let rows: BTreeMap<u64, &TaskRow> = rows.iter().map(|r| (r.task, r)).collect();
-        let ids: Vec<TaskId> = job.work.keys().copied().collect();
-        for id in ids {
-            job.restore(id, rows.get(&id.0).copied())?;
+        for t in 1..=job.label_tasks {
+            job.restore(TaskId(t), rows.get(&t).copied())?;
         }
         job.plan_if_labelled(now_ms)?;
         if job.state == JobState::Rendering {
-            let ids: Vec<TaskId> = job
-                .work
-                .keys()
-                .filter(|t| t.0 >= SHARD_TASK_BASE)
-                .copied()
-                .collect();
+            let ids: Vec<TaskId> = job.shards.keys().copied().collect();
             for id in ids {
                 job.restore(id, rows.get(&id.0).copied())?;
             }
@@ -192,23 +190,46 @@ impl Job {
         Ok(())
     }
 
+    fn work(&self, id: TaskId) -> Option<Work<'_>> {
+        if (1..=self.label_tasks).contains(&id.0) {
+            let per = u64::from(self.spec.tasks.scenes_per_task).max(1);
+            let first = (id.0 - 1) * per;
+            let n = self.spec.generation.scene_count();
+            return Some(Work::Label {
+                first,
+                count: per.min(n.saturating_sub(first)),
+            });
+        }
+        self.shards.get(&id).map(Work::Shard)
+    }
+
+    /// What a job of this spec may cost the coordinator in memory at most, for admission: its
+    /// tasks' slots and the label results it keeps (see [`BYTES_PER_SCENE`]).
+    pub fn memory_estimate(spec: &ResolvedSpec) -> u64 {
+        let scenes = spec.generation.scene_count();
+        let per = u64::from(spec.tasks.scenes_per_task).max(1);
+        let tasks = scenes.div_ceil(per) + scenes; // at most one shard task per scene
+        scenes
+            .saturating_mul(BYTES_PER_SCENE)
+            .saturating_add(tasks.saturating_mul(BYTES_PER_TASK))
+    }
+
     /// The document of a task.
     pub fn document(&self, id: TaskId, attempt: LeaseId) -> Result<(bool, TaskDoc)> {
         let work = self
-            .work
-            .get(&id)
+            .work(id)
             .ok_or_else(|| CoordError::request("task_id", format!("unknown task {}", id.0)))?;
         let doc = match work {
             Work::Label { first, count } => TaskDoc::Label {
                 generation: self.spec.generation.clone(),
-                first: *first,
-                count: *count,
+                first,
+                count,
             },
             Work::Shard(task) => TaskDoc::Shard {
                 generation: self.spec.generation.clone(),
                 render: self.spec.render.clone(),
                 tmp: self.spec.out.join(&self.temp_rel(task, attempt)),
-                task: (**task).clone(),
+                task: task.clone(),
             },
         };
         Ok((matches!(work, Work::Label { .. }), doc))
@@ -222,7 +243,7 @@ impl Job {
     /// Replays a committed result after a restart (nothing to publish).
     fn restore_result(&mut self, id: TaskId, result: &[u8]) -> Result<()> {
         let bad = |m: String| CoordError::request("result", m);
-        match self.work.get(&id) {
+        match self.work(id) {
             Some(Work::Label { .. }) => {
                 let r: LabelResult = serde_json::from_slice(result)
                     .map_err(|e| bad(format!("not a label result: {e}")))?;
@@ -247,10 +268,9 @@ impl Job {
     /// Validates a label result against its task's scene range and keeps it.
     fn take_label(&mut self, id: TaskId, r: LabelResult) -> Result<()> {
         let bad = |m: String| CoordError::request("result", m);
-        let Some(Work::Label { first, count }) = self.work.get(&id) else {
+        let Some(Work::Label { first, count }) = self.work(id) else {
             return Err(bad(format!("task {} is not a label task", id.0)));
         };
-        let (first, count) = (*first, *count);
         let in_order = r.outcomes.len() as u64 == count
             && r.outcomes
                 .iter()
@@ -270,7 +290,7 @@ impl Job {
 
     /// True for a phase-2 task.
     pub fn is_shard_task(&self, id: TaskId) -> bool {
-        matches!(self.work.get(&id), Some(Work::Shard(_)))
+        self.shards.contains_key(&id)
     }
 
     /// A label task's result: validated and returned as the row to commit (the state store
@@ -308,7 +328,7 @@ impl Job {
         r: &ShardResult,
     ) -> Result<PublishShard> {
         let bad = |m: String| CoordError::request("result", m);
-        let Some(Work::Shard(task)) = self.work.get(&id) else {
+        let Some(task) = self.shards.get(&id) else {
             return Err(bad(format!("task {} is not a shard task", id.0)));
         };
         if r.scenarios != task.scenarios() as u64 || r.positives > r.scenarios {
@@ -442,7 +462,7 @@ impl Job {
         let tasks = ds::plan_shards(seed, &scenes, &split_plan, &self.spec.dataset_config(1));
         for (i, t) in tasks.into_iter().enumerate() {
             let id = TaskId(self.first_shard_task + i as u64);
-            self.work.insert(id, Work::Shard(Box::new(t)));
+            self.shards.insert(id, t);
             if self.table.get(id).is_none() {
                 self.table.insert(id, TaskState::Pending, 0);
             }
@@ -466,18 +486,16 @@ impl Job {
 
     fn quarantined(&self) -> Vec<String> {
         self.table
-            .tasks()
-            .filter_map(|t| match &t.state {
-                TaskState::Quarantined { error } => Some(match self.work.get(&t.id) {
-                    Some(Work::Label { first, count }) => format!(
-                        "label task {} (scenes {first}..{}): {error}",
-                        t.id.0,
-                        first + count
-                    ),
-                    Some(Work::Shard(s)) => format!("shard task {} ({}): {error}", t.id.0, s.path),
-                    None => format!("task {}: {error}", t.id.0),
-                }),
-                _ => None,
+            .quarantined()
+            .into_iter()
+            .map(|(id, error)| match self.work(id) {
+                Some(Work::Label { first, count }) => format!(
+                    "label task {} (scenes {first}..{}): {error}",
+                    id.0,
+                    first + count
+                ),
+                Some(Work::Shard(s)) => format!("shard task {} ({}): {error}", id.0, s.path),
+                None => format!("task {}: {error}", id.0),
             })
             .collect()
     }
@@ -489,7 +507,7 @@ impl Job {
         let (scenes, summary) = self.labelled();
         let mut shards: Vec<(Split, ShardEntry)> = Vec::new();
         for (id, e) in &self.published {
-            if let Some(Work::Shard(t)) = self.work.get(id) {
+            if let Some(t) = self.shards.get(id) {
                 shards.push((t.split, e.clone()));
             }
         }
@@ -523,19 +541,16 @@ impl Job {
                 name: (*name).into(),
                 ..PhaseView::default()
             };
-            for t in self
-                .table
-                .tasks()
-                .filter(|t| (t.id.0 >= SHARD_TASK_BASE) == (k == 1))
-            {
-                v.total += 1;
-                match t.state {
-                    TaskState::Done => v.done += 1,
-                    TaskState::Leased { .. } | TaskState::Publishing { .. } => v.running += 1,
-                    TaskState::Quarantined { .. } => v.quarantined += 1,
-                    TaskState::Pending => {}
-                }
-            }
+            // From the table's maintained counters: a status costs the same for ten tasks
+            // or a million.
+            let range = if k == 0 {
+                0..SHARD_TASK_BASE
+            } else {
+                SHARD_TASK_BASE..u64::MAX
+            };
+            let c = self.table.counts_in(range);
+            (v.total, v.done, v.running, v.quarantined) =
+                (c.total, c.done, c.running, c.quarantined);
             if let (Some(a), b) = self.phase_ms[k] {
                 v.elapsed_s = (b.unwrap_or(now_ms).saturating_sub(a)) as f64 / 1000.0;
             }

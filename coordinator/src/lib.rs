@@ -8,6 +8,7 @@ pub mod clock;
 pub mod core;
 pub mod effects;
 pub mod error;
+pub mod failpoint;
 pub mod ids;
 pub mod job;
 pub mod local;

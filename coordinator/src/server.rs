@@ -209,6 +209,7 @@ pub async fn start(cfg: ServerConfig) -> Result<Running> {
 /// Starts a coordinator.
 pub async fn start_with_clock(cfg: ServerConfig, clock: Arc<dyn Clock>) -> Result<Running> {
     cfg.tokens.check()?;
+    crate::failpoint::check_env()?;
     if !cfg.tokens.is_set() && !cfg.listen.ip().is_loopback() && !cfg.insecure {
         return Err(CoordError::Server(format!(
             "refusing to listen on {} without tokens: give --operator-token-file and --worker-token-file, or pass --insecure",

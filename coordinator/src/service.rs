@@ -61,6 +61,32 @@ impl Executor {
         self.spawn(pending);
     }
 
+    /// Publishes an accepted shard on a task of its own, so the publication finishes and is
+    /// applied even when the caller stops waiting (a worker's Complete that times out, a worker
+    /// that dies): the handle answers whoever still waits. Returns the refusal, if any.
+    pub fn publish(
+        &self,
+        p: crate::effects::PublishShard,
+    ) -> tokio::task::JoinHandle<Result<Option<String>, CoordError>> {
+        let me = self.clone();
+        tokio::spawn(async move {
+            let done = tokio::task::spawn_blocking(move || effects::run(Effect::PublishShard(p)))
+                .await
+                .map_err(|e| CoordError::Server(format!("publishing: {e}")))?;
+            let refused = {
+                let mut c = me
+                    .core
+                    .lock()
+                    .map_err(|_| CoordError::Server("coordinator state poisoned".into()))?;
+                let refused = c.apply(done)?;
+                me.spawn(c.take_effects());
+                refused
+            };
+            me.notify.notify_waiters();
+            Ok(refused)
+        })
+    }
+
     /// Starts these effects (taken from the state under a lock the caller held anyway).
     pub fn spawn(&self, effects: Vec<Effect>) {
         for e in effects {
@@ -265,17 +291,15 @@ impl coordinator_server::Coordinator for Service {
             Completion::Committed => None,
             Completion::Refused(reason) => Some(reason),
             // Hashing and moving a shard (on object storage: a GET, a copy and a delete) takes
-            // long: the lock is released meanwhile, and the task cannot expire (publishing).
-            Completion::Publish(p) => {
-                let done =
-                    tokio::task::spawn_blocking(move || effects::run(Effect::PublishShard(*p)))
-                        .await
-                        .map_err(|e| Status::internal(format!("publishing: {e}")))?;
-                let mut core = self.core()?;
-                let refused = core.apply(done).map_err(status_of)?;
-                self.executor.spawn(core.take_effects());
-                refused
-            }
+            // long: the lock is released meanwhile, the task runs on the publication deadline,
+            // and the publication is its own task — dropping this handler (the worker gave up
+            // or died) does not drop it.
+            Completion::Publish(p) => self
+                .executor
+                .publish(*p)
+                .await
+                .map_err(|e| Status::internal(format!("publishing: {e}")))?
+                .map_err(status_of)?,
         };
         self.notify.notify_waiters();
         self.metrics.time("complete", t0);

@@ -189,6 +189,7 @@ impl Store {
 
     /// Records a task's state (upsert).
     pub fn put_task(&self, job: u64, row: &TaskRow) -> Result<()> {
+        crate::failpoint::commit(false);
         // Cached: parsing the statement again for every completion was a large part of its
         // SQLite time (docs/benchmarks.md "The coordinator").
         self.conn
@@ -209,6 +210,7 @@ impl Store {
                 ])
             })
             .map_err(|e| self.err(e))?;
+        crate::failpoint::commit(true);
         Ok(())
     }
 

@@ -1,14 +1,18 @@
 //! Leases as plain code: a table of tasks, each pending, leased (to a worker, with a fencing
-//! token and a deadline), publishing (the coordinator is moving the result into place), done or
-//! quarantined. No tonic, no SQLite, no wall clock — every call takes `now` in milliseconds, so
-//! tests drive expiry with a fake clock.
+//! token and a deadline), publishing (the coordinator is moving the result into place, under
+//! its own deadline), done or quarantined. No tonic, no SQLite, no wall clock — every call
+//! takes `now` in milliseconds, so tests drive expiry with a fake clock.
 //!
 //! Fencing: the caller draws every [`LeaseId`] at random (64 bits, coordinator-wide: see
 //! `core::Coordinator::lease`), and a lease is bound to the worker that took it. A call for any
 //! lease but the task's current one — an expired lease, a reassigned one, one issued before a
 //! crash, another worker's — is refused.
+//!
+//! Memory: a task costs a few bytes while it waits or after it ends (tasks are numbered densely
+//! within a phase, so a slot in a vector holds its state); only open leases and failed tasks
+//! carry more (docs/benchmarks.md, "Coordinator memory").
 
-use std::collections::{BTreeMap, BTreeSet};
+use std::collections::{BTreeSet, HashMap};
 
 pub use crate::ids::{LeaseId, TaskId, WorkerId};
 
@@ -27,8 +31,9 @@ pub enum TaskState {
         deadline_ms: u64,
     },
     /// The worker reported success and the coordinator is publishing the result outside its
-    /// lock: the lease cannot expire meanwhile (the coordinator, not the worker, is working),
-    /// and only [`TaskTable::complete`] or [`TaskTable::unpublish`] with the same lease end it.
+    /// lock: the worker's heartbeats no longer matter (the coordinator is working), and only
+    /// [`TaskTable::complete`] or [`TaskTable::unpublish`] with the same lease end it — or the
+    /// publication deadline, which requeues it as a failure.
     Publishing {
         /// The holder.
         worker: WorkerId,
@@ -44,7 +49,7 @@ pub enum TaskState {
     },
 }
 
-/// One task.
+/// One task, as [`TaskTable::get`] shows it.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Task {
     /// Its id.
@@ -143,17 +148,87 @@ pub struct Counts {
     pub quarantined: u64,
 }
 
-/// The lease table of one job. Indexes (pending queue, deadlines, open set) keep every
-/// operation O(log n): a job has tens of thousands of tasks and a lease must stay cheap.
+impl Counts {
+    fn add(&mut self, o: &Counts) {
+        self.total += o.total;
+        self.pending += o.pending;
+        self.running += o.running;
+        self.done += o.done;
+        self.quarantined += o.quarantined;
+    }
+
+    fn bump(&mut self, code: Code, up: bool) {
+        let c = match code {
+            Code::Pending => &mut self.pending,
+            Code::Leased | Code::Publishing => &mut self.running,
+            Code::Done => &mut self.done,
+            Code::Quarantined => &mut self.quarantined,
+        };
+        if up {
+            *c += 1;
+        } else {
+            *c -= 1;
+        }
+    }
+}
+
+/// A publication not finished this long after the worker's report is requeued (as a failure,
+/// so a store that stalls every time gets the task quarantined, visibly): hashing and moving
+/// even a 4 GiB shard on slow object storage fits well inside it.
+pub const PUBLISH_DEADLINE_MS: u64 = 10 * 60 * 1000;
+
+/// A task's state without its data: one byte in its slot.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Code {
+    Pending,
+    Leased,
+    Publishing,
+    Done,
+    Quarantined,
+}
+
+/// The part of a task every task has.
+#[derive(Debug, Clone, Copy)]
+struct Slot {
+    code: Code,
+    failures: u16,
+}
+
+/// A run of consecutive task ids (one job phase).
+#[derive(Debug, Clone)]
+struct Segment {
+    base: u64,
+    slots: Vec<Slot>,
+    counts: Counts,
+}
+
+/// An open lease's data (leased or publishing tasks only).
+#[derive(Debug, Clone, Copy)]
+struct Live {
+    worker: WorkerId,
+    lease: LeaseId,
+    deadline_ms: u64,
+    /// When the attempt began: no heartbeat extends it past `started_ms + attempt_cap_ms`.
+    started_ms: u64,
+}
+
+/// The lease table of one job. Every lease operation is O(log n) in the open leases, and a
+/// task that is not leased costs one slot.
 #[derive(Debug, Clone)]
 pub struct TaskTable {
-    tasks: BTreeMap<TaskId, Task>,
-    pending: BTreeSet<TaskId>,
+    segments: Vec<Segment>,
+    live: HashMap<TaskId, Live>,
+    /// Failure messages (the last one; the quarantine reason), of failed tasks only.
+    errors: HashMap<TaskId, String>,
+    /// Requeued tasks below the cursor; tasks at or above it are found by scanning slots.
+    retry: BTreeSet<TaskId>,
+    /// (segment, slot) below which every pending task is in `retry`.
+    cursor: (usize, usize),
     deadlines: BTreeSet<(u64, TaskId)>,
-    open: BTreeSet<TaskId>,
-    publishing: u64,
-    quarantined: u64,
+    per_worker: HashMap<WorkerId, u32>,
     lease_ms: u64,
+    publish_ms: u64,
+    attempt_cap_ms: u64,
     max_failures: u32,
     cancelled: bool,
 }
@@ -163,83 +238,181 @@ impl TaskTable {
     pub fn new(lease_ms: u64, max_failures: u32) -> Self {
         debug_assert!(max_failures >= 1);
         TaskTable {
-            tasks: BTreeMap::new(),
-            pending: BTreeSet::new(),
+            segments: Vec::new(),
+            live: HashMap::new(),
+            errors: HashMap::new(),
+            retry: BTreeSet::new(),
+            cursor: (0, 0),
             deadlines: BTreeSet::new(),
-            open: BTreeSet::new(),
-            publishing: 0,
-            quarantined: 0,
+            per_worker: HashMap::new(),
             lease_ms,
+            publish_ms: PUBLISH_DEADLINE_MS,
+            attempt_cap_ms: u64::MAX,
             max_failures,
             cancelled: false,
         }
     }
 
-    /// Moves a task to `state`, keeping the indexes in step.
-    fn set_state(&mut self, id: TaskId, state: TaskState) {
-        let Some(t) = self.tasks.get_mut(&id) else {
+    /// Sets the longest one attempt may hold its lease, heartbeats or not: past it the lease
+    /// expires like one whose worker fell silent.
+    pub fn set_attempt_cap(&mut self, ms: u64) {
+        self.attempt_cap_ms = ms.max(1);
+    }
+
+    /// Sets the publication deadline (see [`PUBLISH_DEADLINE_MS`]).
+    pub fn set_publish_deadline(&mut self, ms: u64) {
+        self.publish_ms = ms.max(1);
+    }
+
+    fn locate(&self, id: TaskId) -> Option<(usize, usize)> {
+        let s = self
+            .segments
+            .partition_point(|s| s.base <= id.0)
+            .checked_sub(1)?;
+        let seg = &self.segments[s];
+        let i = usize::try_from(id.0 - seg.base).ok()?;
+        (i < seg.slots.len()).then_some((s, i))
+    }
+
+    fn slot(&self, id: TaskId) -> Option<Slot> {
+        let (s, i) = self.locate(id)?;
+        Some(self.segments[s].slots[i])
+    }
+
+    fn below_cursor(&self, (s, i): (usize, usize)) -> bool {
+        (s, i) < self.cursor
+    }
+
+    /// Moves a task to `code` (with its lease data when open), keeping the indexes in step.
+    fn set_state(&mut self, id: TaskId, code: Code, live: Option<Live>) {
+        let Some((s, i)) = self.locate(id) else {
             return;
         };
-        match t.state {
-            TaskState::Pending => {
-                self.pending.remove(&id);
+        let old = self.segments[s].slots[i].code;
+        match old {
+            Code::Pending => {
+                self.retry.remove(&id);
             }
-            TaskState::Leased { deadline_ms, .. } => {
-                self.deadlines.remove(&(deadline_ms, id));
+            Code::Leased | Code::Publishing => {
+                if let Some(l) = self.live.remove(&id) {
+                    self.deadlines.remove(&(l.deadline_ms, id));
+                    if let Some(n) = self.per_worker.get_mut(&l.worker) {
+                        *n -= 1;
+                        if *n == 0 {
+                            self.per_worker.remove(&l.worker);
+                        }
+                    }
+                }
             }
-            TaskState::Publishing { .. } => self.publishing -= 1,
-            TaskState::Quarantined { .. } => self.quarantined -= 1,
-            TaskState::Done => {}
+            Code::Done | Code::Quarantined => {}
         }
-        match state {
-            TaskState::Pending => {
-                self.pending.insert(id);
-                self.open.insert(id);
+        match code {
+            Code::Pending => {
+                if self.below_cursor((s, i)) {
+                    self.retry.insert(id);
+                }
             }
-            TaskState::Leased { deadline_ms, .. } => {
-                self.deadlines.insert((deadline_ms, id));
-                self.open.insert(id);
+            Code::Leased | Code::Publishing => {
+                debug_assert!(live.is_some());
+                if let Some(l) = live {
+                    self.deadlines.insert((l.deadline_ms, id));
+                    *self.per_worker.entry(l.worker).or_insert(0) += 1;
+                    self.live.insert(id, l);
+                }
             }
-            TaskState::Publishing { .. } => {
-                self.publishing += 1;
-                self.open.insert(id);
-            }
-            TaskState::Quarantined { .. } => {
-                self.quarantined += 1;
-                self.open.remove(&id);
-            }
-            TaskState::Done => {
-                self.open.remove(&id);
-            }
+            Code::Done | Code::Quarantined => {}
         }
-        t.state = state;
+        let seg = &mut self.segments[s];
+        seg.counts.bump(old, false);
+        seg.counts.bump(code, true);
+        seg.slots[i].code = code;
     }
 
     /// Adds a task in the given state (pending for new work; done or quarantined on recovery).
+    /// Ids are dense within a phase: a task is added next to its predecessor, or opens a run.
     pub fn insert(&mut self, id: TaskId, state: TaskState, failures: u32) {
-        if self.tasks.contains_key(&id) {
-            self.set_state(id, TaskState::Done);
+        let code = match &state {
+            TaskState::Pending | TaskState::Leased { .. } | TaskState::Publishing { .. } => {
+                Code::Pending
+            }
+            TaskState::Done => Code::Done,
+            TaskState::Quarantined { .. } => Code::Quarantined,
+        };
+        if let TaskState::Quarantined { error } = state {
+            self.errors.insert(id, error);
         }
-        self.tasks.insert(
-            id,
-            Task {
-                id,
-                state: TaskState::Done,
-                failures,
-                last_error: None,
-            },
-        );
-        self.set_state(id, state);
+        if self.slot(id).is_some() {
+            // Recovery replaces a task's state: end the old one through the indexes.
+            self.set_state(id, Code::Done, None);
+            if let Some((s, i)) = self.locate(id) {
+                self.segments[s].slots[i].failures = clamp_failures(failures);
+            }
+            self.set_state(id, code, None);
+            return;
+        }
+        let slot = Slot {
+            code: Code::Done,
+            failures: clamp_failures(failures),
+        };
+        let fits = self
+            .segments
+            .last()
+            .is_some_and(|s| s.base + s.slots.len() as u64 == id.0);
+        if !fits {
+            debug_assert!(self.segments.last().is_none_or(|s| s.base < id.0));
+            self.segments.push(Segment {
+                base: id.0,
+                slots: Vec::new(),
+                counts: Counts::default(),
+            });
+        }
+        if let Some(seg) = self.segments.last_mut() {
+            seg.slots.push(slot);
+            seg.counts.total += 1;
+            seg.counts.done += 1;
+        }
+        self.set_state(id, code, None);
     }
 
     /// A task.
-    pub fn get(&self, id: TaskId) -> Option<&Task> {
-        self.tasks.get(&id)
+    pub fn get(&self, id: TaskId) -> Option<Task> {
+        let slot = self.slot(id)?;
+        let live = self.live.get(&id);
+        let state = match (slot.code, live) {
+            (Code::Pending, _) => TaskState::Pending,
+            (Code::Leased, Some(l)) => TaskState::Leased {
+                worker: l.worker,
+                lease: l.lease,
+                deadline_ms: l.deadline_ms,
+            },
+            (Code::Publishing, Some(l)) => TaskState::Publishing {
+                worker: l.worker,
+                lease: l.lease,
+            },
+            (Code::Leased | Code::Publishing, None) => TaskState::Pending,
+            (Code::Done, _) => TaskState::Done,
+            (Code::Quarantined, _) => TaskState::Quarantined {
+                error: self.errors.get(&id).cloned().unwrap_or_default(),
+            },
+        };
+        Some(Task {
+            id,
+            state,
+            failures: u32::from(slot.failures),
+            last_error: self.errors.get(&id).cloned(),
+        })
     }
 
-    /// Every task, by id.
-    pub fn tasks(&self) -> impl Iterator<Item = &Task> {
-        self.tasks.values()
+    /// The quarantined tasks with their reasons, by id.
+    pub fn quarantined(&self) -> Vec<(TaskId, String)> {
+        let mut out: Vec<(TaskId, String)> = self
+            .errors
+            .iter()
+            .filter(|(id, _)| self.slot(**id).is_some_and(|s| s.code == Code::Quarantined))
+            .map(|(id, e)| (*id, e.clone()))
+            .collect();
+        out.sort_by_key(|(id, _)| *id);
+        out
     }
 
     /// True once cancelled.
@@ -249,42 +422,111 @@ impl TaskTable {
 
     /// True when some task waits for a worker.
     pub fn has_pending(&self) -> bool {
-        !self.cancelled && !self.pending.is_empty()
+        !self.cancelled && self.segments.iter().any(|s| s.counts.pending > 0)
+    }
+
+    /// Counts of the tasks with an id in `range`, from the maintained per-run counters (a run
+    /// straddling the range's ends is counted slot by slot).
+    pub fn counts_in(&self, range: std::ops::Range<u64>) -> Counts {
+        let mut c = Counts::default();
+        for seg in &self.segments {
+            let end = seg.base + seg.slots.len() as u64;
+            if end <= range.start || seg.base >= range.end {
+                continue;
+            }
+            if seg.base >= range.start && end <= range.end {
+                c.add(&seg.counts);
+                continue;
+            }
+            for (i, slot) in seg.slots.iter().enumerate() {
+                if range.contains(&(seg.base + i as u64)) {
+                    c.total += 1;
+                    c.bump(slot.code, true);
+                }
+            }
+        }
+        c
     }
 
     /// True when some task with an id in `range` is pending, leased or publishing.
     pub fn any_open(&self, range: std::ops::Range<u64>) -> bool {
-        self.open
-            .range(TaskId(range.start)..TaskId(range.end))
-            .next()
-            .is_some()
+        let c = self.counts_in(range);
+        c.pending + c.running > 0
     }
 
-    /// Requeues (or quarantines) every lease past its deadline; returns the tasks affected.
+    /// Leases held by `worker` in this table.
+    pub fn held_by(&self, worker: WorkerId) -> u32 {
+        self.per_worker.get(&worker).copied().unwrap_or(0)
+    }
+
+    /// Requeues (or quarantines) every lease and publication past its deadline; returns the
+    /// tasks affected.
     pub fn expire(&mut self, now_ms: u64) -> Vec<(TaskId, FailOutcome)> {
         let mut out = Vec::new();
         while let Some(&(deadline, id)) = self.deadlines.first() {
             if deadline > now_ms {
                 break;
             }
-            out.push((id, self.count_failure(id, "lease expired".into())));
+            let (code, live) = (self.slot(id).map(|s| s.code), self.live.get(&id).copied());
+            let error = match (code, live) {
+                (Some(Code::Publishing), _) => format!(
+                    "publishing the result did not finish within {} s",
+                    self.publish_ms / 1000
+                ),
+                (_, Some(l))
+                    if l.deadline_ms >= l.started_ms.saturating_add(self.attempt_cap_ms) =>
+                {
+                    format!(
+                        "the attempt ran past the coordinator's cap of {} s on one lease (heartbeats do not extend it)",
+                        self.attempt_cap_ms / 1000
+                    )
+                }
+                _ => "lease expired".to_string(),
+            };
+            out.push((id, self.count_failure(id, error)));
         }
         out
     }
 
     fn count_failure(&mut self, id: TaskId, error: String) -> FailOutcome {
-        let max = self.max_failures;
-        let Some(t) = self.tasks.get_mut(&id) else {
+        let Some((s, i)) = self.locate(id) else {
             return FailOutcome::Requeued;
         };
-        t.failures += 1;
-        t.last_error = Some(error.clone());
-        if t.failures >= max {
-            self.set_state(id, TaskState::Quarantined { error });
+        let slot = &mut self.segments[s].slots[i];
+        slot.failures = slot.failures.saturating_add(1);
+        let failed = u32::from(slot.failures);
+        self.errors.insert(id, error);
+        if failed >= self.max_failures {
+            self.set_state(id, Code::Quarantined, None);
             FailOutcome::Quarantined
         } else {
-            self.set_state(id, TaskState::Pending);
+            self.set_state(id, Code::Pending, None);
             FailOutcome::Requeued
+        }
+    }
+
+    /// The first pending task: a requeued one below the cursor, or the next one the cursor
+    /// finds (it only moves forward, so a scan costs O(1) amortised).
+    fn first_pending(&mut self) -> Option<TaskId> {
+        let (mut s, mut i) = self.cursor;
+        while let Some(seg) = self.segments.get(s) {
+            match seg.slots.get(i) {
+                Some(slot) if slot.code == Code::Pending => break,
+                Some(_) => i += 1,
+                None => {
+                    s += 1;
+                    i = 0;
+                }
+            }
+        }
+        self.cursor = (s, i);
+        let ahead = self
+            .segments
+            .get(s)
+            .and_then(|seg| seg.slots.get(i).map(|_| TaskId(seg.base + i as u64)));
+        match (self.retry.first().copied(), ahead) {
+            (Some(r), Some(a)) => Some(r.min(a)),
+            (r, a) => r.or(a),
         }
     }
 
@@ -295,21 +537,34 @@ impl TaskTable {
             return None;
         }
         self.expire(now_ms);
-        let id = *self.pending.first()?;
-        let deadline_ms = now_ms.saturating_add(self.lease_ms);
-        self.set_state(
-            id,
-            TaskState::Leased {
-                worker,
-                lease,
-                deadline_ms,
-            },
-        );
+        let id = self.first_pending()?;
+        let deadline_ms = now_ms
+            .saturating_add(self.lease_ms)
+            .min(now_ms.saturating_add(self.attempt_cap_ms));
+        let live = Live {
+            worker,
+            lease,
+            deadline_ms,
+            started_ms: now_ms,
+        };
+        self.set_state(id, Code::Leased, Some(live));
+        // Leased tasks are never pending: the cursor may step past this one.
+        if let Some((s, i)) = self.locate(id) {
+            if (s, i) == self.cursor {
+                self.cursor = (s, i + 1);
+            }
+        }
         Some(Grant {
             task: id,
             lease,
             deadline_ms,
         })
+    }
+
+    fn live_of(&self, task: TaskId, code: Code) -> Option<Live> {
+        (self.slot(task)?.code == code)
+            .then(|| self.live.get(&task).copied())
+            .flatten()
     }
 
     /// Checks that `lease` is `task`'s current, unexpired lease and that `worker` holds it.
@@ -323,14 +578,10 @@ impl TaskTable {
         if self.cancelled {
             return Err(Refusal::Cancelled);
         }
-        let t = self.tasks.get(&task).ok_or(Refusal::UnknownTask(task.0))?;
-        match t.state {
-            TaskState::Leased {
-                lease: l,
-                deadline_ms,
-                worker: w,
-            } if l == lease && deadline_ms > now_ms => {
-                if w == worker {
+        self.slot(task).ok_or(Refusal::UnknownTask(task.0))?;
+        match self.live_of(task, Code::Leased) {
+            Some(l) if l.lease == lease && l.deadline_ms > now_ms => {
+                if l.worker == worker {
                     Ok(())
                 } else {
                     Err(Refusal::NotHolder {
@@ -346,7 +597,7 @@ impl TaskTable {
         }
     }
 
-    /// Extends a lease; returns the new deadline.
+    /// Extends a lease (never past the attempt cap); returns the new deadline.
     pub fn heartbeat(
         &mut self,
         task: TaskId,
@@ -355,19 +606,20 @@ impl TaskTable {
         now_ms: u64,
     ) -> Result<u64, Refusal> {
         self.check(task, lease, worker, now_ms)?;
-        let deadline_ms = now_ms.saturating_add(self.lease_ms);
-        self.set_state(
-            task,
-            TaskState::Leased {
-                worker,
-                lease,
-                deadline_ms,
-            },
-        );
-        Ok(deadline_ms)
+        let Some(mut l) = self.live.get(&task).copied() else {
+            return Err(Refusal::Stale {
+                task: task.0,
+                given: lease.0,
+            });
+        };
+        l.deadline_ms = now_ms
+            .saturating_add(self.lease_ms)
+            .min(l.started_ms.saturating_add(self.attempt_cap_ms));
+        self.set_state(task, Code::Leased, Some(l));
+        Ok(l.deadline_ms)
     }
 
-    /// The worker reported success: the lease stops expiring while the coordinator publishes.
+    /// The worker reported success: the lease now runs on the publication deadline.
     pub fn begin_publish(
         &mut self,
         task: TaskId,
@@ -376,14 +628,21 @@ impl TaskTable {
         now_ms: u64,
     ) -> Result<(), Refusal> {
         self.check(task, lease, worker, now_ms)?;
-        self.set_state(task, TaskState::Publishing { worker, lease });
+        let started_ms = self.live.get(&task).map_or(now_ms, |l| l.started_ms);
+        let live = Live {
+            worker,
+            lease,
+            deadline_ms: now_ms.saturating_add(self.publish_ms),
+            started_ms,
+        };
+        self.set_state(task, Code::Publishing, Some(live));
         Ok(())
     }
 
     fn check_publishing(&self, task: TaskId, lease: LeaseId) -> Result<(), Refusal> {
-        let t = self.tasks.get(&task).ok_or(Refusal::UnknownTask(task.0))?;
-        match t.state {
-            TaskState::Publishing { lease: l, .. } if l == lease => Ok(()),
+        self.slot(task).ok_or(Refusal::UnknownTask(task.0))?;
+        match self.live_of(task, Code::Publishing) {
+            Some(l) if l.lease == lease => Ok(()),
             _ => Err(Refusal::Stale {
                 task: task.0,
                 given: lease.0,
@@ -405,7 +664,7 @@ impl TaskTable {
         if self.check_publishing(task, lease).is_err() {
             self.check(task, lease, worker, now_ms)?;
         }
-        self.set_state(task, TaskState::Done);
+        self.set_state(task, Code::Done, None);
         Ok(())
     }
 
@@ -423,7 +682,7 @@ impl TaskTable {
 
     fn end_attempt(&mut self, task: TaskId, error: &str, kind: FailKind) -> FailOutcome {
         if kind != FailKind::Task {
-            self.set_state(task, TaskState::Pending);
+            self.set_state(task, Code::Pending, None);
             return FailOutcome::Requeued;
         }
         self.count_failure(task, error.to_string())
@@ -450,242 +709,25 @@ impl TaskTable {
         self.cancelled = true;
     }
 
-    /// Counts, in O(1).
+    /// Counts, from the maintained counters.
     pub fn counts(&self) -> Counts {
-        let total = self.tasks.len() as u64;
-        let open = self.open.len() as u64;
-        let pending = self.pending.len() as u64;
-        Counts {
-            total,
-            pending,
-            running: open - pending,
-            done: total - open - self.quarantined,
-            quarantined: self.quarantined,
+        let mut c = Counts::default();
+        for s in &self.segments {
+            c.add(&s.counts);
         }
+        c
     }
 
     /// True when every task is done or quarantined.
     pub fn settled(&self) -> bool {
-        self.open.is_empty()
+        let c = self.counts();
+        c.pending + c.running == 0
     }
+}
+
+fn clamp_failures(n: u32) -> u16 {
+    u16::try_from(n).unwrap_or(u16::MAX)
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::clock::{Clock, FakeClock};
-
-    fn table(n: u64) -> TaskTable {
-        let mut t = TaskTable::new(1000, 3);
-        for i in 0..n {
-            t.insert(TaskId(i), TaskState::Pending, 0);
-        }
-        t
-    }
-
-    const W1: WorkerId = WorkerId(1);
-    const W2: WorkerId = WorkerId(2);
-
-    /// Distinct tokens, as the coordinator's random source would give.
-    fn tokens() -> impl FnMut() -> LeaseId {
-        let mut n = 0x9e37_79b9_7f4a_7c15u64;
-        move || {
-            n = n
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            LeaseId(n)
-        }
-    }
-
-    #[test]
-    fn an_expired_lease_is_requeued_and_its_late_completion_refused() {
-        let clock = FakeClock::default();
-        let mut tok = tokens();
-        let mut t = table(1);
-        let g = t.lease(W1, tok(), clock.now_ms()).unwrap();
-        assert_eq!(
-            t.lease(W2, tok(), clock.now_ms()),
-            None,
-            "one task, already leased"
-        );
-        clock.advance(999);
-        t.heartbeat(g.task, g.lease, W1, clock.now_ms()).unwrap();
-        clock.advance(999);
-        assert!(
-            t.lease(W2, tok(), clock.now_ms()).is_none(),
-            "heartbeat extended it"
-        );
-        clock.advance(2);
-        let g2 = t
-            .lease(W2, tok(), clock.now_ms())
-            .expect("expired lease requeued");
-        assert_eq!(g2.task, g.task);
-        assert_ne!(g2.lease, g.lease);
-        assert_eq!(t.get(g.task).unwrap().failures, 1);
-        let late = t.complete(g.task, g.lease, W1, clock.now_ms());
-        assert!(matches!(late, Err(Refusal::Stale { .. })), "{late:?}");
-        t.complete(g2.task, g2.lease, W2, clock.now_ms()).unwrap();
-        assert!(t.settled());
-        // Completing twice is refused too: the task is no longer leased.
-        assert!(t.complete(g2.task, g2.lease, W2, clock.now_ms()).is_err());
-    }
-
-    #[test]
-    fn a_lease_answers_only_to_the_worker_that_took_it() {
-        let clock = FakeClock::default();
-        let mut tok = tokens();
-        let mut t = table(1);
-        let g = t.lease(W1, tok(), clock.now_ms()).unwrap();
-        let now = clock.now_ms();
-        let not_holder = Err(Refusal::NotHolder {
-            task: g.task.0,
-            given: g.lease.0,
-        });
-        assert_eq!(
-            t.heartbeat(g.task, g.lease, W2, now).map(|_| ()),
-            not_holder
-        );
-        assert_eq!(t.complete(g.task, g.lease, W2, now), not_holder);
-        assert_eq!(
-            t.fail(g.task, g.lease, W2, "x", FailKind::HandedBack, now)
-                .map(|_| ()),
-            not_holder
-        );
-        assert_eq!(t.begin_publish(g.task, g.lease, W2, now), not_holder);
-        // The holder is untouched by all of it.
-        assert_eq!(t.get(g.task).unwrap().failures, 0);
-        t.complete(g.task, g.lease, W1, now).unwrap();
-    }
-
-    #[test]
-    fn a_publishing_task_does_not_expire_and_ends_only_with_its_lease() {
-        let clock = FakeClock::default();
-        let mut tok = tokens();
-        let mut t = table(1);
-        let g = t.lease(W1, tok(), clock.now_ms()).unwrap();
-        t.begin_publish(g.task, g.lease, W1, clock.now_ms())
-            .unwrap();
-        assert_eq!(t.counts().running, 1);
-        clock.advance(60_000);
-        assert!(
-            t.expire(clock.now_ms()).is_empty(),
-            "publishing is not held by the worker"
-        );
-        assert!(t.lease(W2, tok(), clock.now_ms()).is_none());
-        assert!(t.unpublish(g.task, tok(), "x", FailKind::Task).is_err());
-        // A failed publish ends the attempt like a failure report.
-        assert_eq!(
-            t.unpublish(g.task, g.lease, "store down", FailKind::Environment),
-            Ok(FailOutcome::Requeued)
-        );
-        let g2 = t.lease(W2, tok(), clock.now_ms()).unwrap();
-        t.begin_publish(g2.task, g2.lease, W2, clock.now_ms())
-            .unwrap();
-        t.complete(g2.task, g2.lease, W2, clock.now_ms()).unwrap();
-        assert_eq!(
-            t.counts(),
-            Counts {
-                total: 1,
-                pending: 0,
-                running: 0,
-                done: 1,
-                quarantined: 0
-            }
-        );
-    }
-
-    #[test]
-    fn a_task_that_keeps_failing_is_quarantined_and_the_rest_goes_on() {
-        let clock = FakeClock::default();
-        let mut tok = tokens();
-        let mut t = table(2);
-        for round in 1..=3 {
-            let g = t.lease(W1, tok(), clock.now_ms()).unwrap();
-            assert_eq!(g.task, TaskId(0));
-            let out = t
-                .fail(g.task, g.lease, W1, "boom", FailKind::Task, clock.now_ms())
-                .unwrap();
-            let want = if round < 3 {
-                FailOutcome::Requeued
-            } else {
-                FailOutcome::Quarantined
-            };
-            assert_eq!(out, want);
-        }
-        let g = t.lease(W1, tok(), clock.now_ms()).unwrap();
-        assert_eq!(
-            g.task,
-            TaskId(1),
-            "the quarantined task is not leased again"
-        );
-        // A hand-back does not count as a failure, nor does a failure of the worker's machine
-        // (disk full), however often it happens.
-        t.fail(
-            g.task,
-            g.lease,
-            W1,
-            "shutdown",
-            FailKind::HandedBack,
-            clock.now_ms(),
-        )
-        .unwrap();
-        for _ in 0..10 {
-            let g = t.lease(W2, tok(), clock.now_ms()).unwrap();
-            assert_eq!(g.task, TaskId(1));
-            let out = t
-                .fail(
-                    g.task,
-                    g.lease,
-                    W2,
-                    "no space left",
-                    FailKind::Environment,
-                    clock.now_ms(),
-                )
-                .unwrap();
-            assert_eq!(out, FailOutcome::Requeued);
-        }
-        assert_eq!(t.get(TaskId(1)).unwrap().failures, 0);
-        let g = t.lease(W2, tok(), clock.now_ms()).unwrap();
-        t.complete(g.task, g.lease, W2, clock.now_ms()).unwrap();
-        assert!(t.settled());
-        let c = t.counts();
-        assert_eq!((c.total, c.done, c.running, c.quarantined), (2, 1, 0, 1));
-        // Expiry counts too: a worker that dies on a task every time gets it quarantined.
-        let mut t = table(1);
-        for _ in 0..3 {
-            assert!(t.lease(W1, tok(), clock.now_ms()).is_some());
-            clock.advance(1001);
-        }
-        t.expire(clock.now_ms());
-        assert!(matches!(
-            t.get(TaskId(0)).unwrap().state,
-            TaskState::Quarantined { .. }
-        ));
-        assert_eq!(t.counts().quarantined, 1);
-    }
-
-    #[test]
-    fn cancel_stops_leasing_and_refuses_completions() {
-        let clock = FakeClock::default();
-        let mut tok = tokens();
-        let mut t = table(3);
-        let g = t.lease(W1, tok(), clock.now_ms()).unwrap();
-        t.cancel();
-        assert!(t.lease(W2, tok(), clock.now_ms()).is_none());
-        assert!(!t.has_pending());
-        assert_eq!(
-            t.complete(g.task, g.lease, W1, clock.now_ms()),
-            Err(Refusal::Cancelled)
-        );
-        assert!(t.heartbeat(g.task, g.lease, W1, clock.now_ms()).is_err());
-    }
-
-    #[test]
-    fn a_huge_lease_length_does_not_wrap_the_deadline() {
-        let mut t = TaskTable::new(u64::MAX, 3);
-        t.insert(TaskId(0), TaskState::Pending, 0);
-        let g = t.lease(W1, LeaseId(7), 5).unwrap();
-        assert_eq!(g.deadline_ms, u64::MAX);
-        assert!(t.expire(1_000_000).is_empty());
-    }
-}
+mod tests;

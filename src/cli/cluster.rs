@@ -123,6 +123,20 @@ pub struct CoordinatorArgs {
     /// Most jobs running at once.
     #[arg(long, default_value_t = 32)]
     max_running_jobs: usize,
+    /// Memory the running jobs may hold together (MiB, by each job's admission estimate: about
+    /// 4 KiB per scene); the default fits a 2 GiB pod.
+    #[arg(long, value_name = "MIB", default_value_t = farm_coordinator::core::DEFAULT_MEMORY_BUDGET_MIB)]
+    memory_budget_mib: u64,
+    /// Most workers registered at once (silent ones are forgotten after a minute).
+    #[arg(long, default_value_t = 10_000)]
+    max_workers: usize,
+    /// Most leases one worker holds at once (0: twice the threads it registered with).
+    #[arg(long, default_value_t = 0)]
+    max_leases_per_worker: u32,
+    /// Longest one attempt may hold its lease, heartbeats or not (seconds); past it the task
+    /// is retried as a failure.
+    #[arg(long, value_name = "S", default_value_t = 6 * 3600)]
+    max_attempt_s: u64,
     /// TLS certificate chain (PEM); with --tls-key.
     #[arg(long, requires = "tls_key")]
     tls_cert: Option<PathBuf>,
@@ -174,7 +188,10 @@ pub fn coordinator(args: CoordinatorArgs) -> anyhow::Result<()> {
         limits: Limits {
             max_scenes_per_job: args.max_scenes_per_job,
             max_running_jobs: args.max_running_jobs,
-            ..Limits::default()
+            memory_budget: args.memory_budget_mib.saturating_mul(1 << 20),
+            max_workers: args.max_workers,
+            max_leases_per_worker: args.max_leases_per_worker,
+            max_attempt_ms: args.max_attempt_s.saturating_mul(1000),
         },
     };
     runtime()?.block_on(async move {
