@@ -1054,6 +1054,7 @@ fn admit_limits(spec: &ResolvedSpec, limits: &Limits, committed: u64) -> Result<
             ),
         ));
     }
+    farm_plan::cost::check(spec, "<request>")?;
     let need = Job::memory_estimate(spec);
     if need > limits.memory_budget {
         return Err(refuse(

@@ -302,7 +302,13 @@ impl LabelConfig {
 
     /// Checks every field; errors name the field.
     pub fn validate(&self) -> Result<()> {
-        positive("label.agnostic_duration_s", self.agnostic_duration_s)?;
+        within(
+            "label.agnostic_duration_s",
+            self.agnostic_duration_s,
+            1e-3,
+            MAX_WINDOW_S,
+            "s",
+        )?;
         positive(
             "label.displacement_threshold_m",
             self.displacement_threshold_m,
@@ -381,10 +387,7 @@ impl LabelConfig {
 impl PhysicsConfig {
     /// Checks every field; errors name the field.
     pub fn validate(&self) -> Result<()> {
-        positive("physics.dt_s", self.dt_s)?;
-        if self.dt_s > 0.02 {
-            return Err(PlanError::config("physics.dt_s", "expected at most 0.02 s"));
-        }
+        within("physics.dt_s", self.dt_s, MIN_DT_S, 0.02, "s")?;
         if self.solver_iterations == 0 || self.solver_iterations > 64 {
             return Err(PlanError::config(
                 "physics.solver_iterations",
@@ -397,7 +400,27 @@ impl PhysicsConfig {
         positive("physics.table_half_extent_m", self.table_half_extent_m)?;
         positive("physics.settle_speed_mps", self.settle_speed_mps)?;
         positive("physics.settle_spin_radps", self.settle_spin_radps)?;
-        positive("physics.settle_max_s", self.settle_max_s)?;
+        within(
+            "physics.settle_max_s",
+            self.settle_max_s,
+            0.01,
+            MAX_WINDOW_S,
+            "s",
+        )?;
+        within(
+            "physics.settle_min_s",
+            self.settle_min_s,
+            0.0,
+            self.settle_max_s,
+            "s (and at most settle_max_s)",
+        )?;
+        within(
+            "physics.settle_window_s",
+            self.settle_window_s,
+            0.0,
+            self.settle_max_s,
+            "s (and at most settle_max_s)",
+        )?;
         positive("physics.settle_max_drift_m", self.settle_max_drift_m)?;
         positive("physics.blow_up_speed_mps", self.blow_up_speed_mps)?;
         if !self.gravity_mps2.is_finite() || self.gravity_mps2 < 0.0 {
@@ -418,6 +441,25 @@ impl PhysicsConfig {
     /// Number of steps covering `seconds`.
     pub fn steps_for(&self, seconds: f64) -> usize {
         (seconds / self.dt_s).round().max(1.0) as usize
+    }
+}
+
+/// Finest time step a spec may ask for (s): 4 kHz, 16 times the default's step count; finer
+/// buys nothing the label thresholds can see (docs/physics.md "World") and multiplies the work.
+pub const MIN_DT_S: f64 = 0.000_25;
+
+/// Longest simulated window of any one phase (settling, deletion) a spec may ask for (s): far
+/// past what any settle or deletion needs, so a typo cannot make a task run for ever.
+pub const MAX_WINDOW_S: f64 = 30.0;
+
+fn within(field: &str, v: f64, lo: f64, hi: f64, unit: &str) -> Result<()> {
+    if v.is_finite() && (lo..=hi).contains(&v) {
+        Ok(())
+    } else {
+        Err(PlanError::config(
+            field,
+            format!("expected {lo}..={hi} {unit}, got {v}"),
+        ))
     }
 }
 

@@ -7,6 +7,7 @@
 //! alone; `farm-worker` runs them.
 
 pub mod config;
+pub mod cost;
 pub mod error;
 pub mod job_spec;
 pub mod metadata;
