@@ -12,7 +12,8 @@ use farm_dataset::Manifest;
 /// The `farm` binary cargo built for these tests, with no fail points inherited.
 pub fn farm_cmd() -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_farm"));
-    c.env_remove("FARM_FAILPOINTS");
+    c.env_remove("FARM_FAILPOINTS")
+        .env_remove("FARM_COORD_FAILPOINTS");
     c
 }
 
@@ -117,4 +118,152 @@ pub fn scrape(addr: &str) -> String {
     let mut out = String::new();
     s.read_to_string(&mut out).unwrap();
     out
+}
+
+/// A `farm coordinator` child process (tokens `operator` / `worker`, every output allowed),
+/// with its log kept for [`Coord::wait_for_log`].
+pub struct Coord {
+    /// The process.
+    pub child: std::process::Child,
+    /// `http://host:port`.
+    pub endpoint: String,
+    /// Its log lines so far.
+    pub log: std::sync::Arc<std::sync::Mutex<Vec<String>>>,
+}
+
+impl Coord {
+    /// Starts one on `listen` (`127.0.0.1:0` for any port) with extra environment and flags;
+    /// `shell_prefix` runs it under `sh -c "PREFIX; exec farm …"` (e.g. a `ulimit`).
+    pub fn start(
+        state: &Path,
+        listen: &str,
+        env: &[(&str, &str)],
+        flags: &[&str],
+        shell_prefix: Option<&str>,
+    ) -> Coord {
+        use std::io::{BufRead, BufReader};
+        let args: Vec<String> = [
+            "coordinator",
+            "--allow-out",
+            "/",
+            "--listen",
+            listen,
+            "--state",
+            state.to_str().unwrap(),
+        ]
+        .iter()
+        .chain(flags)
+        .map(|s| s.to_string())
+        .collect();
+        let mut cmd = match shell_prefix {
+            Some(prefix) => {
+                let mut c = Command::new("sh");
+                let quoted: Vec<String> = args.iter().map(|a| format!("'{a}'")).collect();
+                c.arg("-c").arg(format!(
+                    "{prefix}; exec '{}' {}",
+                    env!("CARGO_BIN_EXE_farm"),
+                    quoted.join(" ")
+                ));
+                c.env_remove("FARM_FAILPOINTS")
+                    .env_remove("FARM_COORD_FAILPOINTS");
+                c
+            }
+            None => {
+                let mut c = farm_cmd();
+                c.args(&args);
+                c
+            }
+        };
+        cmd.env("FARM_OPERATOR_TOKEN", TOKEN)
+            .env("FARM_WORKER_TOKEN", WORKER_TOKEN);
+        for (k, v) in env {
+            cmd.env(k, v);
+        }
+        let mut child = cmd
+            .stderr(std::process::Stdio::piped())
+            .stdout(std::process::Stdio::null())
+            .spawn()
+            .unwrap();
+        let mut lines = BufReader::new(child.stderr.take().unwrap()).lines();
+        let addr = loop {
+            let line = lines.next().expect("coordinator exited").unwrap();
+            if let Some(a) = line.strip_prefix("coordinator listening on ") {
+                break a.trim().to_string();
+            }
+        };
+        let log = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+        let keep = log.clone();
+        // Keep draining its log so it never blocks on a full pipe.
+        std::thread::spawn(move || {
+            for l in lines.map_while(Result::ok) {
+                keep.lock().unwrap().push(l);
+            }
+        });
+        Coord {
+            child,
+            endpoint: format!("http://{addr}"),
+            log,
+        }
+    }
+
+    /// Waits up to `secs` for a log line containing `needle`.
+    pub fn wait_for_log(&self, needle: &str, secs: u64) -> bool {
+        let t0 = std::time::Instant::now();
+        while t0.elapsed() < std::time::Duration::from_secs(secs) {
+            if self.log.lock().unwrap().iter().any(|l| l.contains(needle)) {
+                return true;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(50));
+        }
+        false
+    }
+
+    /// True when some log line contains `needle`.
+    pub fn logged(&self, needle: &str) -> bool {
+        self.log.lock().unwrap().iter().any(|l| l.contains(needle))
+    }
+
+    /// Runs `farm ARGS --coordinator ENDPOINT` with the operator's token.
+    pub fn farm(&self, args: &[&str]) -> Output {
+        farm_with_tokens(TOKEN, WORKER_TOKEN)
+            .args(args)
+            .args(["--coordinator", &self.endpoint])
+            .output()
+            .unwrap()
+    }
+
+    /// A `farm worker` on this coordinator.
+    pub fn worker(&self, name: &str) -> std::process::Child {
+        farm_with_tokens(TOKEN, WORKER_TOKEN)
+            .args(["worker", "--coordinator", &self.endpoint, "--name", name])
+            .args(["--give-up-s", "60"])
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .unwrap()
+    }
+
+    /// SIGKILL and reap.
+    pub fn kill(mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// The operator token of [`Coord`].
+pub const TOKEN: &str = "cluster-test-token";
+/// The worker token of [`Coord`].
+pub const WORKER_TOKEN: &str = "cluster-test-token-worker";
+
+/// Waits up to `secs` for `out/manifest.json`, panicking with `what()` when it does not come.
+pub fn wait_for_manifest(out: &Path, secs: u64, what: impl Fn() -> String) {
+    let t0 = std::time::Instant::now();
+    while !out.join("manifest.json").exists() {
+        assert!(
+            t0.elapsed() < std::time::Duration::from_secs(secs),
+            "no manifest after {secs} s: {}",
+            what()
+        );
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
 }
