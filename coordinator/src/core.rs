@@ -532,10 +532,12 @@ impl Coordinator {
             JobState::Failed(e) => e.clone(),
             _ => String::new(),
         };
-        self.set_gauges(id, counts);
         if !kind.is_terminal() {
+            self.set_gauges(id, counts);
             return Ok(());
         }
+        self.gauges.remove(&id);
+        self.metrics.forget_job(id);
         self.store
             .set_job_state(id.0, StoredJobState::Over(kind), &error)?;
         if let Some(job) = self.jobs.remove(&id) {

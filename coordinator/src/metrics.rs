@@ -185,6 +185,17 @@ impl Metrics {
         Metrics { registry, hot, ..m }
     }
 
+    /// Removes a job's task gauges (a job that is over): a coordinator that runs for months
+    /// exports its running jobs' series only, and a scrape stays the same size.
+    pub fn forget_job(&self, job: JobId) {
+        for state in ["pending", "running", "done", "quarantined"] {
+            self.tasks.remove(&TaskLabels {
+                job: job.0,
+                state: state.into(),
+            });
+        }
+    }
+
     /// The gauges of a job's tasks by state.
     pub fn job_gauges(&self, job: JobId) -> JobGauges {
         let g = |state: &str| {

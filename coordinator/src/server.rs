@@ -265,7 +265,9 @@ pub async fn start_with_clock(cfg: ServerConfig, clock: Arc<dyn Clock>) -> Resul
     let (tx, rx) = tokio::sync::oneshot::channel::<()>();
     // No Nagle: a lease round trip is two small messages, and with Nagle and delayed ACKs
     // each waits for the peer's ACK timer (docs/benchmarks.md "The coordinator").
-    let incoming = tonic::transport::server::TcpIncoming::from(listener).with_nodelay(Some(true));
+    let incoming = BackoffIncoming::new(
+        tonic::transport::server::TcpIncoming::from(listener).with_nodelay(Some(true)),
+    );
     let router = builder.add_service(health).add_service(svc);
     let handle = tokio::spawn(async move {
         router
@@ -350,6 +352,66 @@ const TICK: Duration = Duration::from_millis(200);
 /// A ticker silent this long (ms) means the state machine is stuck: health goes NOT_SERVING.
 const TICK_STALL_MS: u64 = 10_000;
 
+/// Accepted gRPC connections, pausing after an accept error: tonic retries a failed accept at
+/// once, so with descriptors exhausted (EMFILE) its loop spins a core until they free up.
+struct BackoffIncoming {
+    inner: tonic::transport::server::TcpIncoming,
+    sleep: Option<std::pin::Pin<Box<tokio::time::Sleep>>>,
+    pause: Duration,
+}
+
+impl BackoffIncoming {
+    fn new(inner: tonic::transport::server::TcpIncoming) -> Self {
+        BackoffIncoming {
+            inner,
+            sleep: None,
+            pause: ACCEPT_PAUSE_MIN,
+        }
+    }
+}
+
+/// First pause after an accept error; doubled on each further one, up to [`ACCEPT_PAUSE_MAX`].
+const ACCEPT_PAUSE_MIN: Duration = Duration::from_millis(10);
+/// Longest pause after accept errors.
+const ACCEPT_PAUSE_MAX: Duration = Duration::from_secs(1);
+
+impl tokio_stream::Stream for BackoffIncoming {
+    type Item = std::io::Result<tokio::net::TcpStream>;
+
+    fn poll_next(
+        mut self: std::pin::Pin<&mut Self>,
+        cx: &mut std::task::Context<'_>,
+    ) -> std::task::Poll<Option<Self::Item>> {
+        use std::task::Poll;
+        loop {
+            if let Some(sleep) = self.sleep.as_mut() {
+                if std::future::Future::poll(sleep.as_mut(), cx).is_pending() {
+                    return Poll::Pending;
+                }
+                self.sleep = None;
+            }
+            match std::pin::Pin::new(&mut self.inner).poll_next(cx) {
+                Poll::Ready(Some(Err(e))) => {
+                    let pause = self.pause;
+                    warn!(error = %e, pause_ms = pause.as_millis() as u64, "grpc accept failed; backing off");
+                    self.pause = (pause * 2).min(ACCEPT_PAUSE_MAX);
+                    self.sleep = Some(Box::pin(tokio::time::sleep(pause)));
+                }
+                Poll::Ready(Some(Ok(s))) => {
+                    self.pause = ACCEPT_PAUSE_MIN;
+                    return Poll::Ready(Some(Ok(s)));
+                }
+                other => return other,
+            }
+        }
+    }
+}
+
+/// Scrapes served at once: more wait in the listen backlog, costing nothing.
+pub const MAX_METRICS_CONNECTIONS: usize = 16;
+/// A scrape (request read and response written) gets this long, then the connection closes.
+const METRICS_IO_TIMEOUT: Duration = Duration::from_secs(2);
+
 async fn serve_metrics(addr: SocketAddr, metrics: Arc<Metrics>) -> Result<SocketAddr> {
     let listener = tokio::net::TcpListener::bind(addr)
         .await
@@ -357,41 +419,61 @@ async fn serve_metrics(addr: SocketAddr, metrics: Arc<Metrics>) -> Result<Socket
     let bound = listener
         .local_addr()
         .map_err(|e| CoordError::Server(e.to_string()))?;
+    let slots = Arc::new(tokio::sync::Semaphore::new(MAX_METRICS_CONNECTIONS));
     tokio::spawn(async move {
+        let mut pause = ACCEPT_PAUSE_MIN;
         loop {
-            let Ok((mut sock, _)) = listener.accept().await else {
-                continue;
+            // A permit first: past the limit, connections wait in the kernel's backlog
+            // instead of holding a task, a buffer and a descriptor each.
+            let Ok(permit) = slots.clone().acquire_owned().await else {
+                return;
+            };
+            let mut sock = match listener.accept().await {
+                Ok((sock, _)) => {
+                    pause = ACCEPT_PAUSE_MIN;
+                    sock
+                }
+                Err(e) => {
+                    // Out of descriptors (EMFILE) or memory: retrying at once spins a core;
+                    // back off, up to a second, until the condition clears.
+                    warn!(error = %e, pause_ms = pause.as_millis() as u64, "metrics accept failed; backing off");
+                    tokio::time::sleep(pause).await;
+                    pause = (pause * 2).min(ACCEPT_PAUSE_MAX);
+                    continue;
+                }
             };
             let metrics = metrics.clone();
             tokio::spawn(async move {
-                let mut buf = [0u8; 1024];
-                let n = tokio::time::timeout(Duration::from_secs(5), sock.read(&mut buf))
-                    .await
-                    .ok()
-                    .and_then(|r| r.ok())
-                    .unwrap_or(0);
-                let req = String::from_utf8_lossy(&buf[..n]);
-                let (status, body) = if req.starts_with("GET /metrics") {
-                    match metrics.encode() {
-                        Ok(text) => ("200 OK", text),
-                        Err(e) => {
-                            tracing::error!(error = %e, "metrics could not be encoded");
-                            (
-                                "500 Internal Server Error",
-                                "metrics could not be encoded\n".to_string(),
-                            )
-                        }
-                    }
-                } else {
-                    ("404 Not Found", "try /metrics\n".to_string())
-                };
-                let resp = format!(
-                    "HTTP/1.1 {status}\r\ncontent-type: application/openmetrics-text; version=1.0.0; charset=utf-8\r\ncontent-length: {}\r\nconnection: close\r\n\r\n{body}",
-                    body.len()
-                );
-                let _ = sock.write_all(resp.as_bytes()).await;
+                let _permit = permit;
+                let _ = tokio::time::timeout(METRICS_IO_TIMEOUT, scrape(&mut sock, &metrics)).await;
             });
         }
     });
     Ok(bound)
+}
+
+/// One scrape: read the request line, answer, close.
+async fn scrape(sock: &mut tokio::net::TcpStream, metrics: &Metrics) {
+    let mut buf = [0u8; 1024];
+    let n = sock.read(&mut buf).await.unwrap_or(0);
+    let req = String::from_utf8_lossy(&buf[..n]);
+    let (status, body) = if req.starts_with("GET /metrics") {
+        match metrics.encode() {
+            Ok(text) => ("200 OK", text),
+            Err(e) => {
+                tracing::error!(error = %e, "metrics could not be encoded");
+                (
+                    "500 Internal Server Error",
+                    "metrics could not be encoded\n".to_string(),
+                )
+            }
+        }
+    } else {
+        ("404 Not Found", "try /metrics\n".to_string())
+    };
+    let resp = format!(
+        "HTTP/1.1 {status}\r\ncontent-type: application/openmetrics-text; version=1.0.0; charset=utf-8\r\ncontent-length: {}\r\nconnection: close\r\n\r\n{body}",
+        body.len()
+    );
+    let _ = sock.write_all(resp.as_bytes()).await;
 }
