@@ -187,6 +187,9 @@ impl Coordinator {
                 Ok(mut job) => {
                     committed += Job::memory_estimate(&job.spec);
                     job.table.set_attempt_cap(limits.max_attempt_ms);
+                    if let Some(c) = roots.confine(&job.spec.out) {
+                        job.confine(c);
+                    }
                     job.id = id;
                     info!(job = row.id, state = job.state.name(), "resumed job");
                     jobs.insert(id, job);
@@ -385,6 +388,9 @@ impl Coordinator {
         let rows = self.store.tasks(id.0)?;
         let mut job = Job::build(spec, row.priority, &rows, self.now()).map_err(refuse)?;
         job.table.set_attempt_cap(self.limits.max_attempt_ms);
+        if let Some(c) = self.roots.confine(&job.spec.out) {
+            job.confine(c);
+        }
         job.id = id;
         job.pass = self.vtime;
         self.store
@@ -473,6 +479,9 @@ impl Coordinator {
         job.id = id;
         job.pass = self.vtime;
         job.table.set_attempt_cap(self.limits.max_attempt_ms);
+        if let Some(c) = self.roots.confine(&job.spec.out) {
+            job.confine(c);
+        }
         info!(job = id.0, out = %job.spec.out, tasks = job.table.counts().total, priority = job.priority, "job submitted");
         self.jobs.insert(id, job);
         self.advance(id)?;

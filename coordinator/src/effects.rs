@@ -4,8 +4,9 @@
 //! back to `Coordinator::apply` as an event — where the lease is checked again. A slow store
 //! thus stalls one task's publication, never a heartbeat.
 
-use farm_dataset::{DatasetError, Manifest, ShardEntry, Store};
+use farm_dataset::{DatasetError, Manifest, ShardEntry, Store, MANIFEST_NAME};
 
+use crate::confined::Confined;
 use crate::error::{CoordError, Result};
 use crate::ids::{JobId, LeaseId, TaskId, WorkerId};
 
@@ -33,6 +34,8 @@ pub struct PublishShard {
     pub worker: WorkerId,
     /// The job's output.
     pub store: Store,
+    /// The same output reached from its allowed root without following links (local outputs).
+    pub confined: Option<Confined>,
     /// The attempt's temporary file.
     pub tmp: String,
     /// What the manifest will list if the file checks out (path, bytes, sha256, counts as
@@ -47,6 +50,8 @@ pub struct Finalize {
     pub job: JobId,
     /// The job's output.
     pub store: Store,
+    /// The same output reached from its allowed root without following links (local outputs).
+    pub confined: Option<Confined>,
     /// `labels.jsonl` of a physics-only job.
     pub labels: Option<Vec<u8>>,
     /// Folders whose `.*.tmp` files are removed.
@@ -103,10 +108,11 @@ fn publish(p: &PublishShard) -> Result<ShardEntry> {
     crate::failpoint::before_publish();
     // One read measures size and hash (on object storage one GET); a failed read is an error
     // of the store, reported as such — never retried here with a second download.
-    let (bytes, sha) = p
-        .store
-        .digest(&p.tmp)?
-        .ok_or_else(|| bad("not found".into()))?;
+    let digest = match &p.confined {
+        Some(c) => c.digest(&p.tmp)?,
+        None => p.store.digest(&p.tmp)?,
+    };
+    let (bytes, sha) = digest.ok_or_else(|| bad("not found".into()))?;
     if bytes != p.expect.bytes {
         return Err(bad(format!(
             "{bytes} bytes stored, the worker reports {}",
@@ -124,32 +130,67 @@ fn publish(p: &PublishShard) -> Result<ShardEntry> {
     // Local: the file is synced before the rename and its folder after, so the name the
     // commit records survives a power cut (see `Store::rename`).
     crate::failpoint::in_publish();
-    p.store.rename(&p.tmp, &p.expect.path)?;
+    match &p.confined {
+        Some(c) => c.rename(&p.tmp, &p.expect.path)?,
+        None => p.store.rename(&p.tmp, &p.expect.path)?,
+    }
     Ok(p.expect.clone())
 }
 
 fn finalize(f: &Finalize) -> Result<()> {
+    let out = Output {
+        store: &f.store,
+        confined: f.confined.as_ref(),
+    };
     if let Some(labels) = &f.labels {
-        f.store.write("labels.jsonl", labels.clone())?;
+        out.write("labels.jsonl", labels)?;
     }
     // Temporary files of abandoned attempts (killed or partitioned workers) go before the
     // dataset is declared finished; none was ever visible under a final name.
     for dir in &f.temp_dirs {
-        let names = match f.store.list(dir) {
-            Ok(n) => n,
-            Err(DatasetError::Io { cause, .. }) if cause.kind() == std::io::ErrorKind::NotFound => {
-                Vec::new()
-            }
-            Err(e) => return Err(e.into()),
-        };
-        for name in names {
+        for name in out.list(dir)? {
             if name.starts_with('.') && name.ends_with(".tmp") {
-                f.store.delete(&format!("{dir}/{name}"))?;
+                out.delete(&format!("{dir}/{name}"))?;
             }
         }
     }
-    f.manifest.publish(&f.store)?;
-    Ok(())
+    let bytes = f.manifest.to_bytes(&f.store.shown(MANIFEST_NAME))?;
+    out.write(MANIFEST_NAME, &bytes)
+}
+
+/// A job's output: confined when local, the store otherwise.
+struct Output<'a> {
+    store: &'a Store,
+    confined: Option<&'a Confined>,
+}
+
+impl Output<'_> {
+    fn write(&self, rel: &str, bytes: &[u8]) -> Result<()> {
+        match self.confined {
+            Some(c) => c.write(rel, bytes),
+            None => Ok(self.store.write(rel, bytes.to_vec())?),
+        }
+    }
+
+    fn list(&self, dir: &str) -> Result<Vec<String>> {
+        if let Some(c) = self.confined {
+            return c.list(dir);
+        }
+        match self.store.list(dir) {
+            Ok(n) => Ok(n),
+            Err(DatasetError::Io { cause, .. }) if cause.kind() == std::io::ErrorKind::NotFound => {
+                Ok(Vec::new())
+            }
+            Err(e) => Err(e.into()),
+        }
+    }
+
+    fn delete(&self, rel: &str) -> Result<()> {
+        match self.confined {
+            Some(c) => c.delete(rel),
+            None => Ok(self.store.delete(rel)?),
+        }
+    }
 }
 
 /// True when an error is the store's (unreachable, slow, full), not the attempt's: such a

@@ -15,6 +15,7 @@ use farm_plan::split::{plan, Split, SplitPlan};
 use farm_plan::task_doc::{LabelResult, ShardResult, TaskDoc, TaskResult};
 use farm_plan::{SceneOutcome, Summary};
 
+use crate::confined::Confined;
 use crate::effects::{Effect, Finalize, PublishShard};
 use crate::error::{CoordError, Result};
 use crate::ids::{JobId, WorkerId};
@@ -92,6 +93,9 @@ pub struct Job {
     pub pass: u64,
     /// Its output, opened (a directory or an object-store prefix).
     store: Store,
+    /// A local output as the coordinator writes it: from its allowed root, no links followed
+    /// (set by the coordinator once the job is admitted; see [`Job::confine`]).
+    confined: Option<Confined>,
     /// The finished job's per-split summary, made from the manifest it wrote.
     summary: Vec<SplitSummary>,
     /// The final files: in flight, or when they may be tried again, and attempts so far.
@@ -132,6 +136,7 @@ impl Job {
         let store = Store::open(&spec.out)?;
         let mut job = Job {
             store,
+            confined: None,
             summary: Vec::new(),
             finalize_in_flight: false,
             finalize_retry_at: 0,
@@ -201,6 +206,11 @@ impl Job {
             });
         }
         self.shards.get(&id).map(Work::Shard)
+    }
+
+    /// Confines the coordinator's writes to a local output to its allowed root.
+    pub fn confine(&mut self, confined: Confined) {
+        self.confined = Some(confined);
     }
 
     /// What a job of this spec may cost the coordinator in memory at most, for admission: its
@@ -349,6 +359,7 @@ impl Job {
             lease,
             worker,
             store: self.store.clone(),
+            confined: self.confined.clone(),
             tmp: self.temp_rel(task, lease),
             expect: ShardEntry {
                 path: task.path.clone(),
@@ -527,6 +538,7 @@ impl Job {
         Ok(Some(Finalize {
             job: self.id,
             store: self.store.clone(),
+            confined: self.confined.clone(),
             labels,
             temp_dirs: Split::ALL.iter().map(|s| s.as_str().to_string()).collect(),
             manifest: Box::new(manifest),

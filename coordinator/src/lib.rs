@@ -5,6 +5,7 @@
 //! no renderer. The worker's pull loop is `farm-agent`.
 
 pub mod clock;
+pub mod confined;
 pub mod core;
 pub mod effects;
 pub mod error;

@@ -55,6 +55,20 @@ impl AllowedRoots {
     }
 }
 
+impl AllowedRoots {
+    /// The allowed root an admitted local `out` lies under, as a [`Confined`] output (`None`
+    /// for object storage, or an output under no root).
+    pub fn confine(&self, out: &Location) -> Option<crate::confined::Confined> {
+        let Location::Local(o) = out else {
+            return None;
+        };
+        self.roots.iter().find_map(|r| match r {
+            Location::Local(root) if o.starts_with(root) => crate::confined::Confined::new(root, o),
+            _ => None,
+        })
+    }
+}
+
 /// A local path made absolute with `.`/`..` resolved lexically, then the longest existing
 /// prefix replaced by its canonical form (so a symbolic link cannot lead out of a root).
 fn normalise_path(p: &Path, cwd: &Path) -> PathBuf {

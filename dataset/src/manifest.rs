@@ -89,11 +89,16 @@ impl Manifest {
     /// Writes `manifest.json` at a dataset root, atomically (a local rename or one PUT): the
     /// manifest is what declares a dataset finished, so it is never seen half-written.
     pub fn publish(&self, store: &Store) -> Result<()> {
-        let text = serde_json::to_vec_pretty(self).map_err(|e| DatasetError::Manifest {
-            path: store.shown(MANIFEST_NAME),
-            message: e.to_string(),
-        })?;
+        let text = self.to_bytes(&store.shown(MANIFEST_NAME))?;
         store.write(MANIFEST_NAME, text)
+    }
+
+    /// The bytes [`Manifest::publish`] writes (`shown` names the file in an error).
+    pub fn to_bytes(&self, shown: &str) -> Result<Vec<u8>> {
+        serde_json::to_vec_pretty(self).map_err(|e| DatasetError::Manifest {
+            path: shown.to_string(),
+            message: e.to_string(),
+        })
     }
 
     /// Reads a dataset's manifest; a directory without one is an unfinished dataset.
