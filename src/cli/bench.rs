@@ -55,6 +55,12 @@ pub struct BenchArgs {
     /// Simulated task run time between lease and completion, ms (coordinator; 0 = saturate).
     #[arg(long, default_value_t = 0)]
     think_ms: u64,
+    /// Operators polling ListJobs and Status in a loop meanwhile (coordinator).
+    #[arg(long, default_value_t = 0)]
+    status_pollers: usize,
+    /// Stop the simulated workers after this long, s (coordinator; 0 = at the last task).
+    #[arg(long, default_value_t = 0.0)]
+    seconds: f64,
     /// Jobs submitted together (coordinator); `--tasks` is per job.
     #[arg(long, default_value_t = 1)]
     jobs: usize,
@@ -135,11 +141,15 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         }
         Stage::Coordinator => {
             let r = farm_lab::bench::coordinator::run_blocking(
-                args.sim_workers,
-                args.connections,
-                args.jobs,
-                args.tasks,
-                args.think_ms,
+                &farm_lab::bench::coordinator::CoordLoad {
+                    workers: args.sim_workers,
+                    connections: args.connections,
+                    jobs: args.jobs,
+                    tasks: args.tasks,
+                    think_ms: args.think_ms,
+                    status_pollers: args.status_pollers,
+                    seconds: args.seconds,
+                },
             )?;
             println!("{}", serde_json::to_string_pretty(&r)?);
         }

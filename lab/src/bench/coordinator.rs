@@ -1,7 +1,10 @@
 //! `farm bench coordinator`: the coordinator alone, over real gRPC on loopback, with durable
 //! commits — `jobs` jobs submitted together, simulated workers lease a task (of whichever job
 //! the fair-share scheduler picks), complete it with a minimal valid label record and lease
-//! again. Reports lease round trips per second and the lease latency distribution.
+//! again. Reports lease round trips per second and the lease latency distribution. With
+//! `status_pollers`, that many operators poll ListJobs and Status in a loop meanwhile (a lease
+//! must not wait on them); with `seconds`, the workers stop after that long instead of at the
+//! last task (for jobs of a million tasks).
 
 use std::time::{Duration, Instant};
 
@@ -15,6 +18,25 @@ use farm_schemas::RejectReason;
 use crate::error::{LabError, Result};
 use farm_coordinator::server::{start, ServerConfig, Tokens};
 use farm_rpc::client::{connect, ClientConfig};
+
+/// What the benchmark runs.
+#[derive(Debug, Clone, Serialize)]
+pub struct CoordLoad {
+    /// Simulated workers running concurrently.
+    pub workers: usize,
+    /// gRPC connections they share.
+    pub connections: usize,
+    /// Jobs submitted together.
+    pub jobs: usize,
+    /// One-scene label tasks per job.
+    pub tasks: u32,
+    /// Simulated task run time between lease and completion (ms).
+    pub think_ms: u64,
+    /// Operators polling ListJobs and Status in a loop.
+    pub status_pollers: usize,
+    /// Stop after this long (s); 0: at the last task.
+    pub seconds: f64,
+}
 
 /// What the benchmark measured.
 #[derive(Debug, Clone, Serialize)]
@@ -39,6 +61,12 @@ pub struct CoordBench {
     pub lease_p99_ms: f64,
     /// Largest.
     pub lease_max_ms: f64,
+    /// Operators polling status meanwhile.
+    pub status_pollers: usize,
+    /// ListJobs + Status calls they completed per second.
+    pub status_calls_per_s: f64,
+    /// Status call latency, 99th percentile (ms).
+    pub status_p99_ms: f64,
 }
 
 /// A minimal valid label record for a leased task: every scene of its range, rejected.
@@ -62,14 +90,23 @@ fn result_for(
     )))
 }
 
+fn percentile(sorted: &[Duration], p: f64) -> f64 {
+    sorted
+        .get(((sorted.len() as f64 * p) as usize).min(sorted.len().saturating_sub(1)))
+        .map_or(0.0, |d| d.as_secs_f64() * 1000.0)
+}
+
 /// Runs `jobs` jobs of `tasks` one-scene label tasks each through `workers` simulated workers.
-pub async fn run(
-    workers: usize,
-    connections: usize,
-    jobs: usize,
-    tasks: u32,
-    think_ms: u64,
-) -> Result<CoordBench> {
+pub async fn run(load: &CoordLoad) -> Result<CoordBench> {
+    let CoordLoad {
+        workers,
+        connections,
+        jobs,
+        tasks,
+        think_ms,
+        status_pollers,
+        seconds,
+    } = load.clone();
     let dir = std::env::temp_dir().join(format!(
         "farm-bench-coord-{}-{jobs}-{workers}-{think_ms}",
         std::process::id()
@@ -80,6 +117,10 @@ pub async fn run(
         vec![farm_dataset::Location::Local(dir.clone())],
     );
     cfg.tokens = Tokens::new("bench-operator".into(), "bench-worker".into())?;
+    // The bench measures the lease path, not admission: jobs of a million tasks are admitted
+    // (their label results, the bulk of the admission estimate, are never kept here).
+    cfg.limits.memory_budget = u64::MAX;
+    cfg.limits.max_scenes_per_job = u64::MAX;
     let server = start(cfg).await?;
     let client = |token: &str| ClientConfig {
         endpoint: format!("http://{}", server.addr),
@@ -127,6 +168,28 @@ pub async fn run(
         .collect();
     let keys = std::sync::Arc::new(keys);
     let started = Instant::now();
+    let deadline = (seconds > 0.0).then(|| started + Duration::from_secs_f64(seconds));
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let mut pollers = Vec::new();
+    for _ in 0..status_pollers {
+        let mut op = operator.clone();
+        let stop = stop.clone();
+        let first = job_ids.first().copied().unwrap_or(1);
+        pollers.push(tokio::spawn(async move {
+            let mut lat = Vec::new();
+            while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                let t = Instant::now();
+                op.list_jobs(rpc::ListJobsRequest {})
+                    .await
+                    .map_err(|e| format!("list_jobs: {}", e.message()))?;
+                op.status(rpc::StatusRequest { job_id: first })
+                    .await
+                    .map_err(|e| format!("status: {}", e.message()))?;
+                lat.push(t.elapsed());
+            }
+            Ok::<_, String>(lat)
+        }));
+    }
     let mut handles = Vec::new();
     for k in 0..workers.max(1) {
         let mut c = clients[k % clients.len()].clone();
@@ -135,16 +198,28 @@ pub async fn run(
         // stopped would be wrong, not slow.
         handles.push(tokio::spawn(async move {
             let mut lat = Vec::new();
-            let r = c
-                .register(rpc::RegisterRequest {
-                    protocol_version: PROTOCOL_VERSION,
-                    name: format!("sim-{k}"),
-                    threads: 1,
-                })
-                .await
-                .map_err(|e| format!("register: {}", e.message()))?;
+            // Past the coordinator's registration burst, a fleet registers at its rate: wait.
+            let r = loop {
+                match c
+                    .register(rpc::RegisterRequest {
+                        protocol_version: PROTOCOL_VERSION,
+                        name: format!("sim-{k}"),
+                        threads: 1,
+                    })
+                    .await
+                {
+                    Ok(r) => break r,
+                    Err(e) if e.code() == tonic::Code::ResourceExhausted => {
+                        tokio::time::sleep(Duration::from_millis(100)).await;
+                    }
+                    Err(e) => return Err(format!("register: {}", e.message())),
+                }
+            };
             let worker_id = r.into_inner().worker_id;
             loop {
+                if deadline.is_some_and(|d| Instant::now() >= d) {
+                    return Ok::<_, String>(lat);
+                }
                 let t = Instant::now();
                 let r = c
                     .lease(rpc::LeaseRequest {
@@ -184,6 +259,15 @@ pub async fn run(
         lat.extend(worker.map_err(|e| LabError::Other(format!("bench worker sim-{k}: {e}")))?);
     }
     let elapsed = started.elapsed().as_secs_f64();
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    let mut status_lat: Vec<Duration> = Vec::new();
+    for h in pollers {
+        let polled = h
+            .await
+            .map_err(|e| LabError::Other(format!("status poller: {e}")))?;
+        status_lat.extend(polled.map_err(LabError::Other)?);
+    }
+    status_lat.sort();
     let done = {
         let c = server
             .core
@@ -198,10 +282,6 @@ pub async fn run(
     server.stop().await?;
     let _ = std::fs::remove_dir_all(&dir);
     lat.sort();
-    let pct = |p: f64| {
-        lat.get(((lat.len() as f64 * p) as usize).min(lat.len().saturating_sub(1)))
-            .map_or(0.0, |d| d.as_secs_f64() * 1000.0)
-    };
     Ok(CoordBench {
         workers,
         jobs: job_ids.len(),
@@ -210,24 +290,21 @@ pub async fn run(
         round_trips: done,
         elapsed_s: elapsed,
         round_trips_per_s: done as f64 / elapsed,
-        lease_p50_ms: pct(0.50),
-        lease_p99_ms: pct(0.99),
+        lease_p50_ms: percentile(&lat, 0.50),
+        lease_p99_ms: percentile(&lat, 0.99),
         lease_max_ms: lat.last().map_or(0.0, |d| d.as_secs_f64() * 1000.0),
+        status_pollers,
+        status_calls_per_s: 2.0 * status_lat.len() as f64 / elapsed,
+        status_p99_ms: percentile(&status_lat, 0.99),
     })
 }
 
 /// A convenience for the CLI.
-pub fn run_blocking(
-    workers: usize,
-    connections: usize,
-    jobs: usize,
-    tasks: u32,
-    think_ms: u64,
-) -> Result<CoordBench> {
+pub fn run_blocking(load: &CoordLoad) -> Result<CoordBench> {
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()
         .build()
         .map_err(|e| LabError::Other(e.to_string()))?;
-    rt.block_on(run(workers, connections, jobs, tasks, think_ms))
+    rt.block_on(run(load))
 }
