@@ -114,6 +114,9 @@ pub struct LabelsSection {
     /// The load-share rule's margin (0 = off); unset, the extraction model's default.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub load_share_margin: Option<f64>,
+    /// `[labels.ensemble]`: the rollouts behind `p_safe` (`generation.label.ensemble`'s keys).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ensemble: Option<toml::Table>,
 }
 
 /// A job as written, in a TOML file or by a command's flags: nothing here is defaulted or
@@ -248,12 +251,17 @@ impl JobSpec {
             .map_err(|e| PlanError::spec(path, "preset", e.to_string()))?;
         let mut base = json_value(path, "generation", &preset.spec())?;
         merge(&mut base, json_value(path, "generation", &self.generation)?);
+        if let Some(ensemble) = &self.labels.ensemble {
+            let over = serde_json::json!({ "label": { "ensemble": json_value(path, "labels.ensemble", ensemble)? } });
+            merge(&mut base, over);
+        }
         let mut generation: GenSpec = serde_path_to_error::deserialize(base).map_err(|e| {
-            PlanError::spec(
-                path,
-                &format!("generation.{}", e.path()),
-                e.inner().to_string(),
-            )
+            let at = e.path().to_string();
+            let field = match at.strip_prefix("label.ensemble") {
+                Some(rest) if self.labels.ensemble.is_some() => format!("labels.ensemble{rest}"),
+                _ => format!("generation.{at}"),
+            };
+            PlanError::spec(path, &field, e.inner().to_string())
         })?;
         let label = &mut generation.label;
         if let Some(name) = &self.labels.extraction {

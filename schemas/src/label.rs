@@ -205,6 +205,10 @@ pub struct AgnosticLabel {
     /// referee engine disagrees: trainers may weight or drop the label.
     #[serde(default)]
     pub borderline: bool,
+    /// Fraction of the ensemble's rollouts (perturbed, re-settled copies of the scene) in which
+    /// deleting the target is stable; absent when no ensemble ran (`LabelConfig::ensemble`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub p_safe: Option<f64>,
 }
 
 /// Outcome of one extraction (direction × friction).
@@ -235,6 +239,10 @@ pub struct ExtractionOutcome {
     /// `effect` and `borderline` are).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub load_share: Option<f64>,
+    /// Fraction of the ensemble's rollouts in which this pull is safe; absent when no
+    /// ensemble ran.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub p_safe: Option<f64>,
 }
 
 impl ExtractionOutcome {

@@ -23,6 +23,8 @@ pub enum Purpose {
     CameraJitter = 4,
     /// Per-view depth noise.
     DepthNoise = 5,
+    /// The perturbations of an ensemble rollout (`p_safe`).
+    Ensemble = 6,
 }
 
 /// SplitMix64 finaliser: a bijective 64-bit mixer with full avalanche.

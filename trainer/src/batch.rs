@@ -159,6 +159,7 @@ mod tests {
                         borderline: direction == Direction::Fw && Some(friction) == borderline_at,
                         skewed_displacement_m: None,
                         load_share: None,
+                        p_safe: None,
                     })
                     .collect(),
                 continuous: 1.0,
@@ -180,6 +181,7 @@ mod tests {
                 peak_dv_mps: 0.0,
                 effect: vec![],
                 borderline: agnostic_borderline,
+                p_safe: None,
             },
             skill: Some(SkillLabels { directions }),
             extraction: farm_schemas::ExtractionModel::default(),

@@ -186,6 +186,7 @@ mod tests {
                     peak_dv_mps: 0.0,
                     effect: vec![1],
                     borderline: false,
+                    p_safe: None,
                 },
                 skill: None,
                 extraction: ExtractionModel::default(),

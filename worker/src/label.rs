@@ -1,5 +1,6 @@
 //! Labelling one scene: generate (or take) it, settle it once, then run every scenario's
-//! deletion and, when asked, the 5 × 3 extractions on forks of the settled world.
+//! deletion and, when asked, the 5 × 3 extractions on forks of the settled world; then, with
+//! an ensemble, each label's `p_safe` (`crate::ensemble`).
 
 use farm_schemas::{
     Direction, DirectionLabel, ExtractionOutcome, Friction, RejectReason, ScenarioLabel, Scene,
@@ -36,6 +37,8 @@ pub fn label_source(spec: &GenSpec, source: &SceneSource) -> SceneOutcome {
     };
     let skill = spec.skill_selected(scene.key);
     let outcome = label_scene(&scene, &spec.physics, &spec.label, skill);
+    let outcome =
+        crate::ensemble::with_p_safe(outcome, &scene, spec.seed, &spec.physics, &spec.label);
     if spec.cross_check_selected(scene.key) {
         crate::referee::cross_check_outcome(outcome, &spec.physics, &spec.label)
     } else {
@@ -152,6 +155,7 @@ pub fn skill_labels(
                 effect: m.effect,
                 skewed_displacement_m: <[f64; 2]>::try_from(skewed).ok(),
                 load_share,
+                p_safe: None,
             };
             outcome.borderline = label.extraction_in_band(&outcome)
                 || !outcome.skew_robust(label.extraction_threshold_m);

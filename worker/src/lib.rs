@@ -2,6 +2,7 @@
 //! Rapier, rendering in MuJoCo, shard writing, and running the coordinator's task documents.
 //! What a job *is* (specs, settings, split and shard planning, documents) is `farm-plan`.
 
+pub mod ensemble;
 pub mod error;
 pub mod failpoint;
 pub mod generate;

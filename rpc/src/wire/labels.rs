@@ -102,6 +102,7 @@ fn label_record_to_pb(l: &ScenarioLabel) -> rpc::ScenarioLabel {
                             borderline: o.borderline,
                             skewed_displacement_m: skewed_to_pb(o.skewed_displacement_m),
                             load_share: o.load_share,
+                            p_safe: o.p_safe,
                         })
                         .collect(),
                     continuous: d.continuous,
@@ -145,6 +146,7 @@ fn extraction_from_pb(o: &rpc::ExtractionOutcome, field: &str) -> Result<Extract
             &format!("{field}.skewed_displacement_m"),
         )?,
         load_share: o.load_share,
+        p_safe: o.p_safe,
     })
 }
 

@@ -1,6 +1,6 @@
 //! Resolved generation and render settings on the wire.
 
-use farm_plan::config::{LabelConfig, PhysicsConfig, SkillMode};
+use farm_plan::config::{EnsembleConfig, LabelConfig, PhysicsConfig, SkillMode};
 use farm_plan::render_config::{Backend, RenderConfig};
 use farm_plan::spec::{GenSpec, KindSpec, NoiseConfig};
 use farm_schemas::convert::{array, model_from_pb, model_to_pb};
@@ -102,6 +102,12 @@ fn label_to_pb(l: &LabelConfig) -> rpc::LabelConfig {
         cross_check_scenes_per_param: l.cross_check_scenes_per_param,
         friction_skew: l.friction_skew,
         load_share_margin: l.load_share_margin,
+        ensemble: (!l.ensemble.is_off()).then_some(rpc::EnsembleConfig {
+            rollouts: l.ensemble.rollouts,
+            extent_tolerance_m: l.ensemble.extent_tolerance_m,
+            friction_spread: l.ensemble.friction_spread,
+            pose_offset_m: l.ensemble.pose_offset_m,
+        }),
     }
 }
 
@@ -124,6 +130,15 @@ fn label_from_pb(l: &rpc::LabelConfig) -> Result<LabelConfig> {
         cross_check_scenes_per_param: l.cross_check_scenes_per_param,
         friction_skew: l.friction_skew,
         load_share_margin: l.load_share_margin,
+        ensemble: l
+            .ensemble
+            .as_ref()
+            .map_or_else(EnsembleConfig::default, |e| EnsembleConfig {
+                rollouts: e.rollouts,
+                extent_tolerance_m: e.extent_tolerance_m,
+                friction_spread: e.friction_spread,
+                pose_offset_m: e.pose_offset_m,
+            }),
     })
 }
 

@@ -57,6 +57,7 @@ fn label(target: u32) -> ScenarioLabel {
         borderline: !safe,
         skewed_displacement_m: Some([0.001, 0.002]),
         load_share: Some(0.35),
+        p_safe: safe.then_some(0.875),
     };
     ScenarioLabel {
         scene: SceneId(12),
@@ -70,6 +71,7 @@ fn label(target: u32) -> ScenarioLabel {
             peak_dv_mps: 0.3,
             effect: vec![0, 1],
             borderline: true,
+            p_safe: Some(0.125),
         },
         skill: Some(SkillLabels {
             directions: vec![DirectionLabel {
@@ -103,6 +105,12 @@ fn generation() -> GenSpec {
     g.noise.jenga_position_jitter_m = 0.001;
     g.label.cross_check_scenes_per_param = 2;
     g.label.frictions = [0.1, 0.2 + 0.1, 0.7];
+    g.label.ensemble = farm_plan::config::EnsembleConfig {
+        rollouts: 7,
+        extent_tolerance_m: 0.000_35,
+        friction_spread: 0.1 + 0.2,
+        pose_offset_m: 0.000_15,
+    };
     g
 }
 

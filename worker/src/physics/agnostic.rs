@@ -56,5 +56,6 @@ pub fn delete_and_measure(
         peak_dv_mps: peak_dv,
         effect,
         borderline: label.is_borderline(ratio, 1.0),
+        p_safe: None,
     })
 }

@@ -15,6 +15,9 @@ pub struct SimWorld {
     pub(crate) bodies: Vec<RigidBodyHandle>,
     /// Body-frame corners of each block.
     corners_local: Vec<[Vector; 8]>,
+    /// Per-block factors on every friction set later (an ensemble rollout's perturbation;
+    /// empty: none).
+    friction_scale: Vec<f64>,
 }
 
 /// World-frame pose of a block as Rapier wants it.
@@ -64,6 +67,7 @@ impl SimWorld {
             world,
             bodies: Vec::with_capacity(scene.blocks.len()),
             corners_local: Vec::with_capacity(scene.blocks.len()),
+            friction_scale: Vec::new(),
         };
         for block in &scene.blocks {
             sim.add_block(block, cfg);
@@ -112,6 +116,7 @@ impl SimWorld {
             },
             bodies: self.bodies.clone(),
             corners_local: self.corners_local.clone(),
+            friction_scale: self.friction_scale.clone(),
         }
     }
 
@@ -253,11 +258,35 @@ impl SimWorld {
             .collect()
     }
 
-    /// Sets every collider's friction, the table's included (the extraction experiments).
+    /// Sets every collider's friction, the table's included (the extraction experiments),
+    /// each block's times its factor when the world has them ([`SimWorld::set_friction_scales`]).
     pub fn set_friction(&mut self, mu: f64) {
         for (_, c) in self.world.colliders.iter_mut() {
             c.set_friction(mu as f32);
         }
+        for (i, &k) in self.friction_scale.iter().enumerate() {
+            let Some(body) = self.bodies.get(i).copied() else {
+                continue;
+            };
+            let colliders: Vec<_> = self
+                .world
+                .bodies
+                .get(body)
+                .map(|b| b.colliders().to_vec())
+                .unwrap_or_default();
+            for c in colliders {
+                if let Some(c) = self.world.colliders.get_mut(c) {
+                    c.set_friction((mu * k) as f32);
+                }
+            }
+        }
+    }
+
+    /// Per-block factors on every friction [`SimWorld::set_friction`] sets from now on (an
+    /// ensemble rollout: `crate::ensemble`). The frictions the blocks were built with are
+    /// the caller's to scale.
+    pub fn set_friction_scales(&mut self, scales: Vec<f64>) {
+        self.friction_scale = scales;
     }
 
     /// Gives every contact of block `target` friction `mu_target` and every other contact

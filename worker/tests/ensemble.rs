@@ -1,0 +1,161 @@
+//! P(safe) from perturbed rollouts, in Rapier: hand-built cases whose value is known by
+//! construction, the nominal labels untouched, the same value whatever the threads, and bad
+//! ensemble settings refused by name.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+mod common;
+
+use common::{scene, stack};
+use farm_plan::spec::{GenSpec, SceneSource};
+use farm_plan::{JobSpec, Preset, SceneOutcome, SkillMode};
+use farm_schemas::{Block, Direction, Friction, ScenarioLabel, SceneKind, JENGA_BLOCK_SIZE};
+use farm_worker::label::label_source;
+
+fn generation(rollouts: u32, skill: bool) -> GenSpec {
+    let mut g = Preset::Smoke.spec();
+    g.label.skill_mode = if skill {
+        SkillMode::All
+    } else {
+        SkillMode::Off
+    };
+    g.label.ensemble.rollouts = rollouts;
+    g
+}
+
+fn labels(s: &farm_schemas::Scene, g: &GenSpec) -> Vec<ScenarioLabel> {
+    match label_source(g, &SceneSource::Explicit(s.clone())) {
+        SceneOutcome::Labelled { scenarios, .. } => scenarios,
+        other => panic!("{other:?}"),
+    }
+}
+
+fn pull(l: &ScenarioLabel, d: Direction, f: Friction) -> &farm_schemas::ExtractionOutcome {
+    l.skill
+        .as_ref()
+        .unwrap()
+        .get(d)
+        .unwrap()
+        .outcomes
+        .iter()
+        .find(|o| o.friction == f)
+        .unwrap()
+}
+
+#[test]
+fn a_free_block_lifted_is_safe_in_every_rollout_and_a_stacks_bottom_pulled_in_none() {
+    let h = JENGA_BLOCK_SIZE[2];
+    let apart = scene(
+        SceneKind::Clutter,
+        vec![
+            Block::new(JENGA_BLOCK_SIZE, [0.0, 0.0, h / 2.0], [1.0, 0.0, 0.0, 0.0]),
+            Block::new(JENGA_BLOCK_SIZE, [0.2, 0.0, h / 2.0], [1.0, 0.0, 0.0, 0.0]),
+        ],
+    );
+    let g = generation(6, true);
+    let free = &labels(&apart, &g)[0];
+    assert_eq!(free.agnostic.p_safe, Some(1.0));
+    for f in Friction::ALL {
+        assert_eq!(pull(free, Direction::Up, f).p_safe, Some(1.0), "{f:?}");
+    }
+    let bottom = &labels(&stack(2), &g)[0];
+    assert_eq!(
+        bottom.agnostic.p_safe,
+        Some(0.0),
+        "the top block falls every time"
+    );
+    let o = pull(bottom, Direction::Rt, Friction::High);
+    assert!(!o.safe);
+    assert_eq!(o.p_safe, Some(0.0), "µ 0.8 drags the top block every time");
+}
+
+#[test]
+fn the_ensemble_leaves_the_nominal_labels_and_off_gives_exactly_them() {
+    let s = stack(3);
+    let off = labels(&s, &generation(0, true));
+    assert!(off.iter().all(|l| l.agnostic.p_safe.is_none()));
+    let on = labels(&s, &generation(4, true));
+    assert_eq!(off.len(), on.len());
+    for (a, b) in off.iter().zip(&on) {
+        assert_eq!(a.agnostic.stable, b.agnostic.stable);
+        assert_eq!(
+            a.agnostic.max_corner_displacement_m,
+            b.agnostic.max_corner_displacement_m
+        );
+        let p = b.agnostic.p_safe.expect("p_safe with the ensemble on");
+        assert!((0.0..=1.0).contains(&p));
+        for (da, db) in a
+            .skill
+            .as_ref()
+            .unwrap()
+            .directions
+            .iter()
+            .zip(&b.skill.as_ref().unwrap().directions)
+        {
+            for (oa, ob) in da.outcomes.iter().zip(&db.outcomes) {
+                assert_eq!(
+                    (oa.safe, oa.max_displacement_m),
+                    (ob.safe, ob.max_displacement_m)
+                );
+                assert!(oa.p_safe.is_none() && ob.p_safe.is_some());
+            }
+        }
+    }
+}
+
+#[test]
+fn p_safe_is_the_same_whatever_the_threads() {
+    let g = generation(3, false);
+    let n = g.scene_count();
+    let one = farm_worker::task_run::run_label(&g, 0, n, 1).unwrap();
+    let two = farm_worker::task_run::run_label(&g, 0, n, 2).unwrap();
+    assert_eq!(one, two);
+    let with_p: usize = one
+        .outcomes
+        .iter()
+        .map(|o| match o {
+            SceneOutcome::Labelled { scenarios, .. } => scenarios
+                .iter()
+                .filter(|s| s.agnostic.p_safe.is_some())
+                .count(),
+            SceneOutcome::Rejected { .. } => 0,
+        })
+        .sum();
+    assert!(with_p > 0);
+}
+
+#[test]
+fn bad_ensemble_settings_are_refused_naming_the_field() {
+    for (section, field) in [
+        ("rollouts = 1000", "label.ensemble.rollouts"),
+        (
+            "rollouts = 4\nfriction_spread = 0.9",
+            "label.ensemble.friction_spread",
+        ),
+        (
+            "rollouts = 4\nextent_tolerance_m = -1.0",
+            "label.ensemble.extent_tolerance_m",
+        ),
+        ("k = 4", "labels.ensemble"),
+    ] {
+        let text = format!("out = \"/tmp/x\"\npreset = \"smoke\"\n[labels.ensemble]\n{section}\n");
+        let e = JobSpec::parse_resolved("job.toml", &text)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains(field) && e.contains("job.toml"),
+            "{section}: {e}"
+        );
+    }
+    let ok = JobSpec::parse_resolved(
+        "job.toml",
+        "out = \"/tmp/x\"\npreset = \"smoke\"\n[labels.ensemble]\nrollouts = 8\n",
+    )
+    .unwrap();
+    assert_eq!(ok.generation.label.ensemble.rollouts, 8);
+    assert_eq!(ok.generation.label.ensemble.friction_spread, 0.15);
+    // Off is not written: specs and manifests without an ensemble are unchanged.
+    let off =
+        JobSpec::parse_resolved("job.toml", "out = \"/tmp/x\"\npreset = \"smoke\"\n").unwrap();
+    assert!(!off.to_stored().unwrap().contains("ensemble"));
+    assert!(ok.to_stored().unwrap().contains("ensemble"));
+}
