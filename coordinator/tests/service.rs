@@ -105,12 +105,12 @@ async fn requests_are_authenticated_validated_and_never_crash_the_server() {
         assert_eq!(e.code(), tonic::Code::PermissionDenied, "{e:?}");
     }
 
-    // A worker of the previous protocol (3: JSON task documents) is refused with a message
+    // A worker of the previous protocol (4: no label ensemble) is refused with a message
     // that names both versions, before it can lease anything it would misread.
-    assert_eq!(PROTOCOL_VERSION, 4);
+    assert_eq!(PROTOCOL_VERSION, 5);
     let e = c
         .register(rpc::RegisterRequest {
-            protocol_version: 3,
+            protocol_version: 4,
             name: "old".into(),
             threads: 1,
         })
@@ -118,7 +118,7 @@ async fn requests_are_authenticated_validated_and_never_crash_the_server() {
         .unwrap_err();
     assert_eq!(e.code(), tonic::Code::FailedPrecondition);
     assert!(
-        e.message().contains("protocol 3") && e.message().contains("speaks 4"),
+        e.message().contains("protocol 4") && e.message().contains("speaks 5"),
         "{}",
         e.message()
     );

@@ -21,8 +21,9 @@ pub mod rpc {
 
 /// Version of the worker–coordinator protocol, checked at registration; bumped on any
 /// incompatible change of the service or its task documents. 4: typed task documents,
-/// results and job summaries (was JSON inside the messages).
-pub const PROTOCOL_VERSION: u32 = 4;
+/// results and job summaries (was JSON inside the messages). 5: the label ensemble in the
+/// task document and `p_safe` in results (a worker of 4 would drop both silently).
+pub const PROTOCOL_VERSION: u32 = 5;
 
 /// FileDescriptorSet of every file in `proto/` and its imports, protobuf-encoded: what an MCAP
 /// schema record with encoding `protobuf` carries.
@@ -77,7 +78,6 @@ mod tests {
                 peak_dv_mps: 0.3,
                 effect: vec![3, 4],
                 borderline: false,
-                p_safe: None,
             }),
             split: farm::Split::Val as i32,
             ..Default::default()
