@@ -417,3 +417,37 @@ fn closed_choices_are_refused_naming_the_flag_and_every_choice() {
     }
     assert!(!dir.path().join("run").exists());
 }
+
+/// A job with an ensemble: every label in the shards carries `p_safe`, the manifest records
+/// the ensemble, and the Rust reader hands it to trainers.
+#[test]
+fn an_ensemble_job_writes_p_safe_into_every_shard_label() {
+    let dir = tempfile::tempdir().unwrap();
+    let job = dir.path().join("job.toml");
+    let out = dir.path().join("ds");
+    std::fs::write(
+        &job,
+        format!(
+            "out = {:?}\npreset = \"smoke\"\nseed = 5\n[labels.ensemble]\nrollouts = 2\n[shards]\nscenarios_per_shard = 64\n",
+            out.display().to_string()
+        ),
+    )
+    .unwrap();
+    let o = farm(&["generate", "--job", job.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o));
+    let m = farm_dataset::Manifest::read(&out).unwrap();
+    assert_eq!(m.generator_version, farm_plan::GENERATOR_VERSION);
+    let g = farm_plan::metadata::manifest_generation(&m).unwrap();
+    assert_eq!(g.label.ensemble.rollouts, 2);
+    let mut n = 0;
+    for split in m.splits.values() {
+        for s in &split.shards {
+            for sample in farm_dataset::read_shard(&out.join(&s.path)).unwrap() {
+                let p = sample.label.agnostic.p_safe.expect("p_safe in the shard");
+                assert!((0.0..=1.0).contains(&p));
+                n += 1;
+            }
+        }
+    }
+    assert!(n > 0);
+}

@@ -27,17 +27,20 @@ pub enum GeneratorVersion {
     V3,
     /// `4`: the load-share rule on by default for `kinematic`.
     V4,
+    /// `5`: the label ensemble (`p_safe`) in specs and in the `Scenario` message.
+    V5,
 }
 
 impl GeneratorVersion {
     /// The version this build writes.
-    pub const CURRENT: GeneratorVersion = GeneratorVersion::V4;
+    pub const CURRENT: GeneratorVersion = GeneratorVersion::V5;
     /// Every version, oldest first.
-    pub const ALL: [GeneratorVersion; 4] = [
+    pub const ALL: [GeneratorVersion; 5] = [
         GeneratorVersion::V0_1,
         GeneratorVersion::V2,
         GeneratorVersion::V3,
         GeneratorVersion::V4,
+        GeneratorVersion::V5,
     ];
 
     /// The name shards, manifests and stored specs write.
@@ -47,6 +50,7 @@ impl GeneratorVersion {
             GeneratorVersion::V2 => "2",
             GeneratorVersion::V3 => "3",
             GeneratorVersion::V4 => "4",
+            GeneratorVersion::V5 => "5",
         }
     }
 
@@ -77,6 +81,11 @@ impl GeneratorVersion {
             GeneratorVersion::V3 => Some(("physics", "contact_recycling", Value::Bool(true))),
             // The rule did not exist: no label was judged by it.
             GeneratorVersion::V4 => Some(("label", "load_share_margin", Value::from(0.0))),
+            // No ensemble ran: every label was the nominal one alone. (Off is not written, so
+            // an unversioned spec without it reads as version 4 — which it labels like.)
+            GeneratorVersion::V5 => {
+                Some(("label", "ensemble", serde_json::json!({ "rollouts": 0 })))
+            }
         }
     }
 }
@@ -177,11 +186,17 @@ mod tests {
 
     #[test]
     fn a_current_spec_is_unchanged_by_its_upgrade() {
-        let spec = crate::Preset::Smoke.spec();
+        let mut spec = crate::Preset::Smoke.spec();
+        spec.label.ensemble.rollouts = 3;
         let json = serde_json::to_value(&spec).unwrap();
         let stored = StoredGeneration::unversioned(json.clone());
         assert_eq!(stored.version, GeneratorVersion::CURRENT);
         assert_eq!(stored.clone().upgraded_json().unwrap(), json);
         assert_eq!(stored.upgrade().unwrap(), spec);
+        // With the ensemble off (not written) it reads as version 4, which labels alike.
+        let off = crate::Preset::Smoke.spec();
+        let stored = StoredGeneration::unversioned(serde_json::to_value(&off).unwrap());
+        assert_eq!(stored.version, GeneratorVersion::V4);
+        assert_eq!(stored.upgrade().unwrap(), off);
     }
 }

@@ -24,7 +24,8 @@ fn expected(version: GeneratorVersion) -> (ExtractionModel, bool, f64) {
         GeneratorVersion::V0_1 => (ExtractionModel::Gripper, true, 0.0),
         GeneratorVersion::V2 => (ExtractionModel::Kinematic, true, 0.0),
         GeneratorVersion::V3 => (ExtractionModel::Kinematic, false, 0.0),
-        GeneratorVersion::V4 => unreachable!("the current version has no fixture"),
+        GeneratorVersion::V4 => (ExtractionModel::Kinematic, false, 0.15),
+        GeneratorVersion::V5 => unreachable!("the current version has no fixture"),
     }
 }
 
@@ -35,9 +36,13 @@ fn check(version: GeneratorVersion, g: &GenSpec, what: &str) {
     assert_eq!(g.physics.contact_recycling, recycling, "{what}");
     assert_eq!(l.load_share_margin, margin, "{what}");
     assert_eq!(
-        l.load_share_cut(),
-        None,
-        "{what}: no earlier version judged by the rule"
+        l.load_share_cut().is_some(),
+        margin > 0.0,
+        "{what}: the rule judges exactly when the version labelled with it"
+    );
+    assert!(
+        l.ensemble.is_off(),
+        "{what}: no earlier version ran an ensemble"
     );
     // A field the version did not have, and whose absence meant nothing, takes its default.
     assert_eq!(l.borderline_ratio, 2.0, "{what}");
@@ -61,7 +66,7 @@ fn every_earlier_stored_spec_resumes_with_what_it_labelled_with() {
         check(version, &spec.generation, &name);
         // Stored again, it now names the current version and reads back unchanged.
         let again = spec.to_stored().unwrap();
-        assert!(again.starts_with("generator_version = \"4\""), "{again}");
+        assert!(again.starts_with("generator_version = \"5\""), "{again}");
         assert_eq!(ResolvedSpec::from_stored("again", &again).unwrap(), spec);
     }
 }
@@ -84,15 +89,15 @@ fn every_earlier_manifest_reads_as_the_current_version() {
 #[test]
 fn a_manifest_of_an_unknown_version_is_refused_by_name() {
     let mut m: Manifest = serde_json::from_str(&fixture("manifest-v3.json")).unwrap();
-    m.generator_version = "5".into();
+    m.generator_version = "6".into();
     let e = manifest_generation(&m).unwrap_err().to_string();
     assert!(
-        e.contains("generator_version") && e.contains("\"5\""),
+        e.contains("generator_version") && e.contains("\"6\""),
         "{e}"
     );
     // A current-version manifest is read strictly: a missing field is an error, not a default.
     let mut m: Manifest = serde_json::from_str(&fixture("manifest-v3.json")).unwrap();
-    m.generator_version = "4".into();
+    m.generator_version = "5".into();
     let e = manifest_generation(&m).unwrap_err().to_string();
     assert!(e.contains("load_share_margin"), "{e}");
 }

@@ -76,6 +76,7 @@ pub fn scenario_to_pb(label: &ScenarioLabel, scene: &Scene) -> pb::Scenario {
                         max_displacement_m: o.max_displacement_m,
                         effect: o.effect.clone(),
                         borderline: o.borderline,
+                        p_safe: o.p_safe,
                     })
                     .collect(),
                 continuous: d.continuous,
@@ -170,6 +171,7 @@ pub fn agnostic_to_pb(a: &AgnosticLabel) -> pb::AgnosticLabel {
         peak_dv_mps: a.peak_dv_mps,
         effect: a.effect.clone(),
         borderline: a.borderline,
+        p_safe: a.p_safe,
     }
 }
 
@@ -181,8 +183,7 @@ pub fn agnostic_from_pb(a: &pb::AgnosticLabel) -> AgnosticLabel {
         peak_dv_mps: a.peak_dv_mps,
         effect: a.effect.clone(),
         borderline: a.borderline,
-        // Not in shards yet (see `scenario_from_pb`); the wire carries it beside this message.
-        p_safe: None,
+        p_safe: a.p_safe,
     }
 }
 
@@ -251,9 +252,7 @@ pub fn scenario_from_pb(source: &str, m: &pb::Scenario) -> Result<(ScenarioLabel
                 borderline: o.borderline,
                 skewed_displacement_m: None,
                 load_share: None,
-                // Not in shards yet: a new Scenario field changes every shard's schema bytes,
-                // which waits for the generator version that turns the ensemble on.
-                p_safe: None,
+                p_safe: o.p_safe,
             });
         }
         directions.push(DirectionLabel {
@@ -362,7 +361,7 @@ mod tests {
                 peak_dv_mps: 0.2,
                 effect: vec![1],
                 borderline: true,
-                p_safe: None,
+                p_safe: Some(0.25),
             },
             skill: Some(SkillLabels {
                 directions: Direction::ALL
@@ -380,7 +379,7 @@ mod tests {
                                 borderline: friction == Friction::Medium,
                                 skewed_displacement_m: None,
                                 load_share: None,
-                                p_safe: None,
+                                p_safe: (friction == Friction::High).then_some(0.5),
                             })
                             .collect(),
                         continuous: 1.0 / 3.0,

@@ -78,6 +78,7 @@ mod tests {
                 peak_dv_mps: 0.3,
                 effect: vec![3, 4],
                 borderline: false,
+                p_safe: None,
             }),
             split: farm::Split::Val as i32,
             ..Default::default()

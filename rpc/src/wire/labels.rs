@@ -84,7 +84,6 @@ fn label_record_to_pb(l: &ScenarioLabel) -> rpc::ScenarioLabel {
         target: l.target,
         num_blocks: l.num_blocks,
         agnostic: Some(agnostic_to_pb(&l.agnostic)),
-        agnostic_p_safe: l.agnostic.p_safe,
         skill: l.skill.as_ref().map(|s| rpc::SkillLabels {
             directions: s
                 .directions
@@ -212,10 +211,7 @@ fn label_record_from_pb(l: &rpc::ScenarioLabel, field: &str) -> Result<ScenarioL
         name: l.name.clone(),
         target: l.target,
         num_blocks: l.num_blocks,
-        agnostic: farm_schemas::AgnosticLabel {
-            p_safe: l.agnostic_p_safe,
-            ..agnostic_from_pb(a)
-        },
+        agnostic: agnostic_from_pb(a),
         skill,
         extraction: model_from_pb(SOURCE, &format!("{field}.extraction"), l.extraction)
             .map_err(schema)?,
