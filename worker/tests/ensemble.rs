@@ -159,3 +159,44 @@ fn bad_ensemble_settings_are_refused_naming_the_field() {
     assert!(!off.to_stored().unwrap().contains("ensemble"));
     assert!(ok.to_stored().unwrap().contains("ensemble"));
 }
+
+#[test]
+fn a_block_whose_load_splits_evenly_gets_a_p_safe_strictly_between() {
+    let [_, w, h] = JENGA_BLOCK_SIZE;
+    let half_turn = std::f64::consts::FRAC_1_SQRT_2;
+    let bridge = scene(
+        SceneKind::Jenga,
+        vec![
+            Block::new(
+                JENGA_BLOCK_SIZE,
+                [0.0, -w / 2.0, h / 2.0],
+                [1.0, 0.0, 0.0, 0.0],
+            ),
+            Block::new(
+                JENGA_BLOCK_SIZE,
+                [0.0, w / 2.0, h / 2.0],
+                [1.0, 0.0, 0.0, 0.0],
+            ),
+            // Across both, centred over the seam: half its weight on each.
+            Block::new(
+                JENGA_BLOCK_SIZE,
+                [0.0, 0.0, 1.5 * h],
+                [half_turn, 0.0, 0.0, half_turn],
+            ),
+        ],
+    );
+    let mut g = generation(16, true);
+    // Judged by displacement alone: the load-share rule would call it dragged by construction.
+    g.label.load_share_margin = 0.0;
+    let target = &labels(&bridge, &g)[0];
+    let mut seen = Vec::new();
+    for d in [Direction::Lf, Direction::Rt, Direction::Bk] {
+        for f in Friction::ALL {
+            seen.push((d, f, pull(target, d, f).p_safe.unwrap()));
+        }
+    }
+    assert!(
+        seen.iter().any(|(_, _, p)| *p > 0.0 && *p < 1.0),
+        "some pull of the evenly loaded support splits its rollouts: {seen:?}"
+    );
+}
