@@ -37,28 +37,11 @@ fn a_shard_is_checked_outside_the_lock_against_the_report_and_the_lease() {
     c.submit(spec, false, 1).unwrap();
     let w = c.register(PROTOCOL_VERSION, "w", 1).unwrap();
     // Phase 1 for real; then the first shard lease.
-    let shard = loop {
-        let l = c.lease(w).unwrap().expect("a task");
-        match l.doc.clone() {
-            TaskDoc::Label {
-                generation,
-                first,
-                count,
-            } => {
-                let r = run_label(&generation, first, count, 1).unwrap();
-                let res = c.complete(
-                    w,
-                    l.job,
-                    l.grant.task,
-                    l.grant.lease,
-                    Ok(TaskResult::Label(r)),
-                );
-                assert!(matches!(res.unwrap(), Completion::Committed));
-            }
-            TaskDoc::Shard { tmp, task, .. } => break (l, tmp, task.scenarios()),
-        }
+    let (l, tmp) = label_phase(&mut c, w).expect("a shard task");
+    let TaskDoc::Shard { task, .. } = &l.doc else {
+        unreachable!()
     };
-    let (l, tmp, scenarios) = shard;
+    let scenarios = task.scenarios();
     let (parent, name) = tmp.split_last().unwrap();
     let store = farm_dataset::Store::open(&parent).unwrap();
     store.write(&name, b"not a shard".to_vec()).unwrap();

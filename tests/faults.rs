@@ -4,7 +4,6 @@
 //! duplicated) and nothing invalid is ever under a final name.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Stdio};
 use std::time::{Duration, Instant};
@@ -18,35 +17,12 @@ fn reference(dir: &Path) -> Manifest {
     common::reference(dir, "demo", 2, 8)
 }
 
-const TOKEN: &str = "fault-test-token";
-const WORKER_TOKEN: &str = "fault-test-token-worker";
+use common::{TOKEN, WORKER_TOKEN};
 
 /// Starts `farm coordinator` and returns it with its address.
 fn coordinator(state: &Path, listen: &str) -> (Child, String) {
-    let mut child = common::farm_with_tokens(TOKEN, WORKER_TOKEN)
-        .args([
-            "coordinator",
-            "--allow-out",
-            "/",
-            "--listen",
-            listen,
-            "--state",
-            state.to_str().unwrap(),
-        ])
-        .stderr(Stdio::piped())
-        .stdout(Stdio::null())
-        .spawn()
-        .unwrap();
-    let mut lines = BufReader::new(child.stderr.take().unwrap()).lines();
-    let addr = loop {
-        let line = lines.next().expect("coordinator exited").unwrap();
-        if let Some(a) = line.strip_prefix("coordinator listening on ") {
-            break a.trim().to_string();
-        }
-    };
-    // Keep draining its log so it never blocks on a full pipe.
-    std::thread::spawn(move || for _ in lines {});
-    (child, format!("http://{addr}"))
+    let c = common::Coord::start(state, listen, &[], &[], None);
+    (c.child, c.endpoint)
 }
 
 fn worker(endpoint: &str, name: &str) -> Child {
@@ -196,35 +172,10 @@ fn a_killed_coordinator_restarts_on_its_state_without_redoing_committed_work() {
     coord.kill().unwrap(); // SIGKILL
     coord.wait().unwrap();
     std::thread::sleep(Duration::from_millis(500));
-    let (mut coord, endpoint) = {
-        let mut c = common::farm_with_tokens(TOKEN, WORKER_TOKEN)
-            .args([
-                "coordinator",
-                "--allow-out",
-                "/",
-                "--listen",
-                &listen,
-                "--state",
-                state.to_str().unwrap(),
-                "--metrics",
-                "127.0.0.1:0",
-            ])
-            .stderr(Stdio::piped())
-            .stdout(Stdio::null())
-            .spawn()
-            .unwrap();
-        let mut lines = BufReader::new(c.stderr.take().unwrap()).lines();
-        let metrics = loop {
-            let line = lines.next().expect("coordinator exited").unwrap();
-            if let Some(m) = line.strip_prefix("metrics on ") {
-                break m.trim().to_string();
-            }
-        };
-        std::thread::spawn(move || for _ in lines {});
-        assert!(!metrics.is_empty());
-        ((c, metrics), format!("http://{listen}"))
-    };
-    let (ref mut child, ref metrics) = coord;
+    let restarted = common::Coord::start(&state, &listen, &[], &["--metrics", "127.0.0.1:0"], None);
+    let metrics = restarted.metrics_addr();
+    let endpoint = restarted.endpoint.clone();
+    let mut child = restarted.child;
     // The restarted coordinator resumed job 1 with the committed tasks counted done.
     let s = status(&endpoint);
     assert!(s.contains("job 1"), "{s}");
@@ -236,7 +187,7 @@ fn a_killed_coordinator_restarts_on_its_state_without_redoing_committed_work() {
         );
         std::thread::sleep(Duration::from_millis(200));
     }
-    let completed_after = scrape(metrics, "farm_completions_total");
+    let completed_after = scrape(&metrics, "farm_completions_total");
     for w in workers.iter_mut() {
         let _ = w.kill();
         let _ = w.wait();

@@ -46,19 +46,6 @@ fn scrape(addr: &str) -> Option<String> {
     Some(out)
 }
 
-fn metrics_addr(c: &Coord) -> String {
-    assert!(c.wait_for_log("metrics on http://", 10));
-    let log = c.log.lock().unwrap();
-    let line = log
-        .iter()
-        .find(|l| l.contains("metrics on http://"))
-        .unwrap();
-    line.trim_start_matches("metrics on http://")
-        .trim_end_matches("/metrics")
-        .trim()
-        .to_string()
-}
-
 #[test]
 fn under_an_address_space_limit_large_submissions_are_refused_by_the_budget_and_a_restart_fits() {
     let dir = tempfile::tempdir().unwrap();
@@ -111,7 +98,7 @@ fn metrics_stay_cheap_when_descriptors_run_out_and_idle_connections_pile_up() {
         &["--metrics", "127.0.0.1:0"],
         Some("ulimit -n 96"),
     );
-    let metrics = metrics_addr(&c);
+    let metrics = c.metrics_addr();
     let grpc = c.endpoint.trim_start_matches("http://").to_string();
     let pid = c.child.id();
     // Idle connections, more than the process has descriptors for, on both listeners.
@@ -159,7 +146,7 @@ fn a_finished_jobs_series_leave_the_scrape() {
         &["--metrics", "127.0.0.1:0"],
         None,
     );
-    let metrics = metrics_addr(&c);
+    let metrics = c.metrics_addr();
     for k in 0..2 {
         let o = c.farm(&["submit", &job(dir.path(), &format!("s{k}"), 20)]);
         assert!(o.status.success(), "{}", common::text(&o));

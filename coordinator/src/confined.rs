@@ -48,6 +48,12 @@ fn open_at(dir: &File, name: &std::ffi::OsStr, flags: libc::c_int) -> std::io::R
     Ok(unsafe { File::from_raw_fd(fd) })
 }
 
+/// (device, inode) of an open file: which directory a walk reached, whatever its name.
+fn identity(f: &File) -> Option<(u64, u64)> {
+    use std::os::unix::fs::MetadataExt;
+    f.metadata().ok().map(|m| (m.dev(), m.ino()))
+}
+
 impl Confined {
     /// `out` below `root` (both absolute, `out` normalised at admission).
     pub fn new(root: &Path, out: &Path) -> Option<Self> {
@@ -146,18 +152,7 @@ impl Confined {
     pub fn rename(&self, from: &str, to: &str) -> Result<()> {
         let (dir, a) = self.parent(from)?;
         let (dir_b, b) = self.parent(to)?;
-        let same = dir.metadata().ok().map(|m| {
-            (
-                std::os::unix::fs::MetadataExt::ino(&m),
-                std::os::unix::fs::MetadataExt::dev(&m),
-            )
-        }) == dir_b.metadata().ok().map(|m| {
-            (
-                std::os::unix::fs::MetadataExt::ino(&m),
-                std::os::unix::fs::MetadataExt::dev(&m),
-            )
-        });
-        if !same {
+        if identity(&dir) != identity(&dir_b) {
             return Err(io_err(
                 self.shown(to),
                 std::io::Error::other("a publication renames within one directory"),

@@ -218,6 +218,23 @@ impl Coord {
         false
     }
 
+    /// The `/metrics` address (`host:port`) of one started with `--metrics`.
+    pub fn metrics_addr(&self) -> String {
+        assert!(
+            self.wait_for_log("metrics on http://", 10),
+            "no metrics address logged"
+        );
+        let log = self.log.lock().unwrap();
+        let line = log
+            .iter()
+            .find(|l| l.contains("metrics on http://"))
+            .unwrap();
+        line.trim_start_matches("metrics on http://")
+            .trim_end_matches("/metrics")
+            .trim()
+            .to_string()
+    }
+
     /// True when some log line contains `needle`.
     pub fn logged(&self, needle: &str) -> bool {
         self.log.lock().unwrap().iter().any(|l| l.contains(needle))

@@ -258,6 +258,15 @@ impl SimWorld {
             .collect()
     }
 
+    /// The colliders of block `i` (none for an unknown block).
+    fn block_colliders(&self, i: usize) -> Vec<ColliderHandle> {
+        self.bodies
+            .get(i)
+            .and_then(|&body| self.world.bodies.get(body))
+            .map(|b| b.colliders().to_vec())
+            .unwrap_or_default()
+    }
+
     /// Sets every collider's friction, the table's included (the extraction experiments),
     /// each block's times its factor when the world has them ([`SimWorld::set_friction_scales`]).
     pub fn set_friction(&mut self, mu: f64) {
@@ -265,16 +274,7 @@ impl SimWorld {
             c.set_friction(mu as f32);
         }
         for (i, &k) in self.friction_scale.iter().enumerate() {
-            let Some(body) = self.bodies.get(i).copied() else {
-                continue;
-            };
-            let colliders: Vec<_> = self
-                .world
-                .bodies
-                .get(body)
-                .map(|b| b.colliders().to_vec())
-                .unwrap_or_default();
-            for c in colliders {
+            for c in self.block_colliders(i) {
                 if let Some(c) = self.world.colliders.get_mut(c) {
                     c.set_friction((mu * k) as f32);
                 }
@@ -300,16 +300,7 @@ impl SimWorld {
         } else {
             CoefficientCombineRule::Min
         };
-        let Some(body) = self.bodies.get(target).copied() else {
-            return;
-        };
-        let colliders: Vec<_> = self
-            .world
-            .bodies
-            .get(body)
-            .map(|b| b.colliders().to_vec())
-            .unwrap_or_default();
-        for c in colliders {
+        for c in self.block_colliders(target) {
             if let Some(c) = self.world.colliders.get_mut(c) {
                 c.set_friction(mu_target as f32);
                 c.set_friction_combine_rule(rule);
