@@ -59,6 +59,12 @@ pub struct PhysicsConfig {
     /// recycling"). Specs stored before the field existed ran with it on
     /// (`versions::GeneratorVersion::V3`).
     pub contact_recycling: bool,
+    /// How near (m) two colliders must come before Rapier makes speculative contacts between
+    /// them. Rapier's 20 mm default is more than a Jenga layer (15 mm), so every block carried
+    /// inert contacts with the blocks two layers away; 5 mm still covers a block falling at
+    /// 1.2 m/s for one step (docs/physics.md "Prediction distance"). Specs stored before the
+    /// field existed ran with 20 mm (`versions::GeneratorVersion::V6`).
+    pub prediction_distance_m: f64,
 }
 
 impl Default for PhysicsConfig {
@@ -81,6 +87,7 @@ impl Default for PhysicsConfig {
             settle_max_drift_m: 0.005,
             blow_up_speed_mps: 50.0,
             contact_recycling: false,
+            prediction_distance_m: 0.005,
         }
     }
 }
@@ -173,6 +180,51 @@ pub struct LabelConfig {
     /// written, so specs and manifests without it are unchanged.
     #[serde(default, skip_serializing_if = "EnsembleConfig::is_off")]
     pub ensemble: EnsembleConfig,
+    /// The labeller's speed techniques (docs/labels.md "Speed"); both off before generator
+    /// version 6.
+    pub speed: SpeedConfig,
+}
+
+/// Two ways to label faster (docs/labels.md "Speed"; what they cost in labels:
+/// docs/benchmarks.md "Labelling speed"). Each can move a verdict only where a block's
+/// displacement lies within a creep of its threshold.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SpeedConfig {
+    /// Stop a deletion or a pull once its drive is over (the block is gone; the pulled block
+    /// touches nothing) and every other block has stayed under the settle thresholds for the
+    /// settle window: what is left of the window would move nothing further.
+    pub rest_stop: bool,
+    /// Make fixed, for one deletion, every block wholly below the target that does not touch
+    /// it (those only lose load); should a block touch a frozen one that did not, the deletion
+    /// runs again with nothing frozen. Not for pulls: how much of the load above a driven
+    /// target takes depends on how the blocks under it give, and a frozen base changed that
+    /// (docs/labels.md "Speed").
+    pub freeze_unreached: bool,
+    /// Stop a pull once another block's centre has moved by more than the threshold times
+    /// `borderline_ratio` squared: its verdict is then decided, and its `effect` lists the
+    /// blocks displaced so far (the deletion's effect, the thesis' effect mask, always covers
+    /// the whole window).
+    pub stop_when_decided: bool,
+}
+
+impl Default for SpeedConfig {
+    fn default() -> Self {
+        SpeedConfig {
+            rest_stop: true,
+            freeze_unreached: true,
+            stop_when_decided: true,
+        }
+    }
+}
+
+impl SpeedConfig {
+    /// Both techniques off: every experiment runs its whole window with every block free.
+    pub const OFF: SpeedConfig = SpeedConfig {
+        rest_stop: false,
+        freeze_unreached: false,
+        stop_when_decided: false,
+    };
 }
 
 /// What a camera does not see, drawn K times per scene: each rollout is the scene with every
@@ -298,6 +350,7 @@ impl Default for LabelConfig {
             friction_skew: 0.0,
             load_share_margin: default_load_share_margin(ExtractionModel::default()),
             ensemble: EnsembleConfig::default(),
+            speed: SpeedConfig::default(),
         }
     }
 }
@@ -518,6 +571,13 @@ impl PhysicsConfig {
         )?;
         positive("physics.settle_max_drift_m", self.settle_max_drift_m)?;
         positive("physics.blow_up_speed_mps", self.blow_up_speed_mps)?;
+        within(
+            "physics.prediction_distance_m",
+            self.prediction_distance_m,
+            0.0,
+            0.1,
+            "m",
+        )?;
         if !self.gravity_mps2.is_finite() || self.gravity_mps2 < 0.0 {
             return Err(PlanError::config("physics.gravity_mps2", "expected >= 0"));
         }

@@ -3,8 +3,9 @@
 //! [`StoredGeneration`] and brought to the current version by its one
 //! [`StoredGeneration::upgrade`]. Two kinds of field can be missing from an older spec:
 //! - a field whose absence *meant* something — the extraction model (version 2), contact
-//!   recycling (3), the load-share margin (4) — gets the value the versions before it labelled
-//!   with ([`GeneratorVersion::added_field`]);
+//!   recycling (3), the load-share margin (4), the speed techniques and the prediction
+//!   distance (6) — gets the value the versions before it labelled with
+//!   ([`GeneratorVersion::added_fields`]);
 //! - any other field was added without changing what an older spec labelled (a check that was
 //!   off, a setting at its then value) and gets its current default.
 //!
@@ -29,18 +30,21 @@ pub enum GeneratorVersion {
     V4,
     /// `5`: the label ensemble (`p_safe`) in specs and in the `Scenario` message.
     V5,
+    /// `6`: the labeller's speed techniques (`label.speed`) on by default.
+    V6,
 }
 
 impl GeneratorVersion {
     /// The version this build writes.
-    pub const CURRENT: GeneratorVersion = GeneratorVersion::V5;
+    pub const CURRENT: GeneratorVersion = GeneratorVersion::V6;
     /// Every version, oldest first.
-    pub const ALL: [GeneratorVersion; 5] = [
+    pub const ALL: [GeneratorVersion; 6] = [
         GeneratorVersion::V0_1,
         GeneratorVersion::V2,
         GeneratorVersion::V3,
         GeneratorVersion::V4,
         GeneratorVersion::V5,
+        GeneratorVersion::V6,
     ];
 
     /// The name shards, manifests and stored specs write.
@@ -51,6 +55,7 @@ impl GeneratorVersion {
             GeneratorVersion::V3 => "3",
             GeneratorVersion::V4 => "4",
             GeneratorVersion::V5 => "5",
+            GeneratorVersion::V6 => "6",
         }
     }
 
@@ -70,22 +75,35 @@ impl GeneratorVersion {
             })
     }
 
-    /// The field this version added to a generation spec, with the value every earlier
-    /// version labelled with (the field's absence meant it); `None` for the first version.
-    pub fn added_field(self) -> Option<(&'static str, &'static str, Value)> {
+    /// The fields this version added to a generation spec, with the value every earlier
+    /// version labelled with (the field's absence meant it); none for the first version.
+    pub fn added_fields(self) -> Vec<(&'static str, &'static str, Value)> {
+        let one = |section, key, value| vec![(section, key, value)];
         match self {
-            GeneratorVersion::V0_1 => None,
+            GeneratorVersion::V0_1 => Vec::new(),
             // Before the models were named every extraction used the gripper.
-            GeneratorVersion::V2 => Some(("label", "extraction", Value::from("gripper"))),
+            GeneratorVersion::V2 => one("label", "extraction", Value::from("gripper")),
             // Rapier's default, which every earlier version ran with.
-            GeneratorVersion::V3 => Some(("physics", "contact_recycling", Value::Bool(true))),
+            GeneratorVersion::V3 => one("physics", "contact_recycling", Value::Bool(true)),
             // The rule did not exist: no label was judged by it.
-            GeneratorVersion::V4 => Some(("label", "load_share_margin", Value::from(0.0))),
+            GeneratorVersion::V4 => one("label", "load_share_margin", Value::from(0.0)),
             // No ensemble ran: every label was the nominal one alone. (Off is not written, so
             // an unversioned spec without it reads as version 4 — which it labels like.)
-            GeneratorVersion::V5 => {
-                Some(("label", "ensemble", serde_json::json!({ "rollouts": 0 })))
-            }
+            GeneratorVersion::V5 => one("label", "ensemble", serde_json::json!({ "rollouts": 0 })),
+            // Every experiment ran its whole window with every block free, and Rapier made
+            // speculative contacts 20 mm out (its default).
+            GeneratorVersion::V6 => vec![
+                (
+                    "label",
+                    "speed",
+                    serde_json::json!({
+                        "rest_stop": false,
+                        "freeze_unreached": false,
+                        "stop_when_decided": false,
+                    }),
+                ),
+                ("physics", "prediction_distance_m", Value::from(0.02)),
+            ],
         }
     }
 }
@@ -111,8 +129,9 @@ impl StoredGeneration {
         let version = GeneratorVersion::ALL
             .into_iter()
             .take_while(|v| {
-                v.added_field()
-                    .is_none_or(|(section, key, _)| has(&json, section, key))
+                v.added_fields()
+                    .iter()
+                    .all(|(section, key, _)| has(&json, section, key))
             })
             .last()
             .unwrap_or(GeneratorVersion::V0_1);
@@ -142,7 +161,7 @@ impl StoredGeneration {
             .into_iter()
             .filter(|v| *v > self.version)
         {
-            if let Some((section, key, value)) = later.added_field() {
+            for (section, key, value) in later.added_fields() {
                 fill(section, Map::from_iter([(key.to_string(), value)]));
             }
         }

@@ -22,8 +22,9 @@ pub mod rpc {
 /// Version of the worker–coordinator protocol, checked at registration; bumped on any
 /// incompatible change of the service or its task documents. 4: typed task documents,
 /// results and job summaries (was JSON inside the messages). 5: the label ensemble in the
-/// task document and `p_safe` in results (a worker of 4 would drop both silently).
-pub const PROTOCOL_VERSION: u32 = 5;
+/// task document and `p_safe` in results (a worker of 4 would drop both silently). 6: the
+/// labeller's speed techniques in the task document (required: a worker of 5 ignores them).
+pub const PROTOCOL_VERSION: u32 = 6;
 
 /// FileDescriptorSet of every file in `proto/` and its imports, protobuf-encoded: what an MCAP
 /// schema record with encoding `protobuf` carries.

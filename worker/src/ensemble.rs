@@ -1,8 +1,9 @@
 //! P(safe): how sure a label is, from perturbed rollouts (`LabelConfig::ensemble`; docs/labels.md
 //! "P(safe)"). Each rollout is the scene as generated with what a camera cannot see drawn
 //! anew — every block's extents cut by up to the tolerance, its friction scaled, its position
-//! offset within the room the cut leaves — re-settled and labelled exactly as the nominal scene
-//! is (deletion, and the 5 × 3 pulls where the nominal scenario has them). A label's `p_safe` is
+//! offset within the room the cut leaves — re-settled and judged as the nominal scene is
+//! (deletion, and the 5 × 3 pulls where the nominal scenario has them), each experiment run
+//! only until its verdict is decided (`physics::Until::Verdict`). A label's `p_safe` is
 //! the fraction of the settled rollouts in which it is safe. The draws come from the scene's own
 //! random stream (job seed, scene key, rollout), so `p_safe` does not depend on threads or
 //! workers; the nominal labels are untouched, except that a label whose rollouts split is
@@ -13,8 +14,8 @@ use farm_plan::SceneOutcome;
 use farm_schemas::rng::{Purpose, Stream};
 use farm_schemas::{Block, ScenarioLabel, Scene};
 
-use crate::label::skill_labels;
-use crate::physics::{delete_and_measure, settle, SettleOutcome, SimWorld};
+use crate::label::skill_verdicts;
+use crate::physics::{deletion, settle, SettleOutcome, SimWorld, Until};
 
 /// Scene `scene` (as generated, before settling) with rollout `k`'s perturbations, and each
 /// block's friction factor.
@@ -82,16 +83,12 @@ fn rollout(
     let mut out = Vec::with_capacity(nominal.len());
     for s in nominal {
         let target = s.target as usize;
-        let deletion = delete_and_measure(&sim, target, physics, label)?;
+        let deleted = deletion(&sim, target, physics, label, Until::Verdict)?;
         let pulls = match &s.skill {
-            Some(_) => skill_labels(&sim, target, physics, label)?
-                .directions
-                .iter()
-                .flat_map(|d| d.outcomes.iter().map(|o| o.safe))
-                .collect(),
+            Some(_) => skill_verdicts(&sim, target, physics, label)?,
             None => Vec::new(),
         };
-        out.push((deletion.stable, pulls));
+        out.push((deleted.stable, pulls));
     }
     Some(out)
 }

@@ -8,8 +8,8 @@ use farm_schemas::{
 };
 
 use crate::physics::{
-    delete_and_measure, extract_and_measure, extract_skewed, held_load_shares, settle,
-    SettleOutcome, SimWorld,
+    delete_and_measure, extract_and_measure, extract_skewed, extraction_verdict, held_load_shares,
+    settle, SettleOutcome, SimWorld,
 };
 use crate::scenes;
 use farm_plan::config::{LabelConfig, PhysicsConfig, SkillMode};
@@ -109,6 +109,53 @@ pub fn label_scene(
     }
 }
 
+/// The load-share rule's shares for `target`, per friction (they do not depend on the
+/// direction); empty with the rule off.
+fn load_shares(
+    settled: &SimWorld,
+    target: usize,
+    physics: &PhysicsConfig,
+    label: &LabelConfig,
+) -> Vec<Vec<(u32, f64)>> {
+    match label.load_share_cut() {
+        Some(_) => Friction::ALL
+            .iter()
+            .map(|&f| held_load_shares(settled, target, label.mu(f), physics))
+            .collect(),
+        None => Vec::new(),
+    }
+}
+
+/// Whether each of the 5 directions × 3 frictions (direction-major) is safe for `target`,
+/// each decided as cheaply as its verdict allows (an ensemble rollout): a sideways pull the
+/// load-share rule already calls unsafe is not simulated, and a pull stops once a block is
+/// clearly displaced (`extraction_verdict`). No friction-skew runs: they only mark labels
+/// borderline. `None` if a simulation blew up.
+pub(crate) fn skill_verdicts(
+    settled: &SimWorld,
+    target: usize,
+    physics: &PhysicsConfig,
+    label: &LabelConfig,
+) -> Option<Vec<bool>> {
+    let shares = load_shares(settled, target, physics, label);
+    let mut out = Vec::with_capacity(Direction::ALL.len() * Friction::ALL.len());
+    for direction in Direction::ALL {
+        for friction in Friction::ALL {
+            let dragged = match (label.load_share_cut(), shares.get(friction as usize)) {
+                (Some(cut), Some(s)) if direction != Direction::Up => {
+                    s.iter().any(|(_, v)| *v >= cut)
+                }
+                _ => false,
+            };
+            let mu = label.mu(friction);
+            out.push(
+                !dragged && extraction_verdict(settled, target, direction, mu, physics, label)?,
+            );
+        }
+    }
+    Some(out)
+}
+
 /// The 5 directions × 3 frictions for one target.
 pub fn skill_labels(
     settled: &SimWorld,
@@ -116,14 +163,7 @@ pub fn skill_labels(
     physics: &PhysicsConfig,
     label: &LabelConfig,
 ) -> Option<SkillLabels> {
-    // The load-share rule's shares, per friction (they do not depend on the direction).
-    let shares: Vec<Vec<(u32, f64)>> = match label.load_share_cut() {
-        Some(_) => Friction::ALL
-            .iter()
-            .map(|&f| held_load_shares(settled, target, label.mu(f), physics))
-            .collect(),
-        None => Vec::new(),
-    };
+    let shares = load_shares(settled, target, physics, label);
     let mut directions = Vec::with_capacity(Direction::ALL.len());
     for direction in Direction::ALL {
         let mut outcomes = Vec::with_capacity(Friction::ALL.len());

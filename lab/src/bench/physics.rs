@@ -31,8 +31,13 @@ pub struct PhysicsBench {
     pub deletion_ms: f64,
     /// Deletion scenarios per second on one core.
     pub deletion_per_s: f64,
+    /// The same scenes under generator 5's labeller (speed techniques off, 20 mm prediction
+    /// distance), timed interleaved with today's.
+    pub deletion_per_s_v5: f64,
     /// Wall time for all 15 extractions of one target (ms), 8-layer tower, default model.
     pub extraction15_ms: f64,
+    /// The same targets under generator 5's labeller, interleaved with today's.
+    pub extraction15_ms_v5: f64,
     /// The same under each extraction model (name, ms), in one run: the default's cost beside
     /// the others'.
     pub extraction15_ms_by_model: Vec<(String, f64)>,
@@ -56,7 +61,9 @@ impl PhysicsBench {
              settle (24-block tower)        {:>9.1} ms\n\
              fork settled world (24 blocks) {:>9.1} µs\n\
              deletion scenario (Jenga)      {:>9.2} ms  = {:.0} scenarios/s/core over {} scenes, {} scenarios\n\
+               generator 5's labeller       {:>9.0} scenarios/s/core, interleaved: today {:.2}×\n\
              15 extractions of one target   {:>9.1} ms  ({}; default without its load-share rule {:.1} ms)\n\
+               generator 5's labeller       {:>9.1} ms, interleaved: today {:.2}×\n\
              referee: scene build + settle  {:>9.1} ms\n\
              referee: one deletion          {:>9.1} ms\n\
              referee: 15 extractions        {:>9.1} ms\n",
@@ -67,6 +74,8 @@ impl PhysicsBench {
             self.deletion_per_s,
             self.jenga_scenes,
             self.jenga_scenarios,
+            self.deletion_per_s_v5,
+            self.deletion_per_s / self.deletion_per_s_v5.max(1e-9),
             self.extraction15_ms,
             self.extraction15_ms_by_model
                 .iter()
@@ -74,11 +83,28 @@ impl PhysicsBench {
                 .collect::<Vec<_>>()
                 .join(", "),
             self.extraction15_ms_rule_off,
+            self.extraction15_ms_v5,
+            self.extraction15_ms_v5 / self.extraction15_ms.max(1e-9),
             self.referee_scene_ms,
             self.referee_deletion_ms,
             self.referee_extraction15_ms
         )
     }
+}
+
+/// The physics and label settings a generator-5 spec is labelled with today: every speed
+/// technique off and Rapier's 20 mm prediction distance (`versions::GeneratorVersion::V6`).
+pub fn generator_5(p: &PhysicsConfig, l: &LabelConfig) -> (PhysicsConfig, LabelConfig) {
+    (
+        PhysicsConfig {
+            prediction_distance_m: 0.02,
+            ..p.clone()
+        },
+        LabelConfig {
+            speed: farm_plan::config::SpeedConfig::OFF,
+            ..l.clone()
+        },
+    )
 }
 
 fn full_tower() -> Scene {
@@ -123,23 +149,41 @@ pub fn physics(scenes: u32, targets: u32) -> PhysicsBench {
     }
     let fork_us = t.elapsed().as_secs_f64() * 1e6 / f64::from(forks);
 
+    // Generator 5's labeller, which a version-5 spec still gets: every speed technique off,
+    // Rapier's 20 mm prediction distance. Interleaved with today's scene by scene and target
+    // by target, so both see the same machine.
+    let (p5, l5) = generator_5(&p, &l);
     let noise = NoiseConfig::default();
     let mut scenarios = 0u64;
-    let t = Instant::now();
+    let (mut deletion_s, mut deletion_s_v5) = (0.0, 0.0);
     for k in 0..scenes {
         let key = SceneKey {
             kind: SceneKind::Jenga,
             param: 5 + k % 4,
             ordinal: k / 4,
         };
-        let Ok(scene) = scenes::generate(0, SceneId(u64::from(k)), key, &noise, &p) else {
-            continue;
+        let timed = |p: &PhysicsConfig, l: &LabelConfig| {
+            let t = Instant::now();
+            let n = match scenes::generate(0, SceneId(u64::from(k)), key, &noise, p) {
+                Ok(scene) => match label_scene(&scene, p, l, false) {
+                    SceneOutcome::Labelled { scenarios: s, .. } => s.len() as u64,
+                    _ => 0,
+                },
+                Err(_) => 0,
+            };
+            (t.elapsed().as_secs_f64(), n)
         };
-        if let SceneOutcome::Labelled { scenarios: s, .. } = label_scene(&scene, &p, &l, false) {
-            scenarios += s.len() as u64;
-        }
+        let ((now, n), (then, _)) = if k % 2 == 0 {
+            let a = timed(&p, &l);
+            (a, timed(&p5, &l5))
+        } else {
+            let b = timed(&p5, &l5);
+            (timed(&p, &l), b)
+        };
+        deletion_s += now;
+        deletion_s_v5 += then;
+        scenarios += n;
     }
-    let deletion_s = t.elapsed().as_secs_f64();
 
     let extraction15 = |l: &LabelConfig| {
         let t = Instant::now();
@@ -152,7 +196,28 @@ pub fn physics(scenes: u32, targets: u32) -> PhysicsBench {
         }
         t.elapsed().as_secs_f64() * 1e3 / f64::from(done.max(1))
     };
-    let extraction15_ms = extraction15(&l);
+    let (mut extraction15_ms, mut extraction15_ms_v5) = (0.0, 0.0);
+    if targets > 0 {
+        let mut settled5 = SimWorld::build(&tower, &p5);
+        let _settled5_ok = matches!(settle(&mut settled5, &p5), SettleOutcome::Settled { .. });
+        for k in 0..targets {
+            let target = (k as usize * 7) % tower.blocks.len();
+            let timed = |w: &SimWorld, p: &PhysicsConfig, l: &LabelConfig| {
+                let t = Instant::now();
+                std::hint::black_box(skill_labels(w, target, p, l));
+                t.elapsed().as_secs_f64() * 1e3
+            };
+            if k % 2 == 0 {
+                extraction15_ms += timed(&settled, &p, &l);
+                extraction15_ms_v5 += timed(&settled5, &p5, &l5);
+            } else {
+                extraction15_ms_v5 += timed(&settled5, &p5, &l5);
+                extraction15_ms += timed(&settled, &p, &l);
+            }
+        }
+        extraction15_ms /= f64::from(targets);
+        extraction15_ms_v5 /= f64::from(targets);
+    }
     let extraction15_ms_by_model = farm_schemas::ExtractionModel::ALL
         .into_iter()
         .map(|m| {
@@ -209,7 +274,9 @@ pub fn physics(scenes: u32, targets: u32) -> PhysicsBench {
         jenga_scenarios: scenarios,
         deletion_ms: deletion_s * 1e3 / scenarios.max(1) as f64,
         deletion_per_s: scenarios as f64 / deletion_s.max(1e-9),
+        deletion_per_s_v5: scenarios as f64 / deletion_s_v5.max(1e-9),
         extraction15_ms,
+        extraction15_ms_v5,
         extraction15_ms_by_model,
         extraction15_ms_rule_off,
         referee_scene_ms,

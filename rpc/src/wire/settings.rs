@@ -1,6 +1,6 @@
 //! Resolved generation and render settings on the wire.
 
-use farm_plan::config::{EnsembleConfig, LabelConfig, PhysicsConfig, SkillMode};
+use farm_plan::config::{EnsembleConfig, LabelConfig, PhysicsConfig, SkillMode, SpeedConfig};
 use farm_plan::render_config::{Backend, RenderConfig};
 use farm_plan::spec::{GenSpec, KindSpec, NoiseConfig};
 use farm_schemas::convert::{array, model_from_pb, model_to_pb};
@@ -42,6 +42,7 @@ fn physics_to_pb(p: &PhysicsConfig) -> rpc::PhysicsConfig {
         settle_max_drift_m: p.settle_max_drift_m,
         blow_up_speed_mps: p.blow_up_speed_mps,
         contact_recycling: p.contact_recycling,
+        prediction_distance_m: p.prediction_distance_m,
     }
 }
 
@@ -64,6 +65,7 @@ fn physics_from_pb(p: &rpc::PhysicsConfig) -> PhysicsConfig {
         settle_max_drift_m: p.settle_max_drift_m,
         blow_up_speed_mps: p.blow_up_speed_mps,
         contact_recycling: p.contact_recycling,
+        prediction_distance_m: p.prediction_distance_m,
     }
 }
 
@@ -108,6 +110,11 @@ fn label_to_pb(l: &LabelConfig) -> rpc::LabelConfig {
             friction_spread: l.ensemble.friction_spread,
             pose_offset_m: l.ensemble.pose_offset_m,
         }),
+        speed: Some(rpc::SpeedConfig {
+            rest_stop: l.speed.rest_stop,
+            freeze_unreached: l.speed.freeze_unreached,
+            stop_when_decided: l.speed.stop_when_decided,
+        }),
     }
 }
 
@@ -139,6 +146,15 @@ fn label_from_pb(l: &rpc::LabelConfig) -> Result<LabelConfig> {
                 friction_spread: e.friction_spread,
                 pose_offset_m: e.pose_offset_m,
             }),
+        speed: l
+            .speed
+            .as_ref()
+            .map(|s| SpeedConfig {
+                rest_stop: s.rest_stop,
+                freeze_unreached: s.freeze_unreached,
+                stop_when_decided: s.stop_when_decided,
+            })
+            .ok_or_else(|| bad("generation.label.speed", "missing"))?,
     })
 }
 

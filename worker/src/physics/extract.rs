@@ -5,7 +5,8 @@ use rapier3d::prelude::*;
 
 use farm_schemas::{Direction, ExtractionModel};
 
-use super::settle::max_speeds;
+use super::settle::{max_speeds, max_speeds_except};
+use super::shortcut::{RestWatch, Until};
 use super::world::{max_corner_distance, SimWorld};
 use farm_plan::config::{LabelConfig, PhysicsConfig, LOAD_SHARE_HOLD_S};
 
@@ -76,7 +77,7 @@ pub fn extract_skewed(
 ) -> Option<ExtractionMeasure> {
     let mut sim = settled.fork();
     sim.set_target_friction(target, mu_target, mu_rest);
-    extract_in(sim, target, direction, physics, label).map(|(m, _)| m)
+    extract_in(sim, target, direction, physics, label, Until::End).map(|(m, _)| m)
 }
 
 /// [`extract_and_measure`], also returning the world at the end of the extraction (to show
@@ -91,7 +92,25 @@ pub fn extract_to_end(
 ) -> Option<(ExtractionMeasure, SimWorld)> {
     let mut sim = settled.fork();
     sim.set_friction(mu);
-    extract_in(sim, target, direction, physics, label)
+    extract_in(sim, target, direction, physics, label, Until::End)
+}
+
+/// Whether a pull of `target` along `direction` at friction `mu` is safe, run only until that
+/// is decided (an ensemble rollout): unsafe once another block's centre has moved by more
+/// than [`decided_m`]; otherwise run to the end (or rest, with `label.speed`) and judged as the
+/// nominal pull is. `None` if the simulation blew up.
+pub(crate) fn extraction_verdict(
+    settled: &SimWorld,
+    target: usize,
+    direction: Direction,
+    mu: f64,
+    physics: &PhysicsConfig,
+    label: &LabelConfig,
+) -> Option<bool> {
+    let mut sim = settled.fork();
+    sim.set_friction(mu);
+    extract_in(sim, target, direction, physics, label, Until::Verdict)
+        .map(|(m, _)| m.effect.is_empty())
 }
 
 /// The blocks resting on `target` (centre above the target's, touching it) and the share of
@@ -123,13 +142,24 @@ pub fn held_load_shares(
         .collect()
 }
 
-/// The extraction itself, on a fork whose frictions are already set.
+/// How far (m) another block's centre must have moved for a pull to be decided unsafe before
+/// its end: the threshold times `borderline_ratio` squared (20 mm by default), twice past the
+/// band. A centre, not a corner: a tall block a pull rocks swings its corners by more than
+/// that and comes back (the smoke preset's towers, `worker/tests/speed.rs`).
+pub fn decided_m(label: &LabelConfig) -> f64 {
+    label.extraction_threshold_m * label.borderline_ratio * label.borderline_ratio
+}
+
+/// The extraction itself, on a fork whose frictions are already set. It stops at rest
+/// (`label.speed.rest_stop`) and, for a rollout or with `label.speed.stop_when_decided`, once a
+/// block is displaced beyond the band.
 fn extract_in(
     mut sim: SimWorld,
     target: usize,
     direction: Direction,
     physics: &PhysicsConfig,
     label: &LabelConfig,
+    until: Until,
 ) -> Option<(ExtractionMeasure, SimWorld)> {
     debug_assert!(target < sim.len());
     let model = label.extraction;
@@ -137,6 +167,9 @@ fn extract_in(
         .filter(|&i| i != target && sim.has(i))
         .collect();
     let start: Vec<_> = others.iter().map(|&i| sim.corners(i)).collect();
+    let centres: Vec<_> = others.iter().map(|&i| sim.pose(i).translation).collect();
+    let mut watch = RestWatch::new(physics, label.speed.rest_stop);
+    let decided = decided_m(label) as f32;
 
     let handle = sim.bodies[target];
     let p0 = sim.pose(target);
@@ -180,6 +213,22 @@ fn extract_in(
         let (lin, _) = max_speeds(&sim)?;
         if lin > physics.blow_up_speed_mps {
             return None;
+        }
+        if (until == Until::Verdict || label.speed.stop_when_decided)
+            && others
+                .iter()
+                .zip(&centres)
+                .any(|(&i, c)| sim.pose(i).translation.distance(*c) > decided)
+        {
+            break;
+        }
+        // The drive is over once the target touches no block (the table moves nothing) and
+        // the rest of its straight path meets none; a `pull` target falls where it will, so its drive never is.
+        let drive_over = model != ExtractionModel::Pull
+            && sim.touching(target).is_empty()
+            && sim.path_clear(target, dir, (label.extraction_distance_m - s) as f32);
+        if watch.at_rest(max_speeds_except(&sim, Some(target))?, drive_over) {
+            break;
         }
         if model == ExtractionModel::Gripper && !floating && k > 1 {
             let touching = collider.is_some_and(|c| {

@@ -21,10 +21,15 @@ pub enum SettleOutcome {
 
 /// Largest linear and angular speed over the present blocks; `None` on non-finite state.
 pub(crate) fn max_speeds(sim: &SimWorld) -> Option<(f64, f64)> {
+    max_speeds_except(sim, None)
+}
+
+/// [`max_speeds`] over every present block but `skip`.
+pub(crate) fn max_speeds_except(sim: &SimWorld, skip: Option<usize>) -> Option<(f64, f64)> {
     let mut lin = 0.0f64;
     let mut ang = 0.0f64;
     for i in 0..sim.len() {
-        if !sim.has(i) {
+        if !sim.has(i) || Some(i) == skip {
             continue;
         }
         let v = f64::from(sim.linvel(i).length());

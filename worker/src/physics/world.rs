@@ -9,6 +9,17 @@ use farm_plan::config::PhysicsConfig;
 /// Thickness of the fixed table slab (m); its top face is z = 0.
 const TABLE_THICKNESS_M: f32 = 0.1;
 
+/// Two blocks closer than this (m) touch: twice the 0.5 mm gap a Jenga layer leaves between
+/// neighbours, so those count, and far below the 15 mm of a layer.
+pub(crate) const TOUCH_M: f32 = 0.001;
+
+/// Whether a pair has a contact point within [`TOUCH_M`].
+pub(crate) fn touches(pair: &ContactPair) -> bool {
+    pair.manifolds()
+        .iter()
+        .any(|m| m.points.iter().any(|p| p.dist <= TOUCH_M))
+}
+
 /// One scene simulated in Rapier. Block `i` of the scene is body `bodies[i]`.
 pub struct SimWorld {
     pub(crate) world: PhysicsWorld,
@@ -54,6 +65,8 @@ impl SimWorld {
         ip.static_contact_softness =
             SpringCoefficients::new(cfg.static_contact_hz as f32, cfg.contact_damping as f32);
         ip.contact_recycling = cfg.contact_recycling;
+        // Rapier's length unit is 1 m, so the normalised distance is in metres.
+        ip.normalized_prediction_distance = cfg.prediction_distance_m as f32;
 
         let half = cfg.table_half_extent_m as f32;
         world.insert(
@@ -217,6 +230,77 @@ impl SimWorld {
         body.set_angvel(Vector::ZERO, true);
     }
 
+    /// Makes block `i` a fixed body where it is (`crate::physics::shortcut`: a block no
+    /// experiment on this fork can reach).
+    pub(crate) fn fix(&mut self, i: usize) {
+        if let Some(body) = self.world.bodies.get_mut(self.bodies[i]) {
+            body.set_body_type(RigidBodyType::Fixed, true);
+        }
+    }
+
+    /// The block a collider belongs to (`None` for the table).
+    fn block_of(&self, c: ColliderHandle) -> Option<usize> {
+        let body = self.world.colliders.get(c)?.parent()?;
+        self.bodies.iter().position(|&b| b == body)
+    }
+
+    /// Whether a collider is a block's (not the table's).
+    pub(crate) fn is_block_collider(&self, c: ColliderHandle) -> bool {
+        self.block_of(c).is_some()
+    }
+
+    /// The blocks within [`TOUCH_M`] of block `i` now (the table is not a block). Not
+    /// Rapier's active contacts: those include speculative ones a whole layer away.
+    pub(crate) fn touching(&self, i: usize) -> Vec<usize> {
+        let mut out = Vec::new();
+        for c in self.block_colliders(i) {
+            for pair in self.world.contact_pairs_with(c) {
+                if !touches(pair) {
+                    continue;
+                }
+                let other = if pair.collider1 == c {
+                    pair.collider2
+                } else {
+                    pair.collider1
+                };
+                if let Some(j) = self.block_of(other) {
+                    if j != i && !out.contains(&j) {
+                        out.push(j);
+                    }
+                }
+            }
+        }
+        out
+    }
+
+    /// Whether block `i`, moved up to `distance` further along `dir`, would stay clear of every
+    /// other block (bounding boxes, with a millimetre to spare).
+    pub(crate) fn path_clear(&self, i: usize, dir: Vector, distance: f32) -> bool {
+        const SPARE_M: f32 = 0.001;
+        let bounds = |j: usize| {
+            let c = self.corners(j);
+            let lo = c
+                .iter()
+                .copied()
+                .fold(Vector::splat(f32::INFINITY), Vector::min);
+            let hi = c
+                .iter()
+                .copied()
+                .fold(Vector::splat(f32::NEG_INFINITY), Vector::max);
+            (lo, hi)
+        };
+        let (lo, hi) = bounds(i);
+        let shift = dir * distance.max(0.0);
+        let (lo, hi) = (
+            lo.min(lo + shift) - Vector::splat(SPARE_M),
+            hi.max(hi + shift) + Vector::splat(SPARE_M),
+        );
+        (0..self.len()).filter(|&j| j != i && self.has(j)).all(|j| {
+            let (a, b) = bounds(j);
+            a.x > hi.x || b.x < lo.x || a.y > hi.y || b.y < lo.y || a.z > hi.z || b.z < lo.z
+        })
+    }
+
     /// World-frame pose of block `i` (must be present).
     pub fn pose(&self, i: usize) -> Pose {
         *self.world.bodies[self.bodies[i]].position()
@@ -259,7 +343,7 @@ impl SimWorld {
     }
 
     /// The colliders of block `i` (none for an unknown block).
-    fn block_colliders(&self, i: usize) -> Vec<ColliderHandle> {
+    pub(crate) fn block_colliders(&self, i: usize) -> Vec<ColliderHandle> {
         self.bodies
             .get(i)
             .and_then(|&body| self.world.bodies.get(body))
