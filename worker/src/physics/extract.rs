@@ -96,8 +96,8 @@ pub fn extract_to_end(
 }
 
 /// Whether a pull of `target` along `direction` at friction `mu` is safe, run only until that
-/// is decided (an ensemble rollout): unsafe once another block's centre has moved by more
-/// than [`decided_m`]; otherwise run to the end (or rest, with `label.speed`) and judged as the
+/// is decided (an ensemble rollout): a sideways pull is unsafe once another block's centre has
+/// moved by more than [`decided_m`]; otherwise run to the end (or rest, with `label.speed`) and judged as the
 /// nominal pull is. `None` if the simulation blew up.
 pub(crate) fn extraction_verdict(
     settled: &SimWorld,
@@ -214,7 +214,10 @@ fn extract_in(
         if lin > physics.blow_up_speed_mps {
             return None;
         }
-        if (until == Until::Verdict || label.speed.stop_when_decided)
+        // Not a lift: a block the target carries up can fall back where it was (the thesis
+        // preset's Jenga, docs/labels.md "Speed").
+        if direction != Direction::Up
+            && (until == Until::Verdict || label.speed.stop_when_decided)
             && others
                 .iter()
                 .zip(&centres)

@@ -18,12 +18,17 @@ pub(crate) struct Frozen {
     known: HashSet<(ColliderHandle, ColliderHandle)>,
     /// The free blocks touching a frozen one, with their corners when it was frozen: one that
     /// moves would push the frozen block it rests on or beside.
-    partners: Vec<(usize, [Vector; 8])>,
+    partners: Vec<(usize, [Vector; 8], Vector)>,
 }
 
 /// A free block touching a frozen one may move this far (m) before the freeze is called off:
 /// a tenth of the deletion threshold, a hundred times a settled tower's jitter.
 const PARTNER_SLACK_M: f64 = 0.0005;
+
+/// ... or change its velocity by this much (m/s): a tenth of the deletion's velocity threshold.
+/// A block struck from above while it rests on a frozen one is jolted more than on a free one
+/// (a tower's deletions: its effect mask changed without this).
+const PARTNER_SLACK_MPS: f32 = 0.008;
 
 impl Frozen {
     /// Nothing frozen.
@@ -79,20 +84,25 @@ impl Frozen {
             .collect();
         partners.sort_unstable();
         partners.dedup();
-        frozen.partners = partners.into_iter().map(|j| (j, sim.corners(j))).collect();
+        frozen.partners = partners
+            .into_iter()
+            .map(|j| (j, sim.corners(j), sim.linvel(j)))
+            .collect();
         for &i in &chosen {
             sim.fix(i);
         }
         frozen
     }
 
-    /// Whether a block that touched a frozen one has moved, or one touches it that did not
-    /// when it was frozen: the frozen block would have answered, so the experiment must be run
+    /// Whether a block that touched a frozen one has moved or been jolted, or one touches it
+    /// that did not when it was frozen: the frozen block would have answered, so the experiment must be run
     /// again with nothing frozen. (Rapier's pairs are no sign of nearness: its broad phase pairs blocks
     /// centimetres apart.)
     pub(crate) fn breached(&self, sim: &SimWorld) -> bool {
-        let pushed = self.partners.iter().any(|(j, start)| {
-            !sim.has(*j) || max_corner_distance(start, &sim.corners(*j)) > PARTNER_SLACK_M
+        let pushed = self.partners.iter().any(|(j, start, v0)| {
+            !sim.has(*j)
+                || max_corner_distance(start, &sim.corners(*j)) > PARTNER_SLACK_M
+                || (sim.linvel(*j) - *v0).length() > PARTNER_SLACK_MPS
         });
         pushed
             || self.colliders.iter().any(|&c| {
