@@ -235,7 +235,9 @@ impl SpeedConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct EnsembleConfig {
-    /// Rollouts per scene (0 = off).
+    /// Rollouts per scene (0 = off). Without the table the ensemble is off; a table that does
+    /// not name it gets [`DEFAULT_ROLLOUTS`].
+    #[serde(default = "default_rollouts")]
     pub rollouts: u32,
     /// Each block's extent along each axis is cut by up to this (m), never grown, so a
     /// perturbed block cannot overlap the neighbours it was generated against: sawn wooden
@@ -263,6 +265,15 @@ impl Default for EnsembleConfig {
 
 /// Most rollouts per scene a spec may ask for: each is a whole labelling of the scene.
 pub const MAX_ROLLOUTS: u32 = 64;
+
+/// Rollouts per scene when `[labels.ensemble]` names none: `p_safe` in eighths, at 3.3× the
+/// nominal labelling of generator 5 on the thesis preset's directional scenarios (target ≤ 4×;
+/// docs/benchmarks.md "The label ensemble").
+pub const DEFAULT_ROLLOUTS: u32 = 8;
+
+fn default_rollouts() -> u32 {
+    DEFAULT_ROLLOUTS
+}
 
 /// With the ensemble on, a label is borderline when its rollouts split: `p_safe` strictly
 /// between this and 1 − this (docs/labels.md "P(safe)").

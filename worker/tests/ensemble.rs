@@ -153,6 +153,16 @@ fn bad_ensemble_settings_are_refused_naming_the_field() {
     .unwrap();
     assert_eq!(ok.generation.label.ensemble.rollouts, 8);
     assert_eq!(ok.generation.label.ensemble.friction_spread, 0.15);
+    // The table alone turns the ensemble on at its default size.
+    let default = JobSpec::parse_resolved(
+        "job.toml",
+        "out = \"/tmp/x\"\npreset = \"smoke\"\n[labels.ensemble]\n",
+    )
+    .unwrap();
+    assert_eq!(
+        default.generation.label.ensemble.rollouts,
+        farm_plan::config::DEFAULT_ROLLOUTS
+    );
     // Off is not written: specs and manifests without an ensemble are unchanged.
     let off =
         JobSpec::parse_resolved("job.toml", "out = \"/tmp/x\"\npreset = \"smoke\"\n").unwrap();
