@@ -78,7 +78,7 @@ fn run(
         if !frozen.is_empty() && frozen.breached(&sim) {
             return Some(None);
         }
-        if (until == Until::Verdict && disturbed) || watch.at_rest(speeds, true) {
+        if (until == Until::Verdict && disturbed) || watch.at_rest(speeds, || true) {
             break;
         }
     }

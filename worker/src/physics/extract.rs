@@ -90,9 +90,7 @@ pub fn extract_to_end(
     physics: &PhysicsConfig,
     label: &LabelConfig,
 ) -> Option<(ExtractionMeasure, SimWorld)> {
-    let mut sim = settled.fork();
-    sim.set_friction(mu);
-    extract_in(sim, target, direction, physics, label, Until::End)
+    extract_at(settled, target, direction, mu, physics, label, Until::End)
 }
 
 /// Whether a pull of `target` along `direction` at friction `mu` is safe, run only until that
@@ -107,10 +105,31 @@ pub(crate) fn extraction_verdict(
     physics: &PhysicsConfig,
     label: &LabelConfig,
 ) -> Option<bool> {
+    extract_at(
+        settled,
+        target,
+        direction,
+        mu,
+        physics,
+        label,
+        Until::Verdict,
+    )
+    .map(|(m, _)| m.effect.is_empty())
+}
+
+/// A pull on a fork of `settled` with every contact at friction `mu`.
+fn extract_at(
+    settled: &SimWorld,
+    target: usize,
+    direction: Direction,
+    mu: f64,
+    physics: &PhysicsConfig,
+    label: &LabelConfig,
+    until: Until,
+) -> Option<(ExtractionMeasure, SimWorld)> {
     let mut sim = settled.fork();
     sim.set_friction(mu);
-    extract_in(sim, target, direction, physics, label, Until::Verdict)
-        .map(|(m, _)| m.effect.is_empty())
+    extract_in(sim, target, direction, physics, label, until)
 }
 
 /// The blocks resting on `target` (centre above the target's, touching it) and the share of
@@ -227,9 +246,12 @@ fn extract_in(
         }
         // The drive is over once the target touches no block (the table moves nothing) and
         // the rest of its straight path meets none; a `pull` target falls where it will, so its drive never is.
-        let drive_over = model != ExtractionModel::Pull
-            && sim.touching(target).is_empty()
-            && sim.path_clear(target, dir, (label.extraction_distance_m - s) as f32);
+        // Asked only while the others are calm: the contact and path checks cost a scan.
+        let drive_over = || {
+            model != ExtractionModel::Pull
+                && sim.touching(target).is_empty()
+                && sim.path_clear(target, dir, (label.extraction_distance_m - s) as f32)
+        };
         if watch.at_rest(max_speeds_except(&sim, Some(target))?, drive_over) {
             break;
         }

@@ -154,8 +154,12 @@ impl RestWatch {
     /// Feeds one step: the largest speed and spin of the blocks that may still move, and
     /// whether the experiment's own drive is over (the deleted block is gone; the pulled one
     /// touches nothing). True once the experiment may stop.
-    pub(crate) fn at_rest(&mut self, (lin, ang): (f64, f64), drive_over: bool) -> bool {
-        if drive_over && lin < self.speed && ang < self.spin {
+    pub(crate) fn at_rest(
+        &mut self,
+        (lin, ang): (f64, f64),
+        drive_over: impl FnOnce() -> bool,
+    ) -> bool {
+        if lin < self.speed && ang < self.spin && drive_over() {
             self.calm += 1;
         } else {
             self.calm = 0;
@@ -224,16 +228,16 @@ mod tests {
         let mut watch = RestWatch::new(&p, true);
         let calm = (p.settle_speed_mps / 2.0, p.settle_spin_radps / 2.0);
         assert!(
-            (0..window * 2).all(|_| !watch.at_rest(calm, false)),
+            (0..window * 2).all(|_| !watch.at_rest(calm, || false)),
             "drive on"
         );
-        assert!((1..window).all(|_| !watch.at_rest(calm, true)));
-        assert!(watch.at_rest(calm, true));
+        assert!((1..window).all(|_| !watch.at_rest(calm, || true)));
+        assert!(watch.at_rest(calm, || true));
         assert!(
-            !watch.at_rest((p.settle_speed_mps * 2.0, 0.0), true),
+            !watch.at_rest((p.settle_speed_mps * 2.0, 0.0), || true),
             "moving again"
         );
         let mut off = RestWatch::new(&p, false);
-        assert!((0..window * 3).all(|_| !off.at_rest(calm, true)));
+        assert!((0..window * 3).all(|_| !off.at_rest(calm, || true)));
     }
 }
