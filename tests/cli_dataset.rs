@@ -394,6 +394,10 @@ fn closed_choices_are_refused_naming_the_flag_and_every_choice() {
             "multi, single",
         ),
         (
+            vec!["train", "--data", "x", "--out", run, "--target", "soft"],
+            "nominal, p_safe",
+        ),
+        (
             vec!["eval", "--data", "x", "--run", run, "--device", "tpu"],
             "cpu, cuda",
         ),
@@ -416,12 +420,27 @@ fn closed_choices_are_refused_naming_the_flag_and_every_choice() {
         );
     }
     assert!(!dir.path().join("run").exists());
+    // A p_safe target for the continuous task, or for the effect-mask head, is refused the
+    // same way, before any data is read.
+    for task in ["directions-continuous", "effect-mask"] {
+        let o = farm(&[
+            "train", "--data", "x", "--out", run, "--task", task, "--target", "p_safe",
+        ]);
+        let err = text(&o);
+        assert_eq!(o.status.code(), Some(2), "{task}: {err}");
+        assert!(
+            err.contains("p_safe") && err.contains("agnostic") && err.contains("directions"),
+            "{task}: {err}"
+        );
+    }
+    assert!(!dir.path().join("run").exists());
 }
 
 /// A job with an ensemble: every label in the shards carries `p_safe`, the manifest records
-/// the ensemble, and the Rust reader hands it to trainers.
+/// the ensemble, and the Rust reader hands it to trainers; `farm train --target p_safe` learns
+/// it and `farm eval` reports the model's calibration against it.
 #[test]
-fn an_ensemble_job_writes_p_safe_into_every_shard_label() {
+fn an_ensemble_job_writes_p_safe_into_every_shard_label_and_trains_on_it() {
     let dir = tempfile::tempdir().unwrap();
     let job = dir.path().join("job.toml");
     let out = dir.path().join("ds");
@@ -450,4 +469,80 @@ fn an_ensemble_job_writes_p_safe_into_every_shard_label() {
         }
     }
     assert!(n > 0);
+
+    // One tiny epoch towards the soft targets; the run records what it learned.
+    let run = dir.path().join("run");
+    let o = farm(&[
+        "train",
+        "--data",
+        out.to_str().unwrap(),
+        "--out",
+        run.to_str().unwrap(),
+        "--target",
+        "p_safe",
+        "--epochs",
+        "1",
+        "--batch",
+        "8",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(
+        text(&o).contains("trained towards p_safe targets"),
+        "{}",
+        text(&o)
+    );
+    let info: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(run.join("config.json")).unwrap()).unwrap();
+    assert_eq!(info["train"]["target"], "p_safe", "{info}");
+    let unit = |v: &serde_json::Value| v.as_f64().is_some_and(|x| (0.0..=1.0).contains(&x));
+    let o = farm(&[
+        "eval",
+        "--data",
+        out.to_str().unwrap(),
+        "--run",
+        run.to_str().unwrap(),
+        "--simulation",
+        "none",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let e: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(e["trained_target"], "p_safe", "{e}");
+    let c = &e["calibration"];
+    assert_eq!(c["bins"], 10, "{e}");
+    assert_eq!(c["entries"], e["multi_view"]["samples"], "{e}");
+    for figure in ["ece", "ece_p_safe", "brier_p_safe"] {
+        assert!(unit(&c[figure]), "{figure}: {e}");
+    }
+    // F1 against the nominal label is still the table's.
+    assert!(unit(&e["multi_view"]["mean_f1"]), "{e}");
+    let o = farm(&[
+        "eval",
+        "--data",
+        out.to_str().unwrap(),
+        "--run",
+        run.to_str().unwrap(),
+        "--simulation",
+        "none",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let table = String::from_utf8_lossy(&o.stdout).to_string();
+    for (line, key) in [
+        ("ECE against the nominal label", "ece"),
+        ("ECE against p_safe", "ece_p_safe"),
+        ("Brier against p_safe", "brier_p_safe"),
+    ] {
+        let shown: f64 = table
+            .lines()
+            .find_map(|l| l.trim_start().strip_prefix(line))
+            .unwrap_or_else(|| panic!("no `{line}` in:\n{table}"))
+            .trim()
+            .parse()
+            .unwrap();
+        assert!(
+            (shown - c[key].as_f64().unwrap()).abs() < 1e-4,
+            "{line}: {table}\n{e}"
+        );
+    }
+    assert!(table.contains("trained towards p_safe targets"), "{table}");
 }

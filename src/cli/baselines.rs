@@ -10,7 +10,7 @@ use farm_schemas::{ScenarioLabel, SceneId};
 use farm_trainer::batch::{target, KNOWN_FRICTION};
 use farm_trainer::eval::NamedReport;
 use farm_trainer::metrics::report;
-use farm_trainer::model::Task;
+use farm_trainer::model::{TargetKind, Task};
 use farm_trainer::run::open_split;
 use farm_worker::perceived::{label_perceived, PerceptionNoise, Prediction};
 
@@ -69,7 +69,7 @@ pub fn simulation_rows(
     let mut labels: Vec<ScenarioLabel> = Vec::new();
     for s in loader.epoch(0)? {
         let s = s?;
-        if target(task, &s.label).is_some() {
+        if target(task, TargetKind::Nominal, &s.label)?.is_some() {
             labels.push(s.label);
         }
     }
@@ -78,7 +78,10 @@ pub fn simulation_rows(
     if let Some(n) = limit {
         labels.truncate(n);
     }
-    let truth: Vec<Vec<f32>> = labels.iter().filter_map(|l| target(task, l)).collect();
+    let truth: Vec<Vec<f32>> = labels
+        .iter()
+        .filter_map(|l| target(task, TargetKind::Nominal, l).transpose())
+        .collect::<Result<_, _>>()?;
     let mut by_scene: BTreeMap<SceneId, Vec<usize>> = BTreeMap::new();
     for (i, l) in labels.iter().enumerate() {
         by_scene.entry(l.scene).or_default().push(i);

@@ -51,6 +51,26 @@ impl TaskArg {
     }
 }
 
+/// `--target` of `farm train`: what a binary task's outputs learn.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum TargetArg {
+    /// The nominal labels, 0 or 1 (the thesis).
+    Nominal,
+    /// Each label's p_safe, the fraction of the ensemble's perturbed rollouts that were safe
+    /// (soft targets, the same binary cross-entropy; a dataset made with [labels.ensemble]).
+    #[value(name = "p_safe", alias = "p-safe")]
+    PSafe,
+}
+
+impl From<TargetArg> for farm_trainer::model::TargetKind {
+    fn from(a: TargetArg) -> Self {
+        match a {
+            TargetArg::Nominal => Self::Nominal,
+            TargetArg::PSafe => Self::PSafe,
+        }
+    }
+}
+
 /// `--model`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum ModelArg {

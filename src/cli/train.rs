@@ -8,14 +8,14 @@ use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 
 use farm_trainer::eval::{evaluate, evaluate_baselines, load, Evaluation, NamedReport};
-use farm_trainer::metrics::Report;
-use farm_trainer::model::{Task, Variant};
+use farm_trainer::metrics::{Calibration, Report};
+use farm_trainer::model::{TargetKind, Task, Variant};
 use farm_trainer::train::{train, EpochRow, Progress, TrainConfig, ViewMode};
 use farm_worker::perceived::PerceptionNoise;
 
 use farm_dataset::Location;
 
-use super::choices::{DeviceArg, ModelArg, TaskArg, ViewsArg};
+use super::choices::{DeviceArg, ModelArg, TargetArg, TaskArg, ViewsArg};
 use super::InputError;
 
 fn parse_location(s: &str) -> Result<Location, String> {
@@ -32,6 +32,10 @@ pub struct TrainArgs {
     /// What to learn.
     #[arg(long, value_enum, default_value_t = TaskArg::Agnostic)]
     pub(super) task: TaskArg,
+    /// What the outputs are trained towards: the nominal labels, or (agnostic, directions) each
+    /// label's p_safe as a soft target — the dataset must be generated with [labels.ensemble].
+    #[arg(long, value_enum, default_value_t = TargetArg::Nominal)]
+    pub(super) target: TargetArg,
     /// Run directory to create (checkpoints, metrics.csv, curves.png, config.json).
     #[arg(long, value_name = "DIR")]
     pub(super) out: PathBuf,
@@ -169,6 +173,14 @@ pub fn train_cmd(args: TrainArgs) -> anyhow::Result<()> {
         "a run directory is local (the dataset, --data, may be a URL)",
     )?;
     let Some(task) = args.task.mvcnn() else {
+        if args.target != TargetArg::Nominal {
+            return Err(InputError(
+                "--target p_safe: the effect-mask head learns masks, not a safety label; p_safe \
+                 targets are for --task agnostic and directions"
+                    .into(),
+            )
+            .into());
+        }
         return super::effect::train_effect_cmd(args);
     };
     let views = ViewMode::from(args.views);
@@ -182,6 +194,7 @@ pub fn train_cmd(args: TrainArgs) -> anyhow::Result<()> {
     cfg.seed = args.seed;
     cfg.decay = args.decay;
     cfg.drop_borderline = args.drop_borderline;
+    cfg.target = args.target.into();
     let dev = device(args.device)?;
     farm_trainer::model::tune_allocator();
     let bar = if std::io::stderr().is_terminal() {
@@ -206,6 +219,12 @@ pub fn train_cmd(args: TrainArgs) -> anyhow::Result<()> {
     );
     if let Some(m) = &info.extraction_model {
         println!("directional labels from the `{m}` extraction model");
+    }
+    if !info.train.target.is_nominal() {
+        println!(
+            "trained towards {} targets (validation F1 against the nominal labels)",
+            info.train.target.name()
+        );
     }
     Ok(())
 }
@@ -310,6 +329,33 @@ fn print_table(e: &Evaluation) {
         &e.pick_any,
     ));
     print_rows(&e.split, e.multi_view.samples, e.task, &rows);
+    if let Some(c) = &e.calibration {
+        for line in calibration_lines(c, e.trained_target) {
+            println!("{line}");
+        }
+    }
+}
+
+/// The calibration block under `farm eval`'s table (binary tasks).
+fn calibration_lines(c: &Calibration, trained: TargetKind) -> Vec<String> {
+    let mut out = vec![
+        String::new(),
+        format!(
+            "calibration of multi-view (MVCNN), trained towards {} targets ({} entries, {} bins):",
+            trained.name(),
+            c.entries,
+            c.bins
+        ),
+        format!("  ECE against the nominal label {:>8.4}", c.ece),
+    ];
+    match (c.ece_p_safe, c.brier_p_safe) {
+        (Some(ece), Some(brier)) => {
+            out.push(format!("  ECE against p_safe            {ece:>8.4}"));
+            out.push(format!("  Brier against p_safe          {brier:>8.4}"));
+        }
+        _ => out.push("  (no p_safe on the split's labels: no figures against it)".into()),
+    }
+    out
 }
 
 /// Runs `farm eval`.

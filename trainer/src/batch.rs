@@ -6,39 +6,81 @@ use candle_core::{Device, Tensor};
 use farm_schemas::{Friction, ScenarioLabel};
 
 use crate::error::{Result, TrainerError};
-use crate::model::{scale_view, Mvcnn, Task};
+use crate::model::{scale_view, Mvcnn, TargetKind, Task};
 use crate::tensor::{Sample, ViewTensor, CHANNELS};
 
 /// The friction the binary direction labels assume known (thesis §4.2.2: "assuming a high
 /// friction value").
 pub const KNOWN_FRICTION: Friction = Friction::High;
 
-/// The task's target for a scenario, or `None` when the task does not learn from it: the
-/// skill-specific tasks use only scenarios whose deletion is stable (§4.2.2 — the others are
-/// unsafe in every direction by construction) and that carry directional labels.
-pub fn target(task: Task, label: &ScenarioLabel) -> Option<Vec<f32>> {
+/// The task's target for a scenario under `kind`, or `None` when the task does not learn from
+/// it: the skill-specific tasks use only scenarios whose deletion is stable (§4.2.2 — the others
+/// are unsafe in every direction by construction) and that carry directional labels.
+///
+/// [`TargetKind::Nominal`]: the nominal labels, 0 or 1 (the deletion's `stable`; each
+/// direction's known-friction `safe`), or each direction's `continuous` value.
+/// [`TargetKind::PSafe`]: the same scenarios (the nominal deletion still decides which the
+/// directional tasks keep), each output the `p_safe` of the label the nominal target reads; a
+/// label without one is [`TrainerError::NoPSafe`] naming the scenario. `directions-continuous`
+/// has no `p_safe` target (its target is already a fraction: the mean over the frictions) and
+/// is refused.
+pub fn target(task: Task, kind: TargetKind, label: &ScenarioLabel) -> Result<Option<Vec<f32>>> {
     let b = |v: bool| f32::from(u8::from(v));
+    let p_safe = |p: Option<f64>, what: &dyn Fn() -> String| -> Result<f32> {
+        p.map(|p| p as f32).ok_or_else(|| TrainerError::NoPSafe {
+            at: format!("{}, target {}", label.scene, label.target),
+            what: what(),
+        })
+    };
+    kind.check(task)?;
     match task {
-        Task::Agnostic => Some(vec![b(label.agnostic.stable)]),
+        Task::Agnostic => Ok(Some(vec![match kind {
+            TargetKind::Nominal => b(label.agnostic.stable),
+            TargetKind::PSafe => p_safe(label.agnostic.p_safe, &|| "the deletion label".into())?,
+        }])),
         Task::Directions | Task::DirectionsContinuous => {
             if !label.agnostic.stable {
-                return None;
+                return Ok(None);
             }
-            let skill = label.skill.as_ref()?;
+            let Some(skill) = label.skill.as_ref() else {
+                return Ok(None);
+            };
             let mut out = Vec::with_capacity(5);
             for d in &skill.directions {
                 out.push(match task {
-                    Task::Directions => b(d
-                        .outcomes
-                        .iter()
-                        .find(|o| o.friction == KNOWN_FRICTION)?
-                        .safe),
+                    Task::Directions => {
+                        let Some(o) = d.outcomes.iter().find(|o| o.friction == KNOWN_FRICTION)
+                        else {
+                            return Ok(None);
+                        };
+                        match kind {
+                            TargetKind::Nominal => b(o.safe),
+                            TargetKind::PSafe => p_safe(o.p_safe, &|| {
+                                format!(
+                                    "the {} pull at {} friction",
+                                    d.direction.as_str(),
+                                    KNOWN_FRICTION.as_str()
+                                )
+                            })?,
+                        }
+                    }
                     _ => d.continuous as f32,
                 });
             }
-            (out.len() == 5).then_some(out)
+            Ok((out.len() == 5).then_some(out))
         }
     }
+}
+
+/// [`target`] of a sample; a missing `p_safe` names the shard and position too.
+pub fn sample_target(task: Task, kind: TargetKind, s: &Sample) -> Result<Option<Vec<f32>>> {
+    target(task, kind, &s.label).map_err(|e| match e {
+        TrainerError::NoPSafe { at, what } => TrainerError::NoPSafe {
+            at: format!("{} #{} ({at})", s.shard, s.index),
+            what,
+        },
+        other => other,
+    })
 }
 
 /// Whether the labels `task` learns from a scenario are flagged borderline (a deciding
@@ -205,5 +247,83 @@ mod tests {
         let high = label(false, Some(KNOWN_FRICTION));
         assert!(borderline(Task::Directions, &high));
         assert!(!borderline(Task::Agnostic, &high));
+    }
+    /// `label(false, None)` with `p_safe` on the deletion and on every outcome: the outcome
+    /// of direction k at friction f gets `0.1 · (k + 1) + 0.01 · f` (f: 0 low, 1 medium, 2
+    /// high), so the known-friction ones read 0.12, 0.22, …, 0.52.
+    fn with_p_safe(agnostic: f64) -> ScenarioLabel {
+        let mut l = label(false, None);
+        l.agnostic.p_safe = Some(agnostic);
+        for (k, d) in l
+            .skill
+            .iter_mut()
+            .flat_map(|s| &mut s.directions)
+            .enumerate()
+        {
+            for (f, o) in d.outcomes.iter_mut().enumerate() {
+                o.p_safe = Some(0.1 * (k + 1) as f64 + 0.01 * f as f64);
+            }
+        }
+        l
+    }
+
+    #[test]
+    fn p_safe_targets_are_the_labels_p_safe_and_their_absence_is_an_error() {
+        let l = with_p_safe(0.375);
+        assert_eq!(
+            target(Task::Agnostic, TargetKind::Nominal, &l).unwrap(),
+            Some(vec![1.0])
+        );
+        assert_eq!(
+            target(Task::Agnostic, TargetKind::PSafe, &l).unwrap(),
+            Some(vec![0.375])
+        );
+        assert_eq!(
+            target(Task::Directions, TargetKind::Nominal, &l).unwrap(),
+            Some(vec![1.0; 5])
+        );
+        let d = target(Task::Directions, TargetKind::PSafe, &l)
+            .unwrap()
+            .unwrap();
+        let want = [0.12f32, 0.22, 0.32, 0.42, 0.52];
+        assert!(
+            d.iter().zip(want).all(|(a, b)| (a - b).abs() < 1e-6),
+            "the known-friction (high) outcomes' p_safe: {d:?}"
+        );
+        // An unstable deletion: the directional tasks skip the scenario under either target.
+        let mut unstable = with_p_safe(0.5);
+        unstable.agnostic.stable = false;
+        assert_eq!(
+            target(Task::Directions, TargetKind::PSafe, &unstable).unwrap(),
+            None
+        );
+
+        // Without an ensemble: an error naming the scenario and [labels.ensemble].
+        let bare = label(false, None);
+        for task in [Task::Agnostic, Task::Directions] {
+            let err = target(task, TargetKind::PSafe, &bare).unwrap_err();
+            let msg = err.to_string();
+            assert!(matches!(err, TrainerError::NoPSafe { .. }), "{msg}");
+            assert!(
+                msg.contains("scene-0, target 0") && msg.contains("[labels.ensemble]"),
+                "{msg}"
+            );
+        }
+        // One outcome missing its p_safe is enough, and the message names it.
+        let mut one = with_p_safe(0.5);
+        if let Some(s) = one.skill.as_mut() {
+            s.directions[3].outcomes[2].p_safe = None;
+        }
+        let msg = target(Task::Directions, TargetKind::PSafe, &one)
+            .unwrap_err()
+            .to_string();
+        assert!(msg.contains("the LF pull at high friction"), "{msg}");
+        // The agnostic task reads the deletion's p_safe only.
+        assert!(target(Task::Agnostic, TargetKind::PSafe, &one).is_ok());
+        // directions-continuous has no p_safe target.
+        assert!(matches!(
+            target(Task::DirectionsContinuous, TargetKind::PSafe, &l),
+            Err(TrainerError::Config { field, .. }) if field == "target"
+        ));
     }
 }

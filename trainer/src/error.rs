@@ -35,6 +35,20 @@ pub enum TrainerError {
         /// What went wrong.
         cause: std::io::Error,
     },
+    /// A scenario a `--target p_safe` run learns from has no `p_safe` (names the shard and
+    /// the scenario).
+    #[error(
+        "{at}: {what} has no p_safe; `--target p_safe` needs a dataset generated with \
+         [labels.ensemble] in its job spec (`farm generate --job`), and scenes at least one of \
+         whose rollouts settled"
+    )]
+    NoPSafe {
+        /// The scenario: shard, position and scene, e.g. `train/shard-00000.mcap #3 (scene-12,
+        /// target 4)`.
+        at: String,
+        /// The label that lacks it, e.g. `the deletion label`.
+        what: String,
+    },
     /// The background prefetch thread stopped unexpectedly.
     #[error("prefetch thread stopped: {0}")]
     Prefetch(String),

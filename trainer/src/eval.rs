@@ -1,6 +1,8 @@
 //! Evaluation as thesis §5.2–5.3 reports it, on one split: the multi-view network (MVCNN),
 //! each single view through the same network, the post-training mean of the single-view
-//! predictions (§3.1.2), and the Random Assignment and Pick Any baselines on the same labels.
+//! predictions (§3.1.2), and the Random Assignment and Pick Any baselines on the same labels;
+//! for the binary tasks also the network's calibration (ECE, and against `p_safe` when the
+//! split's labels carry it, ECE and Brier score), whatever target it was trained towards.
 //! Owns loading a run's best model ([`load`]) and [`Evaluation`]; uses [`crate::run`] and
 //! [`crate::run_dir`], never [`crate::train`].
 
@@ -15,8 +17,8 @@ use serde::{Deserialize, Serialize};
 use crate::batch::{multi_view_rows, single_view_rows, stack, target};
 use crate::error::{Result, TrainerError};
 use crate::geometry::{deletable, direction_safe, SupportGraph};
-use crate::metrics::{pick_any, random_assignment, report, Report};
-use crate::model::{Mvcnn, Task};
+use crate::metrics::{calibration, pick_any, random_assignment, report, Calibration, Report};
+use crate::model::{Mvcnn, TargetKind, Task};
 use crate::run::{open_split, selection_score, RunInfo, ViewMode};
 use crate::run_dir::{read_info, BEST};
 use crate::tensor::Sample;
@@ -57,6 +59,16 @@ pub struct Evaluation {
     pub task: Task,
     /// How the model was trained.
     pub trained_views: ViewMode,
+    /// What its outputs were trained towards (runs from before the field: nominal). Every
+    /// figure is against the nominal labels whatever this is; [`Evaluation::calibration`]
+    /// adds `p_safe`.
+    #[serde(default)]
+    pub trained_target: TargetKind,
+    /// The multi-view network's calibration, for the binary tasks (`agnostic`, `directions`;
+    /// `None` for `directions-continuous`): ECE against the nominal labels, and ECE and Brier
+    /// score against `p_safe` when every scored label carries one.
+    #[serde(default)]
+    pub calibration: Option<Calibration>,
     /// All views at once, max-pooled (MVCNN).
     pub multi_view: Report,
     /// Mean of the single-view predictions over the views.
@@ -135,7 +147,7 @@ pub fn evaluate_baselines(data: &Location, split: &str, task: Task) -> Result<Ba
     let (mut truth, mut geometry) = (Vec::new(), Vec::new());
     for s in loader.epoch(0)? {
         let s = s?;
-        if let Some(t) = target(task, &s.label) {
+        if let Some(t) = target(task, TargetKind::Nominal, &s.label)? {
             geometry.push(geometry_row(task, &s));
             truth.push(t);
         }
@@ -178,6 +190,9 @@ pub fn evaluate(
     let mut mean: Vec<Vec<f32>> = Vec::new();
     let mut single: Vec<(Rows, Rows)> = Vec::new();
     let mut geometry: Rows = Vec::new();
+    // Per scored scenario, in `truth`'s order: its `p_safe` target, when its labels carry one.
+    let mut soft: Vec<Option<Vec<f32>>> = Vec::new();
+    let binary = task != Task::DirectionsContinuous;
     let mut chunk: Vec<(Sample, Vec<f32>)> = Vec::new();
     let mut flush = |chunk: &mut Vec<(Sample, Vec<f32>)>| -> Result<()> {
         if chunk.is_empty() {
@@ -214,7 +229,11 @@ pub fn evaluate(
     };
     for s in loader.epoch(0)? {
         let s = s?;
-        if let Some(t) = target(task, &s.label) {
+        if let Some(t) = target(task, TargetKind::Nominal, &s.label)? {
+            if binary {
+                // Absent `p_safe` is not an error here: the figures against it are left out.
+                soft.push(target(task, TargetKind::PSafe, &s.label).ok().flatten());
+            }
             chunk.push((s, t));
         }
         if chunk.len() == 64 {
@@ -237,6 +256,11 @@ pub fn evaluate(
         split: split.into(),
         task,
         trained_views: info.train.views,
+        trained_target: info.train.target,
+        calibration: binary.then(|| {
+            let soft: Option<Rows> = soft.into_iter().collect();
+            calibration(&multi, &truth, soft.as_deref())
+        }),
         multi_view: report(&truth, &multi),
         mean_aggregation: report(&truth, &mean),
         single_view,

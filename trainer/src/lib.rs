@@ -16,8 +16,8 @@
 //! | 0 | [`plot`] | PNG learning curves | — |
 //! | 0 | [`geometry`] | the geometry-based baseline (support relations, balance, free paths) | — |
 //! | 1 | [`order`] | [`EpochPlan`], [`Partition`]: the epoch's order | `error`, `farm_schemas::rng` |
-//! | 1 | [`metrics`] | F1, Hamming, MSE, baselines, [`metrics::Report`] | `farm_schemas::rng` |
-//! | 1 | [`model`] | the MVCNN, tasks, losses, initialisation | `error`, `tensor`, `farm_schemas::rng` |
+//! | 1 | [`metrics`] | F1, Hamming, MSE, ECE, Brier, baselines, [`metrics::Report`], [`metrics::Calibration`] | `farm_schemas::rng` |
+//! | 1 | [`model`] | the MVCNN, tasks, target kinds ([`model::TargetKind`]), losses, initialisation | `error`, `tensor`, `farm_schemas::rng` |
 //! | 2 | [`loader`] | [`Loader`]: streaming a split | `error`, `order`, `tensor` |
 //! | 2 | [`batch`] | targets, stacking, a batch's predictions | `error`, `model`, `tensor` |
 //! | 2 | [`effect`] | the effect-mask head, its loss, pixel counts, the above-the-target baseline | `error`, `model`, `tensor` |

@@ -1,6 +1,8 @@
 //! The thesis' evaluation measures (§5.2): weighted F1 (scikit-learn's `average="weighted"`:
 //! per-class F1 weighted by class support), Hamming loss, mean squared error, and the Random
-//! Assignment and Pick Any baselines (§5.2.3). Pure functions over plain slices.
+//! Assignment and Pick Any baselines (§5.2.3); and a binary model's calibration: the expected
+//! calibration error ([`ece`]) and the Brier score ([`brier`]), against the nominal labels or
+//! against `p_safe` ([`calibration`]). Pure functions over plain slices.
 
 use farm_schemas::rng::Stream;
 
@@ -173,6 +175,94 @@ pub fn random_assignment(truth: &[Vec<f32>], continuous: bool, rounds: u32, seed
     acc
 }
 
+/// Bins of the expected calibration error `farm eval` reports.
+pub const ECE_BINS: usize = 10;
+
+/// Expected calibration error: the predictions (in [0, 1]) fall in `bins` equal-width bins of
+/// the predicted probability (bin k holds [k/bins, (k+1)/bins); the last one holds 1 too), and
+/// each bin's |mean prediction − mean observed| is weighted by its share of the entries. An
+/// observed 0/1 label makes a bin's mean the observed fraction of positives; an observed
+/// `p_safe` makes it the bin's mean `p_safe`. 0 for no entries (or no bins).
+pub fn ece(pred: &[f64], observed: &[f64], bins: usize) -> f64 {
+    debug_assert_eq!(pred.len(), observed.len());
+    if bins == 0 {
+        return 0.0;
+    }
+    // Per bin: entries, sum of predictions, sum of observations.
+    let mut acc = vec![(0u64, 0f64, 0f64); bins];
+    let mut all = 0u64;
+    for (&p, &o) in pred.iter().zip(observed) {
+        // `as usize` saturates (a negative or NaN value lands in bin 0); 1 joins the last bin.
+        let k = ((p * bins as f64).floor() as usize).min(bins - 1);
+        acc[k].0 += 1;
+        acc[k].1 += p;
+        acc[k].2 += o;
+        all += 1;
+    }
+    if all == 0 {
+        return 0.0;
+    }
+    acc.iter()
+        .filter(|(n, _, _)| *n > 0)
+        .map(|&(n, p, o)| {
+            let n = n as f64;
+            (n / all as f64) * (p / n - o / n).abs()
+        })
+        .sum()
+}
+
+/// Brier score: the mean squared difference between the predicted probabilities and the
+/// observations (0/1 labels, or `p_safe`); 0 for no entries.
+pub fn brier(pred: &[f64], observed: &[f64]) -> f64 {
+    debug_assert_eq!(pred.len(), observed.len());
+    if pred.is_empty() {
+        return 0.0;
+    }
+    pred.iter()
+        .zip(observed)
+        .map(|(p, o)| (p - o).powi(2))
+        .sum::<f64>()
+        / pred.len() as f64
+}
+
+/// A binary model's calibration on one split, every (scenario, output) entry pooled (one per
+/// scenario for the agnostic task, five for directions), [`ECE_BINS`] bins.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Calibration {
+    /// Bins of the predicted probability.
+    pub bins: usize,
+    /// (scenario, output) entries scored.
+    pub entries: usize,
+    /// ECE against the nominal labels (observed: the fraction of positives per bin).
+    pub ece: f64,
+    /// ECE against `p_safe` (observed: the mean `p_safe` per bin), when every scored label
+    /// carries one.
+    pub ece_p_safe: Option<f64>,
+    /// Brier score against `p_safe`, when every scored label carries one (against the nominal
+    /// labels it is the report's MSE).
+    pub brier_p_safe: Option<f64>,
+}
+
+/// Calibration of predictions in [0, 1] against nominal 0/1 labels and, when given, against
+/// `p_safe` (rows are scenarios, in the same order).
+pub fn calibration(
+    pred: &[Vec<f32>],
+    nominal: &[Vec<f32>],
+    p_safe: Option<&[Vec<f32>]>,
+) -> Calibration {
+    let flat =
+        |rows: &[Vec<f32>]| -> Vec<f64> { rows.iter().flatten().map(|&v| f64::from(v)).collect() };
+    let (p, y) = (flat(pred), flat(nominal));
+    let soft = p_safe.map(flat).filter(|s| s.len() == p.len());
+    Calibration {
+        bins: ECE_BINS,
+        entries: p.len(),
+        ece: ece(&p, &y, ECE_BINS),
+        ece_p_safe: soft.as_ref().map(|s| ece(&p, s, ECE_BINS)),
+        brier_p_safe: soft.as_ref().map(|s| brier(&p, s)),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -240,5 +330,64 @@ mod tests {
         assert!((r.f1[0] - 1.0).abs() < 1e-12);
         assert!((r.f1[1] - 0.5 * (2.0 / 3.0)).abs() < 1e-12);
         assert!((r.hamming - 0.25).abs() < 1e-12);
+    }
+    #[test]
+    fn a_perfectly_calibrated_model_has_no_calibration_error() {
+        // Bin 2: four predictions of 0.25, one positive; bin 7: four of 0.75, three positive.
+        let pred = [0.25, 0.25, 0.25, 0.25, 0.75, 0.75, 0.75, 0.75];
+        let obs = [1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0, 0.0];
+        assert!(ece(&pred, &obs, 10).abs() < 1e-12);
+        // Exactly 0 and exactly 1, each right: bins 0 and 9.
+        assert!(ece(&[0.0, 1.0], &[0.0, 1.0], 10).abs() < 1e-12);
+        assert_eq!(ece(&[], &[], 10), 0.0);
+        assert_eq!(brier(&[], &[]), 0.0);
+    }
+
+    #[test]
+    fn ece_matches_hand_computed_values() {
+        // A constant 0.9 on 50 % positives: one bin, |0.9 − 0.5| = 0.4.
+        let pred = [0.9; 10];
+        let obs: Vec<f64> = (0..10).map(|i| f64::from(u8::from(i % 2 == 0))).collect();
+        assert!((ece(&pred, &obs, 10) - 0.4).abs() < 1e-12);
+        // Three bins: bin 0 {0.05 → 0}: 0.05 · ¼; bin 1 {0.15, 0.15 → 1, 0}: |0.15 − 0.5| · ½;
+        // bin 9 {0.95 → 1}: 0.05 · ¼. ECE = 0.0125 + 0.175 + 0.0125 = 0.2.
+        let pred = [0.05, 0.15, 0.15, 0.95];
+        let obs = [0.0, 1.0, 0.0, 1.0];
+        assert!((ece(&pred, &obs, 10) - 0.2).abs() < 1e-12);
+        // 1.0 joins the last bin: {1.0, 0.95} against {1, 0} → |0.975 − 0.5| = 0.475.
+        assert!((ece(&[1.0, 0.95], &[1.0, 0.0], 10) - 0.475).abs() < 1e-12);
+        // Against p_safe the bin's mean p_safe is the observation: {0.3, 0.3} vs {0.25, 0.35}
+        // is calibrated; the same predictions against their 0/1 labels {0, 1} are off by 0.2.
+        assert!(ece(&[0.3, 0.3], &[0.25, 0.35], 10).abs() < 1e-12);
+        assert!((ece(&[0.3, 0.3], &[0.0, 1.0], 10) - 0.2).abs() < 1e-12);
+    }
+
+    #[test]
+    fn brier_matches_hand_computed_values() {
+        // (0.1² + 0.1² + 0.6²) / 3 = 0.38 / 3.
+        let pred = [0.9, 0.1, 0.6];
+        assert!((brier(&pred, &[1.0, 0.0, 0.0]) - 0.38 / 3.0).abs() < 1e-12);
+        // Against p_safe {0.75, 0.25, 0.5}: (0.15² + 0.15² + 0.1²) / 3 = 0.055 / 3.
+        assert!((brier(&pred, &[0.75, 0.25, 0.5]) - 0.055 / 3.0).abs() < 1e-12);
+        assert_eq!(brier(&[0.5, 0.25], &[0.5, 0.25]), 0.0);
+    }
+
+    #[test]
+    fn calibration_pools_every_output_and_needs_p_safe_on_every_entry() {
+        // Two scenarios × two outputs; predictions 0.25 / 0.75 (exact in f32).
+        let pred = vec![vec![0.25f32, 0.75], vec![0.75, 0.25]];
+        let nominal = vec![vec![0.0f32, 1.0], vec![1.0, 0.0]];
+        let p_safe = vec![vec![0.25f32, 0.75], vec![0.5, 0.0]];
+        let c = calibration(&pred, &nominal, Some(&p_safe));
+        assert_eq!((c.bins, c.entries), (10, 4));
+        // Bin 2 {0.25, 0.25} vs {0, 0}: 0.25 · ½; bin 7 {0.75, 0.75} vs {1, 1}: 0.25 · ½.
+        assert!((c.ece - 0.25).abs() < 1e-12);
+        // Bin 2 vs p_safe {0.25, 0} → mean 0.125: 0.125 · ½; bin 7 vs {0.75, 0.5} → 0.625:
+        // 0.125 · ½. Brier: (0 + 0 + 0.0625 + 0.0625) / 4.
+        assert!((c.ece_p_safe.unwrap() - 0.125).abs() < 1e-12);
+        assert!((c.brier_p_safe.unwrap() - 0.03125).abs() < 1e-12);
+        let c = calibration(&pred, &nominal, None);
+        assert_eq!((c.ece_p_safe, c.brier_p_safe), (None, None));
+        assert!((c.ece - 0.25).abs() < 1e-12);
     }
 }

@@ -64,6 +64,50 @@ impl Task {
     }
 }
 
+/// What a binary task's outputs are trained towards (`farm train --target`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum TargetKind {
+    /// The nominal label, 0 or 1 (the thesis; the default).
+    #[default]
+    #[serde(rename = "nominal")]
+    Nominal,
+    /// The label's `p_safe` in [0, 1]: the fraction of the ensemble's perturbed rollouts that
+    /// were safe (a dataset generated with `[labels.ensemble]`), a soft target under the same
+    /// binary cross-entropy. Only for the binary tasks (`agnostic`, `directions`).
+    #[serde(rename = "p_safe")]
+    PSafe,
+}
+
+impl TargetKind {
+    /// The CLI name.
+    pub fn name(self) -> &'static str {
+        match self {
+            TargetKind::Nominal => "nominal",
+            TargetKind::PSafe => "p_safe",
+        }
+    }
+
+    /// Refuses a task this target kind does not apply to: `directions-continuous` has no
+    /// `p_safe` target (its target is already a fraction, the mean over the three frictions).
+    pub fn check(self, task: Task) -> Result<()> {
+        if (task, self) == (Task::DirectionsContinuous, TargetKind::PSafe) {
+            return Err(TrainerError::config(
+                "target",
+                "p_safe targets are for the binary tasks (agnostic, directions); \
+                 directions-continuous already learns a fraction (the mean over the three \
+                 frictions): train it with the nominal target",
+            ));
+        }
+        Ok(())
+    }
+
+    /// Whether this is the default (`config.json` leaves the field out then, as runs from
+    /// before the field did: they read back as nominal).
+    pub fn is_nominal(&self) -> bool {
+        *self == TargetKind::Nominal
+    }
+}
+
 /// Network size.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]

@@ -13,7 +13,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::{Result, TrainerError};
 use crate::loader::{Loader, LoaderConfig};
 use crate::metrics::Report;
-use crate::model::{ModelConfig, Task, Variant};
+use crate::model::{ModelConfig, TargetKind, Task, Variant};
 
 /// How views reach the network.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -59,6 +59,11 @@ pub struct TrainConfig {
     /// so runs with and without it compare on the same splits.
     #[serde(default)]
     pub drop_borderline: bool,
+    /// What the outputs learn: the nominal labels or their `p_safe` ([`TargetKind`]). Left
+    /// out of `config.json` for nominal runs, as runs from before the field did; both read
+    /// back as nominal.
+    #[serde(default, skip_serializing_if = "TargetKind::is_nominal")]
+    pub target: TargetKind,
 }
 
 impl TrainConfig {
@@ -78,6 +83,7 @@ impl TrainConfig {
             buffer: 2048,
             decay: 0.0,
             drop_borderline: false,
+            target: TargetKind::Nominal,
         }
     }
 
@@ -110,6 +116,7 @@ impl TrainConfig {
                 "expected a fraction in [0, 1]",
             ));
         }
+        self.target.check(self.task)?;
         if self.epochs == 0 {
             return Err(TrainerError::config("epochs", "expected at least 1"));
         }
@@ -224,6 +231,27 @@ mod tests {
         c.decay = 1.5;
         assert!(
             matches!(c.validate(), Err(TrainerError::Config { field, .. }) if field == "decay")
+        );
+    }
+    #[test]
+    fn the_target_kind_is_recorded_for_p_safe_runs_and_absent_means_nominal() {
+        let mut c = TrainConfig::new(Location::Local("d".into()), "o".into(), Task::Agnostic);
+        let nominal = serde_json::to_value(&c).unwrap();
+        assert!(
+            nominal.get("target").is_none(),
+            "a nominal run's config.json is what it was before the field: {nominal}"
+        );
+        let back: TrainConfig = serde_json::from_value(nominal).unwrap();
+        assert_eq!(back.target, TargetKind::Nominal);
+        c.target = TargetKind::PSafe;
+        let soft = serde_json::to_value(&c).unwrap();
+        assert_eq!(soft["target"], "p_safe");
+        let back: TrainConfig = serde_json::from_value(soft).unwrap();
+        assert_eq!(back.target, TargetKind::PSafe);
+        assert!(c.validate().is_ok());
+        c.task = Task::DirectionsContinuous;
+        assert!(
+            matches!(c.validate(), Err(TrainerError::Config { field, .. }) if field == "target")
         );
     }
 }

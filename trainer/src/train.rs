@@ -13,11 +13,13 @@ use std::time::Instant;
 use candle_core::Device;
 use candle_nn::{AdamW, Optimizer};
 
-use crate::batch::{borderline, multi_view_rows, predict_rows, single_view_rows, stack, target};
+use crate::batch::{
+    borderline, multi_view_rows, predict_rows, sample_target, single_view_rows, stack, target,
+};
 use crate::error::{Result, TrainerError};
 use crate::loader::Loader;
 use crate::metrics::{report, Report};
-use crate::model::{fresh, ModelConfig, Mvcnn, Task};
+use crate::model::{fresh, ModelConfig, Mvcnn, TargetKind, Task};
 use crate::run::{adam, open_split, save_vars as save, selection_score};
 use crate::run_dir::RunFiles;
 use crate::tensor::Sample;
@@ -39,11 +41,11 @@ pub trait Progress {
 pub struct Quiet;
 impl Progress for Quiet {}
 
-/// The first usable sample's view size.
-fn view_size(loader: &Loader, task: Task) -> Result<(usize, usize)> {
+/// The first usable sample's view size (a `p_safe` run without `p_safe` fails here, at once).
+fn view_size(loader: &Loader, task: Task, kind: TargetKind) -> Result<(usize, usize)> {
     for s in loader.epoch(0)? {
         let s = s?;
-        if target(task, &s.label).is_some() && s.view_count() > 0 {
+        if sample_target(task, kind, &s)?.is_some() && s.view_count() > 0 {
             return Ok((s.height, s.width));
         }
     }
@@ -59,7 +61,7 @@ pub fn train(cfg: &TrainConfig, device: &Device, progress: &mut dyn Progress) ->
     let files = RunFiles::create(&cfg.out)?;
     let train_split = open_split(&cfg.data, "train", cfg.seed, cfg.buffer)?;
     let val_split = open_split(&cfg.data, "val", cfg.seed, cfg.buffer)?;
-    let (height, width) = view_size(&train_split, cfg.task)?;
+    let (height, width) = view_size(&train_split, cfg.task, cfg.target)?;
     let model_cfg = ModelConfig {
         variant: cfg.variant,
         task: cfg.task,
@@ -96,7 +98,7 @@ pub fn train(cfg: &TrainConfig, device: &Device, progress: &mut dyn Progress) ->
             if cfg.drop_borderline && borderline(cfg.task, &s.label) {
                 continue;
             }
-            if let Some(t) = target(cfg.task, &s.label) {
+            if let Some(t) = sample_target(cfg.task, cfg.target, &s)? {
                 pending.push((s, t));
             }
             if pending.len() == cfg.batch {
@@ -126,7 +128,7 @@ pub fn train(cfg: &TrainConfig, device: &Device, progress: &mut dyn Progress) ->
             steps += 1;
         }
         trained += start.elapsed().as_secs_f64();
-        let (val, val_loss) = validate(&model, &val_split, cfg.views, device)?;
+        let (val, val_loss) = validate(&model, &val_split, cfg.views, cfg.target, device)?;
         let row = EpochRow {
             epoch,
             scenarios,
@@ -190,46 +192,66 @@ fn step(
     Ok(l)
 }
 
-/// Validation figures and loss in the run's view mode (single-view: every view on its own).
+/// Validation figures and loss in the run's view mode (single-view: every view on its own):
+/// the loss against the run's targets (`kind`), the figures against the nominal labels, so a
+/// `p_safe` run is selected and compared on the same F1 as a nominal one.
 fn validate(
     model: &Mvcnn,
     split: &Loader,
     views: ViewMode,
+    kind: TargetKind,
     device: &Device,
 ) -> Result<(Report, f64)> {
+    let task = model.config().task;
     let mut truth = Vec::new();
     let mut pred = Vec::new();
     let (mut loss_sum, mut n) = (0f64, 0usize);
     let mut chunk: Vec<(Sample, Vec<f32>)> = Vec::new();
-    let mut flush = |chunk: &mut Vec<(Sample, Vec<f32>)>| -> Result<()> {
-        if chunk.is_empty() {
-            return Ok(());
-        }
-        let rows = match views {
-            ViewMode::Multi => multi_view_rows(chunk),
-            ViewMode::Single => single_view_rows(chunk),
+    // The nominal labels of `chunk`'s samples, one row each.
+    let mut nominal: Vec<Vec<f32>> = Vec::new();
+    let mut flush =
+        |chunk: &mut Vec<(Sample, Vec<f32>)>, nominal: &mut Vec<Vec<f32>>| -> Result<()> {
+            if chunk.is_empty() {
+                return Ok(());
+            }
+            let rows = match views {
+                ViewMode::Multi => multi_view_rows(chunk),
+                ViewMode::Single => single_view_rows(chunk),
+            };
+            let b = stack(&rows, device)?;
+            loss_sum += f64::from(
+                model
+                    .loss(&b.views, &b.targets, false)?
+                    .to_scalar::<f32>()?,
+            ) * rows.len() as f64;
+            n += rows.len();
+            pred.extend(predict_rows(model, &b)?);
+            // As many rows as `rows`: one per sample, or one per (sample, view).
+            for ((s, _), t) in chunk.iter().zip(nominal.drain(..)) {
+                let copies = match views {
+                    ViewMode::Multi => 1,
+                    ViewMode::Single => s.view_count(),
+                };
+                truth.extend(std::iter::repeat_n(t, copies));
+            }
+            chunk.clear();
+            Ok(())
         };
-        let b = stack(&rows, device)?;
-        loss_sum += f64::from(
-            model
-                .loss(&b.views, &b.targets, false)?
-                .to_scalar::<f32>()?,
-        ) * rows.len() as f64;
-        n += rows.len();
-        pred.extend(predict_rows(model, &b)?);
-        truth.extend(b.truth);
-        chunk.clear();
-        Ok(())
-    };
     for s in split.epoch(0)? {
         let s = s?;
-        if let Some(t) = target(model.config().task, &s.label) {
-            chunk.push((s, t));
-        }
+        let Some(t) = target(task, TargetKind::Nominal, &s.label)? else {
+            continue;
+        };
+        let learned = match kind {
+            TargetKind::Nominal => t.clone(),
+            TargetKind::PSafe => sample_target(task, kind, &s)?.unwrap_or_else(|| t.clone()),
+        };
+        chunk.push((s, learned));
+        nominal.push(t);
         if chunk.len() == 64 {
-            flush(&mut chunk)?;
+            flush(&mut chunk, &mut nominal)?;
         }
     }
-    flush(&mut chunk)?;
+    flush(&mut chunk, &mut nominal)?;
     Ok((report(&truth, &pred), loss_sum / n.max(1) as f64))
 }

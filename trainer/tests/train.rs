@@ -7,7 +7,7 @@ use std::sync::OnceLock;
 use candle_core::Device;
 use farm_dataset::Location;
 use farm_trainer::eval::{evaluate, load};
-use farm_trainer::model::Task;
+use farm_trainer::model::{TargetKind, Task};
 use farm_trainer::run_dir::read_info;
 use farm_trainer::train::{train, EpochRow, Progress, Quiet, TrainConfig};
 use farm_trainer::TrainerError;
@@ -124,6 +124,32 @@ fn directional_tasks_on_a_dataset_without_directional_labels_say_so() {
             other.map(|i| i.best_epoch)
         ),
     }
+}
+
+#[test]
+fn p_safe_targets_on_a_dataset_without_an_ensemble_name_the_shard_and_the_fix() {
+    let runs = tempfile::tempdir().unwrap();
+    let mut cfg = TrainConfig::new(
+        Location::Local(dataset().to_path_buf()),
+        runs.path().join("r"),
+        Task::Agnostic,
+    );
+    cfg.target = TargetKind::PSafe;
+    match train(&cfg, &Device::Cpu, &mut Quiet) {
+        Err(e @ TrainerError::NoPSafe { .. }) => {
+            let msg = e.to_string();
+            assert!(
+                msg.contains("train/") && msg.contains(".mcap #") && msg.contains("scene-"),
+                "names the shard and scenario: {msg}"
+            );
+            assert!(msg.contains("[labels.ensemble]"), "{msg}");
+        }
+        other => panic!(
+            "expected a missing-p_safe error, got {:?}",
+            other.map(|i| i.best_epoch)
+        ),
+    }
+    assert!(!runs.path().join("r").join("config.json").exists());
 }
 
 #[test]
