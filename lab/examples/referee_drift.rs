@@ -63,11 +63,26 @@ fn main() {
             let mut xml = base.clone();
             if !opt.is_empty() {
                 let line = base.lines().find(|l| l.contains("<option")).unwrap_or("");
-                xml = xml.replace(line, &format!("  <option {opt}/>"));
+                // A variant starting with '<' is the whole element (one with children, `<flag>`).
+                let el = if opt.starts_with('<') {
+                    opt.clone()
+                } else {
+                    format!("<option {opt}/>")
+                };
+                xml = xml.replace(line, &format!("  {el}"));
             }
             if !def.is_empty() {
                 let line = base.lines().find(|l| l.contains("<default>")).unwrap_or("");
                 xml = xml.replace(line, &format!("  <default><geom {def}/></default>"));
+            }
+            // A default written `|…|JOINT` also replaces each free joint by `<joint type="free"
+            // JOINT/>` (damping, frictionloss: `<freejoint>` takes no defaults).
+            if let Some((_, joint)) = def.split_once("|J") {
+                xml = xml.replace(
+                    &format!("<geom {def}/>"),
+                    &format!("<geom {}/>", def.split_once("|J").map_or("", |d| d.0)),
+                );
+                xml = xml.replace("<freejoint/>", &format!("<joint type=\"free\" {joint}/>"));
             }
             let Ok(mut sim) = MjSim::new(&xml, scene.blocks.len()) else {
                 drifts.push(f64::NAN);
@@ -83,7 +98,11 @@ fn main() {
                 sim.set_friction(mu);
                 let q1 = sim.qpos().to_vec();
                 let v0 = vec![0.0; sim.qvel().len()];
-                sim.reset(&q1, &v0);
+                // NORESET=1: go on from the settled state (its velocities and the solver's
+                // warm start) instead of restarting from rest.
+                if std::env::var("NORESET").is_err() {
+                    sim.reset(&q1, &v0);
+                }
                 drifts.push(run_mm(&mut sim, 2.5));
             }
         }

@@ -183,6 +183,13 @@ pub struct LabelConfig {
     /// The labeller's speed techniques (docs/labels.md "Speed"); both off before generator
     /// version 6.
     pub speed: SpeedConfig,
+    /// Whether the MuJoCo referee also judges a sideways pull by the load-share rule on its own
+    /// shares (unsafe when its largest share reaches the cut, whatever moved), as it did before
+    /// generator version 7. Off, the referee judges as the thesis defines the label, by the
+    /// other blocks' displacement alone, and its share is reported beside the verdict, so
+    /// agreement with it is not the rule agreeing with itself (docs/labels.md "The
+    /// cross-check (MuJoCo referee)").
+    pub cross_check_rule: bool,
 }
 
 /// Two ways to label faster (docs/labels.md "Speed"; what they cost in labels:
@@ -362,6 +369,7 @@ impl Default for LabelConfig {
             load_share_margin: default_load_share_margin(ExtractionModel::default()),
             ensemble: EnsembleConfig::default(),
             speed: SpeedConfig::default(),
+            cross_check_rule: false,
         }
     }
 }

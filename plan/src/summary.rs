@@ -34,6 +34,18 @@ pub struct KindStats {
     /// Agreement with the referee engine, directional (direction, friction) outcomes.
     #[serde(default, skip_serializing_if = "Agreement::is_empty")]
     pub cross_check_directions: Agreement,
+    /// Per friction (low, medium, high): directional outcomes of cross-checked scenes that the
+    /// referee gave no verdict, because its untouched scene moves by itself at that friction
+    /// or it could not reproduce the scene (docs/labels.md "The cross-check (MuJoCo referee)").
+    #[serde(default, skip_serializing_if = "is_zeros")]
+    pub cross_check_unjudged: [u64; 3],
+    /// Per friction: directional outcomes of cross-checked scenes, judged or not.
+    #[serde(default, skip_serializing_if = "is_zeros")]
+    pub cross_check_meant: [u64; 3],
+}
+
+fn is_zeros(v: &[u64; 3]) -> bool {
+    v.iter().all(|&n| n == 0)
 }
 
 /// How often the referee engine agreed, overall and outside the borderline band (labels whose
@@ -48,6 +60,26 @@ pub struct Agreement {
     pub clear: u64,
     /// Of which both engines agreed.
     pub clear_agreed: u64,
+    /// Agreements where both engines call a pull unsafe though one of them saw no other block
+    /// move past the threshold: its verdict is the load-share rule's, not a displacement.
+    #[serde(default)]
+    pub agreed_unsafe_unmoved: u64,
+}
+
+/// The Wilson score interval of `k` successes in `n` at 95 % (z = 1.96), as fractions; (0, 1)
+/// when nothing was counted. Chosen over the normal interval because agreements near 100 %
+/// put the normal one past 1.
+pub fn wilson_95(k: u64, n: u64) -> (f64, f64) {
+    if n == 0 {
+        return (0.0, 1.0);
+    }
+    let z = 1.96f64;
+    let (k, n) = (k as f64, n as f64);
+    let p = k / n;
+    let den = 1.0 + z * z / n;
+    let centre = (p + z * z / (2.0 * n)) / den;
+    let half = z * (p * (1.0 - p) / n + z * z / (4.0 * n * n)).sqrt() / den;
+    ((centre - half).max(0.0), (centre + half).min(1.0))
 }
 
 impl Agreement {
@@ -64,15 +96,26 @@ impl Agreement {
         self.clear_agreed += u64::from(agreed && clear);
     }
 
-    /// "98.1 % of 1 234 (99.5 % of 1 100 outside the band)".
+    /// "98.1 % of 1 234, 95 % CI 97.2–98.7 % (99.5 % of 1 100 outside the band)", and how
+    /// many agreements were unsafe with nothing moved in one engine.
     pub fn describe(&self) -> String {
-        format!(
-            "{:.1} % of {} ({:.1} % of {} outside the band)",
+        let (lo, hi) = wilson_95(self.agreed, self.compared);
+        let mut out = format!(
+            "{:.1} % of {}, 95 % CI {:.1}–{:.1} % ({:.1} % of {} outside the band)",
             100.0 * ratio(self.agreed, self.compared),
             self.compared,
+            100.0 * lo,
+            100.0 * hi,
             100.0 * ratio(self.clear_agreed, self.clear),
             self.clear
-        )
+        );
+        if self.agreed_unsafe_unmoved > 0 {
+            out.push_str(&format!(
+                "; {} of the agreements unsafe with nothing moved in one engine",
+                self.agreed_unsafe_unmoved
+            ));
+        }
+        out
     }
 }
 
@@ -140,6 +183,23 @@ impl Summary {
                         .flat_map(|d| &d.outcomes)
                         .filter(|o| o.borderline)
                         .count() as u64;
+                    if let Some(skill) = s
+                        .skill
+                        .as_ref()
+                        .filter(|_| outcome.key().ordinal < label.cross_check_scenes_per_param)
+                    {
+                        for d in &skill.directions {
+                            for (i, o) in d.outcomes.iter().enumerate().take(3) {
+                                k.cross_check_meant[i] += 1;
+                                let judged = s.cross_check.as_ref().is_some_and(|c| {
+                                    c.directions.iter().any(|r| {
+                                        r.direction == d.direction && r.friction == o.friction
+                                    })
+                                });
+                                k.cross_check_unjudged[i] += u64::from(!judged);
+                            }
+                        }
+                    }
                     if let Some(c) = &s.cross_check {
                         let clear = |ours: f64, theirs: f64, t: f64| {
                             !label.is_borderline(ours, t) && !label.is_borderline(theirs, t)
@@ -167,17 +227,24 @@ impl Summary {
                                 // its threshold (either may be a load share,
                                 // `load_share_margin`), and neither verdict flipped by the
                                 // friction-skew check (when it ran).
+                                // The referee's deciding magnitude is its displacement
+                                // unless it judged by the rule too.
                                 let t = label.extraction_threshold_m;
+                                let theirs = r.load_share.filter(|_| label.cross_check_rule);
                                 k.cross_check_directions.add(
                                     r.agrees,
                                     !label.extraction_in_band(o)
                                         && !label.extraction_magnitudes_in_band(
                                             r.max_displacement_m,
-                                            r.load_share,
+                                            theirs,
                                         )
                                         && o.skew_robust(t)
                                         && r.skew_robust(t),
                                 );
+                                let unmoved =
+                                    o.max_displacement_m <= t || r.max_displacement_m <= t;
+                                k.cross_check_directions.agreed_unsafe_unmoved +=
+                                    u64::from(r.agrees && !r.safe && unmoved);
                             }
                         }
                     }
@@ -252,6 +319,17 @@ impl Summary {
                     k.cross_check_directions.describe()
                 );
             }
+            if k.cross_check_unjudged.iter().any(|&n| n > 0) {
+                let pct =
+                    |i: usize| 100.0 * ratio(k.cross_check_unjudged[i], k.cross_check_meant[i]);
+                let _ = writeln!(
+                    out,
+                    "          referee gave no verdict: {:.1} % / {:.1} % / {:.1} % of directions at low / medium / high friction",
+                    pct(0),
+                    pct(1),
+                    pct(2)
+                );
+            }
         }
         let rate = if self.elapsed_s > 0.0 {
             self.scenarios() as f64 / self.elapsed_s
@@ -266,5 +344,34 @@ impl Summary {
             rate
         );
         out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_wilson_interval_matches_hand_computed_values() {
+        let near = |(a, b): (f64, f64), (c, d): (f64, f64)| {
+            assert!((a - c).abs() < 1e-4 && (b - d).abs() < 1e-4, "{a} {b}")
+        };
+        // 90 of 100: p = 0.9, centre 0.8852, half-width 0.0596.
+        near(wilson_95(90, 100), (0.8256, 0.9448));
+        // All 10 of 10: the interval stays inside [0, 1], unlike the normal one.
+        near(wilson_95(10, 10), (0.7225, 1.0));
+        near(wilson_95(0, 0), (0.0, 1.0));
+        let a = Agreement {
+            compared: 100,
+            agreed: 90,
+            clear: 50,
+            clear_agreed: 49,
+            agreed_unsafe_unmoved: 3,
+        };
+        let d = a.describe();
+        assert!(
+            d.contains("95 % CI 82.6–94.5 %") && d.contains("3 of the agreements"),
+            "{d}"
+        );
     }
 }

@@ -4,7 +4,7 @@
 //! [`StoredGeneration::upgrade`]. Two kinds of field can be missing from an older spec:
 //! - a field whose absence *meant* something — the extraction model (version 2), contact
 //!   recycling (3), the load-share margin (4), the speed techniques and the prediction
-//!   distance (6) — gets the value the versions before it labelled with
+//!   distance (6), the referee's use of the rule (7) — gets the value the versions before it labelled with
 //!   ([`GeneratorVersion::added_fields`]);
 //! - any other field was added without changing what an older spec labelled (a check that was
 //!   off, a setting at its then value) and gets its current default.
@@ -32,19 +32,22 @@ pub enum GeneratorVersion {
     V5,
     /// `6`: the labeller's speed techniques (`label.speed`) on by default.
     V6,
+    /// `7`: the referee judges by displacement alone (`label.cross_check_rule` off).
+    V7,
 }
 
 impl GeneratorVersion {
     /// The version this build writes.
-    pub const CURRENT: GeneratorVersion = GeneratorVersion::V6;
+    pub const CURRENT: GeneratorVersion = GeneratorVersion::V7;
     /// Every version, oldest first.
-    pub const ALL: [GeneratorVersion; 6] = [
+    pub const ALL: [GeneratorVersion; 7] = [
         GeneratorVersion::V0_1,
         GeneratorVersion::V2,
         GeneratorVersion::V3,
         GeneratorVersion::V4,
         GeneratorVersion::V5,
         GeneratorVersion::V6,
+        GeneratorVersion::V7,
     ];
 
     /// The name shards, manifests and stored specs write.
@@ -56,6 +59,7 @@ impl GeneratorVersion {
             GeneratorVersion::V4 => "4",
             GeneratorVersion::V5 => "5",
             GeneratorVersion::V6 => "6",
+            GeneratorVersion::V7 => "7",
         }
     }
 
@@ -104,6 +108,8 @@ impl GeneratorVersion {
                 ),
                 ("physics", "prediction_distance_m", Value::from(0.02)),
             ],
+            // The referee applied the labeller's rule to its own shares (where the rule was on).
+            GeneratorVersion::V7 => one("label", "cross_check_rule", Value::Bool(true)),
         }
     }
 }

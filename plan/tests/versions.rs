@@ -25,8 +25,8 @@ fn expected(version: GeneratorVersion) -> (ExtractionModel, bool, f64) {
         GeneratorVersion::V2 => (ExtractionModel::Kinematic, true, 0.0),
         GeneratorVersion::V3 => (ExtractionModel::Kinematic, false, 0.0),
         GeneratorVersion::V4 => (ExtractionModel::Kinematic, false, 0.15),
-        GeneratorVersion::V5 => (ExtractionModel::Kinematic, false, 0.15),
-        GeneratorVersion::V6 => unreachable!("the current version has no fixture"),
+        GeneratorVersion::V5 | GeneratorVersion::V6 => (ExtractionModel::Kinematic, false, 0.15),
+        GeneratorVersion::V7 => unreachable!("the current version has no fixture"),
     }
 }
 
@@ -45,10 +45,20 @@ fn check(version: GeneratorVersion, g: &GenSpec, what: &str) {
         l.ensemble.is_off(),
         "{what}: no earlier version ran an ensemble"
     );
-    assert_eq!(
-        l.speed,
-        farm_plan::config::SpeedConfig::OFF,
-        "{what}: no earlier version took a shortcut"
+    if version < GeneratorVersion::V6 {
+        assert_eq!(
+            l.speed,
+            farm_plan::config::SpeedConfig::OFF,
+            "{what}: no version before 6 took a shortcut"
+        );
+        assert_eq!(g.physics.prediction_distance_m, 0.02, "{what}");
+    } else {
+        assert_eq!(l.speed, farm_plan::config::SpeedConfig::default(), "{what}");
+        assert_eq!(g.physics.prediction_distance_m, 0.005, "{what}");
+    }
+    assert!(
+        l.cross_check_rule,
+        "{what}: every earlier referee judged by the rule where it was on"
     );
     // A field the version did not have, and whose absence meant nothing, takes its default.
     assert_eq!(l.borderline_ratio, 2.0, "{what}");
@@ -72,7 +82,7 @@ fn every_earlier_stored_spec_resumes_with_what_it_labelled_with() {
         check(version, &spec.generation, &name);
         // Stored again, it now names the current version and reads back unchanged.
         let again = spec.to_stored().unwrap();
-        assert!(again.starts_with("generator_version = \"6\""), "{again}");
+        assert!(again.starts_with("generator_version = \"7\""), "{again}");
         assert_eq!(ResolvedSpec::from_stored("again", &again).unwrap(), spec);
     }
 }
@@ -95,15 +105,15 @@ fn every_earlier_manifest_reads_as_the_current_version() {
 #[test]
 fn a_manifest_of_an_unknown_version_is_refused_by_name() {
     let mut m: Manifest = serde_json::from_str(&fixture("manifest-v3.json")).unwrap();
-    m.generator_version = "7".into();
+    m.generator_version = "8".into();
     let e = manifest_generation(&m).unwrap_err().to_string();
     assert!(
-        e.contains("generator_version") && e.contains("\"7\""),
+        e.contains("generator_version") && e.contains("\"8\""),
         "{e}"
     );
     // A current-version manifest is read strictly: a missing field is an error, not a default.
     let mut m: Manifest = serde_json::from_str(&fixture("manifest-v3.json")).unwrap();
-    m.generator_version = "6".into();
+    m.generator_version = "7".into();
     let e = manifest_generation(&m).unwrap_err().to_string();
     assert!(e.contains("load_share_margin"), "{e}");
 }

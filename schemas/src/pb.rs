@@ -24,7 +24,9 @@ pub mod rpc {
 /// results and job summaries (was JSON inside the messages). 5: the label ensemble in the
 /// task document and `p_safe` in results (a worker of 4 would drop both silently). 6: the
 /// labeller's speed techniques in the task document (required: a worker of 5 ignores them).
-pub const PROTOCOL_VERSION: u32 = 6;
+/// 7: the referee judges by displacement unless `cross_check_rule` (a worker of 6 would apply
+/// the rule to every cross-check).
+pub const PROTOCOL_VERSION: u32 = 7;
 
 /// FileDescriptorSet of every file in `proto/` and its imports, protobuf-encoded: what an MCAP
 /// schema record with encoding `protobuf` carries.

@@ -374,10 +374,11 @@ fn the_load_share_rule_drags_what_a_held_target_carries_enough_of_and_changes_no
 }
 
 #[test]
-fn the_referee_judges_by_the_load_share_rule_on_its_own_shares() {
-    // The same five-block case: with the rule on, the referee holds the target as the labeller
-    // does, measures its own shares, and judges each sideways pull by displacement and share
-    // alike; UP by displacement alone.
+fn the_referee_judges_by_displacement_and_reports_its_own_shares_beside() {
+    // The same five-block case, the rule on in the labeller: the referee holds the target as
+    // the labeller does and measures its own shares, but judges every pull by displacement
+    // alone, as the thesis defines the label; only `cross_check_rule` (generator versions
+    // before 7) makes the share part of its verdict too.
     let scene = five_blocks();
     let p = PhysicsConfig::default();
     let l = LabelConfig {
@@ -386,6 +387,10 @@ fn the_referee_judges_by_the_load_share_rule_on_its_own_shares() {
         load_share_margin: 0.2,
         ..LabelConfig::default()
     };
+    assert!(
+        !l.cross_check_rule,
+        "the default referee judges by displacement"
+    );
     let cut = l.load_share_cut().expect("the rule is on");
     let SceneOutcome::Labelled {
         scene, scenarios, ..
@@ -396,44 +401,61 @@ fn the_referee_judges_by_the_load_share_rule_on_its_own_shares() {
     let mut referee = Referee::new(&scene, &p).expect("the referee reproduces the scene");
     let engine = farm_worker::referee::engine();
     let mut shares = Vec::new();
-    for s in &scenarios {
-        let c = farm_worker::referee::check_scenario(&mut referee, s, &p, &l, &engine)
-            .expect("no blow-up");
-        assert!(
-            !c.directions.is_empty(),
-            "target {}: nothing judged",
-            s.target
-        );
-        for r in &c.directions {
-            let case = format!("target {} {:?} {:?}", s.target, r.direction, r.friction);
-            assert_eq!(
-                r.load_share.is_some(),
-                r.direction != Direction::Up,
-                "{case}"
+    // Triples the two ways of judging call differently: the share at the cut, nothing moved.
+    let mut differ = 0;
+    for rule in [false, true] {
+        let l = LabelConfig {
+            cross_check_rule: rule,
+            ..l.clone()
+        };
+        for s in &scenarios {
+            let c = farm_worker::referee::check_scenario(&mut referee, s, &p, &l, &engine)
+                .expect("no blow-up");
+            assert!(
+                !c.directions.is_empty(),
+                "target {}: nothing judged",
+                s.target
             );
-            let share = r.load_share.unwrap_or(0.0);
-            assert!((0.0..=1.0).contains(&share), "{case}: {share}");
-            let by_displacement = r.max_displacement_m <= l.extraction_threshold_m;
-            assert_eq!(r.safe, by_displacement && share < cut, "{case}: {r:?}");
-            let ours = s.skill.as_ref().unwrap().get(r.direction).unwrap();
-            let o = ours
-                .outcomes
-                .iter()
-                .find(|o| o.friction == r.friction)
-                .unwrap();
-            assert_eq!(r.agrees, r.safe == o.safe, "{case}");
-            if s.target == 3 && r.direction == Direction::Fw {
-                shares.push(share);
+            for r in &c.directions {
+                let case = format!(
+                    "rule {rule}: target {} {:?} {:?}",
+                    s.target, r.direction, r.friction
+                );
+                assert_eq!(
+                    r.load_share.is_some(),
+                    r.direction != Direction::Up,
+                    "{case}"
+                );
+                let share = r.load_share.unwrap_or(0.0);
+                assert!((0.0..=1.0).contains(&share), "{case}: {share}");
+                let by_displacement = r.max_displacement_m <= l.extraction_threshold_m;
+                let want = by_displacement && (!rule || share < cut);
+                assert_eq!(r.safe, want, "{case}: {r:?}");
+                differ += usize::from(rule && by_displacement && share >= cut);
+                let ours = s.skill.as_ref().unwrap().get(r.direction).unwrap();
+                let o = ours
+                    .outcomes
+                    .iter()
+                    .find(|o| o.friction == r.friction)
+                    .unwrap();
+                assert_eq!(r.agrees, r.safe == o.safe, "{case}");
+                if !rule && s.target == 3 && r.direction == Direction::Fw {
+                    shares.push(share);
+                }
+            }
+            // Nothing rests on the top block in MuJoCo either.
+            if s.target == 4 {
+                assert!(c
+                    .directions
+                    .iter()
+                    .all(|r| r.load_share.unwrap_or(0.0) == 0.0));
             }
         }
-        // Nothing rests on the top block in MuJoCo either.
-        if s.target == 4 {
-            assert!(c
-                .directions
-                .iter()
-                .all(|r| r.load_share.unwrap_or(0.0) == 0.0));
-        }
     }
+    assert!(
+        differ > 0,
+        "no triple where the rule alone decides: the two verdicts went untested"
+    );
     // The held see-saw carries part of the top block in MuJoCo too: 0.40 / 0.46 / 0.31 at
     // µ 0.2 / 0.5 / 0.8 (Rapier 0.36–0.37 at each). With MuJoCo's pyramidal cone, which the
     // referee used before generator version 4, it read 0.0 / 0.46 / 0.10: the split moved with

@@ -115,6 +115,7 @@ fn label_to_pb(l: &LabelConfig) -> rpc::LabelConfig {
             freeze_unreached: l.speed.freeze_unreached,
             stop_when_decided: l.speed.stop_when_decided,
         }),
+        cross_check_rule: l.cross_check_rule,
     }
 }
 
@@ -155,6 +156,7 @@ fn label_from_pb(l: &rpc::LabelConfig) -> Result<LabelConfig> {
                 stop_when_decided: s.stop_when_decided,
             })
             .ok_or_else(|| bad("generation.label.speed", "missing"))?,
+        cross_check_rule: l.cross_check_rule,
     })
 }
 

@@ -1,6 +1,8 @@
 //! The second engine: the same deletion and extraction experiments in MuJoCo physics, run on a
 //! sample of scenarios to check the Rapier labels (`farm label --cross-check N`, job spec
-//! `[labels] cross_check`). A disagreement marks the label borderline.
+//! `[labels] cross_check`). The referee judges by displacement, as the thesis defines the
+//! label (the load-share rule's verdict only under `label.cross_check_rule`); a disagreement
+//! marks the label borderline.
 
 pub mod mj;
 pub mod mjcf;
@@ -509,8 +511,12 @@ pub fn check_scenario(
                     continue;
                 }
                 let m = referee.extract(target, d.direction, o.mu, label, physics.gravity_mps2)?;
+                // As the thesis defines the label: by the other blocks' displacement.
                 let mut safe = m.max_displacement_m <= label.extraction_threshold_m;
-                // The same rule as the labeller's, on the referee's own shares: sideways only.
+                // The labeller's rule on the referee's own shares (sideways only): measured and
+                // reported where the labeller judges by it, and part of the verdict only under
+                // `cross_check_rule` (before generator version 7), since otherwise agreement
+                // would be the rule agreeing with itself.
                 let load_share = match label.load_share_cut() {
                     Some(cut) if d.direction != Direction::Up => {
                         let cached = top_shares.iter().find(|(f, _)| *f == o.friction);
@@ -524,7 +530,9 @@ pub fn check_scenario(
                                 top
                             }
                         };
-                        safe &= top < cut;
+                        if label.cross_check_rule {
+                            safe &= top < cut;
+                        }
                         Some(top)
                     }
                     _ => None,
