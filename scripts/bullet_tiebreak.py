@@ -4,6 +4,7 @@ extraction of cross-checked Jenga triples and says which engine it sides with.
 
 Usage: scripts/bullet_tiebreak.py SCENES.jsonl LABELS.jsonl [--agreements K] [--seed S] [--rows [--shares]]
        scripts/bullet_tiebreak.py SCENES.jsonl LABELS.jsonl --population K [--seed S] [--rows [--shares]]
+       scripts/bullet_tiebreak.py SCENES.jsonl LABELS.jsonl --judge OUT.jsonl [--sideways] [--sample K] [--seed S] [--part I/N]
 
 SCENES.jsonl: the settled scenes (`cargo run -p farm-lab --example settled_scenes -- OUT SEED
 JENGA CLUTTER`, the same cut as the labels); LABELS.jsonl: `farm label --cross-check N
@@ -293,11 +294,61 @@ def triples(labels):
     return dis, agr
 
 
+def arg(name, default=None, cast=str):
+    return cast(sys.argv[sys.argv.index(name) + 1]) if name in sys.argv else default
+
+
+def main_judge(scenes, labels, out, seed):
+    """`--judge OUT.jsonl`: Bullet's displacement verdict on every skill-labelled Jenga triple
+    (`--sideways`: sideways pulls only), or on `--sample K` of them drawn at random in equal
+    numbers from each layer count; `--part I/N` takes every N-th scene from the I-th (run N
+    processes side by side). One JSON line per triple: scene, target, direction, friction,
+    mu, bullet_m (null when Bullet cannot judge it) and why."""
+    pop = []
+    for line in open(labels):
+        r = json.loads(line)
+        if r["key"]["kind"] != "jenga":
+            continue
+        for d in (r.get("skill") or {}).get("directions", []):
+            if "--sideways" in sys.argv and d["direction"] == "UP":
+                continue
+            for o in d["outcomes"]:
+                pop.append((r["scene"], r["target"], d["direction"], o["friction"], o["mu"],
+                            r["key"]["param"]))
+    k = arg("--sample", None, int)
+    if k is not None:
+        rng = random.Random(seed)
+        heights = sorted({t[5] for t in pop})
+        picked = []
+        for i, h in enumerate(heights):
+            of_h = [t for t in pop if t[5] == h]
+            rng.shuffle(of_h)
+            picked += of_h[:k // len(heights) + (1 if i < k % len(heights) else 0)]
+        pop = picked
+    part, parts = map(int, arg("--part", "0/1").split("/"))
+    groups = by_scene(pop, lambda t: t[0])
+    with open(out, "w") as f:
+        for n, (sid, ts) in enumerate(groups):
+            if n % parts != part:
+                continue
+            w = World(scenes[sid])
+            for _, target, direction, fr, mu, _h in ts:
+                b = w.judge(target, direction, mu)
+                row = {"scene": sid, "target": target, "direction": direction, "friction": fr,
+                       "mu": mu, "bullet_m": None if isinstance(b, str) else b,
+                       "why": b if isinstance(b, str) else "judged"}
+                f.write(json.dumps(row) + "\n")
+                f.flush()
+            w.close()
+
+
 def main():
     scenes_path, labels = sys.argv[1], sys.argv[2]
     k = int(sys.argv[sys.argv.index("--agreements") + 1]) if "--agreements" in sys.argv else 200
     seed = int(sys.argv[sys.argv.index("--seed") + 1]) if "--seed" in sys.argv else 0
     scenes = {s["id"]: s for s in map(json.loads, open(scenes_path))}
+    if "--judge" in sys.argv:
+        return main_judge(scenes, labels, arg("--judge"), seed)
     if "--population" in sys.argv:
         return main_population(scenes, labels, int(sys.argv[sys.argv.index("--population") + 1]), seed)
     dis, agr = triples(labels)

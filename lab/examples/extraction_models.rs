@@ -7,7 +7,7 @@ use farm_plan::{LabelConfig, PhysicsConfig};
 use farm_schemas::rng::Stream;
 use farm_schemas::{Block, Direction, ExtractionModel, Scene, SceneId, SceneKey, SceneKind};
 use farm_worker::physics::{extract_and_measure, settle, SimWorld};
-use farm_worker::referee::Referee;
+use farm_worker::referee::{mjcf::Collider, Referee};
 use farm_worker::scenes::jenga;
 
 fn scene(kind: SceneKind, blocks: Vec<Block>) -> Scene {
@@ -103,19 +103,24 @@ fn main() {
             blocks: sim.blocks_at_current_pose(&s.blocks),
             ..s.clone()
         };
-        let mut referee = Referee::new(&settled, &p).ok();
+        // Both referee colliders side by side: boxes (before generator 7), then meshes.
+        let mut referees = [Collider::Boxes, Collider::Meshes]
+            .map(|c| Referee::with_collider(&settled, &p, c).ok());
         for model in ExtractionModel::ALL {
             let l = LabelConfig::for_model(model);
             print!("  {:<10}", model.as_str());
             for mu in l.frictions {
                 let m = extract_and_measure(&sim, *target, *dir, mu, &p, &l);
-                let r = referee
-                    .as_mut()
-                    .and_then(|r| r.extract(*target, *dir, mu, &l, p.gravity_mps2));
+                let [b, r] = referees.each_mut().map(|r| {
+                    r.as_mut()
+                        .and_then(|r| r.extract(*target, *dir, mu, &l, p.gravity_mps2))
+                        .map_or(f64::NAN, |m| m.max_displacement_m * 1e3)
+                });
                 print!(
-                    "  µ {mu}: rapier {:>7.2} mujoco {:>7.2}",
+                    "  µ {mu}: rapier {:>7.2} mujoco boxes {:>7.2} meshes {:>7.2}",
                     m.map_or(f64::NAN, |m| m.max_displacement_m * 1e3),
-                    r.map_or(f64::NAN, |m| m.max_displacement_m * 1e3)
+                    b,
+                    r
                 );
             }
             println!();

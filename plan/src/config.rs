@@ -190,6 +190,11 @@ pub struct LabelConfig {
     /// agreement with it is not the rule agreeing with itself (docs/labels.md "The
     /// cross-check (MuJoCo referee)").
     pub cross_check_rule: bool,
+    /// Whether the referee collides its blocks as convex meshes (since generator version 7)
+    /// rather than with MuJoCo's box primitive: its box-box contacts let Rapier-settled towers
+    /// that stand on one block topple with nothing pulled, so half the Jenga triples got no
+    /// verdict (docs/physics.md "The referee's blocks as convex meshes").
+    pub cross_check_meshes: bool,
 }
 
 /// Two ways to label faster (docs/labels.md "Speed"; what they cost in labels:
@@ -333,10 +338,13 @@ impl EnsembleConfig {
     }
 }
 
-/// The load-share rule's margin for `kinematic` unless a spec says otherwise: the margin whose
-/// Jenga safe fractions come closest to the thesis' Table 4.2 (docs/physics.md, "Rules on the
-/// load share").
-pub const DEFAULT_LOAD_SHARE_MARGIN: f64 = 0.15;
+/// The load-share rule's margin for `kinematic` unless a spec says otherwise (cut 0.2: a block
+/// resting on the held target with a fifth of its support on it counts as dragged): the
+/// smallest margin whose Jenga directional labels agree best with both displacement-judging
+/// engines, MuJoCo and Bullet, over every triple judged (docs/physics.md "Choosing the default
+/// against displacement"). Until generator version 7 it was 0.15, whose safe fractions come
+/// closest to the thesis' Table 4.2; stored specs name theirs.
+pub const DEFAULT_LOAD_SHARE_MARGIN: f64 = 0.3;
 
 /// How long the target is held still before its load shares are read (s): long past the time
 /// the shares take to settle (docs/physics.md, "Rules on the load share").
@@ -370,6 +378,7 @@ impl Default for LabelConfig {
             ensemble: EnsembleConfig::default(),
             speed: SpeedConfig::default(),
             cross_check_rule: false,
+            cross_check_meshes: true,
         }
     }
 }
@@ -672,12 +681,17 @@ mod tests {
             load_share_margin: 0.0,
             ..LabelConfig::default()
         };
-        let on = LabelConfig::default();
         assert_eq!(
-            on.extraction,
+            LabelConfig::default().extraction,
             ExtractionModel::Kinematic,
             "the default model"
         );
+        assert_eq!(LabelConfig::default().load_share_cut(), Some(0.2));
+        // The cases below sit around the cut of margin 0.15 (the default before generator 7).
+        let on = LabelConfig {
+            load_share_margin: 0.15,
+            ..LabelConfig::default()
+        };
         assert_eq!(on.load_share_cut(), Some(0.35));
         assert_eq!(off.load_share_cut(), None);
         let cases = [

@@ -179,7 +179,7 @@ mod tests {
         }
         let g = crate::Preset::Smoke.spec();
         let map = ShardMetadata::new(&g, Split::Train).to_map().unwrap();
-        assert_eq!(map["load_share_margin"], "0.15");
+        assert_eq!(map["load_share_margin"], "0.3");
         let mut lying = map.clone();
         lying.insert("extraction_model".into(), "pull".into());
         let e = ShardMetadata::from_map(&lying).unwrap_err().to_string();

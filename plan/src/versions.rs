@@ -32,7 +32,8 @@ pub enum GeneratorVersion {
     V5,
     /// `6`: the labeller's speed techniques (`label.speed`) on by default.
     V6,
-    /// `7`: the referee judges by displacement alone (`label.cross_check_rule` off).
+    /// `7`: the referee judges by displacement alone (`label.cross_check_rule` off), its blocks
+    /// convex meshes (`label.cross_check_meshes`).
     V7,
 }
 
@@ -108,8 +109,12 @@ impl GeneratorVersion {
                 ),
                 ("physics", "prediction_distance_m", Value::from(0.02)),
             ],
-            // The referee applied the labeller's rule to its own shares (where the rule was on).
-            GeneratorVersion::V7 => one("label", "cross_check_rule", Value::Bool(true)),
+            // The referee applied the labeller's rule to its own shares (where the rule was on)
+            // and collided its blocks as MuJoCo boxes.
+            GeneratorVersion::V7 => vec![
+                ("label", "cross_check_rule", Value::Bool(true)),
+                ("label", "cross_check_meshes", Value::Bool(false)),
+            ],
         }
     }
 }

@@ -57,8 +57,8 @@ fn check(version: GeneratorVersion, g: &GenSpec, what: &str) {
         assert_eq!(g.physics.prediction_distance_m, 0.005, "{what}");
     }
     assert!(
-        l.cross_check_rule,
-        "{what}: every earlier referee judged by the rule where it was on"
+        l.cross_check_rule && !l.cross_check_meshes,
+        "{what}: every earlier referee judged by the rule where it was on, with box contacts"
     );
     // A field the version did not have, and whose absence meant nothing, takes its default.
     assert_eq!(l.borderline_ratio, 2.0, "{what}");

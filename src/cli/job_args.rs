@@ -76,7 +76,7 @@ pub struct SceneArgs {
     /// docs/labels.md "The friction-skew check"); e.g. 0.05.
     #[arg(long, value_name = "D")]
     friction_skew: Option<f64>,
-    /// The load-share rule's margin (`labels.load_share_margin`; `kinematic` only, 0.15 unless
+    /// The load-share rule's margin (`labels.load_share_margin`; `kinematic` only, 0.3 unless
     /// set, 0 turns it off; docs/labels.md "The load-share rule").
     #[arg(long, value_name = "M")]
     load_share_margin: Option<f64>,

@@ -10,7 +10,7 @@ use farm_plan::{LabelConfig, PhysicsConfig, SceneOutcome, SkillMode};
 use farm_schemas::{Direction, ExtractionModel, Scene};
 use farm_worker::label_scene;
 use farm_worker::physics::{extract_and_measure, extract_skewed, extract_to_end, settle, SimWorld};
-use farm_worker::referee::Referee;
+use farm_worker::referee::{mjcf::Collider, Referee};
 
 /// Largest displacement of another block (m) per friction, in (Rapier, MuJoCo).
 fn measure(s: &Scene, target: usize, d: Direction, model: ExtractionModel) -> Vec<(f64, f64, f64)> {
@@ -85,12 +85,14 @@ fn gripper_and_pull_slide_a_loaded_middle_block_out_along_its_axis() {
 }
 
 #[test]
-fn a_kinematic_target_drags_the_loaded_layers_above_in_rapier_only() {
-    // A known disagreement class of the `kinematic` model (docs/physics.md): an infinite-mass
+fn a_kinematic_target_drags_the_loaded_layers_above_in_both_engines_with_mesh_contacts() {
+    // Once a disagreement class of the `kinematic` model (docs/physics.md): an infinite-mass
     // target pulled along its axis carries the 4 layers above with it in Rapier at every µ
-    // (200 mm measured); in MuJoCo, driven with infinite mass too, they stay (≤ 3 mm). Measured
-    // in Rapier on 2 full layers: the rigid target's share of the load above grows from 1/3 to
-    // 53 % within 0.2 s of it turning kinematic, past the half at which friction drags.
+    // (the pull stops once decided, at 20 mm). Measured in Rapier on 2 full layers: the rigid
+    // target's share of the load above grows from 1/3 to 53 % within 0.2 s of it turning
+    // kinematic, past the half at which friction drags. The referee's blocks as convex meshes
+    // (generator version 7) drag them too (190 mm); with MuJoCo's box-box contacts, as before,
+    // they stayed (≤ 2.5 mm).
     let patterns = [0b111; 8];
     let target = block_index(&patterns, 3, 1);
     let m = measure(
@@ -101,16 +103,32 @@ fn a_kinematic_target_drags_the_loaded_layers_above_in_rapier_only() {
     );
     for (mu, ours, theirs) in m {
         assert!(ours >= UNSAFE_MIN_M, "µ {mu}: rapier {ours}");
-        assert!(theirs <= 0.005, "µ {mu}: mujoco {theirs}");
+        assert!(theirs >= UNSAFE_MIN_M, "µ {mu}: mujoco {theirs}");
+    }
+    let p = PhysicsConfig::default();
+    let l = LabelConfig::for_model(ExtractionModel::Kinematic);
+    let mut sim = SimWorld::build(&tower(&patterns), &p);
+    settle(&mut sim, &p);
+    let settled = Scene {
+        blocks: sim.blocks_at_current_pose(&tower(&patterns).blocks),
+        ..tower(&patterns)
+    };
+    let mut boxes = Referee::with_collider(&settled, &p, Collider::Boxes).expect("settles");
+    for mu in l.frictions {
+        let m = boxes
+            .extract(target, Direction::Fw, mu, &l, p.gravity_mps2)
+            .expect("no blow-up");
+        assert!(m.max_displacement_m <= 0.005, "boxes µ {mu}: {m:?}");
     }
 }
 
 #[test]
-fn gripper_and_pull_put_a_five_layer_middle_block_in_the_band_in_both_engines() {
-    // The middle block of layer 2 of 5 full layers, along its axis: both engines move the
-    // block above one of its ends a few millimetres (Rapier 4.4–8.7 mm, MuJoCo 4.5–10.7 mm at
-    // µ ≤ 0.5), so the label is borderline in Rapier and in or just past the band in MuJoCo
-    // (10.7 mm: gripper at µ 0.2), not confidently either way.
+fn gripper_and_pull_put_a_five_layer_middle_block_in_the_band_in_rapier_and_not_safe_in_mujoco() {
+    // The middle block of layer 2 of 5 full layers, along its axis: Rapier moves the block
+    // above one of its ends a few millimetres (4.4–9.0 mm at µ ≤ 0.5), so its label is
+    // borderline; MuJoCo moves it 4.3–4.4 mm at µ 0.5 (in the band) and 18 mm (gripper) and
+    // 63 mm (pull) at µ 0.2 with its blocks as meshes (5.1–5.8 mm with box contacts, before
+    // generator version 7): not confidently safe in either engine.
     let patterns = [0b111; 5];
     let target = block_index(&patterns, 2, 1);
     for model in [ExtractionModel::Gripper, ExtractionModel::Pull] {
@@ -118,7 +136,7 @@ fn gripper_and_pull_put_a_five_layer_middle_block_in_the_band_in_both_engines() 
             .iter()
             .copied()
         {
-            for (engine, d, hi) in [("rapier", ours, UNSAFE_MIN_M), ("mujoco", theirs, 0.015)] {
+            for (engine, d, hi) in [("rapier", ours, UNSAFE_MIN_M), ("mujoco", theirs, 1.0)] {
                 assert!(
                     (SAFE_MAX_M..=hi).contains(&d),
                     "{model:?} µ {mu}: {engine} {d}"
@@ -132,8 +150,9 @@ fn gripper_and_pull_put_a_five_layer_middle_block_in_the_band_in_both_engines() 
 fn the_edge_block_of_a_layer_on_one_centred_block() {
     // A full layer resting on a single centred block, a 2-block layer on top; the edge block
     // pulled along its long axis. Under `pull` it tips once its centre is past its support in
-    // both engines (the tipping case); in MuJoCo it tips after ~18 mm, while still
-    // under the block resting on its far end, and lifts it (≥ 7.8 mm at every µ); in Rapier
+    // both engines (the tipping case); in MuJoCo it tips earlier, while still under
+    // the block resting on its far end, and lifts it (46 / 8.3 / 6.1 mm at µ 0.2 / 0.5 / 0.8
+    // with the referee's mesh contacts; 68 / 11 / 7.9 with box contacts); in Rapier
     // after ~28 mm, when that end has left the block (25 mm), so the others move 2.6 mm at
     // µ ≤ 0.5. Driven as infinite mass at µ ≥ 0.5 it drags that layer in both engines; at µ 0.2
     // in MuJoCo only (108 mm against Rapier's 0.17: with the elliptic cone MuJoCo's held target
@@ -157,7 +176,7 @@ fn the_edge_block_of_a_layer_on_one_centred_block() {
     }
     let pull = measure(&scene, target, Direction::Fw, ExtractionModel::Pull);
     for (mu, ours, theirs) in &pull {
-        assert!(*theirs >= 0.0075, "pull µ {mu}: mujoco {theirs}");
+        assert!(*theirs > 0.005, "pull µ {mu}: mujoco {theirs}");
         if *mu <= 0.5 {
             assert!(*ours < 0.005, "pull µ {mu}: rapier {ours}");
         }
@@ -398,7 +417,11 @@ fn the_referee_judges_by_displacement_and_reports_its_own_shares_beside() {
     else {
         panic!("the five-block case is not rejected");
     };
-    let mut referee = Referee::new(&scene, &p).expect("the referee reproduces the scene");
+    // With box contacts (the referee before generator version 7) MuJoCo's held see-saw carries
+    // 0.40 of the top block at µ 0.2 and does not drag it: a triple the two ways of judging
+    // call differently. With mesh contacts every pull that carries that much also moves it.
+    let mut referee = Referee::with_collider(&scene, &p, Collider::Boxes)
+        .expect("the referee reproduces the scene");
     let engine = farm_worker::referee::engine();
     let mut shares = Vec::new();
     // Triples the two ways of judging call differently: the share at the cut, nothing moved.

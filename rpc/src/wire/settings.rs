@@ -116,6 +116,7 @@ fn label_to_pb(l: &LabelConfig) -> rpc::LabelConfig {
             stop_when_decided: l.speed.stop_when_decided,
         }),
         cross_check_rule: l.cross_check_rule,
+        cross_check_meshes: l.cross_check_meshes,
     }
 }
 
@@ -157,6 +158,7 @@ fn label_from_pb(l: &rpc::LabelConfig) -> Result<LabelConfig> {
             })
             .ok_or_else(|| bad("generation.label.speed", "missing"))?,
         cross_check_rule: l.cross_check_rule,
+        cross_check_meshes: l.cross_check_meshes,
     })
 }
 

@@ -263,7 +263,10 @@ mod tests {
         for (mu_t, mu_r) in [(0.525, 0.475), (0.475, 0.525)] {
             let mut sim = MjSim::new(&xml, 3).unwrap();
             sim.set_target_friction(1, mu_t, mu_r);
-            sim.step();
+            // Mesh contacts appear once the resting faces overlap: a few steps of settling.
+            for _ in 0..5 {
+                sim.step();
+            }
             let f = sim.model.contact_frictions();
             // Block 1 is geom 2: it touches geoms 1 and 3; geom 1 also touches the table.
             let mine = |g: [i32; 2]| g.contains(&2);

@@ -28,9 +28,27 @@ pub const SOLREF: &str = "0.008 1";
 /// (docs/physics.md "The referee's friction cone, and the rule in both engines").
 pub const SOLVER: &str = r#"solver="Newton" iterations="20" cone="elliptic""#;
 
-/// Builds the referee model of `scene` (settled poses). Geom 0 is the table; block `k` is body
-/// `k + 1` with a free joint and geom `k + 1`.
+/// How the referee's blocks collide.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Collider {
+    /// MuJoCo's box primitive and its dedicated box-box routine: the referee before generator
+    /// version 7. On two crossing boxes its contact points do not hold a Rapier-settled Jenga
+    /// tower: towers standing on one block topple with nothing pulled, most at µ 0.2
+    /// (docs/physics.md "The referee's blocks as convex meshes").
+    Boxes,
+    /// Each block a convex mesh of its eight corners, collided by MuJoCo's general convex
+    /// routine: the same towers stand (the default since generator version 7).
+    Meshes,
+}
+
+/// Builds the referee model of `scene` (settled poses) with the default [`Collider::Meshes`].
+/// Geom 0 is the table; block `k` is body `k + 1` with a free joint and geom `k + 1`.
 pub fn build(scene: &Scene, physics: &PhysicsConfig) -> String {
+    build_with(scene, physics, Collider::Meshes)
+}
+
+/// [`build`] with the blocks collided as `collider` says.
+pub fn build_with(scene: &Scene, physics: &PhysicsConfig, collider: Collider) -> String {
     let mut x = String::with_capacity(2048);
     let half = physics.table_half_extent_m;
     let mu = physics.default_friction;
@@ -39,22 +57,46 @@ pub fn build(scene: &Scene, physics: &PhysicsConfig) -> String {
         r#"<mujoco model="farm-referee">
   <option timestep="{TIMESTEP_S}" gravity="0 0 {g}" integrator="implicitfast" {SOLVER}/>
   <default><geom condim="3" solref="{SOLREF}"/></default>
-  <worldbody>
-    <geom name="table" type="box" size="{half} {half} 0.05" pos="0 0 -0.05" friction="{mu} 0.005 0.0001"/>
 "#,
         g = -physics.gravity_mps2,
+    );
+    if collider == Collider::Meshes {
+        x.push_str("  <asset>\n");
+        for (k, b) in scene.blocks.iter().enumerate() {
+            let h = b.size.map(|v| v / 2.0);
+            let _ = write!(x, r#"    <mesh name="m{k}" vertex=""#);
+            for i in 0..8 {
+                let c = |a: usize| if i & (1 << a) == 0 { -h[a] } else { h[a] };
+                let sep = if i == 0 { "" } else { " " };
+                let _ = write!(x, "{sep}{} {} {}", c(0), c(1), c(2));
+            }
+            x.push_str("\"/>\n");
+        }
+        x.push_str("  </asset>\n");
+    }
+    let _ = write!(
+        x,
+        r#"  <worldbody>
+    <geom name="table" type="box" size="{half} {half} 0.05" pos="0 0 -0.05" friction="{mu} 0.005 0.0001"/>
+"#,
     );
     for (k, b) in scene.blocks.iter().enumerate() {
         let [sx, sy, sz] = b.size;
         let [px, py, pz] = b.position;
         let [qw, qx, qy, qz] = b.quaternion;
         let f = b.friction.unwrap_or(mu);
+        let shape = match collider {
+            Collider::Boxes => format!(
+                r#"type="box" size="{} {} {}""#,
+                sx / 2.0,
+                sy / 2.0,
+                sz / 2.0
+            ),
+            Collider::Meshes => format!(r#"type="mesh" mesh="m{k}""#),
+        };
         let _ = writeln!(
             x,
-            r#"    <body name="b{k}" pos="{px} {py} {pz}" quat="{qw} {qx} {qy} {qz}"><freejoint/><geom type="box" size="{} {} {}" mass="{}" friction="{f} 0.005 0.0001"/></body>"#,
-            sx / 2.0,
-            sy / 2.0,
-            sz / 2.0,
+            r#"    <body name="b{k}" pos="{px} {py} {pz}" quat="{qw} {qx} {qy} {qz}"><freejoint/><geom {shape} mass="{}" friction="{f} 0.005 0.0001"/></body>"#,
             b.mass_kg(),
         );
     }

@@ -89,10 +89,23 @@ pub enum NotComparable {
 }
 
 impl Referee {
-    /// Builds `scene` (settled poses) in MuJoCo and lets it rest for [`SETTLE_S`].
+    /// Builds `scene` (settled poses) in MuJoCo, its blocks as convex meshes (the default
+    /// [`mjcf::Collider`]), and lets it rest for [`SETTLE_S`].
     pub fn new(scene: &Scene, physics: &PhysicsConfig) -> Result<Self, NotComparable> {
-        let sim = MjSim::new(&mjcf::build(scene, physics), scene.blocks.len())
-            .map_err(NotComparable::Model)?;
+        Self::with_collider(scene, physics, mjcf::Collider::Meshes)
+    }
+
+    /// [`Referee::new`] with the blocks collided as `collider` says.
+    pub fn with_collider(
+        scene: &Scene,
+        physics: &PhysicsConfig,
+        collider: mjcf::Collider,
+    ) -> Result<Self, NotComparable> {
+        let sim = MjSim::new(
+            &mjcf::build_with(scene, physics, collider),
+            scene.blocks.len(),
+        )
+        .map_err(NotComparable::Model)?;
         let mut r = Referee {
             qpos: sim.qpos().to_vec(),
             qvel: sim.qvel().to_vec(),
@@ -463,7 +476,12 @@ pub fn cross_check_outcome(
     else {
         return outcome;
     };
-    match Referee::new(&scene, physics) {
+    let collider = if label.cross_check_meshes {
+        mjcf::Collider::Meshes
+    } else {
+        mjcf::Collider::Boxes
+    };
+    match Referee::with_collider(&scene, physics, collider) {
         Ok(mut referee) => {
             let engine = engine();
             for s in &mut scenarios {
