@@ -319,7 +319,7 @@ impl Summary {
                     k.cross_check_directions.describe()
                 );
             }
-            if k.cross_check_unjudged.iter().any(|&n| n > 0) {
+            if k.cross_check_meant.iter().any(|&n| n > 0) {
                 let pct =
                     |i: usize| 100.0 * ratio(k.cross_check_unjudged[i], k.cross_check_meant[i]);
                 let _ = writeln!(

@@ -51,6 +51,11 @@ pub struct PhysicsBench {
     /// Its 15 extractions of one target and, under the load-share rule, its three holds (ms):
     /// with the deletion, the cross-check cost of one scenario with directional labels.
     pub referee_extraction15_ms: f64,
+    /// The same deletion and 15 extractions with the referee's blocks as MuJoCo boxes (the
+    /// referee before generator version 7), target by target interleaved with the meshes (ms).
+    pub referee_deletion_ms_boxes: f64,
+    /// See [`PhysicsBench::referee_deletion_ms_boxes`].
+    pub referee_extraction15_ms_boxes: f64,
 }
 
 impl PhysicsBench {
@@ -65,8 +70,8 @@ impl PhysicsBench {
              15 extractions of one target   {:>9.1} ms  ({}; default without its load-share rule {:.1} ms)\n\
                generator 5's labeller       {:>9.1} ms, interleaved: today {:.2}×\n\
              referee: scene build + settle  {:>9.1} ms\n\
-             referee: one deletion          {:>9.1} ms\n\
-             referee: 15 extractions        {:>9.1} ms\n",
+             referee: one deletion          {:>9.1} ms  (blocks as boxes, interleaved: {:.1} ms)\n\
+             referee: 15 extractions        {:>9.1} ms  (blocks as boxes, interleaved: {:.1} ms)\n",
             self.step_us_24_blocks,
             self.settle_ms_24_blocks,
             self.fork_us_24_blocks,
@@ -87,7 +92,9 @@ impl PhysicsBench {
             self.extraction15_ms_v5 / self.extraction15_ms.max(1e-9),
             self.referee_scene_ms,
             self.referee_deletion_ms,
-            self.referee_extraction15_ms
+            self.referee_deletion_ms_boxes,
+            self.referee_extraction15_ms,
+            self.referee_extraction15_ms_boxes
         )
     }
 }
@@ -242,29 +249,39 @@ pub fn physics(scenes: u32, targets: u32) -> PhysicsBench {
     let t = Instant::now();
     let referee = farm_worker::referee::Referee::new(&settled_scene, &p);
     let referee_scene_ms = t.elapsed().as_secs_f64() * 1e3;
-    let (mut del_s, mut ext_s, mut n) = (0.0, 0.0, 0u32);
-    if let Ok(mut r) = referee {
+    let boxes = farm_worker::referee::Referee::with_collider(
+        &settled_scene,
+        &p,
+        farm_worker::referee::mjcf::Collider::Boxes,
+    );
+    // [meshes, boxes]: (deletion s, extraction s).
+    let mut spent = [(0.0f64, 0.0f64); 2];
+    let mut n = 0u32;
+    if let (Ok(mut r), Ok(mut b)) = (referee, boxes) {
         for k in 0..targets {
             let target = (k as usize * 7) % tower.blocks.len();
-            let t = Instant::now();
-            let _ = r.delete(target, &l);
-            del_s += t.elapsed().as_secs_f64();
-            let t = Instant::now();
-            for d in farm_schemas::Direction::ALL {
-                for mu in l.frictions {
-                    let _ = r.extract(target, d, mu, &l, p.gravity_mps2);
+            for (r, spent) in [&mut r, &mut b].into_iter().zip(spent.iter_mut()) {
+                let t = Instant::now();
+                let _ = r.delete(target, &l);
+                spent.0 += t.elapsed().as_secs_f64();
+                let t = Instant::now();
+                for d in farm_schemas::Direction::ALL {
+                    for mu in l.frictions {
+                        let _ = r.extract(target, d, mu, &l, p.gravity_mps2);
+                    }
                 }
-            }
-            // The referee runs the labeller's load-share rule too: one hold per friction.
-            if l.load_share_cut().is_some() {
-                for mu in l.frictions {
-                    let _ = r.held_load_shares(target, mu, p.gravity_mps2);
+                // The referee measures the labeller's load-share rule too: one hold per friction.
+                if l.load_share_cut().is_some() {
+                    for mu in l.frictions {
+                        let _ = r.held_load_shares(target, mu, p.gravity_mps2);
+                    }
                 }
+                spent.1 += t.elapsed().as_secs_f64();
             }
-            ext_s += t.elapsed().as_secs_f64();
             n += 1;
         }
     }
+    let per = |s: f64| s * 1e3 / f64::from(n.max(1));
 
     PhysicsBench {
         step_us_24_blocks: step_us,
@@ -280,7 +297,9 @@ pub fn physics(scenes: u32, targets: u32) -> PhysicsBench {
         extraction15_ms_by_model,
         extraction15_ms_rule_off,
         referee_scene_ms,
-        referee_deletion_ms: del_s * 1e3 / f64::from(n.max(1)),
-        referee_extraction15_ms: ext_s * 1e3 / f64::from(n.max(1)),
+        referee_deletion_ms: per(spent[0].0),
+        referee_extraction15_ms: per(spent[0].1),
+        referee_deletion_ms_boxes: per(spent[1].0),
+        referee_extraction15_ms_boxes: per(spent[1].1),
     }
 }
