@@ -323,9 +323,16 @@ fn cross_checked_labels_carry_the_referee_verdict_and_the_model() {
     // Every triple of the cross-checked scenes was meant for the referee, and it judged them
     // all: the untouched scenes stay at rest at every friction.
     let kind = &s["kinds"]["explicit"];
-    assert_eq!(kind["cross_check_meant"], serde_json::json!([30, 30, 30]), "{s}");
+    assert_eq!(
+        kind["cross_check_meant"],
+        serde_json::json!([30, 30, 30]),
+        "{s}"
+    );
     assert!(kind.get("cross_check_unjudged").is_none(), "{s}");
-    assert!(text.contains("referee gave no verdict: 0.0 % / 0.0 % / 0.0 %"), "{text}");
+    assert!(
+        text.contains("referee gave no verdict: 0.0 % / 0.0 % / 0.0 %"),
+        "{text}"
+    );
     assert!(text.contains("95 % CI"), "{text}");
 }
 
