@@ -55,9 +55,9 @@ def triples(records):
 
 
 def referee(records):
-    """The referee's displacement verdicts: key -> safe; and deletions: (scene, target) ->
-    stable; and the keys of cross-checked scenes' triples (judged or not)."""
-    dirs, dels, meant = {}, {}, set()
+    """The referee's displacement verdicts: key -> safe; and its deletions: (scene, target) ->
+    (its stable, ours)."""
+    dirs, dels = {}, {}
     for r in records:
         if r["key"]["kind"] != "jenga":
             continue
@@ -143,14 +143,9 @@ def main():
         (c.split("=", 1)[0], load(c.split("=", 1)[1])) for c in many("--candidate")]
     report = {"referee_triples": len(mj), "bullet_triples": len(bl), "candidates": {}}
     # The referee's unjudged triples per friction, over its cross-checked scenes' triples.
-    checked = {r["scene"] for r in ref_records if r.get("cross_check") is not None}
     meant = collections.Counter()
     unjudged = collections.Counter()
-    ref_labels = triples(ref_records)
-    all_scenes = {}
-    for r in ref_records:
-        all_scenes.setdefault(r["scene"], r["key"]["ordinal"])
-    for key in ref_labels:
+    for key in triples(ref_records):
         meant[key[3]] += 1
         unjudged[key[3]] += key not in mj
     report["referee_unjudged"] = {f: [unjudged[f], meant[f]] for f in FRICTIONS}

@@ -492,28 +492,22 @@ fn the_load_share_rule_is_recorded_and_refused_where_it_does_not_apply() {
         assert_eq!(o["effect"], serde_json::json!([4]), "{o}");
     }
     // At 0.15 (the default before generator 7) the held see-saw's 0.36–0.37 passes the cut
-    // (0.35) within the band: unsafe, borderline.
-    let o = run(&["--load-share-margin", "0.15"]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    for o in fw_of(&out, 3)["outcomes"].as_array().unwrap() {
-        assert!(o["load_share"].as_f64().is_some(), "{o}");
-        assert_eq!(
-            (&o["safe"], &o["borderline"]),
-            (&false.into(), &true.into()),
-            "{o}"
-        );
-    }
-    // The default model labels with the rule at 0.3 unless told otherwise: the see-saw's share
-    // is far past the cut (0.2), unsafe and clear of the band.
-    let o = run(&[]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    for o in fw_of(&out, 3)["outcomes"].as_array().unwrap() {
-        assert!(o["load_share"].as_f64().is_some(), "{o}");
-        assert_eq!(
-            (&o["safe"], &o["borderline"]),
-            (&false.into(), &false.into()),
-            "{o}"
-        );
+    // (0.35) within the band: unsafe, borderline. The default model labels with the rule at
+    // 0.3 unless told otherwise: the share is far past the cut (0.2), unsafe, clear of the band.
+    for (extra, borderline) in [
+        (&["--load-share-margin", "0.15"][..], true),
+        (&[][..], false),
+    ] {
+        let o = run(extra);
+        assert!(o.status.success(), "{extra:?}: {}", stderr(&o));
+        for o in fw_of(&out, 3)["outcomes"].as_array().unwrap() {
+            assert!(o["load_share"].as_f64().is_some(), "{extra:?}: {o}");
+            assert_eq!(
+                (&o["safe"], &o["borderline"]),
+                (&false.into(), &borderline.into()),
+                "{extra:?}: {o}"
+            );
+        }
     }
     // Another model, or the margin set to 0, labels without it and records no share.
     for extra in [

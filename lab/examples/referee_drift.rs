@@ -3,7 +3,8 @@
 //! displacement (mm) after the referee's 0.5 s settle and, with `REST_MU=µ`, after a further
 //! 2.5 s untouched at friction µ (the null experiment of an extraction). `SHRINK_MM=d` narrows
 //! every block by d mm (tests whether side contacts cause the drift: they do not); `SHOW=id`
-//! prints a scene's poses. Behind the settle and rest criteria in docs/physics.md. Run:
+//! prints a scene's poses; `MESH=1` builds the blocks as convex meshes (the referee since generator
+//! 7) instead of boxes. Behind the settle and rest criteria in docs/physics.md. Run:
 //! `cargo run -p farm-lab --example referee_drift -- [SCENES_PER_HEIGHT] ['opt|def' …]`.
 
 use farm_plan::{Preset, SceneOutcome, SceneSource};
@@ -57,10 +58,13 @@ fn main() {
             b.size[0] -= shrink;
             b.size[1] -= shrink;
         }
-        let mut base = mjcf::build(&scene, &spec.physics);
-        if std::env::var("MESH").is_ok() {
-            base = as_meshes(&base);
-        }
+        // MESH=1: the blocks as convex meshes (the referee since generator 7); else boxes.
+        let collider = if std::env::var("MESH").is_ok() {
+            mjcf::Collider::Meshes
+        } else {
+            mjcf::Collider::Boxes
+        };
+        let base = mjcf::build_with(&scene, &spec.physics, collider);
         let mut drifts = Vec::new();
         for (opt, def) in std::iter::once((String::new(), String::new())).chain(variants.clone()) {
             let mut xml = base.clone();
@@ -148,44 +152,4 @@ fn run_mm(sim: &mut MjSim, seconds: f64) -> f64 {
         })
         .fold(0.0, f64::max);
     d * 1e3
-}
-
-/// `MESH=1`: every block box as a convex mesh of its eight corners, so MuJoCo collides it by
-/// its general convex path (with `<flag multiccd="enable"/>` in the option element, several
-/// contact points per pair) instead of its box-box routine.
-fn as_meshes(xml: &str) -> String {
-    let mut assets = String::from("  <asset>\n");
-    let mut out = String::new();
-    let mut k = 0;
-    for line in xml.lines() {
-        if let Some(at) = line
-            .find(r#"<geom type="box" size=""#)
-            .filter(|_| line.contains("<body"))
-        {
-            let rest = &line[at + r#"<geom type="box" size=""#.len()..];
-            let end = rest.find('"').unwrap_or(0);
-            let h: Vec<f64> = rest[..end]
-                .split(' ')
-                .filter_map(|v| v.parse().ok())
-                .collect();
-            let mut v = String::new();
-            for i in 0..8 {
-                let c = |a: usize| if i & (1 << a) == 0 { -h[a] } else { h[a] };
-                v.push_str(&format!("{} {} {} ", c(0), c(1), c(2)));
-            }
-            assets.push_str(&format!(
-                "    <mesh name=\"m{k}\" vertex=\"{}\"/>\n",
-                v.trim()
-            ));
-            let geom = format!(r#"<geom type="mesh" mesh="m{k}""#);
-            let line = format!("{}{}{}", &line[..at], geom, &rest[end + 1..]);
-            out.push_str(&line);
-            k += 1;
-        } else {
-            out.push_str(line);
-        }
-        out.push('\n');
-    }
-    assets.push_str("  </asset>\n");
-    out.replacen("  <worldbody>", &format!("{assets}  <worldbody>"), 1)
 }

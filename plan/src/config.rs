@@ -437,6 +437,11 @@ impl LabelConfig {
         ]
     }
 
+    /// Whether the scenes with this key are cross-checked in MuJoCo physics.
+    pub fn cross_check_selected(&self, key: farm_schemas::SceneKey) -> bool {
+        key.ordinal < self.cross_check_scenes_per_param
+    }
+
     /// The load share at or above which a block resting on the held target counts as dragged
     /// (`load_share_margin`); `None` when the rule is off.
     pub fn load_share_cut(&self) -> Option<f64> {

@@ -231,6 +231,6 @@ impl GenSpec {
 
     /// Whether a scene's scenarios are cross-checked in MuJoCo physics.
     pub fn cross_check_selected(&self, key: SceneKey) -> bool {
-        key.ordinal < self.label.cross_check_scenes_per_param
+        self.label.cross_check_selected(key)
     }
 }

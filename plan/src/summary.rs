@@ -186,7 +186,7 @@ impl Summary {
                     if let Some(skill) = s
                         .skill
                         .as_ref()
-                        .filter(|_| outcome.key().ordinal < label.cross_check_scenes_per_param)
+                        .filter(|_| label.cross_check_selected(outcome.key()))
                     {
                         for d in &skill.directions {
                             for (i, o) in d.outcomes.iter().enumerate().take(3) {
