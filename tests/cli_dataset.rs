@@ -182,7 +182,8 @@ fn a_generated_dataset_is_complete_disjoint_and_verifiable() {
         "simulation-based (σ 1.25 mm, 1.0°, 2.5 % missed)",
         "simulation-based (σ 2.50 mm, 2.0°, 5.0 % missed)",
         "simulation-based (σ 5.00 mm, 4.0°, 10.0 % missed)",
-        "geometry-based (SEA)",
+        "SEA, thesis §5.3.1 (unsafe when anything rests on it)",
+        "geometry-based (farm balance rule)",
         "random assignment",
         "pick any",
     ] {
@@ -193,6 +194,39 @@ fn a_generated_dataset_is_complete_disjoint_and_verifiable() {
     }
     // With the true poses the simulator is the labeller: every label right.
     assert_eq!(f1(&table, "simulation-based (true poses)"), 1.0, "{table}");
+    // Under the table: the network's confusion matrix and the figures per parameter.
+    assert!(
+        table.contains("\nper class, multi-view (MVCNN)")
+            && table.contains("\n  deletion safe ")
+            && table.contains("\nby parameter (weighted F1):\n"),
+        "{table}"
+    );
+    // The same as JSON: every scenario in one cell of the matrix and in one group.
+    let o = farm(&[
+        "eval",
+        "--data",
+        out.to_str().unwrap(),
+        "--run",
+        run.to_str().unwrap(),
+        "--simulation",
+        "none",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let e: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let samples = e["multi_view"]["samples"].as_u64().unwrap();
+    let c = &e["classes"][0];
+    let cells: u64 = ["tp", "fp", "tn", "fn"]
+        .iter()
+        .map(|k| c[k].as_u64().unwrap())
+        .sum();
+    assert_eq!(cells, samples, "{e}");
+    assert_eq!(e["sea"]["samples"].as_u64(), Some(samples), "{e}");
+    let groups = e["by_param"].as_array().unwrap();
+    assert!(!groups.is_empty(), "{e}");
+    let grouped: u64 = groups.iter().map(|g| g["samples"].as_u64().unwrap()).sum();
+    assert_eq!(grouped, samples, "{e}");
+    assert!(e.get("scored").is_none(), "{e}");
     // Without a run, `--task` scores the baselines alone, with the same figures.
     let o = farm(&[
         "eval",
@@ -205,13 +239,29 @@ fn a_generated_dataset_is_complete_disjoint_and_verifiable() {
     ]);
     assert!(o.status.success(), "{}", text(&o));
     let alone = String::from_utf8_lossy(&o.stdout).to_string();
-    let rows: Vec<&str> = alone.lines().skip(1).map(|l| l[..56].trim_end()).collect();
+    // The table ends at the first blank line (the "by parameter" block follows).
+    let rows: Vec<&str> = alone
+        .lines()
+        .skip(1)
+        .take_while(|l| !l.is_empty())
+        .map(|l| l[..56].trim_end())
+        .collect();
     assert_eq!(
         rows,
-        ["geometry-based (SEA)", "random assignment", "pick any"],
+        [
+            "SEA, thesis §5.3.1 (unsafe when anything rests on it)",
+            "geometry-based (farm balance rule)",
+            "random assignment",
+            "pick any"
+        ],
         "{alone}"
     );
-    for method in ["geometry-based (SEA)", "pick any"] {
+    assert!(alone.contains("\nby parameter (weighted F1):\n"), "{alone}");
+    for method in [
+        "SEA, thesis §5.3.1 (unsafe when anything rests on it)",
+        "geometry-based (farm balance rule)",
+        "pick any",
+    ] {
         assert_eq!(f1(&alone, method), f1(&table, method), "{alone}\n{table}");
     }
     // The effect-mask head: one epoch, then its table beside the two baselines.
@@ -335,8 +385,8 @@ fn a_generated_dataset_is_complete_disjoint_and_verifiable() {
     let odd_table = String::from_utf8_lossy(&o.stdout).to_string();
     assert!(!odd_table.contains("simulation-based"), "{odd_table}");
     assert_eq!(
-        f1(&odd_table, "geometry-based (SEA)"),
-        f1(&table, "geometry-based (SEA)")
+        f1(&odd_table, "geometry-based (farm balance rule)"),
+        f1(&table, "geometry-based (farm balance rule)")
     );
 
     // A second run into the same directory is refused; nothing is overwritten.

@@ -1,6 +1,7 @@
 //! The simulation-based baseline rows of `farm eval`: every scenario of the split the task is
 //! scored on, labelled again by the farm's own Rapier labeller from perceived poses
-//! ([`farm_worker::perceived`]) at each noise level, scored against the true labels.
+//! ([`farm_worker::perceived`]) at each noise level, scored against the true labels; with a
+//! limit, on a stratified sample of them ([`farm_trainer::eval::stratified_sample`]).
 
 use std::collections::BTreeMap;
 
@@ -8,7 +9,7 @@ use farm_dataset::Location;
 use farm_plan::GenSpec;
 use farm_schemas::{ScenarioLabel, SceneId};
 use farm_trainer::batch::{target, KNOWN_FRICTION};
-use farm_trainer::eval::NamedReport;
+use farm_trainer::eval::{stratified_sample, NamedReport};
 use farm_trainer::metrics::report;
 use farm_trainer::model::{TargetKind, Task};
 use farm_trainer::run::open_split;
@@ -48,8 +49,14 @@ fn row(task: Task, label: &ScenarioLabel, p: &Prediction) -> Vec<f32> {
     }
 }
 
-/// Scores the simulation-based baseline on `split` of `data` at each of `noises`, over the first
-/// `limit` scenarios of the split (in shard order) when given. Uses both cores.
+/// The seed of the stratified sample `--simulation-limit` scores: fixed, so the same dataset
+/// and limit give the same rows.
+const SAMPLE_SEED: u64 = 0;
+
+/// Scores the simulation-based baseline on `split` of `data` at each of `noises`; with `limit`
+/// N, on a stratified sample of N of the split's scenarios: as many per (scene type, size
+/// parameter) as N allows, spread over each stratum's scenes, drawn from a fixed seed
+/// ([`stratified_sample`]). Uses both cores.
 pub fn simulation_rows(
     data: &Location,
     split: &str,
@@ -73,10 +80,20 @@ pub fn simulation_rows(
             labels.push(s.label);
         }
     }
-    // The epoch order is shuffled; scenes in id order make the limit and the report stable.
+    // The epoch order is shuffled; scenes in id order make the sample and the report stable.
     labels.sort_by_key(|l| (l.scene.0, l.target));
     if let Some(n) = limit {
-        labels.truncate(n);
+        // Scene ids follow the size parameter: the first N would be the smallest scenes only.
+        let items: Vec<_> = labels
+            .iter()
+            .map(|l| (l.key.kind, l.key.param, l.scene.0))
+            .collect();
+        let keep = stratified_sample(&items, n, SAMPLE_SEED);
+        let mut all: Vec<Option<ScenarioLabel>> = labels.into_iter().map(Some).collect();
+        labels = keep
+            .iter()
+            .filter_map(|&i| all.get_mut(i)?.take())
+            .collect();
     }
     let truth: Vec<Vec<f32>> = labels
         .iter()

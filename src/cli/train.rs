@@ -7,8 +7,10 @@ use std::path::PathBuf;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 
-use farm_trainer::eval::{evaluate, evaluate_baselines, load, Evaluation, NamedReport};
-use farm_trainer::metrics::{Calibration, Report};
+use farm_trainer::eval::{
+    evaluate, evaluate_baselines, load, Evaluation, GroupReport, NamedReport,
+};
+use farm_trainer::metrics::{Calibration, ClassStats, Report};
 use farm_trainer::model::{TargetKind, Task, Variant};
 use farm_trainer::train::{train, EpochRow, Progress, TrainConfig, ViewMode};
 use farm_worker::perceived::PerceptionNoise;
@@ -108,8 +110,9 @@ pub struct EvalArgs {
     /// and twice it; `default`; `none` skips it.
     #[arg(long, value_enum, default_value_t = SimulationArg::Sweep)]
     simulation: SimulationArg,
-    /// Score the simulation-based baseline on the first N scenarios of the split (by scene and
-    /// target) only: it labels every scenario again (15 extractions per directional one).
+    /// Score the simulation-based baseline on a stratified sample of N scenarios, equal per
+    /// scene type and size parameter (spread over each one's scenes, drawn from a fixed seed),
+    /// not on every one: it labels each scenario again (15 extractions per directional one).
     #[arg(long, value_name = "N")]
     simulation_limit: Option<usize>,
     /// Where to evaluate.
@@ -294,21 +297,116 @@ fn print_rows(split: &str, samples: usize, task: Task, rows: &[(String, &Report)
     }
 }
 
-/// The rows every table ends with: simulation-based, geometry-based, Random, Pick Any.
-fn baseline_rows<'a>(
+/// The thesis' SEA row's name (deletion only; [`farm_trainer::geometry::sea_deletable`]).
+const SEA_ROW: &str = "SEA, thesis §5.3.1 (unsafe when anything rests on it)";
+
+/// The farm's geometry-based row for `task`.
+fn geometry_row_name(task: Task) -> &'static str {
+    match task {
+        Task::Agnostic => "geometry-based (farm balance rule)",
+        Task::Directions | Task::DirectionsContinuous => {
+            "geometry-based (nothing rests on it, the path is clear)"
+        }
+    }
+}
+
+/// The model-free rows every table ends with.
+struct BaselineRows<'a> {
+    task: Task,
     simulation: &'a [NamedReport],
+    sea: Option<&'a Report>,
     geometry: &'a Report,
     random: &'a Report,
     pick_any: &'a Report,
-) -> Vec<(String, &'a Report)> {
-    let mut rows: Vec<(String, &Report)> = simulation
+}
+
+/// The rows every table ends with: simulation-based, SEA (deletion), geometry-based, Random,
+/// Pick Any.
+fn baseline_rows<'a>(b: &BaselineRows<'a>) -> Vec<(String, &'a Report)> {
+    let mut rows: Vec<(String, &Report)> = b
+        .simulation
         .iter()
         .map(|s| (s.name.clone(), &s.report))
         .collect();
-    rows.push(("geometry-based (SEA)".into(), geometry));
-    rows.push(("random assignment".into(), random));
-    rows.push(("pick any".into(), pick_any));
+    if let Some(sea) = b.sea {
+        rows.push((SEA_ROW.into(), sea));
+    }
+    rows.push((geometry_row_name(b.task).into(), b.geometry));
+    rows.push(("random assignment".into(), b.random));
+    rows.push(("pick any".into(), b.pick_any));
     rows
+}
+
+/// The name of output `j` of `task`'s target.
+fn output_name(task: Task, j: usize) -> String {
+    match task {
+        Task::Agnostic => "deletion".into(),
+        Task::Directions | Task::DirectionsContinuous => ["UP", "FW", "BK", "LF", "RT"]
+            .get(j)
+            .map_or_else(|| format!("output {j}"), |d| (*d).to_string()),
+    }
+}
+
+/// The multi-view network's confusion matrix and per-class precision and recall, per output
+/// (binary tasks; nothing for an empty list).
+fn class_lines(task: Task, classes: &[ClassStats]) -> Vec<String> {
+    if classes.is_empty() {
+        return Vec::new();
+    }
+    let mut out = vec![
+        String::new(),
+        "per class, multi-view (MVCNN): rows the truth, columns the prediction (safe = label 1, \
+         a prediction ≥ 0.5):"
+            .into(),
+        format!(
+            "  {:<8} {:<7} {:>9} {:>11} {:>9} {:>7}",
+            "output", "truth", "pred safe", "pred unsafe", "precision", "recall"
+        ),
+    ];
+    for c in classes {
+        out.push(format!(
+            "  {:<8} {:<7} {:>9} {:>11} {:>9.3} {:>7.3}",
+            output_name(task, c.output),
+            "safe",
+            c.tp,
+            c.fn_,
+            c.precision_safe,
+            c.recall_safe
+        ));
+        out.push(format!(
+            "  {:<8} {:<7} {:>9} {:>11} {:>9.3} {:>7.3}",
+            "", "unsafe", c.fp, c.tn, c.precision_unsafe, c.recall_unsafe
+        ));
+    }
+    out
+}
+
+/// The "by parameter" block: weighted F1 per (scene type, size parameter), of the network when
+/// `model`, and of the geometry-based baseline.
+fn by_param_lines(task: Task, groups: &[GroupReport], model: bool) -> Vec<String> {
+    if groups.is_empty() {
+        return Vec::new();
+    }
+    let what = if task == Task::Agnostic {
+        "weighted F1"
+    } else {
+        "weighted F1, mean over the directions"
+    };
+    let mut head = format!("  {:<8} {:>5} {:>8}", "kind", "param", "samples");
+    if model {
+        head.push_str(&format!(" {:>11}", "MVCNN w-F1"));
+    }
+    head.push_str(&format!(" {:>14}", "geometry w-F1"));
+    let mut out = vec![String::new(), format!("by parameter ({what}):"), head];
+    for g in groups {
+        let mut line = format!("  {:<8} {:>5} {:>8}", g.kind, g.param, g.samples);
+        if model {
+            line.push_str(&format!(" {:>11.3}", g.multi_view.mean_f1));
+        }
+        line.push_str(&format!(" {:>14.3}", g.geometry.mean_f1));
+        out.push(line);
+    }
+    out
 }
 
 fn print_table(e: &Evaluation) {
@@ -322,17 +420,25 @@ fn print_table(e: &Evaluation) {
             best,
         ));
     }
-    rows.extend(baseline_rows(
-        &e.simulation,
-        &e.geometry,
-        &e.random,
-        &e.pick_any,
-    ));
+    rows.extend(baseline_rows(&BaselineRows {
+        task: e.task,
+        simulation: &e.simulation,
+        sea: e.sea.as_ref(),
+        geometry: &e.geometry,
+        random: &e.random,
+        pick_any: &e.pick_any,
+    }));
     print_rows(&e.split, e.multi_view.samples, e.task, &rows);
     if let Some(c) = &e.calibration {
         for line in calibration_lines(c, e.trained_target) {
             println!("{line}");
         }
+    }
+    for line in class_lines(e.task, &e.classes)
+        .into_iter()
+        .chain(by_param_lines(e.task, &e.by_param, true))
+    {
+        println!("{line}");
     }
 }
 
@@ -404,8 +510,18 @@ pub fn eval_cmd(args: EvalArgs) -> anyhow::Result<()> {
         if args.json {
             println!("{}", serde_json::to_string_pretty(&b)?);
         } else {
-            let rows = baseline_rows(&b.simulation, &b.geometry, &b.random, &b.pick_any);
+            let rows = baseline_rows(&BaselineRows {
+                task: b.task,
+                simulation: &b.simulation,
+                sea: b.sea.as_ref(),
+                geometry: &b.geometry,
+                random: &b.random,
+                pick_any: &b.pick_any,
+            });
             print_rows(&b.split, b.samples, b.task, &rows);
+            for line in by_param_lines(b.task, &b.by_param, false) {
+                println!("{line}");
+            }
         }
         return Ok(());
     };

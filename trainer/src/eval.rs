@@ -2,13 +2,21 @@
 //! each single view through the same network, the post-training mean of the single-view
 //! predictions (§3.1.2), and the Random Assignment and Pick Any baselines on the same labels;
 //! for the binary tasks also the network's calibration (ECE, and against `p_safe` when the
-//! split's labels carry it, ECE and Brier score), whatever target it was trained towards.
-//! Owns loading a run's best model ([`load`]) and [`Evaluation`]; uses [`crate::run`] and
-//! [`crate::run_dir`], never [`crate::train`].
+//! split's labels carry it, ECE and Brier score), whatever target it was trained towards, and
+//! its confusion matrix per output; every figure of the network and of the geometry-based
+//! baseline again per (scene type, size parameter); and, on deletion, the thesis' SEA rule
+//! beside the farm's balance rule. The rows it scored come back with it ([`Scored`], for the
+//! scene bootstrap of [`crate::bootstrap`]). Owns loading a run's best model ([`load`]),
+//! [`Evaluation`], [`Baselines`] and the stratified sample the simulation-based baseline is
+//! scored on ([`stratified_sample`]); uses [`crate::run`] and [`crate::run_dir`], never
+//! [`crate::train`].
 
+use std::collections::BTreeMap;
 use std::path::Path;
 
 use farm_dataset::Location;
+use farm_schemas::rng::Stream;
+use farm_schemas::SceneKind;
 
 use candle_core::{DType, Device};
 use candle_nn::{VarBuilder, VarMap};
@@ -16,8 +24,10 @@ use serde::{Deserialize, Serialize};
 
 use crate::batch::{multi_view_rows, single_view_rows, stack, target};
 use crate::error::{Result, TrainerError};
-use crate::geometry::{deletable, direction_safe, SupportGraph};
-use crate::metrics::{calibration, pick_any, random_assignment, report, Calibration, Report};
+use crate::geometry::{deletable, direction_safe, sea_deletable, SupportGraph};
+use crate::metrics::{
+    calibration, class_stats, pick_any, random_assignment, report, Calibration, ClassStats, Report,
+};
 use crate::model::{Mvcnn, TargetKind, Task};
 use crate::run::{open_split, selection_score, RunInfo, ViewMode};
 use crate::run_dir::{read_info, BEST};
@@ -77,8 +87,15 @@ pub struct Evaluation {
     pub single_view: Vec<Report>,
     /// Index of the best camera in `single_view` (by the task's selection figure).
     pub best_single_view: usize,
-    /// The geometry-based baseline ([`crate::geometry`]): labels from the settled poses alone.
+    /// The geometry-based baseline ([`crate::geometry`]): labels from the settled poses alone;
+    /// on deletion the farm's balance rule ([`deletable`]), on directions "nothing rests on
+    /// it, the path is clear" ([`direction_safe`]).
     pub geometry: Report,
+    /// The thesis' SEA rule on deletion ([`sea_deletable`]: unsafe when anything rests on the
+    /// target), for the agnostic task only (`None` for the directional tasks, whose geometry
+    /// row already asks that nothing rests on the target).
+    #[serde(default)]
+    pub sea: Option<Report>,
     /// The simulation-based baseline at each perception-noise level, when the caller ran it
     /// (`farm eval` does; it needs the labeller, which this crate does not link).
     #[serde(default)]
@@ -87,26 +104,141 @@ pub struct Evaluation {
     pub random: Report,
     /// Pick Any.
     pub pick_any: Report,
+    /// The multi-view network's confusion matrix and per-class precision and recall, one per
+    /// output, for the binary tasks (empty for `directions-continuous`).
+    #[serde(default)]
+    pub classes: Vec<ClassStats>,
+    /// The multi-view network and the geometry-based baseline per (scene type, size
+    /// parameter) present, in [`group_reports`]' order.
+    #[serde(default)]
+    pub by_param: Vec<GroupReport>,
+    /// The rows scored, for a bootstrap over scenes (not serialised).
+    #[serde(skip)]
+    pub scored: Scored,
 }
 
-/// The geometry-based baseline's prediction for a scenario, laid out as the task's target.
-fn geometry_row(task: Task, s: &Sample) -> Vec<f32> {
+/// One (scene type, size parameter) stratum's figures.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct GroupReport {
+    /// Scene type: `tower`, `clutter`, `jenga` (or `explicit`), [`SceneKind::as_str`].
+    pub kind: String,
+    /// The scene key's `param`: block count (Tower, Clutter) or layer count (Jenga); 0 for
+    /// explicit scenes.
+    pub param: u32,
+    /// Scenarios scored in the stratum.
+    pub samples: usize,
+    /// The multi-view network (MVCNN). In [`Baselines`], which has no network, an empty
+    /// report: `samples` 0, no per-output figures, every figure 0.
+    pub multi_view: Report,
+    /// The geometry-based baseline ([`Evaluation::geometry`]'s rule).
+    pub geometry: Report,
+}
+
+/// The rows an evaluation scored, one entry per scenario in every field, in scored order (the
+/// loader's epoch-0 order, filtered to the task's scenarios): what [`crate::bootstrap`] needs
+/// to resample by scene. Predictions are in [0, 1], laid out as the task's target.
+#[derive(Debug, Clone, Default)]
+pub struct Scored {
+    /// The scenario's scene id.
+    pub scene: Vec<u64>,
+    /// Its scene type ([`SceneKind::as_str`]).
+    pub kind: Vec<String>,
+    /// Its scene key's size parameter (block or layer count).
+    pub param: Vec<u32>,
+    /// The nominal target.
+    pub truth: Vec<Vec<f32>>,
+    /// The multi-view network's prediction (empty in [`Baselines`]).
+    pub multi_view: Vec<Vec<f32>>,
+    /// The geometry-based baseline's prediction.
+    pub geometry: Vec<Vec<f32>>,
+    /// The thesis' SEA rule's prediction (empty unless the task is agnostic).
+    pub sea: Vec<Vec<f32>>,
+}
+
+impl Scored {
+    /// Appends one scenario's identity, target and baseline rows.
+    fn push(&mut self, task: Task, s: &Sample, truth: Vec<f32>) {
+        let (geometry, sea) = geometry_rows(task, s);
+        self.scene.push(s.label.scene.0);
+        self.kind.push(s.label.key.kind.as_str().to_string());
+        self.param.push(s.label.key.param);
+        self.truth.push(truth);
+        self.geometry.push(geometry);
+        if let Some(sea) = sea {
+            self.sea.push(sea);
+        }
+    }
+}
+
+/// Where a scene type's name sorts: [`SceneKind::ALL`]'s order (tower, clutter, jenga,
+/// explicit), an unknown name after them.
+fn kind_rank(kind: &str) -> usize {
+    SceneKind::ALL
+        .iter()
+        .position(|k| k.as_str() == kind)
+        .unwrap_or(SceneKind::ALL.len())
+}
+
+/// The multi-view network and the geometry-based baseline per (scene type, size parameter) of
+/// `scored`, sorted by scene type ([`SceneKind::ALL`]'s order: tower, clutter, jenga,
+/// explicit) then parameter. With no network rows (`scored.multi_view` empty, as in
+/// [`Baselines`]) each group's `multi_view` is an empty report.
+pub fn group_reports(scored: &Scored) -> Vec<GroupReport> {
+    let mut groups: BTreeMap<(usize, &str, u32), Vec<usize>> = BTreeMap::new();
+    for (i, (kind, &param)) in scored.kind.iter().zip(&scored.param).enumerate() {
+        groups
+            .entry((kind_rank(kind), kind.as_str(), param))
+            .or_default()
+            .push(i);
+    }
+    groups
+        .into_iter()
+        .map(|((_, kind, param), at)| {
+            let pick = |rows: &[Vec<f32>]| -> Rows {
+                at.iter().filter_map(|&i| rows.get(i).cloned()).collect()
+            };
+            let truth = pick(&scored.truth);
+            GroupReport {
+                kind: kind.to_string(),
+                param,
+                samples: at.len(),
+                multi_view: if scored.multi_view.is_empty() {
+                    report(&[], &[])
+                } else {
+                    report(&truth, &pick(&scored.multi_view))
+                },
+                geometry: report(&truth, &pick(&scored.geometry)),
+            }
+        })
+        .collect()
+}
+
+/// The geometry-based baseline's prediction for a scenario, laid out as the task's target, and
+/// for the agnostic task the thesis' SEA rule's too.
+fn geometry_rows(task: Task, s: &Sample) -> (Vec<f32>, Option<Vec<f32>>) {
     let g = SupportGraph::new(&s.blocks);
     let target = s.label.target as usize;
     let b = |v: bool| f32::from(u8::from(v));
+    let agnostic = task == Task::Agnostic;
     if target >= s.blocks.len() {
         debug_assert!(false, "target {target} of {} blocks", s.blocks.len());
-        return vec![0.0; if task == Task::Agnostic { 1 } else { 5 }];
+        let none = vec![0.0; if agnostic { 1 } else { 5 }];
+        return (none.clone(), agnostic.then_some(none));
     }
     match task {
-        Task::Agnostic => vec![b(deletable(&g, target))],
-        Task::Directions | Task::DirectionsContinuous => s
-            .label
-            .skill
-            .iter()
-            .flat_map(|k| &k.directions)
-            .map(|d| b(direction_safe(&g, target, d.direction)))
-            .collect(),
+        Task::Agnostic => (
+            vec![b(deletable(&g, target))],
+            Some(vec![b(sea_deletable(&g, target))]),
+        ),
+        Task::Directions | Task::DirectionsContinuous => (
+            s.label
+                .skill
+                .iter()
+                .flat_map(|k| &k.directions)
+                .map(|d| b(direction_safe(&g, target, d.direction)))
+                .collect(),
+            None,
+        ),
     }
 }
 
@@ -119,8 +251,11 @@ pub struct Baselines {
     pub task: Task,
     /// Scenarios the task is scored on.
     pub samples: usize,
-    /// The geometry-based baseline.
+    /// The geometry-based baseline ([`Evaluation::geometry`]'s rule).
     pub geometry: Report,
+    /// The thesis' SEA rule, for the agnostic task only ([`Evaluation::sea`]).
+    #[serde(default)]
+    pub sea: Option<Report>,
     /// The simulation-based baseline per noise level, when the caller ran it.
     #[serde(default)]
     pub simulation: Vec<NamedReport>,
@@ -128,6 +263,13 @@ pub struct Baselines {
     pub random: Report,
     /// Pick Any.
     pub pick_any: Report,
+    /// The geometry-based baseline per (scene type, size parameter), each group's
+    /// `multi_view` an empty report (there is no network here).
+    #[serde(default)]
+    pub by_param: Vec<GroupReport>,
+    /// The rows scored, `multi_view` empty (not serialised).
+    #[serde(skip)]
+    pub scored: Scored,
 }
 
 /// The error for a split with no scenario the task is scored on.
@@ -144,14 +286,14 @@ fn nothing_to_score(split: &str, task: Task) -> TrainerError {
 /// Scores the model-free baselines of `task` on `split` of `data`.
 pub fn evaluate_baselines(data: &Location, split: &str, task: Task) -> Result<Baselines> {
     let loader = open_split(data, split, 0, 256)?;
-    let (mut truth, mut geometry) = (Vec::new(), Vec::new());
+    let mut scored = Scored::default();
     for s in loader.epoch(0)? {
         let s = s?;
         if let Some(t) = target(task, TargetKind::Nominal, &s.label)? {
-            geometry.push(geometry_row(task, &s));
-            truth.push(t);
+            scored.push(task, &s, t);
         }
     }
+    let truth = &scored.truth;
     if truth.is_empty() {
         return Err(nothing_to_score(split, task));
     }
@@ -159,10 +301,13 @@ pub fn evaluate_baselines(data: &Location, split: &str, task: Task) -> Result<Ba
         split: split.into(),
         task,
         samples: truth.len(),
-        geometry: report(&truth, &geometry),
+        geometry: report(truth, &scored.geometry),
+        sea: (task == Task::Agnostic).then(|| report(truth, &scored.sea)),
         simulation: Vec::new(),
-        random: random_assignment(&truth, task == Task::DirectionsContinuous, 100, 0),
-        pick_any: pick_any(&truth),
+        random: random_assignment(truth, task == Task::DirectionsContinuous, 100, 0),
+        pick_any: pick_any(truth),
+        by_param: group_reports(&scored),
+        scored,
     })
 }
 
@@ -185,11 +330,11 @@ pub fn evaluate(
 ) -> Result<Evaluation> {
     let task = model.config().task;
     let loader = open_split(data, split, 0, 256)?;
-    let mut truth: Vec<Vec<f32>> = Vec::new();
+    // Identity, truth, geometry and SEA rows per scored scenario; the network's rows below.
+    let mut scored = Scored::default();
     let mut multi: Vec<Vec<f32>> = Vec::new();
     let mut mean: Vec<Vec<f32>> = Vec::new();
     let mut single: Vec<(Rows, Rows)> = Vec::new();
-    let mut geometry: Rows = Vec::new();
     // Per scored scenario, in `truth`'s order: its `p_safe` target, when its labels carry one.
     let mut soft: Vec<Option<Vec<f32>>> = Vec::new();
     let binary = task != Task::DirectionsContinuous;
@@ -221,8 +366,7 @@ pub fn evaluate(
                 single[cam].0.push(t.clone());
                 single[cam].1.push(p.clone());
             }
-            geometry.push(geometry_row(task, s));
-            truth.push(t.clone());
+            scored.push(task, s, t.clone());
         }
         chunk.clear();
         Ok(())
@@ -241,6 +385,9 @@ pub fn evaluate(
         }
     }
     flush(&mut chunk)?;
+    scored.multi_view = multi;
+    let truth = &scored.truth;
+    let multi = &scored.multi_view;
     if truth.is_empty() {
         return Err(nothing_to_score(split, task));
     }
@@ -259,15 +406,279 @@ pub fn evaluate(
         trained_target: info.train.target,
         calibration: binary.then(|| {
             let soft: Option<Rows> = soft.into_iter().collect();
-            calibration(&multi, &truth, soft.as_deref())
+            calibration(multi, truth, soft.as_deref())
         }),
-        multi_view: report(&truth, &multi),
-        mean_aggregation: report(&truth, &mean),
+        multi_view: report(truth, multi),
+        mean_aggregation: report(truth, &mean),
         single_view,
         best_single_view,
-        geometry: report(&truth, &geometry),
+        geometry: report(truth, &scored.geometry),
+        sea: (task == Task::Agnostic).then(|| report(truth, &scored.sea)),
         simulation: Vec::new(),
-        random: random_assignment(&truth, task == Task::DirectionsContinuous, 100, 0),
-        pick_any: pick_any(&truth),
+        random: random_assignment(truth, task == Task::DirectionsContinuous, 100, 0),
+        pick_any: pick_any(truth),
+        classes: if binary {
+            class_stats(truth, multi)
+        } else {
+            Vec::new()
+        },
+        by_param: group_reports(&scored),
+        scored,
     })
+}
+
+/// A key word of [`stratified_sample`]'s streams, so they share no draws with another purpose
+/// seeded by the same number ("strata").
+const STRATA: u64 = 0x7374_7261_7461;
+
+/// A deterministic stratified sample of at most `n` of `items` (each a scenario's scene type,
+/// size parameter and scene id), as indices into `items` in ascending order; every index when
+/// `n` ≥ `items.len()`.
+///
+/// Each (type, parameter) stratum gets the same number of scenarios, as equal as `n` allows:
+/// `n` is dealt one at a time round the strata that still have scenarios left (a small
+/// stratum gives what it has, the rest go to the others), the deal starting from a shuffled
+/// stratum order so the remainder favours no scene type. Within a stratum the scenarios are
+/// spread over its scenes: the scenes in a shuffled order, one scenario of each (drawn at
+/// random within the scene), then a second of each, and so on. Every draw comes from a
+/// [`Stream`] keyed by `seed` (and the stratum), so the same items and seed give the same
+/// sample, and a stratum's scenes are chosen whatever the other strata hold.
+pub fn stratified_sample(items: &[(SceneKind, u32, u64)], n: usize, seed: u64) -> Vec<usize> {
+    if n >= items.len() {
+        return (0..items.len()).collect();
+    }
+    // Per stratum (in key order), per scene (in id order): its scenarios' indices.
+    type Stratum = (SceneKind, u32);
+    let mut strata: BTreeMap<Stratum, BTreeMap<u64, Vec<usize>>> = BTreeMap::new();
+    for (i, &(kind, param, scene)) in items.iter().enumerate() {
+        strata
+            .entry((kind, param))
+            .or_default()
+            .entry(scene)
+            .or_default()
+            .push(i);
+    }
+    let strata: Vec<(Stratum, Vec<Vec<usize>>)> = strata
+        .into_iter()
+        .map(|(key, scenes)| (key, scenes.into_values().collect()))
+        .collect();
+    let sizes: Vec<usize> = strata
+        .iter()
+        .map(|(_, scenes)| scenes.iter().map(Vec::len).sum())
+        .collect();
+    // Deal the quota.
+    let mut order: Vec<usize> = (0..strata.len()).collect();
+    Stream::from_words(&[seed, STRATA]).shuffle(&mut order);
+    let mut quota = vec![0usize; strata.len()];
+    let mut left = n;
+    while left > 0 {
+        let mut dealt = false;
+        for &k in &order {
+            if left > 0 && quota[k] < sizes[k] {
+                quota[k] += 1;
+                left -= 1;
+                dealt = true;
+            }
+        }
+        if !dealt {
+            break;
+        }
+    }
+    // Spread each stratum's quota over its scenes.
+    let mut out = Vec::with_capacity(n);
+    for (((kind, param), scenes), &want) in strata.iter().zip(&quota) {
+        let mut rng = Stream::from_words(&[seed, STRATA, *kind as u64, u64::from(*param)]);
+        let mut scenes = scenes.clone();
+        rng.shuffle(&mut scenes);
+        for scene in &mut scenes {
+            rng.shuffle(scene);
+        }
+        let mut taken = 0;
+        let mut depth = 0;
+        while taken < want {
+            for scene in &scenes {
+                if taken < want {
+                    if let Some(&i) = scene.get(depth) {
+                        out.push(i);
+                        taken += 1;
+                    }
+                }
+            }
+            depth += 1;
+        }
+    }
+    out.sort_unstable();
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `scenes` scenes of `per` scenarios for each (kind, param); scene ids in order.
+    fn items(strata: &[(SceneKind, u32, u64, usize)]) -> Vec<(SceneKind, u32, u64)> {
+        let mut id = 0;
+        let mut out = Vec::new();
+        for &(kind, param, scenes, per) in strata {
+            for _ in 0..scenes {
+                for _ in 0..per {
+                    out.push((kind, param, id));
+                }
+                id += 1;
+            }
+        }
+        out
+    }
+
+    fn count(
+        items: &[(SceneKind, u32, u64)],
+        picked: &[usize],
+    ) -> BTreeMap<(SceneKind, u32), usize> {
+        let mut c = BTreeMap::new();
+        for &i in picked {
+            *c.entry((items[i].0, items[i].1)).or_insert(0) += 1;
+        }
+        c
+    }
+
+    #[test]
+    fn the_stratified_sample_takes_as_many_from_every_stratum_as_it_can() {
+        use SceneKind::{Clutter, Jenga, Tower};
+        // Strata of 10, 60, 40 and 90 scenarios (ids grow with the parameter, as a job's do).
+        let all = items(&[
+            (Tower, 2, 5, 2),
+            (Clutter, 3, 20, 3),
+            (Jenga, 5, 4, 10),
+            (Jenga, 6, 6, 15),
+        ]);
+        let picked = stratified_sample(&all, 40, 9);
+        assert_eq!(picked.len(), 40);
+        assert!(
+            picked.windows(2).all(|w| w[0] < w[1]),
+            "ascending, distinct"
+        );
+        let c = count(&all, &picked);
+        assert!(c.values().all(|&k| k == 10), "{c:?}");
+        // 70: the tower stratum gives its 10, the other three 20 each.
+        let c = count(&all, &stratified_sample(&all, 70, 9));
+        assert_eq!(c[&(Tower, 2)], 10, "{c:?}");
+        assert!(
+            [(Clutter, 3), (Jenga, 5), (Jenga, 6)]
+                .iter()
+                .all(|k| c[k] == 20),
+            "{c:?}"
+        );
+        // 42 = 4 · 10 + 2: two strata get one more, the rest 10.
+        let c = count(&all, &stratified_sample(&all, 42, 9));
+        let mut sizes: Vec<usize> = c.values().copied().collect();
+        sizes.sort_unstable();
+        assert_eq!(sizes, vec![10, 10, 11, 11], "{c:?}");
+        // The first N in id order would have been all tower and clutter.
+        assert!(c.contains_key(&(Jenga, 6)));
+    }
+
+    #[test]
+    fn the_stratified_sample_spreads_over_scenes_and_repeats() {
+        use SceneKind::Jenga;
+        // One stratum of 6 scenes × 10 scenarios: 12 picks are two per scene.
+        let all = items(&[(Jenga, 5, 6, 10)]);
+        let picked = stratified_sample(&all, 12, 3);
+        let mut per_scene: BTreeMap<u64, usize> = BTreeMap::new();
+        for &i in &picked {
+            *per_scene.entry(all[i].2).or_insert(0) += 1;
+        }
+        assert_eq!(per_scene.len(), 6);
+        assert!(per_scene.values().all(|&k| k == 2), "{per_scene:?}");
+        // 4 picks: four different scenes.
+        let picked4 = stratified_sample(&all, 4, 3);
+        let scenes: std::collections::BTreeSet<u64> = picked4.iter().map(|&i| all[i].2).collect();
+        assert_eq!(scenes.len(), 4);
+        // Deterministic; another seed draws another sample; not simply the first scenarios.
+        assert_eq!(picked, stratified_sample(&all, 12, 3));
+        assert_ne!(picked, stratified_sample(&all, 12, 4));
+        assert_ne!(picked4, vec![0, 10, 20, 30]);
+        // Enough for everything: everything, in order; nothing asked: nothing.
+        assert_eq!(stratified_sample(&all, 60, 3), (0..60).collect::<Vec<_>>());
+        assert_eq!(stratified_sample(&all, 100, 3).len(), 60);
+        assert!(stratified_sample(&all, 0, 3).is_empty());
+        assert!(stratified_sample(&[], 5, 3).is_empty());
+    }
+
+    fn scored(rows: &[(&str, u32, f32, f32, f32)]) -> Scored {
+        let mut s = Scored::default();
+        for (i, &(kind, param, t, m, g)) in rows.iter().enumerate() {
+            s.scene.push(i as u64);
+            s.kind.push(kind.into());
+            s.param.push(param);
+            s.truth.push(vec![t]);
+            s.multi_view.push(vec![m]);
+            s.geometry.push(vec![g]);
+        }
+        s
+    }
+
+    #[test]
+    fn group_reports_are_per_kind_and_param_in_job_order() {
+        let mut s = scored(&[
+            ("jenga", 6, 1.0, 1.0, 0.0),
+            ("tower", 3, 1.0, 1.0, 1.0),
+            ("clutter", 2, 0.0, 0.0, 0.0),
+            ("jenga", 5, 1.0, 0.0, 1.0),
+            ("tower", 3, 0.0, 0.0, 1.0),
+            ("jenga", 6, 0.0, 0.0, 0.0),
+        ]);
+        let g = group_reports(&s);
+        let keys: Vec<(&str, u32, usize)> = g
+            .iter()
+            .map(|r| (r.kind.as_str(), r.param, r.samples))
+            .collect();
+        assert_eq!(
+            keys,
+            [
+                ("tower", 3, 2),
+                ("clutter", 2, 1),
+                ("jenga", 5, 1),
+                ("jenga", 6, 2)
+            ]
+        );
+        // Tower 3: network right on both, geometry wrong on the unsafe one.
+        assert_eq!(g[0].multi_view.mean_f1, 1.0);
+        assert_eq!(g[0].multi_view.samples, 2);
+        assert!((g[0].geometry.mean_f1 - 0.5 * (2.0 / 3.0)).abs() < 1e-12);
+        // Jenga 6: geometry misses the safe one; the network gets both.
+        assert_eq!(g[3].multi_view.mean_f1, 1.0);
+        assert!((g[3].geometry.mean_f1 - 0.5 * (2.0 / 3.0)).abs() < 1e-12);
+        // Without network rows the group's network report is empty.
+        s.multi_view.clear();
+        let g = group_reports(&s);
+        assert_eq!(g[0].multi_view.samples, 0);
+        assert!(g[0].multi_view.f1.is_empty());
+        assert_eq!(g[0].geometry.samples, 2);
+        assert!(group_reports(&Scored::default()).is_empty());
+    }
+
+    #[test]
+    fn evaluations_written_before_the_new_fields_still_read() {
+        let r = report(&[vec![1.0]], &[vec![1.0]]);
+        let old = serde_json::json!({
+            "split": "test", "task": "agnostic", "trained_views": "multi",
+            "multi_view": r, "mean_aggregation": r, "single_view": [r], "best_single_view": 0,
+            "geometry": r, "random": r, "pick_any": r,
+        });
+        let e: Evaluation = serde_json::from_value(old).unwrap();
+        assert!(e.sea.is_none() && e.classes.is_empty() && e.by_param.is_empty());
+        assert!(e.scored.truth.is_empty());
+        let old = serde_json::json!({
+            "split": "test", "task": "agnostic", "samples": 1,
+            "geometry": r, "random": r, "pick_any": r,
+        });
+        let b: Baselines = serde_json::from_value(old).unwrap();
+        assert!(b.sea.is_none() && b.by_param.is_empty());
+        // And the new ones are written, `scored` not.
+        let json = serde_json::to_value(&e).unwrap();
+        for key in ["sea", "classes", "by_param"] {
+            assert!(json.get(key).is_some(), "{key}: {json}");
+        }
+        assert!(json.get("scored").is_none());
+    }
 }

@@ -1,9 +1,19 @@
-//! The geometry-based baseline (the thesis' SEA row, after Mojtahedzadeh et al.): labels from the
-//! settled poses alone, with no simulation. Support relations come from contacts with the
-//! blocks below; a block stays up when its centre of mass lies over the convex hull of
-//! what still supports it. A target is safe to delete when no block it supports would lose its
-//! balance; safe to pull along a direction when nothing rests on it and nothing stands in its
-//! path. Owns [`SupportGraph`], [`deletable`] and [`direction_safe`].
+//! The geometry-based baselines: labels from the settled poses alone, with no simulation.
+//! Support relations come from contacts with the blocks below ([`SupportGraph`]). Three rules
+//! read them:
+//!
+//! - [`deletable`], the farm's *balance rule*: a target is safe to delete when every block
+//!   resting on it keeps its balance without it (its centre of mass over the convex hull of
+//!   what still supports it). This is the farm's own rule, stronger than the thesis' SEA; it
+//!   is what `farm eval`'s "geometry-based (farm balance rule)" row scores.
+//! - [`sea_deletable`], the thesis' SEA rule (§5.2.2, scored in §5.3.1's Table 5.2; Kartmann
+//!   et al. after Mojtahedzadeh et al.'s static equilibrium analysis): "an object that has an
+//!   outward bottom-up or top-down support edge is labeled as negative", i.e. a block is unsafe
+//!   to remove when anything rests on it (here on the farm's support graph, not SEA's own).
+//! - [`direction_safe`]: safe to pull along a direction when nothing rests on the target and
+//!   nothing stands in its path.
+//!
+//! Owns [`SupportGraph`], [`deletable`], [`sea_deletable`] and [`direction_safe`].
 
 use farm_schemas::{Block, Direction};
 
@@ -215,11 +225,20 @@ impl SupportGraph {
     }
 }
 
-/// Geometry-based deletion label: no block resting on `target` loses its balance without it.
+/// The farm's balance rule (not the thesis' SEA, which is [`sea_deletable`]): no block resting
+/// on `target` loses its balance without it.
 pub fn deletable(g: &SupportGraph, target: usize) -> bool {
     g.dependents(target)
         .into_iter()
         .all(|b| g.balanced_without(b, target))
+}
+
+/// The thesis' SEA deletion label (§5.2.2; Table 5.2's geometry-based column; Kartmann et al.
+/// after Mojtahedzadeh et al.): `target` is safe to remove only when nothing rests on it. Unlike
+/// [`deletable`] it asks no balance question: a block carrying anything is unsafe, however well
+/// the rest is supported.
+pub fn sea_deletable(g: &SupportGraph, target: usize) -> bool {
+    g.dependents(target).is_empty()
 }
 
 /// Geometry-based directional label: nothing rests on `target`, and nothing stands in the path
@@ -305,6 +324,27 @@ mod tests {
         // Layer 1's block crosses all three bottom blocks: any one of them can go.
         assert_eq!(g.dependents(0), vec![middle]);
         assert!((0..3).all(|t| deletable(&g, t)));
+    }
+
+    #[test]
+    fn sea_calls_a_block_unsafe_whenever_anything_rests_on_it() {
+        // Six full layers: the balance rule lets any block go, SEA only the top layer's.
+        let full: &[usize] = &[0, 1, 2];
+        let blocks = tower(&[full; 6]);
+        let g = SupportGraph::new(&blocks);
+        for t in 0..blocks.len() {
+            assert_eq!(sea_deletable(&g, t), t >= 15, "block {t}");
+            assert!(deletable(&g, t), "block {t}");
+        }
+        // A block under a lone edge block: unsafe by both rules; the top block safe by both.
+        let blocks = tower(&[&[0, 1, 2], &[1], &[2]]);
+        let g = SupportGraph::new(&blocks);
+        assert!(!sea_deletable(&g, 3) && !deletable(&g, 3));
+        assert!(sea_deletable(&g, 4) && deletable(&g, 4));
+        // A single block on the table, and a block beside (not under) another: nothing rests on
+        // either.
+        let g = SupportGraph::new(&[jenga(0, 0), jenga(0, 2)]);
+        assert!(sea_deletable(&g, 0) && sea_deletable(&g, 1));
     }
 
     #[test]

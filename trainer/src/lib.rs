@@ -32,6 +32,7 @@
 //! [`run::EpochRow`], and `eval` re-exports [`batch::predict_rows`]; each is defined once.
 
 pub mod batch;
+pub mod bootstrap;
 pub mod effect;
 pub mod effect_run;
 pub mod error;

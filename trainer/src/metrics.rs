@@ -2,7 +2,8 @@
 //! per-class F1 weighted by class support), Hamming loss, mean squared error, and the Random
 //! Assignment and Pick Any baselines (§5.2.3); and a binary model's calibration: the expected
 //! calibration error ([`ece`]) and the Brier score ([`brier`]), against the nominal labels or
-//! against `p_safe` ([`calibration`]). Pure functions over plain slices.
+//! against `p_safe` ([`calibration`]); and each output's confusion matrix with per-class
+//! precision and recall ([`class_stats`]). Pure functions over plain slices.
 
 use farm_schemas::rng::Stream;
 
@@ -123,6 +124,75 @@ pub fn report(truth: &[Vec<f32>], pred: &[Vec<f32>]) -> Report {
             .map(|j| mse(&one(truth, j), &one(pred, j)))
             .collect(),
     }
+}
+
+/// One output's confusion matrix and per-class precision and recall, the classes read at 0.5:
+/// a label or prediction ≥ 0.5 is "safe", the positive class, else "unsafe". The encoding is
+/// [`crate::batch::target`]'s: 1.0 is a stable deletion (`agnostic.stable`) or a safe pull at
+/// the known friction (`safe`), 0.0 the opposite; a continuous target is thresholded the same way.
+///
+/// A precision whose class is never predicted, or a recall whose class has no member in the
+/// truth, is 0.0 (scikit-learn's `zero_division=0`), not NaN.
+#[derive(Debug, Clone, Default, serde::Serialize, serde::Deserialize, PartialEq)]
+pub struct ClassStats {
+    /// Output column (0 for the agnostic task; UP, FW, BK, LF, RT for directions).
+    pub output: usize,
+    /// Safe in the truth, predicted safe.
+    pub tp: u64,
+    /// Unsafe in the truth, predicted safe.
+    pub fp: u64,
+    /// Unsafe in the truth, predicted unsafe.
+    pub tn: u64,
+    /// Safe in the truth, predicted unsafe.
+    #[serde(rename = "fn")]
+    pub fn_: u64,
+    /// tp / (tp + fp); 0 when nothing is predicted safe.
+    pub precision_safe: f64,
+    /// tp / (tp + fn); 0 when nothing is safe in the truth.
+    pub recall_safe: f64,
+    /// tn / (tn + fn); 0 when nothing is predicted unsafe.
+    pub precision_unsafe: f64,
+    /// tn / (tn + fp); 0 when nothing is unsafe in the truth.
+    pub recall_unsafe: f64,
+}
+
+/// `num / den`, 0 when `den` is 0.
+fn ratio(num: u64, den: u64) -> f64 {
+    if den == 0 {
+        0.0
+    } else {
+        num as f64 / den as f64
+    }
+}
+
+/// [`ClassStats`] per output column of `truth` (its first row's width; rows are scenarios), the
+/// predictions in the same order. An entry missing from a short row is not counted.
+pub fn class_stats(truth: &[Vec<f32>], pred: &[Vec<f32>]) -> Vec<ClassStats> {
+    let outputs = truth.first().map_or(0, Vec::len);
+    (0..outputs)
+        .map(|j| {
+            let mut s = ClassStats {
+                output: j,
+                ..ClassStats::default()
+            };
+            for (t, p) in truth.iter().zip(pred) {
+                let (Some(&t), Some(&p)) = (t.get(j), p.get(j)) else {
+                    continue;
+                };
+                match (t >= 0.5, p >= 0.5) {
+                    (true, true) => s.tp += 1,
+                    (false, true) => s.fp += 1,
+                    (false, false) => s.tn += 1,
+                    (true, false) => s.fn_ += 1,
+                }
+            }
+            s.precision_safe = ratio(s.tp, s.tp + s.fp);
+            s.recall_safe = ratio(s.tp, s.tp + s.fn_);
+            s.precision_unsafe = ratio(s.tn, s.tn + s.fn_);
+            s.recall_unsafe = ratio(s.tn, s.tn + s.fp);
+            s
+        })
+        .collect()
 }
 
 /// Pick Any (§5.2.3): every object is declared safe to extract.
@@ -331,6 +401,64 @@ mod tests {
         assert!((r.f1[1] - 0.5 * (2.0 / 3.0)).abs() < 1e-12);
         assert!((r.hamming - 0.25).abs() < 1e-12);
     }
+    #[test]
+    fn class_stats_match_hand_computed_values() {
+        // Output 0 (rows: truth, prediction): safe→safe ×3, safe→unsafe ×1, unsafe→safe ×2,
+        // unsafe→unsafe ×4. tp 3, fn 1, fp 2, tn 4.
+        //   safe:   precision 3/5, recall 3/4; unsafe: precision 4/5, recall 4/6.
+        // Output 1 is never predicted safe and has no unsafe member: tp 0, fp 0, fn 10, tn 0;
+        //   precision_safe and recall_safe 0 (tp 0), precision_unsafe 0/10, recall_unsafe 0
+        //   (no member).
+        let pairs = [
+            (1.0, 1.0),
+            (1.0, 0.9),
+            (0.7, 0.5),
+            (1.0, 0.2),
+            (0.0, 0.6),
+            (0.0, 1.0),
+            (0.0, 0.0),
+            (0.2, 0.1),
+            (0.0, 0.49),
+            (0.0, 0.0),
+        ];
+        let truth: Vec<Vec<f32>> = pairs.iter().map(|&(t, _)| vec![t, 1.0]).collect();
+        let pred: Vec<Vec<f32>> = pairs.iter().map(|&(_, p)| vec![p, 0.0]).collect();
+        let s = class_stats(&truth, &pred);
+        assert_eq!(s.len(), 2);
+        assert_eq!(
+            (s[0].output, s[0].tp, s[0].fp, s[0].tn, s[0].fn_),
+            (0, 3, 2, 4, 1)
+        );
+        assert!((s[0].precision_safe - 0.6).abs() < 1e-12);
+        assert!((s[0].recall_safe - 0.75).abs() < 1e-12);
+        assert!((s[0].precision_unsafe - 0.8).abs() < 1e-12);
+        assert!((s[0].recall_unsafe - 4.0 / 6.0).abs() < 1e-12);
+        assert_eq!(
+            (s[1].output, s[1].tp, s[1].fp, s[1].tn, s[1].fn_),
+            (1, 0, 0, 0, 10)
+        );
+        assert_eq!(
+            (
+                s[1].precision_safe,
+                s[1].recall_safe,
+                s[1].precision_unsafe,
+                s[1].recall_unsafe
+            ),
+            (0.0, 0.0, 0.0, 0.0)
+        );
+        // The matrix agrees with the report's weighted F1: safe F1 = 2·3/(6+2+1) = 2/3,
+        // unsafe F1 = 2·4/(8+1+2) = 8/11, weighted by support 4 and 6.
+        let r = report(&truth, &pred);
+        assert!((r.f1[0] - (0.4 * 2.0 / 3.0 + 0.6 * 8.0 / 11.0)).abs() < 1e-12);
+        assert!(class_stats(&[], &[]).is_empty());
+        // Serialised with `fn` as the false negatives' key.
+        let json = serde_json::to_value(&s[0]).unwrap();
+        assert_eq!(json["fn"], 1);
+        assert!(json.get("fn_").is_none());
+        let back: ClassStats = serde_json::from_value(json).unwrap();
+        assert_eq!(back, s[0]);
+    }
+
     #[test]
     fn a_perfectly_calibrated_model_has_no_calibration_error() {
         // Bin 2: four predictions of 0.25, one positive; bin 7: four of 0.75, three positive.
