@@ -3,7 +3,8 @@
 //! (`config`), renderer settings (`render`), earlier generator versions and their upgrade
 //! (`versions`), scene outcomes and their statistics (`outcome`, `summary`), split planning
 //! (`split`), shard plans and names (`shard_plan`), shard and manifest metadata (`metadata`) and
-//! the task and result documents (`task_doc`). The coordinator plans jobs with this crate
+//! the task and result documents (`task_doc`), and the evaluation suites with their results
+//! documents (`suite`, `results`). The coordinator plans jobs with this crate
 //! alone; `farm-worker` runs them.
 
 pub mod config;
@@ -13,9 +14,11 @@ pub mod job_spec;
 pub mod metadata;
 pub mod outcome;
 pub mod render_config;
+pub mod results;
 pub mod shard_plan;
 pub mod spec;
 pub mod split;
+pub mod suite;
 pub mod summary;
 pub mod task_doc;
 pub mod versions;

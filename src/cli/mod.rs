@@ -10,6 +10,7 @@ mod inspect;
 mod job_args;
 mod label;
 mod render;
+mod suite;
 mod train;
 
 use clap::{Parser, Subcommand};
@@ -52,6 +53,8 @@ enum Command {
     Train(train::TrainArgs),
     /// Evaluate a trained model on a split, beside the thesis' baselines.
     Eval(train::EvalArgs),
+    /// Evaluation suites: one command per thesis table, results as data (docs/evaluation.md).
+    Suite(suite::SuiteArgs),
 }
 
 /// Runs the parsed command.
@@ -71,6 +74,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Cancel(args) => cluster::cancel(args),
         Command::Train(args) => train::train_cmd(args),
         Command::Eval(args) => train::eval_cmd(args),
+        Command::Suite(args) => suite::run(args),
     }
 }
 

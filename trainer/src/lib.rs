@@ -16,6 +16,7 @@
 //! | 0 | [`plot`] | PNG learning curves | — |
 //! | 0 | [`geometry`] | the geometry-based baseline (support relations, balance, free paths) | — |
 //! | 1 | [`order`] | [`EpochPlan`], [`Partition`]: the epoch's order | `error`, `farm_schemas::rng` |
+//! | 1 | [`bootstrap`] | the scene-resampled bootstrap, [`bootstrap::Interval`] | `farm_schemas::rng` |
 //! | 1 | [`metrics`] | F1, Hamming, MSE, ECE, Brier, baselines, [`metrics::Report`], [`metrics::Calibration`] | `farm_schemas::rng` |
 //! | 1 | [`model`] | the MVCNN, tasks, target kinds ([`model::TargetKind`]), losses, initialisation | `error`, `tensor`, `farm_schemas::rng` |
 //! | 2 | [`loader`] | [`Loader`]: streaming a split | `error`, `order`, `tensor` |
@@ -26,6 +27,7 @@
 //! | 5 | [`train`] | the epoch loop, [`train::Progress`] | `batch`, `error`, `loader`, `metrics`, `model`, `run`, `run_dir`, `tensor` |
 //! | 5 | [`eval`] | loading a run's best model, [`eval::Evaluation`] | `batch`, `error`, `geometry`, `metrics`, `model`, `run`, `run_dir`, `tensor` |
 //! | 5 | [`effect_run`] | effect-mask runs: training, loading, [`effect_run::EffectEvaluation`] | `effect`, `error`, `loader`, `plot`, `run`, `run_dir`, `tensor` |
+//! | 6 | [`suite`] | an evaluation suite's rows, intervals and tables from its evaluations | `bootstrap`, `eval`, `metrics`, `model`, `farm_plan::results` |
 //!
 //! `train` and `eval` are siblings: neither uses the other. For the paths the CLI and tests
 //! use, `train` re-exports [`run::ViewMode`], [`run::TrainConfig`], [`run::RunInfo`] and
@@ -45,6 +47,7 @@ pub mod order;
 pub mod plot;
 pub mod run;
 pub mod run_dir;
+pub mod suite;
 pub mod tensor;
 pub mod train;
 

@@ -1,0 +1,557 @@
+//! The results document of an evaluation suite (`results/<name>.json`): every figure with its
+//! spread over training seeds and its scene-resampled 95 % interval, the seeds, generator
+//! version, commit, CPU and wall time; its check, and the markdown table generated from it
+//! into the docs between `<!-- suite NAME -->` markers (docs/evaluation.md).
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{PlanError, Result};
+use crate::suite::ThesisRow;
+
+/// Largest results document read (bytes).
+const MAX_RESULTS_BYTES: usize = 4 << 20;
+
+/// Everything one `farm suite run` measured.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SuiteResults {
+    /// The suite's name.
+    pub suite: String,
+    /// Its title.
+    pub title: String,
+    /// The thesis table it stands beside.
+    pub thesis: String,
+    /// The suite file, as given to `farm suite run`.
+    pub suite_file: String,
+    /// Generator version of the data.
+    pub generator_version: String,
+    /// `git describe --always --dirty` of the farm that ran it (`unknown` outside a checkout).
+    pub commit: String,
+    /// CPU model (`/proc/cpuinfo`) and the cores used.
+    pub cpu: String,
+    /// Cores available to the run.
+    pub cores: usize,
+    /// Wall time per phase.
+    pub wall_s: Walls,
+    /// What was scored.
+    pub data: DataFacts,
+    /// The trainer's task.
+    pub task: String,
+    /// The headline metric: `weighted F1` or `mean squared error`.
+    pub metric: String,
+    /// Output names (`UP`, `FW`, `BK`, `LF`, `RT`) when the task has several; empty otherwise.
+    pub outputs: Vec<String>,
+    /// Epochs per training run.
+    pub epochs: u32,
+    /// Training seeds, in the order of every `per_seed` list.
+    pub seeds: Vec<u64>,
+    /// Bootstrap rounds behind every interval.
+    pub bootstrap_rounds: usize,
+    /// Every method's figures.
+    pub rows: Vec<ResultRow>,
+    /// The thesis' own rows, quoted from the suite file.
+    pub thesis_rows: Vec<ThesisRow>,
+    /// The multi-view network and the geometry-based rule per scene type and size (Table 5.7).
+    pub by_param: Vec<ParamRow>,
+    /// The multi-view network's confusion and per-class precision and recall, per output.
+    pub classes: Vec<ClassRow>,
+    /// The multi-view network's expected calibration error against the nominal label.
+    pub calibration_ece: Option<Stat>,
+}
+
+/// Wall time (s) per phase.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Walls {
+    /// Generating the data (0 when an identical dataset was already there).
+    pub data_s: f64,
+    /// Every training run.
+    pub train_s: f64,
+    /// Every evaluation, baselines included.
+    pub eval_s: f64,
+    /// The whole command.
+    pub total_s: f64,
+}
+
+/// What the figures were computed on.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DataFacts {
+    /// The data job's seed.
+    pub seed: u64,
+    /// Scenarios per split: train, val, test.
+    pub scenarios: [u64; 3],
+    /// The split scored.
+    pub split: String,
+    /// Scenarios of it the task is scored on.
+    pub scored: usize,
+    /// Their scenes (the bootstrap's unit).
+    pub scored_scenes: usize,
+    /// The held-out test set's seed, when the suite has one.
+    pub heldout_seed: Option<u64>,
+    /// Its scored scenarios.
+    pub heldout_scored: Option<usize>,
+}
+
+/// A figure over training seeds: mean, standard deviation (0 for a method with no seed), and
+/// the 95 % interval of the mean under resampling the scored scenes.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Stat {
+    /// Mean over seeds.
+    pub mean: f64,
+    /// Sample standard deviation over seeds (0 with one seed or none).
+    pub sd: f64,
+    /// 95 % bootstrap interval, scenes resampled.
+    pub ci95: Option<[f64; 2]>,
+}
+
+impl Stat {
+    /// Mean and sample standard deviation of `xs`, without an interval.
+    pub fn of(xs: &[f64]) -> Stat {
+        let n = xs.len() as f64;
+        let mean = if xs.is_empty() {
+            f64::NAN
+        } else {
+            xs.iter().sum::<f64>() / n
+        };
+        let sd = if xs.len() < 2 {
+            0.0
+        } else {
+            (xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt()
+        };
+        Stat {
+            mean,
+            sd,
+            ci95: None,
+        }
+    }
+
+    /// The same with an interval.
+    pub fn with_ci(self, lo: f64, hi: f64) -> Stat {
+        Stat {
+            ci95: Some([lo, hi]),
+            ..self
+        }
+    }
+
+    fn check(&self, at: &str) -> std::result::Result<(), String> {
+        if !self.mean.is_finite() || !self.sd.is_finite() || self.sd < 0.0 {
+            return Err(format!("{at}: expected a finite mean and sd, got {self:?}"));
+        }
+        if let Some([lo, hi]) = self.ci95 {
+            if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
+                return Err(format!(
+                    "{at}: expected an interval lo <= hi, got [{lo}, {hi}]"
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// One method on one test set.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ResultRow {
+    /// The method, named as the thesis names it where it has one.
+    pub method: String,
+    /// `test` (the split) or `held-out` (the unseen seed's test split).
+    pub set: String,
+    /// The headline figure.
+    pub figure: Stat,
+    /// Per output, when the task has several.
+    pub per_output: Vec<Stat>,
+    /// The headline figure of each training seed (empty for a method without one).
+    pub per_seed: Vec<f64>,
+}
+
+/// One scene type and size.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ParamRow {
+    /// Scene type.
+    pub kind: String,
+    /// Layers (Tower, Jenga) or blocks (Clutter).
+    pub param: u32,
+    /// Scored scenarios.
+    pub samples: usize,
+    /// The multi-view network.
+    pub mvcnn: Stat,
+    /// The geometry-based rule.
+    pub geometry: f64,
+}
+
+/// One output's classes (1 = safe).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ClassRow {
+    /// Output name (`deletion` for the agnostic task).
+    pub output: String,
+    /// True safe, false safe, true unsafe, false unsafe: summed over the seeds.
+    pub confusion: [u64; 4],
+    /// Precision of "safe".
+    pub precision_safe: Stat,
+    /// Recall of "safe".
+    pub recall_safe: Stat,
+    /// Precision of "unsafe".
+    pub precision_unsafe: Stat,
+    /// Recall of "unsafe".
+    pub recall_unsafe: Stat,
+}
+
+impl SuiteResults {
+    /// Parses a results document; `path` names it in errors.
+    pub fn parse(path: &str, text: &str) -> Result<Self> {
+        if text.len() > MAX_RESULTS_BYTES {
+            return Err(PlanError::spec(
+                path,
+                "<json>",
+                format!("expected at most {MAX_RESULTS_BYTES} bytes"),
+            ));
+        }
+        let mut de = serde_json::Deserializer::from_str(text);
+        let r: SuiteResults = serde_path_to_error::deserialize(&mut de).map_err(|e| {
+            let field = e.path().to_string();
+            PlanError::spec(path, &field, e.inner().to_string())
+        })?;
+        r.check()
+            .map_err(|m| PlanError::spec(path, "<results>", m))?;
+        Ok(r)
+    }
+
+    /// Every figure finite, every interval ordered, every per-seed list one entry per seed.
+    pub fn check(&self) -> std::result::Result<(), String> {
+        if self.seeds.is_empty() {
+            return Err("seeds: expected at least one training seed".into());
+        }
+        for (i, r) in self.rows.iter().enumerate() {
+            let at = format!("rows[{i}] ({})", r.method);
+            r.figure.check(&at)?;
+            for (k, s) in r.per_output.iter().enumerate() {
+                s.check(&format!("{at}.per_output[{k}]"))?;
+            }
+            if !r.per_seed.is_empty() && r.per_seed.len() != self.seeds.len() {
+                return Err(format!(
+                    "{at}: expected {} per-seed figures, got {}",
+                    self.seeds.len(),
+                    r.per_seed.len()
+                ));
+            }
+            if !self.outputs.is_empty() && r.per_output.len() != self.outputs.len() {
+                return Err(format!(
+                    "{at}: expected {} per-output figures, got {}",
+                    self.outputs.len(),
+                    r.per_output.len()
+                ));
+            }
+        }
+        if !self
+            .rows
+            .iter()
+            .any(|r| r.per_seed.len() == self.seeds.len())
+        {
+            return Err("rows: expected the trained model's row, one figure per seed".into());
+        }
+        for (i, p) in self.by_param.iter().enumerate() {
+            p.mvcnn.check(&format!("by_param[{i}]"))?;
+        }
+        for (i, c) in self.classes.iter().enumerate() {
+            for s in [
+                &c.precision_safe,
+                &c.recall_safe,
+                &c.precision_unsafe,
+                &c.recall_unsafe,
+            ] {
+                s.check(&format!("classes[{i}]"))?;
+            }
+        }
+        Ok(())
+    }
+
+    /// The markdown block the docs hold for this suite, markers included.
+    pub fn markdown(&self) -> String {
+        let mut s = format!(
+            "{}\n<!-- generated by `farm suite render` from results/{}.json: do not edit by hand -->\n\n",
+            begin_marker(&self.suite),
+            self.suite
+        );
+        s.push_str(&format!("**{}**", self.title));
+        if !self.thesis.is_empty() {
+            s.push_str(&format!(" (beside the thesis' {})", self.thesis));
+        }
+        s.push_str(&format!(
+            ". Generator {}, commit `{}`; {} training seed{} × {} epoch{}; {} on the {} split \
+             ({} scenarios, {} scenes); mean ± sd over seeds, [95 % interval] from {} resamples of \
+             the scenes. {}, {} cores; wall time {} (data {}, training {}, evaluation {}).\n\n",
+            self.generator_version,
+            self.commit,
+            self.seeds.len(),
+            plural(self.seeds.len()),
+            self.epochs,
+            plural(self.epochs as usize),
+            self.metric,
+            self.data.split,
+            self.data.scored,
+            self.data.scored_scenes,
+            self.bootstrap_rounds,
+            self.cpu,
+            self.cores,
+            duration(self.wall_s.total_s),
+            duration(self.wall_s.data_s),
+            duration(self.wall_s.train_s),
+            duration(self.wall_s.eval_s),
+        ));
+        let mut head = format!("| method | set | {} |", self.metric);
+        let mut rule = "|---|---|---|".to_string();
+        for o in &self.outputs {
+            head.push_str(&format!(" {o} |"));
+            rule.push_str("---|");
+        }
+        s.push_str(&format!("{head}\n{rule}\n"));
+        for r in &self.rows {
+            s.push_str(&format!(
+                "| {} | {} | {} |",
+                escape(&r.method),
+                r.set,
+                stat(&r.figure)
+            ));
+            for o in &r.per_output {
+                s.push_str(&format!(" {} |", short(o)));
+            }
+            s.push('\n');
+        }
+        for t in &self.thesis_rows {
+            s.push_str(&format!(
+                "| thesis: {} | {} | {} |",
+                escape(&t.method),
+                escape(&t.source),
+                t.figure
+            ));
+            for k in 0..self.outputs.len() {
+                match t.per_output.get(k) {
+                    Some(f) => s.push_str(&format!(" {f} |")),
+                    None => s.push_str(" |"),
+                }
+            }
+            s.push('\n');
+        }
+        if !self.by_param.is_empty() {
+            s.push_str(&format!(
+                "\nBy scene type and size (Table 5.7's layout), {}:\n\n| scene | size | scenarios | MVCNN | geometry-based |\n|---|---|---|---|---|\n",
+                self.metric
+            ));
+            for p in &self.by_param {
+                s.push_str(&format!(
+                    "| {} | {} | {} | {} | {:.3} |\n",
+                    p.kind,
+                    p.param,
+                    p.samples,
+                    stat(&p.mvcnn),
+                    p.geometry
+                ));
+            }
+        }
+        if !self.classes.is_empty() {
+            s.push_str(
+                "\nThe multi-view network per class (1 = safe; counts summed over the seeds):\n\n\
+                 | output | safe→safe | unsafe→safe | unsafe→unsafe | safe→unsafe | precision safe | recall safe | precision unsafe | recall unsafe |\n\
+                 |---|---|---|---|---|---|---|---|---|\n",
+            );
+            for c in &self.classes {
+                let [tp, fp, tn, fneg] = c.confusion;
+                s.push_str(&format!(
+                    "| {} | {tp} | {fp} | {tn} | {fneg} | {} | {} | {} | {} |\n",
+                    c.output,
+                    short(&c.precision_safe),
+                    short(&c.recall_safe),
+                    short(&c.precision_unsafe),
+                    short(&c.recall_unsafe)
+                ));
+            }
+        }
+        if let Some(e) = &self.calibration_ece {
+            s.push_str(&format!(
+                "\nExpected calibration error of the multi-view network against the nominal label: {}.\n",
+                stat(e)
+            ));
+        }
+        s.push_str(&format!("\n{}\n", end_marker(&self.suite)));
+        s
+    }
+}
+
+fn plural(n: usize) -> &'static str {
+    if n == 1 {
+        ""
+    } else {
+        "s"
+    }
+}
+
+fn duration(s: f64) -> String {
+    if s >= 3600.0 {
+        format!("{:.1} h", s / 3600.0)
+    } else if s >= 60.0 {
+        format!("{:.0} min", s / 60.0)
+    } else {
+        format!("{s:.0} s")
+    }
+}
+
+/// A table cell holds no `|` and no markup from a suite file.
+fn escape(s: &str) -> String {
+    s.replace('|', "\\|").replace('<', "&lt;")
+}
+
+fn stat(s: &Stat) -> String {
+    let mut out = format!("{:.3}", s.mean);
+    if s.sd > 0.0 {
+        out.push_str(&format!(" ± {:.3}", s.sd));
+    }
+    if let Some([lo, hi]) = s.ci95 {
+        out.push_str(&format!(" [{lo:.3}, {hi:.3}]"));
+    }
+    out
+}
+
+fn short(s: &Stat) -> String {
+    if s.sd > 0.0 {
+        format!("{:.3} ± {:.3}", s.mean, s.sd)
+    } else {
+        format!("{:.3}", s.mean)
+    }
+}
+
+/// The line that opens a suite's generated block.
+pub fn begin_marker(name: &str) -> String {
+    format!("<!-- suite {name} -->")
+}
+
+/// The line that closes it.
+pub fn end_marker(name: &str) -> String {
+    format!("<!-- /suite {name} -->")
+}
+
+/// The block of `name` in `doc`, markers included, if the doc has one.
+pub fn find_block<'a>(doc: &'a str, name: &str) -> Option<&'a str> {
+    let begin = begin_marker(name);
+    let end = end_marker(name);
+    let at = doc.find(&format!("{begin}\n"))?;
+    let stop = doc[at..].find(&end)? + at + end.len();
+    // The block ends with its newline, as `markdown` writes it.
+    let stop = if doc[stop..].starts_with('\n') {
+        stop + 1
+    } else {
+        stop
+    };
+    Some(&doc[at..stop])
+}
+
+/// `doc` with `results`' block replaced by a freshly generated one; an error naming the
+/// markers when the doc has no place for it.
+pub fn replace_block(doc: &str, results: &SuiteResults) -> std::result::Result<String, String> {
+    let Some(old) = find_block(doc, &results.suite) else {
+        return Err(format!(
+            "no block for suite `{0}`: add the two lines `{1}` and `{2}` where its table belongs",
+            results.suite,
+            begin_marker(&results.suite),
+            end_marker(&results.suite)
+        ));
+    };
+    Ok(doc.replacen(old, &results.markdown(), 1))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    pub(crate) fn sample() -> SuiteResults {
+        let s = Stat::of(&[0.9, 0.92]).with_ci(0.88, 0.94);
+        SuiteResults {
+            suite: "t".into(),
+            title: "A table".into(),
+            thesis: "Table 5.1".into(),
+            suite_file: "suites/t.toml".into(),
+            generator_version: "7".into(),
+            commit: "abc".into(),
+            cpu: "Some CPU".into(),
+            cores: 2,
+            wall_s: Walls {
+                data_s: 10.0,
+                train_s: 100.0,
+                eval_s: 5.0,
+                total_s: 115.0,
+            },
+            data: DataFacts {
+                seed: 1,
+                scenarios: [10, 2, 8],
+                split: "test".into(),
+                scored: 8,
+                scored_scenes: 3,
+                heldout_seed: None,
+                heldout_scored: None,
+            },
+            task: "agnostic".into(),
+            metric: "weighted F1".into(),
+            outputs: vec![],
+            epochs: 2,
+            seeds: vec![0, 1],
+            bootstrap_rounds: 1000,
+            rows: vec![ResultRow {
+                method: "multi-view (MVCNN) | <b>".into(),
+                set: "test".into(),
+                figure: s,
+                per_output: vec![],
+                per_seed: vec![0.9, 0.92],
+            }],
+            thesis_rows: vec![],
+            by_param: vec![],
+            classes: vec![],
+            calibration_ece: None,
+        }
+    }
+
+    #[test]
+    fn stat_is_the_sample_mean_and_sd() {
+        let s = Stat::of(&[1.0, 2.0, 3.0]);
+        assert!((s.mean - 2.0).abs() < 1e-12 && (s.sd - 1.0).abs() < 1e-12);
+        assert_eq!(Stat::of(&[0.5]).sd, 0.0);
+    }
+
+    #[test]
+    fn a_block_is_replaced_in_place_and_found_again() {
+        let r = sample();
+        let doc = format!("intro\n{}\n{}\noutro\n", begin_marker("t"), end_marker("t"));
+        let new = replace_block(&doc, &r).unwrap();
+        assert!(new.starts_with("intro\n") && new.ends_with("outro\n"));
+        assert_eq!(find_block(&new, "t"), Some(r.markdown().as_str()));
+        assert!(new.contains("0.910 ± 0.014 [0.880, 0.940]"), "{new}");
+        assert!(new.contains("\\| &lt;b>"), "cells are escaped: {new}");
+        // Idempotent, and another suite's block is not touched.
+        assert_eq!(replace_block(&new, &r).unwrap(), new);
+        assert!(replace_block("no markers", &r)
+            .unwrap_err()
+            .contains("<!-- suite t -->"));
+    }
+
+    #[test]
+    fn a_results_document_round_trips_and_bad_ones_are_refused() {
+        let r = sample();
+        let text = serde_json::to_string_pretty(&r).unwrap();
+        assert_eq!(SuiteResults::parse("r.json", &text).unwrap(), r);
+        let mut bad = r.clone();
+        bad.rows[0].per_seed.pop();
+        let e = SuiteResults::parse("r.json", &serde_json::to_string(&bad).unwrap())
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("per-seed"), "{e}");
+        let mut bad = r.clone();
+        bad.rows[0].figure.ci95 = Some([0.9, 0.8]);
+        assert!(SuiteResults::parse("r.json", &serde_json::to_string(&bad).unwrap()).is_err());
+        let e = SuiteResults::parse("r.json", &text.replace("\"cores\"", "\"kores\""))
+            .unwrap_err()
+            .to_string();
+        assert!(e.starts_with("r.json: "), "{e}");
+    }
+}

@@ -1,0 +1,408 @@
+//! `farm suite run|render|compare` (docs/evaluation.md): one command per thesis table. `run`
+//! regenerates the suite's data at today's generator version (kept in its work directory and
+//! reused while the resolved job is the same), trains one model per seed for exactly the
+//! suite's epochs, evaluates each beside the baselines, and writes `results/<name>.json`;
+//! `render` regenerates the docs' tables from those files; `compare` says whether a re-run
+//! landed inside a committed run's intervals.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::Context;
+use clap::{Args, Subcommand};
+
+use farm_dataset::{AtomicFile, Location, Manifest};
+use farm_plan::results::{replace_block, DataFacts, SuiteResults, Walls};
+use farm_plan::suite::SuiteSpec;
+use farm_plan::JobSpec;
+use farm_trainer::eval::{evaluate, load, Evaluation};
+use farm_trainer::model::{TargetKind, Task, Variant};
+use farm_trainer::train::{train, EpochRow, Progress, TrainConfig, ViewMode};
+use farm_worker::generate;
+
+use super::InputError;
+
+/// Arguments of `farm suite`.
+#[derive(Debug, Args)]
+pub struct SuiteArgs {
+    #[command(subcommand)]
+    command: SuiteCommand,
+}
+
+#[derive(Debug, Subcommand)]
+enum SuiteCommand {
+    /// Regenerate a suite's data, train every seed for its epochs, evaluate, write
+    /// results/<name>.json.
+    Run(RunArgs),
+    /// Regenerate the tables of a markdown file from results documents (between each suite's
+    /// `<!-- suite NAME -->` markers).
+    Render(RenderArgs),
+    /// Whether a re-run's headline figures fall inside a committed run's 95 % intervals.
+    Compare(CompareArgs),
+}
+
+#[derive(Debug, Args)]
+struct RunArgs {
+    /// The suite file (suites/*.toml).
+    suite: PathBuf,
+    /// Work directory: the data, the held-out data and one run per seed (default
+    /// out/suites/<name>). Data and runs already there are reused while their settings match.
+    #[arg(long, value_name = "DIR")]
+    work: Option<PathBuf>,
+    /// Where results/<name>.json goes.
+    #[arg(long, value_name = "DIR", default_value = "results")]
+    results: PathBuf,
+    /// Labelling and rendering threads (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+}
+
+#[derive(Debug, Args)]
+struct RenderArgs {
+    /// Results documents (results/*.json).
+    #[arg(required = true)]
+    results: Vec<PathBuf>,
+    /// The markdown file whose blocks to regenerate.
+    #[arg(long, value_name = "FILE")]
+    doc: PathBuf,
+    /// Change nothing; exit 1 when a block differs from its results document.
+    #[arg(long)]
+    check: bool,
+}
+
+#[derive(Debug, Args)]
+struct CompareArgs {
+    /// The committed results document.
+    committed: PathBuf,
+    /// The re-run's.
+    rerun: PathBuf,
+}
+
+/// Runs `farm suite`.
+pub fn run(args: SuiteArgs) -> anyhow::Result<()> {
+    match args.command {
+        SuiteCommand::Run(a) => run_suite(a),
+        SuiteCommand::Render(a) => render(a),
+        SuiteCommand::Compare(a) => compare(a),
+    }
+}
+
+/// Prints one line per epoch to stderr.
+struct EpochLines {
+    seed: u64,
+}
+
+impl Progress for EpochLines {
+    fn epoch_end(&mut self, r: &EpochRow, best: bool) {
+        eprintln!(
+            "farm suite: seed {} epoch {:>3}  train loss {:.4}  val loss {:.4}  val w-F1 {:.3}  {:.0} s{}",
+            self.seed,
+            r.epoch,
+            r.train_loss,
+            r.val_loss,
+            r.val.mean_f1,
+            r.elapsed_s,
+            if best { "  (best)" } else { "" }
+        );
+    }
+}
+
+fn read_results(path: &Path) -> anyhow::Result<SuiteResults> {
+    let shown = path.display().to_string();
+    let text = std::fs::read_to_string(path).with_context(|| format!("reading {shown}"))?;
+    Ok(SuiteResults::parse(&shown, &text)?)
+}
+
+fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
+    use std::io::Write;
+    let mut f = AtomicFile::create(path).with_context(|| format!("writing {}", path.display()))?;
+    f.write_all(bytes)?;
+    f.commit()
+        .with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}
+
+/// The dataset of `job` in `dir`: reused when `dir` holds a finished dataset of the same
+/// resolved job (recorded beside it), built otherwise. Returns its manifest and the build time.
+fn dataset(
+    suite: &str,
+    job: &JobSpec,
+    dir: &Path,
+    threads: usize,
+) -> anyhow::Result<(Manifest, f64)> {
+    let mut job = job.clone();
+    job.out = Some(dir.display().to_string());
+    let resolved = job.resolve(&format!("{suite} [data]"))?;
+    let stored = resolved.to_stored()?;
+    let record = dir.with_extension("job.toml");
+    let finished = dir.join(farm_dataset::MANIFEST_NAME).exists();
+    if finished && std::fs::read_to_string(&record).ok().as_deref() == Some(stored.as_str()) {
+        eprintln!("farm suite: reusing the dataset in {}", dir.display());
+        return Ok((Manifest::read(dir)?, 0.0));
+    }
+    if dir.exists() {
+        return Err(InputError(format!(
+            "{}: holds data of another job (or an unfinished build); remove it to regenerate, \
+             or pass another --work",
+            dir.display()
+        ))
+        .into());
+    }
+    eprintln!("farm suite: generating {}", dir.display());
+    let t = Instant::now();
+    let m = generate::build(&resolved.generation, &resolved.dataset_config(threads), dir)?;
+    write_atomic(&record, stored.as_bytes())?;
+    Ok((m, t.elapsed().as_secs_f64()))
+}
+
+/// One training run: reused when `dir` holds a finished run of the same settings.
+fn trained(cfg: &TrainConfig, seed: u64) -> anyhow::Result<f64> {
+    let record = cfg.out.with_extension("done.json");
+    let want = serde_json::to_string_pretty(cfg)?;
+    if cfg.out.join(farm_trainer::run_dir::BEST).exists()
+        && std::fs::read_to_string(&record).ok().as_deref() == Some(want.as_str())
+    {
+        eprintln!("farm suite: reusing the run in {}", cfg.out.display());
+        return Ok(0.0);
+    }
+    if cfg.out.exists() {
+        // An interrupted or outdated run of this suite's own work directory.
+        std::fs::remove_dir_all(&cfg.out)
+            .with_context(|| format!("removing {}", cfg.out.display()))?;
+    }
+    let t = Instant::now();
+    train(cfg, &candle_core::Device::Cpu, &mut EpochLines { seed })?;
+    write_atomic(&record, want.as_bytes())?;
+    Ok(t.elapsed().as_secs_f64())
+}
+
+fn cpu_model() -> String {
+    std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split_once(':'))
+                .map(|(_, v)| v.trim().to_string())
+        })
+        .unwrap_or_else(|| "unknown".into())
+}
+
+fn commit() -> String {
+    std::process::Command::new("git")
+        .args(["describe", "--always", "--dirty", "--abbrev=12"])
+        .output()
+        .ok()
+        .filter(|o| o.status.success())
+        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
+        .filter(|s| !s.is_empty())
+        .unwrap_or_else(|| "unknown".into())
+}
+
+fn run_suite(a: RunArgs) -> anyhow::Result<()> {
+    let started = Instant::now();
+    let spec = SuiteSpec::read(&a.suite)?;
+    let shown = a.suite.display().to_string();
+    let field = |f: &str, e: farm_trainer::TrainerError| InputError(format!("{shown}: {f}: {e}"));
+    let task = Task::from_name(&spec.train.task).map_err(|e| field("train.task", e))?;
+    let variant = Variant::from_name(&spec.train.model).map_err(|e| field("train.model", e))?;
+    let target = match spec.train.target.as_str() {
+        "p_safe" => TargetKind::PSafe,
+        _ => TargetKind::Nominal,
+    };
+    let work = a
+        .work
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("out/suites").join(&spec.name));
+    super::local_only("--work", &work, "a suite's work directory is local")?;
+    std::fs::create_dir_all(&work).with_context(|| format!("creating {}", work.display()))?;
+    let threads = a
+        .threads
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+
+    let (manifest, mut data_s) = dataset(&shown, &spec.data, &work.join("data"), threads)?;
+    let heldout = match spec.heldout_job() {
+        Some(job) => {
+            let (m, s) = dataset(&shown, &job, &work.join("heldout"), threads)?;
+            data_s += s;
+            Some(m)
+        }
+        None => None,
+    };
+    let data = Location::parse(&work.join("data").display().to_string())?;
+    let heldout_data = Location::parse(&work.join("heldout").display().to_string())?;
+
+    let dev = candle_core::Device::Cpu;
+    farm_trainer::model::tune_allocator();
+    let (mut train_s, mut eval_s) = (0.0, 0.0);
+    let (mut evals, mut held): (Vec<Evaluation>, Vec<Evaluation>) = (Vec::new(), Vec::new());
+    for &seed in &spec.train.seeds {
+        let mut cfg = TrainConfig::new(
+            data.clone(),
+            work.join("runs").join(format!("{}-seed-{seed}", spec.name)),
+            task,
+        );
+        cfg.variant = variant;
+        cfg.views = ViewMode::Multi;
+        cfg.epochs = spec.train.epochs;
+        cfg.minutes = None;
+        cfg.batch = spec.train.batch;
+        cfg.lr = spec.train.lr;
+        cfg.seed = seed;
+        cfg.decay = spec.train.decay;
+        cfg.target = target;
+        train_s += trained(&cfg, seed)?;
+        let t = Instant::now();
+        let (model, info) = load(&cfg.out, &dev)?;
+        evals.push(evaluate(&model, &info, &data, &spec.eval.split, &dev)?);
+        if heldout.is_some() {
+            held.push(evaluate(&model, &info, &heldout_data, "test", &dev)?);
+        }
+        eval_s += t.elapsed().as_secs_f64();
+    }
+    let t = Instant::now();
+    let rounds = spec.eval.bootstrap_rounds;
+    let mut rows = farm_trainer::suite::rows(&evals, &held, rounds, 0);
+    if spec.eval.simulation_sample > 0 {
+        for r in super::baselines::simulation_rows(
+            &data,
+            &spec.eval.split,
+            task,
+            &[farm_worker::perceived::PerceptionNoise::DEFAULT],
+            Some(spec.eval.simulation_sample),
+        )? {
+            let mut row = farm_trainer::suite::plain_row(
+                &format!("{} [stratified sample of {}]", r.name, r.report.samples),
+                "test",
+                task,
+                &r.report,
+            );
+            row.per_seed.clear();
+            rows.push(row);
+        }
+    }
+    eval_s += t.elapsed().as_secs_f64();
+    let first = evals
+        .first()
+        .ok_or_else(|| InputError(format!("{shown}: train.seeds: no seed was trained")))?;
+    let (scored, scored_scenes) = farm_trainer::suite::scored_counts(first);
+    let split_scenarios = |name: &str| manifest.splits.get(name).map_or(0, |s| s.scenarios);
+    let results = SuiteResults {
+        suite: spec.name.clone(),
+        title: spec.title.clone(),
+        thesis: spec.thesis.clone(),
+        suite_file: shown.clone(),
+        generator_version: manifest.generator_version.clone(),
+        commit: commit(),
+        cpu: cpu_model(),
+        cores: threads,
+        wall_s: Walls {
+            data_s,
+            train_s,
+            eval_s,
+            total_s: started.elapsed().as_secs_f64(),
+        },
+        data: DataFacts {
+            seed: farm_plan::metadata::manifest_generation(&manifest)?.seed,
+            scenarios: [
+                split_scenarios("train"),
+                split_scenarios("val"),
+                split_scenarios("test"),
+            ],
+            split: spec.eval.split.clone(),
+            scored,
+            scored_scenes,
+            heldout_seed: spec.heldout.as_ref().map(|h| h.seed),
+            heldout_scored: held
+                .first()
+                .map(|e| farm_trainer::suite::scored_counts(e).0),
+        },
+        task: task.name().to_string(),
+        metric: farm_trainer::suite::metric_name(task).to_string(),
+        outputs: farm_trainer::suite::outputs(task),
+        epochs: spec.train.epochs,
+        seeds: spec.train.seeds.clone(),
+        bootstrap_rounds: rounds,
+        rows,
+        thesis_rows: spec.thesis_rows.clone(),
+        by_param: farm_trainer::suite::by_param(&evals),
+        classes: farm_trainer::suite::classes(&evals),
+        calibration_ece: farm_trainer::suite::calibration_ece(&evals),
+    };
+    results
+        .check()
+        .map_err(|m| anyhow::anyhow!("the suite's own results are inconsistent: {m}"))?;
+    let out = a.results.join(format!("{}.json", spec.name));
+    write_atomic(&out, serde_json::to_string_pretty(&results)?.as_bytes())?;
+    print!("{}", results.markdown());
+    println!("results: {}", out.display());
+    Ok(())
+}
+
+fn render(a: RenderArgs) -> anyhow::Result<()> {
+    let shown = a.doc.display().to_string();
+    let before = std::fs::read_to_string(&a.doc).with_context(|| format!("reading {shown}"))?;
+    let mut doc = before.clone();
+    for p in &a.results {
+        let r = read_results(p)?;
+        doc = replace_block(&doc, &r).map_err(|m| InputError(format!("{shown}: {m}")))?;
+    }
+    if a.check {
+        if doc != before {
+            anyhow::bail!(
+                "{shown}: its tables differ from their results documents; run `farm suite render` without --check"
+            );
+        }
+        println!("{shown}: every table matches its results document");
+        return Ok(());
+    }
+    if doc != before {
+        write_atomic(&a.doc, doc.as_bytes())?;
+        println!("{shown}: tables regenerated");
+    } else {
+        println!("{shown}: already up to date");
+    }
+    Ok(())
+}
+
+fn compare(a: CompareArgs) -> anyhow::Result<()> {
+    let old = read_results(&a.committed)?;
+    let new = read_results(&a.rerun)?;
+    if old.suite != new.suite {
+        return Err(InputError(format!(
+            "{} is suite `{}`, {} is `{}`",
+            a.committed.display(),
+            old.suite,
+            a.rerun.display(),
+            new.suite
+        ))
+        .into());
+    }
+    let mut outside = 0;
+    for r in &new.rows {
+        let Some(o) = old
+            .rows
+            .iter()
+            .find(|o| o.method == r.method && o.set == r.set)
+        else {
+            println!("{} ({}): not in the committed run", r.method, r.set);
+            continue;
+        };
+        let Some([lo, hi]) = o.figure.ci95 else {
+            continue;
+        };
+        let inside = (lo..=hi).contains(&r.figure.mean);
+        outside += usize::from(!inside);
+        println!(
+            "{:<8} {} ({}): {:.3} against [{lo:.3}, {hi:.3}]",
+            if inside { "inside" } else { "OUTSIDE" },
+            r.method,
+            r.set,
+            r.figure.mean
+        );
+    }
+    if outside > 0 {
+        anyhow::bail!("{outside} figure(s) outside the committed intervals");
+    }
+    Ok(())
+}

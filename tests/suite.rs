@@ -1,0 +1,269 @@
+//! `farm suite` as a user runs it: the smoke suite end to end (real data, real training, real
+//! evaluation), its results document checked, the docs' tables regenerated and checked, a
+//! re-run compared against the first; and the committed suites and results agree with the docs.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+mod common;
+use common::{farm_cmd, text};
+
+use std::path::{Path, PathBuf};
+
+use farm_plan::results::{find_block, SuiteResults};
+use farm_plan::suite::SuiteSpec;
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn farm_in(dir: &Path, args: &[&str]) -> std::process::Output {
+    farm_cmd().current_dir(dir).args(args).output().unwrap()
+}
+
+fn read(path: &Path) -> SuiteResults {
+    let text = std::fs::read_to_string(path).unwrap();
+    SuiteResults::parse(&path.display().to_string(), &text).unwrap()
+}
+
+#[test]
+fn the_smoke_suite_runs_end_to_end_and_renders_its_table() {
+    let dir = tempfile::tempdir().unwrap();
+    let work = dir.path().join("work");
+    let results = dir.path().join("results");
+    let args = [
+        "suite",
+        "run",
+        "suites/smoke.toml",
+        "--work",
+        work.to_str().unwrap(),
+        "--results",
+        results.to_str().unwrap(),
+    ];
+    let o = farm_in(&root(), &args);
+    assert!(o.status.success(), "{}", text(&o));
+    let path = results.join("smoke.json");
+    let r = read(&path);
+    assert_eq!(r.generator_version, farm_plan::GENERATOR_VERSION);
+    assert_eq!(r.seeds, vec![0, 1]);
+    assert_eq!(r.epochs, 1);
+    let mvcnn = r
+        .rows
+        .iter()
+        .find(|x| x.method == "multi-view (MVCNN)" && x.set == "test")
+        .expect("the network's row");
+    assert_eq!(mvcnn.per_seed.len(), 2);
+    let [lo, hi] = mvcnn.figure.ci95.expect("an interval");
+    assert!(
+        (0.0..=1.0).contains(&lo) && lo <= hi && hi <= 1.0,
+        "{lo} {hi}"
+    );
+    for method in [
+        "SEA, thesis §5.3.1 (unsafe when anything rests on it)",
+        "geometry-based (farm balance rule: each block above keeps its balance)",
+        "random assignment",
+        "pick any",
+    ] {
+        assert!(
+            r.rows.iter().any(|x| x.method == method && x.set == "test"),
+            "no {method} row: {:?}",
+            r.rows.iter().map(|x| &x.method).collect::<Vec<_>>()
+        );
+    }
+    assert!(
+        r.rows
+            .iter()
+            .any(|x| x.method == "multi-view (MVCNN)" && x.set == "held-out"),
+        "the held-out seed's row"
+    );
+    assert_eq!(r.data.heldout_seed, Some(3302));
+    assert!(r.data.heldout_scored.unwrap() > 0);
+    assert!(r.data.scored > 0 && r.data.scored_scenes > 0);
+    assert!(r.data.scored_scenes <= r.data.scored);
+    // Every scene type of the smoke preset has its Table 5.7 row.
+    let kinds: std::collections::BTreeSet<&str> =
+        r.by_param.iter().map(|p| p.kind.as_str()).collect();
+    assert!(!kinds.is_empty(), "{:?}", r.by_param);
+    assert_eq!(r.classes.len(), 1);
+    let [tp, fp, tn, fneg] = r.classes[0].confusion;
+    assert_eq!(
+        (tp + fp + tn + fneg) as usize,
+        2 * r.data.scored,
+        "summed over two seeds"
+    );
+    assert!(!r.cpu.is_empty() && r.wall_s.total_s > 0.0);
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(stdout.contains(&r.markdown()), "{stdout}");
+
+    // Again: the data and both runs are reused, so the figures repeat exactly.
+    let o = farm_in(&root(), &args);
+    assert!(o.status.success(), "{}", text(&o));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("reusing the dataset"), "{err}");
+    assert_eq!(err.matches("reusing the run").count(), 2, "{err}");
+    let again = read(&path);
+    assert_eq!(again.rows, r.rows);
+    let o = farm_in(
+        &root(),
+        &[
+            "suite",
+            "compare",
+            path.to_str().unwrap(),
+            path.to_str().unwrap(),
+        ],
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("inside"));
+
+    // The docs' block: regenerated in place, then checked; a hand edit fails the check.
+    let doc = dir.path().join("doc.md");
+    std::fs::write(
+        &doc,
+        "# Results\n\n<!-- suite smoke -->\nstale\n<!-- /suite smoke -->\n\nafter\n",
+    )
+    .unwrap();
+    let render = |extra: &[&str]| {
+        let mut a = vec![
+            "suite",
+            "render",
+            path.to_str().unwrap(),
+            "--doc",
+            doc.to_str().unwrap(),
+        ];
+        a.extend_from_slice(extra);
+        farm_in(dir.path(), &a)
+    };
+    let o = render(&[]);
+    assert!(o.status.success(), "{}", text(&o));
+    let written = std::fs::read_to_string(&doc).unwrap();
+    assert_eq!(
+        find_block(&written, "smoke"),
+        Some(again.markdown().as_str())
+    );
+    assert!(written.starts_with("# Results\n\n") && written.ends_with("\nafter\n"));
+    assert!(render(&["--check"]).status.success());
+    std::fs::write(
+        &doc,
+        written.replace("multi-view (MVCNN)", "multi-view (MVCNN, edited)"),
+    )
+    .unwrap();
+    let o = render(&["--check"]);
+    assert_eq!(o.status.code(), Some(1), "{}", text(&o));
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("differ"),
+        "{}",
+        text(&o)
+    );
+}
+
+#[test]
+fn a_bad_suite_is_refused_naming_the_field_and_writes_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let smoke = std::fs::read_to_string(root().join("suites/smoke.toml")).unwrap();
+    for (text_of, field) in [
+        (
+            smoke.replace("task = \"agnostic\"", "task = \"depth\""),
+            "train.task",
+        ),
+        (smoke.replace("epochs = 1", "epochs = 0"), "train.epochs"),
+        (smoke.replace("seed = 3302", "seed = 3301"), "heldout.seed"),
+        (
+            smoke.replace("preset = \"smoke\"", "preset = \"huge\""),
+            "preset",
+        ),
+    ] {
+        let suite = dir.path().join("bad.toml");
+        std::fs::write(&suite, text_of).unwrap();
+        let results = dir.path().join("results");
+        let work = dir.path().join("work");
+        let o = farm_in(
+            dir.path(),
+            &[
+                "suite",
+                "run",
+                suite.to_str().unwrap(),
+                "--work",
+                work.to_str().unwrap(),
+                "--results",
+                results.to_str().unwrap(),
+            ],
+        );
+        assert_eq!(o.status.code(), Some(2), "{field}: {}", text(&o));
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            err.contains("bad.toml") && err.contains(field),
+            "{field}: {err}"
+        );
+        assert!(!results.exists(), "{field}: nothing written");
+        let _ = std::fs::remove_dir_all(&work);
+    }
+}
+
+/// Every committed suite parses and resolves; every committed results document checks, and
+/// the docs hold exactly the table generated from it.
+#[test]
+fn committed_suites_and_results_agree_with_the_docs() {
+    let mut suites = 0;
+    for e in std::fs::read_dir(root().join("suites")).unwrap() {
+        let p = e.unwrap().path();
+        if p.extension().is_some_and(|x| x == "toml") {
+            let s = SuiteSpec::read(&p).unwrap();
+            let shown = p.display().to_string();
+            for mut job in std::iter::once(s.data.clone()).chain(s.heldout_job()) {
+                job.out = Some("out/suite-check".into());
+                if let Err(e) = job.resolve(&shown) {
+                    panic!("{shown}: {e}");
+                }
+            }
+            assert_eq!(
+                p.file_stem().unwrap().to_str().unwrap(),
+                s.name,
+                "a suite file is named after its suite"
+            );
+            suites += 1;
+        }
+    }
+    assert!(suites >= 4, "the smoke suite and the thesis tables");
+    let docs: Vec<(PathBuf, String)> = std::fs::read_dir(root().join("docs"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|x| x == "md"))
+        .map(|p| {
+            let t = std::fs::read_to_string(&p).unwrap();
+            (p, t)
+        })
+        .collect();
+    let mut checked = 0;
+    for e in std::fs::read_dir(root().join("results")).unwrap() {
+        let p = e.unwrap().path();
+        if p.extension().is_none_or(|x| x != "json") {
+            continue;
+        }
+        let r = read(&p);
+        assert_eq!(p.file_stem().unwrap().to_str().unwrap(), r.suite);
+        assert!(
+            root().join(&r.suite_file).exists(),
+            "{}: its suite file {}",
+            p.display(),
+            r.suite_file
+        );
+        let blocks: Vec<&(PathBuf, String)> = docs
+            .iter()
+            .filter(|(_, t)| find_block(t, &r.suite).is_some())
+            .collect();
+        assert_eq!(blocks.len(), 1, "{}: one doc holds its table", p.display());
+        let (doc, t) = blocks[0];
+        assert_eq!(
+            find_block(t, &r.suite).unwrap(),
+            r.markdown(),
+            "{}'s table differs from {}: run `farm suite render {} --doc {}`",
+            doc.display(),
+            p.display(),
+            p.display(),
+            doc.display()
+        );
+        checked += 1;
+    }
+    assert!(
+        checked >= 1,
+        "at least the smoke suite's results are committed"
+    );
+}

@@ -1,0 +1,302 @@
+//! An evaluation suite's figures from its evaluations ([`crate::eval::Evaluation`], one per
+//! training seed): every row's mean and spread over the seeds and its 95 % interval under
+//! resampling the scored scenes ([`crate::bootstrap`]), the per-parameter and per-class
+//! tables, in the results document of `farm_plan::results`. Pure: `farm suite run` trains
+//! and evaluates, this only counts.
+
+use std::collections::BTreeMap;
+
+use farm_plan::results::{ClassRow, ParamRow, ResultRow, Stat};
+
+use crate::bootstrap::by_scene;
+use crate::eval::{Evaluation, Scored};
+use crate::metrics::{report, Report};
+use crate::model::Task;
+
+/// Direction names, in the order of the directional outputs.
+pub const DIRECTIONS: [&str; 5] = ["UP", "FW", "BK", "LF", "RT"];
+
+/// The headline metric's name for a task.
+pub fn metric_name(task: Task) -> &'static str {
+    match task {
+        Task::DirectionsContinuous => "mean squared error",
+        _ => "weighted F1",
+    }
+}
+
+/// Output names (empty for the one-output deletion task).
+pub fn outputs(task: Task) -> Vec<String> {
+    match task {
+        Task::Agnostic => Vec::new(),
+        _ => DIRECTIONS.iter().map(|d| d.to_string()).collect(),
+    }
+}
+
+fn headline(task: Task, r: &Report) -> f64 {
+    match task {
+        Task::DirectionsContinuous => r.mse,
+        _ => r.mean_f1,
+    }
+}
+
+fn per_output(task: Task, r: &Report) -> Vec<f64> {
+    match task {
+        Task::Agnostic => Vec::new(),
+        Task::DirectionsContinuous => r.mse_per_output.clone(),
+        Task::Directions => r.f1.clone(),
+    }
+}
+
+/// The rows of one test set: the same scenarios in the same order for every seed.
+struct Set<'a> {
+    task: Task,
+    scored: Vec<&'a Scored>,
+    rounds: usize,
+    seed: u64,
+}
+
+impl Set<'_> {
+    /// Mean over `preds` (one per seed) of the headline and of each output, with intervals.
+    fn stats(&self, preds: &[&[Vec<f32>]]) -> (Stat, Vec<Stat>) {
+        let s = self.scored[0];
+        let task = self.task;
+        let values: Vec<Report> = preds.iter().map(|p| report(&s.truth, p)).collect();
+        let ci = |f: &dyn Fn(&Report) -> f64| {
+            let i = by_scene(
+                &s.scene,
+                &s.truth,
+                preds,
+                |t, p| f(&report(t, p)),
+                self.rounds,
+                self.seed,
+            );
+            (i.lo, i.hi)
+        };
+        let head: Vec<f64> = values.iter().map(|r| headline(task, r)).collect();
+        let (lo, hi) = ci(&|r| headline(task, r));
+        let figure = Stat::of(&head).with_ci(lo, hi);
+        let n = per_output(task, &values[0]).len();
+        let outs = (0..n)
+            .map(|k| {
+                let xs: Vec<f64> = values.iter().map(|r| per_output(task, r)[k]).collect();
+                let (lo, hi) = ci(&|r| per_output(task, r).get(k).copied().unwrap_or(f64::NAN));
+                Stat::of(&xs).with_ci(lo, hi)
+            })
+            .collect();
+        (figure, outs)
+    }
+}
+
+/// A row with neither seeds nor interval (a method scored once, without per-scenario rows).
+pub fn plain_row(method: &str, set: &str, task: Task, r: &Report) -> ResultRow {
+    ResultRow {
+        method: method.into(),
+        set: set.into(),
+        figure: Stat::of(&[headline(task, r)]),
+        per_output: per_output(task, r)
+            .into_iter()
+            .map(|x| Stat::of(&[x]))
+            .collect(),
+        per_seed: Vec::new(),
+    }
+}
+
+/// Every row of one test set (`set` names it: `test`, `held-out`).
+fn rows_of(evals: &[Evaluation], set: &str, rounds: usize, seed: u64) -> Vec<ResultRow> {
+    let Some(first) = evals.first() else {
+        return Vec::new();
+    };
+    let task = first.task;
+    let s = Set {
+        task,
+        scored: evals.iter().map(|e| &e.scored).collect(),
+        rounds,
+        seed,
+    };
+    let mut rows = Vec::new();
+    let preds: Vec<&[Vec<f32>]> = s.scored.iter().map(|x| x.multi_view.as_slice()).collect();
+    let (figure, per_output_stats) = s.stats(&preds);
+    rows.push(ResultRow {
+        method: "multi-view (MVCNN)".into(),
+        set: set.into(),
+        figure,
+        per_output: per_output_stats,
+        per_seed: evals
+            .iter()
+            .map(|e| headline(task, &e.multi_view))
+            .collect(),
+    });
+    let seeded =
+        |method: &str, pick: &dyn Fn(&Evaluation) -> Option<&Report>| -> Option<ResultRow> {
+            let rs: Vec<&Report> = evals.iter().filter_map(pick).collect();
+            (rs.len() == evals.len()).then(|| {
+                let head: Vec<f64> = rs.iter().map(|r| headline(task, r)).collect();
+                let n = per_output(task, rs[0]).len();
+                ResultRow {
+                    method: method.into(),
+                    set: set.into(),
+                    figure: Stat::of(&head),
+                    per_output: (0..n)
+                        .map(|k| {
+                            Stat::of(
+                                &rs.iter()
+                                    .map(|r| per_output(task, r)[k])
+                                    .collect::<Vec<_>>(),
+                            )
+                        })
+                        .collect(),
+                    per_seed: head,
+                }
+            })
+        };
+    rows.extend(seeded("multi-view (mean of views)", &|e| {
+        Some(&e.mean_aggregation)
+    }));
+    rows.extend(seeded("single-view (the best camera of each run)", &|e| {
+        e.single_view.get(e.best_single_view)
+    }));
+    // The model-free rows are the same for every seed: scored once, with an interval.
+    let once = |method: &str, p: &[Vec<f32>]| {
+        let one = Set {
+            task,
+            scored: vec![s.scored[0]],
+            rounds,
+            seed,
+        };
+        let (figure, per_output) = one.stats(&[p]);
+        ResultRow {
+            method: method.into(),
+            set: set.into(),
+            figure,
+            per_output,
+            per_seed: Vec::new(),
+        }
+    };
+    let sc = s.scored[0];
+    if task == Task::Agnostic {
+        if !sc.sea.is_empty() {
+            rows.push(once(
+                "SEA, thesis §5.3.1 (unsafe when anything rests on it)",
+                &sc.sea,
+            ));
+        }
+        rows.push(once(
+            "geometry-based (farm balance rule: each block above keeps its balance)",
+            &sc.geometry,
+        ));
+    } else {
+        rows.push(once(
+            "geometry-based (nothing rests on it, the path is clear)",
+            &sc.geometry,
+        ));
+    }
+    if task == Task::DirectionsContinuous {
+        // Predict-the-mean: the scored set's own mean label, the floor any MSE must beat.
+        let k = sc.truth.first().map_or(0, Vec::len);
+        let n = sc.truth.len().max(1) as f32;
+        let mean: Vec<f32> = (0..k)
+            .map(|j| sc.truth.iter().map(|t| t[j]).sum::<f32>() / n)
+            .collect();
+        let constant = vec![mean; sc.truth.len()];
+        rows.push(once(
+            "predict the mean (the scored set's mean label)",
+            &constant,
+        ));
+    }
+    rows.push(plain_row("random assignment", set, task, &first.random));
+    rows.push(plain_row("pick any", set, task, &first.pick_any));
+    rows
+}
+
+/// Rows of the in-distribution test split, then of the held-out seed's.
+pub fn rows(
+    evals: &[Evaluation],
+    heldout: &[Evaluation],
+    rounds: usize,
+    seed: u64,
+) -> Vec<ResultRow> {
+    let mut out = rows_of(evals, "test", rounds, seed);
+    let mut held = rows_of(heldout, "held-out", rounds, seed);
+    // Baselines without rows of their own are not repeated for the held-out set.
+    held.retain(|r| r.method != "random assignment" && r.method != "pick any");
+    out.extend(held);
+    out
+}
+
+/// Table 5.7's layout: the network per scene type and size, mean over seeds.
+pub fn by_param(evals: &[Evaluation]) -> Vec<ParamRow> {
+    let Some(first) = evals.first() else {
+        return Vec::new();
+    };
+    let task = first.task;
+    let mut groups: BTreeMap<(String, u32), (usize, Vec<f64>, f64)> = BTreeMap::new();
+    for (i, e) in evals.iter().enumerate() {
+        for g in &e.by_param {
+            let slot = groups.entry((g.kind.clone(), g.param)).or_insert((
+                g.samples,
+                Vec::new(),
+                headline(task, &g.geometry),
+            ));
+            slot.1.push(headline(task, &g.multi_view));
+            debug_assert!(slot.1.len() == i + 1, "every seed scores every group");
+        }
+    }
+    groups
+        .into_iter()
+        .map(|((kind, param), (samples, xs, geometry))| ParamRow {
+            kind,
+            param,
+            samples,
+            mvcnn: Stat::of(&xs),
+            geometry,
+        })
+        .collect()
+}
+
+/// The network's classes per output, confusion summed over seeds.
+pub fn classes(evals: &[Evaluation]) -> Vec<ClassRow> {
+    let Some(first) = evals.first() else {
+        return Vec::new();
+    };
+    let names = outputs(first.task);
+    (0..first.classes.len())
+        .map(|k| {
+            let cs: Vec<_> = evals.iter().filter_map(|e| e.classes.get(k)).collect();
+            let sum =
+                |f: &dyn Fn(&crate::metrics::ClassStats) -> u64| cs.iter().map(|c| f(c)).sum();
+            let stat = |f: &dyn Fn(&crate::metrics::ClassStats) -> f64| {
+                Stat::of(&cs.iter().map(|c| f(c)).collect::<Vec<_>>())
+            };
+            ClassRow {
+                output: names.get(k).cloned().unwrap_or_else(|| "deletion".into()),
+                confusion: [
+                    sum(&|c| c.tp),
+                    sum(&|c| c.fp),
+                    sum(&|c| c.tn),
+                    sum(&|c| c.fn_),
+                ],
+                precision_safe: stat(&|c| c.precision_safe),
+                recall_safe: stat(&|c| c.recall_safe),
+                precision_unsafe: stat(&|c| c.precision_unsafe),
+                recall_unsafe: stat(&|c| c.recall_unsafe),
+            }
+        })
+        .collect()
+}
+
+/// The network's ECE against the nominal label over seeds (binary tasks).
+pub fn calibration_ece(evals: &[Evaluation]) -> Option<Stat> {
+    let xs: Vec<f64> = evals
+        .iter()
+        .filter_map(|e| e.calibration.as_ref().map(|c| c.ece))
+        .collect();
+    (!xs.is_empty() && xs.len() == evals.len()).then(|| Stat::of(&xs))
+}
+
+/// Scenarios and distinct scenes scored.
+pub fn scored_counts(e: &Evaluation) -> (usize, usize) {
+    let mut scenes = e.scored.scene.clone();
+    scenes.sort_unstable();
+    scenes.dedup();
+    (e.scored.truth.len(), scenes.len())
+}
