@@ -267,3 +267,57 @@ fn committed_suites_and_results_agree_with_the_docs() {
         "at least the smoke suite's results are committed"
     );
 }
+
+/// The GPU suite (224 px, AlexNet, `device = "cuda"`) at smoke size on the CPU: its file and
+/// command work before a device is lent; with a data-size curve, whose smaller model is scored
+/// on the same test split.
+#[test]
+fn the_gpu_suite_runs_at_smoke_size_on_the_cpu_with_a_data_size_curve() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut s = SuiteSpec::read(&root().join("suites/table-5-1-jenga-224.toml")).unwrap();
+    assert_eq!(
+        (s.train.model.as_str(), s.train.device.as_str()),
+        ("alexnet", "cuda")
+    );
+    assert_eq!(s.data.render.width, 224);
+    s.data.preset = Some("smoke".into());
+    s.data.generation = Default::default();
+    s.train.epochs = 1;
+    s.train.seeds = vec![0];
+    s.train.batch = 4;
+    s.train.fractions = vec![0.5, 1.0];
+    s.eval.bootstrap_rounds = 100;
+    s.eval.simulation_sample = 0;
+    let suite = dir.path().join("table-5-1-jenga-224.toml");
+    std::fs::write(&suite, s.to_toml().unwrap()).unwrap();
+    let results = dir.path().join("results");
+    let o = farm_in(
+        dir.path(),
+        &[
+            "suite",
+            "run",
+            suite.to_str().unwrap(),
+            "--device",
+            "cpu",
+            "--work",
+            dir.path().join("work").to_str().unwrap(),
+            "--results",
+            results.to_str().unwrap(),
+        ],
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    let r = read(&results.join("table-5-1-jenga-224.json"));
+    let methods: Vec<&str> = r.rows.iter().map(|x| x.method.as_str()).collect();
+    assert!(
+        methods.contains(&"multi-view (MVCNN), 50 % of the training scenes"),
+        "{methods:?}"
+    );
+    let runs = dir.path().join("work/runs");
+    let info: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(runs.join("table-5-1-jenga-224-seed-0/config.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(info["model"]["variant"], "alexnet", "{info}");
+    assert_eq!(info["model"]["height"], 224, "{info}");
+    assert!(runs.join("table-5-1-jenga-224-f50-seed-0").exists());
+}

@@ -80,6 +80,20 @@ pub struct TrainSettings {
     /// `nominal` or `p_safe`.
     #[serde(default = "default_target")]
     pub target: String,
+    /// `cpu` or `cuda` (a build with `--features cuda`); `farm suite run --device` overrides it.
+    #[serde(default = "default_device")]
+    pub device: String,
+    /// Fractions of the training split's scenes to train on, each a row of its own (a
+    /// data-size curve on the same test split); `[1.0]` trains on all of it.
+    #[serde(default = "default_fractions")]
+    pub fractions: Vec<f64>,
+}
+
+fn default_device() -> String {
+    "cpu".into()
+}
+fn default_fractions() -> Vec<f64> {
+    vec![1.0]
 }
 
 fn default_model() -> String {
@@ -231,6 +245,25 @@ impl SuiteSpec {
                 format!("expected nominal or p_safe, got {:?}", t.target),
             );
         }
+        if !["cpu", "cuda"].contains(&t.device.as_str()) {
+            return bad(
+                "train.device",
+                format!("expected cpu or cuda, got {:?}", t.device),
+            );
+        }
+        let fractions_ok = !t.fractions.is_empty()
+            && t.fractions.len() <= 5
+            && t.fractions.iter().all(|f| *f > 0.0 && *f <= 1.0)
+            && t.fractions.windows(2).all(|w| w[0] < w[1]);
+        if !fractions_ok {
+            return bad(
+                "train.fractions",
+                format!(
+                    "expected 1-5 increasing fractions in (0, 1], got {:?}",
+                    t.fractions
+                ),
+            );
+        }
         let e = &self.eval;
         if !["train", "val", "test"].contains(&e.split.as_str()) {
             return bad(
@@ -264,6 +297,11 @@ impl SuiteSpec {
             }
         }
         Ok(())
+    }
+
+    /// The suite as a suite file's text (what [`SuiteSpec::parse`] reads back).
+    pub fn to_toml(&self) -> Result<String> {
+        toml::to_string(self).map_err(|e| PlanError::spec("<suite>", "<toml>", e.to_string()))
     }
 
     /// The data job with its seed replaced: the held-out test set's job.
@@ -305,6 +343,8 @@ source = "Table 5.1"
         assert_eq!(s.eval, EvalSettings::default());
         assert_eq!(s.heldout_job().unwrap().seed, Some(6));
         assert_eq!(s.data.preset.as_deref(), Some("smoke"));
+        let back = SuiteSpec::parse("again.toml", &s.to_toml().unwrap()).unwrap();
+        assert_eq!(back, s, "written and read back");
     }
 
     #[test]
@@ -333,6 +373,27 @@ source = "Table 5.1"
                     "task = \"agnostic\"\ntarget = \"soft\"",
                 ),
                 "train.target",
+            ),
+            (
+                SMALL.replace(
+                    "task = \"agnostic\"",
+                    "task = \"agnostic\"\ndevice = \"tpu\"",
+                ),
+                "train.device",
+            ),
+            (
+                SMALL.replace(
+                    "task = \"agnostic\"",
+                    "task = \"agnostic\"\nfractions = [0.5, 0.25]",
+                ),
+                "train.fractions",
+            ),
+            (
+                SMALL.replace(
+                    "task = \"agnostic\"",
+                    "task = \"agnostic\"\nfractions = [0.0, 1.0]",
+                ),
+                "train.fractions",
             ),
         ];
         for (text, field) in cases {

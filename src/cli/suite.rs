@@ -20,6 +20,7 @@ use farm_trainer::model::{TargetKind, Task, Variant};
 use farm_trainer::train::{train, EpochRow, Progress, TrainConfig, ViewMode};
 use farm_worker::generate;
 
+use super::choices::DeviceArg;
 use super::InputError;
 
 /// Arguments of `farm suite`.
@@ -55,6 +56,10 @@ struct RunArgs {
     /// Labelling and rendering threads (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
+    /// Train and evaluate here instead of the suite's `train.device` (`cpu`, `cuda`): e.g.
+    /// a GPU suite tried on the CPU.
+    #[arg(long)]
+    device: Option<String>,
 }
 
 #[derive(Debug, Args)]
@@ -156,7 +161,7 @@ fn dataset(
 }
 
 /// One training run: reused when `dir` holds a finished run of the same settings.
-fn trained(cfg: &TrainConfig, seed: u64) -> anyhow::Result<f64> {
+fn trained(cfg: &TrainConfig, seed: u64, dev: &candle_core::Device) -> anyhow::Result<f64> {
     let record = cfg.out.with_extension("done.json");
     let want = serde_json::to_string_pretty(cfg)?;
     if cfg.out.join(farm_trainer::run_dir::BEST).exists()
@@ -171,7 +176,7 @@ fn trained(cfg: &TrainConfig, seed: u64) -> anyhow::Result<f64> {
             .with_context(|| format!("removing {}", cfg.out.display()))?;
     }
     let t = Instant::now();
-    train(cfg, &candle_core::Device::Cpu, &mut EpochLines { seed })?;
+    train(cfg, dev, &mut EpochLines { seed })?;
     write_atomic(&record, want.as_bytes())?;
     Ok(t.elapsed().as_secs_f64())
 }
@@ -232,37 +237,59 @@ fn run_suite(a: RunArgs) -> anyhow::Result<()> {
     let data = Location::parse(&work.join("data").display().to_string())?;
     let heldout_data = Location::parse(&work.join("heldout").display().to_string())?;
 
-    let dev = candle_core::Device::Cpu;
+    let device_name = a.device.as_deref().unwrap_or(&spec.train.device);
+    let dev = super::train::device(match device_name {
+        "cuda" => DeviceArg::Cuda,
+        "cpu" => DeviceArg::Cpu,
+        other => return Err(InputError(format!("--device {other}: expected cpu or cuda")).into()),
+    })?;
     farm_trainer::model::tune_allocator();
     let (mut train_s, mut eval_s) = (0.0, 0.0);
     let (mut evals, mut held): (Vec<Evaluation>, Vec<Evaluation>) = (Vec::new(), Vec::new());
-    for &seed in &spec.train.seeds {
-        let mut cfg = TrainConfig::new(
-            data.clone(),
-            work.join("runs").join(format!("{}-seed-{seed}", spec.name)),
-            task,
-        );
-        cfg.variant = variant;
-        cfg.views = ViewMode::Multi;
-        cfg.epochs = spec.train.epochs;
-        cfg.minutes = None;
-        cfg.batch = spec.train.batch;
-        cfg.lr = spec.train.lr;
-        cfg.seed = seed;
-        cfg.decay = spec.train.decay;
-        cfg.target = target;
-        train_s += trained(&cfg, seed)?;
-        let t = Instant::now();
-        let (model, info) = load(&cfg.out, &dev)?;
-        evals.push(evaluate(&model, &info, &data, &spec.eval.split, &dev)?);
-        if heldout.is_some() {
-            held.push(evaluate(&model, &info, &heldout_data, "test", &dev)?);
+    // The largest fraction is the table's model; smaller ones are its data-size curve.
+    let fractions = &spec.train.fractions;
+    let full = fractions.last().copied().unwrap_or(1.0);
+    let mut curve: Vec<(f64, Vec<Evaluation>)> = Vec::new();
+    for &fraction in fractions {
+        let mut at_fraction = Vec::new();
+        for &seed in &spec.train.seeds {
+            let run_name = if fraction >= 1.0 {
+                format!("{}-seed-{seed}", spec.name)
+            } else {
+                format!("{}-f{:.0}-seed-{seed}", spec.name, fraction * 100.0)
+            };
+            let mut cfg = TrainConfig::new(data.clone(), work.join("runs").join(run_name), task);
+            cfg.variant = variant;
+            cfg.views = ViewMode::Multi;
+            cfg.epochs = spec.train.epochs;
+            cfg.minutes = None;
+            cfg.batch = spec.train.batch;
+            cfg.lr = spec.train.lr;
+            cfg.seed = seed;
+            cfg.decay = spec.train.decay;
+            cfg.target = target;
+            cfg.scene_fraction = fraction;
+            train_s += trained(&cfg, seed, &dev)?;
+            let t = Instant::now();
+            let (model, info) = load(&cfg.out, &dev)?;
+            at_fraction.push(evaluate(&model, &info, &data, &spec.eval.split, &dev)?);
+            if heldout.is_some() && fraction == full {
+                held.push(evaluate(&model, &info, &heldout_data, "test", &dev)?);
+            }
+            eval_s += t.elapsed().as_secs_f64();
         }
-        eval_s += t.elapsed().as_secs_f64();
+        if fraction == full {
+            evals = at_fraction;
+        } else {
+            curve.push((fraction, at_fraction));
+        }
     }
     let t = Instant::now();
     let rounds = spec.eval.bootstrap_rounds;
     let mut rows = farm_trainer::suite::rows(&evals, &held, rounds, 0);
+    for (fraction, at) in &curve {
+        rows.extend(farm_trainer::suite::curve_row(at, *fraction, rounds, 0));
+    }
     if spec.eval.simulation_sample > 0 {
         for r in super::baselines::simulation_rows(
             &data,

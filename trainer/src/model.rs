@@ -459,10 +459,39 @@ fn run_layers(layers: &[Layer], x: &Tensor, train: bool) -> candle_core::Result<
             // _and_its_gradient`) and the same time within noise (`--example candle_ops`;
             // docs/benchmarks.md "Training the MVCNN").
             Layer::SpaceToDepth => candle_nn::ops::pixel_unshuffle(&x, 2)?,
-            Layer::Pool(k, s) => x.max_pool2d_with_stride(*k, *s)?,
+            Layer::Pool(k, s) => max_pool(&x, *k, *s)?,
         };
     }
     x.flatten_from(1)
+}
+
+/// Max pooling that can be trained through at any kernel and stride. candle's pooling has a
+/// backward pass only when the kernel equals the stride, and AlexNet pools 3×3 windows at
+/// stride 2: such a window is the union of the `k - s + 1`² windows of side `s` that start
+/// inside it, so the pool is the element-wise maximum of `s`-pools of shifted views.
+fn max_pool(x: &Tensor, k: usize, s: usize) -> candle_core::Result<Tensor> {
+    if k == s {
+        return x.max_pool2d(k);
+    }
+    let (_, _, h, w) = x.dims4()?;
+    if k < s || h < k || w < k {
+        return x.max_pool2d_with_stride(k, s);
+    }
+    let (oh, ow) = ((h - k) / s + 1, (w - k) / s + 1);
+    let mut out: Option<Tensor> = None;
+    for a in 0..=(k - s) {
+        for b in 0..=(k - s) {
+            let part = x
+                .narrow(2, a, oh * s)?
+                .narrow(3, b, ow * s)?
+                .max_pool2d(s)?;
+            out = Some(match out {
+                None => part,
+                Some(m) => m.maximum(&part)?,
+            });
+        }
+    }
+    out.map_or_else(|| x.max_pool2d_with_stride(k, s), Ok)
 }
 
 /// Mean binary cross-entropy on logits (thesis eq. 4.1/4.2), in the form that never takes the
@@ -582,6 +611,35 @@ mod tests {
     use candle_nn::{AdamW, Optimizer, ParamsAdamW};
 
     use super::*;
+
+    #[test]
+    fn the_overlapping_pool_is_candles_pool_and_trains() {
+        let dev = Device::Cpu;
+        for (h, w) in [(13, 13), (27, 20), (55, 55)] {
+            let x = Tensor::randn(0f32, 1.0, (2, 3, h, w), &dev).unwrap();
+            let ours = max_pool(&x, 3, 2).unwrap();
+            let theirs = x.max_pool2d_with_stride(3, 2).unwrap();
+            assert_eq!(ours.dims(), theirs.dims());
+            let diff = (ours - theirs).unwrap().abs().unwrap().max_all().unwrap();
+            assert_eq!(diff.to_scalar::<f32>().unwrap(), 0.0, "{h}×{w}");
+        }
+        let v = candle_core::Var::randn(0f32, 1.0, (1, 2, 9, 9), &dev).unwrap();
+        let grads = max_pool(v.as_tensor(), 3, 2)
+            .unwrap()
+            .sum_all()
+            .unwrap()
+            .backward();
+        let g = grads
+            .unwrap()
+            .get(v.as_tensor())
+            .unwrap()
+            .sum_all()
+            .unwrap();
+        assert!(
+            g.to_scalar::<f32>().unwrap() > 0.0,
+            "a gradient reaches the input"
+        );
+    }
 
     fn cfg(task: Task) -> ModelConfig {
         ModelConfig {

@@ -64,6 +64,33 @@ pub struct TrainConfig {
     /// back as nominal.
     #[serde(default, skip_serializing_if = "TargetKind::is_nominal")]
     pub target: TargetKind,
+    /// Train on this fraction of the training split's scenes (a data-size curve): a scene is
+    /// kept when a uniform draw from its id alone falls under it, so a smaller fraction's
+    /// scenes are a subset of a larger one's, the same for every seed. Validation and
+    /// evaluation score everything. Left out of `config.json` at 1, as before the field.
+    #[serde(default = "all_scenes", skip_serializing_if = "is_all_scenes")]
+    pub scene_fraction: f64,
+}
+
+fn all_scenes() -> f64 {
+    1.0
+}
+
+fn is_all_scenes(f: &f64) -> bool {
+    *f >= 1.0
+}
+
+/// Salt of the draw behind [`TrainConfig::scene_fraction`], so it is independent of every
+/// other draw made from a scene id.
+const SCENE_FRACTION_SALT: u64 = 0x5ce9_e5fa_c710_0001;
+
+impl TrainConfig {
+    /// Whether training keeps `scene` under [`TrainConfig::scene_fraction`].
+    pub fn keeps_scene(&self, scene: farm_schemas::SceneId) -> bool {
+        self.scene_fraction >= 1.0
+            || farm_schemas::rng::Stream::from_words(&[SCENE_FRACTION_SALT, scene.0]).uniform()
+                < self.scene_fraction
+    }
 }
 
 impl TrainConfig {
@@ -84,6 +111,7 @@ impl TrainConfig {
             decay: 0.0,
             drop_borderline: false,
             target: TargetKind::Nominal,
+            scene_fraction: 1.0,
         }
     }
 
@@ -117,6 +145,12 @@ impl TrainConfig {
             ));
         }
         self.target.check(self.task)?;
+        if !(self.scene_fraction > 0.0 && self.scene_fraction <= 1.0) {
+            return Err(TrainerError::config(
+                "scene_fraction",
+                "expected a fraction in (0, 1]",
+            ));
+        }
         if self.epochs == 0 {
             return Err(TrainerError::config("epochs", "expected at least 1"));
         }
@@ -252,6 +286,39 @@ mod tests {
         c.task = Task::DirectionsContinuous;
         assert!(
             matches!(c.validate(), Err(TrainerError::Config { field, .. }) if field == "target")
+        );
+    }
+
+    #[test]
+    fn a_scene_fraction_keeps_nested_subsets_of_about_that_size() {
+        let mut c = TrainConfig::new(Location::Local("d".into()), "o".into(), Task::Agnostic);
+        let ids: Vec<farm_schemas::SceneId> = (0..4000).map(farm_schemas::SceneId).collect();
+        assert!(
+            ids.iter().all(|&i| c.keeps_scene(i)),
+            "1.0 keeps everything"
+        );
+        assert!(serde_json::to_value(&c)
+            .unwrap()
+            .get("scene_fraction")
+            .is_none());
+        let kept = |c: &TrainConfig| -> Vec<u64> {
+            ids.iter()
+                .filter(|&&i| c.keeps_scene(i))
+                .map(|i| i.0)
+                .collect()
+        };
+        c.scene_fraction = 0.5;
+        let half = kept(&c);
+        c.scene_fraction = 0.25;
+        let quarter = kept(&c);
+        assert!((1800..2200).contains(&half.len()), "{}", half.len());
+        assert!((850..1150).contains(&quarter.len()), "{}", quarter.len());
+        assert!(quarter.iter().all(|q| half.contains(q)), "nested");
+        let back: TrainConfig = serde_json::from_value(serde_json::to_value(&c).unwrap()).unwrap();
+        assert_eq!(back.scene_fraction, 0.25);
+        c.scene_fraction = 0.0;
+        assert!(
+            matches!(c.validate(), Err(TrainerError::Config { field, .. }) if field == "scene_fraction")
         );
     }
 }

@@ -223,6 +223,22 @@ pub fn rows(
     out
 }
 
+/// The network's row when trained on `fraction` of the training scenes (a data-size curve),
+/// scored on the same test split as the full model.
+pub fn curve_row(
+    evals: &[Evaluation],
+    fraction: f64,
+    rounds: usize,
+    seed: u64,
+) -> Option<ResultRow> {
+    let mut row = rows_of(evals, "test", rounds, seed).into_iter().next()?;
+    row.method = format!(
+        "multi-view (MVCNN), {:.0} % of the training scenes",
+        fraction * 100.0
+    );
+    Some(row)
+}
+
 /// Table 5.7's layout: the network per scene type and size, mean over seeds.
 pub fn by_param(evals: &[Evaluation]) -> Vec<ParamRow> {
     let Some(first) = evals.first() else {

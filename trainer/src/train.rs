@@ -95,7 +95,9 @@ pub fn train(cfg: &TrainConfig, device: &Device, progress: &mut dyn Progress) ->
         for s in it {
             let s = s?;
             seen += 1;
-            if cfg.drop_borderline && borderline(cfg.task, &s.label) {
+            if (cfg.drop_borderline && borderline(cfg.task, &s.label))
+                || !cfg.keeps_scene(s.label.scene)
+            {
                 continue;
             }
             if let Some(t) = sample_target(cfg.task, cfg.target, &s)? {
