@@ -359,6 +359,43 @@ fn a_generated_dataset_is_complete_disjoint_and_verifiable() {
     ]));
     assert!(alone["model"].is_null(), "{alone}");
     assert_eq!(alone["above"], with_model["above"]);
+    // Per data point (Table 5.6's way): the empty mask is right exactly on the stable
+    // scenarios, so its mean IoU is their share.
+    let stable_share = 1.0
+        - with_model["unstable_scenarios"].as_f64().unwrap()
+            / with_model["scenarios"].as_f64().unwrap();
+    let empty_iou = with_model["empty_points"]["iou"].as_f64().unwrap();
+    assert!((empty_iou - stable_share).abs() < 1e-9, "{with_model}");
+    assert!(
+        with_model["model_points"]["iou"].as_f64().is_some(),
+        "{with_model}"
+    );
+    // The above-the-target rule gated by the deletion run: it marks a subset of what the rule
+    // alone marks, against the same true pixels.
+    let gated = json(&farm(&[
+        "eval",
+        "--data",
+        out.to_str().unwrap(),
+        "--run",
+        effect_run.to_str().unwrap(),
+        "--gate",
+        run.to_str().unwrap(),
+        "--json",
+    ]));
+    let (g, a) = (&gated["gated"]["pixels"], &gated["above"]["pixels"]);
+    let n = |v: &serde_json::Value, k: &str| v[k].as_u64().unwrap();
+    assert!(
+        n(g, "tp") <= n(a, "tp") && n(g, "fp") <= n(a, "fp"),
+        "{gated}"
+    );
+    assert_eq!(
+        n(g, "tp") + n(g, "fn_"),
+        n(a, "tp") + n(a, "fn_"),
+        "{gated}"
+    );
+    let gp = gated["gated_points"]["iou"].as_f64().unwrap();
+    assert!((0.0..=1.0).contains(&gp), "{gated}");
+    assert!(with_model["gated"].is_null(), "no gate, no gated row");
 
     // A dataset whose job spec this farm cannot regenerate scenes from keeps every other row,
     // and says why the simulation rows are missing.

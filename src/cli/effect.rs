@@ -9,7 +9,14 @@ use farm_trainer::effect_run::{
     EffectScores,
 };
 
+use farm_trainer::batch::stack;
+use farm_trainer::effect::PointScores;
+use farm_trainer::eval::{load, predict_rows};
+use farm_trainer::model::Task;
+use farm_trainer::tensor::Sample;
+
 use super::train::{device, TrainArgs};
+use super::InputError;
 
 /// Runs `farm train --task effect-mask`.
 pub fn train_effect_cmd(args: TrainArgs) -> anyhow::Result<()> {
@@ -84,6 +91,30 @@ fn print_table(e: &EffectEvaluation) {
         "{}",
         row("every block above the target's top face", &e.above_unstable)
     );
+    if let Some(g) = &e.gated {
+        println!(
+            "{}",
+            row(
+                "above the target, where the deletion model says unstable",
+                g
+            )
+        );
+    }
+    println!(
+        "\nper data point (each scenario's views scored on their own, then the mean; Table 5.6's way)"
+    );
+    println!("{:<44} {:>9} {:>9}", "method", "precision", "IoU");
+    let point = |name: &str, p: &PointScores| {
+        println!("{name:<44} {:>9.3} {:>9.3}", p.precision, p.iou);
+    };
+    if let (Some(m), Some(p)) = (&e.model, &e.model_points) {
+        point(&format!("effect-mask head (cut at {})", m.threshold), p);
+    }
+    point("empty mask", &e.empty_points);
+    point("every block above the target's top face", &e.above_points);
+    if let Some(p) = &e.gated_points {
+        point("above the target, gated by the deletion model", p);
+    }
     if !e.model_by_cut.is_empty() {
         println!("\nthe head at every cut (its precision / recall trade-off)");
         for m in &e.model_by_cut {
@@ -96,10 +127,35 @@ fn print_table(e: &EffectEvaluation) {
 pub fn eval_effect_cmd(
     data: &Location,
     run: Option<&Path>,
+    gate: Option<&Path>,
     split: &str,
     json: bool,
     dev: candle_core::Device,
 ) -> anyhow::Result<()> {
+    let gate_model = match gate {
+        Some(g) => {
+            let (model, info) = load(g, &dev)?;
+            if info.train.task != Task::Agnostic {
+                return Err(InputError(format!(
+                    "--gate {}: expected a deletion run (`--task agnostic`), got a `{}` run",
+                    g.display(),
+                    info.train.task.name()
+                ))
+                .into());
+            }
+            Some(model)
+        }
+        None => None,
+    };
+    let call = |s: &Sample| -> farm_trainer::Result<bool> {
+        let Some(model) = &gate_model else {
+            return Ok(false);
+        };
+        let rows = vec![(s.views().collect::<Vec<_>>(), vec![0.0f32])];
+        let p = predict_rows(model, &stack(&rows, &dev)?)?;
+        // The model's output is P(stable): below a half it calls the deletion unstable.
+        Ok(p.first().and_then(|r| r.first()).is_some_and(|&x| x < 0.5))
+    };
     let net = match run {
         Some(r) => {
             let (net, info) = load_effect(r, &dev)?;
@@ -108,7 +164,15 @@ pub fn eval_effect_cmd(
         }
         None => None,
     };
-    let e = evaluate_effect(net.as_ref().map(|(n, t)| (n, *t)), data, split, &dev)?;
+    let gate_fn: Option<farm_trainer::effect_run::Gate<'_>> =
+        gate_model.as_ref().map(|_| &call as _);
+    let e = evaluate_effect(
+        net.as_ref().map(|(n, t)| (n, *t)),
+        gate_fn,
+        data,
+        split,
+        &dev,
+    )?;
     if json {
         println!("{}", serde_json::to_string_pretty(&e)?);
     } else {

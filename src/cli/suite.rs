@@ -206,6 +206,8 @@ fn commit() -> String {
 
 fn run_suite(a: RunArgs) -> anyhow::Result<()> {
     let started = Instant::now();
+    // The code that runs is the checkout's now, not whatever it is when the run ends.
+    let commit = commit();
     let spec = SuiteSpec::read(&a.suite)?;
     let shown = a.suite.display().to_string();
     let field = |f: &str, e: farm_trainer::TrainerError| InputError(format!("{shown}: {f}: {e}"));
@@ -320,7 +322,7 @@ fn run_suite(a: RunArgs) -> anyhow::Result<()> {
         thesis: spec.thesis.clone(),
         suite_file: shown.clone(),
         generator_version: manifest.generator_version.clone(),
-        commit: commit(),
+        commit,
         cpu: cpu_model(),
         cores: threads,
         wall_s: Walls {

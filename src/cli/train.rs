@@ -102,6 +102,10 @@ pub struct EvalArgs {
     /// Split to evaluate.
     #[arg(long, default_value = "test")]
     split: String,
+    /// Effect masks only: a deletion run (`farm train --task agnostic`) whose stable/unstable
+    /// call gates the "every block above the target" rule (empty where it predicts stable).
+    #[arg(long, value_name = "DIR")]
+    gate: Option<PathBuf>,
     /// Print the figures as JSON instead of a table.
     #[arg(long)]
     json: bool,
@@ -497,6 +501,7 @@ pub fn eval_cmd(args: EvalArgs) -> anyhow::Result<()> {
         return super::effect::eval_effect_cmd(
             &args.data,
             args.run.as_deref(),
+            args.gate.as_deref(),
             &args.split,
             args.json,
             device(args.device)?,

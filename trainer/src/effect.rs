@@ -227,6 +227,54 @@ impl PixelCounts {
     }
 }
 
+/// Figures averaged over data points, as the thesis scores Table 5.6: each scenario's mask pair
+/// (all its views) scored on its own, then the mean over scenarios. A scenario with neither a
+/// true nor a predicted pixel (a stable deletion, correctly left empty) scores 1 for both; one
+/// with nothing predicted but something true scores 0 precision, as it scores 0 IoU.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct PointScores {
+    /// Scenarios scored.
+    pub points: u64,
+    /// Mean IoU per scenario.
+    pub iou: f64,
+    /// Mean precision per scenario.
+    pub precision: f64,
+}
+
+/// Accumulates [`PointScores`].
+#[derive(Debug, Clone, Copy, Default)]
+pub struct PointSums {
+    points: u64,
+    iou: f64,
+    precision: f64,
+}
+
+impl PointSums {
+    /// Adds one scenario's mask pair, `pred` marked where it is at least `threshold`.
+    pub fn add_at(&mut self, pred: &[f32], truth: &[f32], threshold: f32) {
+        let mut c = PixelCounts::default();
+        c.add_at(pred, truth, threshold);
+        let nothing = c.tp + c.fp + c.fn_ == 0;
+        self.points += 1;
+        self.iou += if nothing { 1.0 } else { c.iou() };
+        self.precision += if c.tp + c.fp == 0 {
+            f64::from(u8::from(c.fn_ == 0))
+        } else {
+            c.precision()
+        };
+    }
+
+    /// The means so far.
+    pub fn scores(&self) -> PointScores {
+        let n = self.points.max(1) as f64;
+        PointScores {
+            points: self.points,
+            iou: self.iou / n,
+            precision: self.precision / n,
+        }
+    }
+}
+
 fn ratio(a: u64, b: u64) -> f64 {
     if b == 0 {
         0.0
@@ -281,6 +329,28 @@ pub fn above_masks(s: &Sample) -> Vec<f32> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn per_point_scores_average_each_scenario_and_count_a_right_empty_mask_as_one() {
+        let mut p = PointSums::default();
+        // Right and empty: 1, 1.
+        p.add_at(&[0.0, 0.0], &[0.0, 0.0], 0.5);
+        // Half right: IoU 1/2 (one of two marked pixels true), precision 1/2.
+        p.add_at(&[1.0, 1.0], &[1.0, 0.0], 0.5);
+        // Missed everything: 0, 0.
+        p.add_at(&[0.0, 0.0], &[1.0, 1.0], 0.5);
+        let s = p.scores();
+        assert_eq!(s.points, 3);
+        assert!((s.iou - 0.5).abs() < 1e-12, "{s:?}");
+        assert!((s.precision - 0.5).abs() < 1e-12, "{s:?}");
+        // Pooled over pixels the same masks give IoU 1/4: the two ways differ.
+        let mut c = PixelCounts::default();
+        c.add(
+            &[0.0, 0.0, 1.0, 1.0, 0.0, 0.0],
+            &[0.0, 0.0, 1.0, 0.0, 1.0, 1.0],
+        );
+        assert!((c.iou() - 0.25).abs() < 1e-12);
+    }
 
     #[test]
     fn the_head_predicts_one_logit_per_pixel_of_every_view() {

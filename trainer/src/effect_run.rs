@@ -11,7 +11,9 @@ use candle_core::{DType, Device};
 use candle_nn::{AdamW, Optimizer, VarBuilder, VarMap};
 use serde::{Deserialize, Serialize};
 
-use crate::effect::{above_masks, fresh, view_batch, EffectNet, PixelCounts, THRESHOLDS};
+use crate::effect::{
+    above_masks, fresh, view_batch, EffectNet, PixelCounts, PointScores, PointSums, THRESHOLDS,
+};
 use crate::error::{Result, TrainerError};
 use crate::loader::Loader;
 use crate::plot::{plot_curves, Series};
@@ -365,15 +367,43 @@ pub struct EffectEvaluation {
     /// The above-the-target rule on the unstable scenarios alone.
     #[serde(default)]
     pub above_unstable: EffectScores,
+    /// Per data point (the thesis' Table 5.6): the head at its cut.
+    #[serde(default)]
+    pub model_points: Option<PointScores>,
+    /// Per data point: the empty mask.
+    #[serde(default)]
+    pub empty_points: PointScores,
+    /// Per data point: every block above the target.
+    #[serde(default)]
+    pub above_points: PointScores,
+    /// The above-the-target rule gated by a deletion model: an empty mask where the model calls
+    /// the deletion stable, the blocks above the target where it calls it unstable (when the
+    /// caller gave a gate).
+    #[serde(default)]
+    pub gated: Option<EffectScores>,
+    /// The gated rule per data point.
+    #[serde(default)]
+    pub gated_points: Option<PointScores>,
 }
+
+/// A deletion model's call on a scenario: true when it predicts something moves.
+pub type Gate<'a> = &'a dyn Fn(&Sample) -> Result<bool>;
 
 /// Scores the head (if any) and both baselines on `split` in one pass.
 pub fn evaluate_effect(
     net: Option<(&EffectNet, f32)>,
+    gate: Option<Gate<'_>>,
     data: &Location,
     split: &str,
     device: &Device,
 ) -> Result<EffectEvaluation> {
+    let (mut model_p, mut empty_p, mut above_p, mut gated_p) = (
+        PointSums::default(),
+        PointSums::default(),
+        PointSums::default(),
+        PointSums::default(),
+    );
+    let mut gated = PixelCounts::default();
     let loader = open_split(data, split, 0, 64)?;
     let (mut model, mut empty, mut above) = (
         PixelCounts::default(),
@@ -397,10 +427,19 @@ pub fn evaluate_effect(
             for (c, &t) in by_cut.iter_mut().zip(&crate::effect::THRESHOLDS) {
                 c.add_at(&p, &s.effect, t);
             }
+            model_p.add_at(&p, &s.effect, threshold);
         }
-        empty.add(&vec![0.0; s.effect.len()], &s.effect);
+        let none = vec![0.0; s.effect.len()];
+        empty.add(&none, &s.effect);
+        empty_p.add_at(&none, &s.effect, 0.5);
         let a = above_masks(&s);
         above.add(&a, &s.effect);
+        above_p.add_at(&a, &s.effect, 0.5);
+        if let Some(g) = gate {
+            let m = if g(&s)? { &a } else { &none };
+            gated.add(m, &s.effect);
+            gated_p.add_at(m, &s.effect, 0.5);
+        }
         if moves {
             above_u.add(&a, &s.effect);
         }
@@ -428,5 +467,10 @@ pub fn evaluate_effect(
         unstable_scenarios: unstable,
         model_unstable: net.map(|(_, t)| EffectScores::at(model_u, t)),
         above_unstable: above_u.into(),
+        model_points: net.map(|_| model_p.scores()),
+        empty_points: empty_p.scores(),
+        above_points: above_p.scores(),
+        gated: gate.map(|_| gated.into()),
+        gated_points: gate.map(|_| gated_p.scores()),
     })
 }
