@@ -173,3 +173,92 @@ fn the_dockerfile_passes_hadolint_and_uses_the_setup_script() {
         .unwrap()
         .success());
 }
+
+/// The Grafana dashboard (deploy/grafana/farm-coordinator.json) queries only what the
+/// coordinator exports: every metric name in every panel's query appears in a real `/metrics`
+/// exposition, with the labels the query groups or selects by.
+#[test]
+fn the_grafana_dashboard_queries_only_exported_metrics() {
+    use farm_coordinator::ids::JobId;
+    use farm_coordinator::metrics::Metrics;
+
+    let m = Metrics::new();
+    // Families export samples once they have a child: give each one, as a running
+    // coordinator does.
+    m.refuse("lease", "stale_lease");
+    m.job_gauges(JobId(1));
+    let text = m.encode().unwrap();
+    let mut names = std::collections::BTreeSet::new();
+    let mut labels = std::collections::BTreeSet::new();
+    for line in text
+        .lines()
+        .filter(|l| !l.starts_with('#') && !l.is_empty())
+    {
+        let name: String = line
+            .chars()
+            .take_while(|c| c.is_ascii_alphanumeric() || *c == '_')
+            .collect();
+        if let Some(inner) = line.split_once('{').and_then(|(_, r)| r.split_once('}')) {
+            for kv in inner.0.split(',') {
+                if let Some((k, _)) = kv.split_once('=') {
+                    labels.insert(k.trim().to_string());
+                }
+            }
+        }
+        names.insert(name);
+    }
+    let dash: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(root().join("deploy/grafana/farm-coordinator.json")).unwrap(),
+    )
+    .unwrap();
+    let panels = dash["panels"].as_array().unwrap();
+    assert!(
+        panels.len() >= 8,
+        "jobs, throughput, latency, expiries, refusals"
+    );
+    let mut queries = 0;
+    for p in panels {
+        for t in p["targets"].as_array().unwrap() {
+            let expr = t["expr"].as_str().unwrap();
+            queries += 1;
+            let mut found = false;
+            let mut i = 0;
+            while let Some(at) = expr[i..].find("farm_") {
+                let start = i + at;
+                let end = start
+                    + expr[start..]
+                        .find(|c: char| !(c.is_ascii_alphanumeric() || c == '_'))
+                        .unwrap_or(expr.len() - start);
+                let metric = &expr[start..end];
+                assert!(
+                    names.contains(metric),
+                    "panel {:?}: {metric} is not exported; the coordinator exports {names:?}",
+                    p["title"]
+                );
+                found = true;
+                i = end;
+            }
+            assert!(found, "panel {:?}: {expr} names no farm metric", p["title"]);
+            // Every label a query groups or selects by is one the coordinator sets.
+            for (open, close) in [("by (", ')'), ("{", '}')] {
+                let mut rest = expr;
+                while let Some(at) = rest.find(open) {
+                    let after = &rest[at + open.len()..];
+                    let Some(stop) = after.find(close) else { break };
+                    for part in after[..stop].split(',') {
+                        let key = part.split(['=', '!', '~']).next().unwrap().trim();
+                        if !key.is_empty() {
+                            assert!(
+                                labels.contains(key),
+                                "panel {:?}: label {key} is not exported ({labels:?})",
+                                p["title"]
+                            );
+                        }
+                    }
+                    rest = &after[stop..];
+                }
+            }
+        }
+    }
+    assert!(queries >= 10);
+}
