@@ -57,15 +57,43 @@ pub struct SuiteResults {
     pub classes: Vec<ClassRow>,
     /// The multi-view network's expected calibration error against the nominal label.
     pub calibration_ece: Option<Stat>,
+    /// Differences between methods on the same scenarios, each with its paired interval.
+    #[serde(default)]
+    pub differences: Vec<DiffRow>,
+}
+
+/// `a − b` on the same scenarios: the headline figure's difference (mean over seeds), and its
+/// 95 % interval with both methods scored on the same scene resamples.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DiffRow {
+    /// The first method.
+    pub a: String,
+    /// The second.
+    pub b: String,
+    /// The test set both were scored on.
+    pub set: String,
+    /// Mean over seeds of `a − b`.
+    pub mean: f64,
+    /// Paired 95 % interval.
+    pub ci95: [f64; 2],
+}
+
+impl DiffRow {
+    /// Whether the interval excludes zero: only then is the difference shown to be real.
+    pub fn resolved(&self) -> bool {
+        self.ci95[0] > 0.0 || self.ci95[1] < 0.0
+    }
 }
 
 /// Wall time (s) per phase.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Walls {
-    /// Generating the data (0 when an identical dataset was already there).
+    /// Generating the data (for a dataset reused from an earlier invocation, its build time
+    /// as recorded then).
     pub data_s: f64,
-    /// Every training run.
+    /// Every training run (a reused run counts the training time its trainer recorded).
     pub train_s: f64,
     /// Every evaluation, baselines included.
     pub eval_s: f64,
@@ -253,6 +281,14 @@ impl SuiteResults {
         {
             return Err("rows: expected the trained model's row, one figure per seed".into());
         }
+        for (i, d) in self.differences.iter().enumerate() {
+            let [lo, hi] = d.ci95;
+            if !(d.mean.is_finite() && lo.is_finite() && hi.is_finite() && lo <= hi) {
+                return Err(format!(
+                    "differences[{i}]: expected finite figures, lo <= hi"
+                ));
+            }
+        }
         for (i, p) in self.by_param.iter().enumerate() {
             p.mvcnn.check(&format!("by_param[{i}]"))?;
         }
@@ -302,6 +338,13 @@ impl SuiteResults {
             duration(self.wall_s.train_s),
             duration(self.wall_s.eval_s),
         ));
+        let w = self.wall_s;
+        if w.total_s + 1.0 < w.data_s + w.train_s + w.eval_s {
+            s.insert_str(
+                s.len() - 3,
+                "; the data and runs were reused from an earlier invocation, their times as recorded then",
+            );
+        }
         let mut head = format!("| method | set | {} |", self.metric);
         let mut rule = "|---|---|---|".to_string();
         for o in &self.outputs {
@@ -367,6 +410,26 @@ impl SuiteResults {
                     short(&c.recall_safe),
                     short(&c.precision_unsafe),
                     short(&c.recall_unsafe)
+                ));
+            }
+        }
+        if !self.differences.is_empty() {
+            s.push_str(&format!(
+                "\nDifferences on the same scenarios ({}; paired intervals over the same scene resamples; \
+                 a difference is shown only when its interval excludes 0):\n\n\
+                 | a − b | set | difference | 95 % interval | shown? |\n|---|---|---|---|---|\n",
+                self.metric
+            ));
+            for d in &self.differences {
+                s.push_str(&format!(
+                    "| {} − {} | {} | {:+.3} | [{:+.3}, {:+.3}] | {} |\n",
+                    escape(&d.a),
+                    escape(&d.b),
+                    d.set,
+                    d.mean,
+                    d.ci95[0],
+                    d.ci95[1],
+                    if d.resolved() { "yes" } else { "no" }
                 ));
             }
         }
@@ -509,6 +572,13 @@ mod tests {
             by_param: vec![],
             classes: vec![],
             calibration_ece: None,
+            differences: vec![DiffRow {
+                a: "x".into(),
+                b: "y".into(),
+                set: "test".into(),
+                mean: 0.02,
+                ci95: [-0.01, 0.05],
+            }],
         }
     }
 
@@ -528,6 +598,10 @@ mod tests {
         assert_eq!(find_block(&new, "t"), Some(r.markdown().as_str()));
         assert!(new.contains("0.910 ± 0.014 [0.880, 0.940]"), "{new}");
         assert!(new.contains("\\| &lt;b>"), "cells are escaped: {new}");
+        assert!(
+            new.contains("| x − y | test | +0.020 | [-0.010, +0.050] | no |"),
+            "{new}"
+        );
         // Idempotent, and another suite's block is not touched.
         assert_eq!(replace_block(&new, &r).unwrap(), new);
         assert!(replace_block("no markers", &r)

@@ -141,9 +141,15 @@ fn dataset(
     let stored = resolved.to_stored()?;
     let record = dir.with_extension("job.toml");
     let finished = dir.join(farm_dataset::MANIFEST_NAME).exists();
+    let seconds = dir.with_extension("seconds");
     if finished && std::fs::read_to_string(&record).ok().as_deref() == Some(stored.as_str()) {
         eprintln!("farm suite: reusing the dataset in {}", dir.display());
-        return Ok((Manifest::read(dir)?, 0.0));
+        // Its build time as measured when it was built.
+        let built = std::fs::read_to_string(&seconds)
+            .ok()
+            .and_then(|t| t.trim().parse::<f64>().ok())
+            .unwrap_or(0.0);
+        return Ok((Manifest::read(dir)?, built));
     }
     if dir.exists() {
         return Err(InputError(format!(
@@ -156,8 +162,10 @@ fn dataset(
     eprintln!("farm suite: generating {}", dir.display());
     let t = Instant::now();
     let m = generate::build(&resolved.generation, &resolved.dataset_config(threads), dir)?;
+    let took = t.elapsed().as_secs_f64();
+    write_atomic(&seconds, format!("{took:.3}\n").as_bytes())?;
     write_atomic(&record, stored.as_bytes())?;
-    Ok((m, t.elapsed().as_secs_f64()))
+    Ok((m, took))
 }
 
 /// One training run: reused when `dir` holds a finished run of the same settings.
@@ -168,7 +176,8 @@ fn trained(cfg: &TrainConfig, seed: u64, dev: &candle_core::Device) -> anyhow::R
         && std::fs::read_to_string(&record).ok().as_deref() == Some(want.as_str())
     {
         eprintln!("farm suite: reusing the run in {}", cfg.out.display());
-        return Ok(0.0);
+        // Its training time as the trainer measured it then (validation excluded).
+        return Ok(farm_trainer::run_dir::read_info(&cfg.out)?.train_seconds);
     }
     if cfg.out.exists() {
         // An interrupted or outdated run of this suite's own work directory.
@@ -357,6 +366,7 @@ fn run_suite(a: RunArgs) -> anyhow::Result<()> {
         by_param: farm_trainer::suite::by_param(&evals),
         classes: farm_trainer::suite::classes(&evals),
         calibration_ece: farm_trainer::suite::calibration_ece(&evals),
+        differences: farm_trainer::suite::differences(&evals, &curve, rounds, 0),
     };
     results
         .check()

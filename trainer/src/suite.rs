@@ -6,7 +6,7 @@
 
 use std::collections::BTreeMap;
 
-use farm_plan::results::{ClassRow, ParamRow, ResultRow, Stat};
+use farm_plan::results::{ClassRow, DiffRow, ParamRow, ResultRow, Stat};
 
 use crate::bootstrap::by_scene;
 use crate::eval::{Evaluation, Scored};
@@ -85,6 +85,16 @@ impl Set<'_> {
             .collect();
         (figure, outs)
     }
+}
+
+/// Every row the scored set's mean label (the predict-the-mean baseline).
+fn mean_rows(truth: &[Vec<f32>]) -> Vec<Vec<f32>> {
+    let k = truth.first().map_or(0, Vec::len);
+    let n = truth.len().max(1) as f32;
+    let mean: Vec<f32> = (0..k)
+        .map(|j| truth.iter().map(|t| t[j]).sum::<f32>() / n)
+        .collect();
+    vec![mean; truth.len()]
 }
 
 /// A row with neither seeds nor interval (a method scored once, without per-scenario rows).
@@ -192,12 +202,7 @@ fn rows_of(evals: &[Evaluation], set: &str, rounds: usize, seed: u64) -> Vec<Res
     }
     if task == Task::DirectionsContinuous {
         // Predict-the-mean: the scored set's own mean label, the floor any MSE must beat.
-        let k = sc.truth.first().map_or(0, Vec::len);
-        let n = sc.truth.len().max(1) as f32;
-        let mean: Vec<f32> = (0..k)
-            .map(|j| sc.truth.iter().map(|t| t[j]).sum::<f32>() / n)
-            .collect();
-        let constant = vec![mean; sc.truth.len()];
+        let constant = mean_rows(&sc.truth);
         rows.push(once(
             "predict the mean (the scored set's mean label)",
             &constant,
@@ -237,6 +242,102 @@ pub fn curve_row(
         fraction * 100.0
     );
     Some(row)
+}
+
+/// `a − b` on the same scenarios (`b` one prediction set for every seed, or one per seed):
+/// each bootstrap round draws the scenes once and scores both on them, so what the two share
+/// (hard towers, easy ones) cancels out of the interval.
+fn paired(
+    task: Task,
+    sc: &Scored,
+    a: &[&[Vec<f32>]],
+    b: &[&[Vec<f32>]],
+    rounds: usize,
+    seed: u64,
+) -> Option<(f64, [f64; 2])> {
+    let k = sc.truth.first()?.len();
+    if a.is_empty() || b.is_empty() || (b.len() != 1 && b.len() != a.len()) {
+        return None;
+    }
+    let truth: Vec<Vec<f32>> = sc
+        .truth
+        .iter()
+        .map(|t| [t.as_slice(), t].concat())
+        .collect();
+    let joined: Vec<Vec<Vec<f32>>> = a
+        .iter()
+        .enumerate()
+        .map(|(i, pa)| {
+            let pb = b[if b.len() == 1 { 0 } else { i }];
+            pa.iter()
+                .zip(pb.iter())
+                .map(|(x, y)| [x.as_slice(), y].concat())
+                .collect()
+        })
+        .collect();
+    let split = |t: &[Vec<f32>], p: &[Vec<f32>]| {
+        let half = |rows: &[Vec<f32>], lo: usize| -> Vec<Vec<f32>> {
+            rows.iter().map(|r| r[lo..lo + k].to_vec()).collect()
+        };
+        headline(task, &report(&half(t, 0), &half(p, 0)))
+            - headline(task, &report(&half(t, k), &half(p, k)))
+    };
+    let refs: Vec<&[Vec<f32>]> = joined.iter().map(Vec::as_slice).collect();
+    let point = refs.iter().map(|p| split(&truth, p)).sum::<f64>() / refs.len() as f64;
+    let i = by_scene(&sc.scene, &truth, &refs, split, rounds, seed);
+    (i.lo.is_finite() && i.hi.is_finite()).then_some((point, [i.lo, i.hi]))
+}
+
+/// The differences a reader of the table asks about: the network against each model-free rule
+/// on the test split, and the full model against each smaller training fraction.
+pub fn differences(
+    evals: &[Evaluation],
+    curve: &[(f64, Vec<Evaluation>)],
+    rounds: usize,
+    seed: u64,
+) -> Vec<DiffRow> {
+    let Some(first) = evals.first() else {
+        return Vec::new();
+    };
+    let task = first.task;
+    let sc = &first.scored;
+    let net: Vec<&[Vec<f32>]> = evals
+        .iter()
+        .map(|e| e.scored.multi_view.as_slice())
+        .collect();
+    let mut out = Vec::new();
+    let mut push = |b: String, preds: Vec<&[Vec<f32>]>| {
+        if let Some((mean, ci95)) = paired(task, sc, &net, &preds, rounds, seed) {
+            out.push(DiffRow {
+                a: "multi-view (MVCNN)".into(),
+                b,
+                set: "test".into(),
+                mean,
+                ci95,
+            });
+        }
+    };
+    if !sc.sea.is_empty() {
+        push("SEA".into(), vec![sc.sea.as_slice()]);
+    }
+    push("geometry-based".into(), vec![sc.geometry.as_slice()]);
+    if task == Task::DirectionsContinuous {
+        let constant = mean_rows(&sc.truth);
+        push("predict the mean".into(), vec![constant.as_slice()]);
+    }
+    for (fraction, at) in curve {
+        let same_rows = at.iter().all(|e| e.scored.truth == sc.truth);
+        if same_rows && at.len() == evals.len() {
+            push(
+                format!(
+                    "the MVCNN on {:.0} % of the training scenes",
+                    fraction * 100.0
+                ),
+                at.iter().map(|e| e.scored.multi_view.as_slice()).collect(),
+            );
+        }
+    }
+    out
 }
 
 /// Table 5.7's layout: the network per scene type and size, mean over seeds.
@@ -315,4 +416,72 @@ pub fn scored_counts(e: &Evaluation) -> (usize, usize) {
     scenes.sort_unstable();
     scenes.dedup();
     (e.scored.truth.len(), scenes.len())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn scored(n_scenes: u64, per_scene: usize) -> Scored {
+        let mut sc = Scored::default();
+        for scene in 0..n_scenes {
+            for k in 0..per_scene {
+                sc.scene.push(scene);
+                sc.truth.push(vec![f32::from(u8::from(
+                    (scene as usize + k).is_multiple_of(2),
+                ))]);
+            }
+        }
+        sc
+    }
+
+    #[test]
+    fn a_paired_difference_is_resolved_only_when_its_interval_excludes_zero() {
+        let sc = scored(30, 4);
+        let right = sc.truth.clone();
+        let wrong: Vec<Vec<f32>> = right.iter().map(|t| vec![1.0 - t[0]]).collect();
+        let (d, [lo, hi]) =
+            paired(Task::Agnostic, &sc, &[&right, &right], &[&wrong], 200, 0).unwrap();
+        assert!(
+            (d - 1.0).abs() < 1e-9 && lo > 0.9 && hi <= 1.0 + 1e-9,
+            "{d} [{lo}, {hi}]"
+        );
+        let (d, [lo, hi]) = paired(Task::Agnostic, &sc, &[&right], &[&right], 200, 0).unwrap();
+        assert_eq!((d, lo, hi), (0.0, 0.0, 0.0), "a method against itself");
+        // Half the scenes right, half wrong against all right: a real, negative difference
+        // whose paired interval is narrower than the two unpaired ones would suggest.
+        let mixed: Vec<Vec<f32>> = right
+            .iter()
+            .zip(&sc.scene)
+            .map(|(t, &s)| {
+                if s % 2 == 0 {
+                    t.clone()
+                } else {
+                    vec![1.0 - t[0]]
+                }
+            })
+            .collect();
+        let (d, [lo, hi]) = paired(Task::Agnostic, &sc, &[&mixed], &[&right], 500, 0).unwrap();
+        assert!(
+            d < 0.0 && hi < 0.0 && lo <= d && d <= hi,
+            "{d} [{lo}, {hi}]"
+        );
+        let row = DiffRow {
+            a: "a".into(),
+            b: "b".into(),
+            set: "test".into(),
+            mean: d,
+            ci95: [lo, hi],
+        };
+        assert!(row.resolved());
+        assert!(paired(
+            Task::Agnostic,
+            &sc,
+            &[&right, &right],
+            &[&right, &right, &right],
+            10,
+            0
+        )
+        .is_none());
+    }
 }
