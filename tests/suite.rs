@@ -321,3 +321,61 @@ fn the_gpu_suite_runs_at_smoke_size_on_the_cpu_with_a_data_size_curve() {
     assert_eq!(info["model"]["height"], 224, "{info}");
     assert!(runs.join("table-5-1-jenga-224-f50-seed-0").exists());
 }
+
+/// Table 5.6's suite (effect masks, gated by a deletion MVCNN) at smoke size: per data point
+/// and pooled figures for the head and every baseline, the gated rule marking no more than
+/// the rule alone.
+#[test]
+fn the_effect_mask_suite_scores_per_data_point_and_gates_the_above_rule() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut s = SuiteSpec::read(&root().join("suites/table-5-6-jenga.toml")).unwrap();
+    assert_eq!(s.train.task, "effect-mask");
+    assert_eq!(
+        s.eval.split, "val",
+        "the thesis scores Table 5.6 on validation"
+    );
+    s.data.preset = Some("smoke".into());
+    s.data.generation = Default::default();
+    s.data.split = Default::default();
+    s.train.epochs = 1;
+    s.train.seeds = vec![0];
+    s.train.batch = 4;
+    let suite = dir.path().join("table-5-6-jenga.toml");
+    std::fs::write(&suite, s.to_toml().unwrap()).unwrap();
+    let results = dir.path().join("results");
+    let o = farm_in(
+        dir.path(),
+        &[
+            "suite",
+            "run",
+            suite.to_str().unwrap(),
+            "--work",
+            dir.path().join("work").to_str().unwrap(),
+            "--results",
+            results.to_str().unwrap(),
+        ],
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    let r = read(&results.join("table-5-6-jenga.json"));
+    assert_eq!(r.metric, "IoU per data point");
+    assert_eq!(r.outputs.len(), 4);
+    let get = |m: &str| {
+        r.rows
+            .iter()
+            .find(|x| x.method.starts_with(m) && x.set == "test")
+            .unwrap_or_else(|| panic!("no {m} row: {:?}", r.rows))
+    };
+    let head = get("effect-mask head");
+    assert_eq!(head.per_seed.len(), 1);
+    let above = get("every block above");
+    let gated = get("above the target where the deletion MVCNN");
+    for x in [head, above, gated, get("empty mask")] {
+        assert!((0.0..=1.0).contains(&x.figure.mean), "{x:?}");
+    }
+    // Gating only removes marked pixels: its pooled recall cannot beat the rule alone.
+    assert!(
+        gated.per_output[3].mean <= above.per_output[3].mean + 1e-12,
+        "{r:?}"
+    );
+    assert!(r.rows.iter().any(|x| x.set == "held-out"));
+}

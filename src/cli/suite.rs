@@ -20,6 +20,8 @@ use farm_trainer::model::{TargetKind, Task, Variant};
 use farm_trainer::train::{train, EpochRow, Progress, TrainConfig, ViewMode};
 use farm_worker::generate;
 
+mod effect;
+
 use super::choices::DeviceArg;
 use super::InputError;
 
@@ -93,8 +95,8 @@ pub fn run(args: SuiteArgs) -> anyhow::Result<()> {
 }
 
 /// Prints one line per epoch to stderr.
-struct EpochLines {
-    seed: u64,
+pub(super) struct EpochLines {
+    pub(super) seed: u64,
 }
 
 impl Progress for EpochLines {
@@ -118,7 +120,7 @@ fn read_results(path: &Path) -> anyhow::Result<SuiteResults> {
     Ok(SuiteResults::parse(&shown, &text)?)
 }
 
-fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
+pub(super) fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
     use std::io::Write;
     let mut f = AtomicFile::create(path).with_context(|| format!("writing {}", path.display()))?;
     f.write_all(bytes)?;
@@ -129,7 +131,7 @@ fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
 
 /// The dataset of `job` in `dir`: reused when `dir` holds a finished dataset of the same
 /// resolved job (recorded beside it), built otherwise. Returns its manifest and the build time.
-fn dataset(
+pub(super) fn dataset(
     suite: &str,
     job: &JobSpec,
     dir: &Path,
@@ -169,7 +171,11 @@ fn dataset(
 }
 
 /// One training run: reused when `dir` holds a finished run of the same settings.
-fn trained(cfg: &TrainConfig, seed: u64, dev: &candle_core::Device) -> anyhow::Result<f64> {
+pub(super) fn trained(
+    cfg: &TrainConfig,
+    seed: u64,
+    dev: &candle_core::Device,
+) -> anyhow::Result<f64> {
     let record = cfg.out.with_extension("done.json");
     let want = serde_json::to_string_pretty(cfg)?;
     if cfg.out.join(farm_trainer::run_dir::BEST).exists()
@@ -213,48 +219,156 @@ fn commit() -> String {
         .unwrap_or_else(|| "unknown".into())
 }
 
-fn run_suite(a: RunArgs) -> anyhow::Result<()> {
+/// What every suite run has before its training: the suite, its data and the device.
+pub(super) struct Setup {
+    pub(super) started: Instant,
+    pub(super) commit: String,
+    pub(super) spec: SuiteSpec,
+    pub(super) shown: String,
+    pub(super) work: PathBuf,
+    pub(super) threads: usize,
+    pub(super) manifest: Manifest,
+    pub(super) data_s: f64,
+    pub(super) heldout: bool,
+    pub(super) data: Location,
+    pub(super) heldout_data: Location,
+    pub(super) dev: candle_core::Device,
+}
+
+impl Setup {
+    /// The results document's fields every task fills the same way.
+    pub(super) fn results(
+        &self,
+        walls: (f64, f64),
+        data: DataFacts,
+        task: &str,
+        metric: &str,
+        outputs: Vec<String>,
+    ) -> SuiteResults {
+        let spec = &self.spec;
+        SuiteResults {
+            suite: spec.name.clone(),
+            title: spec.title.clone(),
+            thesis: spec.thesis.clone(),
+            suite_file: self.shown.clone(),
+            generator_version: self.manifest.generator_version.clone(),
+            commit: self.commit.clone(),
+            cpu: cpu_model(),
+            cores: self.threads,
+            wall_s: Walls {
+                data_s: self.data_s,
+                train_s: walls.0,
+                eval_s: walls.1,
+                total_s: self.started.elapsed().as_secs_f64(),
+            },
+            data,
+            task: task.into(),
+            metric: metric.into(),
+            outputs,
+            epochs: spec.train.epochs,
+            seeds: spec.train.seeds.clone(),
+            bootstrap_rounds: spec.eval.bootstrap_rounds,
+            rows: Vec::new(),
+            thesis_rows: spec.thesis_rows.clone(),
+            by_param: Vec::new(),
+            classes: Vec::new(),
+            calibration_ece: None,
+            differences: Vec::new(),
+        }
+    }
+
+    /// Scenarios per split: train, val, test.
+    pub(super) fn split_scenarios(&self) -> [u64; 3] {
+        let n = |name: &str| self.manifest.splits.get(name).map_or(0, |s| s.scenarios);
+        [n("train"), n("val"), n("test")]
+    }
+
+    /// The data job's seed.
+    pub(super) fn seed(&self) -> anyhow::Result<u64> {
+        Ok(farm_plan::metadata::manifest_generation(&self.manifest)?.seed)
+    }
+}
+
+/// Checks, writes and prints a suite's results.
+pub(super) fn publish(results: &SuiteResults, dir: &Path) -> anyhow::Result<()> {
+    results
+        .check()
+        .map_err(|m| anyhow::anyhow!("the suite's own results are inconsistent: {m}"))?;
+    let out = dir.join(format!("{}.json", results.suite));
+    write_atomic(&out, serde_json::to_string_pretty(results)?.as_bytes())?;
+    print!("{}", results.markdown());
+    println!("results: {}", out.display());
+    Ok(())
+}
+
+fn setup(a: &RunArgs, spec: SuiteSpec) -> anyhow::Result<Setup> {
     let started = Instant::now();
     // The code that runs is the checkout's now, not whatever it is when the run ends.
     let commit = commit();
-    let spec = SuiteSpec::read(&a.suite)?;
     let shown = a.suite.display().to_string();
-    let field = |f: &str, e: farm_trainer::TrainerError| InputError(format!("{shown}: {f}: {e}"));
-    let task = Task::from_name(&spec.train.task).map_err(|e| field("train.task", e))?;
-    let variant = Variant::from_name(&spec.train.model).map_err(|e| field("train.model", e))?;
-    let target = match spec.train.target.as_str() {
-        "p_safe" => TargetKind::PSafe,
-        _ => TargetKind::Nominal,
-    };
     let work = a
         .work
         .clone()
         .unwrap_or_else(|| PathBuf::from("out/suites").join(&spec.name));
     super::local_only("--work", &work, "a suite's work directory is local")?;
-    std::fs::create_dir_all(&work).with_context(|| format!("creating {}", work.display()))?;
-    let threads = a
-        .threads
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-
-    let (manifest, mut data_s) = dataset(&shown, &spec.data, &work.join("data"), threads)?;
-    let heldout = match spec.heldout_job() {
-        Some(job) => {
-            let (m, s) = dataset(&shown, &job, &work.join("heldout"), threads)?;
-            data_s += s;
-            Some(m)
-        }
-        None => None,
-    };
-    let data = Location::parse(&work.join("data").display().to_string())?;
-    let heldout_data = Location::parse(&work.join("heldout").display().to_string())?;
-
     let device_name = a.device.as_deref().unwrap_or(&spec.train.device);
     let dev = super::train::device(match device_name {
         "cuda" => DeviceArg::Cuda,
         "cpu" => DeviceArg::Cpu,
         other => return Err(InputError(format!("--device {other}: expected cpu or cuda")).into()),
     })?;
+    std::fs::create_dir_all(&work).with_context(|| format!("creating {}", work.display()))?;
+    let threads = a
+        .threads
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let (manifest, mut data_s) = dataset(&shown, &spec.data, &work.join("data"), threads)?;
+    let heldout = match spec.heldout_job() {
+        Some(job) => {
+            data_s += dataset(&shown, &job, &work.join("heldout"), threads)?.1;
+            true
+        }
+        None => false,
+    };
+    let data = Location::parse(&work.join("data").display().to_string())?;
+    let heldout_data = Location::parse(&work.join("heldout").display().to_string())?;
     farm_trainer::model::tune_allocator();
+    Ok(Setup {
+        started,
+        commit,
+        spec,
+        shown,
+        work,
+        threads,
+        manifest,
+        data_s,
+        heldout,
+        data,
+        heldout_data,
+        dev,
+    })
+}
+
+fn run_suite(a: RunArgs) -> anyhow::Result<()> {
+    let spec = SuiteSpec::read(&a.suite)?;
+    let shown = a.suite.display().to_string();
+    let field = |f: &str, e: farm_trainer::TrainerError| InputError(format!("{shown}: {f}: {e}"));
+    // Every setting is checked before any data is made.
+    if spec.train.task == effect::TASK {
+        return effect::run(setup(&a, spec)?, &a.results);
+    }
+    let task = Task::from_name(&spec.train.task).map_err(|e| {
+        InputError(format!(
+            "{shown}: train.task: {e}; or `{}` (Table 5.6)",
+            effect::TASK
+        ))
+    })?;
+    let variant = Variant::from_name(&spec.train.model).map_err(|e| field("train.model", e))?;
+    let target = match spec.train.target.as_str() {
+        "p_safe" => TargetKind::PSafe,
+        _ => TargetKind::Nominal,
+    };
+    let st = setup(&a, spec)?;
+    let (spec, data, dev) = (&st.spec, &st.data, &st.dev);
     let (mut train_s, mut eval_s) = (0.0, 0.0);
     let (mut evals, mut held): (Vec<Evaluation>, Vec<Evaluation>) = (Vec::new(), Vec::new());
     // The largest fraction is the table's model; smaller ones are its data-size curve.
@@ -269,7 +383,7 @@ fn run_suite(a: RunArgs) -> anyhow::Result<()> {
             } else {
                 format!("{}-f{:.0}-seed-{seed}", spec.name, fraction * 100.0)
             };
-            let mut cfg = TrainConfig::new(data.clone(), work.join("runs").join(run_name), task);
+            let mut cfg = TrainConfig::new(data.clone(), st.work.join("runs").join(run_name), task);
             cfg.variant = variant;
             cfg.views = ViewMode::Multi;
             cfg.epochs = spec.train.epochs;
@@ -280,12 +394,12 @@ fn run_suite(a: RunArgs) -> anyhow::Result<()> {
             cfg.decay = spec.train.decay;
             cfg.target = target;
             cfg.scene_fraction = fraction;
-            train_s += trained(&cfg, seed, &dev)?;
+            train_s += trained(&cfg, seed, dev)?;
             let t = Instant::now();
-            let (model, info) = load(&cfg.out, &dev)?;
-            at_fraction.push(evaluate(&model, &info, &data, &spec.eval.split, &dev)?);
-            if heldout.is_some() && fraction == full {
-                held.push(evaluate(&model, &info, &heldout_data, "test", &dev)?);
+            let (model, info) = load(&cfg.out, dev)?;
+            at_fraction.push(evaluate(&model, &info, data, &spec.eval.split, dev)?);
+            if st.heldout && fraction == full {
+                held.push(evaluate(&model, &info, &st.heldout_data, "test", dev)?);
             }
             eval_s += t.elapsed().as_secs_f64();
         }
@@ -303,7 +417,7 @@ fn run_suite(a: RunArgs) -> anyhow::Result<()> {
     }
     if spec.eval.simulation_sample > 0 {
         for r in super::baselines::simulation_rows(
-            &data,
+            data,
             &spec.eval.split,
             task,
             &[farm_worker::perceived::PerceptionNoise::DEFAULT],
@@ -322,60 +436,32 @@ fn run_suite(a: RunArgs) -> anyhow::Result<()> {
     eval_s += t.elapsed().as_secs_f64();
     let first = evals
         .first()
-        .ok_or_else(|| InputError(format!("{shown}: train.seeds: no seed was trained")))?;
+        .ok_or_else(|| InputError(format!("{}: train.seeds: no seed was trained", st.shown)))?;
     let (scored, scored_scenes) = farm_trainer::suite::scored_counts(first);
-    let split_scenarios = |name: &str| manifest.splits.get(name).map_or(0, |s| s.scenarios);
-    let results = SuiteResults {
-        suite: spec.name.clone(),
-        title: spec.title.clone(),
-        thesis: spec.thesis.clone(),
-        suite_file: shown.clone(),
-        generator_version: manifest.generator_version.clone(),
-        commit,
-        cpu: cpu_model(),
-        cores: threads,
-        wall_s: Walls {
-            data_s,
-            train_s,
-            eval_s,
-            total_s: started.elapsed().as_secs_f64(),
-        },
-        data: DataFacts {
-            seed: farm_plan::metadata::manifest_generation(&manifest)?.seed,
-            scenarios: [
-                split_scenarios("train"),
-                split_scenarios("val"),
-                split_scenarios("test"),
-            ],
-            split: spec.eval.split.clone(),
-            scored,
-            scored_scenes,
-            heldout_seed: spec.heldout.as_ref().map(|h| h.seed),
-            heldout_scored: held
-                .first()
-                .map(|e| farm_trainer::suite::scored_counts(e).0),
-        },
-        task: task.name().to_string(),
-        metric: farm_trainer::suite::metric_name(task).to_string(),
-        outputs: farm_trainer::suite::outputs(task),
-        epochs: spec.train.epochs,
-        seeds: spec.train.seeds.clone(),
-        bootstrap_rounds: rounds,
-        rows,
-        thesis_rows: spec.thesis_rows.clone(),
-        by_param: farm_trainer::suite::by_param(&evals),
-        classes: farm_trainer::suite::classes(&evals),
-        calibration_ece: farm_trainer::suite::calibration_ece(&evals),
-        differences: farm_trainer::suite::differences(&evals, &curve, rounds, 0),
+    let facts = DataFacts {
+        seed: st.seed()?,
+        scenarios: st.split_scenarios(),
+        split: spec.eval.split.clone(),
+        scored,
+        scored_scenes,
+        heldout_seed: spec.heldout.as_ref().map(|h| h.seed),
+        heldout_scored: held
+            .first()
+            .map(|e| farm_trainer::suite::scored_counts(e).0),
     };
-    results
-        .check()
-        .map_err(|m| anyhow::anyhow!("the suite's own results are inconsistent: {m}"))?;
-    let out = a.results.join(format!("{}.json", spec.name));
-    write_atomic(&out, serde_json::to_string_pretty(&results)?.as_bytes())?;
-    print!("{}", results.markdown());
-    println!("results: {}", out.display());
-    Ok(())
+    let mut results = st.results(
+        (train_s, eval_s),
+        facts,
+        task.name(),
+        farm_trainer::suite::metric_name(task),
+        farm_trainer::suite::outputs(task),
+    );
+    results.rows = rows;
+    results.by_param = farm_trainer::suite::by_param(&evals);
+    results.classes = farm_trainer::suite::classes(&evals);
+    results.calibration_ece = farm_trainer::suite::calibration_ece(&evals);
+    results.differences = farm_trainer::suite::differences(&evals, &curve, rounds, 0);
+    publish(&results, &a.results)
 }
 
 fn render(a: RenderArgs) -> anyhow::Result<()> {

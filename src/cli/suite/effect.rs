@@ -1,0 +1,206 @@
+//! `farm suite run` for Table 5.6 (`train.task = "effect-mask"`): one effect-mask head per
+//! seed, and per seed a deletion MVCNN whose stable/unstable call gates the "every block above
+//! the target" rule; every method scored per data point (the thesis' way) and pooled over
+//! pixels, on the split, its unstable scenarios and the held-out seed's test split.
+
+use std::path::Path;
+use std::time::Instant;
+
+use farm_plan::results::{DataFacts, ResultRow, Stat};
+use farm_trainer::batch::stack;
+use farm_trainer::effect_run::{
+    evaluate_effect, load_effect, run_threshold, train_effect, EffectConfig, EffectEvaluation,
+    EffectScores,
+};
+use farm_trainer::eval::{load, predict_rows};
+use farm_trainer::model::Task;
+use farm_trainer::tensor::Sample;
+use farm_trainer::train::{TrainConfig, ViewMode};
+
+use super::{publish, trained, write_atomic, Setup};
+
+/// The suite task name of the effect-mask head.
+pub(super) const TASK: &str = "effect-mask";
+
+/// Per-row figures: the headline (IoU per data point), then the outputs below.
+const OUTPUTS: [&str; 4] = [
+    "precision per data point",
+    "IoU over pixels",
+    "precision over pixels",
+    "recall over pixels",
+];
+
+/// One effect-mask run: reused when finished with the same settings.
+fn trained_effect(cfg: &EffectConfig, seed: u64, dev: &candle_core::Device) -> anyhow::Result<f64> {
+    let record = cfg.out.with_extension("done.json");
+    let want = serde_json::to_string_pretty(cfg)?;
+    if cfg.out.join("model.safetensors").exists()
+        && std::fs::read_to_string(&record).ok().as_deref() == Some(want.as_str())
+    {
+        eprintln!("farm suite: reusing the run in {}", cfg.out.display());
+        let (_, info) = load_effect(&cfg.out, dev)?;
+        return Ok(info.train_seconds);
+    }
+    if cfg.out.exists() {
+        std::fs::remove_dir_all(&cfg.out)?;
+    }
+    let t = Instant::now();
+    train_effect(cfg, dev, &mut |r, best| {
+        eprintln!(
+            "farm suite: seed {seed} effect epoch {:>3}  loss {:.4}  val IoU {:.3}  {:.0} s{}",
+            r.epoch,
+            r.train_loss,
+            r.val.iou,
+            r.elapsed_s,
+            if best { "  (best)" } else { "" }
+        );
+    })?;
+    write_atomic(&record, want.as_bytes())?;
+    Ok(t.elapsed().as_secs_f64())
+}
+
+/// One evaluation of a method: IoU and precision per data point, and the pooled figures.
+type Figures = (f64, f64, EffectScores);
+
+/// A method's figures over seeds: per-point IoU, then [`OUTPUTS`].
+fn row(method: &str, set: &str, per_seed: &[Figures]) -> ResultRow {
+    let col = |f: &dyn Fn(&Figures) -> f64| Stat::of(&per_seed.iter().map(f).collect::<Vec<_>>());
+    ResultRow {
+        method: method.into(),
+        set: set.into(),
+        figure: col(&|x| x.0),
+        per_output: vec![
+            col(&|x| x.1),
+            col(&|x| x.2.iou),
+            col(&|x| x.2.precision),
+            col(&|x| x.2.recall),
+        ],
+        per_seed: if per_seed.len() > 1 || method.starts_with("effect-mask head") {
+            per_seed.iter().map(|x| x.0).collect()
+        } else {
+            Vec::new()
+        },
+    }
+}
+
+/// The rows of one test set from each seed's evaluation.
+fn rows_of(evals: &[EffectEvaluation], set: &str) -> Vec<ResultRow> {
+    let pick = |f: &dyn Fn(&EffectEvaluation) -> Option<Figures>| {
+        evals.iter().filter_map(f).collect::<Vec<_>>()
+    };
+    let mut out = vec![row(
+        "effect-mask head (RGB-M, per view)",
+        set,
+        &pick(&|e| {
+            let p = e.model_points?;
+            Some((p.iou, p.precision, e.model?))
+        }),
+    )];
+    let first = &evals[..evals.len().min(1)];
+    let once = |f: &dyn Fn(&EffectEvaluation) -> Figures| first.iter().map(f).collect::<Vec<_>>();
+    out.push(row(
+        "empty mask",
+        set,
+        &once(&|e| (e.empty_points.iou, e.empty_points.precision, e.empty)),
+    ));
+    out.push(row(
+        "every block above the target's top face",
+        set,
+        &once(&|e| (e.above_points.iou, e.above_points.precision, e.above)),
+    ));
+    out.push(row(
+        "above the target where the deletion MVCNN calls it unstable",
+        set,
+        &pick(&|e| {
+            let p = e.gated_points?;
+            Some((p.iou, p.precision, e.gated?))
+        }),
+    ));
+    out.retain(|r| r.figure.mean.is_finite());
+    out
+}
+
+/// Runs an effect-mask suite on its prepared data.
+pub(super) fn run(st: Setup, results_dir: &Path) -> anyhow::Result<()> {
+    let spec = &st.spec;
+    let (dev, data) = (&st.dev, &st.data);
+    let (mut train_s, mut eval_s) = (0.0, 0.0);
+    let (mut evals, mut held) = (Vec::new(), Vec::new());
+    for &seed in &spec.train.seeds {
+        let runs = st.work.join("runs");
+        let cfg = EffectConfig {
+            data: data.clone(),
+            out: runs.join(format!("{}-seed-{seed}", spec.name)),
+            epochs: spec.train.epochs,
+            minutes: None,
+            batch: spec.train.batch,
+            lr: spec.train.lr,
+            seed,
+        };
+        train_s += trained_effect(&cfg, seed, dev)?;
+        let mut gate_cfg = TrainConfig::new(
+            data.clone(),
+            runs.join(format!("{}-gate-seed-{seed}", spec.name)),
+            Task::Agnostic,
+        );
+        gate_cfg.views = ViewMode::Multi;
+        gate_cfg.epochs = spec.train.epochs;
+        gate_cfg.lr = spec.train.lr;
+        gate_cfg.decay = spec.train.decay;
+        gate_cfg.seed = seed;
+        train_s += trained(&gate_cfg, seed, dev)?;
+        let t = Instant::now();
+        let (net, info) = load_effect(&cfg.out, dev)?;
+        let threshold = run_threshold(&net, &info, data, dev)?;
+        let (gate, _) = load(&gate_cfg.out, dev)?;
+        let call = |s: &Sample| -> farm_trainer::Result<bool> {
+            let rows = vec![(s.views().collect::<Vec<_>>(), vec![0.0f32])];
+            let p = predict_rows(&gate, &stack(&rows, dev)?)?;
+            // P(stable) under a half: the gate calls the deletion unstable.
+            Ok(p.first().and_then(|r| r.first()).is_some_and(|&x| x < 0.5))
+        };
+        evals.push(evaluate_effect(
+            Some((&net, threshold)),
+            Some(&call),
+            data,
+            &spec.eval.split,
+            dev,
+        )?);
+        if st.heldout {
+            held.push(evaluate_effect(
+                Some((&net, threshold)),
+                Some(&call),
+                &st.heldout_data,
+                "test",
+                dev,
+            )?);
+        }
+        eval_s += t.elapsed().as_secs_f64();
+    }
+    let mut rows = rows_of(&evals, "test");
+    rows.extend(rows_of(&held, "held-out"));
+    let scored = evals.first().map_or(0, |e| e.scenarios as usize);
+    let scenes = st
+        .manifest
+        .splits
+        .get(&spec.eval.split)
+        .map_or(0, |s| s.scenes as usize);
+    let facts = DataFacts {
+        seed: st.seed()?,
+        scenarios: st.split_scenarios(),
+        split: spec.eval.split.clone(),
+        scored,
+        scored_scenes: scenes,
+        heldout_seed: spec.heldout.as_ref().map(|h| h.seed),
+        heldout_scored: held.first().map(|e| e.scenarios as usize),
+    };
+    let mut results = st.results(
+        (train_s, eval_s),
+        facts,
+        TASK,
+        "IoU per data point",
+        OUTPUTS.iter().map(|o| o.to_string()).collect(),
+    );
+    results.rows = rows;
+    publish(&results, results_dir)
+}
