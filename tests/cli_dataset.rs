@@ -123,6 +123,64 @@ fn a_generated_dataset_is_complete_disjoint_and_verifiable() {
     );
     assert_eq!(again, published);
 
+    // The dataset report: index.html with its plots and a bounded gallery, every string
+    // escaped (the dataset sits under a directory whose name holds markup).
+    let odd_root = dir.path().join("x<script>alert(1)</script>");
+    copy_dir(&out, &odd_root.join("ds"));
+    let report = dir.path().join("report");
+    let o = farm(&[
+        "inspect",
+        odd_root.join("ds").to_str().unwrap(),
+        "--report",
+        report.to_str().unwrap(),
+        "--gallery",
+        "3",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let html = std::fs::read_to_string(report.join("index.html")).unwrap();
+    assert!(!html.contains("<script>"), "{html}");
+    assert!(
+        html.contains("x&lt;script&gt;alert(1)&lt;/script&gt;"),
+        "{html}"
+    );
+    for png in [
+        "balance.png",
+        "blocks.png",
+        "sample-00.png",
+        "sample-02.png",
+    ] {
+        assert!(html.contains(png), "{png} not in the page");
+        assert!(
+            std::fs::read(report.join(png))
+                .unwrap()
+                .starts_with(b"\x89PNG"),
+            "{png}"
+        );
+    }
+    assert!(
+        !report.join("sample-03.png").exists(),
+        "the gallery holds what was asked"
+    );
+    let total: u64 = m.splits.values().map(|s| s.scenarios).sum();
+    assert!(
+        html.contains(&format!("3 samples drawn uniformly from the {total} read")),
+        "{html}"
+    );
+    for (args, flag) in [
+        (vec!["--gallery", "65"], "--gallery"),
+        (vec!["--report", "s3://bucket/r"], "--report"),
+    ] {
+        let mut a = vec!["inspect", out.to_str().unwrap()];
+        a.extend(args);
+        let o = farm(&a);
+        assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+        assert!(
+            String::from_utf8_lossy(&o.stderr).contains(flag),
+            "{}",
+            text(&o)
+        );
+    }
+
     // Looking inside a shard: one contact sheet per scenario.
     let sheets = dir.path().join("sheets");
     let shard0 = out.join(&m.splits["train"].shards[0].path);

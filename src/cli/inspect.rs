@@ -45,6 +45,35 @@ pub struct InspectArgs {
     /// `farm label --scenes FILE` labels them again.
     #[arg(long, value_name = "OUT.json")]
     scenes: Option<PathBuf>,
+    /// Also write a static report into this directory (index.html and PNG plots: label
+    /// balance, directions beside the thesis' Table 4.2, block counts, images, a gallery).
+    #[arg(long, value_name = "DIR")]
+    report: Option<PathBuf>,
+    /// Gallery samples in the report, drawn uniformly from the dataset (at most 64).
+    #[arg(long, default_value_t = 12)]
+    gallery: usize,
+}
+
+/// A sample's contact sheet as PNG bytes (the same sheet `farm export-png` writes).
+fn sheet_png(s: &ShardSample) -> std::io::Result<Vec<u8>> {
+    use farm_worker::render::sheet;
+    let views: Vec<sheet::SheetView<'_>> = s
+        .views
+        .iter()
+        .map(|v| sheet::SheetView {
+            rgb: &v.rgb,
+            depth: &v.depth,
+            segmentation: &v.segmentation,
+        })
+        .collect();
+    let (w, h) = s
+        .views
+        .first()
+        .map_or((0, 0), |v| (v.width as usize, v.height as usize));
+    let (px, sw, sh) = sheet::compose(&views, s.label.target, &s.label.agnostic.effect, w, h);
+    let mut out = Vec::new();
+    sheet::write_png(&mut out, &px, sw, sh)?;
+    Ok(out)
 }
 
 /// Every scene of the samples, once each, in scene order, as a scene file's entries.
@@ -80,7 +109,25 @@ fn write_scenes(path: &Path, scenes: BTreeMap<u64, FileScene>) -> anyhow::Result
 pub fn inspect(args: InspectArgs) -> anyhow::Result<()> {
     let root = Location::parse(&args.path).map_err(|e| InputError(e.to_string()))?;
     let mut scenes = BTreeMap::new();
+    if args.gallery > farm_trainer::report::MAX_GALLERY {
+        return Err(InputError(format!(
+            "--gallery {}: expected at most {}",
+            args.gallery,
+            farm_trainer::report::MAX_GALLERY
+        ))
+        .into());
+    }
+    if let Some(out) = &args.report {
+        super::local_only("--report", out, "the report is a local directory")?;
+    }
     if let Some(file) = root.as_local().filter(|p| p.is_file()) {
+        if args.report.is_some() {
+            return Err(InputError(format!(
+                "--report: {} is one shard; the report is of a dataset (a directory or prefix with manifest.json)",
+                file.display()
+            ))
+            .into());
+        }
         let samples = read_shard(file)?;
         scene_entries(&samples, &mut scenes);
         let stable = samples.iter().filter(|s| s.label.agnostic.stable).count();
@@ -99,13 +146,22 @@ pub fn inspect(args: InspectArgs) -> anyhow::Result<()> {
     let m = Manifest::read_from(&store)?;
     print_manifest(&m);
     let mut bad = Vec::new();
-    for s in m.splits.values() {
+    let mut report = args
+        .report
+        .as_ref()
+        .map(|_| farm_trainer::report::ReportStats::new(args.gallery, 0));
+    for (split, s) in &m.splits {
         for shard in &s.shards {
             let read = ShardFile::fetch(&store, &shard.path, Some(&shard.sha256))
                 .and_then(|f| f.samples());
             match read {
                 Ok(samples) if samples.len() as u64 == shard.scenarios => {
                     scene_entries(&samples, &mut scenes);
+                    if let Some(r) = report.as_mut() {
+                        for sample in &samples {
+                            r.add(split, sample, &sheet_png)?;
+                        }
+                    }
                 }
                 Ok(samples) => bad.push(format!(
                     "{}: {} scenarios, manifest says {}",
@@ -124,6 +180,10 @@ pub fn inspect(args: InspectArgs) -> anyhow::Result<()> {
         );
         if let Some(out) = &args.scenes {
             write_scenes(out, scenes)?;
+        }
+        if let (Some(r), Some(out)) = (&report, &args.report) {
+            r.write(&m, &args.path, out)?;
+            println!("report: {}", out.join("index.html").display());
         }
         Ok(())
     } else {

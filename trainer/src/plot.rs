@@ -1,5 +1,5 @@
-//! Learning-curve plots as PNG, drawn here (panels, axes, min/max ticks, lines, a legend in a
-//! built-in 5×7 pixel font) so a run needs no font files or plotting stack on a bare node.
+//! Learning curves and bar charts as PNG, drawn here (panels, axes, min/max ticks, lines, bars, a
+//! legend in a built-in 5×7 pixel font) so a run needs no font files or plotting stack on a bare node.
 
 /// One line of a panel: a name, a colour and (x, y) points.
 pub struct Series {
@@ -154,6 +154,100 @@ pub fn plot_curves(panels: &[(&str, &[Series])]) -> std::io::Result<Vec<u8>> {
     encode_png(w, &c.px)
 }
 
+/// One group of bars: a name, a colour and a value per category (NaN leaves a gap).
+pub struct Bars {
+    name: String,
+    rgb: [u8; 3],
+    values: Vec<f64>,
+}
+
+impl Bars {
+    /// A named, coloured group.
+    pub fn new(name: &str, rgb: [u8; 3], values: Vec<f64>) -> Self {
+        Bars {
+            name: name.into(),
+            rgb,
+            values,
+        }
+    }
+}
+
+/// Draws grouped bars, one cluster per category (at most [`MAX_CATEGORIES`] drawn), from 0 to
+/// `y_max` (the largest value when `None`), as a PNG file's bytes.
+pub fn plot_bars(
+    title: &str,
+    categories: &[String],
+    groups: &[Bars],
+    y_max: Option<f64>,
+) -> std::io::Result<Vec<u8>> {
+    let n = categories.len().clamp(1, MAX_CATEGORIES);
+    let slot = 12 * groups.len().max(1) + 14;
+    let w = (MARGIN_L + MARGIN_R + n * slot).max(PANEL_W);
+    let mut c = Canvas {
+        w,
+        px: vec![255; 3 * w * H],
+    };
+    let grey = [90, 90, 90];
+    let (l, r, t, b) = (
+        MARGIN_L,
+        w - MARGIN_R,
+        MARGIN_T + 11 * groups.len(),
+        H - MARGIN_B,
+    );
+    let top = y_max
+        .filter(|m| m.is_finite() && *m > 0.0)
+        .unwrap_or_else(|| {
+            groups
+                .iter()
+                .flat_map(|g| g.values.iter().copied())
+                .filter(|v| v.is_finite())
+                .fold(0.0, f64::max)
+        })
+        .max(1e-12);
+    let sy = |y: f64| b as f64 - (y.clamp(0.0, top) / top) * (b - t) as f64;
+    c.line((l as f64, t as f64), (l as f64, b as f64), grey, false);
+    c.line((l as f64, b as f64), (r as f64, b as f64), grey, false);
+    c.text(l, 8, title, [0, 0, 0]);
+    c.text(4, t, &label(top), grey);
+    c.text(4, b - 7, "0", grey);
+    for (k, g) in groups.iter().enumerate() {
+        let ly = MARGIN_T + 11 * k;
+        for dy in 0..7 {
+            c.line(
+                (r as f64 - 150.0, (ly + dy) as f64),
+                (r as f64 - 143.0, (ly + dy) as f64),
+                g.rgb,
+                false,
+            );
+        }
+        c.text(r - 138, ly, &g.name, [0, 0, 0]);
+    }
+    for (i, cat) in categories.iter().take(n).enumerate() {
+        let x0 = l + 8 + i * slot;
+        for (k, g) in groups.iter().enumerate() {
+            let Some(&v) = g.values.get(i).filter(|v| v.is_finite()) else {
+                continue;
+            };
+            let bx = x0 + 12 * k;
+            let y = sy(v);
+            for dx in 0..10 {
+                c.line(
+                    ((bx + dx) as f64, y),
+                    ((bx + dx) as f64, b as f64),
+                    g.rgb,
+                    false,
+                );
+            }
+        }
+        let short: String = cat.chars().take(slot / 6).collect();
+        c.text(x0, b + 6, &short, grey);
+    }
+    encode_png(w, &c.px)
+}
+
+/// Most categories one bar chart draws: wider charts stop being readable.
+pub const MAX_CATEGORIES: usize = 40;
+
 /// A failed encode is an error: an empty `curves.png` would look like a run with no curves.
 fn encode_png(w: usize, rgb: &[u8]) -> std::io::Result<Vec<u8>> {
     let mut out = Vec::new();
@@ -205,6 +299,14 @@ fn glyph(c: char) -> [u8; 7] {
         'V' => [17, 17, 17, 17, 17, 10, 4],
         'W' => [17, 17, 17, 21, 21, 21, 10],
         'Y' => [17, 17, 10, 4, 4, 4, 4],
+        'J' => [7, 2, 2, 2, 2, 18, 12],
+        'K' => [17, 18, 20, 24, 20, 18, 17],
+        'Q' => [14, 17, 17, 17, 21, 18, 13],
+        'X' => [17, 17, 10, 4, 10, 17, 17],
+        'Z' => [31, 1, 2, 4, 8, 16, 31],
+        '_' => [0, 0, 0, 0, 0, 0, 31],
+        '%' => [24, 25, 2, 4, 8, 19, 3],
+        '/' => [0, 1, 2, 4, 8, 16, 0],
         _ => [0; 7],
     }
 }
