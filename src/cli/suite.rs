@@ -289,12 +289,27 @@ impl Setup {
     }
 }
 
-/// Checks, writes and prints a suite's results.
+/// Checks, writes and prints a suite's results. Data reused from an earlier invocation that
+/// left no record of its build time keeps the time the previous results document measured
+/// for the same data (same suite, generator version and seed).
 pub(super) fn publish(results: &SuiteResults, dir: &Path) -> anyhow::Result<()> {
+    let out = dir.join(format!("{}.json", results.suite));
+    let mut results = results.clone();
+    if results.wall_s.data_s == 0.0 {
+        if let Ok(old) = read_results(&out) {
+            let same = old.generator_version == results.generator_version
+                && old.data.seed == results.data.seed
+                && old.data.heldout_seed == results.data.heldout_seed
+                && old.data.scenarios == results.data.scenarios;
+            if same {
+                results.wall_s.data_s = old.wall_s.data_s;
+            }
+        }
+    }
+    let results = &results;
     results
         .check()
         .map_err(|m| anyhow::anyhow!("the suite's own results are inconsistent: {m}"))?;
-    let out = dir.join(format!("{}.json", results.suite));
     write_atomic(&out, serde_json::to_string_pretty(results)?.as_bytes())?;
     print!("{}", results.markdown());
     println!("results: {}", out.display());
