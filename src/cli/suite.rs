@@ -12,7 +12,7 @@ use anyhow::Context;
 use clap::{Args, Subcommand};
 
 use farm_dataset::{AtomicFile, Location, Manifest};
-use farm_plan::results::{replace_block, DataFacts, SuiteResults, Walls};
+use farm_plan::results::{find_block, replace_block, DataFacts, SuiteResults, Walls};
 use farm_plan::suite::SuiteSpec;
 use farm_plan::JobSpec;
 use farm_trainer::eval::{evaluate, load, Evaluation};
@@ -69,9 +69,9 @@ struct RenderArgs {
     /// Results documents (results/*.json).
     #[arg(required = true)]
     results: Vec<PathBuf>,
-    /// The markdown file whose blocks to regenerate.
-    #[arg(long, value_name = "FILE")]
-    doc: PathBuf,
+    /// The markdown files whose blocks to regenerate (repeat the flag for several).
+    #[arg(long, value_name = "FILE", required = true)]
+    doc: Vec<PathBuf>,
     /// Change nothing; exit 1 when a block differs from its results document.
     #[arg(long)]
     check: bool,
@@ -480,27 +480,52 @@ fn run_suite(a: RunArgs) -> anyhow::Result<()> {
 }
 
 fn render(a: RenderArgs) -> anyhow::Result<()> {
-    let shown = a.doc.display().to_string();
-    let before = std::fs::read_to_string(&a.doc).with_context(|| format!("reading {shown}"))?;
-    let mut doc = before.clone();
+    let mut docs: Vec<(String, String, String)> = Vec::new();
+    for d in &a.doc {
+        let shown = d.display().to_string();
+        let text = std::fs::read_to_string(d).with_context(|| format!("reading {shown}"))?;
+        docs.push((shown, text.clone(), text));
+    }
+    // Each results document goes to every doc that holds its block; one that none holds is
+    // an error naming the markers to add.
     for p in &a.results {
         let r = read_results(p)?;
-        doc = replace_block(&doc, &r).map_err(|m| InputError(format!("{shown}: {m}")))?;
-    }
-    if a.check {
-        if doc != before {
-            anyhow::bail!(
-                "{shown}: its tables differ from their results documents; run `farm suite render` without --check"
-            );
+        let mut placed = false;
+        for (_, _, doc) in docs.iter_mut() {
+            if find_block(doc, &r.suite).is_some() {
+                *doc = replace_block(doc, &r).map_err(InputError)?;
+                placed = true;
+            }
         }
-        println!("{shown}: every table matches its results document");
-        return Ok(());
+        if !placed {
+            let names: Vec<&str> = docs.iter().map(|(n, _, _)| n.as_str()).collect();
+            return Err(InputError(format!(
+                "{}: no block for suite `{}` in {}: add the two lines `{}` and `{}` where its table belongs",
+                p.display(),
+                r.suite,
+                names.join(", "),
+                farm_plan::results::begin_marker(&r.suite),
+                farm_plan::results::end_marker(&r.suite)
+            ))
+            .into());
+        }
     }
-    if doc != before {
-        write_atomic(&a.doc, doc.as_bytes())?;
-        println!("{shown}: tables regenerated");
-    } else {
-        println!("{shown}: already up to date");
+    let mut stale = Vec::new();
+    for (shown, before, doc) in &docs {
+        if doc == before {
+            println!("{shown}: up to date");
+        } else if a.check {
+            stale.push(shown.clone());
+        } else {
+            write_atomic(Path::new(shown), doc.as_bytes())?;
+            println!("{shown}: tables regenerated");
+        }
+    }
+    if !stale.is_empty() {
+        anyhow::bail!(
+            "{}: tables differ from their results documents; run `farm suite render` without --check",
+            stale.join(", ")
+        );
     }
     Ok(())
 }
