@@ -1,7 +1,7 @@
 //! The simulation-based baseline rows of `farm eval`: every scenario of the split the task is
 //! scored on, labelled again by the farm's own Rapier labeller from perceived poses
 //! ([`farm_worker::perceived`]) at each noise level, scored against the true labels; with a
-//! limit, on a stratified sample of them ([`farm_trainer::eval::stratified_sample`]).
+//! limit, on a stratified sample of them ([`farm_trainer::sample::stratified_sample`]).
 
 use std::collections::BTreeMap;
 
@@ -9,10 +9,11 @@ use farm_dataset::Location;
 use farm_plan::GenSpec;
 use farm_schemas::{ScenarioLabel, SceneId};
 use farm_trainer::batch::{target, KNOWN_FRICTION};
-use farm_trainer::eval::{stratified_sample, NamedReport};
+use farm_trainer::eval::NamedReport;
 use farm_trainer::metrics::report;
 use farm_trainer::model::{TargetKind, Task};
 use farm_trainer::run::open_split;
+use farm_trainer::sample::stratified_sample;
 use farm_worker::perceived::{label_perceived, PerceptionNoise, Prediction};
 
 use super::InputError;

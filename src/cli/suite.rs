@@ -12,7 +12,7 @@ use anyhow::Context;
 use clap::{Args, Subcommand};
 
 use farm_dataset::{AtomicFile, Location, Manifest};
-use farm_plan::results::{find_block, replace_block, DataFacts, SuiteResults, Walls};
+use farm_plan::results::{DataFacts, SuiteResults, Walls};
 use farm_plan::suite::SuiteSpec;
 use farm_plan::JobSpec;
 use farm_trainer::eval::{evaluate, load, Evaluation};
@@ -20,6 +20,7 @@ use farm_trainer::model::{TargetKind, Task, Variant};
 use farm_trainer::train::{train, EpochRow, Progress, TrainConfig, ViewMode};
 use farm_worker::generate;
 
+mod docs;
 mod effect;
 
 use super::choices::DeviceArg;
@@ -89,8 +90,8 @@ struct CompareArgs {
 pub fn run(args: SuiteArgs) -> anyhow::Result<()> {
     match args.command {
         SuiteCommand::Run(a) => run_suite(a),
-        SuiteCommand::Render(a) => render(a),
-        SuiteCommand::Compare(a) => compare(a),
+        SuiteCommand::Render(a) => docs::render(a),
+        SuiteCommand::Compare(a) => docs::compare(a),
     }
 }
 
@@ -114,7 +115,7 @@ impl Progress for EpochLines {
     }
 }
 
-fn read_results(path: &Path) -> anyhow::Result<SuiteResults> {
+pub(super) fn read_results(path: &Path) -> anyhow::Result<SuiteResults> {
     let shown = path.display().to_string();
     let text = std::fs::read_to_string(path).with_context(|| format!("reading {shown}"))?;
     Ok(SuiteResults::parse(&shown, &text)?)
@@ -477,97 +478,4 @@ fn run_suite(a: RunArgs) -> anyhow::Result<()> {
     results.calibration_ece = farm_trainer::suite::calibration_ece(&evals);
     results.differences = farm_trainer::suite::differences(&evals, &curve, rounds, 0);
     publish(&results, &a.results)
-}
-
-fn render(a: RenderArgs) -> anyhow::Result<()> {
-    let mut docs: Vec<(String, String, String)> = Vec::new();
-    for d in &a.doc {
-        let shown = d.display().to_string();
-        let text = std::fs::read_to_string(d).with_context(|| format!("reading {shown}"))?;
-        docs.push((shown, text.clone(), text));
-    }
-    // Each results document goes to every doc that holds its block; one that none holds is
-    // an error naming the markers to add.
-    for p in &a.results {
-        let r = read_results(p)?;
-        let mut placed = false;
-        for (_, _, doc) in docs.iter_mut() {
-            if find_block(doc, &r.suite).is_some() {
-                *doc = replace_block(doc, &r).map_err(InputError)?;
-                placed = true;
-            }
-        }
-        if !placed {
-            let names: Vec<&str> = docs.iter().map(|(n, _, _)| n.as_str()).collect();
-            return Err(InputError(format!(
-                "{}: no block for suite `{}` in {}: add the two lines `{}` and `{}` where its table belongs",
-                p.display(),
-                r.suite,
-                names.join(", "),
-                farm_plan::results::begin_marker(&r.suite),
-                farm_plan::results::end_marker(&r.suite)
-            ))
-            .into());
-        }
-    }
-    let mut stale = Vec::new();
-    for (shown, before, doc) in &docs {
-        if doc == before {
-            println!("{shown}: up to date");
-        } else if a.check {
-            stale.push(shown.clone());
-        } else {
-            write_atomic(Path::new(shown), doc.as_bytes())?;
-            println!("{shown}: tables regenerated");
-        }
-    }
-    if !stale.is_empty() {
-        anyhow::bail!(
-            "{}: tables differ from their results documents; run `farm suite render` without --check",
-            stale.join(", ")
-        );
-    }
-    Ok(())
-}
-
-fn compare(a: CompareArgs) -> anyhow::Result<()> {
-    let old = read_results(&a.committed)?;
-    let new = read_results(&a.rerun)?;
-    if old.suite != new.suite {
-        return Err(InputError(format!(
-            "{} is suite `{}`, {} is `{}`",
-            a.committed.display(),
-            old.suite,
-            a.rerun.display(),
-            new.suite
-        ))
-        .into());
-    }
-    let mut outside = 0;
-    for r in &new.rows {
-        let Some(o) = old
-            .rows
-            .iter()
-            .find(|o| o.method == r.method && o.set == r.set)
-        else {
-            println!("{} ({}): not in the committed run", r.method, r.set);
-            continue;
-        };
-        let Some([lo, hi]) = o.figure.ci95 else {
-            continue;
-        };
-        let inside = (lo..=hi).contains(&r.figure.mean);
-        outside += usize::from(!inside);
-        println!(
-            "{:<8} {} ({}): {:.3} against [{lo:.3}, {hi:.3}]",
-            if inside { "inside" } else { "OUTSIDE" },
-            r.method,
-            r.set,
-            r.figure.mean
-        );
-    }
-    if outside > 0 {
-        anyhow::bail!("{outside} figure(s) outside the committed intervals");
-    }
-    Ok(())
 }
