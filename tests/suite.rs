@@ -24,6 +24,32 @@ fn read(path: &Path) -> SuiteResults {
     SuiteResults::parse(&path.display().to_string(), &text).unwrap()
 }
 
+/// A committed suite shrunk to smoke size (the smoke preset, one seed, one epoch), run in
+/// `dir` with `extra` flags; its results document.
+fn run_small(
+    dir: &Path,
+    mut s: SuiteSpec,
+    shrink: impl FnOnce(&mut SuiteSpec),
+    extra: &[&str],
+) -> SuiteResults {
+    s.data.preset = Some("smoke".into());
+    s.data.generation = Default::default();
+    s.train.epochs = 1;
+    s.train.seeds = vec![0];
+    s.train.batch = 4;
+    shrink(&mut s);
+    let suite = dir.join(format!("{}.toml", s.name));
+    std::fs::write(&suite, s.to_toml().unwrap()).unwrap();
+    let results = dir.join("results");
+    let (work, out) = (dir.join("work"), results.to_str().unwrap().to_string());
+    let mut args = vec!["suite", "run", suite.to_str().unwrap()];
+    args.extend_from_slice(extra);
+    args.extend(["--work", work.to_str().unwrap(), "--results", &out]);
+    let o = farm_in(dir, &args);
+    assert!(o.status.success(), "{}", text(&o));
+    read(&results.join(format!("{}.json", s.name)))
+}
+
 #[test]
 fn the_smoke_suite_runs_end_to_end_and_renders_its_table() {
     let dir = tempfile::tempdir().unwrap();
@@ -274,39 +300,22 @@ fn committed_suites_and_results_agree_with_the_docs() {
 #[test]
 fn the_gpu_suite_runs_at_smoke_size_on_the_cpu_with_a_data_size_curve() {
     let dir = tempfile::tempdir().unwrap();
-    let mut s = SuiteSpec::read(&root().join("suites/table-5-1-jenga-224.toml")).unwrap();
+    let s = SuiteSpec::read(&root().join("suites/table-5-1-jenga-224.toml")).unwrap();
     assert_eq!(
         (s.train.model.as_str(), s.train.device.as_str()),
         ("alexnet", "cuda")
     );
     assert_eq!(s.data.render.width, 224);
-    s.data.preset = Some("smoke".into());
-    s.data.generation = Default::default();
-    s.train.epochs = 1;
-    s.train.seeds = vec![0];
-    s.train.batch = 4;
-    s.train.fractions = vec![0.5, 1.0];
-    s.eval.bootstrap_rounds = 100;
-    s.eval.simulation_sample = 0;
-    let suite = dir.path().join("table-5-1-jenga-224.toml");
-    std::fs::write(&suite, s.to_toml().unwrap()).unwrap();
-    let results = dir.path().join("results");
-    let o = farm_in(
+    let r = run_small(
         dir.path(),
-        &[
-            "suite",
-            "run",
-            suite.to_str().unwrap(),
-            "--device",
-            "cpu",
-            "--work",
-            dir.path().join("work").to_str().unwrap(),
-            "--results",
-            results.to_str().unwrap(),
-        ],
+        s,
+        |s| {
+            s.train.fractions = vec![0.5, 1.0];
+            s.eval.bootstrap_rounds = 100;
+            s.eval.simulation_sample = 0;
+        },
+        &["--device", "cpu"],
     );
-    assert!(o.status.success(), "{}", text(&o));
-    let r = read(&results.join("table-5-1-jenga-224.json"));
     let methods: Vec<&str> = r.rows.iter().map(|x| x.method.as_str()).collect();
     assert!(
         methods.contains(&"multi-view (MVCNN), 50 % of the training scenes"),
@@ -328,35 +337,13 @@ fn the_gpu_suite_runs_at_smoke_size_on_the_cpu_with_a_data_size_curve() {
 #[test]
 fn the_effect_mask_suite_scores_per_data_point_and_gates_the_above_rule() {
     let dir = tempfile::tempdir().unwrap();
-    let mut s = SuiteSpec::read(&root().join("suites/table-5-6-jenga.toml")).unwrap();
+    let s = SuiteSpec::read(&root().join("suites/table-5-6-jenga.toml")).unwrap();
     assert_eq!(s.train.task, "effect-mask");
     assert_eq!(
         s.eval.split, "val",
         "the thesis scores Table 5.6 on validation"
     );
-    s.data.preset = Some("smoke".into());
-    s.data.generation = Default::default();
-    s.data.split = Default::default();
-    s.train.epochs = 1;
-    s.train.seeds = vec![0];
-    s.train.batch = 4;
-    let suite = dir.path().join("table-5-6-jenga.toml");
-    std::fs::write(&suite, s.to_toml().unwrap()).unwrap();
-    let results = dir.path().join("results");
-    let o = farm_in(
-        dir.path(),
-        &[
-            "suite",
-            "run",
-            suite.to_str().unwrap(),
-            "--work",
-            dir.path().join("work").to_str().unwrap(),
-            "--results",
-            results.to_str().unwrap(),
-        ],
-    );
-    assert!(o.status.success(), "{}", text(&o));
-    let r = read(&results.join("table-5-6-jenga.json"));
+    let r = run_small(dir.path(), s, |s| s.data.split = Default::default(), &[]);
     assert_eq!(r.metric, "IoU per data point");
     assert_eq!(r.outputs.len(), 4);
     let get = |m: &str| {

@@ -170,6 +170,27 @@ pub struct ResolvedSpec {
     pub labels_only: bool,
 }
 
+/// TOML text of at most `max` bytes into `T`, every error naming `path` and the key.
+pub(crate) fn parse_toml<T: serde::de::DeserializeOwned>(
+    path: &str,
+    text: &str,
+    max: usize,
+) -> Result<T> {
+    if text.len() > max {
+        return Err(PlanError::spec(
+            path,
+            "<toml>",
+            format!("expected at most {max} bytes, got {}", text.len()),
+        ));
+    }
+    let de = toml::Deserializer::parse(text)
+        .map_err(|e| PlanError::spec(path, "<toml>", e.message()))?;
+    serde_path_to_error::deserialize(de).map_err(|e| {
+        let field = e.path().to_string();
+        PlanError::spec(path, &field, e.inner().message())
+    })
+}
+
 fn json_value<T: Serialize>(path: &str, field: &str, v: &T) -> Result<serde_json::Value> {
     serde_json::to_value(v).map_err(|e| PlanError::spec(path, field, e.to_string()))
 }
@@ -177,22 +198,7 @@ fn json_value<T: Serialize>(path: &str, field: &str, v: &T) -> Result<serde_json
 impl JobSpec {
     /// Parses TOML text (bounded in size, every key known); `path` names it in errors.
     pub fn parse(path: &str, text: &str) -> Result<Self> {
-        if text.len() > MAX_SPEC_BYTES {
-            return Err(PlanError::spec(
-                path,
-                "<toml>",
-                format!(
-                    "expected at most {MAX_SPEC_BYTES} bytes, got {}",
-                    text.len()
-                ),
-            ));
-        }
-        let de = toml::Deserializer::parse(text)
-            .map_err(|e| PlanError::spec(path, "<toml>", e.message()))?;
-        serde_path_to_error::deserialize(de).map_err(|e| {
-            let field = e.path().to_string();
-            PlanError::spec(path, &field, e.inner().message())
-        })
+        parse_toml(path, text, MAX_SPEC_BYTES)
     }
 
     /// Reads a spec file.

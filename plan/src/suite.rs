@@ -160,22 +160,7 @@ pub struct ThesisRow {
 impl SuiteSpec {
     /// Parses a suite file's text; `path` names it in errors.
     pub fn parse(path: &str, text: &str) -> Result<Self> {
-        if text.len() > MAX_SUITE_BYTES {
-            return Err(PlanError::spec(
-                path,
-                "<toml>",
-                format!(
-                    "expected at most {MAX_SUITE_BYTES} bytes, got {}",
-                    text.len()
-                ),
-            ));
-        }
-        let de = toml::Deserializer::parse(text)
-            .map_err(|e| PlanError::spec(path, "<toml>", e.message()))?;
-        let spec: SuiteSpec = serde_path_to_error::deserialize(de).map_err(|e| {
-            let field = e.path().to_string();
-            PlanError::spec(path, &field, e.inner().message())
-        })?;
+        let spec: SuiteSpec = crate::job_spec::parse_toml(path, text, MAX_SUITE_BYTES)?;
         spec.validate(path)?;
         Ok(spec)
     }

@@ -206,30 +206,16 @@ pub struct ExportPngArgs {
 
 /// Runs `farm export-png`: the same contact sheets as `farm render`, decoded from a shard.
 pub fn export_png(args: ExportPngArgs) -> anyhow::Result<()> {
-    use farm_worker::render::sheet;
     let samples = read_shard(&args.shard)?;
     std::fs::create_dir_all(&args.out)
         .map_err(|e| anyhow::anyhow!("{}: {e}", args.out.display()))?;
     for (k, s) in samples.iter().enumerate() {
-        let views: Vec<sheet::SheetView<'_>> = s
-            .views
-            .iter()
-            .map(|v| sheet::SheetView {
-                rgb: &v.rgb,
-                depth: &v.depth,
-                segmentation: &v.segmentation,
-            })
-            .collect();
-        let (w, h) = s
-            .views
-            .first()
-            .map_or((0, 0), |v| (v.width as usize, v.height as usize));
-        let (px, sw, shh) = sheet::compose(&views, s.label.target, &s.label.agnostic.effect, w, h);
         let path = args.out.join(format!(
             "{k:05}-scene{:05}-target{:02}.png",
             s.label.scene.0, s.label.target
         ));
-        sheet::save_png(&path, &px, sw, shh)
+        sheet_png(s)
+            .and_then(|png| farm_dataset::atomic::write(&path, &png))
             .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
     }
     println!("{} contact sheets: {}", samples.len(), args.out.display());
