@@ -16,7 +16,7 @@ const MAX_SUITE_BYTES: usize = 64 * 1024;
 const MAX_SEEDS: usize = 10;
 /// Most epochs per training run (the thesis trains 80).
 const MAX_EPOCHS: u32 = 200;
-/// Most bootstrap rounds: 1 000 give a percentile interval to about ±0.003 of its width.
+/// Most bootstrap rounds: a bound on the work a suite file can ask for (the suites use 1 000).
 const MAX_BOOTSTRAP_ROUNDS: usize = 20_000;
 
 /// One suite: what `farm suite run FILE` regenerates, trains and scores.

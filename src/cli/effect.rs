@@ -9,9 +9,8 @@ use farm_trainer::effect_run::{
     EffectScores,
 };
 
-use farm_trainer::batch::stack;
 use farm_trainer::effect::PointScores;
-use farm_trainer::eval::{load, predict_rows};
+use farm_trainer::eval::{load, predicts_unstable};
 use farm_trainer::model::Task;
 use farm_trainer::tensor::Sample;
 
@@ -151,10 +150,7 @@ pub fn eval_effect_cmd(
         let Some(model) = &gate_model else {
             return Ok(false);
         };
-        let rows = vec![(s.views().collect::<Vec<_>>(), vec![0.0f32])];
-        let p = predict_rows(model, &stack(&rows, &dev)?)?;
-        // The model's output is P(stable): below a half it calls the deletion unstable.
-        Ok(p.first().and_then(|r| r.first()).is_some_and(|&x| x < 0.5))
+        predicts_unstable(model, s, &dev)
     };
     let net = match run {
         Some(r) => {

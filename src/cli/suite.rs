@@ -11,7 +11,7 @@ use std::time::Instant;
 use anyhow::Context;
 use clap::{Args, Subcommand};
 
-use farm_dataset::{AtomicFile, Location, Manifest};
+use farm_dataset::{Location, Manifest};
 use farm_plan::results::{DataFacts, SuiteResults, Walls};
 use farm_plan::suite::SuiteSpec;
 use farm_plan::JobSpec;
@@ -122,12 +122,7 @@ pub(super) fn read_results(path: &Path) -> anyhow::Result<SuiteResults> {
 }
 
 pub(super) fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
-    use std::io::Write;
-    let mut f = AtomicFile::create(path).with_context(|| format!("writing {}", path.display()))?;
-    f.write_all(bytes)?;
-    f.commit()
-        .with_context(|| format!("writing {}", path.display()))?;
-    Ok(())
+    farm_dataset::atomic::write(path, bytes).with_context(|| format!("writing {}", path.display()))
 }
 
 /// The dataset of `job` in `dir`: reused when `dir` holds a finished dataset of the same
@@ -171,30 +166,48 @@ pub(super) fn dataset(
     Ok((m, took))
 }
 
-/// One training run: reused when `dir` holds a finished run of the same settings.
+/// A run in `out`: reused when it holds a best model and its record (`<out>.done.json`) is
+/// `settings` byte for byte, returning the training time `recorded` reads from it; else
+/// trained afresh by `train` (an interrupted or outdated run of the suite's own work
+/// directory is removed first), returning the wall time.
+pub(super) fn reuse_or_train(
+    out: &Path,
+    settings: &str,
+    recorded: impl FnOnce() -> anyhow::Result<f64>,
+    train: impl FnOnce() -> anyhow::Result<()>,
+) -> anyhow::Result<f64> {
+    let record = out.with_extension("done.json");
+    if out.join(farm_trainer::run_dir::BEST).exists()
+        && std::fs::read_to_string(&record).ok().as_deref() == Some(settings)
+    {
+        eprintln!("farm suite: reusing the run in {}", out.display());
+        return recorded();
+    }
+    if out.exists() {
+        std::fs::remove_dir_all(out).with_context(|| format!("removing {}", out.display()))?;
+    }
+    let t = Instant::now();
+    train()?;
+    write_atomic(&record, settings.as_bytes())?;
+    Ok(t.elapsed().as_secs_f64())
+}
+
+/// One training run of the MVCNN (see [`reuse_or_train`]); the recorded time is the trainer's
+/// own (validation excluded).
 pub(super) fn trained(
     cfg: &TrainConfig,
     seed: u64,
     dev: &candle_core::Device,
 ) -> anyhow::Result<f64> {
-    let record = cfg.out.with_extension("done.json");
-    let want = serde_json::to_string_pretty(cfg)?;
-    if cfg.out.join(farm_trainer::run_dir::BEST).exists()
-        && std::fs::read_to_string(&record).ok().as_deref() == Some(want.as_str())
-    {
-        eprintln!("farm suite: reusing the run in {}", cfg.out.display());
-        // Its training time as the trainer measured it then (validation excluded).
-        return Ok(farm_trainer::run_dir::read_info(&cfg.out)?.train_seconds);
-    }
-    if cfg.out.exists() {
-        // An interrupted or outdated run of this suite's own work directory.
-        std::fs::remove_dir_all(&cfg.out)
-            .with_context(|| format!("removing {}", cfg.out.display()))?;
-    }
-    let t = Instant::now();
-    train(cfg, dev, &mut EpochLines { seed })?;
-    write_atomic(&record, want.as_bytes())?;
-    Ok(t.elapsed().as_secs_f64())
+    reuse_or_train(
+        &cfg.out,
+        &serde_json::to_string_pretty(cfg)?,
+        || Ok(farm_trainer::run_dir::read_info(&cfg.out)?.train_seconds),
+        || {
+            train(cfg, dev, &mut EpochLines { seed })?;
+            Ok(())
+        },
+    )
 }
 
 fn cpu_model() -> String {
@@ -293,9 +306,8 @@ impl Setup {
 /// Checks, writes and prints a suite's results. Data reused from an earlier invocation that
 /// left no record of its build time keeps the time the previous results document measured
 /// for the same data (same suite, generator version and seed).
-pub(super) fn publish(results: &SuiteResults, dir: &Path) -> anyhow::Result<()> {
+pub(super) fn publish(mut results: SuiteResults, dir: &Path) -> anyhow::Result<()> {
     let out = dir.join(format!("{}.json", results.suite));
-    let mut results = results.clone();
     if results.wall_s.data_s == 0.0 {
         if let Ok(old) = read_results(&out) {
             let same = old.generator_version == results.generator_version
@@ -307,11 +319,10 @@ pub(super) fn publish(results: &SuiteResults, dir: &Path) -> anyhow::Result<()> 
             }
         }
     }
-    let results = &results;
     results
         .check()
         .map_err(|m| anyhow::anyhow!("the suite's own results are inconsistent: {m}"))?;
-    write_atomic(&out, serde_json::to_string_pretty(results)?.as_bytes())?;
+    write_atomic(&out, serde_json::to_string_pretty(&results)?.as_bytes())?;
     print!("{}", results.markdown());
     println!("results: {}", out.display());
     Ok(())
@@ -477,5 +488,5 @@ fn run_suite(a: RunArgs) -> anyhow::Result<()> {
     results.classes = farm_trainer::suite::classes(&evals);
     results.calibration_ece = farm_trainer::suite::calibration_ece(&evals);
     results.differences = farm_trainer::suite::differences(&evals, &curve, rounds, 0);
-    publish(&results, &a.results)
+    publish(results, &a.results)
 }

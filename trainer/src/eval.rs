@@ -58,6 +58,14 @@ pub fn load(run: &Path, device: &Device) -> Result<(Mvcnn, RunInfo)> {
     Ok((model, info))
 }
 
+/// Whether a deletion model calls `s` unstable: its P(stable) under a half. What gates the
+/// "every block above the target" effect-mask rule ([`crate::effect_run::Gate`]).
+pub fn predicts_unstable(model: &Mvcnn, s: &Sample, device: &Device) -> Result<bool> {
+    let rows = vec![(s.views().collect::<Vec<_>>(), vec![0.0f32])];
+    let p = predict_rows(model, &stack(&rows, device)?)?;
+    Ok(p.first().and_then(|r| r.first()).is_some_and(|&x| x < 0.5))
+}
+
 /// Every figure of one evaluation.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Evaluation {

@@ -27,7 +27,7 @@
 //! | 5 | [`train`] | the epoch loop, [`train::Progress`] | `batch`, `error`, `loader`, `metrics`, `model`, `run`, `run_dir`, `tensor` |
 //! | 5 | [`eval`] | loading a run's best model, [`eval::Evaluation`] | `batch`, `error`, `geometry`, `metrics`, `model`, `run`, `run_dir`, `tensor` |
 //! | 5 | [`effect_run`] | effect-mask runs: training, loading, [`effect_run::EffectEvaluation`] | `effect`, `error`, `loader`, `plot`, `run`, `run_dir`, `tensor` |
-//! | 1 | [`report`] | the static dataset report: label balance, directions beside Table 4.2, block counts, images, gallery | `error`, `plot`, `farm_schemas::rng` |
+//! | 3 | [`report`] | the static dataset report: label balance, directions beside Table 4.2, block counts, images, gallery | `batch`, `error`, `plot`, `farm_schemas::rng` |
 //! | 1 | [`sample`] | the stratified sample of a split's scenarios (`--simulation-limit`) | `farm_schemas::rng` |
 //! | 6 | [`suite`] | an evaluation suite's rows, intervals and tables from its evaluations | `bootstrap`, `eval`, `metrics`, `model`, `farm_plan::results` |
 //!

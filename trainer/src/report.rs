@@ -16,8 +16,9 @@ use farm_schemas::{Direction, Friction};
 use crate::error::{Result, TrainerError};
 use crate::plot::{plot_bars, Bars};
 
-/// The friction the directional tables are drawn at (the trainer's known friction).
-const FRICTION: Friction = Friction::High;
+/// The friction the directional tables are drawn at: the one the trainer's directions task
+/// knows.
+const FRICTION: Friction = crate::batch::KNOWN_FRICTION;
 
 /// The thesis' Table 4.2, training split: safe scenarios per direction (UP, FW, BK, LF, RT) and
 /// the split's total, per scene type.

@@ -7,17 +7,16 @@ use std::path::Path;
 use std::time::Instant;
 
 use farm_plan::results::{DataFacts, ResultRow, Stat};
-use farm_trainer::batch::stack;
 use farm_trainer::effect_run::{
     evaluate_effect, load_effect, run_threshold, train_effect, EffectConfig, EffectEvaluation,
     EffectScores,
 };
-use farm_trainer::eval::{load, predict_rows};
+use farm_trainer::eval::{load, predicts_unstable};
 use farm_trainer::model::Task;
 use farm_trainer::tensor::Sample;
 use farm_trainer::train::{TrainConfig, ViewMode};
 
-use super::{publish, trained, write_atomic, Setup};
+use super::{publish, reuse_or_train, trained, Setup};
 
 /// The suite task name of the effect-mask head.
 pub(super) const TASK: &str = "effect-mask";
@@ -32,31 +31,24 @@ const OUTPUTS: [&str; 4] = [
 
 /// One effect-mask run: reused when finished with the same settings.
 fn trained_effect(cfg: &EffectConfig, seed: u64, dev: &candle_core::Device) -> anyhow::Result<f64> {
-    let record = cfg.out.with_extension("done.json");
-    let want = serde_json::to_string_pretty(cfg)?;
-    if cfg.out.join("model.safetensors").exists()
-        && std::fs::read_to_string(&record).ok().as_deref() == Some(want.as_str())
-    {
-        eprintln!("farm suite: reusing the run in {}", cfg.out.display());
-        let (_, info) = load_effect(&cfg.out, dev)?;
-        return Ok(info.train_seconds);
-    }
-    if cfg.out.exists() {
-        std::fs::remove_dir_all(&cfg.out)?;
-    }
-    let t = Instant::now();
-    train_effect(cfg, dev, &mut |r, best| {
-        eprintln!(
-            "farm suite: seed {seed} effect epoch {:>3}  loss {:.4}  val IoU {:.3}  {:.0} s{}",
-            r.epoch,
-            r.train_loss,
-            r.val.iou,
-            r.elapsed_s,
-            if best { "  (best)" } else { "" }
-        );
-    })?;
-    write_atomic(&record, want.as_bytes())?;
-    Ok(t.elapsed().as_secs_f64())
+    reuse_or_train(
+        &cfg.out,
+        &serde_json::to_string_pretty(cfg)?,
+        || Ok(load_effect(&cfg.out, dev)?.1.train_seconds),
+        || {
+            train_effect(cfg, dev, &mut |r, best| {
+                eprintln!(
+                    "farm suite: seed {seed} effect epoch {:>3}  loss {:.4}  val IoU {:.3}  {:.0} s{}",
+                    r.epoch,
+                    r.train_loss,
+                    r.val.iou,
+                    r.elapsed_s,
+                    if best { "  (best)" } else { "" }
+                );
+            })?;
+            Ok(())
+        },
+    )
 }
 
 /// One evaluation of a method: IoU and precision per data point, and the pooled figures.
@@ -153,12 +145,7 @@ pub(super) fn run(st: Setup, results_dir: &Path) -> anyhow::Result<()> {
         let (net, info) = load_effect(&cfg.out, dev)?;
         let threshold = run_threshold(&net, &info, data, dev)?;
         let (gate, _) = load(&gate_cfg.out, dev)?;
-        let call = |s: &Sample| -> farm_trainer::Result<bool> {
-            let rows = vec![(s.views().collect::<Vec<_>>(), vec![0.0f32])];
-            let p = predict_rows(&gate, &stack(&rows, dev)?)?;
-            // P(stable) under a half: the gate calls the deletion unstable.
-            Ok(p.first().and_then(|r| r.first()).is_some_and(|&x| x < 0.5))
-        };
+        let call = |s: &Sample| predicts_unstable(&gate, s, dev);
         evals.push(evaluate_effect(
             Some((&net, threshold)),
             Some(&call),
@@ -202,5 +189,5 @@ pub(super) fn run(st: Setup, results_dir: &Path) -> anyhow::Result<()> {
         OUTPUTS.iter().map(|o| o.to_string()).collect(),
     );
     results.rows = rows;
-    publish(&results, results_dir)
+    publish(results, results_dir)
 }
