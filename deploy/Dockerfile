@@ -5,8 +5,9 @@
 FROM rust:1.89-bookworm AS build
 WORKDIR /src
 COPY . .
-# Full set-up (C toolchain, GL headers, MuJoCo from the PyPI wheel into .cache/mujoco/lib, venv).
-RUN bash scripts/setup.sh && cargo build --release --locked --bin farm
+# Full set-up (C toolchain, GL headers, MuJoCo from the PyPI wheel into .cache/mujoco/lib, venv),
+# less the browser the console's tests drive.
+RUN bash scripts/setup.sh --no-browser && cargo build --release --locked --bin farm
 
 FROM debian:bookworm-slim AS runtime
 WORKDIR /opt/farm

@@ -1,15 +1,19 @@
 #!/usr/bin/env bash
 # Idempotent set-up of everything the farm needs beyond the Rust toolchain; safe to re-run.
-#   - Debian packages: a C toolchain, OSMesa (CPU rendering), Mesa EGL (surfaceless rendering).
+#   - Debian packages: a C toolchain, OSMesa (CPU rendering), Mesa EGL (surfaceless rendering),
+#     and Chromium with its ChromeDriver (the console's browser tests, tests/console.rs).
 #   - The MuJoCo 3.17.0 shared library, taken from the PyPI wheel into .cache/mujoco/lib
 #     (the build finds it through .cargo/config.toml; binaries carry an rpath to it).
 #   - A Python venv with the MCAP tools and the deploy linters the tests run, and the
 #     farm_dataset package installed into it in development mode (the module cargo builds).
 # `setup.sh --runtime` installs only what a built `farm` needs to run (the container image's
 # runtime stage): the OSMesa and Mesa EGL libraries; no compiler, no Rust, no venv.
+# `setup.sh --no-browser` skips Chromium (an image's build stage runs no browser tests).
 set -euo pipefail
 runtime=0
+browser=1
 [ "${1:-}" = "--runtime" ] && runtime=1
+[ "${1:-}" = "--no-browser" ] && browser=0
 root="$(cd "$(dirname "$0")/.." && pwd)"
 MUJOCO_VERSION=3.17.0
 lib_dir="$root/.cache/mujoco/lib"
@@ -46,6 +50,7 @@ fi
 
 # Debian packages, installed only when one is missing.
 apt_install build-essential pkg-config libosmesa6-dev libegl-dev libegl-mesa0 python3 python3-pip python3-venv
+[ "$browser" = 1 ] && apt_install chromium chromium-driver
 
 # MuJoCo from the PyPI wheel: only the shared library is used (it needs libc/libm/libdl only).
 if [ ! -f "$lib_dir/libmujoco.so.$MUJOCO_VERSION" ]; then

@@ -156,7 +156,7 @@ fn the_dockerfile_passes_hadolint_and_uses_the_setup_script() {
     );
     let text = std::fs::read_to_string(&file).unwrap();
     // Every install step is a call to the script the tests exercise.
-    assert!(text.contains("RUN bash scripts/setup.sh &&"));
+    assert!(text.contains("RUN bash scripts/setup.sh --no-browser &&"));
     assert!(text.contains("RUN bash scripts/setup.sh --runtime"));
     assert!(
         !text.contains("apt-get"),

@@ -189,6 +189,29 @@ fn a_job_writes_its_dataset_to_s3_and_the_reader_streams_it_back() {
     assert!(o.status.success(), "{}", text(&o));
     assert!(text(&o).contains("verified"), "{}", text(&o));
 
+    // The dataset report is written from the bucket too: a local page with its plots.
+    let report = dir.path().join("report");
+    let o = farm_s3(
+        &[
+            "inspect",
+            url,
+            "--report",
+            report.to_str().unwrap(),
+            "--gallery",
+            "2",
+        ],
+        &ep,
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    let html = std::fs::read_to_string(report.join("index.html")).unwrap();
+    for png in ["balance.png", "sample-00.png", "sample-01.png"] {
+        assert!(html.contains(png), "{png} not in the page");
+        assert!(std::fs::read(report.join(png))
+            .unwrap()
+            .starts_with(b"\x89PNG"));
+    }
+    assert!(html.contains(url), "the page names its source: {html}");
+
     // The trainer's loader streams the split from the URL: the same samples as from disk.
     for (k, v) in [
         ("AWS_ENDPOINT_URL", ep.as_str()),

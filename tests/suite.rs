@@ -358,6 +358,18 @@ fn the_effect_mask_suite_scores_per_data_point_and_gates_the_above_rule() {
     let gated = get("above the target where the deletion MVCNN");
     for x in [head, above, gated, get("empty mask")] {
         assert!((0.0..=1.0).contains(&x.figure.mean), "{x:?}");
+        // Every row's per-point IoU carries its scene-resampled interval, around its figure.
+        let [lo, hi] = x
+            .figure
+            .ci95
+            .unwrap_or_else(|| panic!("no interval: {x:?}"));
+        // Per-point IoU reaches the bootstrap as f32 (its predictions' type): with one
+        // scene in the split every resample is the mean itself, to f32's precision.
+        let tol = 1e-6;
+        assert!(
+            lo <= x.figure.mean + tol && x.figure.mean <= hi + tol,
+            "{x:?}"
+        );
     }
     // Gating only removes marked pixels: its pooled recall cannot beat the rule alone.
     assert!(

@@ -4,6 +4,8 @@
 //! [`Coordinator::take_effects`] and fed back through [`Coordinator::apply`]); the gRPC layer
 //! holds it behind a mutex and only translates.
 
+pub mod views;
+
 use crate::states::StoredJobState;
 use farm_rpc::view::{JobStateName, StatusView};
 use std::collections::{BTreeMap, HashMap};
@@ -91,6 +93,12 @@ pub struct WorkerInfo {
     pub threads: u32,
     /// Last request.
     pub last_seen_ms: u64,
+    /// When it registered.
+    pub registered_ms: u64,
+    /// Tasks it completed (label results committed, shards published).
+    pub completed: u64,
+    /// Its last lease: job, task, when.
+    pub last_lease: Option<(JobId, TaskId, u64)>,
 }
 
 /// A granted lease with its document.
@@ -315,6 +323,9 @@ impl Coordinator {
                 name: name.into(),
                 threads,
                 last_seen_ms: now,
+                registered_ms: now,
+                completed: 0,
+                last_lease: None,
             },
         );
         self.metrics.registered.inc();
@@ -323,6 +334,12 @@ impl Coordinator {
             name, threads, "worker registered"
         );
         Ok(id)
+    }
+
+    fn credit(&mut self, worker: WorkerId) {
+        if let Some(w) = self.workers.get_mut(&worker) {
+            w.completed += 1;
+        }
     }
 
     fn seen(&mut self, worker: WorkerId, rpc: &str) -> Result<()> {
@@ -695,6 +712,9 @@ impl Coordinator {
         job.pass = base + STRIDE / u64::from(job.priority.max(1));
         self.vtime = base;
         let (is_label, doc) = job.document(grant.task, grant.lease)?;
+        if let Some(w) = self.workers.get_mut(&worker) {
+            w.last_lease = Some((id, grant.task, now));
+        }
         self.metrics.leases.inc();
         let counts = job.table.counts();
         self.set_gauges(id, counts);
@@ -797,6 +817,7 @@ impl Coordinator {
         }
         self.store.put_task(job.0, &row)?;
         self.metrics.completed.inc();
+        self.credit(worker);
         self.advance(job)?;
         Ok(Completion::Committed)
     }
@@ -848,6 +869,7 @@ impl Coordinator {
                         let row = j.shard_published(task, entry)?;
                         self.store.put_task(job.0, &row)?;
                         self.metrics.completed.inc();
+                        self.credit(worker);
                         self.advance(job)?;
                         Ok(None)
                     }

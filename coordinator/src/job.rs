@@ -571,6 +571,42 @@ impl Job {
         out
     }
 
+    /// The labels committed so far, counted per split once the split is planned (`unsplit`
+    /// before): what the console's job page draws while the job runs. O(scenarios), under
+    /// the caller's lock; the console caches it per committed label task.
+    pub fn label_stats(&self) -> farm_report::LabelStats {
+        let mut stats = farm_report::LabelStats::new();
+        for outcomes in self.outcomes.values() {
+            for o in outcomes {
+                let SceneOutcome::Labelled {
+                    scene, scenarios, ..
+                } = o
+                else {
+                    continue;
+                };
+                let split = self
+                    .split_plan
+                    .as_ref()
+                    .and_then(|p| p.scenes.get(&scene.id))
+                    .map_or("unsplit", |s| s.as_str());
+                for l in scenarios {
+                    stats.add(split, l);
+                }
+            }
+        }
+        stats
+    }
+
+    /// Label tasks committed (the console's cache key for [`Job::label_stats`]).
+    pub fn labels_committed(&self) -> usize {
+        self.outcomes.len()
+    }
+
+    /// The job's spec, as resolved.
+    pub fn spec(&self) -> &ResolvedSpec {
+        &self.spec
+    }
+
     /// Per-split counts of the published dataset; empty before the manifest is written.
     pub fn splits(&self) -> &[SplitSummary] {
         &self.summary

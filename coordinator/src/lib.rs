@@ -6,6 +6,7 @@
 
 pub mod clock;
 pub mod confined;
+pub mod console;
 pub mod core;
 pub mod effects;
 pub mod error;

@@ -80,6 +80,9 @@ pub struct Metrics {
     pub generation: Gauge,
     /// Handles of the hot RPCs' histograms, looked up once (a family lookup allocates).
     hot: Vec<(&'static str, Histogram)>,
+    /// The refusal counts again, listable (a metric family cannot be iterated): what the
+    /// console shows. Keys are the code's own RPC and reason names, so it stays small.
+    refusal_totals: std::sync::Mutex<std::collections::BTreeMap<(String, String), u64>>,
 }
 
 /// The RPCs timed on every call.
@@ -122,6 +125,7 @@ impl Metrics {
             generation: Gauge::default(),
             registry: Registry::default(),
             hot: Vec::new(),
+            refusal_totals: Default::default(),
         };
         registry.register("leases", "Leases granted", m.leases.clone());
         registry.register(
@@ -217,6 +221,21 @@ impl Metrics {
                 reason: reason.into(),
             })
             .inc();
+        if let Ok(mut t) = self.refusal_totals.lock() {
+            *t.entry((rpc.to_string(), reason.to_string())).or_default() += 1;
+        }
+    }
+
+    /// Every (RPC, reason, count) refused so far, by RPC and reason.
+    pub fn refusal_totals(&self) -> Vec<(String, String, u64)> {
+        self.refusal_totals
+            .lock()
+            .map(|t| {
+                t.iter()
+                    .map(|((r, w), n)| (r.clone(), w.clone(), *n))
+                    .collect()
+            })
+            .unwrap_or_default()
     }
 
     /// How often `rpc` was refused for `reason` so far.

@@ -1,7 +1,7 @@
 //! Starting a coordinator: bind (port 0 in tests), two bearer tokens (operator, worker) checked
 //! on every RPC of the service, TLS when given a certificate, the standard gRPC health service
 //! (NOT_SERVING once the state is poisoned or the ticker stopped), a Prometheus `/metrics`
-//! endpoint on loopback unless asked otherwise, and a ticker that expires leases even when no
+//! endpoint and the console (`crate::console`) on loopback unless asked otherwise, and a ticker that expires leases even when no
 //! worker calls and runs the effects the state machine asks for.
 
 use std::net::SocketAddr;
@@ -10,7 +10,6 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::sync::Notify;
 use tonic::transport::{Identity, Server, ServerTlsConfig};
 use tonic::{Request, Status};
@@ -102,6 +101,10 @@ pub struct ServerConfig {
     pub metrics: Option<SocketAddr>,
     /// Serve metrics on a non-loopback address.
     pub metrics_public: bool,
+    /// The console's own address (`None`: only at `/console` on the metrics listener).
+    pub console: Option<SocketAddr>,
+    /// Serve the console on a non-loopback address (it needs tokens there).
+    pub console_public: bool,
     /// Allow a non-loopback address without tokens.
     pub insecure: bool,
     /// Where jobs may write (`--allow-out`).
@@ -121,6 +124,8 @@ impl ServerConfig {
             tls: None,
             metrics: None,
             metrics_public: false,
+            console: None,
+            console_public: false,
             insecure: false,
             allow_out,
             limits: Limits::default(),
@@ -135,6 +140,10 @@ pub struct Running {
     pub addr: SocketAddr,
     /// The metrics address bound.
     pub metrics_addr: Option<SocketAddr>,
+    /// The console's own address bound (`--console`).
+    pub console_addr: Option<SocketAddr>,
+    /// Whether `/console` is served on the metrics listener too.
+    pub console_on_metrics: bool,
     /// Shared state (for in-process callers such as `farm local`).
     pub core: Arc<Mutex<Coordinator>>,
     /// The metrics (readable without the lock).
@@ -160,7 +169,7 @@ impl Running {
 }
 
 /// Constant-time comparison: the token is a secret.
-fn same(a: &str, b: &str) -> bool {
+pub(crate) fn same(a: &str, b: &str) -> bool {
     a.len() == b.len()
         && a.bytes()
             .zip(b.bytes())
@@ -220,6 +229,18 @@ pub async fn start_with_clock(cfg: ServerConfig, clock: Arc<dyn Clock>) -> Resul
         if !m.ip().is_loopback() && !cfg.metrics_public {
             return Err(CoordError::Server(format!(
                 "metrics on {m} would be readable by anyone who reaches it: use a loopback address, or pass --metrics-public"
+            )));
+        }
+    }
+    if let Some(c) = cfg.console {
+        if !c.ip().is_loopback() && !cfg.console_public {
+            return Err(CoordError::Server(format!(
+                "the console on {c} would be reachable off this host: use a loopback address (and an ssh tunnel or a TLS proxy), or pass --console-public"
+            )));
+        }
+        if !c.ip().is_loopback() && !cfg.tokens.is_set() {
+            return Err(CoordError::Server(format!(
+                "the console on {c} needs tokens: give --operator-token-file and --worker-token-file"
             )));
         }
     }
@@ -330,8 +351,33 @@ pub async fn start_with_clock(cfg: ServerConfig, clock: Arc<dyn Clock>) -> Resul
         });
     }
 
+    let console = crate::console::Console::new(
+        core.clone(),
+        metrics.clone(),
+        clock.clone(),
+        cfg.tokens.clone(),
+    );
+    // The console rides on the metrics listener where that is private (loopback), or public
+    // by the same two choices a public --console needs (tokens and --console-public); a
+    // public metrics port otherwise serves /metrics alone.
+    let console_on_metrics = cfg
+        .metrics
+        .is_some_and(|m| m.ip().is_loopback() || (cfg.tokens.is_set() && cfg.console_public));
     let metrics_addr = match cfg.metrics {
-        Some(a) => Some(serve_metrics(a, metrics.clone()).await?),
+        Some(a) => {
+            let router = crate::console::router(
+                metrics.clone(),
+                console_on_metrics.then(|| console.clone()),
+            );
+            Some(crate::console::http::serve(a, router, "metrics").await?)
+        }
+        None => None,
+    };
+    let console_addr = match cfg.console {
+        Some(a) => {
+            let router = crate::console::router(metrics.clone(), Some(console.clone()));
+            Some(crate::console::http::serve(a, router, "console").await?)
+        }
         None => None,
     };
     executor.spawn_pending();
@@ -339,6 +385,8 @@ pub async fn start_with_clock(cfg: ServerConfig, clock: Arc<dyn Clock>) -> Resul
     Ok(Running {
         addr,
         metrics_addr,
+        console_addr,
+        console_on_metrics,
         core,
         metrics,
         executor,
@@ -405,75 +453,4 @@ impl tokio_stream::Stream for BackoffIncoming {
             }
         }
     }
-}
-
-/// Scrapes served at once: more wait in the listen backlog, costing nothing.
-pub const MAX_METRICS_CONNECTIONS: usize = 16;
-/// A scrape (request read and response written) gets this long, then the connection closes.
-const METRICS_IO_TIMEOUT: Duration = Duration::from_secs(2);
-
-async fn serve_metrics(addr: SocketAddr, metrics: Arc<Metrics>) -> Result<SocketAddr> {
-    let listener = tokio::net::TcpListener::bind(addr)
-        .await
-        .map_err(|e| CoordError::Server(format!("cannot bind metrics {addr}: {e}")))?;
-    let bound = listener
-        .local_addr()
-        .map_err(|e| CoordError::Server(e.to_string()))?;
-    let slots = Arc::new(tokio::sync::Semaphore::new(MAX_METRICS_CONNECTIONS));
-    tokio::spawn(async move {
-        let mut pause = ACCEPT_PAUSE_MIN;
-        loop {
-            // A permit first: past the limit, connections wait in the kernel's backlog
-            // instead of holding a task, a buffer and a descriptor each.
-            let Ok(permit) = slots.clone().acquire_owned().await else {
-                return;
-            };
-            let mut sock = match listener.accept().await {
-                Ok((sock, _)) => {
-                    pause = ACCEPT_PAUSE_MIN;
-                    sock
-                }
-                Err(e) => {
-                    // Out of descriptors (EMFILE) or memory: retrying at once spins a core;
-                    // back off, up to a second, until the condition clears.
-                    warn!(error = %e, pause_ms = pause.as_millis() as u64, "metrics accept failed; backing off");
-                    tokio::time::sleep(pause).await;
-                    pause = (pause * 2).min(ACCEPT_PAUSE_MAX);
-                    continue;
-                }
-            };
-            let metrics = metrics.clone();
-            tokio::spawn(async move {
-                let _permit = permit;
-                let _ = tokio::time::timeout(METRICS_IO_TIMEOUT, scrape(&mut sock, &metrics)).await;
-            });
-        }
-    });
-    Ok(bound)
-}
-
-/// One scrape: read the request line, answer, close.
-async fn scrape(sock: &mut tokio::net::TcpStream, metrics: &Metrics) {
-    let mut buf = [0u8; 1024];
-    let n = sock.read(&mut buf).await.unwrap_or(0);
-    let req = String::from_utf8_lossy(&buf[..n]);
-    let (status, body) = if req.starts_with("GET /metrics") {
-        match metrics.encode() {
-            Ok(text) => ("200 OK", text),
-            Err(e) => {
-                tracing::error!(error = %e, "metrics could not be encoded");
-                (
-                    "500 Internal Server Error",
-                    "metrics could not be encoded\n".to_string(),
-                )
-            }
-        }
-    } else {
-        ("404 Not Found", "try /metrics\n".to_string())
-    };
-    let resp = format!(
-        "HTTP/1.1 {status}\r\ncontent-type: application/openmetrics-text; version=1.0.0; charset=utf-8\r\ncontent-length: {}\r\nconnection: close\r\n\r\n{body}",
-        body.len()
-    );
-    let _ = sock.write_all(resp.as_bytes()).await;
 }

@@ -191,8 +191,14 @@ pub struct Step {
 }
 
 impl Step {
-    /// Decodes and validates the step; `path` names the shard in errors.
-    pub fn decode(&self, path: &str) -> Result<ShardSample> {
+    /// Decodes the step's labels only, leaving its images encoded: what a reader that counts
+    /// labels needs. `path` names the shard in errors.
+    pub fn label(&self, path: &str) -> Result<ScenarioLabel> {
+        let msg = self.scenario_message(path)?;
+        Ok(scenario_from_pb(path, &msg)?.0)
+    }
+
+    fn scenario_message(&self, path: &str) -> Result<fpb::Scenario> {
         let content = |message: String| DatasetError::Content {
             path: path.to_string(),
             message,
@@ -202,8 +208,18 @@ impl Step {
             .scenario
             .as_ref()
             .ok_or_else(|| content(format!("step {time} has images but no {SCENARIO_TOPIC}")))?;
-        let msg = fpb::Scenario::decode(raw.as_slice())
-            .map_err(|e| content(format!("{SCENARIO_TOPIC} at {time}: {e}")))?;
+        fpb::Scenario::decode(raw.as_slice())
+            .map_err(|e| content(format!("{SCENARIO_TOPIC} at {time}: {e}")))
+    }
+
+    /// Decodes and validates the step; `path` names the shard in errors.
+    pub fn decode(&self, path: &str) -> Result<ShardSample> {
+        let content = |message: String| DatasetError::Content {
+            path: path.to_string(),
+            message,
+        };
+        let time = self.log_time;
+        let msg = self.scenario_message(path)?;
         let (label, blocks) = scenario_from_pb(path, &msg)?;
         let mut views = Vec::with_capacity(msg.cameras.len());
         for (k, cam) in msg.cameras.iter().enumerate() {

@@ -69,6 +69,10 @@ pub enum Friction {
     High,
 }
 
+/// The friction the binary direction labels assume known (thesis §4.2.2: "assuming a high
+/// friction value"): the trainer's directions task, and the reports' direction plots.
+pub const KNOWN_FRICTION: Friction = Friction::High;
+
 impl Friction {
     /// The three settings in canonical order.
     pub const ALL: [Friction; 3] = [Friction::Low, Friction::Medium, Friction::High];

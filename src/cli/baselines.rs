@@ -9,7 +9,7 @@ use farm_dataset::Location;
 use farm_plan::GenSpec;
 use farm_schemas::{ScenarioLabel, SceneId};
 use farm_trainer::batch::{target, KNOWN_FRICTION};
-use farm_trainer::eval::NamedReport;
+use farm_trainer::eval::{NamedReport, Scored};
 use farm_trainer::metrics::report;
 use farm_trainer::model::{TargetKind, Task};
 use farm_trainer::run::open_split;
@@ -50,6 +50,16 @@ fn row(task: Task, label: &ScenarioLabel, p: &Prediction) -> Vec<f32> {
     }
 }
 
+/// One noise level's row, with what it was scored on, so a suite can resample its scenes.
+pub struct SimulationRow {
+    /// The row as `farm eval` prints it.
+    pub named: NamedReport,
+    /// The scenarios scored: scene ids, types, sizes and true targets.
+    pub scored: Scored,
+    /// The baseline's prediction per scenario.
+    pub pred: Vec<Vec<f32>>,
+}
+
 /// The seed of the stratified sample `--simulation-limit` scores: fixed, so the same dataset
 /// and limit give the same rows.
 const SAMPLE_SEED: u64 = 0;
@@ -64,7 +74,7 @@ pub fn simulation_rows(
     task: Task,
     noises: &[PerceptionNoise],
     limit: Option<usize>,
-) -> anyhow::Result<Vec<NamedReport>> {
+) -> anyhow::Result<Vec<SimulationRow>> {
     if noises.is_empty() {
         return Ok(Vec::new());
     }
@@ -143,9 +153,23 @@ pub fn simulation_rows(
                 pred[i] = p;
             }
         }
-        out.push(NamedReport {
-            name: format!("simulation-based ({})", noise.name()),
-            report: report(&truth, &pred),
+        let scored = Scored {
+            scene: labels.iter().map(|l| l.scene.0).collect(),
+            kind: labels
+                .iter()
+                .map(|l| l.key.kind.as_str().to_string())
+                .collect(),
+            param: labels.iter().map(|l| l.key.param).collect(),
+            truth: truth.clone(),
+            ..Scored::default()
+        };
+        out.push(SimulationRow {
+            named: NamedReport {
+                name: format!("simulation-based ({})", noise.name()),
+                report: report(&truth, &pred),
+            },
+            scored,
+            pred,
         });
     }
     Ok(out)

@@ -106,6 +106,15 @@ pub struct CoordinatorArgs {
     /// Serve /metrics on a non-loopback address (it carries no credentials check).
     #[arg(long)]
     metrics_public: bool,
+    /// The web console's own address (loopback unless --console-public); it is also at
+    /// /console on the --metrics listener when that is loopback (or, with tokens,
+    /// --console-public is given).
+    #[arg(long, value_name = "ADDR")]
+    console: Option<SocketAddr>,
+    /// Serve the console on a non-loopback address (it needs tokens; put TLS in front of it,
+    /// since the login form carries the operator token).
+    #[arg(long)]
+    console_public: bool,
     /// File holding the operator token: submit, cancel, status (default: $FARM_OPERATOR_TOKEN).
     #[arg(long, value_name = "FILE")]
     operator_token_file: Option<PathBuf>,
@@ -183,6 +192,8 @@ pub fn coordinator(args: CoordinatorArgs) -> anyhow::Result<()> {
         },
         metrics: args.metrics,
         metrics_public: args.metrics_public,
+        console: args.console,
+        console_public: args.console_public,
         insecure: args.insecure,
         allow_out,
         limits: Limits {
@@ -199,6 +210,12 @@ pub fn coordinator(args: CoordinatorArgs) -> anyhow::Result<()> {
         eprintln!("coordinator listening on {}", server.addr);
         if let Some(m) = server.metrics_addr {
             eprintln!("metrics on http://{m}/metrics");
+            if server.console_on_metrics {
+                eprintln!("console on http://{m}/console");
+            }
+        }
+        if let Some(c) = server.console_addr {
+            eprintln!("console on http://{c}/console");
         }
         shutdown_signal().await;
         server.stop().await?;

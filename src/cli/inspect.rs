@@ -54,28 +54,6 @@ pub struct InspectArgs {
     gallery: usize,
 }
 
-/// A sample's contact sheet as PNG bytes (the same sheet `farm export-png` writes).
-fn sheet_png(s: &ShardSample) -> std::io::Result<Vec<u8>> {
-    use farm_worker::render::sheet;
-    let views: Vec<sheet::SheetView<'_>> = s
-        .views
-        .iter()
-        .map(|v| sheet::SheetView {
-            rgb: &v.rgb,
-            depth: &v.depth,
-            segmentation: &v.segmentation,
-        })
-        .collect();
-    let (w, h) = s
-        .views
-        .first()
-        .map_or((0, 0), |v| (v.width as usize, v.height as usize));
-    let (px, sw, sh) = sheet::compose(&views, s.label.target, &s.label.agnostic.effect, w, h);
-    let mut out = Vec::new();
-    sheet::write_png(&mut out, &px, sw, sh)?;
-    Ok(out)
-}
-
 /// Every scene of the samples, once each, in scene order, as a scene file's entries.
 fn scene_entries(samples: &[ShardSample], into: &mut BTreeMap<u64, FileScene>) {
     for s in samples {
@@ -109,11 +87,11 @@ fn write_scenes(path: &Path, scenes: BTreeMap<u64, FileScene>) -> anyhow::Result
 pub fn inspect(args: InspectArgs) -> anyhow::Result<()> {
     let root = Location::parse(&args.path).map_err(|e| InputError(e.to_string()))?;
     let mut scenes = BTreeMap::new();
-    if args.gallery > farm_trainer::report::MAX_GALLERY {
+    if args.gallery > farm_report::MAX_GALLERY {
         return Err(InputError(format!(
             "--gallery {}: expected at most {}",
             args.gallery,
-            farm_trainer::report::MAX_GALLERY
+            farm_report::MAX_GALLERY
         ))
         .into());
     }
@@ -149,7 +127,7 @@ pub fn inspect(args: InspectArgs) -> anyhow::Result<()> {
     let mut report = args
         .report
         .as_ref()
-        .map(|_| farm_trainer::report::ReportStats::new(args.gallery, 0));
+        .map(|_| farm_report::ReportStats::new(args.gallery, 0));
     for (split, s) in &m.splits {
         for shard in &s.shards {
             let read = ShardFile::fetch(&store, &shard.path, Some(&shard.sha256))
@@ -159,7 +137,7 @@ pub fn inspect(args: InspectArgs) -> anyhow::Result<()> {
                     scene_entries(&samples, &mut scenes);
                     if let Some(r) = report.as_mut() {
                         for sample in &samples {
-                            r.add(split, sample, &sheet_png)?;
+                            r.add(split, sample, &farm_report::sheet::sample_png)?;
                         }
                     }
                 }
@@ -214,7 +192,7 @@ pub fn export_png(args: ExportPngArgs) -> anyhow::Result<()> {
             "{k:05}-scene{:05}-target{:02}.png",
             s.label.scene.0, s.label.target
         ));
-        sheet_png(s)
+        farm_report::sheet::sample_png(s)
             .and_then(|png| farm_dataset::atomic::write(&path, &png))
             .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
     }

@@ -450,14 +450,18 @@ fn run_suite(a: RunArgs) -> anyhow::Result<()> {
             &[farm_worker::perceived::PerceptionNoise::DEFAULT],
             Some(spec.eval.simulation_sample),
         )? {
-            let mut row = farm_trainer::suite::plain_row(
-                &format!("{} [stratified sample of {}]", r.name, r.report.samples),
+            rows.push(farm_trainer::suite::sampled_row(
+                &format!(
+                    "{} [stratified sample of {}]",
+                    r.named.name, r.named.report.samples
+                ),
                 "test",
                 task,
-                &r.report,
-            );
-            row.per_seed.clear();
-            rows.push(row);
+                &r.scored,
+                &r.pred,
+                rounds,
+                0,
+            ));
         }
     }
     eval_s += t.elapsed().as_secs_f64();

@@ -485,7 +485,7 @@ pub fn eval_cmd(args: EvalArgs) -> anyhow::Result<()> {
             &noises,
             args.simulation_limit,
         ) {
-            Ok(rows) => Ok(rows),
+            Ok(rows) => Ok(rows.into_iter().map(|r| r.named).collect()),
             Err(e) if e.downcast_ref::<farm_trainer::TrainerError>().is_some() => Err(e),
             Err(e) => {
                 eprintln!("farm eval: the simulation-based baseline is skipped: {e:#}");

@@ -9,6 +9,8 @@ use std::process::{Command, Output};
 
 use farm_dataset::Manifest;
 
+pub mod webdriver;
+
 /// The `farm` binary cargo built for these tests, with no fail points inherited.
 pub fn farm_cmd() -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_farm"));

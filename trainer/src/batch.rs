@@ -3,15 +3,13 @@
 //! (the one prediction path of training's validation and of evaluation).
 
 use candle_core::{Device, Tensor};
-use farm_schemas::{Friction, ScenarioLabel};
+use farm_schemas::ScenarioLabel;
 
 use crate::error::{Result, TrainerError};
 use crate::model::{scale_view, Mvcnn, TargetKind, Task};
 use crate::tensor::{Sample, ViewTensor, CHANNELS};
 
-/// The friction the binary direction labels assume known (thesis §4.2.2: "assuming a high
-/// friction value").
-pub const KNOWN_FRICTION: Friction = Friction::High;
+pub use farm_schemas::label::KNOWN_FRICTION;
 
 /// The task's target for a scenario under `kind`, or `None` when the task does not learn from
 /// it: the skill-specific tasks use only scenarios whose deletion is stable (§4.2.2 — the others
@@ -182,7 +180,8 @@ pub fn predict_rows(model: &Mvcnn, batch: &Batch) -> Result<Vec<Vec<f32>>> {
 mod tests {
     use super::*;
     use farm_schemas::{
-        Direction, DirectionLabel, ExtractionOutcome, SceneId, SceneKey, SceneKind, SkillLabels,
+        Direction, DirectionLabel, ExtractionOutcome, Friction, SceneId, SceneKey, SceneKind,
+        SkillLabels,
     };
 
     fn label(agnostic_borderline: bool, borderline_at: Option<Friction>) -> ScenarioLabel {

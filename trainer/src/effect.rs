@@ -250,18 +250,21 @@ pub struct PointSums {
 }
 
 impl PointSums {
-    /// Adds one scenario's mask pair, `pred` marked where it is at least `threshold`.
-    pub fn add_at(&mut self, pred: &[f32], truth: &[f32], threshold: f32) {
+    /// Adds one scenario's mask pair, `pred` marked where it is at least `threshold`; returns
+    /// that data point's IoU (what a scene-resampled interval resamples).
+    pub fn add_at(&mut self, pred: &[f32], truth: &[f32], threshold: f32) -> f64 {
         let mut c = PixelCounts::default();
         c.add_at(pred, truth, threshold);
         let nothing = c.tp + c.fp + c.fn_ == 0;
+        let iou = if nothing { 1.0 } else { c.iou() };
         self.points += 1;
-        self.iou += if nothing { 1.0 } else { c.iou() };
+        self.iou += iou;
         self.precision += if c.tp + c.fp == 0 {
             f64::from(u8::from(c.fn_ == 0))
         } else {
             c.precision()
         };
+        iou
     }
 
     /// The means so far.

@@ -16,11 +16,11 @@ use crate::effect::{
 };
 use crate::error::{Result, TrainerError};
 use crate::loader::Loader;
-use crate::plot::{plot_curves, Series};
 use crate::run::{adam, open_split, save_vars as save};
 use crate::run_dir::RunFiles;
 use crate::tensor::Sample;
 use farm_dataset::Location;
+use farm_report::plot::{plot_curves, Series};
 
 /// What `config.json` of an effect-mask run says it is.
 pub const KIND: &str = "effect-mask";
@@ -384,6 +384,24 @@ pub struct EffectEvaluation {
     /// The gated rule per data point.
     #[serde(default)]
     pub gated_points: Option<PointScores>,
+    /// Each data point's IoU per method, for intervals that resample scenes (not stored).
+    #[serde(skip)]
+    pub per_point: PerPoint,
+}
+
+/// Each scored scenario's IoU per method, in scoring order; a method not scored has none.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct PerPoint {
+    /// (scene id, target) of each scenario.
+    pub key: Vec<(u64, u32)>,
+    /// The head at its cut.
+    pub model: Vec<f32>,
+    /// The empty mask.
+    pub empty: Vec<f32>,
+    /// Every block above the target.
+    pub above: Vec<f32>,
+    /// The gated rule.
+    pub gated: Vec<f32>,
 }
 
 /// A deletion model's call on a scenario: true when it predicts something moves.
@@ -413,9 +431,11 @@ pub fn evaluate_effect(
     let mut by_cut = [PixelCounts::default(); crate::effect::THRESHOLDS.len()];
     let (mut model_u, mut above_u) = (PixelCounts::default(), PixelCounts::default());
     let (mut scenarios, mut unstable) = (0u64, 0u64);
+    let mut per_point = PerPoint::default();
     for s in loader.epoch(0)? {
         let s = s?;
         scenarios += 1;
+        per_point.key.push((s.label.scene.0, s.label.target));
         let moves = !s.label.agnostic.stable;
         unstable += u64::from(moves);
         if let Some((net, threshold)) = net {
@@ -427,18 +447,26 @@ pub fn evaluate_effect(
             for (c, &t) in by_cut.iter_mut().zip(&crate::effect::THRESHOLDS) {
                 c.add_at(&p, &s.effect, t);
             }
-            model_p.add_at(&p, &s.effect, threshold);
+            per_point
+                .model
+                .push(model_p.add_at(&p, &s.effect, threshold) as f32);
         }
         let none = vec![0.0; s.effect.len()];
         empty.add(&none, &s.effect);
-        empty_p.add_at(&none, &s.effect, 0.5);
+        per_point
+            .empty
+            .push(empty_p.add_at(&none, &s.effect, 0.5) as f32);
         let a = above_masks(&s);
         above.add(&a, &s.effect);
-        above_p.add_at(&a, &s.effect, 0.5);
+        per_point
+            .above
+            .push(above_p.add_at(&a, &s.effect, 0.5) as f32);
         if let Some(g) = gate {
             let m = if g(&s)? { &a } else { &none };
             gated.add(m, &s.effect);
-            gated_p.add_at(m, &s.effect, 0.5);
+            per_point
+                .gated
+                .push(gated_p.add_at(m, &s.effect, 0.5) as f32);
         }
         if moves {
             above_u.add(&a, &s.effect);
@@ -472,5 +500,6 @@ pub fn evaluate_effect(
         above_points: above_p.scores(),
         gated: gate.map(|_| gated.into()),
         gated_points: gate.map(|_| gated_p.scores()),
+        per_point,
     })
 }

@@ -13,7 +13,6 @@
 //! |---|---|---|---|
 //! | 0 | [`error`] | [`TrainerError`], [`Result`] | — |
 //! | 0 | [`tensor`] | [`Sample`], [`ViewTensor`], RGB-D-M layout | — |
-//! | 0 | [`plot`] | PNG learning curves | — |
 //! | 0 | [`geometry`] | the geometry-based baseline (support relations, balance, free paths) | — |
 //! | 1 | [`order`] | [`EpochPlan`], [`Partition`]: the epoch's order | `error`, `farm_schemas::rng` |
 //! | 1 | [`bootstrap`] | the scene-resampled bootstrap, [`bootstrap::Interval`] | `farm_schemas::rng` |
@@ -23,11 +22,10 @@
 //! | 2 | [`batch`] | targets, stacking, a batch's predictions | `error`, `model`, `tensor` |
 //! | 2 | [`effect`] | the effect-mask head, its loss, pixel counts, the above-the-target baseline | `error`, `model`, `tensor` |
 //! | 3 | [`run`] | a run as data: [`run::ViewMode`], [`run::TrainConfig`], [`run::RunInfo`], [`run::EpochRow`], model selection, opening a split | `error`, `loader`, `metrics`, `model` |
-//! | 4 | [`run_dir`] | a run's files: names, atomic writes, `metrics.csv`, `config.json` | `error`, `model`, `plot`, `run` |
+//! | 4 | [`run_dir`] | a run's files: names, atomic writes, `metrics.csv`, `config.json` | `error`, `model`, `run` |
 //! | 5 | [`train`] | the epoch loop, [`train::Progress`] | `batch`, `error`, `loader`, `metrics`, `model`, `run`, `run_dir`, `tensor` |
 //! | 5 | [`eval`] | loading a run's best model, [`eval::Evaluation`] | `batch`, `error`, `geometry`, `metrics`, `model`, `run`, `run_dir`, `tensor` |
-//! | 5 | [`effect_run`] | effect-mask runs: training, loading, [`effect_run::EffectEvaluation`] | `effect`, `error`, `loader`, `plot`, `run`, `run_dir`, `tensor` |
-//! | 3 | [`report`] | the static dataset report: label balance, directions beside Table 4.2, block counts, images, gallery | `batch`, `error`, `plot`, `farm_schemas::rng` |
+//! | 5 | [`effect_run`] | effect-mask runs: training, loading, [`effect_run::EffectEvaluation`] | `effect`, `error`, `loader`, `run`, `run_dir`, `tensor` |
 //! | 1 | [`sample`] | the stratified sample of a split's scenarios (`--simulation-limit`) | `farm_schemas::rng` |
 //! | 6 | [`suite`] | an evaluation suite's rows, intervals and tables from its evaluations | `bootstrap`, `eval`, `metrics`, `model`, `farm_plan::results` |
 //!
@@ -46,8 +44,6 @@ pub mod loader;
 pub mod metrics;
 pub mod model;
 pub mod order;
-pub mod plot;
-pub mod report;
 pub mod run;
 pub mod run_dir;
 pub mod sample;

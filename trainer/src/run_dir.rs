@@ -6,8 +6,8 @@ use std::path::{Path, PathBuf};
 
 use crate::error::{Result, TrainerError};
 use crate::model::Task;
-use crate::plot::{plot_curves, Series};
 use crate::run::{EpochRow, RunInfo};
+use farm_report::plot::{plot_curves, Series};
 
 /// Best checkpoint's name.
 pub const BEST: &str = "model.safetensors";

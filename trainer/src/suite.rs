@@ -111,6 +111,34 @@ pub fn plain_row(method: &str, set: &str, task: Task, r: &Report) -> ResultRow {
     }
 }
 
+/// A model-free row, the same for every seed (the heuristics on a split, or the
+/// simulation-based baseline on its stratified sample): its figure, with the same interval as
+/// every other row, resampling `scored`'s scenes.
+pub fn sampled_row(
+    method: &str,
+    set: &str,
+    task: Task,
+    scored: &Scored,
+    pred: &[Vec<f32>],
+    rounds: usize,
+    seed: u64,
+) -> ResultRow {
+    let one = Set {
+        task,
+        scored: vec![scored],
+        rounds,
+        seed,
+    };
+    let (figure, per_output) = one.stats(&[pred]);
+    ResultRow {
+        method: method.into(),
+        set: set.into(),
+        figure,
+        per_output,
+        per_seed: Vec::new(),
+    }
+}
+
 /// Every row of one test set (`set` names it: `test`, `held-out`).
 fn rows_of(evals: &[Evaluation], set: &str, rounds: usize, seed: u64) -> Vec<ResultRow> {
     let Some(first) = evals.first() else {
@@ -166,22 +194,8 @@ fn rows_of(evals: &[Evaluation], set: &str, rounds: usize, seed: u64) -> Vec<Res
         e.single_view.get(e.best_single_view)
     }));
     // The model-free rows are the same for every seed: scored once, with an interval.
-    let once = |method: &str, p: &[Vec<f32>]| {
-        let one = Set {
-            task,
-            scored: vec![s.scored[0]],
-            rounds,
-            seed,
-        };
-        let (figure, per_output) = one.stats(&[p]);
-        ResultRow {
-            method: method.into(),
-            set: set.into(),
-            figure,
-            per_output,
-            per_seed: Vec::new(),
-        }
-    };
+    let once =
+        |method: &str, p: &[Vec<f32>]| sampled_row(method, set, task, s.scored[0], p, rounds, seed);
     let sc = s.scored[0];
     if task == Task::Agnostic {
         if !sc.sea.is_empty() {
@@ -433,6 +447,31 @@ mod tests {
             }
         }
         sc
+    }
+
+    #[test]
+    fn a_sampled_row_has_an_interval_that_holds_its_figure() {
+        let sc = scored(40, 3);
+        let perfect = sc.truth.clone();
+        let r = sampled_row("sim", "test", Task::Agnostic, &sc, &perfect, 200, 1);
+        assert_eq!(r.figure.mean, 1.0);
+        assert_eq!(r.figure.ci95, Some([1.0, 1.0]));
+        // Wrong on every scenario of the first 10 scenes: an interval strictly around it.
+        let mut some_wrong = perfect.clone();
+        for (i, p) in some_wrong.iter_mut().enumerate() {
+            if sc.scene[i] < 10 {
+                p[0] = 1.0 - p[0];
+            }
+        }
+        let r = sampled_row("sim", "test", Task::Agnostic, &sc, &some_wrong, 400, 1);
+        let [lo, hi] = r.figure.ci95.unwrap();
+        assert!(
+            lo < r.figure.mean && r.figure.mean < hi,
+            "{lo} {} {hi}",
+            r.figure.mean
+        );
+        assert!(hi < 1.0, "{hi}");
+        assert!(r.per_seed.is_empty());
     }
 
     #[test]

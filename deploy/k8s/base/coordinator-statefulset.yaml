@@ -35,6 +35,10 @@ spec:
             # Scraped by Prometheus inside the cluster; restrict it with a NetworkPolicy.
             - --metrics=0.0.0.0:9090
             - --metrics-public
+            # The web console stays on the pod's loopback (it takes the operator token):
+            # kubectl -n farm port-forward pod/farm-coordinator-0 8080, then
+            # http://localhost:8080/console.
+            - --console=127.0.0.1:8080
             - --operator-token-file=/etc/farm/token/operator
             - --worker-token-file=/etc/farm/token/worker
             # Jobs may write under the shared data volume only.

@@ -9,7 +9,7 @@ use std::time::Instant;
 use farm_plan::results::{DataFacts, ResultRow, Stat};
 use farm_trainer::effect_run::{
     evaluate_effect, load_effect, run_threshold, train_effect, EffectConfig, EffectEvaluation,
-    EffectScores,
+    EffectScores, PerPoint,
 };
 use farm_trainer::eval::{load, predicts_unstable};
 use farm_trainer::model::Task;
@@ -54,13 +54,54 @@ fn trained_effect(cfg: &EffectConfig, seed: u64, dev: &candle_core::Device) -> a
 /// One evaluation of a method: IoU and precision per data point, and the pooled figures.
 type Figures = (f64, f64, EffectScores);
 
-/// A method's figures over seeds: per-point IoU, then [`OUTPUTS`].
-fn row(method: &str, set: &str, per_seed: &[Figures]) -> ResultRow {
+/// The 95 % interval of the seed mean of per-point IoU, resampling scenes (every scenario of a
+/// drawn scene along, every seed on the same draw, as the other suites' rows); `None` when the
+/// method has no per-point values or the seeds did not score the same scenarios.
+fn point_interval(
+    evals: &[&EffectEvaluation],
+    pick: &dyn Fn(&PerPoint) -> &[f32],
+    rounds: usize,
+) -> Option<[f64; 2]> {
+    let first = &evals.first()?.per_point;
+    if pick(first).len() != first.key.len() || first.key.is_empty() {
+        return None;
+    }
+    let mut preds: Vec<Vec<Vec<f32>>> = Vec::with_capacity(evals.len());
+    for e in evals {
+        let at: std::collections::HashMap<(u64, u32), f32> = e
+            .per_point
+            .key
+            .iter()
+            .copied()
+            .zip(pick(&e.per_point).iter().copied())
+            .collect();
+        preds.push(
+            first
+                .key
+                .iter()
+                .map(|k| at.get(k).map(|&v| vec![v]))
+                .collect::<Option<Vec<_>>>()?,
+        );
+    }
+    let scenes: Vec<u64> = first.key.iter().map(|k| k.0).collect();
+    let truth = vec![vec![0.0f32]; scenes.len()];
+    let refs: Vec<&[Vec<f32>]> = preds.iter().map(Vec::as_slice).collect();
+    let mean = |_: &[Vec<f32>], p: &[Vec<f32>]| {
+        p.iter().map(|r| f64::from(r[0])).sum::<f64>() / p.len().max(1) as f64
+    };
+    let i = farm_trainer::bootstrap::by_scene(&scenes, &truth, &refs, mean, rounds, 0);
+    (i.lo.is_finite() && i.hi.is_finite()).then_some([i.lo, i.hi])
+}
+
+/// A method's figures over seeds: per-point IoU (with `ci`, its interval), then [`OUTPUTS`].
+fn row(method: &str, set: &str, per_seed: &[Figures], ci: Option<[f64; 2]>) -> ResultRow {
     let col = |f: &dyn Fn(&Figures) -> f64| Stat::of(&per_seed.iter().map(f).collect::<Vec<_>>());
+    let mut figure = col(&|x| x.0);
+    figure.ci95 = ci;
     ResultRow {
         method: method.into(),
         set: set.into(),
-        figure: col(&|x| x.0),
+        figure,
         per_output: vec![
             col(&|x| x.1),
             col(&|x| x.2.iou),
@@ -76,10 +117,12 @@ fn row(method: &str, set: &str, per_seed: &[Figures]) -> ResultRow {
 }
 
 /// The rows of one test set from each seed's evaluation.
-fn rows_of(evals: &[EffectEvaluation], set: &str) -> Vec<ResultRow> {
+fn rows_of(evals: &[EffectEvaluation], set: &str, rounds: usize) -> Vec<ResultRow> {
     let pick = |f: &dyn Fn(&EffectEvaluation) -> Option<Figures>| {
         evals.iter().filter_map(f).collect::<Vec<_>>()
     };
+    let all: Vec<&EffectEvaluation> = evals.iter().collect();
+    let first = &all[..all.len().min(1)];
     let mut out = vec![row(
         "effect-mask head (RGB-M, per view)",
         set,
@@ -87,18 +130,21 @@ fn rows_of(evals: &[EffectEvaluation], set: &str) -> Vec<ResultRow> {
             let p = e.model_points?;
             Some((p.iou, p.precision, e.model?))
         }),
+        point_interval(&all, &|p| &p.model, rounds),
     )];
-    let first = &evals[..evals.len().min(1)];
-    let once = |f: &dyn Fn(&EffectEvaluation) -> Figures| first.iter().map(f).collect::<Vec<_>>();
+    let once =
+        |f: &dyn Fn(&EffectEvaluation) -> Figures| evals.iter().take(1).map(f).collect::<Vec<_>>();
     out.push(row(
         "empty mask",
         set,
         &once(&|e| (e.empty_points.iou, e.empty_points.precision, e.empty)),
+        point_interval(first, &|p| &p.empty, rounds),
     ));
     out.push(row(
         "every block above the target's top face",
         set,
         &once(&|e| (e.above_points.iou, e.above_points.precision, e.above)),
+        point_interval(first, &|p| &p.above, rounds),
     ));
     out.push(row(
         "above the target where the deletion MVCNN calls it unstable",
@@ -107,6 +153,7 @@ fn rows_of(evals: &[EffectEvaluation], set: &str) -> Vec<ResultRow> {
             let p = e.gated_points?;
             Some((p.iou, p.precision, e.gated?))
         }),
+        point_interval(&all, &|p| &p.gated, rounds),
     ));
     out.retain(|r| r.figure.mean.is_finite());
     out
@@ -164,8 +211,9 @@ pub(super) fn run(st: Setup, results_dir: &Path) -> anyhow::Result<()> {
         }
         eval_s += t.elapsed().as_secs_f64();
     }
-    let mut rows = rows_of(&evals, "test");
-    rows.extend(rows_of(&held, "held-out"));
+    let rounds = spec.eval.bootstrap_rounds;
+    let mut rows = rows_of(&evals, "test", rounds);
+    rows.extend(rows_of(&held, "held-out", rounds));
     let scored = evals.first().map_or(0, |e| e.scenarios as usize);
     let scenes = st
         .manifest

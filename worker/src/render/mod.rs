@@ -7,7 +7,7 @@ pub mod gl;
 mod mj;
 pub mod mjcf;
 pub mod randomize;
-pub mod sheet;
+pub use farm_report::sheet;
 
 use farm_schemas::Scene;
 
@@ -210,24 +210,4 @@ impl SceneRender<'_> {
     }
 }
 
-/// The target mask of a view's segmentation: 255 where block `target` is.
-pub fn target_mask(segmentation: &[u8], target: u32) -> Vec<u8> {
-    segmentation
-        .iter()
-        .map(|&s| if u32::from(s) == target + 1 { 255 } else { 0 })
-        .collect()
-}
-
-/// The effect mask of a view's segmentation: 255 where any block of `effect` is.
-pub fn effect_mask(segmentation: &[u8], effect: &[u32]) -> Vec<u8> {
-    segmentation
-        .iter()
-        .map(|&s| {
-            if s > 0 && effect.contains(&(u32::from(s) - 1)) {
-                255
-            } else {
-                0
-            }
-        })
-        .collect()
-}
+pub use farm_report::sheet::{effect_mask, target_mask};

@@ -1,9 +1,32 @@
 //! Contact sheets: one PNG per scenario, a row per view, columns RGB | depth | segmentation |
-//! target mask | effect mask — so a person can look at what the farm makes.
+//! target mask | effect mask — so a person can look at what the farm makes; and the two masks
+//! as the shards define them.
 
 use std::io::Write;
 
-use super::{effect_mask, target_mask};
+use farm_dataset::ShardSample;
+
+/// The target mask of a view's segmentation: 255 where block `target` is.
+pub fn target_mask(segmentation: &[u8], target: u32) -> Vec<u8> {
+    segmentation
+        .iter()
+        .map(|&s| if u32::from(s) == target + 1 { 255 } else { 0 })
+        .collect()
+}
+
+/// The effect mask of a view's segmentation: 255 where any block of `effect` is.
+pub fn effect_mask(segmentation: &[u8], effect: &[u32]) -> Vec<u8> {
+    segmentation
+        .iter()
+        .map(|&s| {
+            if s > 0 && effect.contains(&(u32::from(s) - 1)) {
+                255
+            } else {
+                0
+            }
+        })
+        .collect()
+}
 
 /// One view's images as the sheet needs them.
 #[derive(Debug, Clone, Copy)]
@@ -110,4 +133,35 @@ pub fn save_png(
     let mut f = farm_dataset::AtomicFile::create(path)?;
     write_png(&mut f, rgb, width, height)?;
     f.commit().map(|_| ())
+}
+
+/// A shard sample's contact sheet as PNG bytes (what `farm export-png` writes for it).
+pub fn sample_png(s: &ShardSample) -> std::io::Result<Vec<u8>> {
+    let views: Vec<SheetView<'_>> = s
+        .views
+        .iter()
+        .map(|v| SheetView {
+            rgb: &v.rgb,
+            depth: &v.depth,
+            segmentation: &v.segmentation,
+        })
+        .collect();
+    let (w, h) = s
+        .views
+        .first()
+        .map_or((0, 0), |v| (v.width as usize, v.height as usize));
+    // The reader checks each view against its own camera; a sheet needs them all alike.
+    if s.views
+        .iter()
+        .any(|v| (v.width as usize, v.height as usize) != (w, h))
+    {
+        return Err(std::io::Error::new(
+            std::io::ErrorKind::InvalidData,
+            "views of different sizes cannot share a contact sheet",
+        ));
+    }
+    let (px, sw, sh) = compose(&views, s.label.target, &s.label.agnostic.effect, w, h);
+    let mut out = Vec::new();
+    write_png(&mut out, &px, sw, sh)?;
+    Ok(out)
 }
