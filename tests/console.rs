@@ -22,16 +22,10 @@ const EVIL: &str = "<script>window.__pwned=1</script>";
 
 /// A smoke job writing to `out`, with `tasks` as its `[tasks]` table's body.
 fn job_file(dir: &Path, name: &str, out: &Path, tasks: &str) -> PathBuf {
-    let p = dir.join(format!("{name}.toml"));
-    std::fs::write(
-        &p,
-        format!(
-            "out = {:?}\npreset = \"smoke\"\nseed = 5\n[shards]\nscenarios_per_shard = 8\n[tasks]\n{tasks}\n",
-            out.display().to_string()
-        ),
-    )
-    .unwrap();
-    p
+    let body = format!(
+        "preset = \"smoke\"\nseed = 5\n[shards]\nscenarios_per_shard = 8\n[tasks]\n{tasks}\n"
+    );
+    common::job_toml(dir, name, out, &body)
 }
 
 fn console_addr(c: &Coord) -> String {

@@ -33,16 +33,10 @@ const JOBS: [(u64, &str, &str); 4] = [
 
 fn write_job(dir: &Path, k: usize, out: &Path) -> PathBuf {
     let (seed, preset, extra) = JOBS[k];
-    let p = dir.join(format!("job-{k}.toml"));
-    std::fs::write(
-        &p,
-        format!(
-            "out = {:?}\npreset = \"{preset}\"\nseed = {seed}\n[shards]\nscenarios_per_shard = 4\n[tasks]\nscenes_per_task = 2\n{extra}",
-            out.display().to_string()
-        ),
-    )
-    .unwrap();
-    p
+    let body = format!(
+        "preset = \"{preset}\"\nseed = {seed}\n[shards]\nscenarios_per_shard = 4\n[tasks]\nscenes_per_task = 2\n{extra}"
+    );
+    common::job_toml(dir, &format!("job-{k}"), out, &body)
 }
 
 /// Reads `prefix ADDR` from a child's stderr.

@@ -19,16 +19,12 @@ use common::{final_names_are_valid, shas, wait_for_manifest, Coord};
 const FAILPOINTS: &str = "FARM_COORD_FAILPOINTS";
 
 fn job_file(dir: &Path, out: &Path) -> PathBuf {
-    let p = dir.join("job.toml");
-    std::fs::write(
-        &p,
-        format!(
-            "out = {:?}\npreset = \"smoke\"\nseed = 3\n[shards]\nscenarios_per_shard = 8\n[tasks]\nscenes_per_task = 2\nlease_s = 2.0\nmax_failures = 50\n",
-            out.display().to_string()
-        ),
+    common::job_toml(
+        dir,
+        "job",
+        out,
+        "preset = \"smoke\"\nseed = 3\n[shards]\nscenarios_per_shard = 8\n[tasks]\nscenes_per_task = 2\nlease_s = 2.0\nmax_failures = 50\n",
     )
-    .unwrap();
-    p
 }
 
 fn reference(dir: &Path) -> Manifest {

@@ -11,6 +11,13 @@ use farm_dataset::Manifest;
 
 pub mod webdriver;
 
+/// Writes `dir/<name>.toml`: a job file whose `out` is `out` and whose other lines are `body`.
+pub fn job_toml(dir: &Path, name: &str, out: &Path, body: &str) -> std::path::PathBuf {
+    let p = dir.join(format!("{name}.toml"));
+    std::fs::write(&p, format!("out = {:?}\n{body}", out.display().to_string())).unwrap();
+    p
+}
+
 /// The `farm` binary cargo built for these tests, with no fail points inherited.
 pub fn farm_cmd() -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_farm"));
