@@ -349,7 +349,7 @@ fn the_effect_mask_suite_scores_per_data_point_and_gates_the_above_rule() {
     let get = |m: &str| {
         r.rows
             .iter()
-            .find(|x| x.method.starts_with(m) && x.set == "test")
+            .find(|x| x.method.starts_with(m) && x.set == "val")
             .unwrap_or_else(|| panic!("no {m} row: {:?}", r.rows))
     };
     let head = get("effect-mask head");

@@ -212,7 +212,8 @@ pub(super) fn run(st: Setup, results_dir: &Path) -> anyhow::Result<()> {
         eval_s += t.elapsed().as_secs_f64();
     }
     let rounds = spec.eval.bootstrap_rounds;
-    let mut rows = rows_of(&evals, "test", rounds);
+    // Rows name the split they scored: the thesis scores Table 5.6 on validation.
+    let mut rows = rows_of(&evals, &spec.eval.split, rounds);
     rows.extend(rows_of(&held, "held-out", rounds));
     let scored = evals.first().map_or(0, |e| e.scenarios as usize);
     let scenes = st
