@@ -23,7 +23,7 @@ pub const MAX_POSITIVE_WEIGHT: f64 = 20.0;
 /// The thresholds a run's masks are cut at, the one with the best validation IoU kept. Why
 /// not 0.5: the weighting above moves the network's 0.5 to a true chance of about 1/21, so at
 /// 0.5 it over-marks, and the cut is chosen on the validation split, as the model is
-/// (docs/results.md "Effect masks (§3.3)").
+/// (docs/log/results-2026-12.md "Effect masks (§3.3)").
 pub const THRESHOLDS: [f32; 8] = [0.5, 0.6, 0.7, 0.8, 0.9, 0.95, 0.98, 0.99];
 
 /// The network: a 2×2 space-to-depth, a three-level encoder (3×3 convolutions with batch

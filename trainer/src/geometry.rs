@@ -20,8 +20,8 @@ use farm_schemas::{Block, Direction};
 /// Largest vertical gap (m) between a block's bottom and a supporter's top that still counts as
 /// contact: half the labeller's 5 mm displacement threshold, chosen, not tuned. A block one
 /// Jenga layer (15 mm) higher is far outside it; the hand-built towers of the tests and the
-/// rule's near-exact deletion labels on true Jenga poses support it (docs/results.md "The
-/// model-free baselines on deletion").
+/// rule's near-exact deletion labels on true Jenga poses support it (docs/log/results-2026-12.md
+/// "The model-free baselines on deletion").
 pub const CONTACT_GAP_M: f64 = 0.0025;
 
 /// How far a pulled target travels (m): the labeller's extraction distance.

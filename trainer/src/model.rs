@@ -117,7 +117,7 @@ pub enum Variant {
     /// the first layer's full-resolution activations dominated a CPU step (element-wise
     /// passes over 16 × 64² per view); the first convolution still sees every pixel, as a
     /// 6×6 stride-2 filter. Batch normalisation because a CPU budget allows a few epochs where
-    /// the thesis ran 80 (docs/results.md, docs/benchmarks.md).
+    /// the thesis ran 80 (docs/log/results-2026-12.md, docs/benchmarks.md).
     Small,
     /// AlexNet's feature extractor (64-192-384-256-256 channels, 11/5/3/3/3 kernels) with a
     /// 5-channel first layer; ≈0.7 G multiply-adds per 224 px view — a GPU model.
@@ -343,7 +343,8 @@ impl Mvcnn {
         let mut hidden = self.fc.forward(&pooled)?.relu()?;
         if train {
             // Dropout on the hidden layer, as in AlexNet's classifier: without it the small
-            // model overfits a small training set within a few epochs (docs/results.md "The run").
+            // model overfits a small training set within a few epochs (docs/log/results-2026-12.md
+            // "The run").
             hidden = self.dropout(&hidden)?;
         }
         Ok(self.head.forward(&hidden)?)
