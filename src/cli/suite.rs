@@ -438,9 +438,15 @@ fn run_suite(a: RunArgs) -> anyhow::Result<()> {
     }
     let t = Instant::now();
     let rounds = spec.eval.bootstrap_rounds;
-    let mut rows = farm_trainer::suite::rows(&evals, &held, rounds, 0);
+    let mut rows = farm_trainer::suite::rows(&evals, &held, &spec.eval.split, rounds, 0);
     for (fraction, at) in &curve {
-        rows.extend(farm_trainer::suite::curve_row(at, *fraction, rounds, 0));
+        rows.extend(farm_trainer::suite::curve_row(
+            at,
+            &spec.eval.split,
+            *fraction,
+            rounds,
+            0,
+        ));
     }
     if spec.eval.simulation_sample > 0 {
         for r in super::baselines::simulation_rows(
@@ -455,7 +461,7 @@ fn run_suite(a: RunArgs) -> anyhow::Result<()> {
                     "{} [stratified sample of {}]",
                     r.named.name, r.named.report.samples
                 ),
-                "test",
+                &spec.eval.split,
                 task,
                 &r.scored,
                 &r.pred,
@@ -491,6 +497,7 @@ fn run_suite(a: RunArgs) -> anyhow::Result<()> {
     results.by_param = farm_trainer::suite::by_param(&evals);
     results.classes = farm_trainer::suite::classes(&evals);
     results.calibration_ece = farm_trainer::suite::calibration_ece(&evals);
-    results.differences = farm_trainer::suite::differences(&evals, &curve, rounds, 0);
+    results.differences =
+        farm_trainer::suite::differences(&evals, &curve, &spec.eval.split, rounds, 0);
     publish(results, &a.results)
 }

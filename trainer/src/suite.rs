@@ -227,14 +227,16 @@ fn rows_of(evals: &[Evaluation], set: &str, rounds: usize, seed: u64) -> Vec<Res
     rows
 }
 
-/// Rows of the in-distribution test split, then of the held-out seed's.
+/// Rows of the in-distribution split (named `split`, the one scored), then of the held-out
+/// seed's.
 pub fn rows(
     evals: &[Evaluation],
     heldout: &[Evaluation],
+    split: &str,
     rounds: usize,
     seed: u64,
 ) -> Vec<ResultRow> {
-    let mut out = rows_of(evals, "test", rounds, seed);
+    let mut out = rows_of(evals, split, rounds, seed);
     let mut held = rows_of(heldout, "held-out", rounds, seed);
     // Baselines without rows of their own are not repeated for the held-out set.
     held.retain(|r| r.method != "random assignment" && r.method != "pick any");
@@ -246,11 +248,12 @@ pub fn rows(
 /// scored on the same test split as the full model.
 pub fn curve_row(
     evals: &[Evaluation],
+    split: &str,
     fraction: f64,
     rounds: usize,
     seed: u64,
 ) -> Option<ResultRow> {
-    let mut row = rows_of(evals, "test", rounds, seed).into_iter().next()?;
+    let mut row = rows_of(evals, split, rounds, seed).into_iter().next()?;
     row.method = format!(
         "multi-view (MVCNN), {:.0} % of the training scenes",
         fraction * 100.0
@@ -303,10 +306,11 @@ fn paired(
 }
 
 /// The differences a reader of the table asks about: the network against each model-free rule
-/// on the test split, and the full model against each smaller training fraction.
+/// on the scored split (`split`), and the full model against each smaller training fraction.
 pub fn differences(
     evals: &[Evaluation],
     curve: &[(f64, Vec<Evaluation>)],
+    split: &str,
     rounds: usize,
     seed: u64,
 ) -> Vec<DiffRow> {
@@ -325,7 +329,7 @@ pub fn differences(
             out.push(DiffRow {
                 a: "multi-view (MVCNN)".into(),
                 b,
-                set: "test".into(),
+                set: split.into(),
                 mean,
                 ci95,
             });
