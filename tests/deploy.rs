@@ -163,6 +163,22 @@ fn the_dockerfile_passes_hadolint_and_uses_the_setup_script() {
         "install steps belong in scripts/setup.sh"
     );
     assert!(text.contains("USER 10001"));
+    // The build names a profile the workspace defines, and the runtime stage copies that
+    // profile's binary (cargo writes `--profile P` under target/P).
+    let profile = text
+        .split("cargo build --profile ")
+        .nth(1)
+        .and_then(|rest| rest.split_whitespace().next())
+        .expect("the build stage's `cargo build --profile P`");
+    let manifest = std::fs::read_to_string(root().join("Cargo.toml")).unwrap();
+    assert!(
+        manifest.contains(&format!("[profile.{profile}]")),
+        "Cargo.toml has no [profile.{profile}]"
+    );
+    assert!(
+        text.contains(&format!("COPY --from=build /src/target/{profile}/farm ")),
+        "the runtime stage does not copy target/{profile}/farm, the binary its build makes"
+    );
     // hadolint can fail: a bad Dockerfile is refused.
     let dir = tempfile::tempdir().unwrap();
     let bad = dir.path().join("Dockerfile");
