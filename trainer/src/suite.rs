@@ -245,7 +245,7 @@ pub fn rows(
 }
 
 /// The network's row when trained on `fraction` of the training scenes (a data-size curve),
-/// scored on the same test split as the full model.
+/// scored on the same split (`split`) as the full model.
 pub fn curve_row(
     evals: &[Evaluation],
     split: &str,
