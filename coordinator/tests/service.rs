@@ -105,13 +105,13 @@ async fn requests_are_authenticated_validated_and_never_crash_the_server() {
         assert_eq!(e.code(), tonic::Code::PermissionDenied, "{e:?}");
     }
 
-    // A worker of the previous protocol (6: its referee applies the rule to every
-    // cross-check) is refused with a message that names both versions, before it can lease
-    // anything it would misread.
-    assert_eq!(PROTOCOL_VERSION, 7);
+    // A worker of the previous protocol (7: it would label deletions at the physics step) is
+    // refused with a message that names both versions, before it can lease anything it would
+    // misread.
+    assert_eq!(PROTOCOL_VERSION, 8);
     let e = c
         .register(rpc::RegisterRequest {
-            protocol_version: 6,
+            protocol_version: 7,
             name: "old".into(),
             threads: 1,
         })
@@ -119,7 +119,7 @@ async fn requests_are_authenticated_validated_and_never_crash_the_server() {
         .unwrap_err();
     assert_eq!(e.code(), tonic::Code::FailedPrecondition);
     assert!(
-        e.message().contains("protocol 6") && e.message().contains("speaks 7"),
+        e.message().contains("protocol 7") && e.message().contains("speaks 8"),
         "{}",
         e.message()
     );

@@ -195,6 +195,16 @@ pub struct LabelConfig {
     /// that stand on one block topple with nothing pulled, so half the Jenga triples got no
     /// verdict (docs/physics.md "The referee's blocks as convex meshes").
     pub cross_check_meshes: bool,
+    /// The step a deletion is simulated at (s; 0 = `physics.dt_s`, as before generator version
+    /// 8): 5 ms by default, the Bullet step V-REP recommends and the thesis' deletion labels
+    /// were made at, where settling and the pulls keep `physics.dt_s`. It moved no deletion
+    /// verdict on the thesis preset's Jenga (docs/benchmarks.md "Labelling speed").
+    pub deletion_step_s: f64,
+    /// How many times the settle thresholds (`physics.settle_speed_mps`, `…_spin_radps`) a
+    /// deletion's rest test allows (`speed.rest_stop`; 1 before generator version 8): 20 by
+    /// default, 2 cm/s and 0.2 rad/s, a quarter of the velocity threshold, since a block that
+    /// slow for 0.1 s moves nothing further a label can see; at most 50 (5 cm/s).
+    pub deletion_rest_scale: f64,
 }
 
 /// Two ways to label faster (docs/labels.md "Speed"; what they cost in labels:
@@ -379,9 +389,19 @@ impl Default for LabelConfig {
             speed: SpeedConfig::default(),
             cross_check_rule: false,
             cross_check_meshes: true,
+            deletion_step_s: DELETION_STEP_S,
+            deletion_rest_scale: DELETION_REST_SCALE,
         }
     }
 }
+
+/// A deletion's default step (s): V-REP's recommended Bullet step, at which the thesis'
+/// deletion labels were made (docs/labels.md "Speed").
+pub const DELETION_STEP_S: f64 = 0.005;
+
+/// A deletion's default rest-test scale over the settle thresholds (docs/benchmarks.md
+/// "Labelling speed" holds what each scale moved).
+pub const DELETION_REST_SCALE: f64 = 20.0;
 
 /// The load-share margin a model labels with unless a spec sets one — the one place this
 /// default lives (`JobSpec::resolve_generation` and [`LabelConfig::for_model`] use it): the
@@ -475,6 +495,23 @@ impl LabelConfig {
         }
     }
 
+    /// The physics a deletion runs with: its own step ([`LabelConfig::deletion_step_s`]) and
+    /// its rest thresholds ([`LabelConfig::deletion_rest_scale`]); settling and pulls keep
+    /// `physics` as it is.
+    pub fn deletion_physics(&self, physics: &PhysicsConfig) -> PhysicsConfig {
+        let dt_s = if self.deletion_step_s > 0.0 {
+            self.deletion_step_s
+        } else {
+            physics.dt_s
+        };
+        PhysicsConfig {
+            dt_s,
+            settle_speed_mps: physics.settle_speed_mps * self.deletion_rest_scale,
+            settle_spin_radps: physics.settle_spin_radps * self.deletion_rest_scale,
+            ..physics.clone()
+        }
+    }
+
     /// Time to cover the extraction distance from rest at the configured acceleration (s).
     pub fn extraction_duration_s(&self) -> f64 {
         (2.0 * self.extraction_distance_m / self.extraction_accel_mps2).sqrt()
@@ -555,6 +592,22 @@ impl LabelConfig {
             ));
         }
         self.ensemble.validate()?;
+        if self.deletion_step_s != 0.0 {
+            within(
+                "label.deletion_step_s",
+                self.deletion_step_s,
+                MIN_DT_S,
+                0.02_f64.min(self.agnostic_duration_s),
+                "s (0 = the physics step; at most agnostic_duration_s)",
+            )?;
+        }
+        within(
+            "label.deletion_rest_scale",
+            self.deletion_rest_scale,
+            1.0,
+            50.0,
+            "times the settle thresholds",
+        )?;
         if self.extraction_duration_s() > 30.0 {
             return Err(PlanError::config(
                 "label.extraction_accel_mps2",
@@ -754,6 +807,80 @@ mod tests {
         ] {
             let e = bad.validate().expect_err("refused").to_string();
             assert!(e.contains("label.load_share_margin"), "{e}");
+        }
+    }
+
+    #[test]
+    fn a_deletion_runs_at_its_own_step_and_rest_test_and_a_bad_one_is_refused_by_name() {
+        let p = PhysicsConfig::default();
+        let l = LabelConfig::default();
+        let d = l.deletion_physics(&p);
+        assert_eq!(d.dt_s, DELETION_STEP_S);
+        assert_eq!(d.steps_for(l.agnostic_duration_s), 50);
+        assert_eq!(d.steps_for(p.settle_window_s), 20);
+        assert!(
+            (d.settle_speed_mps - 0.02).abs() < 1e-12,
+            "{}",
+            d.settle_speed_mps
+        );
+        assert!(d.settle_speed_mps < l.velocity_threshold_mps);
+        // Everything the deletion does not own is the physics' own.
+        assert_eq!(
+            PhysicsConfig {
+                dt_s: p.dt_s,
+                settle_speed_mps: p.settle_speed_mps,
+                settle_spin_radps: p.settle_spin_radps,
+                ..d
+            },
+            p
+        );
+        // 0 and 1: the physics step and the settle thresholds, as before generator version 8.
+        let old = LabelConfig {
+            deletion_step_s: 0.0,
+            deletion_rest_scale: 1.0,
+            ..l.clone()
+        };
+        assert!(old.validate().is_ok());
+        assert_eq!(old.deletion_physics(&p), p);
+        for (bad, field) in [
+            (
+                LabelConfig {
+                    deletion_step_s: -0.005,
+                    ..l.clone()
+                },
+                "label.deletion_step_s",
+            ),
+            (
+                LabelConfig {
+                    deletion_step_s: 0.5,
+                    ..l.clone()
+                },
+                "label.deletion_step_s",
+            ),
+            (
+                LabelConfig {
+                    deletion_step_s: f64::NAN,
+                    ..l.clone()
+                },
+                "label.deletion_step_s",
+            ),
+            (
+                LabelConfig {
+                    deletion_rest_scale: 0.5,
+                    ..l.clone()
+                },
+                "label.deletion_rest_scale",
+            ),
+            (
+                LabelConfig {
+                    deletion_rest_scale: 80.0,
+                    ..l.clone()
+                },
+                "label.deletion_rest_scale",
+            ),
+        ] {
+            let e = bad.validate().expect_err("refused").to_string();
+            assert!(e.contains(field), "{e}");
         }
     }
 }

@@ -4,7 +4,8 @@
 //! [`StoredGeneration::upgrade`]. Two kinds of field can be missing from an older spec:
 //! - a field whose absence *meant* something — the extraction model (version 2), contact
 //!   recycling (3), the load-share margin (4), the speed techniques and the prediction
-//!   distance (6), the referee's use of the rule (7) — gets the value the versions before it labelled with
+//!   distance (6), the referee's use of the rule (7), a deletion's own step and rest test (8) —
+//!   gets the value the versions before it labelled with
 //!   ([`GeneratorVersion::added_fields`]);
 //! - any other field was added without changing what an older spec labelled (a check that was
 //!   off, a setting at its then value) and gets its current default.
@@ -35,13 +36,16 @@ pub enum GeneratorVersion {
     /// `7`: the referee judges by displacement alone (`label.cross_check_rule` off), its blocks
     /// convex meshes (`label.cross_check_meshes`).
     V7,
+    /// `8`: a deletion steps at 5 ms (`label.deletion_step_s`) and its rest test allows 20 times
+    /// the settle thresholds (`label.deletion_rest_scale`).
+    V8,
 }
 
 impl GeneratorVersion {
     /// The version this build writes.
-    pub const CURRENT: GeneratorVersion = GeneratorVersion::V7;
+    pub const CURRENT: GeneratorVersion = GeneratorVersion::V8;
     /// Every version, oldest first.
-    pub const ALL: [GeneratorVersion; 7] = [
+    pub const ALL: [GeneratorVersion; 8] = [
         GeneratorVersion::V0_1,
         GeneratorVersion::V2,
         GeneratorVersion::V3,
@@ -49,6 +53,7 @@ impl GeneratorVersion {
         GeneratorVersion::V5,
         GeneratorVersion::V6,
         GeneratorVersion::V7,
+        GeneratorVersion::V8,
     ];
 
     /// The name shards, manifests and stored specs write.
@@ -61,6 +66,7 @@ impl GeneratorVersion {
             GeneratorVersion::V5 => "5",
             GeneratorVersion::V6 => "6",
             GeneratorVersion::V7 => "7",
+            GeneratorVersion::V8 => "8",
         }
     }
 
@@ -114,6 +120,11 @@ impl GeneratorVersion {
             GeneratorVersion::V7 => vec![
                 ("label", "cross_check_rule", Value::Bool(true)),
                 ("label", "cross_check_meshes", Value::Bool(false)),
+            ],
+            // A deletion stepped at the physics step and rested at the settle thresholds.
+            GeneratorVersion::V8 => vec![
+                ("label", "deletion_step_s", Value::from(0.0)),
+                ("label", "deletion_rest_scale", Value::from(1.0)),
             ],
         }
     }

@@ -26,7 +26,8 @@ fn expected(version: GeneratorVersion) -> (ExtractionModel, bool, f64) {
         GeneratorVersion::V3 => (ExtractionModel::Kinematic, false, 0.0),
         GeneratorVersion::V4 => (ExtractionModel::Kinematic, false, 0.15),
         GeneratorVersion::V5 | GeneratorVersion::V6 => (ExtractionModel::Kinematic, false, 0.15),
-        GeneratorVersion::V7 => unreachable!("the current version has no fixture"),
+        GeneratorVersion::V7 => (ExtractionModel::Kinematic, false, 0.3),
+        GeneratorVersion::V8 => unreachable!("the current version has no fixture"),
     }
 }
 
@@ -56,9 +57,24 @@ fn check(version: GeneratorVersion, g: &GenSpec, what: &str) {
         assert_eq!(l.speed, farm_plan::config::SpeedConfig::default(), "{what}");
         assert_eq!(g.physics.prediction_distance_m, 0.005, "{what}");
     }
-    assert!(
-        l.cross_check_rule && !l.cross_check_meshes,
-        "{what}: every earlier referee judged by the rule where it was on, with box contacts"
+    if version < GeneratorVersion::V7 {
+        assert!(
+            l.cross_check_rule && !l.cross_check_meshes,
+            "{what}: every referee before 7 judged by the rule where it was on, with box contacts"
+        );
+    } else {
+        assert!(!l.cross_check_rule && l.cross_check_meshes, "{what}");
+    }
+    assert_eq!(
+        (l.deletion_step_s, l.deletion_rest_scale),
+        (0.0, 1.0),
+        "{what}: every earlier deletion stepped at the physics step and rested at the settle thresholds"
+    );
+    let d = l.deletion_physics(&g.physics);
+    assert_eq!(
+        (d.dt_s, d.settle_speed_mps),
+        (g.physics.dt_s, g.physics.settle_speed_mps),
+        "{what}"
     );
     // A field the version did not have, and whose absence meant nothing, takes its default.
     assert_eq!(l.borderline_ratio, 2.0, "{what}");
@@ -82,7 +98,7 @@ fn every_earlier_stored_spec_resumes_with_what_it_labelled_with() {
         check(version, &spec.generation, &name);
         // Stored again, it now names the current version and reads back unchanged.
         let again = spec.to_stored().unwrap();
-        assert!(again.starts_with("generator_version = \"7\""), "{again}");
+        assert!(again.starts_with("generator_version = \"8\""), "{again}");
         assert_eq!(ResolvedSpec::from_stored("again", &again).unwrap(), spec);
     }
 }
@@ -105,15 +121,15 @@ fn every_earlier_manifest_reads_as_the_current_version() {
 #[test]
 fn a_manifest_of_an_unknown_version_is_refused_by_name() {
     let mut m: Manifest = serde_json::from_str(&fixture("manifest-v3.json")).unwrap();
-    m.generator_version = "8".into();
+    m.generator_version = "9".into();
     let e = manifest_generation(&m).unwrap_err().to_string();
     assert!(
-        e.contains("generator_version") && e.contains("\"8\""),
+        e.contains("generator_version") && e.contains("\"9\""),
         "{e}"
     );
     // A current-version manifest is read strictly: a missing field is an error, not a default.
     let mut m: Manifest = serde_json::from_str(&fixture("manifest-v3.json")).unwrap();
-    m.generator_version = "7".into();
+    m.generator_version = "8".into();
     let e = manifest_generation(&m).unwrap_err().to_string();
     assert!(e.contains("load_share_margin"), "{e}");
 }

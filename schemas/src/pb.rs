@@ -25,8 +25,9 @@ pub mod rpc {
 /// task document and `p_safe` in results (a worker of 4 would drop both silently). 6: the
 /// labeller's speed techniques in the task document (required: a worker of 5 ignores them).
 /// 7: the referee judges by displacement unless `cross_check_rule` (a worker of 6 would apply
-/// the rule to every cross-check).
-pub const PROTOCOL_VERSION: u32 = 7;
+/// the rule to every cross-check). 8: a deletion's own step and rest test in the task
+/// document (a worker of 7 would label deletions at the physics step).
+pub const PROTOCOL_VERSION: u32 = 8;
 
 /// FileDescriptorSet of every file in `proto/` and its imports, protobuf-encoded: what an MCAP
 /// schema record with encoding `protobuf` carries.

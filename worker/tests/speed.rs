@@ -122,3 +122,61 @@ fn a_decided_pull_stops_with_its_verdict() {
         full.max_displacement_m
     );
 }
+
+/// A deletion at its own step (5 ms) with its looser rest test against one at the physics
+/// step with the settle thresholds, as before generator version 8: the smoke and thesis
+/// presets' Jenga towers keep every verdict outside the borderline band, and a stable
+/// deletion's magnitudes move by well under the threshold.
+#[test]
+fn a_deletion_at_its_own_step_keeps_every_verdict_outside_the_borderline_band() {
+    let p = PhysicsConfig::default();
+    let now = LabelConfig::default();
+    let before = LabelConfig {
+        deletion_step_s: 0.0,
+        deletion_rest_scale: 1.0,
+        ..now.clone()
+    };
+    assert_ne!(now.deletion_physics(&p), before.deletion_physics(&p));
+    let (mut deletions, mut moved, mut unstable) = (0, 0.0f64, 0);
+    for spec in [Preset::Smoke.spec(), Preset::Thesis.spec()] {
+        let sources = spec.scenes().into_iter().filter(|s| {
+            matches!(s, farm_plan::spec::SceneSource::Generated(_, k)
+                if k.kind == farm_schemas::SceneKind::Jenga && k.ordinal < 2)
+        });
+        for source in sources {
+            let farm_plan::spec::SceneSource::Generated(id, key) = source else {
+                continue;
+            };
+            let Ok(scene) = farm_worker::scenes::generate(spec.seed, id, key, &spec.noise, &p)
+            else {
+                continue;
+            };
+            let a = labelled(label_scene(&scene, &p, &now, false));
+            let b = labelled(label_scene(&scene, &p, &before, false));
+            for (x, y) in a.iter().zip(&b) {
+                deletions += 1;
+                let target = y.target;
+                let (x, y) = (&x.agnostic, &y.agnostic);
+                if !y.borderline {
+                    assert_eq!(x.stable, y.stable, "{key:?} target {target}");
+                }
+                if x.stable && y.stable {
+                    moved = moved
+                        .max((x.max_corner_displacement_m - y.max_corner_displacement_m).abs());
+                    assert_eq!(x.effect, y.effect, "{key:?} target {target}");
+                } else {
+                    unstable += 1;
+                }
+            }
+        }
+    }
+    assert!(
+        deletions > 60 && unstable > 10,
+        "{deletions} deletions, {unstable} unstable"
+    );
+    let l = LabelConfig::default();
+    assert!(
+        moved < l.displacement_threshold_m / 2.0,
+        "a stable deletion's displacement moved by {moved} m"
+    );
+}

@@ -100,7 +100,8 @@ impl PhysicsBench {
 }
 
 /// The physics and label settings a generator-5 spec is labelled with today: every speed
-/// technique off and Rapier's 20 mm prediction distance (`versions::GeneratorVersion::V6`).
+/// technique off, deletions at the physics step, and Rapier's 20 mm prediction distance
+/// (`versions::GeneratorVersion::V6`, `…::V8`).
 pub fn generator_5(p: &PhysicsConfig, l: &LabelConfig) -> (PhysicsConfig, LabelConfig) {
     (
         PhysicsConfig {
@@ -109,6 +110,8 @@ pub fn generator_5(p: &PhysicsConfig, l: &LabelConfig) -> (PhysicsConfig, LabelC
         },
         LabelConfig {
             speed: farm_plan::config::SpeedConfig::OFF,
+            deletion_step_s: 0.0,
+            deletion_rest_scale: 1.0,
             ..l.clone()
         },
     )

@@ -54,7 +54,7 @@ fn presets_and_overrides_resolve_and_the_stored_form_round_trips() {
     assert_eq!(s.generation.tower, Preset::Smoke.spec().tower);
     let stored = s.to_stored().unwrap();
     assert!(
-        stored.starts_with("generator_version = \"7\"\n"),
+        stored.starts_with("generator_version = \"8\"\n"),
         "{stored}"
     );
     assert_eq!(ResolvedSpec::from_stored("again", &stored).unwrap(), s);

@@ -117,6 +117,8 @@ fn label_to_pb(l: &LabelConfig) -> rpc::LabelConfig {
         }),
         cross_check_rule: l.cross_check_rule,
         cross_check_meshes: l.cross_check_meshes,
+        deletion_step_s: l.deletion_step_s,
+        deletion_rest_scale: l.deletion_rest_scale,
     }
 }
 
@@ -159,6 +161,8 @@ fn label_from_pb(l: &rpc::LabelConfig) -> Result<LabelConfig> {
             .ok_or_else(|| bad("generation.label.speed", "missing"))?,
         cross_check_rule: l.cross_check_rule,
         cross_check_meshes: l.cross_check_meshes,
+        deletion_step_s: l.deletion_step_s,
+        deletion_rest_scale: l.deletion_rest_scale,
     })
 }
 

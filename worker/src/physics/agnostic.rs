@@ -9,9 +9,11 @@ use farm_plan::config::{LabelConfig, PhysicsConfig};
 
 /// Deletes `target` from a fork of the settled world and measures, for every other block, the
 /// largest corner displacement and the largest velocity change over the window. Peaks, not
-/// end-of-window values: a toppled block is often at rest again by 0.25 s. With
-/// `label.speed` the window ends early once everything is at rest again, and the blocks the
-/// deletion cannot reach are frozen (`crate::physics::shortcut`).
+/// end-of-window values: a toppled block is often at rest again by 0.25 s. The deletion steps
+/// at `label.deletion_step_s` ([`LabelConfig::deletion_physics`]). With `label.speed` the
+/// window ends early once everything is at rest again (by `label.deletion_rest_scale` times
+/// the settle thresholds), and the blocks the deletion cannot reach are frozen
+/// (`crate::physics::shortcut`).
 ///
 /// Returns `None` if the simulation blew up (non-finite or absurd speeds).
 pub fn delete_and_measure(
@@ -50,7 +52,9 @@ fn run(
     freeze: bool,
 ) -> Option<Option<AgnosticLabel>> {
     debug_assert!(target < settled.len());
+    let physics = &label.deletion_physics(physics);
     let mut sim = settled.fork();
+    sim.set_step(physics.dt_s);
     let others: Vec<usize> = (0..sim.len())
         .filter(|&i| i != target && sim.has(i))
         .collect();

@@ -133,6 +133,12 @@ impl SimWorld {
         }
     }
 
+    /// Steps this world at `dt_s` from now on (a deletion's own step, `label.deletion_step_s`).
+    pub fn set_step(&mut self, dt_s: f64) {
+        debug_assert!(dt_s > 0.0 && dt_s.is_finite());
+        self.world.integration_parameters.dt = dt_s as f32;
+    }
+
     /// Number of blocks (including removed ones; indices stay those of the scene).
     pub fn len(&self) -> usize {
         self.bodies.len()
