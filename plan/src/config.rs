@@ -197,8 +197,8 @@ pub struct LabelConfig {
     pub cross_check_meshes: bool,
     /// The step a deletion is simulated at (s; 0 = `physics.dt_s`, as before generator version
     /// 8): 5 ms by default, the Bullet step V-REP recommends and the thesis' deletion labels
-    /// were made at, where settling and the pulls keep `physics.dt_s`. It moved no deletion
-    /// verdict on the thesis preset's Jenga (docs/benchmarks.md "Labelling speed").
+    /// were made at, where settling and the pulls keep `physics.dt_s` (what it moved:
+    /// docs/benchmarks.md "Labelling speed").
     pub deletion_step_s: f64,
     /// How many times the settle thresholds (`physics.settle_speed_mps`, `…_spin_radps`) a
     /// deletion's rest test allows (`speed.rest_stop`; 1 before generator version 8): 20 by
