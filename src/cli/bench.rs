@@ -85,6 +85,18 @@ pub struct BenchArgs {
     /// train: timed batches.
     #[arg(long, default_value_t = 10)]
     steps: usize,
+    /// train: the kernels (default: the fast CPU kernels for the small model, candle's ops
+    /// otherwise).
+    #[arg(long, value_enum)]
+    kernels: Option<KernelsArg>,
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum KernelsArg {
+    /// The farm's CPU kernels.
+    Fast,
+    /// candle's own ops (the reference).
+    Candle,
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -157,7 +169,15 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             let variant = farm_trainer::model::Variant::from(args.model);
             farm_trainer::model::tune_allocator();
             let r = farm_lab::bench::train::bench_model(
-                variant, args.batch, args.views, args.side, args.steps,
+                variant,
+                args.batch,
+                args.views,
+                args.side,
+                args.steps,
+                args.kernels.map(|k| match k {
+                    KernelsArg::Fast => farm_trainer::model::Kernels::Fast,
+                    KernelsArg::Candle => farm_trainer::model::Kernels::Candle,
+                }),
             )?;
             println!("{}", serde_json::to_string_pretty(&r)?);
         }

@@ -9,7 +9,7 @@ use candle_nn::{batch_norm, conv2d, BatchNorm, BatchNormConfig, ModuleT, VarBuil
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Result, TrainerError};
-use crate::model::{init_vars, scale_view, store_norm_stats, Im2col};
+use crate::model::{init_vars, pool, scale_view, store_norm_stats, Im2col};
 use crate::tensor::{Sample, CHANNELS};
 use farm_schemas::Block;
 
@@ -90,8 +90,8 @@ impl EffectNet {
         let (_, _, h, w) = views.dims4()?;
         let x = candle_nn::ops::pixel_unshuffle(views, 2)?;
         let e1 = self.conv(0, &x, train)?;
-        let e2 = self.conv(1, &e1.max_pool2d(2)?, train)?;
-        let e3 = self.conv(2, &e2.max_pool2d(2)?, train)?;
+        let e2 = self.conv(1, &pool(&e1, 2)?, train)?;
+        let e3 = self.conv(2, &pool(&e2, 2)?, train)?;
         let u2 = e3.upsample_nearest2d(h / 4, w / 4)?;
         let d2 = self.conv(3, &Tensor::cat(&[&u2, &e2], 1)?, train)?;
         let u1 = d2.upsample_nearest2d(h / 2, w / 2)?;

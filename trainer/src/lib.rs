@@ -17,7 +17,8 @@
 //! | 1 | [`order`] | [`EpochPlan`], [`Partition`]: the epoch's order | `error`, `farm_schemas::rng` |
 //! | 1 | [`bootstrap`] | the scene-resampled bootstrap, [`bootstrap::Interval`] | `farm_schemas::rng` |
 //! | 1 | [`metrics`] | F1, Hamming, MSE, ECE, Brier, baselines, [`metrics::Report`], [`metrics::Calibration`] | `farm_schemas::rng` |
-//! | 1 | [`model`] | the MVCNN, tasks, target kinds ([`model::TargetKind`]), losses, initialisation | `error`, `tensor`, `farm_schemas::rng` |
+//! | 0 | [`kernels`] | the small model's CPU kernels (candle custom ops) | — |
+//! | 1 | [`model`] | the MVCNN, tasks, target kinds ([`model::TargetKind`]), losses, initialisation | `error`, `kernels`, `tensor`, `farm_schemas::rng` |
 //! | 2 | [`loader`] | [`Loader`]: streaming a split | `error`, `order`, `tensor` |
 //! | 2 | [`batch`] | targets, stacking, a batch's predictions | `error`, `model`, `tensor` |
 //! | 2 | [`effect`] | the effect-mask head, its loss, pixel counts, the above-the-target baseline | `error`, `model`, `tensor` |
@@ -40,6 +41,7 @@ pub mod effect_run;
 pub mod error;
 pub mod eval;
 pub mod geometry;
+pub mod kernels;
 pub mod loader;
 pub mod metrics;
 pub mod model;

@@ -10,6 +10,8 @@ use candle_nn::{
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Result, TrainerError};
+use crate::kernels::block::FastBlock;
+use crate::kernels::conv::Input;
 use crate::tensor::CHANNELS;
 use farm_schemas::rng::Stream;
 
@@ -153,6 +155,31 @@ pub struct ModelConfig {
     pub hidden: usize,
 }
 
+/// Which kernels run the small model's convolution blocks (the same variables, the same
+/// checkpoints, the same function within float rounding; test
+/// `trainer/tests/kernels.rs`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Kernels {
+    /// candle's own ops (an im2col convolution, `BatchNorm`, ReLU, pooling), on any device:
+    /// the reference, and the GPU path.
+    Candle,
+    /// The farm's CPU kernels ([`crate::kernels`]): each block's convolution as chunked
+    /// matrix products, and normalisation, ReLU and pooling in one pass. The CPU default for
+    /// the small model.
+    Fast,
+}
+
+impl Kernels {
+    /// What a network on `device` runs by default.
+    pub fn default_for(variant: Variant, device: &Device) -> Self {
+        if variant == Variant::Small && device.is_cpu() {
+            Kernels::Fast
+        } else {
+            Kernels::Candle
+        }
+    }
+}
+
 /// (in, out, kernel, padding, stride, max pooling after: kernel, stride).
 type ConvSpec = (usize, usize, usize, usize, usize, Option<(usize, usize)>);
 
@@ -167,6 +194,10 @@ enum Layer {
     Pool(usize, usize),
     /// Batch normalisation and the variable prefix its running statistics are saved under.
     Norm(BatchNorm, String),
+    /// A whole block on the CPU kernels; its output is channel-major (`[C, N, H, W]`).
+    Fast(FastBlock),
+    /// Channel-major back to `[N, C, H, W]`, after the last fast block.
+    ToNchw,
 }
 
 /// The MVCNN.
@@ -208,8 +239,22 @@ pub fn scale_view(rgbdm: &mut [f32]) {
 }
 
 impl Mvcnn {
-    /// Builds the network with weights from `vb` (fresh ones from a [`VarMap`]).
+    /// Builds the network with weights from `vb` (fresh ones from a [`VarMap`]), on the
+    /// kernels its device runs by default ([`Kernels::default_for`]).
     pub fn new(cfg: ModelConfig, vb: VarBuilder) -> Result<Self> {
+        let kernels = Kernels::default_for(cfg.variant, vb.device());
+        Self::with_kernels(cfg, vb, kernels)
+    }
+
+    /// Builds the network on the given kernels; the fast ones exist for the small model on
+    /// the CPU only.
+    pub fn with_kernels(cfg: ModelConfig, vb: VarBuilder, kernels: Kernels) -> Result<Self> {
+        if kernels == Kernels::Fast && (cfg.variant != Variant::Small || !vb.device().is_cpu()) {
+            return Err(TrainerError::config(
+                "kernels",
+                "the fast kernels run the small model on the CPU only",
+            ));
+        }
         if cfg.height < 32 || cfg.width < 32 {
             return Err(TrainerError::config(
                 "views",
@@ -255,6 +300,19 @@ impl Mvcnn {
             ],
         };
         for (i, &(cin, cout, k, p, s, pool)) in specs.iter().enumerate() {
+            if kernels == Kernels::Fast {
+                debug_assert!(s == 1 && pool == Some((2, 2)) && p == k / 2);
+                let input = if i == 0 { Input::Nchw } else { Input::Cnhw };
+                layers.push(Layer::Fast(FastBlock::new(
+                    cin,
+                    cout,
+                    k,
+                    fvb.pp(i),
+                    fvb.pp(format!("bn{i}")),
+                    input,
+                )?));
+                continue;
+            }
             let conv = conv2d(cin, cout, k, pad(p, s), fvb.pp(i))?;
             let small = cfg.variant == Variant::Small;
             layers.push(if s == 1 && small {
@@ -271,6 +329,9 @@ impl Mvcnn {
             if let Some((pk, ps)) = pool {
                 layers.push(Layer::Pool(pk, ps));
             }
+        }
+        if kernels == Kernels::Fast {
+            layers.push(Layer::ToNchw);
         }
         // The flattened size follows from the view size: measure it once on a zero view.
         let probe = Tensor::zeros(
@@ -461,6 +522,8 @@ fn run_layers(layers: &[Layer], x: &Tensor, train: bool) -> candle_core::Result<
             // docs/benchmarks.md "Training the MVCNN").
             Layer::SpaceToDepth => candle_nn::ops::pixel_unshuffle(&x, 2)?,
             Layer::Pool(k, s) => max_pool(&x, *k, *s)?,
+            Layer::Fast(b) => b.forward(&x, train)?,
+            Layer::ToNchw => x.transpose(0, 1)?,
         };
     }
     x.flatten_from(1)
@@ -472,7 +535,7 @@ fn run_layers(layers: &[Layer], x: &Tensor, train: bool) -> candle_core::Result<
 /// inside it, so the pool is the element-wise maximum of `s`-pools of shifted views.
 fn max_pool(x: &Tensor, k: usize, s: usize) -> candle_core::Result<Tensor> {
     if k == s {
-        return x.max_pool2d(k);
+        return pool(x, k);
     }
     let (_, _, h, w) = x.dims4()?;
     if k < s || h < k || w < k {
@@ -482,10 +545,8 @@ fn max_pool(x: &Tensor, k: usize, s: usize) -> candle_core::Result<Tensor> {
     let mut out: Option<Tensor> = None;
     for a in 0..=(k - s) {
         for b in 0..=(k - s) {
-            let part = x
-                .narrow(2, a, oh * s)?
-                .narrow(3, b, ow * s)?
-                .max_pool2d(s)?;
+            let part = x.narrow(2, a, oh * s)?.narrow(3, b, ow * s);
+            let part = pool(&part?, s)?;
             out = Some(match out {
                 None => part,
                 Some(m) => m.maximum(&part)?,
@@ -493,6 +554,20 @@ fn max_pool(x: &Tensor, k: usize, s: usize) -> candle_core::Result<Tensor> {
         }
     }
     out.map_or_else(|| x.max_pool2d_with_stride(k, s), Ok)
+}
+
+/// `s×s` max pooling at stride `s` (odd edges dropped, as candle's), as a reshape and two
+/// maxima, so its gradient is the true one: candle 0.11.1's `max_pool2d` backward scales a
+/// window's gradient by the mean of its max mask, so a unique maximum gets a quarter of it
+/// at `s = 2` (test `candles_max_pool_backward_quarters_a_unique_maximum`).
+pub(crate) fn pool(x: &Tensor, s: usize) -> candle_core::Result<Tensor> {
+    let (n, c, h, w) = x.dims4()?;
+    let (oh, ow) = (h / s, w / s);
+    x.narrow(2, 0, oh * s)?
+        .narrow(3, 0, ow * s)?
+        .reshape((n, c, oh, s, ow, s))?
+        .max(5)?
+        .max(3)
 }
 
 /// Mean binary cross-entropy on logits (thesis eq. 4.1/4.2), in the form that never takes the
@@ -545,9 +620,20 @@ pub fn tune_allocator() {
 /// repeats (candle cannot seed its CPU generator): He-normal weights, σ = √(2 / fan-in), the
 /// initialisation for ReLU networks, and zero biases.
 pub fn fresh(cfg: ModelConfig, device: &Device, seed: u64) -> Result<(VarMap, Mvcnn)> {
+    let kernels = Kernels::default_for(cfg.variant, device);
+    fresh_with(cfg, device, seed, kernels)
+}
+
+/// [`fresh`] on the given kernels.
+pub fn fresh_with(
+    cfg: ModelConfig,
+    device: &Device,
+    seed: u64,
+    kernels: Kernels,
+) -> Result<(VarMap, Mvcnn)> {
     let vars = VarMap::new();
     let vb = VarBuilder::from_varmap(&vars, DType::F32, device);
-    let model = Mvcnn::new(cfg, vb)?;
+    let model = Mvcnn::with_kernels(cfg, vb, kernels)?;
     init_vars(&vars, device, seed)?;
     Ok((vars, model))
 }
@@ -639,6 +725,27 @@ mod tests {
         assert!(
             g.to_scalar::<f32>().unwrap() > 0.0,
             "a gradient reaches the input"
+        );
+    }
+
+    #[test]
+    fn candles_max_pool_backward_quarters_a_unique_maximum() {
+        let dev = Device::Cpu;
+        let v = candle_core::Var::new(&[[[[1f32, 2.0], [3.0, 4.0]]]], &dev).unwrap();
+        let grad = |y: Tensor| {
+            let g = y.sum_all().unwrap().backward().unwrap();
+            values(g.get(v.as_tensor()).unwrap())
+        };
+        assert_eq!(
+            grad(v.as_tensor().max_pool2d(2).unwrap()),
+            [0.0, 0.0, 0.0, 0.25]
+        );
+        assert_eq!(grad(pool(v.as_tensor(), 2).unwrap()), [0.0, 0.0, 0.0, 1.0]);
+        // Same forward, odd edges dropped as candle drops them.
+        let x = Tensor::randn(0f32, 1.0, (2, 3, 7, 6), &dev).unwrap();
+        assert_eq!(
+            values(&pool(&x, 2).unwrap()),
+            values(&x.max_pool2d(2).unwrap())
         );
     }
 

@@ -8,7 +8,7 @@ use candle_nn::{AdamW, Optimizer, ParamsAdamW};
 use serde::Serialize;
 
 use crate::error::Result;
-use farm_trainer::model::{fresh, ModelConfig, Task, Variant};
+use farm_trainer::model::{fresh_with, Kernels, ModelConfig, Task, Variant};
 use farm_trainer::tensor::CHANNELS;
 
 /// What one model benchmark measured.
@@ -16,6 +16,8 @@ use farm_trainer::tensor::CHANNELS;
 pub struct ModelBench {
     /// Network size.
     pub variant: Variant,
+    /// Which kernels ran it.
+    pub kernels: String,
     /// Scenarios per batch.
     pub batch: usize,
     /// Views per scenario.
@@ -35,8 +37,10 @@ pub fn bench_model(
     views: usize,
     side: usize,
     steps: usize,
+    kernels: Option<Kernels>,
 ) -> Result<ModelBench> {
     let dev = Device::Cpu;
+    let kernels = kernels.unwrap_or(Kernels::default_for(variant, &dev));
     let cfg = ModelConfig {
         variant,
         task: Task::Agnostic,
@@ -44,7 +48,7 @@ pub fn bench_model(
         width: side,
         hidden: 256,
     };
-    let (vars, model) = fresh(cfg, &dev, 0)?;
+    let (vars, model) = fresh_with(cfg, &dev, 0, kernels)?;
     let x = Tensor::rand(0f32, 1f32, (batch, views, CHANNELS, side, side), &dev)?;
     let y = Tensor::zeros((batch, 1), DType::F32, &dev)?;
     let mut opt = AdamW::new(
@@ -69,6 +73,7 @@ pub fn bench_model(
     let train_per_s = (steps * batch) as f64 / t.elapsed().as_secs_f64();
     Ok(ModelBench {
         variant,
+        kernels: format!("{kernels:?}").to_lowercase(),
         batch,
         views,
         side,

@@ -1,0 +1,235 @@
+//! Batch normalisation, ReLU and 2×2 max pooling (stride 2, odd edges dropped) in one pass
+//! over a channel-major `[C, N, H, W]` activation, as a custom op: `(x, weight [C], bias [C])`
+//! → `[C, N, H/2, W/2]`. Training mode normalises with the batch's statistics (biased variance,
+//! as candle's `BatchNorm`) and hands them back for the running averages; evaluation mode
+//! uses the running ones and has no backward pass.
+
+use std::sync::{Arc, Mutex};
+
+use candle_core::{CpuStorage, CustomOp3, Layout, Shape, Tensor};
+use rayon::prelude::*;
+
+use super::{slice, with_data};
+
+/// candle's `BatchNormConfig::default()` ε, which the reference path uses.
+pub(crate) const EPS: f64 = 1e-5;
+
+/// Per-channel batch statistics of a training pass: (mean, biased variance).
+pub(crate) type Stats = Arc<Mutex<Vec<(f64, f64)>>>;
+
+/// Which statistics normalise.
+pub(crate) enum Mode {
+    /// The batch's own; written to the shared cell for the running averages and the backward.
+    Train(Stats),
+    /// Running mean and variance.
+    Eval(Vec<f32>, Vec<f32>),
+}
+
+/// The op.
+pub(crate) struct NormReluPool {
+    pub mode: Mode,
+}
+
+#[derive(Clone, Copy)]
+struct Geo {
+    c: usize,
+    n: usize,
+    h: usize,
+    w: usize,
+}
+
+impl Geo {
+    fn new(dims: &[usize]) -> candle_core::Result<Self> {
+        match dims {
+            [c, n, h, w] if *h >= 2 && *w >= 2 => Ok(Geo {
+                c: *c,
+                n: *n,
+                h: *h,
+                w: *w,
+            }),
+            _ => candle_core::bail!("norm-relu-pool: expected [C, N, H ≥ 2, W ≥ 2], got {dims:?}"),
+        }
+    }
+    fn plane(&self) -> usize {
+        self.n * self.h * self.w
+    }
+    fn out_plane(&self) -> usize {
+        self.n * (self.h / 2) * (self.w / 2)
+    }
+}
+
+/// Mean and biased variance of one channel's plane, in f64 (two passes).
+fn moments(x: &[f32]) -> (f64, f64) {
+    let m = x.len().max(1) as f64;
+    let mean = x.iter().map(|&v| f64::from(v)).sum::<f64>() / m;
+    let var = x
+        .iter()
+        .map(|&v| (f64::from(v) - mean).powi(2))
+        .sum::<f64>()
+        / m;
+    (mean, var)
+}
+
+/// For each pooling window of one channel: the flat index of its largest normalised value
+/// (the first, on ties) and that value after ReLU. `f` maps a raw value to its normalised one.
+fn pool_plane(x: &[f32], g: Geo, f: impl Fn(f32) -> f32, mut out: impl FnMut(usize, usize, f32)) {
+    let (h2, w2, hw) = (g.h / 2, g.w / 2, g.h * g.w);
+    let mut o = 0;
+    for n in 0..g.n {
+        for y in 0..h2 {
+            let r0 = n * hw + 2 * y * g.w;
+            let r1 = r0 + g.w;
+            for xx in 0..w2 {
+                let cand = [r0 + 2 * xx, r0 + 2 * xx + 1, r1 + 2 * xx, r1 + 2 * xx + 1];
+                let mut best = cand[0];
+                let mut bv = f(x[best]);
+                for &i in &cand[1..] {
+                    let v = f(x[i]);
+                    if v > bv {
+                        best = i;
+                        bv = v;
+                    }
+                }
+                out(o, best, bv.max(0.0));
+                o += 1;
+            }
+        }
+    }
+}
+
+impl CustomOp3 for NormReluPool {
+    fn name(&self) -> &'static str {
+        "farm-norm-relu-pool"
+    }
+
+    fn cpu_fwd(
+        &self,
+        s1: &CpuStorage,
+        l1: &Layout,
+        s2: &CpuStorage,
+        l2: &Layout,
+        s3: &CpuStorage,
+        l3: &Layout,
+    ) -> candle_core::Result<(CpuStorage, Shape)> {
+        let g = Geo::new(l1.dims())?;
+        if l2.dims() != [g.c] || l3.dims() != [g.c] {
+            candle_core::bail!(
+                "norm-relu-pool: {} channels, scale {:?}, shift {:?}",
+                g.c,
+                l2.dims(),
+                l3.dims()
+            );
+        }
+        let x = slice(s1, l1, "norm input")?;
+        let gamma = slice(s2, l2, "norm weight")?;
+        let beta = slice(s3, l3, "norm bias")?;
+        let (plane, out_plane) = (g.plane(), g.out_plane());
+        let mut out = vec![0f32; g.c * out_plane];
+        let stats: Vec<(f64, f64)> = out
+            .par_chunks_mut(out_plane.max(1))
+            .enumerate()
+            .map(|(c, dst)| {
+                let src = &x[c * plane..(c + 1) * plane];
+                let (mean, var) = match &self.mode {
+                    Mode::Train(_) => moments(src),
+                    Mode::Eval(rm, rv) => (f64::from(rm[c]), f64::from(rv[c])),
+                };
+                let scale = f64::from(gamma[c]) * (1.0 / (var + EPS).sqrt());
+                let shift = f64::from(beta[c]) - mean * scale;
+                let (scale, shift) = (scale as f32, shift as f32);
+                pool_plane(src, g, |v| v * scale + shift, |o, _, v| dst[o] = v);
+                (mean, var)
+            })
+            .collect();
+        if let Mode::Train(cell) = &self.mode {
+            if let Ok(mut s) = cell.lock() {
+                *s = stats;
+            }
+        }
+        Ok((
+            CpuStorage::F32(out),
+            Shape::from((g.c, g.n, g.h / 2, g.w / 2)),
+        ))
+    }
+
+    fn bwd(
+        &self,
+        x: &Tensor,
+        gamma: &Tensor,
+        beta: &Tensor,
+        _res: &Tensor,
+        dout: &Tensor,
+    ) -> candle_core::Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
+        let Mode::Train(cell) = &self.mode else {
+            candle_core::bail!("norm-relu-pool: no backward pass in evaluation mode");
+        };
+        let stats = cell
+            .lock()
+            .map_err(|_| candle_core::Error::Msg("norm statistics lock poisoned".into()))?
+            .clone();
+        let g = Geo::new(x.dims())?;
+        if stats.len() != g.c {
+            candle_core::bail!("norm-relu-pool: backward before a forward pass");
+        }
+        let (plane, out_plane) = (g.plane(), g.out_plane());
+        let m = plane.max(1) as f64;
+        let mut dx = vec![0f32; g.c * plane];
+        let sums: Vec<(f32, f32)> = with_data(x, "norm input", |xs| {
+            with_data(gamma, "norm weight", |gs| {
+                with_data(beta, "norm bias", |bs| {
+                    with_data(dout, "norm gradient", |ds| {
+                        Ok(dx
+                            .par_chunks_mut(plane.max(1))
+                            .enumerate()
+                            .map(|(c, dxc)| {
+                                let src = &xs[c * plane..(c + 1) * plane];
+                                let up = &ds[c * out_plane..(c + 1) * out_plane];
+                                let (mean, var) = stats[c];
+                                let inv = 1.0 / (var + EPS).sqrt();
+                                let gam = f64::from(gs[c]);
+                                // The forward's own affine map, so the same window maxima and
+                                // the same ReLU gates.
+                                let scale = gam * inv;
+                                let shift = f64::from(bs[c]) - mean * scale;
+                                let (sf, hf) = (scale as f32, shift as f32);
+                                // dz, the gradient at the normalised value, lands on each
+                                // window's maximum where it passed the ReLU.
+                                pool_plane(
+                                    src,
+                                    g,
+                                    |v| v * sf + hf,
+                                    |o, i, v| {
+                                        if v > 0.0 {
+                                            dxc[i] = up[o];
+                                        }
+                                    },
+                                );
+                                let (mut sdz, mut sdzx) = (0f64, 0f64);
+                                for (d, &v) in dxc.iter().zip(src) {
+                                    if *d != 0.0 {
+                                        let dz = f64::from(*d);
+                                        sdz += dz;
+                                        sdzx += dz * (f64::from(v) - mean) * inv;
+                                    }
+                                }
+                                let (a, b) = (sdz / m, sdzx / m);
+                                for (d, &v) in dxc.iter_mut().zip(src) {
+                                    let xhat = (f64::from(v) - mean) * inv;
+                                    *d = (scale * (f64::from(*d) - a - xhat * b)) as f32;
+                                }
+                                (sdzx as f32, sdz as f32)
+                            })
+                            .collect())
+                    })
+                })
+            })
+        })?;
+        let dev = x.device();
+        let (dgamma, dbeta): (Vec<f32>, Vec<f32>) = sums.into_iter().unzip();
+        Ok((
+            Some(Tensor::from_vec(dx, x.shape(), dev)?),
+            Some(Tensor::from_vec(dgamma, g.c, dev)?),
+            Some(Tensor::from_vec(dbeta, g.c, dev)?),
+        ))
+    }
+}
