@@ -4,6 +4,8 @@
 //! the channel-major layout, normalisation, ReLU, pooling, view pooling, the dense layers) is
 //! checked forward and backward.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 use candle_core::{DType, Device, Tensor, Var};
 use candle_nn::{VarBuilder, VarMap};
 use farm_trainer::model::{Kernels, ModelConfig, Mvcnn, Task, Variant};

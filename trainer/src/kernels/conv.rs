@@ -53,7 +53,7 @@ impl Geo {
             Input::Nchw => (c * hw, hw),
             Input::Cnhw => (hw, n * hw),
         };
-        if k % 2 == 0 {
+        if k.is_multiple_of(2) {
             candle_core::bail!("conv: odd kernels only, got {k}");
         }
         Ok(Geo {
@@ -217,17 +217,21 @@ impl Conv {
                 let mut cols = vec![0f32; rows * l];
                 g.im2col(x, n0, n1, &mut cols);
                 let dyv = View::rows(n0 * hw, cout, l, nhw);
-                // dW = dy · colsᵀ
-                let mut dw = vec![0f32; cout * rows];
+                // dW = dy · colsᵀ, written column-major: the matrix product then packs dy (the
+                // small operand) and reads the columns along their rows; a row-major dW made
+                // it gather the columns across rows (a quarter of the step).
+                let mut dw_cm = vec![0f32; cout * rows];
                 matmul(
-                    &mut dw,
-                    View::rows(0, cout, rows, rows),
+                    &mut dw_cm,
+                    View::rows(0, rows, cout, cout).t(),
                     false,
                     dy,
                     dyv,
                     &cols,
                     View::rows(0, rows, l, l).t(),
                 );
+                let mut dw = vec![0f32; cout * rows];
+                transpose(&dw_cm, rows, cout, &mut dw);
                 let dx = want_dx.then(|| {
                     // dcols = Wᵀ · dy, then folded back onto the input's pixels.
                     matmul(
@@ -268,6 +272,20 @@ impl Conv {
             }
         });
         (dw, db, dx)
+    }
+}
+
+/// `dst` (`cols × rows`) = `src` (`rows × cols`) transposed, in cache-sized tiles.
+fn transpose(src: &[f32], rows: usize, cols: usize, dst: &mut [f32]) {
+    const TILE: usize = 16;
+    for r0 in (0..rows).step_by(TILE) {
+        for c0 in (0..cols).step_by(TILE) {
+            for r in r0..(r0 + TILE).min(rows) {
+                for c in c0..(c0 + TILE).min(cols) {
+                    dst[c * rows + r] = src[r * cols + c];
+                }
+            }
+        }
     }
 }
 

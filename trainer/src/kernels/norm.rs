@@ -58,15 +58,29 @@ impl Geo {
     }
 }
 
-/// Mean and biased variance of one channel's plane, in f64 (two passes).
+/// Mean and biased variance of one channel's plane (two passes: sums in 16 f32 lanes per
+/// block of 4 096 values, blocks summed in f64, so long planes keep their precision and the
+/// loops vectorise).
 fn moments(x: &[f32]) -> (f64, f64) {
+    fn lanes(x: &[f32], f: impl Fn(f32) -> f32) -> f64 {
+        let mut total = 0f64;
+        for block in x.chunks(4096) {
+            let mut acc = [0f32; 16];
+            let mut it = block.chunks_exact(16);
+            for c in &mut it {
+                for (a, &v) in acc.iter_mut().zip(c) {
+                    *a += f(v);
+                }
+            }
+            let rest: f32 = it.remainder().iter().map(|&v| f(v)).sum();
+            total += acc.iter().map(|&a| f64::from(a)).sum::<f64>() + f64::from(rest);
+        }
+        total
+    }
     let m = x.len().max(1) as f64;
-    let mean = x.iter().map(|&v| f64::from(v)).sum::<f64>() / m;
-    let var = x
-        .iter()
-        .map(|&v| (f64::from(v) - mean).powi(2))
-        .sum::<f64>()
-        / m;
+    let mean = lanes(x, |v| v) / m;
+    let mf = mean as f32;
+    let var = lanes(x, |v| (v - mf) * (v - mf)) / m;
     (mean, var)
 }
 
@@ -95,6 +109,41 @@ fn pool_plane(x: &[f32], g: Geo, f: impl Fn(f32) -> f32, mut out: impl FnMut(usi
             }
         }
     }
+}
+
+/// The backward's routing: each window's upstream gradient to its maximum (the first, on ties)
+/// where that maximum passed the ReLU, into `dz` (zeroed); returns Σdz and Σdz·x. Branch-free
+/// selects: a window's maximum and its ReLU gate are coin flips to a branch predictor, and
+/// branches made this loop most of the normalisation's backward.
+#[inline(never)]
+fn route(x: &[f32], up: &[f32], g: Geo, scale: f32, shift: f32, dz: &mut [f32]) -> (f64, f64) {
+    let (h2, w2, hw) = (g.h / 2, g.w / 2, g.h * g.w);
+    let (mut sdz, mut sdzx) = (0f64, 0f64);
+    let mut o = 0;
+    for n in 0..g.n {
+        for y in 0..h2 {
+            let r0 = n * hw + 2 * y * g.w;
+            let r1 = r0 + g.w;
+            for xx in 0..w2 {
+                let cand = [r0 + 2 * xx, r0 + 2 * xx + 1, r1 + 2 * xx, r1 + 2 * xx + 1];
+                let mut best = cand[0];
+                let mut bv = x[best] * scale + shift;
+                for &i in &cand[1..] {
+                    let v = x[i] * scale + shift;
+                    // A mask, not a branch or a select (which compiled to a branch).
+                    let take = usize::from(v > bv).wrapping_neg();
+                    best ^= (best ^ i) & take;
+                    bv = bv.max(v);
+                }
+                let d = up[o] * f32::from(u8::from(bv > 0.0));
+                dz[best] = d;
+                sdz += f64::from(d);
+                sdzx += f64::from(d) * f64::from(x[best]);
+                o += 1;
+            }
+        }
+    }
+    (sdz, sdzx)
 }
 
 impl CustomOp3 for NormReluPool {
@@ -193,29 +242,18 @@ impl CustomOp3 for NormReluPool {
                                 let shift = f64::from(bs[c]) - mean * scale;
                                 let (sf, hf) = (scale as f32, shift as f32);
                                 // dz, the gradient at the normalised value, lands on each
-                                // window's maximum where it passed the ReLU.
-                                pool_plane(
-                                    src,
-                                    g,
-                                    |v| v * sf + hf,
-                                    |o, i, v| {
-                                        if v > 0.0 {
-                                            dxc[i] = up[o];
-                                        }
-                                    },
-                                );
-                                let (mut sdz, mut sdzx) = (0f64, 0f64);
-                                for (d, &v) in dxc.iter().zip(src) {
-                                    if *d != 0.0 {
-                                        let dz = f64::from(*d);
-                                        sdz += dz;
-                                        sdzx += dz * (f64::from(v) - mean) * inv;
-                                    }
-                                }
+                                // window's maximum where it passed the ReLU; Σdz and Σdz·x
+                                // are taken there, the only places dz is not 0.
+                                let (sdz, sdzx) = route(src, up, g, sf, hf, dxc);
+                                // Σdz·x̂ = inv·(Σdz·x − mean·Σdz).
+                                let sdzx = inv * (sdzx - mean * sdz);
                                 let (a, b) = (sdz / m, sdzx / m);
+                                // dx = scale·(dz − a − x̂·b), as one affine map of (dz, x).
+                                let ka = scale as f32;
+                                let kb = (-scale * inv * b) as f32;
+                                let kc = (scale * (inv * b * mean - a)) as f32;
                                 for (d, &v) in dxc.iter_mut().zip(src) {
-                                    let xhat = (f64::from(v) - mean) * inv;
-                                    *d = (scale * (f64::from(*d) - a - xhat * b)) as f32;
+                                    *d = ka * *d + kb * v + kc;
                                 }
                                 (sdzx as f32, sdz as f32)
                             })
