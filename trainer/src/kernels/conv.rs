@@ -1,12 +1,11 @@
-//! A stride-1 `k×k` convolution with zero padding `(k − 1) / 2` and a bias, as a custom op:
-//! per chunk of images, im2col into a buffer and one matrix product with the weight, forward
-//! and backward. Input `[N, C, H, W]` or channel-major `[C, N, H, W]`; output channel-major.
+//! A stride-1 `k×k` convolution with zero padding `(k − 1) / 2` and a bias: per chunk of
+//! images, im2col into a buffer and one matrix product with the weight, forward and backward.
+//! Input `[N, C, H, W]` or channel-major `[C, N, H, W]`; output channel-major.
 
-use candle_core::{CpuStorage, CustomOp3, Layout, Shape, Tensor};
 use rayon::prelude::*;
 
+use super::chunks;
 use super::gemm::{matmul, View};
-use super::{chunks, slice, with_data};
 
 /// How the convolution's input is laid out.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -17,7 +16,8 @@ pub(crate) enum Input {
     Cnhw,
 }
 
-/// The convolution op: `(x, weight [Cout, C, k, k], bias [Cout])` → `[Cout, N, H, W]`.
+/// The convolution of one input layout: `(x, weight [Cout, C, k, k], bias [Cout])` →
+/// `[Cout, N, H, W]`.
 pub(crate) struct Conv {
     pub input: Input,
 }
@@ -28,11 +28,11 @@ const CHUNK_BYTES: usize = 512 << 10;
 
 /// Shapes and input strides.
 #[derive(Debug, Clone, Copy)]
-struct Geo {
-    n: usize,
-    c: usize,
-    h: usize,
-    w: usize,
+pub(crate) struct Geo {
+    pub n: usize,
+    pub c: usize,
+    pub h: usize,
+    pub w: usize,
     k: usize,
     /// Input stride between images and between channels.
     sn: usize,
@@ -40,7 +40,7 @@ struct Geo {
 }
 
 impl Geo {
-    fn new(input: Input, dims: &[usize], k: usize) -> candle_core::Result<Self> {
+    pub(crate) fn new(input: Input, dims: &[usize], k: usize) -> candle_core::Result<Self> {
         let [a, b, h, w] = dims else {
             candle_core::bail!("conv input: expected 4 dimensions, got {dims:?}");
         };
@@ -67,7 +67,8 @@ impl Geo {
         })
     }
 
-    fn hw(&self) -> usize {
+    /// Pixels per image plane.
+    pub(crate) fn hw(&self) -> usize {
         self.h * self.w
     }
 
@@ -80,43 +81,53 @@ impl Geo {
         chunks(self.n, CHUNK_BYTES / (4 * self.rows() * self.hw()).max(1))
     }
 
-    /// The source column of output column `x` under kernel offset `dx`, or `None` in padding,
-    /// as a row-segment copy: (first output column, first input column, length).
-    fn segment(&self, d: usize) -> (usize, usize, usize) {
+    /// For kernel offset `(ky, kx)`: the shift from an output pixel to its input pixel in a
+    /// plane (`dy·W + dx`), the output rows whose input row exists, and the columns at each
+    /// row's start and end whose input column is padding.
+    fn shift(&self, ky: usize, kx: usize) -> (isize, usize, usize, usize, usize) {
         let p = self.k / 2;
-        if d < p {
-            let s = p - d;
-            (s, 0, self.w.saturating_sub(s))
-        } else {
-            let s = d - p;
-            (0, s, self.w.saturating_sub(s))
-        }
+        let (dy, dx) = (ky as isize - p as isize, kx as isize - p as isize);
+        let y0 = (-dy).max(0) as usize;
+        let y1 = (self.h as isize - dy).clamp(0, self.h as isize) as usize;
+        let y0 = y0.min(y1);
+        let (left, right) = ((-dx).max(0) as usize, dx.max(0) as usize);
+        (
+            dy * self.w as isize + dx,
+            y0,
+            y1,
+            left.min(self.w),
+            right.min(self.w),
+        )
     }
 
-    /// Fills `cols` (`rows × L`, `L = (n1 − n0)·H·W`) with images `n0..n1`.
+    /// Fills `cols` (`rows × L`, `L = (n1 − n0)·H·W`) with images `n0..n1`. Each (channel,
+    /// offset, image) is one shifted copy of the plane plus zeroed padding: a few long copies
+    /// instead of one per pixel row (those were a tenth of the step).
     fn im2col(&self, x: &[f32], n0: usize, n1: usize, cols: &mut [f32]) {
-        let (hw, w, k, p) = (self.hw(), self.w, self.k, self.k / 2);
+        let (hw, w, k) = (self.hw(), self.w, self.k);
         let l = (n1 - n0) * hw;
         for c in 0..self.c {
             for ky in 0..k {
                 for kx in 0..k {
                     let r = (c * k + ky) * k + kx;
                     let row = &mut cols[r * l..(r + 1) * l];
-                    let (o0, i0, len) = self.segment(kx);
+                    let (off, y0, y1, left, right) = self.shift(ky, kx);
                     for n in n0..n1 {
                         let src = &x[n * self.sn + c * self.sc..][..hw];
                         let dst = &mut row[(n - n0) * hw..][..hw];
-                        for y in 0..self.h {
-                            let out = &mut dst[y * w..(y + 1) * w];
-                            let yy = y + ky;
-                            if yy < p || yy - p >= self.h {
-                                out.fill(0.0);
-                                continue;
-                            }
-                            let s = &src[(yy - p) * w..][..w];
-                            out[..o0].fill(0.0);
-                            out[o0..o0 + len].copy_from_slice(&s[i0..i0 + len]);
-                            out[o0 + len..].fill(0.0);
+                        dst[..y0 * w].fill(0.0);
+                        dst[y1 * w..].fill(0.0);
+                        // The copy's ends are kept inside the plane; the columns it wraps
+                        // into from the neighbouring row are zeroed after.
+                        let (i0, i1) = (y0 * w + left, (y1 * w).saturating_sub(right));
+                        if i0 < i1 {
+                            let (s0, s1) =
+                                ((i0 as isize + off) as usize, (i1 as isize + off) as usize);
+                            dst[i0..i1].copy_from_slice(&src[s0..s1]);
+                        }
+                        for y in y0..y1 {
+                            dst[y * w..y * w + left].fill(0.0);
+                            dst[(y + 1) * w - right..(y + 1) * w].fill(0.0);
                         }
                     }
                 }
@@ -124,28 +135,34 @@ impl Geo {
         }
     }
 
-    /// Adds `dcols` (`rows × L`) back onto `dx` (`C × L`, images `n0..n1` channel-major).
-    fn col2im(&self, dcols: &[f32], n0: usize, n1: usize, dx: &mut [f32]) {
-        let (hw, w, k, p) = (self.hw(), self.w, self.k, self.k / 2);
+    /// Adds `dcols` (`rows × L`) back onto `dx` (`C × L`, images `n0..n1` channel-major);
+    /// zeroes the padding entries of `dcols` on the way (it is scratch).
+    fn col2im(&self, dcols: &mut [f32], n0: usize, n1: usize, dx: &mut [f32]) {
+        let (hw, w, k) = (self.hw(), self.w, self.k);
         let l = (n1 - n0) * hw;
         for c in 0..self.c {
             let plane = &mut dx[c * l..(c + 1) * l];
             for ky in 0..k {
                 for kx in 0..k {
                     let r = (c * k + ky) * k + kx;
-                    let row = &dcols[r * l..(r + 1) * l];
-                    let (o0, i0, len) = self.segment(kx);
+                    let row = &mut dcols[r * l..(r + 1) * l];
+                    let (off, y0, y1, left, right) = self.shift(ky, kx);
+                    let (i0, i1) = (y0 * w + left, (y1 * w).saturating_sub(right));
+                    if i0 >= i1 {
+                        continue;
+                    }
                     for i in 0..n1 - n0 {
-                        for y in 0..self.h {
-                            let yy = y + ky;
-                            if yy < p || yy - p >= self.h {
-                                continue;
-                            }
-                            let g = &row[i * hw + y * w..][..w];
-                            let d = &mut plane[i * hw + (yy - p) * w..][..w];
-                            for (a, b) in d[i0..i0 + len].iter_mut().zip(&g[o0..o0 + len]) {
-                                *a += b;
-                            }
+                        let g = &mut row[i * hw..][..hw];
+                        // Padding outputs read no input pixel: drop their gradient before
+                        // the one long add.
+                        for y in y0..y1 {
+                            g[y * w..y * w + left].fill(0.0);
+                            g[(y + 1) * w - right..(y + 1) * w].fill(0.0);
+                        }
+                        let d = &mut plane[i * hw..][..hw];
+                        let (s0, s1) = ((i0 as isize + off) as usize, (i1 as isize + off) as usize);
+                        for (a, b) in d[s0..s1].iter_mut().zip(&g[i0..i1]) {
+                            *a += b;
                         }
                     }
                 }
@@ -169,7 +186,14 @@ fn gather(parts: &[((usize, usize), Vec<f32>)], rows: usize, n: usize, hw: usize
 }
 
 impl Conv {
-    fn forward(&self, x: &[f32], g: Geo, weight: &[f32], bias: &[f32], cout: usize) -> Vec<f32> {
+    pub(crate) fn forward(
+        &self,
+        x: &[f32],
+        g: Geo,
+        weight: &[f32],
+        bias: &[f32],
+        cout: usize,
+    ) -> Vec<f32> {
         let (hw, rows) = (g.hw(), g.rows());
         let parts: Vec<((usize, usize), Vec<f32>)> = g
             .chunks()
@@ -198,7 +222,7 @@ impl Conv {
     }
 
     /// Gradients of the weight, the bias and (when `want_dx`) the input, from `dy` `[Cout, N·HW]`.
-    fn backward(
+    pub(crate) fn backward(
         &self,
         x: &[f32],
         g: Geo,
@@ -244,7 +268,7 @@ impl Conv {
                         dyv,
                     );
                     let mut dx = vec![0f32; g.c * l];
-                    g.col2im(&cols, n0, n1, &mut dx);
+                    g.col2im(&mut cols, n0, n1, &mut dx);
                     dx
                 });
                 ((n0, n1), dw, dx)
@@ -300,68 +324,4 @@ fn to_nchw(x: &[f32], c: usize, n: usize, hw: usize) -> Vec<f32> {
             }
         });
     out
-}
-
-impl CustomOp3 for Conv {
-    fn name(&self) -> &'static str {
-        "farm-conv"
-    }
-
-    fn cpu_fwd(
-        &self,
-        s1: &CpuStorage,
-        l1: &Layout,
-        s2: &CpuStorage,
-        l2: &Layout,
-        s3: &CpuStorage,
-        l3: &Layout,
-    ) -> candle_core::Result<(CpuStorage, Shape)> {
-        let (cout, cin, k, k2) = l2.shape().dims4()?;
-        if k != k2 {
-            candle_core::bail!("conv weight: square kernels only, got {k}×{k2}");
-        }
-        let g = Geo::new(self.input, l1.dims(), k)?;
-        if g.c != cin || l3.dims() != [cout] {
-            candle_core::bail!(
-                "conv: input of {} channels, weight {:?}, bias {:?}",
-                g.c,
-                l2.dims(),
-                l3.dims()
-            );
-        }
-        let x = slice(s1, l1, "conv input")?;
-        let weight = slice(s2, l2, "conv weight")?;
-        let bias = slice(s3, l3, "conv bias")?;
-        let y = self.forward(x, g, weight, bias, cout);
-        Ok((CpuStorage::F32(y), Shape::from((cout, g.n, g.h, g.w))))
-    }
-
-    fn bwd(
-        &self,
-        x: &Tensor,
-        weight: &Tensor,
-        _bias: &Tensor,
-        _res: &Tensor,
-        dy: &Tensor,
-    ) -> candle_core::Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
-        let (cout, _, k, _) = weight.dims4()?;
-        let g = Geo::new(self.input, x.dims(), k)?;
-        let want_dx = x.track_op();
-        let (dw, db, dx) = with_data(x, "conv input", |xs| {
-            with_data(weight, "conv weight", |ws| {
-                with_data(dy, "conv gradient", |ds| {
-                    Ok(self.backward(xs, g, ws, ds, cout, want_dx))
-                })
-            })
-        })?;
-        let dev = x.device();
-        let dx = dx
-            .map(|d| Tensor::from_vec(d, x.shape(), dev))
-            .transpose()?;
-        Ok((
-            dx,
-            Some(Tensor::from_vec(dw, weight.shape(), dev)?),
-            Some(Tensor::from_vec(db, cout, dev)?),
-        ))
-    }
 }

@@ -1,37 +1,19 @@
 //! Batch normalisation, ReLU and 2×2 max pooling (stride 2, odd edges dropped) in one pass
-//! over a channel-major `[C, N, H, W]` activation, as a custom op: `(x, weight [C], bias [C])`
-//! → `[C, N, H/2, W/2]`. Training mode normalises with the batch's statistics (biased variance,
-//! as candle's `BatchNorm`) and hands them back for the running averages; evaluation mode
-//! uses the running ones and has no backward pass.
+//! over a channel-major `[C, N, H, W]` activation, forward and backward, one channel per task.
+//! Training normalises with the batch's statistics (biased variance, as candle's `BatchNorm`)
+//! and hands them back for the running averages; evaluation uses the running ones.
 
-use std::sync::{Arc, Mutex};
-
-use candle_core::{CpuStorage, CustomOp3, Layout, Shape, Tensor};
 use rayon::prelude::*;
-
-use super::{slice, with_data};
 
 /// candle's `BatchNormConfig::default()` ε, which the reference path uses.
 pub(crate) const EPS: f64 = 1e-5;
 
-/// Per-channel batch statistics of a training pass: (mean, biased variance).
-pub(crate) type Stats = Arc<Mutex<Vec<(f64, f64)>>>;
+/// Per-channel (mean, biased variance).
+pub(crate) type Stats = Vec<(f64, f64)>;
 
-/// Which statistics normalise.
-pub(crate) enum Mode {
-    /// The batch's own; written to the shared cell for the running averages and the backward.
-    Train(Stats),
-    /// Running mean and variance.
-    Eval(Vec<f32>, Vec<f32>),
-}
-
-/// The op.
-pub(crate) struct NormReluPool {
-    pub mode: Mode,
-}
-
-#[derive(Clone, Copy)]
-struct Geo {
+/// A channel-major activation's shape.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Geo {
     c: usize,
     n: usize,
     h: usize,
@@ -39,7 +21,7 @@ struct Geo {
 }
 
 impl Geo {
-    fn new(dims: &[usize]) -> candle_core::Result<Self> {
+    pub(crate) fn new(dims: &[usize]) -> candle_core::Result<Self> {
         match dims {
             [c, n, h, w] if *h >= 2 && *w >= 2 => Ok(Geo {
                 c: *c,
@@ -50,11 +32,15 @@ impl Geo {
             _ => candle_core::bail!("norm-relu-pool: expected [C, N, H ≥ 2, W ≥ 2], got {dims:?}"),
         }
     }
-    fn plane(&self) -> usize {
+    pub(crate) fn plane(&self) -> usize {
         self.n * self.h * self.w
     }
-    fn out_plane(&self) -> usize {
+    pub(crate) fn out_plane(&self) -> usize {
         self.n * (self.h / 2) * (self.w / 2)
+    }
+    /// The pooled output's dimensions.
+    pub(crate) fn out_dims(&self) -> (usize, usize, usize, usize) {
+        (self.c, self.n, self.h / 2, self.w / 2)
     }
 }
 
@@ -146,128 +132,76 @@ fn route(x: &[f32], up: &[f32], g: Geo, scale: f32, shift: f32, dz: &mut [f32]) 
     (sdz, sdzx)
 }
 
-impl CustomOp3 for NormReluPool {
-    fn name(&self) -> &'static str {
-        "farm-norm-relu-pool"
-    }
+/// The forward pass: `x` `[C, N, H, W]` → `[C, N, H/2, W/2]`, normalised by `running`
+/// (evaluation) or by the batch's own statistics, which it returns (training).
+pub(crate) fn forward(
+    x: &[f32],
+    g: Geo,
+    gamma: &[f32],
+    beta: &[f32],
+    running: Option<(&[f32], &[f32])>,
+) -> (Vec<f32>, Stats) {
+    let (plane, out_plane) = (g.plane(), g.out_plane());
+    let mut out = vec![0f32; g.c * out_plane];
+    let stats: Stats = out
+        .par_chunks_mut(out_plane.max(1))
+        .enumerate()
+        .map(|(c, dst)| {
+            let src = &x[c * plane..(c + 1) * plane];
+            let (mean, var) = match running {
+                None => moments(src),
+                Some((rm, rv)) => (f64::from(rm[c]), f64::from(rv[c])),
+            };
+            let scale = f64::from(gamma[c]) * (1.0 / (var + EPS).sqrt());
+            let shift = f64::from(beta[c]) - mean * scale;
+            let (scale, shift) = (scale as f32, shift as f32);
+            pool_plane(src, g, |v| v * scale + shift, |o, _, v| dst[o] = v);
+            (mean, var)
+        })
+        .collect();
+    (out, stats)
+}
 
-    fn cpu_fwd(
-        &self,
-        s1: &CpuStorage,
-        l1: &Layout,
-        s2: &CpuStorage,
-        l2: &Layout,
-        s3: &CpuStorage,
-        l3: &Layout,
-    ) -> candle_core::Result<(CpuStorage, Shape)> {
-        let g = Geo::new(l1.dims())?;
-        if l2.dims() != [g.c] || l3.dims() != [g.c] {
-            candle_core::bail!(
-                "norm-relu-pool: {} channels, scale {:?}, shift {:?}",
-                g.c,
-                l2.dims(),
-                l3.dims()
-            );
-        }
-        let x = slice(s1, l1, "norm input")?;
-        let gamma = slice(s2, l2, "norm weight")?;
-        let beta = slice(s3, l3, "norm bias")?;
-        let (plane, out_plane) = (g.plane(), g.out_plane());
-        let mut out = vec![0f32; g.c * out_plane];
-        let stats: Vec<(f64, f64)> = out
-            .par_chunks_mut(out_plane.max(1))
-            .enumerate()
-            .map(|(c, dst)| {
-                let src = &x[c * plane..(c + 1) * plane];
-                let (mean, var) = match &self.mode {
-                    Mode::Train(_) => moments(src),
-                    Mode::Eval(rm, rv) => (f64::from(rm[c]), f64::from(rv[c])),
-                };
-                let scale = f64::from(gamma[c]) * (1.0 / (var + EPS).sqrt());
-                let shift = f64::from(beta[c]) - mean * scale;
-                let (scale, shift) = (scale as f32, shift as f32);
-                pool_plane(src, g, |v| v * scale + shift, |o, _, v| dst[o] = v);
-                (mean, var)
-            })
-            .collect();
-        if let Mode::Train(cell) = &self.mode {
-            if let Ok(mut s) = cell.lock() {
-                *s = stats;
+/// The training backward pass from the pooled output's gradient `dout`: the input's
+/// gradient and Σ over each channel of dγ and dβ.
+pub(crate) fn backward(
+    x: &[f32],
+    g: Geo,
+    gamma: &[f32],
+    beta: &[f32],
+    stats: &Stats,
+    dout: &[f32],
+) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
+    let (plane, out_plane) = (g.plane(), g.out_plane());
+    let m = plane.max(1) as f64;
+    let mut dx = vec![0f32; g.c * plane];
+    let sums: Vec<(f32, f32)> = dx
+        .par_chunks_mut(plane.max(1))
+        .enumerate()
+        .map(|(c, dxc)| {
+            let src = &x[c * plane..(c + 1) * plane];
+            let up = &dout[c * out_plane..(c + 1) * out_plane];
+            let (mean, var) = stats[c];
+            let inv = 1.0 / (var + EPS).sqrt();
+            // The forward's own affine map, so the same window maxima and the same ReLU gates.
+            let scale = f64::from(gamma[c]) * inv;
+            let shift = f64::from(beta[c]) - mean * scale;
+            // dz, the gradient at the normalised value, lands on each window's maximum where
+            // it passed the ReLU; Σdz and Σdz·x are taken there, the only places dz is not 0.
+            let (sdz, sdzx) = route(src, up, g, scale as f32, shift as f32, dxc);
+            // Σdz·x̂ = inv·(Σdz·x − mean·Σdz).
+            let sdzx = inv * (sdzx - mean * sdz);
+            let (a, b) = (sdz / m, sdzx / m);
+            // dx = scale·(dz − a − x̂·b), as one affine map of (dz, x).
+            let ka = scale as f32;
+            let kb = (-scale * inv * b) as f32;
+            let kc = (scale * (inv * b * mean - a)) as f32;
+            for (d, &v) in dxc.iter_mut().zip(src) {
+                *d = ka * *d + kb * v + kc;
             }
-        }
-        Ok((
-            CpuStorage::F32(out),
-            Shape::from((g.c, g.n, g.h / 2, g.w / 2)),
-        ))
-    }
-
-    fn bwd(
-        &self,
-        x: &Tensor,
-        gamma: &Tensor,
-        beta: &Tensor,
-        _res: &Tensor,
-        dout: &Tensor,
-    ) -> candle_core::Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
-        let Mode::Train(cell) = &self.mode else {
-            candle_core::bail!("norm-relu-pool: no backward pass in evaluation mode");
-        };
-        let stats = cell
-            .lock()
-            .map_err(|_| candle_core::Error::Msg("norm statistics lock poisoned".into()))?
-            .clone();
-        let g = Geo::new(x.dims())?;
-        if stats.len() != g.c {
-            candle_core::bail!("norm-relu-pool: backward before a forward pass");
-        }
-        let (plane, out_plane) = (g.plane(), g.out_plane());
-        let m = plane.max(1) as f64;
-        let mut dx = vec![0f32; g.c * plane];
-        let sums: Vec<(f32, f32)> = with_data(x, "norm input", |xs| {
-            with_data(gamma, "norm weight", |gs| {
-                with_data(beta, "norm bias", |bs| {
-                    with_data(dout, "norm gradient", |ds| {
-                        Ok(dx
-                            .par_chunks_mut(plane.max(1))
-                            .enumerate()
-                            .map(|(c, dxc)| {
-                                let src = &xs[c * plane..(c + 1) * plane];
-                                let up = &ds[c * out_plane..(c + 1) * out_plane];
-                                let (mean, var) = stats[c];
-                                let inv = 1.0 / (var + EPS).sqrt();
-                                let gam = f64::from(gs[c]);
-                                // The forward's own affine map, so the same window maxima and
-                                // the same ReLU gates.
-                                let scale = gam * inv;
-                                let shift = f64::from(bs[c]) - mean * scale;
-                                let (sf, hf) = (scale as f32, shift as f32);
-                                // dz, the gradient at the normalised value, lands on each
-                                // window's maximum where it passed the ReLU; Σdz and Σdz·x
-                                // are taken there, the only places dz is not 0.
-                                let (sdz, sdzx) = route(src, up, g, sf, hf, dxc);
-                                // Σdz·x̂ = inv·(Σdz·x − mean·Σdz).
-                                let sdzx = inv * (sdzx - mean * sdz);
-                                let (a, b) = (sdz / m, sdzx / m);
-                                // dx = scale·(dz − a − x̂·b), as one affine map of (dz, x).
-                                let ka = scale as f32;
-                                let kb = (-scale * inv * b) as f32;
-                                let kc = (scale * (inv * b * mean - a)) as f32;
-                                for (d, &v) in dxc.iter_mut().zip(src) {
-                                    *d = ka * *d + kb * v + kc;
-                                }
-                                (sdzx as f32, sdz as f32)
-                            })
-                            .collect())
-                    })
-                })
-            })
-        })?;
-        let dev = x.device();
-        let (dgamma, dbeta): (Vec<f32>, Vec<f32>) = sums.into_iter().unzip();
-        Ok((
-            Some(Tensor::from_vec(dx, x.shape(), dev)?),
-            Some(Tensor::from_vec(dgamma, g.c, dev)?),
-            Some(Tensor::from_vec(dbeta, g.c, dev)?),
-        ))
-    }
+            (sdzx as f32, sdz as f32)
+        })
+        .collect();
+    let (dgamma, dbeta) = sums.into_iter().unzip();
+    (dx, dgamma, dbeta)
 }
