@@ -11,7 +11,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{Result, TrainerError};
 use crate::kernels::block::FastBlock;
-use crate::kernels::conv::Input;
+use crate::kernels::s2d::SpaceToDepth as FastSpaceToDepth;
 use crate::tensor::CHANNELS;
 use farm_schemas::rng::Stream;
 
@@ -194,7 +194,10 @@ enum Layer {
     Pool(usize, usize),
     /// Batch normalisation and the variable prefix its running statistics are saved under.
     Norm(BatchNorm, String),
-    /// A whole block on the CPU kernels; its output is channel-major (`[C, N, H, W]`).
+    /// [`Layer::SpaceToDepth`] on the CPU kernels, into the channel-major layout
+    /// (`[4C, N, H/2, W/2]`) the fast blocks work in.
+    FastSpaceToDepth,
+    /// A whole block on the CPU kernels, channel-major in and out.
     Fast(FastBlock),
     /// Channel-major back to `[N, C, H, W]`, after the last fast block.
     ToNchw,
@@ -281,7 +284,11 @@ impl Mvcnn {
                     ),
                 ));
             }
-            layers.push(Layer::SpaceToDepth);
+            layers.push(if kernels == Kernels::Fast {
+                Layer::FastSpaceToDepth
+            } else {
+                Layer::SpaceToDepth
+            });
         }
         let specs: &[ConvSpec] = match cfg.variant {
             // (in, out, kernel, padding, stride, pool after)
@@ -302,14 +309,12 @@ impl Mvcnn {
         for (i, &(cin, cout, k, p, s, pool)) in specs.iter().enumerate() {
             if kernels == Kernels::Fast {
                 debug_assert!(s == 1 && pool == Some((2, 2)) && p == k / 2);
-                let input = if i == 0 { Input::Nchw } else { Input::Cnhw };
                 layers.push(Layer::Fast(FastBlock::new(
                     cin,
                     cout,
                     k,
                     fvb.pp(i),
                     fvb.pp(format!("bn{i}")),
-                    input,
                 )?));
                 continue;
             }
@@ -522,6 +527,7 @@ fn run_layers(layers: &[Layer], x: &Tensor, train: bool) -> candle_core::Result<
             // docs/benchmarks.md "Training the MVCNN").
             Layer::SpaceToDepth => candle_nn::ops::pixel_unshuffle(&x, 2)?,
             Layer::Pool(k, s) => max_pool(&x, *k, *s)?,
+            Layer::FastSpaceToDepth => x.contiguous()?.apply_op1(FastSpaceToDepth)?,
             Layer::Fast(b) => b.forward(&x, train)?,
             Layer::ToNchw => x.transpose(0, 1)?,
         };

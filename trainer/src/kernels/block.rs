@@ -9,7 +9,7 @@ use std::sync::{Arc, Mutex};
 use candle_core::{CpuStorage, CustomOp3, Layout, Shape, Tensor, Var};
 use candle_nn::{Init, VarBuilder};
 
-use super::conv::{self, Conv, Input};
+use super::conv;
 use super::norm::{self, Stats};
 use super::{slice, with_data};
 
@@ -26,7 +26,6 @@ struct Saved {
 
 /// The op: `(x, weight [Cout, C, k, k], bias ‖ γ ‖ β [3·Cout])` → `[Cout, N, H/2, W/2]`.
 struct BlockOp {
-    conv: Conv,
     /// Training: where the forward leaves what the backward needs.
     saved: Option<Arc<Mutex<Saved>>>,
     /// Evaluation: the running mean and variance.
@@ -41,7 +40,7 @@ impl BlockOp {
         if k != k2 {
             candle_core::bail!("block weight: square kernels only, got {k}×{k2}");
         }
-        let g = conv::Geo::new(self.conv.input, x, *k)?;
+        let g = conv::Geo::new(x, *k)?;
         if g.c != *cin {
             candle_core::bail!("block: input of {} channels, weight {w:?}", g.c);
         }
@@ -79,7 +78,7 @@ impl CustomOp3 for BlockOp {
         let params = slice(s3, l3, "block parameters")?;
         let (bias, rest) = params.split_at(cout);
         let (gamma, beta) = rest.split_at(cout);
-        let y = self.conv.forward(x, g, weight, bias, cout);
+        let y = conv::forward(x, g, weight, bias, cout);
         let running = self
             .running
             .as_ref()
@@ -120,7 +119,7 @@ impl CustomOp3 for BlockOp {
                         let (gamma, beta) = ps[cout..].split_at(cout);
                         let (dy, dgamma, dbeta) = norm::backward(&y, ng, gamma, beta, &stats, ds);
                         drop(y);
-                        let (dw, db, dx) = self.conv.backward(xs, g, ws, &dy, cout, want_dx);
+                        let (dw, db, dx) = conv::backward(xs, g, ws, &dy, cout, want_dx);
                         let mut dp = db;
                         dp.extend_from_slice(&dgamma);
                         dp.extend_from_slice(&dbeta);
@@ -147,7 +146,6 @@ pub(crate) struct FastBlock {
     beta: Tensor,
     running_mean: Var,
     running_var: Var,
-    input: Input,
 }
 
 impl FastBlock {
@@ -159,7 +157,6 @@ impl FastBlock {
         k: usize,
         conv: VarBuilder,
         norm: VarBuilder,
-        input: Input,
     ) -> candle_core::Result<Self> {
         let cfg = candle_nn::Conv2dConfig {
             padding: k / 2,
@@ -179,19 +176,16 @@ impl FastBlock {
             beta: norm.get_with_hints(cout, "bias", Init::Const(0.))?,
             running_mean: Var::from_tensor(&running_mean)?,
             running_var: Var::from_tensor(&running_var)?,
-            input,
         })
     }
 
-    /// `[N, C, H, W]` (first block) or `[C, N, H, W]` → `[Cout, N, H/2, W/2]`; `train`
+    /// `[C, N, H, W]` → `[Cout, N, H/2, W/2]`; `train`
     /// normalises with the batch's statistics and updates the running ones.
     pub(crate) fn forward(&self, x: &Tensor, train: bool) -> candle_core::Result<Tensor> {
         let x = x.contiguous()?;
         let params = Tensor::cat(&[&self.bias, &self.gamma, &self.beta], 0)?;
-        let conv = Conv { input: self.input };
         if !train {
             let op = BlockOp {
-                conv,
                 saved: None,
                 running: Some((
                     self.running_mean.as_tensor().to_vec1()?,
@@ -205,7 +199,6 @@ impl FastBlock {
             &self.weight,
             &params,
             BlockOp {
-                conv,
                 saved: Some(saved.clone()),
                 running: None,
             },

@@ -1,26 +1,11 @@
 //! A stride-1 `k×k` convolution with zero padding `(k − 1) / 2` and a bias: per chunk of
 //! images, im2col into a buffer and one matrix product with the weight, forward and backward.
-//! Input `[N, C, H, W]` or channel-major `[C, N, H, W]`; output channel-major.
+//! Input and output channel-major, `[C, N, H, W]`.
 
 use rayon::prelude::*;
 
 use super::chunks;
 use super::gemm::{matmul, View};
-
-/// How the convolution's input is laid out.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub(crate) enum Input {
-    /// `[N, C, H, W]`: the network's input.
-    Nchw,
-    /// `[C, N, H, W]`: the previous block's output.
-    Cnhw,
-}
-
-/// The convolution of one input layout: `(x, weight [Cout, C, k, k], bias [Cout])` →
-/// `[Cout, N, H, W]`.
-pub(crate) struct Conv {
-    pub input: Input,
-}
 
 /// im2col columns per chunk: about 512 KiB, so a chunk's columns stay in the core's cache
 /// between the copy and the matrix product.
@@ -40,19 +25,14 @@ pub(crate) struct Geo {
 }
 
 impl Geo {
-    pub(crate) fn new(input: Input, dims: &[usize], k: usize) -> candle_core::Result<Self> {
-        let [a, b, h, w] = dims else {
+    /// The geometry of a `[C, N, H, W]` input under a `k×k` kernel.
+    pub(crate) fn new(dims: &[usize], k: usize) -> candle_core::Result<Self> {
+        let [c, n, h, w] = dims else {
             candle_core::bail!("conv input: expected 4 dimensions, got {dims:?}");
         };
-        let (n, c) = match input {
-            Input::Nchw => (*a, *b),
-            Input::Cnhw => (*b, *a),
-        };
+        let (c, n) = (*c, *n);
         let hw = h * w;
-        let (sn, sc) = match input {
-            Input::Nchw => (c * hw, hw),
-            Input::Cnhw => (hw, n * hw),
-        };
+        let (sn, sc) = (hw, n * hw);
         if k.is_multiple_of(2) {
             candle_core::bail!("conv: odd kernels only, got {k}");
         }
@@ -185,52 +165,67 @@ fn gather(parts: &[((usize, usize), Vec<f32>)], rows: usize, n: usize, hw: usize
     out
 }
 
-impl Conv {
-    pub(crate) fn forward(
-        &self,
-        x: &[f32],
-        g: Geo,
-        weight: &[f32],
-        bias: &[f32],
-        cout: usize,
-    ) -> Vec<f32> {
+/// Scratch for a chunk's columns, one per thread and kept between calls: a fresh zeroed buffer
+/// per chunk cost a memset of every column (the columns are written in full before use).
+fn with_scratch<R>(n: usize, f: impl FnOnce(&mut [f32]) -> R) -> R {
+    thread_local! {
+        static SCRATCH: std::cell::RefCell<Vec<f32>> = const { std::cell::RefCell::new(Vec::new()) };
+    }
+    SCRATCH.with(|cell| match cell.try_borrow_mut() {
+        Ok(mut v) => {
+            if v.len() < n {
+                v.resize(n, 0.0);
+            }
+            f(&mut v[..n])
+        }
+        // Only if a caller nested two uses on one thread: then a buffer of its own.
+        Err(_) => f(&mut vec![0f32; n]),
+    })
+}
+
+/// The forward pass: `[Cout, N·HW]` from `x` `[C, N, H, W]`, the weight `[Cout, C·k²]` and
+/// the bias.
+pub(crate) fn forward(x: &[f32], g: Geo, weight: &[f32], bias: &[f32], cout: usize) -> Vec<f32> {
+    {
         let (hw, rows) = (g.hw(), g.rows());
         let parts: Vec<((usize, usize), Vec<f32>)> = g
             .chunks()
             .into_par_iter()
             .map(|(n0, n1)| {
                 let l = (n1 - n0) * hw;
-                let mut cols = vec![0f32; rows * l];
-                g.im2col(x, n0, n1, &mut cols);
-                let mut y = vec![0f32; cout * l];
-                for (co, row) in y.chunks_mut(l.max(1)).enumerate() {
-                    row.fill(bias[co]);
-                }
-                matmul(
-                    &mut y,
-                    View::rows(0, cout, l, l),
-                    true,
-                    weight,
-                    View::rows(0, cout, rows, rows),
-                    &cols,
-                    View::rows(0, rows, l, l),
-                );
+                let mut y: Vec<f32> = bias
+                    .iter()
+                    .flat_map(|&b| std::iter::repeat_n(b, l))
+                    .collect();
+                with_scratch(rows * l, |cols| {
+                    g.im2col(x, n0, n1, cols);
+                    matmul(
+                        &mut y,
+                        View::rows(0, cout, l, l),
+                        true,
+                        weight,
+                        View::rows(0, cout, rows, rows),
+                        cols,
+                        View::rows(0, rows, l, l),
+                    );
+                });
                 ((n0, n1), y)
             })
             .collect();
         gather(&parts, cout, g.n, hw)
     }
+}
 
-    /// Gradients of the weight, the bias and (when `want_dx`) the input, from `dy` `[Cout, N·HW]`.
-    pub(crate) fn backward(
-        &self,
-        x: &[f32],
-        g: Geo,
-        weight: &[f32],
-        dy: &[f32],
-        cout: usize,
-        want_dx: bool,
-    ) -> (Vec<f32>, Vec<f32>, Option<Vec<f32>>) {
+/// Gradients of the weight, the bias and (when `want_dx`) the input, from `dy` `[Cout, N·HW]`.
+pub(crate) fn backward(
+    x: &[f32],
+    g: Geo,
+    weight: &[f32],
+    dy: &[f32],
+    cout: usize,
+    want_dx: bool,
+) -> (Vec<f32>, Vec<f32>, Option<Vec<f32>>) {
+    {
         let (hw, rows, nhw) = (g.hw(), g.rows(), g.n * g.hw());
         type Part = ((usize, usize), Vec<f32>, Option<Vec<f32>>);
         let parts: Vec<Part> = g
@@ -238,40 +233,41 @@ impl Conv {
             .into_par_iter()
             .map(|(n0, n1)| {
                 let l = (n1 - n0) * hw;
-                let mut cols = vec![0f32; rows * l];
-                g.im2col(x, n0, n1, &mut cols);
                 let dyv = View::rows(n0 * hw, cout, l, nhw);
-                // dW = dy · colsᵀ, written column-major: the matrix product then packs dy (the
-                // small operand) and reads the columns along their rows; a row-major dW made
-                // it gather the columns across rows (a quarter of the step).
-                let mut dw_cm = vec![0f32; cout * rows];
-                matmul(
-                    &mut dw_cm,
-                    View::rows(0, rows, cout, cout).t(),
-                    false,
-                    dy,
-                    dyv,
-                    &cols,
-                    View::rows(0, rows, l, l).t(),
-                );
-                let mut dw = vec![0f32; cout * rows];
-                transpose(&dw_cm, rows, cout, &mut dw);
-                let dx = want_dx.then(|| {
-                    // dcols = Wᵀ · dy, then folded back onto the input's pixels.
+                with_scratch(rows * l, |cols| {
+                    g.im2col(x, n0, n1, cols);
+                    // dW = dy · colsᵀ, written column-major: the matrix product then packs dy
+                    // (the small operand) and reads the columns along their rows; a row-major
+                    // dW made it gather the columns across rows (a quarter of the step).
+                    let mut dw_cm = vec![0f32; cout * rows];
                     matmul(
-                        &mut cols,
-                        View::rows(0, rows, l, l),
+                        &mut dw_cm,
+                        View::rows(0, rows, cout, cout).t(),
                         false,
-                        weight,
-                        View::rows(0, cout, rows, rows).t(),
                         dy,
                         dyv,
+                        cols,
+                        View::rows(0, rows, l, l).t(),
                     );
-                    let mut dx = vec![0f32; g.c * l];
-                    g.col2im(&mut cols, n0, n1, &mut dx);
-                    dx
-                });
-                ((n0, n1), dw, dx)
+                    let mut dw = vec![0f32; cout * rows];
+                    transpose(&dw_cm, rows, cout, &mut dw);
+                    let dx = want_dx.then(|| {
+                        // dcols = Wᵀ · dy, then folded back onto the input's pixels.
+                        matmul(
+                            cols,
+                            View::rows(0, rows, l, l),
+                            false,
+                            weight,
+                            View::rows(0, cout, rows, rows).t(),
+                            dy,
+                            dyv,
+                        );
+                        let mut dx = vec![0f32; g.c * l];
+                        g.col2im(cols, n0, n1, &mut dx);
+                        dx
+                    });
+                    ((n0, n1), dw, dx)
+                })
             })
             .collect();
         let mut dw = vec![0f32; cout * rows];
@@ -289,11 +285,7 @@ impl Conv {
                 .into_iter()
                 .filter_map(|(r, _, dx)| dx.map(|d| (r, d)))
                 .collect();
-            let cnhw = gather(&blocks, g.c, g.n, hw);
-            match self.input {
-                Input::Cnhw => cnhw,
-                Input::Nchw => to_nchw(&cnhw, g.c, g.n, hw),
-            }
+            gather(&blocks, g.c, g.n, hw)
         });
         (dw, db, dx)
     }
@@ -311,17 +303,4 @@ fn transpose(src: &[f32], rows: usize, cols: usize, dst: &mut [f32]) {
             }
         }
     }
-}
-
-/// `[C, N, HW]` → `[N, C, HW]`.
-fn to_nchw(x: &[f32], c: usize, n: usize, hw: usize) -> Vec<f32> {
-    let mut out = vec![0f32; x.len()];
-    out.par_chunks_mut((c * hw).max(1))
-        .enumerate()
-        .for_each(|(ni, img)| {
-            for ci in 0..c {
-                img[ci * hw..(ci + 1) * hw].copy_from_slice(&x[(ci * n + ni) * hw..][..hw]);
-            }
-        });
-    out
 }

@@ -3,7 +3,8 @@
 //! one pass ([`norm`]). Why: candle runs each of those as several single-threaded element-wise
 //! passes with a temporary per pass, and the step spent most of its time there (docs/benchmarks.md
 //! "Training the MVCNN"); these keep candle's autograd, optimiser and checkpoints, and do the
-//! arithmetic in a few multi-threaded passes.
+//! arithmetic in a few multi-threaded passes. [`s2d`] is the model's space-to-depth into that
+//! layout, [`block`] one convolution block as one op, on [`conv`] and [`norm`].
 //!
 //! Between the blocks activations are kept channel-major, `[C, N, H, W]` ("CNHW"): batch
 //! statistics then read one contiguous plane per channel, and a convolution's matrix product
@@ -14,6 +15,7 @@ pub(crate) mod block;
 pub(crate) mod conv;
 pub(crate) mod gemm;
 pub(crate) mod norm;
+pub(crate) mod s2d;
 
 use candle_core::{CpuStorage, Layout, Storage, Tensor};
 
