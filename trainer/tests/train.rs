@@ -160,3 +160,33 @@ fn eval_of_a_directory_that_is_not_a_run_names_the_file() {
     };
     assert!(err.to_string().contains("config.json"), "{err}");
 }
+
+/// A seeded run repeats on one machine: the same seed gives the same losses, epoch by epoch,
+/// bit for bit (the fast kernels' sums are split by shape, not by thread), and another seed
+/// does not.
+#[test]
+fn a_seeded_two_epoch_run_repeats_its_losses_exactly() {
+    let data = dataset();
+    let runs = tempfile::tempdir().unwrap();
+    let run = |seed: u64, name: &str| {
+        let mut cfg = TrainConfig::new(
+            Location::Local(data.to_path_buf()),
+            runs.path().join(name),
+            Task::Agnostic,
+        );
+        cfg.epochs = 2;
+        cfg.batch = 8;
+        cfg.lr = 1e-3;
+        cfg.seed = seed;
+        let mut rows = Rows(Vec::new());
+        train(&cfg, &Device::Cpu, &mut rows).unwrap();
+        rows.0
+            .iter()
+            .map(|r| (r.train_loss.to_bits(), r.val_loss.to_bits()))
+            .collect::<Vec<_>>()
+    };
+    let a = run(5, "a");
+    assert_eq!(a.len(), 2);
+    assert_eq!(a, run(5, "b"), "the same seed, the same losses");
+    assert_ne!(a, run(6, "c"), "another seed, other losses");
+}
