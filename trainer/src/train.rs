@@ -8,6 +8,7 @@
 //! `metrics.csv`, model selection, opening a split) is [`crate::run`]'s, its files
 //! [`crate::run_dir`]'s.
 
+use std::sync::mpsc;
 use std::time::Instant;
 
 use candle_core::Device;
@@ -15,9 +16,10 @@ use candle_nn::{AdamW, Optimizer};
 
 use crate::batch::{
     borderline, multi_view_rows, predict_rows, sample_target, single_view_rows, stack, target,
+    Batch,
 };
 use crate::error::{Result, TrainerError};
-use crate::loader::Loader;
+use crate::loader::{EpochIter, Loader};
 use crate::metrics::{report, Report};
 use crate::model::{fresh, ModelConfig, Mvcnn, TargetKind, Task};
 use crate::run::{adam, open_split, save_vars as save, selection_score};
@@ -89,46 +91,41 @@ pub fn train(cfg: &TrainConfig, device: &Device, progress: &mut dyn Progress) ->
         progress.epoch_start(epoch, it.remaining());
         let start = Instant::now();
         let (mut loss_sum, mut steps, mut scenarios) = (0f64, 0u64, 0u64);
-        let mut pending: Vec<(Sample, Vec<f32>)> = Vec::with_capacity(cfg.batch);
-        let mut seen = 0u64;
         let mut out_of_time = false;
-        for s in it {
-            let s = s?;
-            seen += 1;
-            if (cfg.drop_borderline && borderline(cfg.task, &s.label))
-                || !cfg.keeps_scene(s.label.scene)
-            {
-                continue;
-            }
-            if let Some(t) = sample_target(cfg.task, cfg.target, &s)? {
-                pending.push((s, t));
-            }
-            if pending.len() == cfg.batch {
-                let p = match cfg.minutes {
-                    Some(m) => (trained + start.elapsed().as_secs_f64()) / (m * 60.0),
-                    None => {
-                        (f64::from(epoch - 1) + seen as f64 / epoch_total) / f64::from(cfg.epochs)
-                    }
-                };
-                opt.set_learning_rate(cfg.lr_at(p));
-                let l = step(&model, &mut opt, &pending, cfg.views, device)?;
-                scenarios += pending.len() as u64;
-                pending.clear();
+        // Batches are read, decoded and stacked on a thread of their own, two ahead, so the
+        // step never waits for the reader (it did for 12–16 % of an epoch;
+        // docs/benchmarks.md "Training the MVCNN").
+        std::thread::scope(|scope| -> Result<()> {
+            let (tx, rx) = mpsc::sync_channel(2);
+            scope.spawn(move || produce(it, cfg, device, &tx));
+            for ready in rx {
+                let ready = ready?;
+                if !ready.last {
+                    let p = match cfg.minutes {
+                        Some(m) => (trained + start.elapsed().as_secs_f64()) / (m * 60.0),
+                        None => {
+                            (f64::from(epoch - 1) + ready.seen as f64 / epoch_total)
+                                / f64::from(cfg.epochs)
+                        }
+                    };
+                    opt.set_learning_rate(cfg.lr_at(p));
+                }
+                let l = step(&model, &mut opt, &ready.batch)?;
+                scenarios += ready.len as u64;
                 loss_sum += l;
                 steps += 1;
-                progress.step(seen, l);
+                if ready.last {
+                    break;
+                }
+                progress.step(ready.seen, l);
                 let so_far = trained + start.elapsed().as_secs_f64();
                 if cfg.minutes.is_some_and(|m| so_far >= m * 60.0) {
                     out_of_time = true;
                     break;
                 }
             }
-        }
-        if !pending.is_empty() && !out_of_time {
-            loss_sum += step(&model, &mut opt, &pending, cfg.views, device)?;
-            scenarios += pending.len() as u64;
-            steps += 1;
-        }
+            Ok(())
+        })?;
         trained += start.elapsed().as_secs_f64();
         let (val, val_loss) = validate(&model, &val_split, cfg.views, cfg.target, device)?;
         let row = EpochRow {
@@ -170,18 +167,76 @@ pub fn train(cfg: &TrainConfig, device: &Device, progress: &mut dyn Progress) ->
     Ok(info)
 }
 
-fn step(
-    model: &Mvcnn,
-    opt: &mut AdamW,
-    samples: &[(Sample, Vec<f32>)],
-    views: ViewMode,
+/// A training batch, stacked ahead of its step.
+struct ReadyBatch {
+    batch: Batch,
+    /// Scenarios in it.
+    len: usize,
+    /// Scenarios of the epoch read so far (the learning-rate schedule's clock).
+    seen: u64,
+    /// The epoch's last, partial batch: stepped at the learning rate of the batch before it,
+    /// with no progress report.
+    last: bool,
+}
+
+/// Reads an epoch, keeps what the run trains on, and sends stacked batches of `cfg.batch`
+/// (and a last partial one) until the epoch ends, an error (sent on), or the receiver leaves.
+fn produce(
+    it: EpochIter,
+    cfg: &TrainConfig,
     device: &Device,
-) -> Result<f64> {
-    let rows = match views {
-        ViewMode::Multi => multi_view_rows(samples),
-        ViewMode::Single => single_view_rows(samples),
+    tx: &mpsc::SyncSender<Result<ReadyBatch>>,
+) {
+    let mut pending: Vec<(Sample, Vec<f32>)> = Vec::with_capacity(cfg.batch);
+    let mut seen = 0u64;
+    let send = |pending: &mut Vec<(Sample, Vec<f32>)>, seen: u64, last: bool| -> bool {
+        let rows = match cfg.views {
+            ViewMode::Multi => multi_view_rows(pending),
+            ViewMode::Single => single_view_rows(pending),
+        };
+        let ready = stack(&rows, device).map(|batch| ReadyBatch {
+            batch,
+            len: pending.len(),
+            seen,
+            last,
+        });
+        drop(rows);
+        pending.clear();
+        let failed = ready.is_err();
+        tx.send(ready).is_ok() && !failed
     };
-    let b = stack(&rows, device)?;
+    for s in it {
+        let s = match s {
+            Ok(s) => s,
+            Err(e) => {
+                let _ = tx.send(Err(e));
+                return;
+            }
+        };
+        seen += 1;
+        if (cfg.drop_borderline && borderline(cfg.task, &s.label))
+            || !cfg.keeps_scene(s.label.scene)
+        {
+            continue;
+        }
+        match sample_target(cfg.task, cfg.target, &s) {
+            Ok(Some(t)) => pending.push((s, t)),
+            Ok(None) => {}
+            Err(e) => {
+                let _ = tx.send(Err(e));
+                return;
+            }
+        }
+        if pending.len() == cfg.batch && !send(&mut pending, seen, false) {
+            return;
+        }
+    }
+    if !pending.is_empty() {
+        send(&mut pending, seen, true);
+    }
+}
+
+fn step(model: &Mvcnn, opt: &mut AdamW, b: &Batch) -> Result<f64> {
     let loss = model.loss(&b.views, &b.targets, true)?;
     opt.backward_step(&loss)?;
     let l = f64::from(loss.to_scalar::<f32>()?);
