@@ -26,6 +26,7 @@ pub fn train_effect_cmd(args: TrainArgs) -> anyhow::Result<()> {
         minutes: args.minutes,
         batch: args.batch,
         lr: args.lr,
+        decay: args.decay,
         seed: args.seed,
     };
     let dev = device(args.device)?;

@@ -65,7 +65,7 @@ pub struct TrainArgs {
     /// Let the learning rate fall linearly to 2 % over this final fraction of the run (of
     /// --minutes when given, else of --epochs); 0 keeps it constant (the thesis).
     #[arg(long, default_value_t = 0.0)]
-    decay: f64,
+    pub(super) decay: f64,
     /// Train without the scenarios whose labels for the task are borderline (near a threshold,
     /// or disputed by the MuJoCo referee); validation and test still score every scenario.
     #[arg(long)]

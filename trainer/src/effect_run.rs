@@ -5,9 +5,8 @@
 //! ([`crate::run_dir::RunFiles`]); its `config.json` says `"kind": "effect-mask"`.
 
 use std::path::{Path, PathBuf};
-use std::time::Instant;
 
-use candle_core::{DType, Device};
+use candle_core::{DType, Device, Tensor};
 use candle_nn::{AdamW, Optimizer, VarBuilder, VarMap};
 use serde::{Deserialize, Serialize};
 
@@ -15,6 +14,7 @@ use crate::effect::{
     above_masks, fresh, view_batch, EffectNet, PixelCounts, PointScores, PointSums, THRESHOLDS,
 };
 use crate::error::{Result, TrainerError};
+use crate::fit::{self, Schedule};
 use crate::loader::Loader;
 use crate::run::{adam, open_split, save_vars as save};
 use crate::run_dir::RunFiles;
@@ -40,6 +40,10 @@ pub struct EffectConfig {
     pub batch: usize,
     /// Adam learning rate.
     pub lr: f64,
+    /// The fraction of the run at its end over which the rate falls ([`crate::fit::Schedule`]);
+    /// runs from before the field read back as 0, which is how they trained.
+    #[serde(default)]
+    pub decay: f64,
     /// Seed of the weights and the shuffle.
     pub seed: u64,
 }
@@ -130,6 +134,12 @@ pub fn train_effect(
             "batch and epochs must be at least 1 and the learning rate positive",
         ));
     }
+    if !(cfg.decay.is_finite() && (0.0..=1.0).contains(&cfg.decay)) {
+        return Err(TrainerError::config(
+            "decay",
+            "expected a fraction in [0, 1]",
+        ));
+    }
     let files = RunFiles::create(&cfg.out)?;
     let train_split = open_split(&cfg.data, "train", cfg.seed, 2048)?;
     let val_split = open_split(&cfg.data, "val", cfg.seed, 2048)?;
@@ -147,35 +157,31 @@ pub fn train_effect(
         threshold_chosen: true,
     };
     let mut rows: Vec<EffectEpoch> = Vec::new();
+    let schedule = Schedule {
+        epochs: cfg.epochs,
+        minutes: cfg.minutes,
+        lr: cfg.lr,
+        decay: cfg.decay,
+    };
+    let batcher = ViewsBatcher { device };
     for epoch in 1..=cfg.epochs {
-        let start = Instant::now();
-        let (mut loss_sum, mut steps) = (0f64, 0u64);
-        let mut pending: Vec<Sample> = Vec::with_capacity(cfg.batch);
-        let mut out_of_time = false;
-        for s in train_split.epoch(u64::from(epoch - 1))? {
-            pending.push(s?);
-            if pending.len() == cfg.batch {
-                loss_sum += step(&net, &mut opt, &pending, device)?;
-                steps += 1;
-                pending.clear();
-                if let Some(m) = cfg.minutes {
-                    if info.train_seconds + start.elapsed().as_secs_f64() >= m * 60.0 {
-                        out_of_time = true;
-                        break;
-                    }
-                }
-            }
-        }
-        if !pending.is_empty() && !out_of_time {
-            loss_sum += step(&net, &mut opt, &pending, device)?;
-            steps += 1;
-        }
-        info.train_seconds += start.elapsed().as_secs_f64();
+        let t = fit::epoch(
+            &batcher,
+            &train_split,
+            epoch,
+            cfg.batch,
+            &schedule,
+            info.train_seconds,
+            &mut opt,
+            &mut |(x, m), opt| step(&net, opt, x, m),
+            &mut |_| {},
+        )?;
+        info.train_seconds += t.seconds;
         net.store_stats(&vars)?;
         let val = best_cut(&val_split, &net, device)?;
         let row = EffectEpoch {
             epoch,
-            train_loss: loss_sum / steps.max(1) as f64,
+            train_loss: t.loss_sum / t.steps.max(1) as f64,
             val,
             elapsed_s: info.train_seconds,
         };
@@ -190,7 +196,7 @@ pub fn train_effect(
         rows.push(row);
         write_metrics(&files, &rows)?;
         write_info(&files.info, &info)?;
-        if out_of_time {
+        if t.out_of_time {
             break;
         }
     }
@@ -210,15 +216,31 @@ fn first_view_size(loader: &Loader) -> Result<(usize, usize)> {
     ))
 }
 
-fn step(net: &EffectNet, opt: &mut AdamW, samples: &[Sample], device: &Device) -> Result<f64> {
-    let refs: Vec<&Sample> = samples.iter().collect();
-    let (x, m) = view_batch(&refs, device)?;
-    let loss = net.loss(&x, &m, true)?;
+/// What the effect head trains on: every scenario, each view a row with its effect mask.
+struct ViewsBatcher<'a> {
+    device: &'a Device,
+}
+
+impl fit::Batcher for ViewsBatcher<'_> {
+    type Kept = Sample;
+    type Batch = (Tensor, Tensor);
+
+    fn keep(&self, s: Sample) -> Result<Option<Sample>> {
+        Ok(Some(s))
+    }
+
+    fn stack(&self, kept: &[Sample]) -> Result<(Tensor, Tensor)> {
+        let refs: Vec<&Sample> = kept.iter().collect();
+        view_batch(&refs, self.device)
+    }
+}
+
+fn step(net: &EffectNet, opt: &mut AdamW, x: &Tensor, m: &Tensor) -> Result<f64> {
+    let loss = net.loss(x, m, true)?;
     opt.backward_step(&loss)?;
     Ok(f64::from(loss.to_scalar::<f32>()?))
 }
 
-/// Predicted masks in [0, 1] of a sample's views, `[V, H, W]` flattened.
 fn predict(net: &EffectNet, s: &Sample, device: &Device) -> Result<Vec<f32>> {
     let (x, _) = view_batch(&[s], device)?;
     let p = candle_nn::ops::sigmoid(&net.forward(&x, false)?)?;
@@ -502,4 +524,37 @@ pub fn evaluate_effect(
         gated_points: gate.map(|_| gated_p.scores()),
         per_point,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cfg(decay: f64) -> EffectConfig {
+        EffectConfig {
+            data: Location::Local(PathBuf::from("/nonexistent")),
+            out: std::env::temp_dir().join("farm-effect-decay-test-unused"),
+            epochs: 1,
+            minutes: None,
+            batch: 4,
+            lr: 1e-3,
+            decay,
+            seed: 0,
+        }
+    }
+
+    #[test]
+    fn the_effect_head_takes_the_runs_decay_and_refuses_a_bad_one_by_name() {
+        for bad in [-0.1, 1.5, f64::NAN] {
+            let err = train_effect(&cfg(bad), &Device::Cpu, &mut |_, _| {})
+                .expect_err("a decay outside [0, 1] is refused");
+            assert!(err.to_string().contains("decay"), "{err}");
+        }
+        // A run directory written before the field reads back with no decay, as it trained.
+        let mut json = serde_json::to_value(cfg(0.3)).unwrap();
+        json.as_object_mut().unwrap().remove("decay");
+        let back: EffectConfig = serde_json::from_value(json).unwrap();
+        assert_eq!(back.decay, 0.0);
+        assert_eq!(serde_json::to_value(cfg(0.3)).unwrap()["decay"], 0.3);
+    }
 }

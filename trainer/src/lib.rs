@@ -14,21 +14,22 @@
 //! | 0 | [`error`] | [`TrainerError`], [`Result`] | — |
 //! | 0 | [`tensor`] | [`Sample`], [`ViewTensor`], RGB-D-M layout | — |
 //! | 0 | [`geometry`] | the geometry-based baseline (support relations, balance, free paths) | — |
+//! | 0 | [`kernels`] | the small model's CPU kernels (candle custom ops) | — |
 //! | 1 | [`order`] | [`EpochPlan`], [`Partition`]: the epoch's order | `error`, `farm_schemas::rng` |
 //! | 1 | [`bootstrap`] | the scene-resampled bootstrap, [`bootstrap::Interval`] | `farm_schemas::rng` |
 //! | 1 | [`metrics`] | F1, Hamming, MSE, ECE, Brier, baselines, [`metrics::Report`], [`metrics::Calibration`] | `farm_schemas::rng` |
-//! | 0 | [`kernels`] | the small model's CPU kernels (candle custom ops) | — |
 //! | 1 | [`model`] | the MVCNN, tasks, target kinds ([`model::TargetKind`]), losses, initialisation | `error`, `kernels`, `tensor`, `farm_schemas::rng` |
 //! | 2 | [`loader`] | [`Loader`]: streaming a split | `error`, `order`, `tensor` |
 //! | 2 | [`batch`] | targets, stacking, a batch's predictions | `error`, `model`, `tensor` |
 //! | 2 | [`effect`] | the effect-mask head, its loss, pixel counts, the above-the-target baseline | `error`, `model`, `tensor` |
-//! | 3 | [`run`] | a run as data: [`run::ViewMode`], [`run::TrainConfig`], [`run::RunInfo`], [`run::EpochRow`], model selection, opening a split | `error`, `loader`, `metrics`, `model` |
-//! | 4 | [`run_dir`] | a run's files: names, atomic writes, `metrics.csv`, `config.json` | `error`, `model`, `run` |
-//! | 5 | [`train`] | the epoch loop, [`train::Progress`] | `batch`, `error`, `loader`, `metrics`, `model`, `run`, `run_dir`, `tensor` |
-//! | 5 | [`eval`] | loading a run's best model, [`eval::Evaluation`] | `batch`, `error`, `geometry`, `metrics`, `model`, `run`, `run_dir`, `tensor` |
-//! | 5 | [`effect_run`] | effect-mask runs: training, loading, [`effect_run::EffectEvaluation`] | `effect`, `error`, `loader`, `run`, `run_dir`, `tensor` |
+//! | 3 | [`fit`] | the one training epoch: reading ahead, [`fit::Schedule`], the time budget | `error`, `loader`, `tensor` |
+//! | 4 | [`run`] | a run as data: [`run::ViewMode`], [`run::TrainConfig`], [`run::RunInfo`], [`run::EpochRow`], model selection, opening a split | `error`, `fit`, `loader`, `metrics`, `model` |
+//! | 5 | [`run_dir`] | a run's files: names, atomic writes, `metrics.csv`, `config.json` | `error`, `model`, `run` |
+//! | 6 | [`train`] | classification and continuous runs, [`train::Progress`] | `batch`, `error`, `fit`, `loader`, `metrics`, `model`, `run`, `run_dir`, `tensor` |
+//! | 6 | [`eval`] | loading a run's best model, [`eval::Evaluation`] | `batch`, `error`, `geometry`, `metrics`, `model`, `run`, `run_dir`, `tensor` |
+//! | 6 | [`effect_run`] | effect-mask runs: training, loading, [`effect_run::EffectEvaluation`] | `effect`, `error`, `fit`, `loader`, `run`, `run_dir`, `tensor` |
 //! | 1 | [`sample`] | the stratified sample of a split's scenarios (`--simulation-limit`) | `farm_schemas::rng` |
-//! | 6 | [`suite`] | an evaluation suite's rows, intervals and tables from its evaluations | `bootstrap`, `eval`, `metrics`, `model`, `farm_plan::results` |
+//! | 7 | [`suite`] | an evaluation suite's rows, intervals and tables from its evaluations | `bootstrap`, `eval`, `metrics`, `model`, `farm_plan::results` |
 //!
 //! `train` and `eval` are siblings: neither uses the other. For the paths the CLI and tests
 //! use, `train` re-exports [`run::ViewMode`], [`run::TrainConfig`], [`run::RunInfo`] and
@@ -40,6 +41,7 @@ pub mod effect;
 pub mod effect_run;
 pub mod error;
 pub mod eval;
+pub mod fit;
 pub mod geometry;
 pub mod kernels;
 pub mod loader;

@@ -115,16 +115,19 @@ impl TrainConfig {
         }
     }
 
-    /// The learning rate at progress `p` ∈ [0, 1] of the run: constant, then (with `decay`) a
-    /// linear fall over the last `decay` of it. Why: at a rate high enough to learn fast in a
-    /// short budget the validation figure is noisy from step to step; annealing at the end
-    /// settles it (the warmup-stable-decay recipe, without the warm-up Adam does not need here).
-    pub fn lr_at(&self, p: f64) -> f64 {
-        if self.decay <= 0.0 || p < 1.0 - self.decay {
-            return self.lr;
+    /// The run's epochs, budget and learning-rate schedule ([`crate::fit::Schedule`]).
+    pub fn schedule(&self) -> crate::fit::Schedule {
+        crate::fit::Schedule {
+            epochs: self.epochs,
+            minutes: self.minutes,
+            lr: self.lr,
+            decay: self.decay,
         }
-        let left = ((1.0 - p) / self.decay).clamp(0.0, 1.0);
-        self.lr * (0.02 + 0.98 * left)
+    }
+
+    /// The learning rate at progress `p` ∈ [0, 1] of the run ([`crate::fit::Schedule::lr_at`]).
+    pub fn lr_at(&self, p: f64) -> f64 {
+        self.schedule().lr_at(p)
     }
 
     /// Refuses settings a run cannot use (names the field).

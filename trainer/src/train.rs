@@ -4,12 +4,9 @@
 //! and leave a run directory a user can read: `config.json`, `metrics.csv`, `curves.png`,
 //! `model.safetensors` (best) and `last.safetensors`.
 //!
-//! Owns the epoch loop and [`Progress`]; what a run is (settings, `config.json`, rows of
+//! Owns the run's epochs and [`Progress`] (an epoch itself is [`crate::fit`]'s); what a run is (settings, `config.json`, rows of
 //! `metrics.csv`, model selection, opening a split) is [`crate::run`]'s, its files
 //! [`crate::run_dir`]'s.
-
-use std::sync::mpsc;
-use std::time::Instant;
 
 use candle_core::Device;
 use candle_nn::{AdamW, Optimizer};
@@ -19,7 +16,8 @@ use crate::batch::{
     Batch,
 };
 use crate::error::{Result, TrainerError};
-use crate::loader::{EpochIter, Loader};
+use crate::fit;
+use crate::loader::Loader;
 use crate::metrics::{report, Report};
 use crate::model::{fresh, ModelConfig, Mvcnn, TargetKind, Task};
 use crate::run::{adam, open_split, save_vars as save, selection_score};
@@ -85,53 +83,29 @@ pub fn train(cfg: &TrainConfig, device: &Device, progress: &mut dyn Progress) ->
     };
     let mut rows: Vec<EpochRow> = Vec::new();
     let mut trained = 0f64;
+    let batcher = ClassBatcher { cfg, device };
+    let schedule = cfg.schedule();
     for epoch in 1..=cfg.epochs {
-        let it = train_split.epoch(u64::from(epoch - 1))?;
-        let epoch_total = it.remaining().max(1) as f64;
-        progress.epoch_start(epoch, it.remaining());
-        let start = Instant::now();
-        let (mut loss_sum, mut steps, mut scenarios) = (0f64, 0u64, 0u64);
-        let mut out_of_time = false;
-        // Batches are read, decoded and stacked on a thread of their own, two ahead, so the
-        // step never waits for the reader (it did for 12–16 % of an epoch;
-        // docs/benchmarks.md "Training the MVCNN").
-        std::thread::scope(|scope| -> Result<()> {
-            let (tx, rx) = mpsc::sync_channel(2);
-            scope.spawn(move || produce(it, cfg, device, &tx));
-            for ready in rx {
-                let ready = ready?;
-                if !ready.last {
-                    let p = match cfg.minutes {
-                        Some(m) => (trained + start.elapsed().as_secs_f64()) / (m * 60.0),
-                        None => {
-                            (f64::from(epoch - 1) + ready.seen as f64 / epoch_total)
-                                / f64::from(cfg.epochs)
-                        }
-                    };
-                    opt.set_learning_rate(cfg.lr_at(p));
-                }
-                let l = step(&model, &mut opt, &ready.batch)?;
-                scenarios += ready.len as u64;
-                loss_sum += l;
-                steps += 1;
-                if ready.last {
-                    break;
-                }
-                progress.step(ready.seen, l);
-                let so_far = trained + start.elapsed().as_secs_f64();
-                if cfg.minutes.is_some_and(|m| so_far >= m * 60.0) {
-                    out_of_time = true;
-                    break;
-                }
-            }
-            Ok(())
-        })?;
-        trained += start.elapsed().as_secs_f64();
+        let t = fit::epoch(
+            &batcher,
+            &train_split,
+            epoch,
+            cfg.batch,
+            &schedule,
+            trained,
+            &mut opt,
+            &mut |b, opt| step(&model, opt, b),
+            &mut |e| match e {
+                fit::Event::Start { scenarios } => progress.epoch_start(epoch, scenarios),
+                fit::Event::Step { seen, loss } => progress.step(seen, loss),
+            },
+        )?;
+        trained += t.seconds;
         let (val, val_loss) = validate(&model, &val_split, cfg.views, cfg.target, device)?;
         let row = EpochRow {
             epoch,
-            scenarios,
-            train_loss: loss_sum / steps.max(1) as f64,
+            scenarios: t.scenarios,
+            train_loss: t.loss_sum / t.steps.max(1) as f64,
             val_loss,
             val,
             elapsed_s: trained,
@@ -160,79 +134,41 @@ pub fn train(cfg: &TrainConfig, device: &Device, progress: &mut dyn Progress) ->
         rows.push(row);
         files.write_metrics(&rows, cfg.task)?;
         files.write_info(&info)?;
-        if out_of_time {
+        if t.out_of_time {
             break;
         }
     }
     Ok(info)
 }
 
-/// A training batch, stacked ahead of its step.
-struct ReadyBatch {
-    batch: Batch,
-    /// Scenarios in it.
-    len: usize,
-    /// Scenarios of the epoch read so far (the learning-rate schedule's clock).
-    seen: u64,
-    /// The epoch's last, partial batch: stepped at the learning rate of the batch before it,
-    /// with no progress report.
-    last: bool,
+/// What a classification or continuous head trains on: scenarios the run keeps (borderline
+/// ones dropped on request, the scene fraction) with a target for its task, stacked per view
+/// mode.
+struct ClassBatcher<'a> {
+    cfg: &'a TrainConfig,
+    device: &'a Device,
 }
 
-/// Reads an epoch, keeps what the run trains on, and sends stacked batches of `cfg.batch`
-/// (and a last partial one) until the epoch ends, an error (sent on), or the receiver leaves.
-fn produce(
-    it: EpochIter,
-    cfg: &TrainConfig,
-    device: &Device,
-    tx: &mpsc::SyncSender<Result<ReadyBatch>>,
-) {
-    let mut pending: Vec<(Sample, Vec<f32>)> = Vec::with_capacity(cfg.batch);
-    let mut seen = 0u64;
-    let send = |pending: &mut Vec<(Sample, Vec<f32>)>, seen: u64, last: bool| -> bool {
-        let rows = match cfg.views {
-            ViewMode::Multi => multi_view_rows(pending),
-            ViewMode::Single => single_view_rows(pending),
-        };
-        let ready = stack(&rows, device).map(|batch| ReadyBatch {
-            batch,
-            len: pending.len(),
-            seen,
-            last,
-        });
-        drop(rows);
-        pending.clear();
-        let failed = ready.is_err();
-        tx.send(ready).is_ok() && !failed
-    };
-    for s in it {
-        let s = match s {
-            Ok(s) => s,
-            Err(e) => {
-                let _ = tx.send(Err(e));
-                return;
-            }
-        };
-        seen += 1;
+impl fit::Batcher for ClassBatcher<'_> {
+    type Kept = (Sample, Vec<f32>);
+    type Batch = Batch;
+
+    fn keep(&self, s: Sample) -> Result<Option<Self::Kept>> {
+        let cfg = self.cfg;
         if (cfg.drop_borderline && borderline(cfg.task, &s.label))
             || !cfg.keeps_scene(s.label.scene)
         {
-            continue;
+            return Ok(None);
         }
-        match sample_target(cfg.task, cfg.target, &s) {
-            Ok(Some(t)) => pending.push((s, t)),
-            Ok(None) => {}
-            Err(e) => {
-                let _ = tx.send(Err(e));
-                return;
-            }
-        }
-        if pending.len() == cfg.batch && !send(&mut pending, seen, false) {
-            return;
-        }
+        Ok(sample_target(cfg.task, cfg.target, &s)?.map(|t| (s, t)))
     }
-    if !pending.is_empty() {
-        send(&mut pending, seen, true);
+
+    fn stack(&self, kept: &[Self::Kept]) -> Result<Batch> {
+        let rows = match self.cfg.views {
+            ViewMode::Multi => multi_view_rows(kept),
+            ViewMode::Single => single_view_rows(kept),
+        };
+        stack(&rows, self.device)
     }
 }
 

@@ -174,6 +174,7 @@ pub(super) fn run(st: Setup, results_dir: &Path) -> anyhow::Result<()> {
             minutes: None,
             batch: spec.train.batch,
             lr: spec.train.lr,
+            decay: spec.train.decay,
             seed,
         };
         train_s += trained_effect(&cfg, seed, dev)?;
