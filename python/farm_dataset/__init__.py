@@ -17,7 +17,7 @@ A PyTorch ``IterableDataset`` is in :mod:`farm_dataset.torch`.
 from __future__ import annotations
 
 import json
-from typing import Any, Dict, Iterator, Optional
+from typing import Any, Dict, Iterator, Optional, Tuple, Union
 
 from ._native import Epoch as _Epoch
 from ._native import FarmError
@@ -121,18 +121,34 @@ def open(  # noqa: A001 - the package's verb, as in `farm_dataset.open(...)`
     buffer: int = 256,
     verify: bool = True,
     threads: int = 1,
+    views: Optional[int] = None,
+    size: Union[None, int, Tuple[int, int]] = None,
 ) -> Dataset:
     """Opens ``split`` of the dataset at a directory or an ``s3://`` / ``gs://`` prefix.
 
     ``seed`` fixes every epoch's order; ``rank`` of ``world`` readers gets its exact share of
     it; ``buffer`` is the shuffle window in scenarios (rounded up to whole shards); ``verify``
     checks each shard's SHA-256 against the manifest (CRCs are always checked); ``threads``
-    load shards in parallel. Bad arguments raise ``ValueError`` naming them; an unfinished or
-    damaged dataset raises :class:`FarmError` naming the file."""
+    load shards in parallel. ``views`` yields that many views per sample (the first cameras,
+    or every camera repeated in order: a repeat changes no max over views) and ``size``
+    (``side`` or ``(height, width)``) resizes every view by area averaging (masks become
+    covered fractions, instance ids the nearest pixel), both in the reader's own thread, so
+    samples of a mixed dataset stack. Bad arguments raise ``ValueError`` naming them; an
+    unfinished or damaged dataset raises :class:`FarmError` naming the file."""
     for name, value in (("seed", seed), ("rank", rank), ("world", world), ("buffer", buffer), ("threads", threads)):
         if isinstance(value, bool) or not isinstance(value, int) or value < 0:
             raise ValueError(f"{name}: expected a non-negative integer, got {value!r}")
+    if views is not None and (isinstance(views, bool) or not isinstance(views, int) or views < 1):
+        raise ValueError(f"views: expected a positive integer or None, got {views!r}")
+    if isinstance(size, int) and not isinstance(size, bool):
+        size = (size, size)
+    if size is not None and not (
+        isinstance(size, tuple)
+        and len(size) == 2
+        and all(isinstance(v, int) and not isinstance(v, bool) and v >= 1 for v in size)
+    ):
+        raise ValueError(f"size: expected a side or (height, width) of positive integers, got {size!r}")
     if not isinstance(path_or_url, str):
         path_or_url = str(path_or_url)
-    loader = _Loader(path_or_url, split, seed, rank, world, buffer, bool(verify), threads)
+    loader = _Loader(path_or_url, split, seed, rank, world, buffer, bool(verify), threads, views, size)
     return Dataset(loader, split)

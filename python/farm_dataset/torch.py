@@ -10,7 +10,7 @@ Call ``set_epoch(n)`` before each epoch, as with ``DistributedSampler``.
 
 from __future__ import annotations
 
-from typing import Any, Callable, Dict, Iterator, Optional
+from typing import Any, Callable, Dict, Iterator, Optional, Tuple, Union
 
 import numpy as np
 import torch
@@ -48,7 +48,9 @@ def _to_torch(sample: Dict[str, Any]) -> Dict[str, Any]:
 class FarmDataset(IterableDataset):
     """Streams one split; samples are dicts with ``views`` ``[V, 5, H, W]`` and ``effect``
     ``[V, H, W]`` as float32 tensors and the labels as Python values (see
-    :func:`farm_dataset.open`). ``transform`` maps each sample before it is yielded."""
+    :func:`farm_dataset.open`). ``views`` and ``size`` fit every sample to ``views`` views of
+    ``size`` px in the reader (so a ``DataLoader`` stacks a mixed dataset with no resize of
+    the user's own); ``transform`` maps each sample before it is yielded."""
 
     def __init__(
         self,
@@ -61,6 +63,8 @@ class FarmDataset(IterableDataset):
         rank: Optional[int] = None,
         world: Optional[int] = None,
         transform: Optional[Callable[[Dict[str, Any]], Any]] = None,
+        views: Optional[int] = None,
+        size: Union[None, int, Tuple[int, int]] = None,
     ):
         super().__init__()
         self.path_or_url = str(path_or_url)
@@ -72,10 +76,13 @@ class FarmDataset(IterableDataset):
         self.rank = rank
         self.world = world
         self.transform = transform
+        self.views = views
+        self.size = size
         self.epoch = 0
         # Opened once here so that bad arguments and unfinished datasets fail in the main
         # process, before any worker starts.
-        _open(self.path_or_url, split=split, seed=seed, buffer=buffer, verify=False, threads=1)
+        _open(self.path_or_url, split=split, seed=seed, buffer=buffer, verify=False, threads=1,
+              views=views, size=size)
 
     def set_epoch(self, epoch: int) -> None:
         """The epoch the next iteration streams; each has its own order."""
@@ -92,6 +99,8 @@ class FarmDataset(IterableDataset):
             buffer=self.buffer,
             verify=self.verify,
             threads=self.threads,
+            views=self.views,
+            size=self.size,
         )
         for sample in ds.epoch(self.epoch):
             s = _to_torch(sample)

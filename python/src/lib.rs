@@ -13,6 +13,7 @@ use pyo3::prelude::*;
 
 use farm_dataset::Location;
 use farm_trainer::loader::{EpochIter, Loader as RustLoader, LoaderConfig, LoaderState};
+use farm_trainer::resize::ViewFit;
 use farm_trainer::tensor::CHANNELS;
 use farm_trainer::TrainerError;
 
@@ -36,12 +37,14 @@ fn to_py(e: TrainerError) -> PyErr {
 struct Loader {
     inner: RustLoader,
     manifest_json: String,
+    /// Views per sample and view size the iterators yield.
+    fit: ViewFit,
 }
 
 #[pymethods]
 impl Loader {
     #[new]
-    #[pyo3(signature = (location, split, seed, rank, world, buffer, verify, threads))]
+    #[pyo3(signature = (location, split, seed, rank, world, buffer, verify, threads, views=None, size=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -53,7 +56,11 @@ impl Loader {
         buffer: u64,
         verify: bool,
         threads: usize,
+        views: Option<usize>,
+        size: Option<(usize, usize)>,
     ) -> PyResult<Self> {
+        let fit = ViewFit { views, size };
+        fit.validate().map_err(to_py)?;
         let cfg = LoaderConfig {
             split: split.to_string(),
             seed,
@@ -73,6 +80,7 @@ impl Loader {
             Ok(Loader {
                 inner,
                 manifest_json,
+                fit,
             })
         })
     }
@@ -100,7 +108,7 @@ impl Loader {
     /// Streams epoch `epoch` from its start.
     fn epoch(&self, py: Python<'_>, epoch: u64) -> PyResult<Epoch> {
         let it = py.detach(|| self.inner.epoch(epoch)).map_err(to_py)?;
-        Ok(Epoch::new(it))
+        Ok(Epoch::new(it, self.fit))
     }
 
     /// Streams the rest of the epoch a state (from `Epoch.state_json`) was taken in.
@@ -108,7 +116,7 @@ impl Loader {
         let state: LoaderState = serde_json::from_str(state_json)
             .map_err(|e| PyValueError::new_err(format!("state: {e}")))?;
         let it = py.detach(|| self.inner.resume(&state)).map_err(to_py)?;
-        Ok(Epoch::new(it))
+        Ok(Epoch::new(it, self.fit))
     }
 }
 
@@ -118,12 +126,15 @@ struct Epoch {
     // The GIL is released while a sample is awaited, so the iterator sits behind a lock of its
     // own (a pyclass must be Sync).
     inner: Mutex<EpochIter>,
+    /// What every sample is fitted to before it is yielded.
+    fit: ViewFit,
 }
 
 impl Epoch {
-    fn new(it: EpochIter) -> Self {
+    fn new(it: EpochIter, fit: ViewFit) -> Self {
         Epoch {
             inner: Mutex::new(it),
+            fit,
         }
     }
 
@@ -157,7 +168,8 @@ impl Epoch {
             let Some(s) = it.next() else {
                 return Ok(None);
             };
-            let s = s.map_err(to_py)?;
+            // Views chosen and resized here, off the GIL, in the reader's own thread.
+            let s = s.and_then(|s| self.fit.apply(s)).map_err(to_py)?;
             let label = serde_json::to_string(&s.label)
                 .map_err(|e| FarmError::new_err(format!("label: {e}")))?;
             // The loader decodes every view into one buffer: numpy takes it over, no copy.

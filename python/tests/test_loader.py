@@ -177,3 +177,28 @@ def test_reads_an_s3_bucket_like_a_directory():
     finally:
         server.kill()
         server.wait()
+
+
+def test_views_and_size_fit_every_sample_so_a_mixed_dataset_stacks():
+    plain = list(farm_dataset.open(DATA, buffer=BUFFER).epoch(0))
+    fitted = list(farm_dataset.open(DATA, buffer=BUFFER, views=5, size=(8, 12)).epoch(0))
+    assert pairs(fitted) == pairs(plain), "fitting changes no order"
+    for p, f in zip(plain, fitted):
+        assert f["views"].shape == (5, 5, 8, 12) and f["views"].dtype == np.float32
+        assert f["effect"].shape == (5, 8, 12)
+        v = p["views"].shape[0]
+        # Views beyond the cameras repeat them in order; area averaging keeps each plane's mean.
+        for k in range(5):
+            src = p["views"][k % v]
+            assert np.allclose(f["views"][k].mean(axis=(1, 2)), src.mean(axis=(1, 2)), atol=1e-3)
+    batch = np.stack([f["views"] for f in fitted])
+    assert batch.shape == (len(fitted), 5, 5, 8, 12)
+    two = next(iter(farm_dataset.open(DATA, buffer=BUFFER, views=2, size=16)))
+    assert two["views"].shape == (2, 5, 16, 16)
+    assert np.array_equal(two["views"][0], next(iter(farm_dataset.open(DATA, buffer=BUFFER, size=16)))["views"][0])
+
+
+@pytest.mark.parametrize("kwargs,name", [({"views": 0}, "views"), ({"views": True}, "views"), ({"size": (0, 4)}, "size"), ({"size": "64"}, "size"), ({"size": (10_000, 64)}, "size")])
+def test_bad_view_counts_and_sizes_are_refused_by_name(kwargs, name):
+    with pytest.raises(ValueError, match=name):
+        farm_dataset.open(DATA, **kwargs)

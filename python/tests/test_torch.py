@@ -46,3 +46,14 @@ def test_samples_arrive_as_float32_tensors():
 def test_a_bad_argument_fails_in_the_main_process():
     with pytest.raises(ValueError, match="buffer"):
         FarmDataset(DATA, buffer=0)
+
+
+def test_a_dataloader_batches_fitted_samples_with_no_resize_of_the_users_own():
+    def keep(s):
+        return {"views": s["views"], "stable": float(s["agnostic"]["stable"])}
+
+    ds = FarmDataset(DATA, seed=0, buffer=BUFFER, views=3, size=16, transform=keep)
+    batch = next(iter(torch.utils.data.DataLoader(ds, batch_size=4, num_workers=2)))
+    assert batch["views"].shape == (4, 3, 5, 16, 16)
+    with pytest.raises(ValueError, match="size"):
+        FarmDataset(DATA, size=(0, 16))

@@ -28,6 +28,7 @@
 //! | 6 | [`train`] | classification and continuous runs, [`train::Progress`] | `batch`, `error`, `fit`, `loader`, `metrics`, `model`, `run`, `run_dir`, `tensor` |
 //! | 6 | [`eval`] | loading a run's best model, [`eval::Evaluation`] | `batch`, `error`, `geometry`, `metrics`, `model`, `run`, `run_dir`, `tensor` |
 //! | 6 | [`effect_run`] | effect-mask runs: training, loading, [`effect_run::EffectEvaluation`] | `effect`, `error`, `fit`, `loader`, `run`, `run_dir`, `tensor` |
+//! | 1 | [`resize`] | [`resize::ViewFit`]: a sample's view count and size fitted to a batch | `error`, `tensor` |
 //! | 1 | [`sample`] | the stratified sample of a split's scenarios (`--simulation-limit`) | `farm_schemas::rng` |
 //! | 7 | [`suite`] | an evaluation suite's rows, intervals and tables from its evaluations | `bootstrap`, `eval`, `metrics`, `model`, `farm_plan::results` |
 //!
@@ -48,6 +49,7 @@ pub mod loader;
 pub mod metrics;
 pub mod model;
 pub mod order;
+pub mod resize;
 pub mod run;
 pub mod run_dir;
 pub mod sample;
