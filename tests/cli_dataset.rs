@@ -691,3 +691,40 @@ fn an_ensemble_job_writes_p_safe_into_every_shard_label_and_trains_on_it() {
     }
     assert!(table.contains("trained towards p_safe targets"), "{table}");
 }
+
+/// `--device cuda` on a build without CUDA (CI's, and every default build) fails at once with
+/// exit 2, naming the flag and the build that has it, before any data is read or any run
+/// directory made — for both heads of `farm train` and for `farm bench train`.
+#[test]
+fn a_cuda_device_on_a_build_without_cuda_says_how_to_get_one() {
+    if cfg!(feature = "cuda") {
+        return; // a CUDA build has the device; scripts/gpu_check.sh is its check
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("run");
+    let run = run.to_str().unwrap();
+    for args in [
+        vec!["train", "--data", "x", "--out", run, "--device", "cuda"],
+        vec![
+            "train",
+            "--data",
+            "x",
+            "--out",
+            run,
+            "--task",
+            "effect-mask",
+            "--device",
+            "cuda",
+        ],
+        vec!["bench", "train", "--steps", "1", "--device", "cuda"],
+    ] {
+        let o = farm(&args);
+        let err = text(&o);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(
+            err.contains("--device cuda") && err.contains("--features cuda"),
+            "{args:?}: {err}"
+        );
+    }
+    assert!(!dir.path().join("run").exists());
+}

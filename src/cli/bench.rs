@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use clap::{Args, ValueEnum};
 
-use super::choices::{BackendArg, ModelArg};
+use super::choices::{BackendArg, DeviceArg, ModelArg};
 
 /// Arguments of `farm bench`.
 #[derive(Debug, Args)]
@@ -89,6 +89,9 @@ pub struct BenchArgs {
     /// otherwise).
     #[arg(long, value_enum)]
     kernels: Option<KernelsArg>,
+    /// train: where to run it (`cuda` needs a build with `--features cuda` and a GPU).
+    #[arg(long, value_enum, default_value_t = DeviceArg::Cpu)]
+    device: DeviceArg,
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -167,8 +170,10 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         }
         Stage::Train => {
             let variant = farm_trainer::model::Variant::from(args.model);
+            let dev = super::train::device(args.device)?;
             farm_trainer::model::tune_allocator();
             let r = farm_lab::bench::train::bench_model(
+                &dev,
                 variant,
                 args.batch,
                 args.views,

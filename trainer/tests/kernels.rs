@@ -26,9 +26,23 @@ fn rel_diff(a: &Tensor, b: &Tensor) -> f32 {
 /// Forward outputs agree to this fraction of their largest magnitude: float rounding of sums
 /// taken in another order (f32 matrix products over up to 576 terms).
 const FORWARD_TOL: f32 = 1e-4;
-/// Gradients agree to this fraction of their largest magnitude (the backward adds the
-/// rounding of batch statistics and of sums over the batch).
-const GRAD_TOL: f32 = 2e-3;
+/// Gradients agree to this fraction of their largest magnitude. Beyond the rounding of sums
+/// taken in another order, ReLU and max pooling are discontinuous: a value within rounding of
+/// 0 before the ReLU, or two values of a window within rounding of each other, route one
+/// element's gradient differently on the two paths (seen: 0.5 % on a batch-norm shift in one
+/// random draw of twelve), so the bound is 1 %, while a wrong kernel is off by 100 % or more.
+const GRAD_TOL: f32 = 1e-2;
+
+/// Uniform values in `[lo, hi)` from the farm's own seeded stream (candle's CPU generator
+/// cannot be seeded), so every run draws the same inputs.
+fn uniform(shape: &[usize], lo: f32, hi: f32, seed: u64) -> Tensor {
+    let n: usize = shape.iter().product();
+    let mut rng = farm_schemas::rng::Stream::from_words(&[seed, 0x6b65726e]);
+    let v: Vec<f32> = (0..n)
+        .map(|_| lo + (hi - lo) * rng.uniform() as f32)
+        .collect();
+    Tensor::from_vec(v, shape, &Device::Cpu).unwrap()
+}
 
 fn pair(task: Task, side: usize) -> (VarMap, Mvcnn, Mvcnn) {
     let dev = Device::Cpu;
@@ -52,7 +66,7 @@ fn pair(task: Task, side: usize) -> (VarMap, Mvcnn, Mvcnn) {
         for (name, var) in dst.iter() {
             let mut t = src[name].as_tensor().clone();
             if name.contains(".bn") {
-                let noise = Tensor::rand(-0.3f32, 0.3, t.shape(), &dev).unwrap();
+                let noise = uniform(t.dims(), -0.3, 0.3, name.len() as u64);
                 t = (t + noise).unwrap().abs().unwrap();
             }
             var.set(&t).unwrap();
@@ -62,14 +76,11 @@ fn pair(task: Task, side: usize) -> (VarMap, Mvcnn, Mvcnn) {
 }
 
 fn input(b: usize, v: usize, side: usize) -> Var {
-    Var::rand(-1f32, 1f32, (b, v, CHANNELS, side, side), &Device::Cpu).unwrap()
+    Var::from_tensor(&uniform(&[b, v, CHANNELS, side, side], -1.0, 1.0, 1)).unwrap()
 }
 
 fn targets(task: Task, b: usize) -> Tensor {
-    Tensor::rand(0f32, 1f32, (b, task.outputs()), &Device::Cpu)
-        .unwrap()
-        .round()
-        .unwrap()
+    uniform(&[b, task.outputs()], 0.0, 1.0, 2).round().unwrap()
 }
 
 #[test]

@@ -18,6 +18,8 @@ pub struct ModelBench {
     pub variant: Variant,
     /// Which kernels ran it.
     pub kernels: String,
+    /// Where: `cpu` or `cuda`.
+    pub device: String,
     /// Scenarios per batch.
     pub batch: usize,
     /// Views per scenario.
@@ -32,6 +34,7 @@ pub struct ModelBench {
 
 /// Times `steps` forward passes and `steps` training steps after one warm-up each.
 pub fn bench_model(
+    dev: &Device,
     variant: Variant,
     batch: usize,
     views: usize,
@@ -39,8 +42,7 @@ pub fn bench_model(
     steps: usize,
     kernels: Option<Kernels>,
 ) -> Result<ModelBench> {
-    let dev = Device::Cpu;
-    let kernels = kernels.unwrap_or(Kernels::default_for(variant, &dev));
+    let kernels = kernels.unwrap_or(Kernels::default_for(variant, dev));
     let cfg = ModelConfig {
         variant,
         task: Task::Agnostic,
@@ -48,9 +50,9 @@ pub fn bench_model(
         width: side,
         hidden: 256,
     };
-    let (vars, model) = fresh_with(cfg, &dev, 0, kernels)?;
-    let x = Tensor::rand(0f32, 1f32, (batch, views, CHANNELS, side, side), &dev)?;
-    let y = Tensor::zeros((batch, 1), DType::F32, &dev)?;
+    let (vars, model) = fresh_with(cfg, dev, 0, kernels)?;
+    let x = Tensor::rand(0f32, 1f32, (batch, views, CHANNELS, side, side), dev)?;
+    let y = Tensor::zeros((batch, 1), DType::F32, dev)?;
     let mut opt = AdamW::new(
         vars.all_vars(),
         ParamsAdamW {
@@ -74,6 +76,7 @@ pub fn bench_model(
     Ok(ModelBench {
         variant,
         kernels: format!("{kernels:?}").to_lowercase(),
+        device: if dev.is_cuda() { "cuda" } else { "cpu" }.into(),
         batch,
         views,
         side,

@@ -1,10 +1,10 @@
-//! The small MVCNN's CPU kernels as candle custom ops: a stride-1 convolution as chunked
-//! im2col and matrix products ([`conv`]), and batch normalisation, ReLU and 2×2 max pooling in
-//! one pass ([`norm`]). Why: candle runs each of those as several single-threaded element-wise
-//! passes with a temporary per pass, and the step spent most of its time there (docs/benchmarks.md
-//! "Training the MVCNN"); these keep candle's autograd, optimiser and checkpoints, and do the
-//! arithmetic in a few multi-threaded passes. [`s2d`] is the model's space-to-depth into that
-//! layout, [`block`] one convolution block as one op, on [`conv`] and [`norm`].
+//! The small MVCNN's CPU kernels as candle custom ops: one op per convolution block
+//! ([`block`]: a stride-1 convolution as chunked im2col and matrix products, [`conv`], then
+//! batch normalisation, ReLU and 2×2 max pooling in one pass, [`norm`]) and the model's
+//! space-to-depth ([`s2d`]). Why: candle runs each of those as several single-threaded
+//! element-wise passes with a temporary per pass, and the step spent most of its time there
+//! (docs/benchmarks.md "Training the MVCNN"); these keep candle's autograd, optimiser and
+//! checkpoints, and do the arithmetic in a few multi-threaded passes.
 //!
 //! Between the blocks activations are kept channel-major, `[C, N, H, W]` ("CNHW"): batch
 //! statistics then read one contiguous plane per channel, and a convolution's matrix product

@@ -70,9 +70,9 @@ fn moments(x: &[f32]) -> (f64, f64) {
     (mean, var)
 }
 
-/// For each pooling window of one channel: the flat index of its largest normalised value
-/// (the first, on ties) and that value after ReLU. `f` maps a raw value to its normalised one.
-fn pool_plane(x: &[f32], g: Geo, f: impl Fn(f32) -> f32, mut out: impl FnMut(usize, usize, f32)) {
+/// Each pooling window's largest normalised value after the ReLU (`f` maps a raw value to
+/// its normalised one), in output order.
+fn pool_plane(x: &[f32], g: Geo, f: impl Fn(f32) -> f32, out: &mut [f32]) {
     let (h2, w2, hw) = (g.h / 2, g.w / 2, g.h * g.w);
     let mut o = 0;
     for n in 0..g.n {
@@ -80,17 +80,11 @@ fn pool_plane(x: &[f32], g: Geo, f: impl Fn(f32) -> f32, mut out: impl FnMut(usi
             let r0 = n * hw + 2 * y * g.w;
             let r1 = r0 + g.w;
             for xx in 0..w2 {
-                let cand = [r0 + 2 * xx, r0 + 2 * xx + 1, r1 + 2 * xx, r1 + 2 * xx + 1];
-                let mut best = cand[0];
-                let mut bv = f(x[best]);
-                for &i in &cand[1..] {
-                    let v = f(x[i]);
-                    if v > bv {
-                        best = i;
-                        bv = v;
-                    }
-                }
-                out(o, best, bv.max(0.0));
+                let (a, b) = (
+                    f(x[r0 + 2 * xx]).max(f(x[r0 + 2 * xx + 1])),
+                    f(x[r1 + 2 * xx]).max(f(x[r1 + 2 * xx + 1])),
+                );
+                out[o] = a.max(b).max(0.0);
                 o += 1;
             }
         }
@@ -155,7 +149,7 @@ pub(crate) fn forward(
             let scale = f64::from(gamma[c]) * (1.0 / (var + EPS).sqrt());
             let shift = f64::from(beta[c]) - mean * scale;
             let (scale, shift) = (scale as f32, shift as f32);
-            pool_plane(src, g, |v| v * scale + shift, |o, _, v| dst[o] = v);
+            pool_plane(src, g, |v| v * scale + shift, dst);
             (mean, var)
         })
         .collect();
