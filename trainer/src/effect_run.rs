@@ -16,7 +16,7 @@ use crate::effect::{
 use crate::error::{Result, TrainerError};
 use crate::fit::{self, Schedule};
 use crate::loader::Loader;
-use crate::run::{adam, open_split, save_vars as save};
+use crate::run::{adam, open_split};
 use crate::run_dir::RunFiles;
 use crate::tensor::Sample;
 use farm_dataset::Location;
@@ -164,6 +164,7 @@ pub fn train_effect(
         decay: cfg.decay,
     };
     let batcher = ViewsBatcher { device };
+    let mut chooser = fit::Best::default();
     for epoch in 1..=cfg.epochs {
         let t = fit::epoch(
             &batcher,
@@ -185,10 +186,9 @@ pub fn train_effect(
             val,
             elapsed_s: info.train_seconds,
         };
-        let best = info.best_val.is_none_or(|b| val.iou > b.iou);
-        save(&vars, &files.last)?;
+        let best = chooser.offer(val.iou);
+        files.keep(&vars, best)?;
         if best {
-            save(&vars, &files.best)?;
             info.best_epoch = epoch;
             info.best_val = Some(val);
         }

@@ -1,7 +1,8 @@
 //! The one training epoch every head goes through (classification, continuous, effect mask):
 //! the split read, kept and stacked on a thread of its own two batches ahead of the step, the
-//! learning-rate schedule ([`Schedule`]) and the time budget. What a head keeps and how it
-//! stacks is its [`Batcher`]; its step is a closure on the training thread.
+//! learning-rate schedule ([`Schedule`]), the time budget and model selection ([`Best`]). What
+//! a head keeps and how it stacks is its [`Batcher`]; its step is a closure on the training
+//! thread; its checkpoints are [`crate::run_dir::RunFiles::keep`].
 
 use std::sync::mpsc;
 use std::time::Instant;
@@ -38,6 +39,25 @@ impl Schedule {
         }
         let left = ((1.0 - p) / self.decay).clamp(0.0, 1.0);
         self.lr * (0.02 + 0.98 * left)
+    }
+}
+
+/// Model selection, the same for every head: an epoch is the best so far when its validation
+/// score (higher is better: weighted F1, −Hamming, −MSE, IoU) beats every earlier one; the
+/// first epoch always is.
+#[derive(Debug, Clone, Copy, Default)]
+pub(crate) struct Best {
+    score: Option<f64>,
+}
+
+impl Best {
+    /// Offers an epoch's score; true when it is the new best.
+    pub(crate) fn offer(&mut self, score: f64) -> bool {
+        let better = self.score.is_none_or(|b| score > b);
+        if better {
+            self.score = Some(score);
+        }
+        better
     }
 }
 
@@ -192,6 +212,16 @@ fn produce<B: Batcher>(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_first_epoch_is_best_then_only_a_strictly_higher_score() {
+        let mut b = Best::default();
+        assert!(b.offer(0.5));
+        assert!(!b.offer(0.5), "a tie keeps the earlier epoch");
+        assert!(!b.offer(0.4));
+        assert!(b.offer(0.6));
+        assert!(!b.offer(f64::NAN));
+    }
 
     #[test]
     fn the_rate_is_constant_then_falls_to_two_percent() {

@@ -40,6 +40,16 @@ impl RunFiles {
         }
     }
 
+    /// An epoch's checkpoints, the same for every head: `last.safetensors` always,
+    /// `model.safetensors` when the epoch is the best so far (each written atomically).
+    pub fn keep(&self, vars: &candle_nn::VarMap, best: bool) -> Result<()> {
+        crate::run::save_vars(vars, &self.last)?;
+        if best {
+            crate::run::save_vars(vars, &self.best)?;
+        }
+        Ok(())
+    }
+
     /// Creates a run directory; one that already holds a run is refused rather than mixed.
     pub fn create(dir: &Path) -> Result<Self> {
         let files = RunFiles::at(dir);

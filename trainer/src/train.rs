@@ -20,7 +20,7 @@ use crate::fit;
 use crate::loader::Loader;
 use crate::metrics::{report, Report};
 use crate::model::{fresh, ModelConfig, Mvcnn, TargetKind, Task};
-use crate::run::{adam, open_split, save_vars as save, selection_score};
+use crate::run::{adam, open_split, selection_score};
 use crate::run_dir::RunFiles;
 use crate::tensor::Sample;
 
@@ -85,6 +85,7 @@ pub fn train(cfg: &TrainConfig, device: &Device, progress: &mut dyn Progress) ->
     let mut trained = 0f64;
     let batcher = ClassBatcher { cfg, device };
     let schedule = cfg.schedule();
+    let mut chooser = fit::Best::default();
     for epoch in 1..=cfg.epochs {
         let t = fit::epoch(
             &batcher,
@@ -110,17 +111,13 @@ pub fn train(cfg: &TrainConfig, device: &Device, progress: &mut dyn Progress) ->
             val,
             elapsed_s: trained,
         };
-        let best = info
-            .best_val
-            .as_ref()
-            .is_none_or(|b| selection_score(cfg.task, &row.val) > selection_score(cfg.task, b));
+        let best = chooser.offer(selection_score(cfg.task, &row.val));
         model.store_stats(&vars)?;
+        files.keep(&vars, best)?;
         if best {
-            save(&vars, &files.best)?;
             info.best_epoch = epoch;
             info.best_val = Some(row.val.clone());
         }
-        save(&vars, &files.last)?;
         info.train_seconds = trained;
         tracing::info!(
             epoch,
