@@ -127,13 +127,9 @@ pub struct EvalArgs {
 pub(super) fn device(d: DeviceArg) -> anyhow::Result<candle_core::Device> {
     match d {
         DeviceArg::Cpu => Ok(candle_core::Device::Cpu),
-        DeviceArg::Cuda if candle_core::utils::cuda_is_available() => {
-            Ok(candle_core::Device::new_cuda(0)?)
+        DeviceArg::Cuda => {
+            farm_trainer::device::cuda(0).map_err(|e| InputError(e.to_string()).into())
         }
-        DeviceArg::Cuda => Err(InputError(
-            "--device cuda: this farm was built without CUDA (build with `--features cuda`)".into(),
-        )
-        .into()),
     }
 }
 

@@ -14,6 +14,7 @@
 //! | 0 | [`error`] | [`TrainerError`], [`Result`] | — |
 //! | 0 | [`tensor`] | [`Sample`], [`ViewTensor`], RGB-D-M layout | — |
 //! | 0 | [`geometry`] | the geometry-based baseline (support relations, balance, free paths) | — |
+//! | 1 | [`device`] | the CPU or a checked CUDA GPU | `error` |
 //! | 0 | [`kernels`] | the small model's CPU kernels (candle custom ops) | — |
 //! | 1 | [`order`] | [`EpochPlan`], [`Partition`]: the epoch's order | `error`, `farm_schemas::rng` |
 //! | 1 | [`bootstrap`] | the scene-resampled bootstrap, [`bootstrap::Interval`] | `farm_schemas::rng` |
@@ -38,6 +39,7 @@
 
 pub mod batch;
 pub mod bootstrap;
+pub mod device;
 pub mod effect;
 pub mod effect_run;
 pub mod error;
