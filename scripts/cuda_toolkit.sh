@@ -4,7 +4,8 @@
 # machine without the toolkit. Prints the PATH line to use; no driver is installed (a GPU
 # machine has one). Not part of scripts/setup.sh: CPU machines never need it.
 #
-#   eval "$(bash scripts/cuda_toolkit.sh)" && CUDA_COMPUTE_CAP=90 cargo build --release --features cuda
+#   eval "$(bash scripts/cuda_toolkit.sh)"
+#   CUDARC_CUDA_VERSION=13040 CUDA_COMPUTE_CAP=90 cargo build --release --features cuda
 set -euo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
 dir="$root/.cache/cuda"

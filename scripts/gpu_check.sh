@@ -17,7 +17,9 @@ if ! command -v nvcc > /dev/null; then
 fi
 # The kernels' target: the first GPU's compute capability (e.g. 9.0 → 90).
 cap=$(nvidia-smi --query-gpu=compute_cap --format=csv,noheader | head -1 | tr -d .)
-CUDA_COMPUTE_CAP="${CUDA_COMPUTE_CAP:-$cap}" cargo build --release --features cuda
+# cudarc 0.19.10 knows CUDA up to 13.4; a newer nvcc builds against 13.4's driver API.
+CUDARC_CUDA_VERSION="${CUDARC_CUDA_VERSION:-13040}" CUDA_COMPUTE_CAP="${CUDA_COMPUTE_CAP:-$cap}" \
+  cargo build --release --features cuda
 farm=target/release/farm
 echo "== the small model, 64 px: GPU, then CPU"
 "$farm" bench train --device cuda --model small --batch 32 --views 3 --side 64 --steps 20
