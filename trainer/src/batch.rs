@@ -177,14 +177,19 @@ pub fn predict_rows(model: &Mvcnn, batch: &Batch) -> Result<Vec<Vec<f32>>> {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use farm_schemas::{
         Direction, DirectionLabel, ExtractionOutcome, Friction, SceneId, SceneKey, SceneKind,
         SkillLabels,
     };
 
-    fn label(agnostic_borderline: bool, borderline_at: Option<Friction>) -> ScenarioLabel {
+    /// A Jenga label, every direction safe; flags borderline where asked (other modules' tests
+    /// use it too).
+    pub(crate) fn label(
+        agnostic_borderline: bool,
+        borderline_at: Option<Friction>,
+    ) -> ScenarioLabel {
         let directions = Direction::ALL
             .into_iter()
             .map(|direction| DirectionLabel {

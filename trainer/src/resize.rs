@@ -44,6 +44,9 @@ impl ViewFit {
 
     /// `s` with its views chosen and resized.
     pub fn apply(&self, mut s: Sample) -> Result<Sample> {
+        if self.is_identity() {
+            return Ok(s);
+        }
         let have = s.view_count();
         if let Some(k) = self.views.filter(|&k| k != have) {
             if have == 0 {
@@ -147,39 +150,12 @@ fn nearest(p: &[u8], (h0, w0): (usize, usize), (h, w): (usize, usize)) -> Vec<u8
 #[cfg(test)]
 mod tests {
     use super::*;
-    use farm_schemas::{
-        AgnosticLabel, ExtractionModel, ScenarioLabel, SceneId, SceneKey, SceneKind,
-    };
-
-    fn label() -> ScenarioLabel {
-        ScenarioLabel {
-            scene: SceneId(0),
-            key: SceneKey {
-                kind: SceneKind::Jenga,
-                param: 5,
-                ordinal: 0,
-            },
-            name: None,
-            target: 0,
-            num_blocks: 2,
-            agnostic: AgnosticLabel {
-                stable: true,
-                max_corner_displacement_m: 0.0,
-                peak_dv_mps: 0.0,
-                effect: vec![],
-                borderline: false,
-                p_safe: None,
-            },
-            skill: None,
-            extraction: ExtractionModel::default(),
-            cross_check: None,
-        }
-    }
+    use crate::batch::tests::label;
 
     fn sample(views: usize, h: usize, w: usize) -> Sample {
         let n = h * w;
         Sample {
-            label: label(),
+            label: label(false, None),
             width: w,
             height: h,
             rgbdm: (0..views * CHANNELS * n).map(|i| i as f32).collect(),

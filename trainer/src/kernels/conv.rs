@@ -82,7 +82,7 @@ impl Geo {
 
     /// Fills `cols` (`rows × L`, `L = (n1 − n0)·H·W`) with images `n0..n1`. Each (channel,
     /// offset, image) is one shifted copy of the plane plus zeroed padding: a few long copies
-    /// instead of one per pixel row (those were a tenth of the step).
+    /// instead of one per pixel row (docs/benchmarks.md "Training the MVCNN").
     fn im2col(&self, x: &[f32], n0: usize, n1: usize, cols: &mut [f32]) {
         let (hw, w, k) = (self.hw(), self.w, self.k);
         let l = (n1 - n0) * hw;
@@ -186,34 +186,32 @@ fn with_scratch<R>(n: usize, f: impl FnOnce(&mut [f32]) -> R) -> R {
 /// The forward pass: `[Cout, N·HW]` from `x` `[C, N, H, W]`, the weight `[Cout, C·k²]` and
 /// the bias.
 pub(crate) fn forward(x: &[f32], g: Geo, weight: &[f32], bias: &[f32], cout: usize) -> Vec<f32> {
-    {
-        let (hw, rows) = (g.hw(), g.rows());
-        let parts: Vec<((usize, usize), Vec<f32>)> = g
-            .chunks()
-            .into_par_iter()
-            .map(|(n0, n1)| {
-                let l = (n1 - n0) * hw;
-                let mut y: Vec<f32> = bias
-                    .iter()
-                    .flat_map(|&b| std::iter::repeat_n(b, l))
-                    .collect();
-                with_scratch(rows * l, |cols| {
-                    g.im2col(x, n0, n1, cols);
-                    matmul(
-                        &mut y,
-                        View::rows(0, cout, l, l),
-                        true,
-                        weight,
-                        View::rows(0, cout, rows, rows),
-                        cols,
-                        View::rows(0, rows, l, l),
-                    );
-                });
-                ((n0, n1), y)
-            })
-            .collect();
-        gather(&parts, cout, g.n, hw)
-    }
+    let (hw, rows) = (g.hw(), g.rows());
+    let parts: Vec<((usize, usize), Vec<f32>)> = g
+        .chunks()
+        .into_par_iter()
+        .map(|(n0, n1)| {
+            let l = (n1 - n0) * hw;
+            let mut y: Vec<f32> = bias
+                .iter()
+                .flat_map(|&b| std::iter::repeat_n(b, l))
+                .collect();
+            with_scratch(rows * l, |cols| {
+                g.im2col(x, n0, n1, cols);
+                matmul(
+                    &mut y,
+                    View::rows(0, cout, l, l),
+                    true,
+                    weight,
+                    View::rows(0, cout, rows, rows),
+                    cols,
+                    View::rows(0, rows, l, l),
+                );
+            });
+            ((n0, n1), y)
+        })
+        .collect();
+    gather(&parts, cout, g.n, hw)
 }
 
 /// Gradients of the weight, the bias and (when `want_dx`) the input, from `dy` `[Cout, N·HW]`.
@@ -225,70 +223,69 @@ pub(crate) fn backward(
     cout: usize,
     want_dx: bool,
 ) -> (Vec<f32>, Vec<f32>, Option<Vec<f32>>) {
-    {
-        let (hw, rows, nhw) = (g.hw(), g.rows(), g.n * g.hw());
-        type Part = ((usize, usize), Vec<f32>, Option<Vec<f32>>);
-        let parts: Vec<Part> = g
-            .chunks()
-            .into_par_iter()
-            .map(|(n0, n1)| {
-                let l = (n1 - n0) * hw;
-                let dyv = View::rows(n0 * hw, cout, l, nhw);
-                with_scratch(rows * l, |cols| {
-                    g.im2col(x, n0, n1, cols);
-                    // dW = dy · colsᵀ, written column-major: the matrix product then packs dy
-                    // (the small operand) and reads the columns along their rows; a row-major
-                    // dW made it gather the columns across rows (a quarter of the step).
-                    let mut dw_cm = vec![0f32; cout * rows];
+    let (hw, rows, nhw) = (g.hw(), g.rows(), g.n * g.hw());
+    type Part = ((usize, usize), Vec<f32>, Option<Vec<f32>>);
+    let parts: Vec<Part> = g
+        .chunks()
+        .into_par_iter()
+        .map(|(n0, n1)| {
+            let l = (n1 - n0) * hw;
+            let dyv = View::rows(n0 * hw, cout, l, nhw);
+            with_scratch(rows * l, |cols| {
+                g.im2col(x, n0, n1, cols);
+                // dW = dy · colsᵀ, written column-major: the matrix product then packs dy
+                // (the small operand) and reads the columns along their rows; a row-major
+                // dW made it gather the columns across rows (docs/benchmarks.md "Training
+                // the MVCNN").
+                let mut dw_cm = vec![0f32; cout * rows];
+                matmul(
+                    &mut dw_cm,
+                    View::rows(0, rows, cout, cout).t(),
+                    false,
+                    dy,
+                    dyv,
+                    cols,
+                    View::rows(0, rows, l, l).t(),
+                );
+                let mut dw = vec![0f32; cout * rows];
+                transpose(&dw_cm, rows, cout, &mut dw);
+                let dx = want_dx.then(|| {
+                    // dcols = Wᵀ · dy, then folded back onto the input's pixels.
                     matmul(
-                        &mut dw_cm,
-                        View::rows(0, rows, cout, cout).t(),
+                        cols,
+                        View::rows(0, rows, l, l),
                         false,
+                        weight,
+                        View::rows(0, cout, rows, rows).t(),
                         dy,
                         dyv,
-                        cols,
-                        View::rows(0, rows, l, l).t(),
                     );
-                    let mut dw = vec![0f32; cout * rows];
-                    transpose(&dw_cm, rows, cout, &mut dw);
-                    let dx = want_dx.then(|| {
-                        // dcols = Wᵀ · dy, then folded back onto the input's pixels.
-                        matmul(
-                            cols,
-                            View::rows(0, rows, l, l),
-                            false,
-                            weight,
-                            View::rows(0, cout, rows, rows).t(),
-                            dy,
-                            dyv,
-                        );
-                        let mut dx = vec![0f32; g.c * l];
-                        g.col2im(cols, n0, n1, &mut dx);
-                        dx
-                    });
-                    ((n0, n1), dw, dx)
-                })
+                    let mut dx = vec![0f32; g.c * l];
+                    g.col2im(cols, n0, n1, &mut dx);
+                    dx
+                });
+                ((n0, n1), dw, dx)
             })
-            .collect();
-        let mut dw = vec![0f32; cout * rows];
-        for (_, part, _) in &parts {
-            for (a, b) in dw.iter_mut().zip(part) {
-                *a += b;
-            }
+        })
+        .collect();
+    let mut dw = vec![0f32; cout * rows];
+    for (_, part, _) in &parts {
+        for (a, b) in dw.iter_mut().zip(part) {
+            *a += b;
         }
-        let db: Vec<f32> = dy
-            .chunks(nhw.max(1))
-            .map(|row| row.iter().map(|&v| f64::from(v)).sum::<f64>() as f32)
-            .collect();
-        let dx = want_dx.then(|| {
-            let blocks: Vec<((usize, usize), Vec<f32>)> = parts
-                .into_iter()
-                .filter_map(|(r, _, dx)| dx.map(|d| (r, d)))
-                .collect();
-            gather(&blocks, g.c, g.n, hw)
-        });
-        (dw, db, dx)
     }
+    let db: Vec<f32> = dy
+        .chunks(nhw.max(1))
+        .map(|row| row.iter().map(|&v| f64::from(v)).sum::<f64>() as f32)
+        .collect();
+    let dx = want_dx.then(|| {
+        let blocks: Vec<((usize, usize), Vec<f32>)> = parts
+            .into_iter()
+            .filter_map(|(r, _, dx)| dx.map(|d| (r, d)))
+            .collect();
+        gather(&blocks, g.c, g.n, hw)
+    });
+    (dw, db, dx)
 }
 
 /// `dst` (`cols × rows`) = `src` (`rows × cols`) transposed, in cache-sized tiles.

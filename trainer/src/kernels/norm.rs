@@ -70,58 +70,55 @@ fn moments(x: &[f32]) -> (f64, f64) {
     (mean, var)
 }
 
+/// Every 2×2 pooling window of one channel's plane, in output order: its four flat indices,
+/// row by row (odd edges dropped).
+fn windows(g: Geo) -> impl Iterator<Item = [usize; 4]> {
+    let (h2, w2, hw, w) = (g.h / 2, g.w / 2, g.h * g.w, g.w);
+    (0..g.n).flat_map(move |n| {
+        (0..h2).flat_map(move |y| {
+            let r0 = n * hw + 2 * y * w;
+            (0..w2).map(move |x| {
+                [
+                    r0 + 2 * x,
+                    r0 + 2 * x + 1,
+                    r0 + w + 2 * x,
+                    r0 + w + 2 * x + 1,
+                ]
+            })
+        })
+    })
+}
+
 /// Each pooling window's largest normalised value after the ReLU (`f` maps a raw value to
 /// its normalised one), in output order.
 fn pool_plane(x: &[f32], g: Geo, f: impl Fn(f32) -> f32, out: &mut [f32]) {
-    let (h2, w2, hw) = (g.h / 2, g.w / 2, g.h * g.w);
-    let mut o = 0;
-    for n in 0..g.n {
-        for y in 0..h2 {
-            let r0 = n * hw + 2 * y * g.w;
-            let r1 = r0 + g.w;
-            for xx in 0..w2 {
-                let (a, b) = (
-                    f(x[r0 + 2 * xx]).max(f(x[r0 + 2 * xx + 1])),
-                    f(x[r1 + 2 * xx]).max(f(x[r1 + 2 * xx + 1])),
-                );
-                out[o] = a.max(b).max(0.0);
-                o += 1;
-            }
-        }
+    for (o, [a, b, c, d]) in windows(g).enumerate() {
+        out[o] = f(x[a]).max(f(x[b])).max(f(x[c]).max(f(x[d]))).max(0.0);
     }
 }
 
 /// The backward's routing: each window's upstream gradient to its maximum (the first, on ties)
 /// where that maximum passed the ReLU, into `dz` (zeroed); returns Σdz and Σdz·x. Branch-free
 /// selects: a window's maximum and its ReLU gate are coin flips to a branch predictor, and
-/// branches made this loop most of the normalisation's backward.
+/// branches made this loop the normalisation backward's largest cost (docs/benchmarks.md
+/// "Training the MVCNN").
 #[inline(never)]
 fn route(x: &[f32], up: &[f32], g: Geo, scale: f32, shift: f32, dz: &mut [f32]) -> (f64, f64) {
-    let (h2, w2, hw) = (g.h / 2, g.w / 2, g.h * g.w);
     let (mut sdz, mut sdzx) = (0f64, 0f64);
-    let mut o = 0;
-    for n in 0..g.n {
-        for y in 0..h2 {
-            let r0 = n * hw + 2 * y * g.w;
-            let r1 = r0 + g.w;
-            for xx in 0..w2 {
-                let cand = [r0 + 2 * xx, r0 + 2 * xx + 1, r1 + 2 * xx, r1 + 2 * xx + 1];
-                let mut best = cand[0];
-                let mut bv = x[best] * scale + shift;
-                for &i in &cand[1..] {
-                    let v = x[i] * scale + shift;
-                    // A mask, not a branch or a select (which compiled to a branch).
-                    let take = usize::from(v > bv).wrapping_neg();
-                    best ^= (best ^ i) & take;
-                    bv = bv.max(v);
-                }
-                let d = up[o] * f32::from(u8::from(bv > 0.0));
-                dz[best] = d;
-                sdz += f64::from(d);
-                sdzx += f64::from(d) * f64::from(x[best]);
-                o += 1;
-            }
+    for (o, cand) in windows(g).enumerate() {
+        let mut best = cand[0];
+        let mut bv = x[best] * scale + shift;
+        for &i in &cand[1..] {
+            let v = x[i] * scale + shift;
+            // A mask, not a branch or a select (which compiled to a branch).
+            let take = usize::from(v > bv).wrapping_neg();
+            best ^= (best ^ i) & take;
+            bv = bv.max(v);
         }
+        let d = up[o] * f32::from(u8::from(bv > 0.0));
+        dz[best] = d;
+        sdz += f64::from(d);
+        sdzx += f64::from(d) * f64::from(x[best]);
     }
     (sdz, sdzx)
 }
