@@ -1,5 +1,6 @@
-//! ARCHITECTURE.md stays true: every path it names exists, and every module under a crate's
-//! `src/` is named in it (a new module is documented in the same change that adds it).
+//! ARCHITECTURE.md stays true: every path it names exists, every module under every workspace
+//! crate's `src/` is named in it (a new module is documented in the same change that adds it),
+//! and no two modules of a crate import each other.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::collections::BTreeSet;
@@ -22,6 +23,22 @@ fn named_paths(text: &str) -> BTreeSet<String> {
             root().join(first).is_dir() || w.ends_with(".rs")
         })
         .map(str::to_string)
+        .collect()
+}
+
+/// The `src/` of every member of the workspace (`Cargo.toml`'s `members`).
+fn crate_sources() -> Vec<PathBuf> {
+    let manifest = std::fs::read_to_string(root().join("Cargo.toml")).unwrap();
+    let line = manifest
+        .lines()
+        .find(|l| l.trim_start().starts_with("members"))
+        .expect("a members list");
+    let members: Vec<&str> = line.split('"').skip(1).step_by(2).collect();
+    assert!(members.len() >= 12, "members: {members:?}");
+    members
+        .iter()
+        .map(|m| root().join(m).join("src"))
+        .filter(|p| p.is_dir())
         .collect()
 }
 
@@ -57,24 +74,7 @@ fn every_module_is_named_in_architecture() {
     let text = std::fs::read_to_string(root().join("ARCHITECTURE.md")).unwrap();
     let named = named_paths(&text);
     let mut all = Vec::new();
-    for krate in [
-        "src",
-        "schemas",
-        "dataset",
-        "plan",
-        "rpc",
-        "worker",
-        "agent",
-        "coordinator",
-        "trainer",
-        "python",
-        "lab",
-    ] {
-        let src = if krate == "src" {
-            root().join("src")
-        } else {
-            root().join(krate).join("src")
-        };
+    for src in crate_sources() {
         modules(&src, &mut all);
     }
     assert!(all.len() > 80, "only {} modules found", all.len());
@@ -85,5 +85,267 @@ fn every_module_is_named_in_architecture() {
     assert!(
         unnamed.is_empty(),
         "modules ARCHITECTURE.md does not name: {unnamed:?}"
+    );
+}
+
+/// A module file's path as module segments from its crate root (`a/b.rs` and `a/b/mod.rs`:
+/// `["a", "b"]`; `lib.rs` and `main.rs`: `[]`).
+fn module_path(src: &Path, file: &Path) -> Vec<String> {
+    let rel = file.strip_prefix(src).unwrap().with_extension("");
+    let mut segs: Vec<String> = rel
+        .components()
+        .map(|c| c.as_os_str().to_string_lossy().into_owned())
+        .collect();
+    if matches!(
+        segs.last().map(String::as_str),
+        Some("mod" | "lib" | "main")
+    ) {
+        segs.pop();
+    }
+    segs
+}
+
+/// The modules of the crate a file's `crate::…` and `super::…` paths reach (the longest prefix
+/// that is a module of the crate).
+fn uses(text: &str, here: &[String], known: &BTreeSet<Vec<String>>) -> BTreeSet<Vec<String>> {
+    let mut out = BTreeSet::new();
+    let code: String = text
+        .lines()
+        .filter(|l| !l.trim_start().starts_with("//"))
+        .collect::<Vec<_>>()
+        .join("\n");
+    for (prefix, base) in [
+        ("crate::", Vec::new()),
+        ("super::", here[..here.len().saturating_sub(1)].to_vec()),
+    ] {
+        for (at, _) in code.match_indices(prefix) {
+            if at > 0 {
+                let before = code.as_bytes()[at - 1];
+                if before.is_ascii_alphanumeric()
+                    || before == b'_'
+                    || (prefix == "super::" && before == b':')
+                {
+                    continue;
+                }
+            }
+            let rest = &code[at + prefix.len()..];
+            let path: Vec<String> = rest
+                .split("::")
+                .map(|seg| {
+                    seg.chars()
+                        .take_while(|c| c.is_ascii_alphanumeric() || *c == '_')
+                        .collect::<String>()
+                })
+                .take_while(|seg| !seg.is_empty())
+                .collect();
+            let mut full = base.clone();
+            full.extend(path);
+            while !full.is_empty() && !known.contains(&full) {
+                full.pop();
+            }
+            if !full.is_empty() {
+                out.insert(full);
+            }
+        }
+    }
+    out
+}
+
+type Edges = Vec<(Vec<String>, BTreeSet<Vec<String>>)>;
+
+/// Two sibling modules (with everything inside each) that reach into each other, from what
+/// each file reaches; a module's use of its own children or parent is not a dependency
+/// between siblings.
+fn circles(edges: &Edges, known: &BTreeSet<Vec<String>>) -> Vec<(String, String)> {
+    let reaches = |a: &[String], b: &[String]| {
+        edges
+            .iter()
+            .any(|(f, ts)| within(f, a) && ts.iter().any(|t| within(t, b)))
+    };
+    let mut out = Vec::new();
+    for a in known {
+        for b in known {
+            let siblings = !a.is_empty()
+                && a.len() == b.len()
+                && a[..a.len() - 1] == b[..b.len() - 1]
+                && a < b;
+            if siblings && reaches(a, b) && reaches(b, a) {
+                out.push((a.join("::"), b.join("::")));
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn the_circle_check_sees_crate_super_and_nested_paths() {
+    let m = |p: &str| -> Vec<String> { p.split("::").map(str::to_string).collect() };
+    let known: BTreeSet<Vec<String>> = [
+        "server",
+        "console",
+        "console::auth",
+        "cli",
+        "cli::train",
+        "cli::effect",
+    ]
+    .iter()
+    .map(|p| m(p))
+    .collect();
+    // `server` uses the console; the console's auth submodule uses `server`: a circle between
+    // the two top-level modules, as it was before tokens got a module of their own.
+    let server = uses("use crate::console::router;\n", &m("server"), &known);
+    let auth = uses(
+        "use crate::server::{same, Tokens};\n",
+        &m("console::auth"),
+        &known,
+    );
+    assert_eq!(server, BTreeSet::from([m("console")]));
+    assert_eq!(auth, BTreeSet::from([m("server")]));
+    // Siblings under a parent through `super::`, and a comment that is not code.
+    let train = uses(
+        "return super::effect::train_effect_cmd(args);\n// super::nothing\n",
+        &m("cli::train"),
+        &known,
+    );
+    let effect = uses(
+        "use super::train::{device, TrainArgs};\nuse super::InputError;\n",
+        &m("cli::effect"),
+        &known,
+    );
+    assert_eq!(train, BTreeSet::from([m("cli::effect")]));
+    assert_eq!(effect, BTreeSet::from([m("cli::train"), m("cli")]));
+    let edges: Edges = vec![
+        (m("server"), server),
+        (m("console::auth"), auth),
+        (m("cli::train"), train),
+        (m("cli::effect"), effect.clone()),
+    ];
+    assert_eq!(
+        circles(&edges, &known),
+        vec![
+            ("cli::effect".to_string(), "cli::train".to_string()),
+            ("console".to_string(), "server".to_string())
+        ]
+    );
+    // One direction alone, or a child's use of its parent, is no circle.
+    let edges: Edges = vec![(m("cli::effect"), effect)];
+    assert!(circles(&edges, &known).is_empty());
+}
+
+/// Whether `inner` is `outer` or a module inside it.
+fn within(inner: &[String], outer: &[String]) -> bool {
+    inner.starts_with(outer)
+}
+
+#[test]
+fn no_two_modules_of_a_crate_import_each_other() {
+    let mut circles_found = Vec::new();
+    for src in crate_sources() {
+        let mut files = Vec::new();
+        modules(&src, &mut files);
+        let files: Vec<PathBuf> = files.iter().map(|f| root().join(f)).collect();
+        let known: BTreeSet<Vec<String>> = files.iter().map(|f| module_path(&src, f)).collect();
+        // What each file reaches, tests left out.
+        let mut edges: Vec<(Vec<String>, BTreeSet<Vec<String>>)> = Vec::new();
+        for f in &files {
+            let here = module_path(&src, f);
+            let text = std::fs::read_to_string(f).unwrap();
+            let text = text.split("#[cfg(test)]").next().unwrap_or("");
+            edges.push((here.clone(), uses(text, &here, &known)));
+        }
+        for (a, b) in circles(&edges, &known) {
+            circles_found.push(format!("{}: {a} <-> {b}", src.display()));
+        }
+    }
+    assert!(
+        circles_found.is_empty(),
+        "modules that import each other: {circles_found:#?}"
+    );
+}
+
+/// The markdown pages a user reads: README.md, ARCHITECTURE.md and docs/ (not its log).
+fn pages() -> Vec<PathBuf> {
+    let mut out = vec![root().join("README.md"), root().join("ARCHITECTURE.md")];
+    for entry in std::fs::read_dir(root().join("docs")).unwrap() {
+        let p = entry.unwrap().path();
+        if p.extension().is_some_and(|e| e == "md") {
+            out.push(p);
+        }
+    }
+    out
+}
+
+/// `farm` commands quoted in a page's code (inline spans and fenced blocks): the subcommand,
+/// and for `farm suite` its own subcommand.
+fn quoted_commands(text: &str) -> BTreeSet<Vec<String>> {
+    let mut code = String::new();
+    let mut fenced = false;
+    for line in text.lines() {
+        if line.trim_start().starts_with("```") {
+            fenced = !fenced;
+            continue;
+        }
+        if fenced {
+            code.push_str(line);
+            code.push('\n');
+        } else {
+            for span in line.split('`').skip(1).step_by(2) {
+                code.push_str(span);
+                code.push('\n');
+            }
+        }
+    }
+    let mut out = BTreeSet::new();
+    for line in code.lines() {
+        let words: Vec<&str> = line.split_whitespace().collect();
+        for (i, w) in words.iter().enumerate() {
+            let at_start = i == 0 || ["&&", "|", "$", ";", "#"].contains(&words[i - 1]);
+            let is_farm = *w == "farm" || w.ends_with("/farm");
+            let Some(sub) = words.get(i + 1) else {
+                continue;
+            };
+            if !(is_farm && at_start)
+                || !sub.chars().all(|c| c.is_ascii_lowercase() || c == '-')
+                || sub.is_empty()
+            {
+                continue;
+            }
+            let mut cmd = vec![sub.to_string()];
+            if *sub == "suite" {
+                if let Some(s2) = words
+                    .get(i + 2)
+                    .filter(|s| s.chars().all(|c| c.is_ascii_lowercase()))
+                {
+                    cmd.push(s2.to_string());
+                }
+            }
+            out.insert(cmd);
+        }
+    }
+    out
+}
+
+#[test]
+fn every_farm_command_the_docs_quote_exists() {
+    let mut all = BTreeSet::new();
+    for page in pages() {
+        let text = std::fs::read_to_string(&page).unwrap();
+        all.extend(quoted_commands(&text));
+    }
+    assert!(all.len() >= 10, "only {all:?} found");
+    let mut missing = Vec::new();
+    for cmd in &all {
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_farm"))
+            .args(cmd)
+            .arg("--help")
+            .output()
+            .unwrap();
+        if !o.status.success() {
+            missing.push(cmd.join(" "));
+        }
+    }
+    assert!(
+        missing.is_empty(),
+        "commands the docs quote that `farm` does not have: {missing:?}"
     );
 }

@@ -578,6 +578,27 @@ fn closed_choices_are_refused_naming_the_flag_and_every_choice() {
             "{task}: {err}"
         );
     }
+    // The effect-mask head takes the same config as the MVCNN and refuses, by flag, the
+    // MVCNN's choices it would otherwise ignore.
+    for (flag, value) in [("--model", "alexnet"), ("--views", "single")] {
+        let o = farm(&[
+            "train",
+            "--data",
+            "x",
+            "--out",
+            run,
+            "--task",
+            "effect-mask",
+            flag,
+            value,
+        ]);
+        let err = text(&o);
+        assert_eq!(o.status.code(), Some(2), "{flag}: {err}");
+        assert!(
+            err.contains(flag) && err.contains("effect-mask"),
+            "{flag}: {err}"
+        );
+    }
     assert!(!dir.path().join("run").exists());
 }
 

@@ -289,6 +289,12 @@ fn the_console_over_http_keeps_the_api_rules_and_bounds_requests() {
     ] {
         assert!(body.to_ascii_lowercase().contains(h), "{h} missing: {body}");
     }
+    // The host's root is the console.
+    let (s, body) = get(&addr, "/", None);
+    assert!(
+        s == 303 && body.to_ascii_lowercase().contains("location: /console\r\n"),
+        "{s}: {body}"
+    );
     // A page without a session goes to the login form; a forged cookie is not a session.
     let (s, body) = get(&addr, "/console", None);
     assert_eq!(s, 303, "{body}");

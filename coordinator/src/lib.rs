@@ -22,5 +22,6 @@ pub mod service;
 pub mod state_db;
 pub mod states;
 pub mod tasks;
+pub mod tokens;
 
 pub use error::{CoordError, Result};

@@ -23,6 +23,7 @@ use crate::error::{CoordError, Result};
 use crate::metrics::Metrics;
 use crate::roots::AllowedRoots;
 use crate::service::{Executor, Role, Service};
+use crate::tokens::Access;
 
 use farm_rpc::client::MAX_MESSAGE_BYTES;
 
@@ -35,56 +36,7 @@ pub struct TlsFiles {
     pub key: PathBuf,
 }
 
-/// The two credentials: operators submit, cancel and ask for status; workers register, lease,
-/// heartbeat, complete and fail. Neither can do the other's part.
-#[derive(Debug, Clone, Default)]
-pub struct Tokens {
-    /// The operator token.
-    pub operator: Option<String>,
-    /// The worker token.
-    pub worker: Option<String>,
-}
-
-impl Tokens {
-    /// Both tokens, checked: none empty, not the same.
-    pub fn new(operator: String, worker: String) -> Result<Self> {
-        let t = Tokens {
-            operator: Some(operator),
-            worker: Some(worker),
-        };
-        t.check()?;
-        Ok(t)
-    }
-
-    /// No tokens: every caller may do everything (loopback development only).
-    pub fn none() -> Self {
-        Tokens::default()
-    }
-
-    fn check(&self) -> Result<()> {
-        match (&self.operator, &self.worker) {
-            (None, None) => Ok(()),
-            (Some(o), Some(w)) => {
-                if o.is_empty() || w.is_empty() {
-                    return Err(CoordError::Server("empty token refused".into()));
-                }
-                if o == w {
-                    return Err(CoordError::Server(
-                        "the operator and worker tokens must differ".into(),
-                    ));
-                }
-                Ok(())
-            }
-            _ => Err(CoordError::Server(
-                "give both an operator and a worker token, or neither".into(),
-            )),
-        }
-    }
-
-    fn is_set(&self) -> bool {
-        self.operator.is_some()
-    }
-}
+pub use crate::tokens::Tokens;
 
 /// How to run a coordinator.
 #[derive(Debug, Clone)]
@@ -168,33 +120,24 @@ impl Running {
     }
 }
 
-/// Constant-time comparison: the token is a secret.
-pub(crate) fn same(a: &str, b: &str) -> bool {
-    a.len() == b.len()
-        && a.bytes()
-            .zip(b.bytes())
-            .fold(0u8, |acc, (x, y)| acc | (x ^ y))
-            == 0
-}
-
 /// Checks `authorization: Bearer <token>` and tells the handlers which role it grants.
 fn check_token(
     tokens: &Tokens,
     metrics: &Metrics,
     mut req: Request<()>,
 ) -> std::result::Result<Request<()>, Status> {
-    let (Some(op), Some(wk)) = (&tokens.operator, &tokens.worker) else {
+    if !tokens.is_set() {
         req.extensions_mut().insert(Role::Any);
         return Ok(req);
-    };
+    }
     let given = req
         .metadata()
         .get("authorization")
         .and_then(|v| v.to_str().ok())
         .and_then(|v| v.strip_prefix("Bearer "));
-    let role = match given {
-        Some(g) if same(g, op) => Role::Operator,
-        Some(g) if same(g, wk) => Role::Worker,
+    let role = match given.map(|g| tokens.classify(g)) {
+        Some(Access::Operator) => Role::Operator,
+        Some(Access::Worker) => Role::Worker,
         Some(_) => {
             metrics.refuse("auth", "wrong_token");
             return Err(Status::unauthenticated("wrong token"));

@@ -360,6 +360,15 @@ pub const DEFAULT_LOAD_SHARE_MARGIN: f64 = 0.3;
 /// the shares take to settle (docs/physics.md, "Rules on the load share").
 pub const LOAD_SHARE_HOLD_S: f64 = 0.3;
 
+/// The MuJoCo referee's time step (s): with its contact settings a full Jenga tower stays far
+/// inside the label thresholds; half the step holds it a little better at twice the steps per
+/// simulated second (docs/physics.md "Cross-checking against MuJoCo (the referee)").
+pub const REFEREE_TIMESTEP_S: f64 = 0.004;
+
+/// How long the referee lets the Rapier-settled scene rest before any experiment (s): the two
+/// engines' contacts sit at slightly different depths.
+pub const REFEREE_SETTLE_S: f64 = 0.5;
+
 /// Half-width of the borderline band around the load-share rule's cut (a share, absolute).
 /// A choice, not a measurement: the rule's own resolution, a tenth of the share range
 /// between an unloaded target (0) and a target carrying half.

@@ -92,8 +92,13 @@ impl GeneratorVersion {
         let one = |section, key, value| vec![(section, key, value)];
         match self {
             GeneratorVersion::V0_1 => Vec::new(),
-            // Before the models were named every extraction used the gripper.
-            GeneratorVersion::V2 => one("label", "extraction", Value::from("gripper")),
+            // Before the models were named every extraction used the gripper: the one legacy
+            // value, which a manifest without the field reads back too.
+            GeneratorVersion::V2 => one(
+                "label",
+                "extraction",
+                Value::from(farm_schemas::ExtractionModel::LEGACY.as_str()),
+            ),
             // Rapier's default, which every earlier version ran with.
             GeneratorVersion::V3 => one("physics", "contact_recycling", Value::Bool(true)),
             // The rule did not exist: no label was judged by it.

@@ -170,8 +170,8 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         }
         Stage::Train => {
             let variant = farm_trainer::model::Variant::from(args.model);
-            let dev = super::train::device(args.device)?;
-            farm_trainer::model::tune_allocator();
+            let dev = args.device.open()?;
+            super::tune_allocator();
             let r = farm_lab::bench::train::bench_model(
                 &dev,
                 variant,

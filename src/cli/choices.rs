@@ -116,6 +116,18 @@ pub enum DeviceArg {
     Cuda,
 }
 
+impl DeviceArg {
+    /// The device, checked before use: a missing GPU or a build without CUDA is bad input.
+    pub fn open(self) -> anyhow::Result<candle_core::Device> {
+        match self {
+            DeviceArg::Cpu => Ok(candle_core::Device::Cpu),
+            DeviceArg::Cuda => {
+                farm_trainer::device::cuda(0).map_err(|e| super::InputError(e.to_string()).into())
+            }
+        }
+    }
+}
+
 /// `--backend`: the OpenGL implementations of `farm_plan::render_config::Backend`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum BackendArg {

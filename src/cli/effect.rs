@@ -5,33 +5,21 @@ use std::path::Path;
 
 use farm_dataset::Location;
 use farm_trainer::effect_run::{
-    evaluate_effect, load_effect, run_threshold, train_effect, EffectConfig, EffectEvaluation,
-    EffectScores,
+    evaluate_effect, load_effect, run_threshold, train_effect, EffectEvaluation, EffectScores,
 };
+use farm_trainer::run::TrainConfig;
 
 use farm_trainer::effect::PointScores;
 use farm_trainer::eval::{load, predicts_unstable};
 use farm_trainer::model::Task;
 use farm_trainer::tensor::Sample;
 
-use super::train::{device, TrainArgs};
 use super::InputError;
 
-/// Runs `farm train --task effect-mask`.
-pub fn train_effect_cmd(args: TrainArgs) -> anyhow::Result<()> {
-    let cfg = EffectConfig {
-        data: args.data,
-        out: args.out,
-        epochs: args.epochs,
-        minutes: args.minutes,
-        batch: args.batch,
-        lr: args.lr,
-        decay: args.decay,
-        seed: args.seed,
-    };
-    let dev = device(args.device)?;
-    farm_trainer::model::tune_allocator();
-    let info = train_effect(&cfg, &dev, &mut |r, best| {
+/// Runs `farm train --task effect-mask` on its settings.
+pub fn train_effect_cmd(cfg: &TrainConfig, dev: candle_core::Device) -> anyhow::Result<()> {
+    super::tune_allocator();
+    let info = train_effect(cfg, &dev, &mut |r, best| {
         eprintln!(
             "epoch {:>3}  loss {:.4}  val (cut at {}) precision {:.3} recall {:.3} IoU {:.3}  {:.0} s{}",
             r.epoch,

@@ -123,3 +123,20 @@ pub fn local_only(flag: &str, path: &std::path::Path, instead: &str) -> Result<(
     }
     Ok(())
 }
+
+/// Keeps freed tensor buffers in the process instead of handing them back to the kernel after
+/// every operation. Why: glibc returns blocks over its (adaptive) mmap threshold with `munmap`,
+/// and a training step frees and re-allocates tens of MB per layer; `perf` showed page faults
+/// and TLB shootdowns as the largest cost, which these settings remove (32 MiB is glibc's
+/// largest mmap threshold; `farm bench train`, docs/benchmarks.md "Training the MVCNN").
+pub(crate) fn tune_allocator() {
+    #[cfg(target_env = "gnu")]
+    // SAFETY: `mallopt` takes two integers (no pointers), is thread-safe in glibc (it takes
+    // the main arena's lock), and rejects an out-of-range value by returning 0 with the setting
+    // unchanged; it changes only when freed memory goes back to the kernel, never a live
+    // allocation. No candle op replaces it: the cost it removes is glibc's, under every op.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 32 << 20);
+        libc::mallopt(libc::M_TRIM_THRESHOLD, i32::MAX);
+    }
+}

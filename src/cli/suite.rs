@@ -339,11 +339,12 @@ fn setup(a: &RunArgs, spec: SuiteSpec) -> anyhow::Result<Setup> {
         .unwrap_or_else(|| PathBuf::from("out/suites").join(&spec.name));
     super::local_only("--work", &work, "a suite's work directory is local")?;
     let device_name = a.device.as_deref().unwrap_or(&spec.train.device);
-    let dev = super::train::device(match device_name {
+    let dev = match device_name {
         "cuda" => DeviceArg::Cuda,
         "cpu" => DeviceArg::Cpu,
         other => return Err(InputError(format!("--device {other}: expected cpu or cuda")).into()),
-    })?;
+    }
+    .open()?;
     std::fs::create_dir_all(&work).with_context(|| format!("creating {}", work.display()))?;
     let threads = a
         .threads
@@ -358,7 +359,7 @@ fn setup(a: &RunArgs, spec: SuiteSpec) -> anyhow::Result<Setup> {
     };
     let data = Location::parse(&work.join("data").display().to_string())?;
     let heldout_data = Location::parse(&work.join("heldout").display().to_string())?;
-    farm_trainer::model::tune_allocator();
+    super::tune_allocator();
     Ok(Setup {
         started,
         commit,

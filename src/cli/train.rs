@@ -18,7 +18,6 @@ use farm_worker::perceived::PerceptionNoise;
 use farm_dataset::Location;
 
 use super::choices::{DeviceArg, ModelArg, TargetArg, TaskArg, ViewsArg};
-use super::InputError;
 
 fn parse_location(s: &str) -> Result<Location, String> {
     Location::parse(s).map_err(|e| e.to_string())
@@ -124,15 +123,6 @@ pub struct EvalArgs {
     device: DeviceArg,
 }
 
-pub(super) fn device(d: DeviceArg) -> anyhow::Result<candle_core::Device> {
-    match d {
-        DeviceArg::Cpu => Ok(candle_core::Device::Cpu),
-        DeviceArg::Cuda => {
-            farm_trainer::device::cuda(0).map_err(|e| InputError(e.to_string()).into())
-        }
-    }
-}
-
 struct Bars {
     bar: ProgressBar,
 }
@@ -168,28 +158,11 @@ impl Progress for Bars {
     }
 }
 
-/// Runs `farm train`.
-pub fn train_cmd(args: TrainArgs) -> anyhow::Result<()> {
-    super::local_only(
-        "--out",
-        &args.out,
-        "a run directory is local (the dataset, --data, may be a URL)",
-    )?;
-    let Some(task) = args.task.mvcnn() else {
-        if args.target != TargetArg::Nominal {
-            return Err(InputError(
-                "--target p_safe: the effect-mask head learns masks, not a safety label; p_safe \
-                 targets are for --task agnostic and directions"
-                    .into(),
-            )
-            .into());
-        }
-        return super::effect::train_effect_cmd(args);
-    };
-    let views = ViewMode::from(args.views);
-    let mut cfg = TrainConfig::new(args.data, args.out, task);
+/// `farm train`'s flags over a head's defaults: the one config every head takes (the head
+/// refuses, by field name, a setting it cannot use).
+fn config(mut cfg: TrainConfig, args: &TrainArgs) -> TrainConfig {
     cfg.variant = Variant::from(args.model);
-    cfg.views = views;
+    cfg.views = ViewMode::from(args.views);
     cfg.epochs = args.epochs;
     cfg.minutes = args.minutes;
     cfg.batch = args.batch;
@@ -198,8 +171,29 @@ pub fn train_cmd(args: TrainArgs) -> anyhow::Result<()> {
     cfg.decay = args.decay;
     cfg.drop_borderline = args.drop_borderline;
     cfg.target = args.target.into();
-    let dev = device(args.device)?;
-    farm_trainer::model::tune_allocator();
+    cfg
+}
+
+/// Runs `farm train`.
+pub fn train_cmd(args: TrainArgs) -> anyhow::Result<()> {
+    super::local_only(
+        "--out",
+        &args.out,
+        "a run directory is local (the dataset, --data, may be a URL)",
+    )?;
+    let Some(task) = args.task.mvcnn() else {
+        let cfg = config(
+            TrainConfig::effect_mask(args.data.clone(), args.out.clone()),
+            &args,
+        );
+        return super::effect::train_effect_cmd(&cfg, args.device.open()?);
+    };
+    let cfg = config(
+        TrainConfig::new(args.data.clone(), args.out.clone(), task),
+        &args,
+    );
+    let dev = args.device.open()?;
+    super::tune_allocator();
     let bar = if std::io::stderr().is_terminal() {
         ProgressBar::new(0)
     } else {
@@ -500,7 +494,7 @@ pub fn eval_cmd(args: EvalArgs) -> anyhow::Result<()> {
             args.gate.as_deref(),
             &args.split,
             args.json,
-            device(args.device)?,
+            args.device.open()?,
         );
     }
     let Some(run) = &args.run else {
@@ -526,8 +520,8 @@ pub fn eval_cmd(args: EvalArgs) -> anyhow::Result<()> {
         }
         return Ok(());
     };
-    let dev = device(args.device)?;
-    farm_trainer::model::tune_allocator();
+    let dev = args.device.open()?;
+    super::tune_allocator();
     let (model, info) = load(run, &dev)?;
     let mut e = evaluate(&model, &info, &args.data, &args.split, &dev)?;
     e.simulation = simulation(e.task)?;

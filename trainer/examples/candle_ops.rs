@@ -56,8 +56,12 @@ fn time(
 }
 
 fn main() -> Result<()> {
-    // As `farm train` and `farm bench train` run.
-    farm_trainer::model::tune_allocator();
+    // As `farm train` and `farm bench train` run (the `farm` binary's `tune_allocator`).
+    // SAFETY: `mallopt` takes two integers and changes only when freed memory is returned.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 32 << 20);
+        libc::mallopt(libc::M_TRIM_THRESHOLD, i32::MAX);
+    }
     let dev = Device::Cpu;
     println!("| op (forward + backward) | shape | hand-written µs | candle µs |");
     println!("|---|---|---|---|");

@@ -10,13 +10,15 @@ use candle_core::{DType, Device, Tensor};
 use candle_nn::{AdamW, Optimizer, VarBuilder, VarMap};
 use serde::{Deserialize, Serialize};
 
+use crate::batch::borderline;
 use crate::effect::{
     above_masks, fresh, view_batch, EffectNet, PixelCounts, PointScores, PointSums, THRESHOLDS,
 };
 use crate::error::{Result, TrainerError};
-use crate::fit::{self, Schedule};
+use crate::fit;
 use crate::loader::Loader;
-use crate::run::{adam, open_split};
+use crate::model::Task;
+use crate::run::{adam, open_split, Head, TrainConfig};
 use crate::run_dir::RunFiles;
 use crate::tensor::Sample;
 use farm_dataset::Location;
@@ -24,29 +26,6 @@ use farm_report::plot::{plot_curves, Series};
 
 /// What `config.json` of an effect-mask run says it is.
 pub const KIND: &str = "effect-mask";
-
-/// Settings of an effect-mask run.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct EffectConfig {
-    /// Dataset root.
-    pub data: Location,
-    /// Run directory.
-    pub out: PathBuf,
-    /// Most epochs.
-    pub epochs: u32,
-    /// Stop after this many minutes of training (the epoch in progress is scored).
-    pub minutes: Option<f64>,
-    /// Scenarios per step (every view of each is a row).
-    pub batch: usize,
-    /// Adam learning rate.
-    pub lr: f64,
-    /// The fraction of the run at its end over which the rate falls ([`crate::fit::Schedule`]);
-    /// runs from before the field read back as 0, which is how they trained.
-    #[serde(default)]
-    pub decay: f64,
-    /// Seed of the weights and the shuffle.
-    pub seed: u64,
-}
 
 /// Pixel figures of one method on one split.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
@@ -104,8 +83,9 @@ pub struct EffectEpoch {
 pub struct EffectRunInfo {
     /// Always [`KIND`].
     pub kind: String,
-    /// The settings.
-    pub train: EffectConfig,
+    /// The settings (runs from before the one config read back through [`stored_settings`]).
+    #[serde(deserialize_with = "stored_settings")]
+    pub train: TrainConfig,
     /// View height (px).
     pub height: usize,
     /// View width (px).
@@ -122,27 +102,67 @@ pub struct EffectRunInfo {
     pub threshold_chosen: bool,
 }
 
+/// Reads a run's settings: today's [`TrainConfig`], or the effect-only settings runs wrote
+/// before it (data, out, epochs, minutes, batch, lr, seed; decay from later), which were the
+/// thesis' defaults for the rest.
+fn stored_settings<'de, D: serde::Deserializer<'de>>(
+    d: D,
+) -> std::result::Result<TrainConfig, D::Error> {
+    #[derive(Deserialize)]
+    #[serde(untagged)]
+    enum Stored {
+        Now(TrainConfig),
+        Before {
+            data: Location,
+            out: PathBuf,
+            epochs: u32,
+            minutes: Option<f64>,
+            batch: usize,
+            lr: f64,
+            #[serde(default)]
+            decay: f64,
+            seed: u64,
+        },
+    }
+    Ok(match Stored::deserialize(d)? {
+        Stored::Now(c) => c,
+        Stored::Before {
+            data,
+            out,
+            epochs,
+            minutes,
+            batch,
+            lr,
+            decay,
+            seed,
+        } => TrainConfig {
+            epochs,
+            minutes,
+            batch,
+            lr,
+            decay,
+            seed,
+            ..TrainConfig::effect_mask(data, out)
+        },
+    })
+}
+
 /// Trains the head; `on_epoch` sees each epoch's row (the CLI prints it).
 pub fn train_effect(
-    cfg: &EffectConfig,
+    cfg: &TrainConfig,
     device: &Device,
     on_epoch: &mut dyn FnMut(&EffectEpoch, bool),
 ) -> Result<EffectRunInfo> {
-    if cfg.batch == 0 || cfg.epochs == 0 || !(cfg.lr > 0.0 && cfg.lr.is_finite()) {
+    cfg.validate()?;
+    if cfg.head != Head::EffectMask {
         return Err(TrainerError::config(
-            "train",
-            "batch and epochs must be at least 1 and the learning rate positive",
-        ));
-    }
-    if !(cfg.decay.is_finite() && (0.0..=1.0).contains(&cfg.decay)) {
-        return Err(TrainerError::config(
-            "decay",
-            "expected a fraction in [0, 1]",
+            "head",
+            "an MVCNN run trains through farm_trainer::train::train",
         ));
     }
     let files = RunFiles::create(&cfg.out)?;
-    let train_split = open_split(&cfg.data, "train", cfg.seed, 2048)?;
-    let val_split = open_split(&cfg.data, "val", cfg.seed, 2048)?;
+    let train_split = open_split(&cfg.data, "train", cfg.seed, cfg.buffer)?;
+    let val_split = open_split(&cfg.data, "val", cfg.seed, cfg.buffer)?;
     let (height, width) = first_view_size(&train_split)?;
     let (vars, net) = fresh(height, width, device, cfg.seed)?;
     let mut opt = adam(&vars, cfg.lr)?;
@@ -157,18 +177,14 @@ pub fn train_effect(
         threshold_chosen: true,
     };
     let mut rows: Vec<EffectEpoch> = Vec::new();
-    let schedule = Schedule {
-        epochs: cfg.epochs,
-        minutes: cfg.minutes,
-        lr: cfg.lr,
-        decay: cfg.decay,
-    };
-    let batcher = ViewsBatcher { device };
+    let schedule = cfg.schedule();
+    let batcher = ViewsBatcher { cfg, device };
     let mut chooser = fit::Best::default();
+    let mut ahead = fit::Ahead::new(&train_split);
     for epoch in 1..=cfg.epochs {
         let t = fit::epoch(
             &batcher,
-            &train_split,
+            &mut ahead,
             epoch,
             cfg.batch,
             &schedule,
@@ -216,8 +232,10 @@ fn first_view_size(loader: &Loader) -> Result<(usize, usize)> {
     ))
 }
 
-/// What the effect head trains on: every scenario, each view a row with its effect mask.
+/// What the effect head trains on: every scenario the run keeps (borderline deletions dropped
+/// on request, the scene fraction), each view a row with its effect mask.
 struct ViewsBatcher<'a> {
+    cfg: &'a TrainConfig,
     device: &'a Device,
 }
 
@@ -226,7 +244,9 @@ impl fit::Batcher for ViewsBatcher<'_> {
     type Batch = (Tensor, Tensor);
 
     fn keep(&self, s: Sample) -> Result<Option<Sample>> {
-        Ok(Some(s))
+        let cfg = self.cfg;
+        let dropped = cfg.drop_borderline && borderline(Task::Agnostic, &s.label);
+        Ok((!dropped && cfg.keeps_scene(s.label.scene)).then_some(s))
     }
 
     fn stack(&self, kept: &[Sample]) -> Result<(Tensor, Tensor)> {
@@ -529,32 +549,82 @@ pub fn evaluate_effect(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::model::Variant;
+    use crate::run::ViewMode;
 
-    fn cfg(decay: f64) -> EffectConfig {
-        EffectConfig {
-            data: Location::Local(PathBuf::from("/nonexistent")),
-            out: std::env::temp_dir().join("farm-effect-decay-test-unused"),
-            epochs: 1,
-            minutes: None,
-            batch: 4,
-            lr: 1e-3,
-            decay,
-            seed: 0,
+    fn cfg(decay: f64) -> TrainConfig {
+        let mut c = TrainConfig::effect_mask(
+            Location::Local(PathBuf::from("/nonexistent")),
+            std::env::temp_dir().join("farm-effect-decay-test-unused"),
+        );
+        c.epochs = 1;
+        c.batch = 4;
+        c.lr = 1e-3;
+        c.decay = decay;
+        c
+    }
+
+    fn refused(c: &TrainConfig) -> String {
+        let err = train_effect(c, &Device::Cpu, &mut |_, _| {})
+            .expect_err("refused before reading any data");
+        match err {
+            TrainerError::Config { field, .. } => field,
+            other => panic!("expected a config error, got {other}"),
         }
     }
 
     #[test]
-    fn the_effect_head_takes_the_runs_decay_and_refuses_a_bad_one_by_name() {
+    fn the_effect_head_takes_the_runs_settings_and_refuses_what_it_cannot_use_by_name() {
         for bad in [-0.1, 1.5, f64::NAN] {
-            let err = train_effect(&cfg(bad), &Device::Cpu, &mut |_, _| {})
-                .expect_err("a decay outside [0, 1] is refused");
-            assert!(err.to_string().contains("decay"), "{err}");
+            assert_eq!(refused(&cfg(bad)), "decay");
         }
-        // A run directory written before the field reads back with no decay, as it trained.
-        let mut json = serde_json::to_value(cfg(0.3)).unwrap();
-        json.as_object_mut().unwrap().remove("decay");
-        let back: EffectConfig = serde_json::from_value(json).unwrap();
-        assert_eq!(back.decay, 0.0);
-        assert_eq!(serde_json::to_value(cfg(0.3)).unwrap()["decay"], 0.3);
+        let mut c = cfg(0.3);
+        c.task = Task::Directions;
+        assert_eq!(refused(&c), "task");
+        let mut c = cfg(0.3);
+        c.variant = Variant::Alexnet;
+        assert_eq!(refused(&c), "variant");
+        let mut c = cfg(0.3);
+        c.views = ViewMode::Single;
+        assert_eq!(refused(&c), "views");
+        let mut c = cfg(0.3);
+        c.target = crate::model::TargetKind::PSafe;
+        assert_eq!(refused(&c), "target");
+        let mut c = cfg(0.3);
+        c.head = Head::Mvcnn;
+        assert_eq!(refused(&c), "head");
+        let mut c = cfg(0.3);
+        c.batch = 0;
+        assert_eq!(refused(&c), "batch");
+    }
+
+    #[test]
+    fn effect_runs_from_before_the_one_config_read_back_with_their_settings() {
+        let json = serde_json::json!({
+            "kind": KIND,
+            "train": {
+                "data": "/d", "out": "/o", "epochs": 7, "minutes": null,
+                "batch": 16, "lr": 0.002, "seed": 5
+            },
+            "height": 64, "width": 64, "best_epoch": 3, "best_val": null,
+            "train_seconds": 1.0
+        });
+        let info: EffectRunInfo = serde_json::from_value(json).unwrap();
+        let t = &info.train;
+        assert_eq!(
+            (t.epochs, t.batch, t.lr, t.seed, t.decay),
+            (7, 16, 0.002, 5, 0.0)
+        );
+        assert_eq!((t.head, t.task), (Head::EffectMask, Task::Agnostic));
+        assert!(t.validate().is_ok());
+        // Today's form says which head it is and reads back whole.
+        let now = EffectRunInfo {
+            train: cfg(0.3),
+            ..info
+        };
+        let v = serde_json::to_value(&now).unwrap();
+        assert_eq!(v["train"]["head"], "effect-mask");
+        let back: EffectRunInfo = serde_json::from_value(v).unwrap();
+        assert_eq!(back.train, cfg(0.3));
     }
 }

@@ -112,7 +112,7 @@ struct Ready<B> {
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn epoch<B: Batcher>(
     batcher: &B,
-    split: &Loader,
+    split: &mut Ahead<'_>,
     epoch: u32,
     batch: usize,
     schedule: &Schedule,
@@ -122,7 +122,7 @@ pub(crate) fn epoch<B: Batcher>(
     on: &mut dyn FnMut(Event),
 ) -> Result<EpochTotals> {
     debug_assert!(epoch >= 1 && batch >= 1);
-    let it = split.epoch(u64::from(epoch - 1))?;
+    let it = split.take(epoch)?;
     on(Event::Start {
         scenarios: it.remaining(),
     });
@@ -166,7 +166,40 @@ pub(crate) fn epoch<B: Batcher>(
         Ok(())
     })?;
     t.seconds = start.elapsed().as_secs_f64();
+    if !t.out_of_time && epoch < schedule.epochs {
+        split.open(epoch + 1)?;
+    }
     Ok(t)
+}
+
+/// A training split read an epoch ahead: when an epoch's last batch is stepped, the next
+/// epoch's first shuffle window starts loading, so it is ready when validation ends instead of
+/// stalling the first step (the window is the whole `buffer`, decoded before its first sample;
+/// docs/benchmarks.md "Training the MVCNN").
+pub(crate) struct Ahead<'a> {
+    split: &'a Loader,
+    next: Option<(u32, EpochIter)>,
+}
+
+impl<'a> Ahead<'a> {
+    /// Nothing opened yet.
+    pub(crate) fn new(split: &'a Loader) -> Self {
+        Ahead { split, next: None }
+    }
+
+    /// Starts reading epoch `epoch` (1-based).
+    fn open(&mut self, epoch: u32) -> Result<()> {
+        self.next = Some((epoch, self.split.epoch(u64::from(epoch - 1))?));
+        Ok(())
+    }
+
+    /// Epoch `epoch`: the one opened ahead, or opened now.
+    fn take(&mut self, epoch: u32) -> Result<EpochIter> {
+        match self.next.take() {
+            Some((e, it)) if e == epoch => Ok(it),
+            _ => self.split.epoch(u64::from(epoch - 1)),
+        }
+    }
 }
 
 /// Reads an epoch, keeps what the head trains on, and sends stacked batches (and a last

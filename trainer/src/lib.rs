@@ -23,18 +23,18 @@
 //! | 2 | [`loader`] | [`Loader`]: streaming a split | `error`, `order`, `tensor` |
 //! | 2 | [`batch`] | targets, stacking, a batch's predictions | `error`, `model`, `tensor` |
 //! | 2 | [`effect`] | the effect-mask head, its loss, pixel counts, the above-the-target baseline | `error`, `model`, `tensor` |
-//! | 3 | [`fit`] | the one training epoch: reading ahead, [`fit::Schedule`], the time budget | `error`, `loader`, `tensor` |
-//! | 4 | [`run`] | a run as data: [`run::ViewMode`], [`run::TrainConfig`], [`run::RunInfo`], [`run::EpochRow`], model selection, opening a split | `error`, `fit`, `loader`, `metrics`, `model` |
+//! | 3 | [`fit`] | the one training epoch: reading ahead (batches, and the next epoch's first window), [`fit::Schedule`], the time budget | `error`, `loader`, `tensor` |
+//! | 4 | [`run`] | a run as data: [`run::Head`], [`run::ViewMode`], the one [`run::TrainConfig`] of every head, [`run::RunInfo`], [`run::EpochRow`], model selection, opening a split | `error`, `fit`, `loader`, `metrics`, `model` |
 //! | 5 | [`run_dir`] | a run's files: names, atomic writes, `metrics.csv`, `config.json` | `error`, `model`, `run` |
 //! | 6 | [`train`] | classification and continuous runs, [`train::Progress`] | `batch`, `error`, `fit`, `loader`, `metrics`, `model`, `run`, `run_dir`, `tensor` |
 //! | 6 | [`eval`] | loading a run's best model, [`eval::Evaluation`] | `batch`, `error`, `geometry`, `metrics`, `model`, `run`, `run_dir`, `tensor` |
-//! | 6 | [`effect_run`] | effect-mask runs: training, loading, [`effect_run::EffectEvaluation`] | `effect`, `error`, `fit`, `loader`, `run`, `run_dir`, `tensor` |
+//! | 6 | [`effect_run`] | effect-mask runs: training, loading, [`effect_run::EffectEvaluation`] | `batch`, `effect`, `error`, `fit`, `loader`, `model`, `run`, `run_dir`, `tensor` |
 //! | 1 | [`resize`] | [`resize::ViewFit`]: a sample's view count and size fitted to a batch | `error`, `tensor` |
 //! | 1 | [`sample`] | the stratified sample of a split's scenarios (`--simulation-limit`) | `farm_schemas::rng` |
 //! | 7 | [`suite`] | an evaluation suite's rows, intervals and tables from its evaluations | `bootstrap`, `eval`, `metrics`, `model`, `farm_plan::results` |
 //!
 //! `train` and `eval` are siblings: neither uses the other. For the paths the CLI and tests
-//! use, `train` re-exports [`run::ViewMode`], [`run::TrainConfig`], [`run::RunInfo`] and
+//! use, `train` re-exports [`run::Head`], [`run::ViewMode`], [`run::TrainConfig`], [`run::RunInfo`] and
 //! [`run::EpochRow`], and `eval` re-exports [`batch::predict_rows`]; each is defined once.
 
 pub mod batch;

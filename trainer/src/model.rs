@@ -462,8 +462,9 @@ impl Im2col {
 
     pub(crate) fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
         let (n, c, h, w) = x.dims4()?;
-        // Keep every buffer under glibc's largest mmap threshold (32 MiB, see
-        // [`tune_allocator`]): bigger ones are mmapped and page-faulted afresh on every step.
+        // Keep every buffer under glibc's largest mmap threshold (32 MiB, which the `farm`
+        // binary sets for training): bigger ones are mmapped and page-faulted afresh on every
+        // step.
         let per_image = 4 * c * self.k * self.k * h * w;
         let chunk = ((24 << 20) / per_image.max(1)).max(1);
         if n > chunk {
@@ -603,23 +604,6 @@ pub fn bce_with_logits(logits: &Tensor, targets: &Tensor) -> Result<Tensor> {
 /// candle_ops`, docs/benchmarks.md "Training the MVCNN").
 pub fn huber(pred: &Tensor, targets: &Tensor) -> Result<Tensor> {
     Ok(candle_nn::loss::huber(pred, targets, 1.0)?)
-}
-
-/// Keeps freed tensor buffers in the process instead of handing them back to the kernel after
-/// every operation. Why: glibc returns blocks over its (adaptive) mmap threshold with `munmap`,
-/// and a training step frees and re-allocates tens of MB per layer; `perf` showed page faults
-/// and TLB shootdowns as the largest cost, which these settings remove (32 MiB is glibc's
-/// largest mmap threshold; `farm bench train`, docs/benchmarks.md "Training the MVCNN").
-pub fn tune_allocator() {
-    #[cfg(target_env = "gnu")]
-    // SAFETY: `mallopt` takes two integers (no pointers), is thread-safe in glibc (it takes
-    // the main arena's lock), and rejects an out-of-range value by returning 0 with the setting
-    // unchanged; it changes only when freed memory goes back to the kernel, never a live
-    // allocation. No candle op replaces it: the cost it removes is glibc's, under every op.
-    unsafe {
-        libc::mallopt(libc::M_MMAP_THRESHOLD, 32 << 20);
-        libc::mallopt(libc::M_TRIM_THRESHOLD, i32::MAX);
-    }
 }
 
 /// A fresh network and the variables that hold its weights, initialised from `seed` so a run

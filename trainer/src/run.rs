@@ -25,13 +25,34 @@ pub enum ViewMode {
     Single,
 }
 
-/// A training run's settings.
+/// Which network a run trains.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Head {
+    /// The MVCNN's classification or continuous head ([`crate::train`]), for `task`.
+    #[default]
+    Mvcnn,
+    /// The effect-mask head ([`crate::effect_run`]): per view, which pixels move when the
+    /// target is deleted, so its `task` is always [`Task::Agnostic`].
+    EffectMask,
+}
+
+impl Head {
+    fn is_mvcnn(&self) -> bool {
+        *self == Head::Mvcnn
+    }
+}
+
+/// A training run's settings, the same for every head ([`Head`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TrainConfig {
     /// Dataset root (holds `manifest.json`): a directory or an `s3://` / `gs://` prefix.
     pub data: Location,
     /// Run directory (created).
     pub out: PathBuf,
+    /// Which network. Left out of `config.json` for the MVCNN, as runs from before the field.
+    #[serde(default, skip_serializing_if = "Head::is_mvcnn")]
+    pub head: Head,
     /// What to learn.
     pub task: Task,
     /// Network size.
@@ -99,6 +120,7 @@ impl TrainConfig {
         TrainConfig {
             data,
             out,
+            head: Head::Mvcnn,
             task,
             variant: Variant::Small,
             views: ViewMode::Multi,
@@ -130,8 +152,45 @@ impl TrainConfig {
         self.schedule().lr_at(p)
     }
 
+    /// The thesis' settings for the effect-mask head on a dataset (its task is the deletion's).
+    pub fn effect_mask(data: Location, out: PathBuf) -> Self {
+        TrainConfig {
+            head: Head::EffectMask,
+            ..TrainConfig::new(data, out, Task::Agnostic)
+        }
+    }
+
     /// Refuses settings a run cannot use (names the field).
     pub(crate) fn validate(&self) -> Result<()> {
+        if self.head == Head::EffectMask {
+            // The effect head has one network, sees one view at a time and learns masks: the
+            // MVCNN's choices would be silently ignored, so they are refused instead.
+            let refuse = |field: &str, what: &str| Err(TrainerError::config(field, what));
+            if self.task != Task::Agnostic {
+                return refuse(
+                    "task",
+                    "the effect-mask head learns the deletion's (agnostic) masks",
+                );
+            }
+            if self.variant != Variant::Small {
+                return refuse(
+                    "variant",
+                    "the effect-mask head has one network (`--model small`, the default)",
+                );
+            }
+            if self.views != ViewMode::Multi {
+                return refuse(
+                    "views",
+                    "the effect-mask head scores every view on its own (`--views multi`, the default)",
+                );
+            }
+            if !self.target.is_nominal() {
+                return refuse(
+                    "target",
+                    "the effect-mask head learns masks, not a safety label; p_safe targets are for the MVCNN's agnostic and directions tasks",
+                );
+            }
+        }
         if self.batch == 0 || self.batch > 4096 {
             return Err(TrainerError::config("batch", "expected 1..=4096 scenarios"));
         }
@@ -222,7 +281,9 @@ pub fn open_split(data: &Location, split: &str, seed: u64, buffer: u64) -> Resul
             split: split.into(),
             seed,
             buffer,
-            threads: 1,
+            // Shards of a window load on every core: the first window of a run is decoded
+            // whole before its first sample, with the step idle.
+            threads: std::thread::available_parallelism().map_or(1, |n| n.get().min(4)),
             ..LoaderConfig::default()
         },
     )

@@ -25,7 +25,7 @@ use crate::run_dir::RunFiles;
 use crate::tensor::Sample;
 
 // The run's types, defined in [`crate::run`], under the paths the CLI and tests name them by.
-pub use crate::run::{EpochRow, RunInfo, TrainConfig, ViewMode};
+pub use crate::run::{EpochRow, Head, RunInfo, TrainConfig, ViewMode};
 
 /// Receives progress (the CLI draws bars; tests ignore it).
 pub trait Progress {
@@ -58,6 +58,12 @@ fn view_size(loader: &Loader, task: Task, kind: TargetKind) -> Result<(usize, us
 /// Trains a model; returns what `config.json` records.
 pub fn train(cfg: &TrainConfig, device: &Device, progress: &mut dyn Progress) -> Result<RunInfo> {
     cfg.validate()?;
+    if cfg.head != Head::Mvcnn {
+        return Err(TrainerError::config(
+            "head",
+            "an effect-mask run trains through farm_trainer::effect_run::train_effect",
+        ));
+    }
     let files = RunFiles::create(&cfg.out)?;
     let train_split = open_split(&cfg.data, "train", cfg.seed, cfg.buffer)?;
     let val_split = open_split(&cfg.data, "val", cfg.seed, cfg.buffer)?;
@@ -86,10 +92,11 @@ pub fn train(cfg: &TrainConfig, device: &Device, progress: &mut dyn Progress) ->
     let batcher = ClassBatcher { cfg, device };
     let schedule = cfg.schedule();
     let mut chooser = fit::Best::default();
+    let mut ahead = fit::Ahead::new(&train_split);
     for epoch in 1..=cfg.epochs {
         let t = fit::epoch(
             &batcher,
-            &train_split,
+            &mut ahead,
             epoch,
             cfg.batch,
             &schedule,

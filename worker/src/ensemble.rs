@@ -14,7 +14,7 @@ use farm_plan::SceneOutcome;
 use farm_schemas::rng::{Purpose, Stream};
 use farm_schemas::{Block, ScenarioLabel, Scene};
 
-use crate::label::skill_verdicts;
+use crate::physics::judge::skill_verdicts;
 use crate::physics::{deletion, settle, SettleOutcome, SimWorld, Until};
 
 /// Scene `scene` (as generated, before settling) with rollout `k`'s perturbations, and each

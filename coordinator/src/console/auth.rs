@@ -7,7 +7,6 @@ use std::collections::HashMap;
 
 use crate::error::Result;
 use crate::ids::random_u64;
-use crate::server::{same, Tokens};
 
 /// The session cookie's name.
 pub const COOKIE: &str = "farm_console";
@@ -21,40 +20,7 @@ pub const LOGIN_BURST: f64 = 10.0;
 /// See [`LOGIN_BURST`].
 pub const LOGIN_PER_S: f64 = 2.0;
 
-/// What a presented credential is.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Access {
-    /// The operator token, a live session, or no tokens configured (loopback development).
-    Operator,
-    /// The worker token: refused, as the gRPC API refuses it operator calls.
-    Worker,
-    /// A token that is neither, or a session that is unknown or expired.
-    Wrong,
-    /// Nothing presented.
-    Missing,
-}
-
-impl Access {
-    /// The refusal reason counted in `farm_requests_refused_total{rpc="console"}`.
-    pub fn reason(self) -> &'static str {
-        match self {
-            Access::Operator => "none",
-            Access::Worker => "wrong_role",
-            Access::Wrong => "wrong_token",
-            Access::Missing => "no_token",
-        }
-    }
-}
-
-/// Classifies a token against the configured ones (constant-time comparisons).
-pub fn classify_token(tokens: &Tokens, given: &str) -> Access {
-    match (&tokens.operator, &tokens.worker) {
-        (Some(op), _) if same(given, op) => Access::Operator,
-        (_, Some(wk)) if same(given, wk) => Access::Worker,
-        (None, None) => Access::Operator,
-        _ => Access::Wrong,
-    }
-}
+pub use crate::tokens::Access;
 
 /// The value of cookie `name` in a `Cookie:` header.
 pub fn cookie<'a>(header: &'a str, name: &str) -> Option<&'a str> {
@@ -136,20 +102,6 @@ impl Sessions {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn tokens() -> Tokens {
-        Tokens::new("op-secret".into(), "wk-secret".into()).unwrap()
-    }
-
-    #[test]
-    fn only_the_operator_token_opens_the_console() {
-        let t = tokens();
-        assert_eq!(classify_token(&t, "op-secret"), Access::Operator);
-        assert_eq!(classify_token(&t, "wk-secret"), Access::Worker);
-        assert_eq!(classify_token(&t, "op-secre"), Access::Wrong);
-        assert_eq!(classify_token(&t, ""), Access::Wrong);
-        assert_eq!(classify_token(&Tokens::none(), "x"), Access::Operator);
-    }
 
     #[test]
     fn a_session_expires_and_a_closed_one_is_gone() {

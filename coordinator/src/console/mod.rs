@@ -25,7 +25,7 @@ use crate::clock::Clock;
 use crate::core::Coordinator;
 use crate::ids::JobId;
 use crate::metrics::Metrics;
-use crate::server::Tokens;
+use crate::tokens::Tokens;
 use auth::{Access, Sessions, COOKIE};
 use sections::{job_sections, Reading};
 
@@ -86,7 +86,7 @@ impl Console {
             .and_then(|v| v.to_str().ok())
             .and_then(|v| v.strip_prefix("Bearer "))
         {
-            return auth::classify_token(&self.tokens, bearer);
+            return self.tokens.classify(bearer);
         }
         let Some(sid) = headers
             .get_all(header::COOKIE)
@@ -195,6 +195,8 @@ pub fn router(metrics: Arc<Metrics>, console: Option<Arc<Console>>) -> Router {
     );
     if let Some(c) = console {
         let pages = Router::new()
+            // An operator who types the host's address lands on the console.
+            .route("/", get(|| async { Redirect::to("/console") }))
             .route("/console", get(jobs_page))
             .route("/console/", get(jobs_page))
             .route("/console/login", get(login_form).post(login))
@@ -301,7 +303,7 @@ async fn login(State(c): State<Arc<Console>>, Form(f): Form<LoginForm>) -> Respo
             "Too many attempts: wait a few seconds.",
         );
     }
-    match auth::classify_token(&c.tokens, f.token.trim()) {
+    match c.tokens.classify(f.token.trim()) {
         Access::Operator => {}
         Access::Worker => {
             return refused(

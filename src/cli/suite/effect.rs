@@ -8,8 +8,8 @@ use std::time::Instant;
 
 use farm_plan::results::{DataFacts, ResultRow, Stat};
 use farm_trainer::effect_run::{
-    evaluate_effect, load_effect, run_threshold, train_effect, EffectConfig, EffectEvaluation,
-    EffectScores, PerPoint,
+    evaluate_effect, load_effect, run_threshold, train_effect, EffectEvaluation, EffectScores,
+    PerPoint,
 };
 use farm_trainer::eval::{load, predicts_unstable};
 use farm_trainer::model::Task;
@@ -30,7 +30,7 @@ const OUTPUTS: [&str; 4] = [
 ];
 
 /// One effect-mask run: reused when finished with the same settings.
-fn trained_effect(cfg: &EffectConfig, seed: u64, dev: &candle_core::Device) -> anyhow::Result<f64> {
+fn trained_effect(cfg: &TrainConfig, seed: u64, dev: &candle_core::Device) -> anyhow::Result<f64> {
     reuse_or_train(
         &cfg.out,
         &serde_json::to_string_pretty(cfg)?,
@@ -167,16 +167,15 @@ pub(super) fn run(st: Setup, results_dir: &Path) -> anyhow::Result<()> {
     let (mut evals, mut held) = (Vec::new(), Vec::new());
     for &seed in &spec.train.seeds {
         let runs = st.work.join("runs");
-        let cfg = EffectConfig {
-            data: data.clone(),
-            out: runs.join(format!("{}-seed-{seed}", spec.name)),
-            epochs: spec.train.epochs,
-            minutes: None,
-            batch: spec.train.batch,
-            lr: spec.train.lr,
-            decay: spec.train.decay,
-            seed,
-        };
+        let mut cfg = TrainConfig::effect_mask(
+            data.clone(),
+            runs.join(format!("{}-seed-{seed}", spec.name)),
+        );
+        cfg.epochs = spec.train.epochs;
+        cfg.batch = spec.train.batch;
+        cfg.lr = spec.train.lr;
+        cfg.decay = spec.train.decay;
+        cfg.seed = seed;
         train_s += trained_effect(&cfg, seed, dev)?;
         let mut gate_cfg = TrainConfig::new(
             data.clone(),

@@ -3,6 +3,7 @@
 
 pub mod agnostic;
 pub mod extract;
+pub mod judge;
 pub mod settle;
 pub mod shortcut;
 pub mod world;
@@ -10,7 +11,6 @@ pub mod world;
 pub use agnostic::delete_and_measure;
 pub(crate) use agnostic::deletion;
 pub use extract::decided_m;
-pub(crate) use extract::extraction_verdict;
 pub use extract::{
     extract_and_measure, extract_skewed, extract_to_end, held_load_shares, TARGET_ANGULAR_DAMPING,
 };

@@ -7,10 +7,8 @@ use farm_schemas::Scene;
 
 use farm_plan::config::PhysicsConfig;
 
-/// Time step (s): with the contact settings below a full Jenga tower stays far inside the
-/// label thresholds; half the step holds it a little better at twice the steps per simulated
-/// second (docs/physics.md "Cross-checking against MuJoCo (the referee)").
-pub const TIMESTEP_S: f64 = 0.004;
+/// Time step (s), defined with the labeller's other facts, which the admission cost reads too.
+pub use farm_plan::config::REFEREE_TIMESTEP_S as TIMESTEP_S;
 
 /// Contact time constant and damping ratio (`solref`): twice the time step, the stiffest MuJoCo
 /// recommends, critically damped; MuJoCo's default is softer and lets the tower sink

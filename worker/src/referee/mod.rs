@@ -15,9 +15,8 @@ use farm_plan::config::{LabelConfig, PhysicsConfig, LOAD_SHARE_HOLD_S};
 use farm_plan::SceneOutcome;
 use mj::MjSim;
 
-/// How long the referee lets the Rapier-settled scene rest before any experiment (s): the two
-/// engines' contacts sit at slightly different depths.
-pub const SETTLE_S: f64 = 0.5;
+/// How long the referee lets the Rapier-settled scene rest before any experiment (s).
+pub use farm_plan::config::REFEREE_SETTLE_S as SETTLE_S;
 
 /// Mass and inertia factor of a `kinematic` target: large enough that no contact load moves it
 /// within a step, small enough to keep the solve well conditioned.
