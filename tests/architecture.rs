@@ -304,10 +304,8 @@ fn quoted_commands(text: &str) -> BTreeSet<Vec<String>> {
             let Some(sub) = words.get(i + 1) else {
                 continue;
             };
-            if !(is_farm && at_start)
-                || !sub.chars().all(|c| c.is_ascii_lowercase() || c == '-')
-                || sub.is_empty()
-            {
+            let word = !sub.is_empty() && sub.chars().all(|c| c.is_ascii_lowercase() || c == '-');
+            if !is_farm || !at_start || !word {
                 continue;
             }
             let mut cmd = vec![sub.to_string()];
