@@ -5,7 +5,7 @@
 //! as the Service name does in a cluster.
 //!
 //! Needs root and `ip` (iproute2), so it is `#[ignore]`d in the default run:
-//! `cargo test --test multihost -- --ignored`.
+//! `cargo test --test multihost -- --ignored` (`.ci/run` runs it where it can).
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::collections::BTreeMap;

@@ -4,7 +4,7 @@
 //! first worker's late completion is refused, and the dataset has no duplicate.
 //!
 //! Needs root and `ip` (iproute2), so it is `#[ignore]`d in the default run:
-//! `cargo test --test partition -- --ignored`.
+//! `cargo test --test partition -- --ignored` (`.ci/run` runs it where it can).
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::path::Path;
@@ -187,7 +187,10 @@ fn a_partitioned_workers_late_completion_is_refused_and_nothing_is_duplicated() 
     );
     let a_log = std::fs::read_to_string(&log_a).unwrap();
     assert!(
-        coord_log.contains("completion refused") || a_log.contains("lease lost"),
+        // Refused by the coordinator, as its log or the worker's says, or given up by the worker.
+        coord_log.contains("completion refused")
+            || a_log.contains("completion refused")
+            || a_log.contains("lease lost"),
         "the partitioned worker's late completion was neither refused nor abandoned:\n{coord_log}\n{a_log}"
     );
     // No duplicate, nothing lost: the same shards as the single-process reference.
