@@ -9,7 +9,8 @@ use candle_nn::{batch_norm, conv2d, BatchNorm, BatchNormConfig, ModuleT, VarBuil
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Result, TrainerError};
-use crate::model::{init_vars, pool, scale_view, store_norm_stats, Im2col};
+use crate::model::{init_vars, scale_view, store_norm_stats, Im2col};
+use crate::ops::pool;
 use crate::tensor::{Sample, CHANNELS};
 use farm_schemas::Block;
 

@@ -19,10 +19,12 @@
 //! | 1 | [`order`] | [`EpochPlan`], [`Partition`]: the epoch's order | `error`, `farm_schemas::rng` |
 //! | 1 | [`bootstrap`] | the scene-resampled bootstrap, [`bootstrap::Interval`] | `farm_schemas::rng` |
 //! | 1 | [`metrics`] | F1, Hamming, MSE, ECE, Brier, baselines, [`metrics::Report`], [`metrics::Calibration`] | `farm_schemas::rng` |
-//! | 1 | [`model`] | the MVCNN, tasks, target kinds ([`model::TargetKind`]), losses, initialisation | `error`, `kernels`, `tensor`, `farm_schemas::rng` |
+//! | 1 | [`task`] | the task vocabulary: [`task::Task`], [`task::TargetKind`], [`task::Variant`] | `error` |
+//! | 1 | [`ops`] | max pooling with a true gradient, the losses | `error` |
+//! | 2 | [`model`] | the MVCNN (re-exporting the vocabulary and the losses), initialisation | `error`, `kernels`, `ops`, `task`, `tensor`, `farm_schemas::rng` |
 //! | 2 | [`loader`] | [`Loader`]: streaming a split | `error`, `order`, `tensor` |
 //! | 2 | [`batch`] | targets, stacking, a batch's predictions | `error`, `model`, `tensor` |
-//! | 2 | [`effect`] | the effect-mask head, its loss, pixel counts, the above-the-target baseline | `error`, `model`, `tensor` |
+//! | 3 | [`effect`] | the effect-mask head, its loss, pixel counts, the above-the-target baseline | `error`, `model`, `ops`, `tensor` |
 //! | 3 | [`fit`] | the one training epoch: reading ahead (batches, and the next epoch's first window), [`fit::Schedule`], the time budget | `error`, `loader`, `tensor` |
 //! | 4 | [`run`] | a run as data: [`run::Head`], [`run::ViewMode`], the one [`run::TrainConfig`] of every head, [`run::RunInfo`], [`run::EpochRow`], model selection, opening a split | `error`, `fit`, `loader`, `metrics`, `model` |
 //! | 5 | [`run_dir`] | a run's files: names, atomic writes, `metrics.csv`, `config.json` | `error`, `model`, `run` |
@@ -50,12 +52,14 @@ pub mod kernels;
 pub mod loader;
 pub mod metrics;
 pub mod model;
+pub mod ops;
 pub mod order;
 pub mod resize;
 pub mod run;
 pub mod run_dir;
 pub mod sample;
 pub mod suite;
+pub mod task;
 pub mod tensor;
 pub mod train;
 

@@ -15,130 +15,9 @@ use crate::kernels::s2d::SpaceToDepth as FastSpaceToDepth;
 use crate::tensor::CHANNELS;
 use farm_schemas::rng::Stream;
 
-/// What the model predicts (thesis §4.2.1–4.2.2).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Task {
-    /// Skill-agnostic: is deleting the target stable? One logit, binary cross-entropy.
-    Agnostic,
-    /// Five directions, friction known (high, §4.2.2): five logits, binary cross-entropy.
-    Directions,
-    /// Five directions under a uniform friction prior: five values in [0, 1] (a sigmoid, see
-    /// [`Mvcnn::loss`]), Huber loss.
-    DirectionsContinuous,
-}
-
-impl Task {
-    /// Every task name, as the CLI spells them.
-    pub const NAMES: [&'static str; 3] = ["agnostic", "directions", "directions-continuous"];
-
-    /// Parses a CLI name.
-    pub fn from_name(name: &str) -> Result<Self> {
-        match name {
-            "agnostic" => Ok(Task::Agnostic),
-            "directions" => Ok(Task::Directions),
-            "directions-continuous" => Ok(Task::DirectionsContinuous),
-            other => Err(TrainerError::config(
-                "task",
-                format!(
-                    "unknown task `{other}`; expected one of: {}",
-                    Task::NAMES.join(", ")
-                ),
-            )),
-        }
-    }
-
-    /// The CLI name.
-    pub fn name(self) -> &'static str {
-        match self {
-            Task::Agnostic => "agnostic",
-            Task::Directions => "directions",
-            Task::DirectionsContinuous => "directions-continuous",
-        }
-    }
-
-    /// Outputs of the head.
-    pub fn outputs(self) -> usize {
-        match self {
-            Task::Agnostic => 1,
-            Task::Directions | Task::DirectionsContinuous => 5,
-        }
-    }
-}
-
-/// What a binary task's outputs are trained towards (`farm train --target`).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
-pub enum TargetKind {
-    /// The nominal label, 0 or 1 (the thesis; the default).
-    #[default]
-    #[serde(rename = "nominal")]
-    Nominal,
-    /// The label's `p_safe` in [0, 1]: the fraction of the ensemble's perturbed rollouts that
-    /// were safe (a dataset generated with `[labels.ensemble]`), a soft target under the same
-    /// binary cross-entropy. Only for the binary tasks (`agnostic`, `directions`).
-    #[serde(rename = "p_safe")]
-    PSafe,
-}
-
-impl TargetKind {
-    /// The CLI name.
-    pub fn name(self) -> &'static str {
-        match self {
-            TargetKind::Nominal => "nominal",
-            TargetKind::PSafe => "p_safe",
-        }
-    }
-
-    /// Refuses a task this target kind does not apply to: `directions-continuous` has no
-    /// `p_safe` target (its target is already a fraction, the mean over the three frictions).
-    pub fn check(self, task: Task) -> Result<()> {
-        if (task, self) == (Task::DirectionsContinuous, TargetKind::PSafe) {
-            return Err(TrainerError::config(
-                "target",
-                "p_safe targets are for the binary tasks (agnostic, directions); \
-                 directions-continuous already learns a fraction (the mean over the three \
-                 frictions): train it with the nominal target",
-            ));
-        }
-        Ok(())
-    }
-
-    /// Whether this is the default (`config.json` leaves the field out then, as runs from
-    /// before the field did: they read back as nominal).
-    pub fn is_nominal(&self) -> bool {
-        *self == TargetKind::Nominal
-    }
-}
-
-/// Network size.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Variant {
-    /// A lossless 2×2 space-to-depth (5 × 64² → 20 × 32²), then four 3×3 convolutions (16–64
-    /// channels), each with batch normalisation and 2×2 max pooling. Space-to-depth because
-    /// the first layer's full-resolution activations dominated a CPU step (element-wise
-    /// passes over 16 × 64² per view); the first convolution still sees every pixel, as a
-    /// 6×6 stride-2 filter. Batch normalisation because a CPU budget allows a few epochs where
-    /// the thesis ran 80 (docs/log/results-2026-12.md, docs/benchmarks.md).
-    Small,
-    /// AlexNet's feature extractor (64-192-384-256-256 channels, 11/5/3/3/3 kernels) with a
-    /// 5-channel first layer; ≈0.7 G multiply-adds per 224 px view — a GPU model.
-    Alexnet,
-}
-
-impl Variant {
-    /// Parses a CLI name.
-    pub fn from_name(name: &str) -> Result<Self> {
-        match name {
-            "small" => Ok(Variant::Small),
-            "alexnet" => Ok(Variant::Alexnet),
-            other => Err(TrainerError::config(
-                "model",
-                format!("unknown model `{other}`; expected small or alexnet"),
-            )),
-        }
-    }
-}
+use crate::ops::max_pool;
+pub use crate::ops::{bce_with_logits, huber};
+pub use crate::task::{TargetKind, Task, Variant};
 
 /// Everything needed to rebuild a network (saved beside its weights).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -536,76 +415,6 @@ fn run_layers(layers: &[Layer], x: &Tensor, train: bool) -> candle_core::Result<
     x.flatten_from(1)
 }
 
-/// Max pooling that can be trained through at any kernel and stride. candle's pooling has a
-/// backward pass only when the kernel equals the stride, and AlexNet pools 3×3 windows at
-/// stride 2: such a window is the union of the `k - s + 1`² windows of side `s` that start
-/// inside it, so the pool is the element-wise maximum of `s`-pools of shifted views.
-fn max_pool(x: &Tensor, k: usize, s: usize) -> candle_core::Result<Tensor> {
-    if k == s {
-        return pool(x, k);
-    }
-    let (_, _, h, w) = x.dims4()?;
-    if k < s || h < k || w < k {
-        return x.max_pool2d_with_stride(k, s);
-    }
-    let (oh, ow) = ((h - k) / s + 1, (w - k) / s + 1);
-    let mut out: Option<Tensor> = None;
-    for a in 0..=(k - s) {
-        for b in 0..=(k - s) {
-            let part = x.narrow(2, a, oh * s)?.narrow(3, b, ow * s);
-            let part = pool(&part?, s)?;
-            out = Some(match out {
-                None => part,
-                Some(m) => m.maximum(&part)?,
-            });
-        }
-    }
-    out.map_or_else(|| x.max_pool2d_with_stride(k, s), Ok)
-}
-
-/// `s×s` max pooling at stride `s` (odd edges dropped, as candle's), as a reshape and two
-/// maxima, so its gradient is the true one: candle 0.11.1's `max_pool2d` backward scales a
-/// window's gradient by the mean of its max mask, so a unique maximum gets a quarter of it
-/// at `s = 2` (test `candles_max_pool_backward_quarters_a_unique_maximum`).
-pub(crate) fn pool(x: &Tensor, s: usize) -> candle_core::Result<Tensor> {
-    let (n, c, h, w) = x.dims4()?;
-    let (oh, ow) = (h / s, w / s);
-    x.narrow(2, 0, oh * s)?
-        .narrow(3, 0, ow * s)?
-        .reshape((n, c, oh, s, ow, s))?
-        .max(5)?
-        .max(3)
-}
-
-/// Mean binary cross-entropy on logits (thesis eq. 4.1/4.2), in the form that never takes the
-/// log of 0: `max(x, 0) − x·y + log(1 + e^−|x|)`.
-///
-/// Kept by hand, because it is safer: candle 0.11.1's
-/// [`candle_nn::loss::binary_cross_entropy_with_logit`] takes the log of the sigmoid and of one
-/// minus it, so a logit whose sigmoid rounds to 1 or 0 in f32 makes the loss infinite or NaN
-/// (test `the_hand_written_bce_stays_finite_where_candles_does_not`). Speed is no reason
-/// either way: the two take the same time within noise (`cargo run -p farm-trainer --example
-/// candle_ops`; docs/benchmarks.md "Training the MVCNN").
-pub fn bce_with_logits(logits: &Tensor, targets: &Tensor) -> Result<Tensor> {
-    let softplus = logits.abs()?.neg()?.exp()?.affine(1.0, 1.0)?.log()?;
-    let l = ((logits.relu()? - (logits * targets)?)? + softplus)?;
-    Ok(l.mean_all()?)
-}
-
-/// Mean Huber (smooth L1, δ = 1) loss (thesis eq. 4.3): `0.5·d²` where `|d| ≤ 1`, `|d| − 0.5`
-/// outside — candle's [`candle_nn::loss::huber`]. It replaced a hand-written
-/// `0.5·min(|d|, 1)² + (|d| − min(|d|, 1))`, and matches it: the same bits inside δ (where a
-/// sigmoid in [0, 1] against a target in [0, 1] always falls), within float rounding outside;
-/// gradients within float rounding, except at an exact tie of prediction and target, where
-/// the hand-written clamp's tie gave 0.5 / N instead of the true 0 (in training such a tie is
-/// almost only a sigmoid saturated at a label of 0 or 1, whose backward multiplies by 0); test
-/// `candles_huber_matches_the_hand_written_one_and_its_gradient`. It is also faster (fewer
-/// ops, and no clamp whose backward builds masks; `cargo run -p farm-trainer --example
-/// candle_ops`, docs/benchmarks.md "Training the MVCNN").
-pub fn huber(pred: &Tensor, targets: &Tensor) -> Result<Tensor> {
-    Ok(candle_nn::loss::huber(pred, targets, 1.0)?)
-}
-
 /// A fresh network and the variables that hold its weights, initialised from `seed` so a run
 /// repeats (candle cannot seed its CPU generator): He-normal weights, σ = √(2 / fan-in), the
 /// initialisation for ReLU networks, and zero biases.
@@ -688,6 +497,7 @@ mod tests {
     use candle_nn::{AdamW, Optimizer, ParamsAdamW};
 
     use super::*;
+    use crate::ops::pool;
 
     #[test]
     fn the_overlapping_pool_is_candles_pool_and_trains() {
