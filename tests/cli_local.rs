@@ -276,3 +276,45 @@ fn ctrl_c_stops_cleanly_and_resume_finishes_the_same_dataset() {
     assert!(o.status.success(), "{}", text(&o));
     assert_eq!(shas(&resumed), shas(&Manifest::read(&reference).unwrap()));
 }
+
+/// `farm local` takes the job flags `farm generate` takes, each writing its spec field.
+#[test]
+fn local_takes_the_same_job_flags_as_generate() {
+    let dir = tempfile::tempdir().unwrap();
+    let job = job(dir.path(), "");
+    let out = dir.path().join("flags");
+    let o = farm(&[
+        "local",
+        "--job",
+        job.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--workers",
+        "1",
+        "--towers",
+        "1",
+        "--clutter",
+        "0",
+        "--jenga",
+        "0",
+        "--seed",
+        "9",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let m = Manifest::read(&out).unwrap();
+    let g = &m.job_spec;
+    assert_eq!(g["tower"]["scenes_per_param"], 1, "{g}");
+    assert_eq!(g["clutter"]["scenes_per_param"], 0, "{g}");
+    assert_eq!(g["jenga"]["scenes_per_param"], 0, "{g}");
+    assert_eq!(g["seed"], 9, "{g}");
+    // A scene file is for label / render, and is refused by name.
+    let o = farm(&[
+        "local",
+        "--scenes",
+        "x.json",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert!(text(&o).contains("--scenes"), "{}", text(&o));
+}

@@ -43,10 +43,7 @@ fn worker(endpoint: &str, name: &str) -> Child {
 }
 
 fn status(endpoint: &str) -> String {
-    let o = common::farm_with_tokens(TOKEN, WORKER_TOKEN)
-        .args(["status", "1", "--coordinator", endpoint])
-        .output()
-        .unwrap();
+    let o = common::status_with(endpoint, Some(1), TOKEN, WORKER_TOKEN);
     String::from_utf8_lossy(&o.stdout).into_owned()
 }
 
@@ -64,11 +61,7 @@ fn job_file(dir: &Path, out: &Path) -> PathBuf {
 }
 
 fn submit(endpoint: &str, job: &Path) {
-    let o = common::farm_with_tokens(TOKEN, WORKER_TOKEN)
-        .args(["submit", job.to_str().unwrap(), "--coordinator", endpoint])
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    common::submit_with(endpoint, job, TOKEN, WORKER_TOKEN);
 }
 
 #[test]
@@ -228,18 +221,8 @@ fn phase_numbers(status: &str) -> Vec<(u64, u64)> {
 }
 
 fn scrape(addr: &str, name: &str) -> u64 {
-    use std::io::{Read, Write};
-    let hostport = addr
-        .trim_start_matches("http://")
-        .trim_end_matches("/metrics");
-    let mut s = std::net::TcpStream::connect(hostport).unwrap();
-    s.write_all(b"GET /metrics HTTP/1.1\r\nhost: x\r\n\r\n")
-        .unwrap();
-    let mut text = String::new();
-    s.read_to_string(&mut text).unwrap();
-    text.lines()
-        .find_map(|l| l.strip_prefix(&format!("{name} "))?.trim().parse().ok())
-        .unwrap_or_else(|| panic!("{name} not in {text}"))
+    let text = common::scrape(addr);
+    common::metric(&text, name).unwrap_or_else(|| panic!("{name} not in {text}"))
 }
 
 /// A job this build cannot read fails alone; `farm status` says so in its exit status, and

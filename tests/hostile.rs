@@ -3,7 +3,6 @@
 //! piled on `/metrics`; the series of finished jobs removed from a scrape.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use std::io::{Read, Write};
 use std::net::TcpStream;
 use std::path::Path;
 use std::time::{Duration, Instant};
@@ -36,14 +35,7 @@ fn cpu_s(pid: u32) -> f64 {
 }
 
 fn scrape(addr: &str) -> Option<String> {
-    let sa: std::net::SocketAddr = addr.parse().ok()?;
-    let mut s = TcpStream::connect_timeout(&sa, Duration::from_secs(2)).ok()?;
-    s.set_read_timeout(Some(Duration::from_secs(10))).ok()?;
-    s.write_all(b"GET /metrics HTTP/1.1\r\nhost: x\r\n\r\n")
-        .ok()?;
-    let mut out = String::new();
-    s.read_to_string(&mut out).ok()?;
-    Some(out)
+    common::try_scrape(addr)
 }
 
 #[test]

@@ -50,18 +50,11 @@ fn read_addr(lines: &mut impl Iterator<Item = String>, prefix: &str) -> String {
 }
 
 fn metric(text: &str, name: &str) -> u64 {
-    text.lines()
-        .find_map(|l| l.strip_prefix(name)?.trim().parse().ok())
-        .unwrap_or(0)
+    common::metric(text, name).unwrap_or(0)
 }
 
 fn status(endpoint: &str, job: Option<u64>) -> Output {
-    let mut c = common::farm_with_tokens(OPERATOR, WORKER);
-    c.arg("status");
-    if let Some(j) = job {
-        c.arg(j.to_string());
-    }
-    c.args(["--coordinator", endpoint]).output().unwrap()
+    common::status_with(endpoint, job, OPERATOR, WORKER)
 }
 
 fn state_of(endpoint: &str, job: u64) -> String {

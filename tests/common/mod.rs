@@ -115,18 +115,53 @@ pub fn ip(args: &[&str]) {
     );
 }
 
-/// The text of a `/metrics` endpoint (`host:port`, or `http://host:port[/metrics]`).
-pub fn scrape(addr: &str) -> String {
+/// The text of a `/metrics` endpoint (`host:port`, or `http://host:port[/metrics]`), or `None`
+/// while it does not answer (2 s to connect, 10 s to read).
+pub fn try_scrape(addr: &str) -> Option<String> {
     use std::io::{Read, Write};
+    use std::time::Duration;
     let addr = addr
         .trim_start_matches("http://")
         .trim_end_matches("/metrics");
-    let mut s = std::net::TcpStream::connect(addr).unwrap();
+    let sa: std::net::SocketAddr = addr.parse().ok()?;
+    let mut s = std::net::TcpStream::connect_timeout(&sa, Duration::from_secs(2)).ok()?;
+    s.set_read_timeout(Some(Duration::from_secs(10))).ok()?;
     s.write_all(b"GET /metrics HTTP/1.1\r\nhost: x\r\n\r\n")
-        .unwrap();
+        .ok()?;
     let mut out = String::new();
-    s.read_to_string(&mut out).unwrap();
-    out
+    s.read_to_string(&mut out).ok()?;
+    Some(out)
+}
+
+/// [`try_scrape`], failing the test when the endpoint does not answer.
+pub fn scrape(addr: &str) -> String {
+    try_scrape(addr).unwrap_or_else(|| panic!("no answer from {addr}/metrics"))
+}
+
+/// The value of an unlabelled series `name` in a scrape's text.
+pub fn metric(text: &str, name: &str) -> Option<u64> {
+    text.lines()
+        .find_map(|l| l.strip_prefix(&format!("{name} "))?.trim().parse().ok())
+}
+
+/// `farm status [JOB] --coordinator ENDPOINT` with the given operator and worker tokens.
+pub fn status_with(endpoint: &str, job: Option<u64>, operator: &str, worker: &str) -> Output {
+    let mut c = farm_with_tokens(operator, worker);
+    c.arg("status");
+    if let Some(j) = job {
+        c.arg(j.to_string());
+    }
+    c.args(["--coordinator", endpoint]).output().unwrap()
+}
+
+/// `farm submit JOB --coordinator ENDPOINT` with the given tokens, failing the test unless it
+/// is accepted.
+pub fn submit_with(endpoint: &str, job: &Path, operator: &str, worker: &str) {
+    let o = farm_with_tokens(operator, worker)
+        .args(["submit", job.to_str().unwrap(), "--coordinator", endpoint])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }
 
 /// A `farm coordinator` child process (tokens `operator` / `worker`, every output allowed),
