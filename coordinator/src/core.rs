@@ -24,6 +24,7 @@ use crate::job::{Job, JobState};
 use crate::metrics::{JobGauges, Metrics};
 use crate::output::check_output;
 use crate::roots::AllowedRoots;
+use crate::schedule;
 use crate::state_db::{JobRow, Store};
 use crate::tasks::{FailKind, FailOutcome, Grant, LeaseId, Refusal, TaskId, WorkerId};
 use farm_plan::task_doc::{TaskDoc, TaskResult};
@@ -80,9 +81,6 @@ pub const REGISTER_PER_S: f64 = 64.0;
 
 /// Jobs that are over listed by `farm status` (the most recent).
 pub const MAX_LISTED_OVER: usize = 1000;
-
-/// Stride of the fair-share scheduler: a grant advances a job's pass by `STRIDE / priority`.
-const STRIDE: u64 = 1 << 20;
 
 /// A registered worker.
 #[derive(Debug, Clone)]
@@ -194,11 +192,7 @@ impl Coordinator {
             match built {
                 Ok(mut job) => {
                     committed += Job::memory_estimate(&job.spec);
-                    job.table.set_attempt_cap(limits.max_attempt_ms);
-                    if let Some(c) = roots.confine(&job.spec.out) {
-                        job.confine(c);
-                    }
-                    job.id = id;
+                    install(&mut job, id, &limits, &roots, 0);
                     info!(job = row.id, state = job.state.name(), "resumed job");
                     jobs.insert(id, job);
                 }
@@ -404,12 +398,7 @@ impl Coordinator {
         readmit(&spec, &self.limits, &self.roots, self.committed_memory())?;
         let rows = self.store.tasks(id.0)?;
         let mut job = Job::build(spec, row.priority, &rows, self.now()).map_err(refuse)?;
-        job.table.set_attempt_cap(self.limits.max_attempt_ms);
-        if let Some(c) = self.roots.confine(&job.spec.out) {
-            job.confine(c);
-        }
-        job.id = id;
-        job.pass = self.vtime;
+        install(&mut job, id, &self.limits, &self.roots, self.vtime);
         self.store
             .set_job_state(id.0, StoredJobState::Running, "")?;
         self.finished.remove(&id);
@@ -493,12 +482,7 @@ impl Coordinator {
             self.store
                 .insert_job(&toml, &job.spec.out.to_string(), job.priority)?,
         );
-        job.id = id;
-        job.pass = self.vtime;
-        job.table.set_attempt_cap(self.limits.max_attempt_ms);
-        if let Some(c) = self.roots.confine(&job.spec.out) {
-            job.confine(c);
-        }
+        install(&mut job, id, &self.limits, &self.roots, self.vtime);
         info!(job = id.0, out = %job.spec.out, tasks = job.table.counts().total, priority = job.priority, "job submitted");
         self.jobs.insert(id, job);
         self.advance(id)?;
@@ -689,16 +673,14 @@ impl Coordinator {
             )));
         }
         let vt = self.vtime;
-        let pick = self
-            .jobs
-            .values()
-            .filter(|j| {
-                matches!(j.state, JobState::Labelling | JobState::Rendering)
-                    && j.table.has_pending()
-            })
-            .min_by_key(|j| (j.pass.max(vt), j.id))
-            .map(|j| j.id);
-        let Some(id) = pick else {
+        let candidates = self.jobs.values().filter_map(|j| {
+            (matches!(j.state, JobState::Labelling | JobState::Rendering) && j.table.has_pending())
+                .then_some(schedule::Candidate {
+                    job: j.id,
+                    pass: j.pass,
+                })
+        });
+        let Some(id) = schedule::pick(candidates, vt) else {
             return Ok(None);
         };
         let token = LeaseId(random_u64()?);
@@ -708,9 +690,7 @@ impl Coordinator {
         let Some(grant) = job.table.lease(worker, token, now) else {
             return Ok(None);
         };
-        let base = job.pass.max(vt);
-        job.pass = base + STRIDE / u64::from(job.priority.max(1));
-        self.vtime = base;
+        (job.pass, self.vtime) = schedule::charge(job.pass, job.priority, vt);
         let (is_label, doc) = job.document(grant.task, grant.lease)?;
         if let Some(w) = self.workers.get_mut(&worker) {
             w.last_lease = Some((id, grant.task, now));
@@ -1061,6 +1041,18 @@ impl Coordinator {
     /// Workers registered.
     pub fn worker_count(&self) -> usize {
         self.workers.len()
+    }
+}
+
+/// Makes a built job ready to run here: its id, its place in the fair share, the attempt cap
+/// and the output's confinement. The one place a job is installed, at start-up, on resume and
+/// on submit.
+fn install(job: &mut Job, id: JobId, limits: &Limits, roots: &AllowedRoots, pass: u64) {
+    job.id = id;
+    job.pass = pass;
+    job.table.set_attempt_cap(limits.max_attempt_ms);
+    if let Some(c) = roots.confine(&job.spec.out) {
+        job.confine(c);
     }
 }
 

@@ -17,6 +17,7 @@ pub mod local;
 pub mod metrics;
 pub mod output;
 pub mod roots;
+pub mod schedule;
 pub mod server;
 pub mod service;
 pub mod state_db;
