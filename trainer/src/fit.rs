@@ -175,7 +175,8 @@ pub(crate) fn epoch<B: Batcher>(
 /// A training split read an epoch ahead: when an epoch's last batch is stepped, the next
 /// epoch's first shuffle window starts loading, so it is ready when validation ends instead of
 /// stalling the first step (the window is the whole `buffer`, decoded before its first sample;
-/// docs/benchmarks.md "Training the MVCNN").
+/// docs/benchmarks.md "Training the MVCNN"). The price is memory: while validation runs, that
+/// one window is held beside the validation reader's two (at most three windows, not two).
 pub(crate) struct Ahead<'a> {
     split: &'a Loader,
     next: Option<(u32, EpochIter)>,
