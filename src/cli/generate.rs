@@ -41,13 +41,7 @@ pub struct GenerateArgs {
 
 /// Runs `farm generate`.
 pub fn generate(args: GenerateArgs) -> anyhow::Result<()> {
-    if args.scene.has_scene_file() {
-        return Err(InputError(
-            "farm generate builds generated scenes; --scenes is for farm label / render".into(),
-        )
-        .into());
-    }
-    let mut spec = args.scene.job_spec()?;
+    let mut spec = args.scene.generated_job_spec("generate")?;
     if let Some(out) = &args.out {
         super::local_only(
             "--out",

@@ -99,6 +99,18 @@ impl SceneArgs {
             .map_or_else(|| COMMAND_LINE.to_string(), |p| p.display().to_string())
     }
 
+    /// [`SceneArgs::job_spec`] for a command that runs a whole job of generated scenes
+    /// (`farm generate`, `farm local`): a scene file is refused, naming the flag.
+    pub fn generated_job_spec(&self, command: &str) -> anyhow::Result<JobSpec> {
+        if self.has_scene_file() {
+            return Err(InputError(format!(
+                "farm {command} builds generated scenes; --scenes is for farm label / render"
+            ))
+            .into());
+        }
+        self.job_spec()
+    }
+
     /// The job spec these flags write (over `--job` when given). Nothing is resolved here.
     pub fn job_spec(&self) -> anyhow::Result<JobSpec> {
         let mut spec = match &self.job {

@@ -102,49 +102,26 @@ pub struct EffectRunInfo {
     pub threshold_chosen: bool,
 }
 
-/// Reads a run's settings: today's [`TrainConfig`], or the effect-only settings runs wrote
-/// before it (data, out, epochs, minutes, batch, lr, seed; decay from later), which were the
-/// thesis' defaults for the rest.
+/// Reads a run's settings. Runs from before the one config stored only the effect head's own
+/// fields (data, out, epochs, minutes, batch, lr, seed; decay from later) and trained with the
+/// thesis' defaults for the rest, which [`TrainConfig::effect_mask`] holds: a missing key takes
+/// its value from there, so the legacy form needs no field list of its own.
 fn stored_settings<'de, D: serde::Deserializer<'de>>(
     d: D,
 ) -> std::result::Result<TrainConfig, D::Error> {
-    #[derive(Deserialize)]
-    #[serde(untagged)]
-    enum Stored {
-        Now(TrainConfig),
-        Before {
-            data: Location,
-            out: PathBuf,
-            epochs: u32,
-            minutes: Option<f64>,
-            batch: usize,
-            lr: f64,
-            #[serde(default)]
-            decay: f64,
-            seed: u64,
-        },
+    use serde::de::Error;
+    let mut stored = serde_json::Value::deserialize(d)?;
+    let defaults = serde_json::to_value(TrainConfig::effect_mask(
+        Location::Local(PathBuf::new()),
+        PathBuf::new(),
+    ))
+    .map_err(D::Error::custom)?;
+    if let (Some(s), Some(defaults)) = (stored.as_object_mut(), defaults.as_object()) {
+        for (key, value) in defaults {
+            s.entry(key.as_str()).or_insert_with(|| value.clone());
+        }
     }
-    Ok(match Stored::deserialize(d)? {
-        Stored::Now(c) => c,
-        Stored::Before {
-            data,
-            out,
-            epochs,
-            minutes,
-            batch,
-            lr,
-            decay,
-            seed,
-        } => TrainConfig {
-            epochs,
-            minutes,
-            batch,
-            lr,
-            decay,
-            seed,
-            ..TrainConfig::effect_mask(data, out)
-        },
-    })
+    TrainConfig::deserialize(stored).map_err(D::Error::custom)
 }
 
 /// Trains the head; `on_epoch` sees each epoch's row (the CLI prints it).

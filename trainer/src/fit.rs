@@ -106,13 +106,14 @@ struct Ready<B> {
     last: bool,
 }
 
-/// Trains epoch `epoch` (1-based) of `split` in batches of `batch`: `step` runs each stacked
-/// batch on the training thread and returns its loss; `on` hears the epoch's [`Event`]s.
+/// Trains epoch `epoch` (1-based) of the split `ahead` reads, in batches of `batch`: `step`
+/// runs each stacked batch on the training thread and returns its loss; `on` hears the
+/// epoch's [`Event`]s.
 /// `trained` is the run's training seconds before this epoch.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn epoch<B: Batcher>(
     batcher: &B,
-    split: &mut Ahead<'_>,
+    ahead: &mut Ahead<'_>,
     epoch: u32,
     batch: usize,
     schedule: &Schedule,
@@ -122,7 +123,7 @@ pub(crate) fn epoch<B: Batcher>(
     on: &mut dyn FnMut(Event),
 ) -> Result<EpochTotals> {
     debug_assert!(epoch >= 1 && batch >= 1);
-    let it = split.take(epoch)?;
+    let it = ahead.take(epoch)?;
     on(Event::Start {
         scenarios: it.remaining(),
     });
@@ -167,7 +168,7 @@ pub(crate) fn epoch<B: Batcher>(
     })?;
     t.seconds = start.elapsed().as_secs_f64();
     if !t.out_of_time && epoch < schedule.epochs {
-        split.open(epoch + 1)?;
+        ahead.open(epoch + 1)?;
     }
     Ok(t)
 }

@@ -42,13 +42,7 @@ pub struct LocalArgs {
 
 /// Runs `farm local`.
 pub fn local(args: LocalArgs) -> anyhow::Result<()> {
-    if args.scene.has_scene_file() {
-        return Err(InputError(
-            "farm local runs a job of generated scenes; --scenes is for farm label / render".into(),
-        )
-        .into());
-    }
-    let mut job = args.scene.job_spec()?;
+    let mut job = args.scene.generated_job_spec("local")?;
     if args.out.is_some() {
         job.out = args.out.clone();
     }
