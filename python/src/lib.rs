@@ -69,6 +69,7 @@ impl Loader {
             world,
             threads,
             verify_sha256: verify,
+            cache_mib: 0,
         };
         py.detach(|| {
             let root = Location::parse(location)

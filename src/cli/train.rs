@@ -69,6 +69,10 @@ pub struct TrainArgs {
     /// or disputed by the MuJoCo referee); validation and test still score every scenario.
     #[arg(long)]
     drop_borderline: bool,
+    /// Keep up to this many MiB of decoded shards per split (training, validation) in memory,
+    /// so later epochs skip reading and decoding them; 0 reads every epoch from the shards.
+    #[arg(long, value_name = "MIB", default_value_t = farm_trainer::run::DEFAULT_CACHE_MIB)]
+    cache_mib: u64,
     /// Where to train.
     #[arg(long, value_enum, default_value_t = DeviceArg::Cpu)]
     pub(super) device: DeviceArg,
@@ -171,6 +175,7 @@ fn config(mut cfg: TrainConfig, args: &TrainArgs) -> TrainConfig {
     cfg.decay = args.decay;
     cfg.drop_borderline = args.drop_borderline;
     cfg.target = args.target.into();
+    cfg.cache_mib = args.cache_mib;
     cfg
 }
 

@@ -6,7 +6,7 @@ use candle_core::{Device, Tensor};
 use farm_schemas::ScenarioLabel;
 
 use crate::error::{Result, TrainerError};
-use crate::model::{scale_view, Mvcnn, TargetKind, Task};
+use crate::model::{extend_scaled, Mvcnn, TargetKind, Task};
 use crate::tensor::{Sample, ViewTensor, CHANNELS};
 
 pub use farm_schemas::label::KNOWN_FRICTION;
@@ -140,9 +140,7 @@ pub fn stack(rows: &[(Vec<ViewTensor<'_>>, Vec<f32>)], device: &Device) -> Resul
                     ),
                 ));
             }
-            let start = data.len();
-            data.extend_from_slice(v.rgbdm);
-            scale_view(&mut data[start..]);
+            extend_scaled(&mut data, v.rgbdm);
         }
         truth.push(t.clone());
     }

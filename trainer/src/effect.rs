@@ -9,7 +9,7 @@ use candle_nn::{batch_norm, conv2d, BatchNorm, BatchNormConfig, ModuleT, VarBuil
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Result, TrainerError};
-use crate::model::{init_vars, scale_view, store_norm_stats, Im2col};
+use crate::model::{extend_scaled, init_vars, store_norm_stats, Im2col};
 use crate::ops::pool;
 use crate::tensor::{Sample, CHANNELS};
 use farm_schemas::Block;
@@ -153,8 +153,9 @@ pub fn view_batch(samples: &[&Sample], device: &Device) -> Result<(Tensor, Tenso
         return Err(TrainerError::config("batch", "no scenarios to stack"));
     };
     let (h, w) = (first.height, first.width);
-    let mut inputs = Vec::new();
-    let mut masks = Vec::new();
+    let views: usize = samples.iter().map(|s| s.view_count()).sum();
+    let mut inputs = Vec::with_capacity(views * CHANNELS * h * w);
+    let mut masks = Vec::with_capacity(views * h * w);
     let mut n = 0;
     for s in samples {
         if (s.height, s.width) != (h, w) {
@@ -167,9 +168,7 @@ pub fn view_batch(samples: &[&Sample], device: &Device) -> Result<(Tensor, Tenso
             ));
         }
         for v in s.views() {
-            let start = inputs.len();
-            inputs.extend_from_slice(v.rgbdm);
-            scale_view(&mut inputs[start..]);
+            extend_scaled(&mut inputs, v.rgbdm);
             masks.extend_from_slice(v.effect);
             n += 1;
         }

@@ -138,8 +138,9 @@ pub fn train_effect(
         ));
     }
     let files = RunFiles::create(&cfg.out)?;
-    let train_split = open_split(&cfg.data, "train", cfg.seed, cfg.buffer)?;
-    let val_split = open_split(&cfg.data, "val", cfg.seed, cfg.buffer)?;
+    let train_split = cfg.open("train")?;
+    let val_split = cfg.open("val")?;
+    let mut ahead = fit::Ahead::new(&train_split)?;
     let (height, width) = first_view_size(&train_split)?;
     let (vars, net) = fresh(height, width, device, cfg.seed)?;
     let mut opt = adam(&vars, cfg.lr)?;
@@ -157,7 +158,6 @@ pub fn train_effect(
     let schedule = cfg.schedule();
     let batcher = ViewsBatcher { cfg, device };
     let mut chooser = fit::Best::default();
-    let mut ahead = fit::Ahead::new(&train_split);
     for epoch in 1..=cfg.epochs {
         let t = fit::epoch(
             &batcher,
@@ -197,11 +197,8 @@ pub fn train_effect(
 }
 
 fn first_view_size(loader: &Loader) -> Result<(usize, usize)> {
-    for s in loader.epoch(0)? {
-        let s = s?;
-        if s.view_count() > 0 {
-            return Ok((s.height, s.width));
-        }
+    if let Some(s) = loader.first_where(|s| Ok(s.view_count() > 0))? {
+        return Ok((s.height, s.width));
     }
     Err(TrainerError::config(
         "data",

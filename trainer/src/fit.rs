@@ -178,15 +178,19 @@ pub(crate) fn epoch<B: Batcher>(
 /// stalling the first step (the window is the whole `buffer`, decoded before its first sample;
 /// docs/benchmarks.md "Training the MVCNN"). The price is memory: while validation runs, that
 /// one window is held beside the validation reader's two (at most three windows, not two).
+/// The first epoch starts reading when the `Ahead` is made.
 pub(crate) struct Ahead<'a> {
     split: &'a Loader,
     next: Option<(u32, EpochIter)>,
 }
 
 impl<'a> Ahead<'a> {
-    /// Nothing opened yet.
-    pub(crate) fn new(split: &'a Loader) -> Self {
-        Ahead { split, next: None }
+    /// Starts reading the first epoch at once, so its first window loads while the run
+    /// builds its model (what is left of that wait is the one stall a run has).
+    pub(crate) fn new(split: &'a Loader) -> Result<Self> {
+        let mut ahead = Ahead { split, next: None };
+        ahead.open(1)?;
+        Ok(ahead)
     }
 
     /// Starts reading epoch `epoch` (1-based).

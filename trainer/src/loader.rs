@@ -11,7 +11,7 @@
 use std::collections::{BTreeMap, VecDeque};
 use std::path::Path;
 use std::sync::atomic::{AtomicUsize, Ordering};
-use std::sync::mpsc;
+use std::sync::{mpsc, Arc, Mutex};
 
 use serde::{Deserialize, Serialize};
 
@@ -38,6 +38,12 @@ pub struct LoaderConfig {
     pub threads: usize,
     /// Check every shard's SHA-256 against the manifest before using it.
     pub verify_sha256: bool,
+    /// Keep decoded shards in memory up to this many MiB (0: off; one rank only), so a split
+    /// that fits is read and decoded once and later epochs reuse it: decoding is most of what
+    /// the reader costs a step (docs/benchmarks.md "Training the MVCNN"). Shards past the cap
+    /// stream as before.
+    #[serde(default)]
+    pub cache_mib: u64,
 }
 
 impl Default for LoaderConfig {
@@ -50,6 +56,7 @@ impl Default for LoaderConfig {
             world: 1,
             threads: 1,
             verify_sha256: false,
+            cache_mib: 0,
         }
     }
 }
@@ -82,6 +89,53 @@ pub struct Loader {
     cfg: LoaderConfig,
     part: Partition,
     manifest: Manifest,
+    cache: Arc<Cache>,
+}
+
+/// Decoded shards kept across epochs ([`LoaderConfig::cache_mib`]): each whole, in step order,
+/// until the cap is reached; shared by every epoch of one [`Loader`] and its clones.
+#[derive(Debug, Default)]
+struct Cache {
+    cap_bytes: u64,
+    state: Mutex<CacheState>,
+}
+
+#[derive(Debug, Default)]
+struct CacheState {
+    used_bytes: u64,
+    shards: BTreeMap<usize, Arc<Vec<Arc<ShardSample>>>>,
+}
+
+impl Cache {
+    fn get(&self, shard: usize) -> Option<Arc<Vec<Arc<ShardSample>>>> {
+        self.state.lock().ok()?.shards.get(&shard).cloned()
+    }
+
+    /// Keeps a shard's decoded steps if they fit under the cap.
+    fn offer(&self, shard: usize, steps: Arc<Vec<Arc<ShardSample>>>) {
+        let bytes: u64 = steps.iter().map(|s| decoded_bytes(s)).sum();
+        if let Ok(mut st) = self.state.lock() {
+            if st.used_bytes + bytes <= self.cap_bytes && !st.shards.contains_key(&shard) {
+                st.used_bytes += bytes;
+                st.shards.insert(shard, steps);
+            }
+        }
+    }
+
+    fn enabled(&self) -> bool {
+        self.cap_bytes > 0
+    }
+}
+
+/// What a decoded scenario holds in memory, near enough for a cap: its images, and a
+/// kilobyte for its labels and message.
+fn decoded_bytes(s: &ShardSample) -> u64 {
+    let images: usize = s
+        .views
+        .iter()
+        .map(|v| v.rgb.len() + 4 * v.depth.len() + v.segmentation.len())
+        .sum();
+    images as u64 + 1024
 }
 
 impl Loader {
@@ -107,6 +161,13 @@ impl Loader {
         let manifest = Manifest::read_from(&store)?;
         let shards = manifest.split(&cfg.split)?.shards.clone();
         let counts = shards.iter().map(|s| s.scenarios).collect();
+        // One rank's positions in a shard change from epoch to epoch, so only a lone reader
+        // (which wants every step) gains from keeping shards.
+        let cap_bytes = if cfg.world == 1 {
+            cfg.cache_mib.saturating_mul(1 << 20)
+        } else {
+            0
+        };
         Ok(Loader {
             store,
             shards,
@@ -114,6 +175,10 @@ impl Loader {
             cfg,
             part,
             manifest,
+            cache: Arc::new(Cache {
+                cap_bytes,
+                ..Cache::default()
+            }),
         })
     }
 
@@ -140,6 +205,33 @@ impl Loader {
     /// The plan of epoch `epoch`.
     pub fn plan(&self, epoch: u64) -> EpochPlan {
         EpochPlan::new(&self.counts, self.cfg.seed, epoch, self.cfg.buffer)
+    }
+
+    /// The first scenario of the split, in manifest order, that `wanted` accepts, read shard
+    /// by shard: what a run checks before its first epoch (the view size, that the task has a
+    /// scenario to learn from) at the cost of the shards up to that scenario, not of a whole
+    /// shuffle window. Positions are the shard's, not an epoch's.
+    pub fn first_where(
+        &self,
+        mut wanted: impl FnMut(&Sample) -> Result<bool>,
+    ) -> Result<Option<Sample>> {
+        for entry in &self.shards {
+            let sha = self.cfg.verify_sha256.then_some(entry.sha256.as_str());
+            let file = ShardFile::fetch(&self.store, &entry.path, sha)?;
+            for step in file.steps()? {
+                let step = step?;
+                let s = from_shard_sample(
+                    &step.decode(file.path())?,
+                    step.index,
+                    &entry.path,
+                    step.index,
+                )?;
+                if wanted(&s)? {
+                    return Ok(Some(s));
+                }
+            }
+        }
+        Ok(None)
     }
 
     /// Streams epoch `epoch` from its start.
@@ -189,6 +281,7 @@ impl Loader {
             limit: per_rank * self.part.world,
             threads: self.cfg.threads,
             verify: self.cfg.verify_sha256,
+            cache: Arc::clone(&self.cache),
         };
         std::thread::Builder::new()
             .name("farm-prefetch".into())
@@ -209,7 +302,7 @@ struct Ready {
     global: u64,
     shard: String,
     index: u64,
-    sample: ShardSample,
+    sample: Arc<ShardSample>,
 }
 
 /// One epoch of one rank; see [`Loader::epoch`].
@@ -278,6 +371,7 @@ struct Prefetch {
     limit: u64,
     threads: usize,
     verify: bool,
+    cache: Arc<Cache>,
 }
 
 impl Prefetch {
@@ -340,22 +434,51 @@ impl Prefetch {
         Ok(all)
     }
 
-    /// Reads one shard whole (verified) and decodes the wanted scenarios.
+    /// Reads one shard whole (verified) and decodes the wanted scenarios; with the cache on,
+    /// decodes every step once and keeps them while they fit.
     fn load(&self, shard: usize, want: &BTreeMap<u64, u64>) -> Result<Vec<Ready>> {
         let entry = &self.shards[shard];
+        let ready = |steps: &[Arc<ShardSample>]| -> Result<Vec<Ready>> {
+            want.iter()
+                .map(|(&index, &global)| {
+                    let sample = steps
+                        .get(index as usize)
+                        .ok_or_else(|| TrainerError::Count {
+                            path: entry.path.clone(),
+                            expected: entry.scenarios,
+                            found: steps.len() as u64,
+                        })?;
+                    Ok(Ready {
+                        global,
+                        shard: entry.path.clone(),
+                        index,
+                        sample: Arc::clone(sample),
+                    })
+                })
+                .collect()
+        };
+        if let Some(steps) = self.cache.get(shard) {
+            return ready(&steps);
+        }
         let sha = self.verify.then_some(entry.sha256.as_str());
         let file = ShardFile::fetch(&self.store, &entry.path, sha)?;
+        let keep_all = self.cache.enabled();
         let mut out = Vec::with_capacity(want.len());
+        let mut all = Vec::new();
         let mut count = 0u64;
         for step in file.steps()? {
             let step = step?;
             count += 1;
-            if let Some(&global) = want.get(&step.index) {
+            let global = want.get(&step.index);
+            if keep_all {
+                debug_assert_eq!(step.index, all.len() as u64);
+                all.push(Arc::new(step.decode(file.path())?));
+            } else if let Some(&global) = global {
                 out.push(Ready {
                     global,
                     shard: entry.path.clone(),
                     index: step.index,
-                    sample: step.decode(file.path())?,
+                    sample: Arc::new(step.decode(file.path())?),
                 });
             }
         }
@@ -365,6 +488,10 @@ impl Prefetch {
                 expected: entry.scenarios,
                 found: count,
             });
+        }
+        if keep_all {
+            out = ready(&all)?;
+            self.cache.offer(shard, Arc::new(all));
         }
         Ok(out)
     }

@@ -109,14 +109,14 @@ const INPUT_SCALE: [(f32, f32); CHANNELS] = [
     (1.0, 0.0),
 ];
 
-/// Applies `INPUT_SCALE` in place to one `[5, H, W]` view.
-pub fn scale_view(rgbdm: &mut [f32]) {
+/// Appends one `[5, H, W]` view to `out` with `INPUT_SCALE` applied, in one pass over it (the
+/// reader's copy is the cost that stacking adds to a step: docs/benchmarks.md "Training the
+/// MVCNN").
+pub fn extend_scaled(out: &mut Vec<f32>, rgbdm: &[f32]) {
     let n = rgbdm.len() / CHANNELS;
-    for (c, chunk) in rgbdm.chunks_exact_mut(n).enumerate() {
-        let (a, b) = INPUT_SCALE[c];
-        for v in chunk {
-            *v = *v * a + b;
-        }
+    for (c, chunk) in rgbdm.chunks_exact(n.max(1)).enumerate() {
+        let (a, b) = INPUT_SCALE[c % CHANNELS];
+        out.extend(chunk.iter().map(|v| v * a + b));
     }
 }
 

@@ -91,6 +91,26 @@ pub struct TrainConfig {
     /// evaluation score everything. Left out of `config.json` at 1, as before the field.
     #[serde(default = "all_scenes", skip_serializing_if = "is_all_scenes")]
     pub scene_fraction: f64,
+    /// Decoded shards each of the training and validation splits keeps in memory across
+    /// epochs, MiB (0: read every epoch from the shards; [`LoaderConfig::cache_mib`]). Left
+    /// out of `config.json` at its default, as before the field.
+    #[serde(
+        default = "default_cache_mib",
+        skip_serializing_if = "is_default_cache_mib"
+    )]
+    pub cache_mib: u64,
+}
+
+/// [`TrainConfig::cache_mib`] by default: a 64 px, 3-view scenario decodes to ≈ 98 KB, so
+/// about 10 000 of them, the training split of the largest committed suites at that size.
+pub const DEFAULT_CACHE_MIB: u64 = 1024;
+
+fn default_cache_mib() -> u64 {
+    DEFAULT_CACHE_MIB
+}
+
+fn is_default_cache_mib(m: &u64) -> bool {
+    *m == DEFAULT_CACHE_MIB
 }
 
 fn all_scenes() -> f64 {
@@ -134,7 +154,13 @@ impl TrainConfig {
             drop_borderline: false,
             target: TargetKind::Nominal,
             scene_fraction: 1.0,
+            cache_mib: DEFAULT_CACHE_MIB,
         }
+    }
+
+    /// One of the run's splits, read with its shuffle window and cache.
+    pub fn open(&self, split: &str) -> Result<Loader> {
+        open_cached(&self.data, split, self.seed, self.buffer, self.cache_mib)
     }
 
     /// The run's epochs, budget and learning-rate schedule ([`crate::fit::Schedule`]).
@@ -275,6 +301,16 @@ pub fn selection_score(task: Task, r: &Report) -> f64 {
 
 /// Opens a split for reading in a run.
 pub fn open_split(data: &Location, split: &str, seed: u64, buffer: u64) -> Result<Loader> {
+    open_cached(data, split, seed, buffer, 0)
+}
+
+fn open_cached(
+    data: &Location,
+    split: &str,
+    seed: u64,
+    buffer: u64,
+    cache_mib: u64,
+) -> Result<Loader> {
     Loader::open_at(
         data,
         LoaderConfig {
@@ -284,6 +320,7 @@ pub fn open_split(data: &Location, split: &str, seed: u64, buffer: u64) -> Resul
             // Shards of a window load on every core: the first window of a run is decoded
             // whole before its first sample, with the step idle.
             threads: std::thread::available_parallelism().map_or(1, |n| n.get().min(4)),
+            cache_mib,
             ..LoaderConfig::default()
         },
     )

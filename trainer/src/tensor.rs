@@ -97,17 +97,14 @@ pub fn from_shard_sample(
         .first()
         .map_or((0, 0), |v| (v.width as usize, v.height as usize));
     let n = w * h;
-    let mut rgbdm = vec![0f32; s.views.len() * CHANNELS * n];
-    let mut effect = vec![0f32; s.views.len() * n];
+    // Written once each, in order (no zeroed buffer filled afterwards: the reader's copies are
+    // what stacking adds to a step; docs/benchmarks.md "Training the MVCNN").
+    let mut rgbdm = Vec::with_capacity(s.views.len() * CHANNELS * n);
+    let mut effect = Vec::with_capacity(s.views.len() * n);
     let mut segmentation = Vec::with_capacity(s.views.len() * n);
     // A table gives exactly v / 255 (a multiply by 1/255 differs in the last bit).
     let unit: [f32; 256] = std::array::from_fn(|v| v as f32 / 255.0);
-    for ((v, t), e) in s
-        .views
-        .iter()
-        .zip(rgbdm.chunks_exact_mut(CHANNELS * n.max(1)))
-        .zip(effect.chunks_exact_mut(n.max(1)))
-    {
+    for v in &s.views {
         if (v.width as usize, v.height as usize) != (w, h)
             || v.rgb.len() != 3 * n
             || v.depth.len() != n
@@ -121,21 +118,21 @@ pub fn from_shard_sample(
                 ),
             ));
         }
-        let (rgb_part, rest) = t.split_at_mut(3 * n);
-        let (r, gb) = rgb_part.split_at_mut(n);
-        let (g, b) = gb.split_at_mut(n);
-        let (d, m) = rest.split_at_mut(n);
-        for (i, px) in v.rgb.chunks_exact(3).enumerate() {
-            r[i] = unit[px[0] as usize];
-            g[i] = unit[px[1] as usize];
-            b[i] = unit[px[2] as usize];
+        for c in 0..3 {
+            rgbdm.extend(v.rgb.chunks_exact(3).map(|px| unit[px[c] as usize]));
         }
-        d.copy_from_slice(&v.depth);
+        rgbdm.extend_from_slice(&v.depth);
+        rgbdm.extend(
+            v.segmentation
+                .iter()
+                .map(|&id| f32::from(u8::from(u32::from(id) == target_id))),
+        );
+        effect.extend(
+            v.segmentation
+                .iter()
+                .map(|&id| f32::from(u8::from(moves[id as usize]))),
+        );
         segmentation.extend_from_slice(&v.segmentation);
-        for (i, &id) in v.segmentation.iter().enumerate() {
-            m[i] = f32::from(u8::from(u32::from(id) == target_id));
-            e[i] = f32::from(u8::from(moves[id as usize]));
-        }
     }
     Ok(Sample {
         label: s.label.clone(),

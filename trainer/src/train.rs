@@ -20,7 +20,7 @@ use crate::fit;
 use crate::loader::Loader;
 use crate::metrics::{report, Report};
 use crate::model::{fresh, ModelConfig, Mvcnn, TargetKind, Task};
-use crate::run::{adam, open_split, selection_score};
+use crate::run::{adam, selection_score};
 use crate::run_dir::RunFiles;
 use crate::tensor::Sample;
 
@@ -43,11 +43,10 @@ impl Progress for Quiet {}
 
 /// The first usable sample's view size (a `p_safe` run without `p_safe` fails here, at once).
 fn view_size(loader: &Loader, task: Task, kind: TargetKind) -> Result<(usize, usize)> {
-    for s in loader.epoch(0)? {
-        let s = s?;
-        if sample_target(task, kind, &s)?.is_some() && s.view_count() > 0 {
-            return Ok((s.height, s.width));
-        }
+    let first = loader
+        .first_where(|s| Ok(sample_target(task, kind, s)?.is_some() && s.view_count() > 0))?;
+    if let Some(s) = first {
+        return Ok((s.height, s.width));
     }
     Err(TrainerError::config(
         "data",
@@ -65,8 +64,9 @@ pub fn train(cfg: &TrainConfig, device: &Device, progress: &mut dyn Progress) ->
         ));
     }
     let files = RunFiles::create(&cfg.out)?;
-    let train_split = open_split(&cfg.data, "train", cfg.seed, cfg.buffer)?;
-    let val_split = open_split(&cfg.data, "val", cfg.seed, cfg.buffer)?;
+    let train_split = cfg.open("train")?;
+    let val_split = cfg.open("val")?;
+    let mut ahead = fit::Ahead::new(&train_split)?;
     let (height, width) = view_size(&train_split, cfg.task, cfg.target)?;
     let model_cfg = ModelConfig {
         variant: cfg.variant,
@@ -92,7 +92,6 @@ pub fn train(cfg: &TrainConfig, device: &Device, progress: &mut dyn Progress) ->
     let batcher = ClassBatcher { cfg, device };
     let schedule = cfg.schedule();
     let mut chooser = fit::Best::default();
-    let mut ahead = fit::Ahead::new(&train_split);
     for epoch in 1..=cfg.epochs {
         let t = fit::epoch(
             &batcher,

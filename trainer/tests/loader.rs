@@ -26,6 +26,7 @@ fn cfg(rank: u64, world: u64, threads: usize) -> LoaderConfig {
         world,
         threads,
         verify_sha256: true,
+        cache_mib: 0,
     }
 }
 
@@ -232,4 +233,75 @@ fn damaged_or_unfinished_data_is_an_error_never_a_sample() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("nope") && e.contains("train"), "{e}");
+}
+
+#[test]
+fn a_cached_split_reads_its_shards_once_and_yields_what_an_uncached_one_does() {
+    let tmp = tempfile::tempdir().unwrap();
+    copy_dataset(tmp.path());
+    let plain = Loader::open(tmp.path(), cfg(0, 1, 2)).unwrap();
+    let cached = Loader::open(
+        tmp.path(),
+        LoaderConfig {
+            cache_mib: 64,
+            ..cfg(0, 1, 2)
+        },
+    )
+    .unwrap();
+    let first: Vec<Sample> = cached.epoch(0).unwrap().map(|s| s.unwrap()).collect();
+    assert_eq!(
+        first,
+        plain
+            .epoch(0)
+            .unwrap()
+            .map(|s| s.unwrap())
+            .collect::<Vec<_>>()
+    );
+    let want: Vec<Sample> = plain.epoch(1).unwrap().map(|s| s.unwrap()).collect();
+    // A cache smaller than one shard (224 px views: a few MB each) keeps nothing.
+    let tiny = Loader::open(
+        tmp.path(),
+        LoaderConfig {
+            cache_mib: 1,
+            ..cfg(0, 1, 1)
+        },
+    )
+    .unwrap();
+    assert_eq!(
+        tiny.epoch(0)
+            .unwrap()
+            .map(|s| s.unwrap())
+            .collect::<Vec<_>>(),
+        first
+    );
+    // With every shard gone, the cached reader still yields the next epoch, in its own order.
+    let m = Manifest::read(tmp.path()).unwrap();
+    for s in &m.splits["train"].shards {
+        std::fs::remove_file(tmp.path().join(&s.path)).unwrap();
+    }
+    let second: Vec<Sample> = cached.epoch(1).unwrap().map(|s| s.unwrap()).collect();
+    assert_eq!(second, want);
+    assert_ne!(keys(&second), keys(&first), "epoch 1 is reshuffled");
+    // The others read the files, which are gone.
+    assert!(plain.epoch(1).unwrap().any(|s| s.is_err()));
+    assert!(tiny.epoch(1).unwrap().any(|s| s.is_err()));
+}
+
+#[test]
+fn the_first_sample_a_run_checks_is_read_from_the_first_shards_in_manifest_order() {
+    let dir = dataset();
+    let l = Loader::open(dir, cfg(0, 1, 1)).unwrap();
+    let m = Manifest::read(dir).unwrap();
+    let first = l.first_where(|_| Ok(true)).unwrap().unwrap();
+    assert_eq!(
+        (first.shard.as_str(), first.index),
+        (m.splits["train"].shards[0].path.as_str(), 0)
+    );
+    let second_shard = &m.splits["train"].shards[1].path;
+    let later = l
+        .first_where(|s| Ok(&s.shard == second_shard))
+        .unwrap()
+        .unwrap();
+    assert_eq!(later.index, 0);
+    assert!(l.first_where(|_| Ok(false)).unwrap().is_none());
 }
