@@ -120,10 +120,10 @@ pub struct Job {
 const SHARD_TASK_BASE: u64 = 1 << 32;
 
 /// Coordinator memory one scene of a running job may hold: its label results are kept until
-/// phase 2 is planned and copied into the shard tasks (1.8 KB measured per demo scene, twice
-/// for the copy, rounded up; docs/benchmarks.md, "Coordinator memory").
+/// phase 2 is planned and copied into the shard tasks (a demo scene's results, twice for the
+/// copy, rounded up; what they measure: docs/benchmarks.md, "Coordinator memory").
 pub const BYTES_PER_SCENE: u64 = 4096;
-/// Per task: a slot in the lease table (4 bytes measured), rounded up.
+/// Per task: a slot in the lease table, rounded up (docs/benchmarks.md, "Coordinator memory").
 pub const BYTES_PER_TASK: u64 = 8;
 
 impl Job {

@@ -105,13 +105,13 @@ async fn requests_are_authenticated_validated_and_never_crash_the_server() {
         assert_eq!(e.code(), tonic::Code::PermissionDenied, "{e:?}");
     }
 
-    // A worker of the previous protocol (7: it would label deletions at the physics step) is
+    // A worker of the previous protocol (8: its settings and label messages have another shape) is
     // refused with a message that names both versions, before it can lease anything it would
     // misread.
-    assert_eq!(PROTOCOL_VERSION, 8);
+    assert_eq!(PROTOCOL_VERSION, 9);
     let e = c
         .register(rpc::RegisterRequest {
-            protocol_version: 7,
+            protocol_version: 8,
             name: "old".into(),
             threads: 1,
         })
@@ -119,7 +119,7 @@ async fn requests_are_authenticated_validated_and_never_crash_the_server() {
         .unwrap_err();
     assert_eq!(e.code(), tonic::Code::FailedPrecondition);
     assert!(
-        e.message().contains("protocol 7") && e.message().contains("speaks 8"),
+        e.message().contains("protocol 8") && e.message().contains("speaks 9"),
         "{}",
         e.message()
     );

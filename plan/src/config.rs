@@ -288,9 +288,9 @@ impl Default for EnsembleConfig {
 /// Most rollouts per scene a spec may ask for: each is a whole labelling of the scene.
 pub const MAX_ROLLOUTS: u32 = 64;
 
-/// Rollouts per scene when `[labels.ensemble]` names none: `p_safe` in eighths, at 3.3× the
-/// nominal labelling of generator 5 on the thesis preset's directional scenarios (target ≤ 4×;
-/// docs/benchmarks.md "The label ensemble").
+/// Rollouts per scene when `[labels.ensemble]` names none: `p_safe` in eighths, at a cost
+/// within the ensemble's budget of 4× the nominal labelling (what it costs: docs/benchmarks.md
+/// "The label ensemble").
 pub const DEFAULT_ROLLOUTS: u32 = 8;
 
 fn default_rollouts() -> u32 {

@@ -1,8 +1,9 @@
 //! The task documents and results on the wire: the farm's own types (`farm_plan::task_doc`,
 //! the resolved generation and render settings, scenes and labels) to their protobuf messages
-//! and back. Every field is carried exactly (an `f64` as a `double`, an unset option as an
-//! unset field), so a shard written from a decoded task is the shard its plan fixed; decoding
-//! checks every enum, array length and required message and names the field at fault.
+//! and back. Every field is carried exactly (an `f64` as a `double`, or in the settings' JSON
+//! as its shortest round-trip decimal; an unset option as an unset field), so a shard written
+//! from a decoded task is the shard its plan fixed; decoding checks every enum, array length
+//! and required message and names the field at fault.
 
 mod labels;
 mod settings;

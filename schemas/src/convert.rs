@@ -64,44 +64,125 @@ pub fn scenario_to_pb(label: &ScenarioLabel, scene: &Scene) -> pb::Scenario {
             .skill
             .iter()
             .flat_map(|s| &s.directions)
-            .map(|d| pb::DirectionLabel {
-                direction: direction_to_pb(d.direction) as i32,
-                outcomes: d
-                    .outcomes
-                    .iter()
-                    .map(|o| pb::ExtractionOutcome {
-                        friction: friction_to_pb(o.friction) as i32,
-                        mu: o.mu,
-                        safe: o.safe,
-                        max_displacement_m: o.max_displacement_m,
-                        effect: o.effect.clone(),
-                        borderline: o.borderline,
-                        p_safe: o.p_safe,
-                    })
-                    .collect(),
-                continuous: d.continuous,
-            })
+            .map(direction_label_to_pb)
             .collect(),
         extraction: model_to_pb(label.extraction) as i32,
-        cross_check: label.cross_check.as_ref().map(|c| pb::CrossCheck {
-            engine: c.engine.clone(),
-            agnostic_stable: c.agnostic_stable,
-            agnostic_max_displacement_m: c.agnostic_max_displacement_m,
-            agnostic_agrees: c.agnostic_agrees,
-            directions: c
-                .directions
-                .iter()
-                .map(|o| pb::CrossCheckOutcome {
-                    direction: direction_to_pb(o.direction) as i32,
-                    friction: friction_to_pb(o.friction) as i32,
-                    safe: o.safe,
-                    max_displacement_m: o.max_displacement_m,
-                    agrees: o.agrees,
-                })
-                .collect(),
-        }),
+        cross_check: label.cross_check.as_ref().map(cross_check_to_pb),
         ..Default::default()
     }
+}
+
+/// A direction's labels as shards and the coordinator protocol carry them (the checks'
+/// details, which a shard does not keep, travel beside them on the wire).
+pub fn direction_label_to_pb(d: &DirectionLabel) -> pb::DirectionLabel {
+    pb::DirectionLabel {
+        direction: direction_to_pb(d.direction) as i32,
+        outcomes: d
+            .outcomes
+            .iter()
+            .map(|o| pb::ExtractionOutcome {
+                friction: friction_to_pb(o.friction) as i32,
+                mu: o.mu,
+                safe: o.safe,
+                max_displacement_m: o.max_displacement_m,
+                effect: o.effect.clone(),
+                borderline: o.borderline,
+                p_safe: o.p_safe,
+            })
+            .collect(),
+        continuous: d.continuous,
+    }
+}
+
+/// The referee's verdicts as shards and the coordinator protocol carry them.
+pub fn cross_check_to_pb(c: &CrossCheck) -> pb::CrossCheck {
+    pb::CrossCheck {
+        engine: c.engine.clone(),
+        agnostic_stable: c.agnostic_stable,
+        agnostic_max_displacement_m: c.agnostic_max_displacement_m,
+        agnostic_agrees: c.agnostic_agrees,
+        directions: c
+            .directions
+            .iter()
+            .map(|o| pb::CrossCheckOutcome {
+                direction: direction_to_pb(o.direction) as i32,
+                friction: friction_to_pb(o.friction) as i32,
+                safe: o.safe,
+                max_displacement_m: o.max_displacement_m,
+                agrees: o.agrees,
+            })
+            .collect(),
+    }
+}
+
+/// Directions from their messages; `field` prefixes the field named in an error (e.g.
+/// `directions`). The checks' details are unset (a shard does not keep them).
+pub fn direction_labels_from_pb(
+    source: &str,
+    field: &str,
+    ds: &[pb::DirectionLabel],
+) -> Result<Vec<DirectionLabel>> {
+    let mut directions = Vec::with_capacity(ds.len());
+    for (i, d) in ds.iter().enumerate() {
+        let direction = direction_from_pb(source, &format!("{field}[{i}].direction"), d.direction)?;
+        let mut outcomes = Vec::with_capacity(d.outcomes.len());
+        for (j, o) in d.outcomes.iter().enumerate() {
+            let friction = friction_from_pb(
+                source,
+                &format!("{field}[{i}].outcomes[{j}].friction"),
+                o.friction,
+            )?;
+            outcomes.push(ExtractionOutcome {
+                friction,
+                mu: o.mu,
+                safe: o.safe,
+                max_displacement_m: o.max_displacement_m,
+                effect: o.effect.clone(),
+                borderline: o.borderline,
+                skewed_displacement_m: None,
+                load_share: None,
+                p_safe: o.p_safe,
+            });
+        }
+        directions.push(DirectionLabel {
+            direction,
+            outcomes,
+            continuous: d.continuous,
+        });
+    }
+    Ok(directions)
+}
+
+/// The referee's verdicts from their message; `field` prefixes the field named in an error.
+/// The checks' details are unset.
+pub fn cross_check_from_pb(source: &str, field: &str, c: &pb::CrossCheck) -> Result<CrossCheck> {
+    let mut directions = Vec::with_capacity(c.directions.len());
+    for (i, o) in c.directions.iter().enumerate() {
+        directions.push(CrossCheckOutcome {
+            direction: direction_from_pb(
+                source,
+                &format!("{field}.directions[{i}].direction"),
+                o.direction,
+            )?,
+            friction: friction_from_pb(
+                source,
+                &format!("{field}.directions[{i}].friction"),
+                o.friction,
+            )?,
+            safe: o.safe,
+            max_displacement_m: o.max_displacement_m,
+            agrees: o.agrees,
+            skewed_displacement_m: None,
+            load_share: None,
+        });
+    }
+    Ok(CrossCheck {
+        engine: c.engine.clone(),
+        agnostic_stable: c.agnostic_stable,
+        agnostic_max_displacement_m: c.agnostic_max_displacement_m,
+        agnostic_agrees: c.agnostic_agrees,
+        directions,
+    })
 }
 
 /// The protobuf value (shards and the coordinator protocol share the enums).
@@ -232,35 +313,7 @@ pub fn scenario_from_pb(source: &str, m: &pb::Scenario) -> Result<(ScenarioLabel
         .agnostic
         .as_ref()
         .ok_or_else(|| bad(source, "agnostic", "missing".into()))?;
-    let mut directions = Vec::with_capacity(m.directions.len());
-    for (i, d) in m.directions.iter().enumerate() {
-        let direction =
-            direction_from_pb(source, &format!("directions[{i}].direction"), d.direction)?;
-        let mut outcomes = Vec::with_capacity(d.outcomes.len());
-        for (j, o) in d.outcomes.iter().enumerate() {
-            let friction = friction_from_pb(
-                source,
-                &format!("directions[{i}].outcomes[{j}].friction"),
-                o.friction,
-            )?;
-            outcomes.push(ExtractionOutcome {
-                friction,
-                mu: o.mu,
-                safe: o.safe,
-                max_displacement_m: o.max_displacement_m,
-                effect: o.effect.clone(),
-                borderline: o.borderline,
-                skewed_displacement_m: None,
-                load_share: None,
-                p_safe: o.p_safe,
-            });
-        }
-        directions.push(DirectionLabel {
-            direction,
-            outcomes,
-            continuous: d.continuous,
-        });
-    }
+    let directions = direction_labels_from_pb(source, "directions", &m.directions)?;
     let label = ScenarioLabel {
         scene: SceneId(m.scene_id),
         key: SceneKey {
@@ -274,38 +327,11 @@ pub fn scenario_from_pb(source: &str, m: &pb::Scenario) -> Result<(ScenarioLabel
         agnostic: agnostic_from_pb(a),
         skill: (!directions.is_empty()).then_some(SkillLabels { directions }),
         extraction: model_from_pb(source, "extraction", m.extraction)?,
-        cross_check: match &m.cross_check {
-            None => None,
-            Some(c) => {
-                let mut directions = Vec::with_capacity(c.directions.len());
-                for (i, o) in c.directions.iter().enumerate() {
-                    directions.push(CrossCheckOutcome {
-                        direction: direction_from_pb(
-                            source,
-                            &format!("cross_check.directions[{i}].direction"),
-                            o.direction,
-                        )?,
-                        friction: friction_from_pb(
-                            source,
-                            &format!("cross_check.directions[{i}].friction"),
-                            o.friction,
-                        )?,
-                        safe: o.safe,
-                        max_displacement_m: o.max_displacement_m,
-                        agrees: o.agrees,
-                        skewed_displacement_m: None,
-                        load_share: None,
-                    });
-                }
-                Some(CrossCheck {
-                    engine: c.engine.clone(),
-                    agnostic_stable: c.agnostic_stable,
-                    agnostic_max_displacement_m: c.agnostic_max_displacement_m,
-                    agnostic_agrees: c.agnostic_agrees,
-                    directions,
-                })
-            }
-        },
+        cross_check: m
+            .cross_check
+            .as_ref()
+            .map(|c| cross_check_from_pb(source, "cross_check", c))
+            .transpose()?,
     };
     if label.target as usize >= blocks.len() {
         return Err(bad(

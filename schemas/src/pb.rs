@@ -26,8 +26,9 @@ pub mod rpc {
 /// labeller's speed techniques in the task document (required: a worker of 5 ignores them).
 /// 7: the referee judges by displacement unless `cross_check_rule` (a worker of 6 would apply
 /// the rule to every cross-check). 8: a deletion's own step and rest test in the task
-/// document (a worker of 7 would label deletions at the physics step).
-pub const PROTOCOL_VERSION: u32 = 8;
+/// document (a worker of 7 would label deletions at the physics step). 9: settings travel in
+/// their stored JSON form and labels as the farm.v1 messages (the messages changed shape).
+pub const PROTOCOL_VERSION: u32 = 9;
 
 /// FileDescriptorSet of every file in `proto/` and its imports, protobuf-encoded: what an MCAP
 /// schema record with encoding `protobuf` carries.

@@ -1,17 +1,17 @@
 //! Scenes, label records and scene outcomes on the wire, every optional field kept optional.
+//! A label record is the farm.v1 messages shards carry, through `farm_schemas::convert` (the one
+//! converter), with what the checks measured beside them.
 
 use farm_plan::shard_plan::ShardScene;
 use farm_plan::split::Split;
 use farm_plan::SceneOutcome;
 use farm_schemas::convert::{
-    agnostic_from_pb, agnostic_to_pb, array, direction_from_pb, direction_to_pb, friction_from_pb,
-    friction_to_pb, key_to_pb, kind_from_pb, model_from_pb, model_to_pb,
+    agnostic_from_pb, agnostic_to_pb, array, cross_check_from_pb, cross_check_to_pb,
+    direction_label_to_pb, direction_labels_from_pb, key_to_pb, kind_from_pb, model_from_pb,
+    model_to_pb,
 };
 use farm_schemas::pb::{farm as data, rpc};
-use farm_schemas::{
-    Block, CrossCheck, CrossCheckOutcome, DirectionLabel, ExtractionOutcome, RejectReason,
-    ScenarioLabel, Scene, SceneId, SceneKey, SkillLabels,
-};
+use farm_schemas::{Block, RejectReason, ScenarioLabel, Scene, SceneId, SceneKey, SkillLabels};
 
 use super::{bad, need, schema, SOURCE};
 use crate::error::Result;
@@ -76,7 +76,17 @@ fn skewed_from_pb(v: &[f64], field: &str) -> Result<Option<[f64; 2]>> {
     array(SOURCE, field, v).map(Some).map_err(schema)
 }
 
+fn checks_to_pb(skewed: Option<[f64; 2]>, load_share: Option<f64>) -> rpc::PullChecks {
+    rpc::PullChecks {
+        skewed_displacement_m: skewed_to_pb(skewed),
+        load_share,
+    }
+}
+
+/// The farm.v1 messages of a label (the one converter, shared with shards), with the checks'
+/// details beside them.
 fn label_record_to_pb(l: &ScenarioLabel) -> rpc::ScenarioLabel {
+    let directions = l.skill.iter().flat_map(|s| &s.directions);
     rpc::ScenarioLabel {
         scene: l.scene.0,
         key: Some(key_to_pb(l.key)),
@@ -84,122 +94,88 @@ fn label_record_to_pb(l: &ScenarioLabel) -> rpc::ScenarioLabel {
         target: l.target,
         num_blocks: l.num_blocks,
         agnostic: Some(agnostic_to_pb(&l.agnostic)),
-        skill: l.skill.as_ref().map(|s| rpc::SkillLabels {
-            directions: s
-                .directions
-                .iter()
-                .map(|d| rpc::DirectionLabel {
-                    direction: direction_to_pb(d.direction) as i32,
-                    outcomes: d
-                        .outcomes
-                        .iter()
-                        .map(|o| rpc::ExtractionOutcome {
-                            friction: friction_to_pb(o.friction) as i32,
-                            mu: o.mu,
-                            safe: o.safe,
-                            max_displacement_m: o.max_displacement_m,
-                            effect: o.effect.clone(),
-                            borderline: o.borderline,
-                            skewed_displacement_m: skewed_to_pb(o.skewed_displacement_m),
-                            load_share: o.load_share,
-                            p_safe: o.p_safe,
-                        })
-                        .collect(),
-                    continuous: d.continuous,
-                })
-                .collect(),
-        }),
         extraction: model_to_pb(l.extraction) as i32,
-        cross_check: l.cross_check.as_ref().map(|c| rpc::CrossCheck {
-            engine: c.engine.clone(),
-            agnostic_stable: c.agnostic_stable,
-            agnostic_max_displacement_m: c.agnostic_max_displacement_m,
-            agnostic_agrees: c.agnostic_agrees,
-            directions: c
-                .directions
-                .iter()
-                .map(|o| rpc::CrossCheckOutcome {
-                    direction: direction_to_pb(o.direction) as i32,
-                    friction: friction_to_pb(o.friction) as i32,
-                    safe: o.safe,
-                    max_displacement_m: o.max_displacement_m,
-                    agrees: o.agrees,
-                    skewed_displacement_m: skewed_to_pb(o.skewed_displacement_m),
-                    load_share: o.load_share,
-                })
-                .collect(),
-        }),
+        skill: l.skill.is_some(),
+        directions: directions.clone().map(direction_label_to_pb).collect(),
+        outcome_checks: directions
+            .flat_map(|d| &d.outcomes)
+            .map(|o| checks_to_pb(o.skewed_displacement_m, o.load_share))
+            .collect(),
+        cross_check: l.cross_check.as_ref().map(cross_check_to_pb),
+        cross_check_checks: l
+            .cross_check
+            .iter()
+            .flat_map(|c| &c.directions)
+            .map(|o| checks_to_pb(o.skewed_displacement_m, o.load_share))
+            .collect(),
     }
 }
 
-fn extraction_from_pb(o: &rpc::ExtractionOutcome, field: &str) -> Result<ExtractionOutcome> {
-    Ok(ExtractionOutcome {
-        friction: friction_from_pb(SOURCE, &format!("{field}.friction"), o.friction)
-            .map_err(schema)?,
-        mu: o.mu,
-        safe: o.safe,
-        max_displacement_m: o.max_displacement_m,
-        effect: o.effect.clone(),
-        borderline: o.borderline,
-        skewed_displacement_m: skewed_from_pb(
-            &o.skewed_displacement_m,
-            &format!("{field}.skewed_displacement_m"),
-        )?,
-        load_share: o.load_share,
-        p_safe: o.p_safe,
-    })
+/// One pull's checks: the friction-skew displacements and the load share.
+type Checks = (Option<[f64; 2]>, Option<f64>);
+
+/// The checks' details of `n` items, one each, or a protocol error naming `field`.
+fn checks_from_pb(checks: &[rpc::PullChecks], n: usize, field: &str) -> Result<Vec<Checks>> {
+    if checks.len() != n {
+        return Err(bad(
+            field,
+            format!("expected {n}, one per pull, got {}", checks.len()),
+        ));
+    }
+    checks
+        .iter()
+        .enumerate()
+        .map(|(i, c)| {
+            let skewed = skewed_from_pb(
+                &c.skewed_displacement_m,
+                &format!("{field}[{i}].skewed_displacement_m"),
+            )?;
+            Ok((skewed, c.load_share))
+        })
+        .collect()
 }
 
 fn label_record_from_pb(l: &rpc::ScenarioLabel, field: &str) -> Result<ScenarioLabel> {
     let a = need(&l.agnostic, &format!("{field}.agnostic"))?;
-    let skill = match &l.skill {
-        None => None,
-        Some(s) => {
-            let mut directions = Vec::with_capacity(s.directions.len());
-            for (i, d) in s.directions.iter().enumerate() {
-                let df = format!("{field}.skill.directions[{i}]");
-                let mut outcomes = Vec::with_capacity(d.outcomes.len());
-                for (j, o) in d.outcomes.iter().enumerate() {
-                    outcomes.push(extraction_from_pb(o, &format!("{df}.outcomes[{j}]"))?);
-                }
-                directions.push(DirectionLabel {
-                    direction: direction_from_pb(SOURCE, &format!("{df}.direction"), d.direction)
-                        .map_err(schema)?,
-                    outcomes,
-                    continuous: d.continuous,
-                });
-            }
-            Some(SkillLabels { directions })
-        }
-    };
+    let mut directions =
+        direction_labels_from_pb(SOURCE, &format!("{field}.directions"), &l.directions)
+            .map_err(schema)?;
+    if !l.skill && !directions.is_empty() {
+        return Err(bad(
+            &format!("{field}.directions"),
+            "directional labels on a scenario without skill labels",
+        ));
+    }
+    let n = directions.iter().map(|d| d.outcomes.len()).sum();
+    let checks = checks_from_pb(&l.outcome_checks, n, &format!("{field}.outcome_checks"))?;
+    let outcomes = directions.iter_mut().flat_map(|d| &mut d.outcomes);
+    for (o, (skewed, share)) in outcomes.zip(checks) {
+        o.skewed_displacement_m = skewed;
+        o.load_share = share;
+    }
     let cross_check = match &l.cross_check {
-        None => None,
+        None => {
+            checks_from_pb(
+                &l.cross_check_checks,
+                0,
+                &format!("{field}.cross_check_checks"),
+            )?;
+            None
+        }
         Some(c) => {
-            let mut directions = Vec::with_capacity(c.directions.len());
-            for (i, o) in c.directions.iter().enumerate() {
-                let of = format!("{field}.cross_check.directions[{i}]");
-                directions.push(CrossCheckOutcome {
-                    direction: direction_from_pb(SOURCE, &format!("{of}.direction"), o.direction)
-                        .map_err(schema)?,
-                    friction: friction_from_pb(SOURCE, &format!("{of}.friction"), o.friction)
-                        .map_err(schema)?,
-                    safe: o.safe,
-                    max_displacement_m: o.max_displacement_m,
-                    agrees: o.agrees,
-                    skewed_displacement_m: skewed_from_pb(
-                        &o.skewed_displacement_m,
-                        &format!("{of}.skewed_displacement_m"),
-                    )?,
-                    load_share: o.load_share,
-                });
+            let mut c =
+                cross_check_from_pb(SOURCE, &format!("{field}.cross_check"), c).map_err(schema)?;
+            let n = c.directions.len();
+            let checks = checks_from_pb(
+                &l.cross_check_checks,
+                n,
+                &format!("{field}.cross_check_checks"),
+            )?;
+            for (o, (skewed, share)) in c.directions.iter_mut().zip(checks) {
+                o.skewed_displacement_m = skewed;
+                o.load_share = share;
             }
-            Some(CrossCheck {
-                engine: c.engine.clone(),
-                agnostic_stable: c.agnostic_stable,
-                agnostic_max_displacement_m: c.agnostic_max_displacement_m,
-                agnostic_agrees: c.agnostic_agrees,
-                directions,
-            })
+            Some(c)
         }
     };
     if l.extraction == data::ExtractionModel::Unspecified as i32 {
@@ -212,7 +188,7 @@ fn label_record_from_pb(l: &rpc::ScenarioLabel, field: &str) -> Result<ScenarioL
         target: l.target,
         num_blocks: l.num_blocks,
         agnostic: agnostic_from_pb(a),
-        skill,
+        skill: l.skill.then_some(SkillLabels { directions }),
         extraction: model_from_pb(SOURCE, &format!("{field}.extraction"), l.extraction)
             .map_err(schema)?,
         cross_check,

@@ -218,25 +218,44 @@ fn malformed_messages_are_refused_with_the_field_named() {
     }) else {
         unreachable!("a label task");
     };
-    let mut no_label = good.clone();
-    if let Some(g) = no_label.generation.as_mut() {
-        g.label = None;
+    let with_json = |edit: &dyn Fn(&mut serde_json::Value)| {
+        let mut t = good.clone();
+        if let Some(g) = t.generation.as_mut() {
+            let mut v: serde_json::Value = serde_json::from_str(&g.json).unwrap();
+            edit(&mut v);
+            g.json = v.to_string();
+        }
+        err(rpc::lease::Task::Label(t))
+    };
+    let e = with_json(&|v| {
+        v.as_object_mut().unwrap().remove("label");
+    });
+    assert!(e.contains("generation.json") && e.contains("label"), "{e}");
+    let e = with_json(&|v| {
+        v["label"]["frictions"].as_array_mut().unwrap().pop();
+    });
+    assert!(
+        e.contains("generation.json") && e.contains("label.frictions"),
+        "{e}"
+    );
+    let e = with_json(&|v| v["physics"]["dt_s"] = serde_json::Value::Null);
+    assert!(e.contains("physics.dt_s"), "{e}");
+    let e = with_json(&|v| v["physics"]["dt_s"] = serde_json::json!(-1.0));
+    assert!(e.contains("physics.dt_s"), "{e}");
+    let mut newer = good.clone();
+    if let Some(g) = newer.generation.as_mut() {
+        g.generator_version = "99".into();
     }
-    assert!(err(rpc::lease::Task::Label(no_label)).contains("generation.label: missing"));
-    let mut two_frictions = good.clone();
-    if let Some(l) = two_frictions
-        .generation
-        .as_mut()
-        .and_then(|g| g.label.as_mut())
-    {
-        l.frictions.pop();
+    let e = err(rpc::lease::Task::Label(newer));
+    assert!(
+        e.contains("generation.generator_version") && e.contains("\"99\""),
+        "{e}"
+    );
+    let mut huge = good.clone();
+    if let Some(g) = huge.generation.as_mut() {
+        g.json = " ".repeat(settings::MAX_SETTINGS_JSON_BYTES + 1);
     }
-    assert!(err(rpc::lease::Task::Label(two_frictions)).contains("generation.label.frictions"));
-    let mut bad_dt = good.clone();
-    if let Some(p) = bad_dt.generation.as_mut().and_then(|g| g.physics.as_mut()) {
-        p.dt_s = f64::NAN;
-    }
-    assert!(err(rpc::lease::Task::Label(bad_dt)).contains("physics.dt_s"));
+    assert!(err(rpc::lease::Task::Label(huge)).contains("more than the"));
     assert!(task_from_pb(None)
         .unwrap_err()
         .to_string()
@@ -254,18 +273,19 @@ fn malformed_messages_are_refused_with_the_field_named() {
         unreachable!("a label result");
     };
     if let Some(rpc::scene_outcome::Outcome::Labelled(l)) = r.outcomes[0].outcome.as_mut() {
-        l.scenarios[0].skill.as_mut().unwrap().directions[0].direction = 99;
+        l.scenarios[0].directions[0].direction = 99;
         l.scene.as_mut().unwrap().blocks[1].size.pop();
     }
     let e = result_from_pb(Some(&rpc::complete_request::Result::Label(r.clone())))
         .unwrap_err()
         .to_string();
     assert!(
-        e.contains("result.outcomes[0].scenarios[0].skill.directions[0].direction"),
+        e.contains("result.outcomes[0].scenarios[0].directions[0].direction"),
         "{e}"
     );
     if let Some(rpc::scene_outcome::Outcome::Labelled(l)) = r.outcomes[0].outcome.as_mut() {
-        l.scenarios[0].skill = None;
+        l.scenarios[0].directions.clear();
+        l.scenarios[0].outcome_checks.clear();
     }
     let e = result_from_pb(Some(&rpc::complete_request::Result::Label(r)))
         .unwrap_err()
@@ -275,4 +295,44 @@ fn malformed_messages_are_refused_with_the_field_named() {
         .unwrap_err()
         .to_string()
         .contains("result: missing"));
+}
+
+/// Every number of `v` replaced by a distinct one (integers stay integers), so a field carried
+/// into another's place cannot go unnoticed.
+fn distinct_numbers(v: &mut serde_json::Value, next: &mut u64) {
+    match v {
+        serde_json::Value::Number(n) => {
+            *next += 1;
+            *v = if n.is_f64() {
+                serde_json::json!(*next as f64 + 0.25)
+            } else {
+                serde_json::json!(*next)
+            };
+        }
+        serde_json::Value::Array(a) => a.iter_mut().for_each(|x| distinct_numbers(x, next)),
+        serde_json::Value::Object(o) => o.values_mut().for_each(|x| distinct_numbers(x, next)),
+        _ => {}
+    }
+}
+
+#[test]
+fn every_setting_keeps_its_own_value_on_the_wire() {
+    let mut g = generation();
+    g.skill_scenes_per_param = Some(5);
+    g.label.friction_skew = 0.05;
+    let mut json = serde_json::to_value(&g).unwrap();
+    let mut next = 0;
+    distinct_numbers(&mut json, &mut next);
+    assert!(next > 40, "every setting counted: {next}");
+    let g: GenSpec = serde_json::from_value(json).unwrap();
+    let back = settings::decode_generation(&through_bytes(&generation_to_pb(&g))).unwrap();
+    assert_eq!(back, g);
+
+    let mut render = serde_json::to_value(RenderConfig::default()).unwrap();
+    let mut next = 0;
+    distinct_numbers(&mut render, &mut next);
+    let render: RenderConfig = serde_json::from_value(render).unwrap();
+    let wire = through_bytes(&render_to_pb(&render));
+    let back: RenderConfig = serde_json::from_str(&wire.json).unwrap();
+    assert_eq!(back, render);
 }
