@@ -195,8 +195,8 @@ pub struct LabelConfig {
     /// that stand on one block topple with nothing pulled, so half the Jenga triples got no
     /// verdict (docs/physics.md "The referee's blocks as convex meshes").
     pub cross_check_meshes: bool,
-    /// The step a deletion is simulated at (s; 0 = `physics.dt_s`, as before generator version
-    /// 8): 5 ms by default, the Bullet step V-REP recommends and the thesis' deletion labels
+    /// The step a deletion is simulated at (s; 0 in a spec is `physics.dt_s`, as before
+    /// generator version 8, resolved once by `GenSpec::resolve_steps`): 5 ms by default, the Bullet step V-REP recommends and the thesis' deletion labels
     /// were made at, where settling and the pulls keep `physics.dt_s` (what it moved:
     /// docs/benchmarks.md "Labelling speed").
     pub deletion_step_s: f64,
@@ -508,13 +508,12 @@ impl LabelConfig {
     /// its rest thresholds ([`LabelConfig::deletion_rest_scale`]); settling and pulls keep
     /// `physics` as it is.
     pub fn deletion_physics(&self, physics: &PhysicsConfig) -> PhysicsConfig {
-        let dt_s = if self.deletion_step_s > 0.0 {
-            self.deletion_step_s
-        } else {
-            physics.dt_s
-        };
+        debug_assert!(
+            self.deletion_step_s > 0.0,
+            "resolved by GenSpec::resolve_steps"
+        );
         PhysicsConfig {
-            dt_s,
+            dt_s: self.deletion_step_s,
             settle_speed_mps: physics.settle_speed_mps * self.deletion_rest_scale,
             settle_spin_radps: physics.settle_spin_radps * self.deletion_rest_scale,
             ..physics.clone()
@@ -601,15 +600,13 @@ impl LabelConfig {
             ));
         }
         self.ensemble.validate()?;
-        if self.deletion_step_s != 0.0 {
-            within(
-                "label.deletion_step_s",
-                self.deletion_step_s,
-                MIN_DT_S,
-                0.02_f64.min(self.agnostic_duration_s),
-                "s (0 = the physics step; at most agnostic_duration_s)",
-            )?;
-        }
+        within(
+            "label.deletion_step_s",
+            self.deletion_step_s,
+            MIN_DT_S,
+            0.02_f64.min(self.agnostic_duration_s),
+            "s (at most agnostic_duration_s; 0 in a spec is the physics step)",
+        )?;
         within(
             "label.deletion_rest_scale",
             self.deletion_rest_scale,
@@ -843,14 +840,21 @@ mod tests {
             },
             p
         );
-        // 0 and 1: the physics step and the settle thresholds, as before generator version 8.
+        // The physics step and the settle thresholds, as before generator version 8.
         let old = LabelConfig {
-            deletion_step_s: 0.0,
+            deletion_step_s: p.dt_s,
             deletion_rest_scale: 1.0,
             ..l.clone()
         };
         assert!(old.validate().is_ok());
         assert_eq!(old.deletion_physics(&p), p);
+        // A spec's 0 is resolved to the physics step before anything reads it.
+        let mut spec = crate::Preset::Smoke.spec();
+        spec.label.deletion_step_s = 0.0;
+        assert!(spec.validate().is_err(), "an unresolved 0 is refused");
+        spec.resolve_steps();
+        assert_eq!(spec.label.deletion_step_s, spec.physics.dt_s);
+        assert!(spec.validate().is_ok());
         for (bad, field) in [
             (
                 LabelConfig {

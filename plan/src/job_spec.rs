@@ -295,25 +295,8 @@ impl JobSpec {
         if let Some(seed) = self.seed {
             generation.seed = seed;
         }
-        generation
-            .validate()
-            .map_err(|e| PlanError::spec(path, "generation", e.to_string()))?;
-        for (name, kind) in [
-            ("tower", &generation.tower),
-            ("clutter", &generation.clutter),
-            ("jenga", &generation.jenga),
-        ] {
-            if kind.params.len() > MAX_PARAMS {
-                return Err(PlanError::spec(
-                    path,
-                    &format!("generation.{name}.params"),
-                    format!(
-                        "expected at most {MAX_PARAMS} values, got {}",
-                        kind.params.len()
-                    ),
-                ));
-            }
-        }
+        generation.resolve_steps();
+        check_generation(path, &generation)?;
         Ok(generation)
     }
 
@@ -321,6 +304,13 @@ impl JobSpec {
     /// and task settings checked, and the output parsed. Does not touch the disk.
     pub fn resolve(&self, path: &str) -> Result<ResolvedSpec> {
         let generation = self.resolve_generation(path)?;
+        self.resolve_around(path, generation)
+    }
+
+    /// The job around a generation spec resolved already (by [`JobSpec::resolve_generation`],
+    /// or read back from the stored form): the render, split, shard and task settings checked,
+    /// the output parsed.
+    fn resolve_around(&self, path: &str, generation: GenSpec) -> Result<ResolvedSpec> {
         let render = self.resolve_render(path)?;
         self.split
             .validate()
@@ -450,7 +440,9 @@ impl ResolvedSpec {
 
     /// Reads a stored spec of any generator version: its generation table is upgraded to the
     /// current version ([`StoredGeneration::upgrade`]) with the values that version labelled
-    /// with, so a resumed job never changes its physics or labels halfway through its dataset.
+    /// with, so a resumed job never changes its physics or labels halfway through its dataset,
+    /// and read as written, with no preset underneath (a key it lacks is an error, not
+    /// today's preset value).
     pub fn from_stored(path: &str, text: &str) -> Result<Self> {
         let mut table: toml::Table = text
             .parse()
@@ -483,14 +475,16 @@ impl ResolvedSpec {
             },
             None => StoredGeneration::unversioned(generation),
         };
-        let upgraded = stored
-            .upgraded_json()
-            .map_err(|e| PlanError::spec(path, "generation", e.to_string()))?;
-        let mut spec: JobSpec = serde_path_to_error::deserialize(toml::Value::Table(table))
+        // Read as it was written, with no preset underneath: a stored spec holds every key
+        // but those whose absence is their default (an ensemble that is off, a check at 0).
+        let generation = stored.upgrade().map_err(|e| match e {
+            PlanError::Config { field, message } => PlanError::spec(path, &field, message),
+            other => other,
+        })?;
+        check_generation(path, &generation)?;
+        let spec: JobSpec = serde_path_to_error::deserialize(toml::Value::Table(table))
             .map_err(|e| PlanError::spec(path, &e.path().to_string(), e.inner().message()))?;
-        spec.generation = toml::Table::try_from(&upgraded)
-            .map_err(|e| PlanError::spec(path, "generation", e.to_string()))?;
-        spec.resolve(path)
+        spec.resolve_around(path, generation)
     }
 
     /// The dataset settings the shared planning functions take.
@@ -503,6 +497,31 @@ impl ResolvedSpec {
             threads,
         }
     }
+}
+
+/// The checks every resolved generation spec passes, from a file or read back: its settings'
+/// own validation and the bound on its parameter lists.
+fn check_generation(path: &str, generation: &GenSpec) -> Result<()> {
+    generation
+        .validate()
+        .map_err(|e| PlanError::spec(path, "generation", e.to_string()))?;
+    for (name, kind) in [
+        ("tower", &generation.tower),
+        ("clutter", &generation.clutter),
+        ("jenga", &generation.jenga),
+    ] {
+        if kind.params.len() > MAX_PARAMS {
+            return Err(PlanError::spec(
+                path,
+                &format!("generation.{name}.params"),
+                format!(
+                    "expected at most {MAX_PARAMS} values, got {}",
+                    kind.params.len()
+                ),
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// Overlays `over` onto `base`, table by table.

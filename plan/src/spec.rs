@@ -153,6 +153,16 @@ impl SceneSource {
 }
 
 impl GenSpec {
+    /// Resolves the settings whose 0 stands for another one: a deletion's step of 0 (a spec's
+    /// way to say "the physics step", and what every version before 8 labelled with) becomes
+    /// `physics.dt_s`. Done once, when a spec is resolved or read back, so the labeller reads
+    /// one value.
+    pub fn resolve_steps(&mut self) {
+        if self.label.deletion_step_s == 0.0 {
+            self.label.deletion_step_s = self.physics.dt_s;
+        }
+    }
+
     /// Checks every field; errors name the field.
     pub fn validate(&self) -> Result<()> {
         self.physics.validate()?;

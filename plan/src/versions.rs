@@ -204,12 +204,15 @@ impl StoredGeneration {
         Ok(json)
     }
 
-    /// The spec brought to the current version.
+    /// The spec brought to the current version, its zeros that stand for another setting
+    /// resolved ([`GenSpec::resolve_steps`]).
     pub fn upgrade(self) -> Result<GenSpec> {
         let json = self.upgraded_json()?;
-        serde_path_to_error::deserialize(json).map_err(|e| {
+        let mut spec: GenSpec = serde_path_to_error::deserialize(json).map_err(|e| {
             PlanError::config(&format!("generation.{}", e.path()), e.inner().to_string())
-        })
+        })?;
+        spec.resolve_steps();
+        Ok(spec)
     }
 }
 

@@ -67,8 +67,8 @@ fn check(version: GeneratorVersion, g: &GenSpec, what: &str) {
     }
     assert_eq!(
         (l.deletion_step_s, l.deletion_rest_scale),
-        (0.0, 1.0),
-        "{what}: every earlier deletion stepped at the physics step and rested at the settle thresholds"
+        (g.physics.dt_s, 1.0),
+        "{what}: every earlier deletion stepped at the physics step (a 0 in the stored spec, resolved on reading) and rested at the settle thresholds"
     );
     let d = l.deletion_physics(&g.physics);
     assert_eq!(

@@ -132,7 +132,7 @@ fn a_deletion_at_its_own_step_keeps_every_verdict_outside_the_borderline_band() 
     let p = PhysicsConfig::default();
     let now = LabelConfig::default();
     let before = LabelConfig {
-        deletion_step_s: 0.0,
+        deletion_step_s: p.dt_s,
         deletion_rest_scale: 1.0,
         ..now.clone()
     };

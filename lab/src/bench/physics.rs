@@ -110,7 +110,7 @@ pub fn generator_5(p: &PhysicsConfig, l: &LabelConfig) -> (PhysicsConfig, LabelC
         },
         LabelConfig {
             speed: farm_plan::config::SpeedConfig::OFF,
-            deletion_step_s: 0.0,
+            deletion_step_s: p.dt_s,
             deletion_rest_scale: 1.0,
             ..l.clone()
         },

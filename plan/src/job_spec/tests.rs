@@ -235,3 +235,31 @@ fn bad_specs_name_the_field() {
     let big = format!("out = \"x\"\n#{}\n", "x".repeat(MAX_SPEC_BYTES));
     assert!(err(&big).contains("expected at most"));
 }
+
+#[test]
+fn a_stored_spec_reads_back_as_written_with_no_preset_underneath() {
+    // The thesis preset, stored: read back, it is the thesis job, not demo's defaults.
+    let thesis = resolve("out = \"/tmp/x\"\npreset = \"thesis\"\n");
+    let stored = thesis.to_stored().unwrap();
+    assert_eq!(ResolvedSpec::from_stored("row", &stored).unwrap(), thesis);
+    // A key the stored spec lacks is an error naming it, not today's demo value.
+    let mut table: toml::Table = stored.parse().unwrap();
+    table["generation"]
+        .as_table_mut()
+        .unwrap()
+        .remove("jenga")
+        .unwrap();
+    let e = ResolvedSpec::from_stored("row", &toml::to_string(&table).unwrap())
+        .unwrap_err()
+        .to_string();
+    assert!(e.starts_with("row: ") && e.contains("jenga"), "{e}");
+    // A 0 deletion step in a file is the physics step, resolved once; the stored spec shows it.
+    let zero =
+        resolve("out = \"/tmp/x\"\npreset = \"smoke\"\n[generation.label]\ndeletion_step_s = 0\n");
+    assert_eq!(
+        zero.generation.label.deletion_step_s,
+        zero.generation.physics.dt_s
+    );
+    let back = ResolvedSpec::from_stored("row", &zero.to_stored().unwrap()).unwrap();
+    assert_eq!(back, zero);
+}
