@@ -6,7 +6,8 @@
 //! turns them into tensors. Results are placed by global position, so neither the thread count
 //! nor the world size changes what a position holds. Memory: the window being consumed plus the
 //! one being prepared (a rendezvous channel), each holding `(buffer + largest shard) / world`
-//! decoded scenarios, plus one raw shard per loading thread — independent of the shard count.
+//! decoded scenarios, plus one raw shard per loading thread — independent of the shard count —
+//! and, with [`LoaderConfig::cache_mib`], the decoded shards kept across epochs up to that cap.
 
 use std::collections::{BTreeMap, VecDeque};
 use std::path::Path;
