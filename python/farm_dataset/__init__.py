@@ -123,6 +123,7 @@ def open(  # noqa: A001 - the package's verb, as in `farm_dataset.open(...)`
     threads: int = 1,
     views: Optional[int] = None,
     size: Union[None, int, Tuple[int, int]] = None,
+    cache_mib: int = 0,
 ) -> Dataset:
     """Opens ``split`` of the dataset at a directory or an ``s3://`` / ``gs://`` prefix.
 
@@ -133,9 +134,11 @@ def open(  # noqa: A001 - the package's verb, as in `farm_dataset.open(...)`
     or every camera repeated in order: a repeat changes no max over views) and ``size``
     (``side`` or ``(height, width)``) resizes every view by area averaging (masks become
     covered fractions, instance ids the nearest pixel), both in the reader's own thread, so
-    samples of a mixed dataset stack. Bad arguments raise ``ValueError`` naming them; an
+    samples of a mixed dataset stack. ``cache_mib`` keeps up to that many MiB of decoded shards
+    in memory across this ``Dataset``'s epochs (one reader, ``world`` 1), so a split that fits is
+    read and decoded once. Bad arguments raise ``ValueError`` naming them; an
     unfinished or damaged dataset raises :class:`FarmError` naming the file."""
-    for name, value in (("seed", seed), ("rank", rank), ("world", world), ("buffer", buffer), ("threads", threads)):
+    for name, value in (("seed", seed), ("rank", rank), ("world", world), ("buffer", buffer), ("threads", threads), ("cache_mib", cache_mib)):
         if isinstance(value, bool) or not isinstance(value, int) or value < 0:
             raise ValueError(f"{name}: expected a non-negative integer, got {value!r}")
     if views is not None and (isinstance(views, bool) or not isinstance(views, int) or views < 1):
@@ -150,5 +153,5 @@ def open(  # noqa: A001 - the package's verb, as in `farm_dataset.open(...)`
         raise ValueError(f"size: expected a side or (height, width) of positive integers, got {size!r}")
     if not isinstance(path_or_url, str):
         path_or_url = str(path_or_url)
-    loader = _Loader(path_or_url, split, seed, rank, world, buffer, bool(verify), threads, views, size)
+    loader = _Loader(path_or_url, split, seed, rank, world, buffer, bool(verify), threads, views, size, cache_mib)
     return Dataset(loader, split)

@@ -44,7 +44,7 @@ struct Loader {
 #[pymethods]
 impl Loader {
     #[new]
-    #[pyo3(signature = (location, split, seed, rank, world, buffer, verify, threads, views=None, size=None))]
+    #[pyo3(signature = (location, split, seed, rank, world, buffer, verify, threads, views=None, size=None, cache_mib=0))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -58,6 +58,7 @@ impl Loader {
         threads: usize,
         views: Option<usize>,
         size: Option<(usize, usize)>,
+        cache_mib: u64,
     ) -> PyResult<Self> {
         let fit = ViewFit { views, size };
         fit.validate().map_err(to_py)?;
@@ -69,7 +70,7 @@ impl Loader {
             world,
             threads,
             verify_sha256: verify,
-            cache_mib: 0,
+            cache_mib,
         };
         py.detach(|| {
             let root = Location::parse(location)

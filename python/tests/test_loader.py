@@ -202,3 +202,20 @@ def test_views_and_size_fit_every_sample_so_a_mixed_dataset_stacks():
 def test_bad_view_counts_and_sizes_are_refused_by_name(kwargs, name):
     with pytest.raises(ValueError, match=name):
         farm_dataset.open(DATA, **kwargs)
+
+
+def test_a_cached_dataset_decodes_its_shards_once():
+    copy = TMP / "cached-copy"
+    shutil.copytree(DATA, copy)
+    ds = farm_dataset.open(str(copy), seed=3, buffer=BUFFER, cache_mib=1024)
+    plain = farm_dataset.open(DATA, seed=3, buffer=BUFFER)
+    assert pairs(ds.epoch(0)) == pairs(plain.epoch(0))
+    manifest = json.loads((copy / "manifest.json").read_text())
+    for shard in manifest["splits"]["train"]["shards"]:
+        (copy / shard["path"]).unlink()
+    # Every shard is gone: the cached Dataset still streams the next epoch, in its own order.
+    assert pairs(ds.epoch(1)) == pairs(plain.epoch(1))
+    with pytest.raises(farm_dataset.FarmError):
+        list(farm_dataset.open(str(copy), seed=3, buffer=BUFFER).epoch(1))
+    with pytest.raises(ValueError, match="cache_mib"):
+        farm_dataset.open(DATA, cache_mib=-1)
