@@ -470,11 +470,10 @@ impl Prefetch {
         for step in file.steps()? {
             let step = step?;
             count += 1;
-            let global = want.get(&step.index);
             if keep_all {
                 debug_assert_eq!(step.index, all.len() as u64);
                 all.push(Arc::new(step.decode(file.path())?));
-            } else if let Some(&global) = global {
+            } else if let Some(&global) = want.get(&step.index) {
                 out.push(Ready {
                     global,
                     shard: entry.path.clone(),
