@@ -227,8 +227,9 @@ mod tests {
         // 0.9 µmg and µ 0.8 (0.8 mm at 0.5 µmg) with the referee's elliptic cone, 4.6 mm
         // (1.4 mm) with the pyramidal one it used before generator version 4; under the
         // extraction threshold (5 mm) either way. Stiffer friction (`impratio` 10) changed no
-        // verdict and was not adopted (docs/physics.md "stiffer friction in the referee"), so
-        // this pins the creep the referee's verdicts are made with.
+        // verdict and was not adopted (docs/log/physics-2026-12.md, "2026-12-17 (generator 3):
+        // referee settings tried against class 2 and not adopted"), so this pins the creep the
+        // referee's verdicts are made with.
         let held = pushed_block_travel(0.9);
         assert!(held.abs() < 2.5e-3, "crept {held} m at 0.9 µmg");
         // Past µmg it slides: 0.1 µg for 2 s is 1.6 m.
