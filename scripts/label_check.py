@@ -41,8 +41,8 @@ def load(path):
 
 
 def triples(records):
-    """(scene, target, direction, friction) -> (safe, displacement m, p_safe or None) of every
-    Jenga directional outcome."""
+    """(scene, target, direction, friction) -> (safe, displacement m, p_safe or None, load share
+    or None) of every Jenga directional outcome."""
     out = {}
     for r in records:
         if r["key"]["kind"] != "jenga":
@@ -50,7 +50,7 @@ def triples(records):
         for d in (r.get("skill") or {}).get("directions", []):
             for o in d["outcomes"]:
                 out[(r["scene"], r["target"], d["direction"], o["friction"])] = (
-                    o["safe"], o["max_displacement_m"], o.get("p_safe"))
+                    o["safe"], o["max_displacement_m"], o.get("p_safe"), o.get("load_share"))
     return out
 
 
@@ -107,6 +107,45 @@ def agreement(labels, engine, verdict):
     return res
 
 
+def consensus(mj, bl):
+    """The triples both engines judged: key -> safe where they agree, and the keys where they
+    split."""
+    both = [k for k in mj if k in bl]
+    agreed = {k: mj[k] for k in both if mj[k] == bl[k]}
+    split = [k for k in both if mj[k] != bl[k]]
+    return agreed, split
+
+
+def against_consensus(labels, agreed, split):
+    """Agreement with the engines' consensus, which way the misses go, and how `p_safe` sits
+    where the engines agree and where they split."""
+    keys = [k for k in agreed if k in labels]
+    res = agreement(labels, agreed, lambda t: t[0])
+    res["both_safe_called_unsafe"] = sum(1 for k in keys if agreed[k] and not labels[k][0])
+    res["both_unsafe_called_safe"] = sum(1 for k in keys if not agreed[k] and labels[k][0])
+    misses = [k for k in keys if agreed[k] and not labels[k][0]]
+    # A miss the labeller saw nothing move in is the load-share rule's alone.
+    res["both_safe_rule_alone"] = sum(1 for k in misses if labels[k][1] <= EXT)
+    ps_agreed = [labels[k][2] for k in keys if labels[k][2] is not None]
+    ps_split = [labels[k][2] for k in split if k in labels and labels[k][2] is not None]
+    if ps_agreed or ps_split:
+        inside = lambda p: 0.1 < p < 0.9
+        res["p_safe_inside_where_split"] = [sum(map(inside, ps_split)), len(ps_split)]
+        res["p_safe_outside_where_agreed"] = [sum(not inside(p) for p in ps_agreed), len(ps_agreed)]
+        # A split counts as 0.5 (fixed before the pre-registered run, issue 47 item 3).
+        target = dict(agreed)
+        target.update({k: 0.5 for k in split})
+        res["p_safe"] = calibration(labels, target)
+        res["p_safe_agreed_only"] = calibration(labels, agreed)
+        res["hard_label_brier"] = hard_brier(labels, target)
+    return res
+
+
+def hard_brier(labels, engine):
+    pairs = [(float(labels[k][0]), float(v)) for k, v in engine.items() if k in labels]
+    return sum((p - y) ** 2 for p, y in pairs) / len(pairs) if pairs else None
+
+
 def calibration(labels, engine):
     """Brier score and expected calibration error of p_safe against the engine's outcomes,
     and the reliability bins."""
@@ -142,6 +181,12 @@ def main():
     cands = [("default", ref_records)] + [
         (c.split("=", 1)[0], load(c.split("=", 1)[1])) for c in many("--candidate")]
     report = {"referee_triples": len(mj), "bullet_triples": len(bl), "candidates": {}}
+    if bl:
+        both = [k for k in mj if k in bl]
+        ek = sum(1 for k in both if mj[k] == bl[k])
+        report["engines_agree"] = {"judged": len(both), "agree": ek,
+                                   "rate": ek / len(both) if both else None,
+                                   "wilson95": list(wilson(ek, len(both)))}
     # The referee's unjudged triples per friction, over its cross-checked scenes' triples.
     meant = collections.Counter()
     unjudged = collections.Counter()
@@ -165,6 +210,15 @@ def main():
                                       "bullet": agreement(labels, bl, major) if bl else None}
             c["p_safe"] = {"mujoco": calibration(labels, engine_mj),
                            "bullet": calibration(labels, bl) if bl else None}
+        if bl and mj:
+            agreed, split = consensus(engine_mj, bl)
+            c["consensus"] = against_consensus(labels, agreed, split)
+            if "--rows" in argv:
+                for k in sorted(agreed):
+                    if k in labels and labels[k][0] != agreed[k]:
+                        t = labels[k]
+                        print(f"miss {name}: {k} engines {'safe' if agreed[k] else 'unsafe'}; "
+                              f"ours {t[1] * 1e3:.1f} mm, share {t[3]}, p_safe {t[2]}")
         report["candidates"][name] = c
     out = one("--json")
     if out:
@@ -187,6 +241,8 @@ def print_report(r):
     print("referee: no verdict " + " / ".join(
         f"{f} {100 * u[f][0] / max(1, u[f][1]):.1f} % of {u[f][1]}" for f in FRICTIONS))
     print(f"deletions against the referee: {fmt(r['deletion'])}")
+    if "engines_agree" in r:
+        print(f"MuJoCo and Bullet agree: {fmt(r['engines_agree'])}")
     for name, c in r["candidates"].items():
         for engine in ("mujoco", "bullet"):
             a = c.get(engine)
@@ -194,6 +250,17 @@ def print_report(r):
                 continue
             print(f"{name:>18} vs {engine:6}: all {fmt(a)}; sideways {fmt(a['sideways'])}; "
                   f"UP {fmt(a['UP'])}; {a['agreed_unsafe_unmoved']} agreed unsafe, nothing moved")
+        k = c.get("consensus")
+        if k:
+            print(f"{name:>18} vs consensus: {fmt(k)}; both safe, called unsafe "
+                  f"{k['both_safe_called_unsafe']} ({k['both_safe_rule_alone']} the rule alone); "
+                  f"both unsafe, called safe {k['both_unsafe_called_safe']}")
+            if "p_safe" in k and k["p_safe"]:
+                i, n = k["p_safe_inside_where_split"]
+                o, m = k["p_safe_outside_where_agreed"]
+                print(f"{name + ' p_safe':>18} vs consensus: Brier {k['p_safe']['brier']:.3f}, "
+                      f"ECE {k['p_safe']['ece']:.3f} (hard label's Brier {k['hard_label_brier']:.3f}); "
+                      f"in (0.1, 0.9) where split {i}/{n}, outside where agreed {o}/{m}")
         if "p_safe" in c:
             for engine in ("mujoco", "bullet"):
                 a = c["ensemble_majority"].get(engine)
