@@ -20,13 +20,14 @@ import collections
 import json
 import sys
 
-# LabelConfig's defaults (plan/src/config.rs): borderline_ratio, displacement_threshold_m,
-# velocity_threshold_mps, extraction_threshold_m. A file labelled with other values needs them here.
+# LabelConfig's defaults (plan/src/config/label.rs): borderline_ratio,
+# deletion.displacement_threshold_m, deletion.velocity_threshold_mps, extraction.threshold_m.
+# A file labelled with other values needs them here.
 RATIO = 2.0
 DEL_DISP, DEL_DV, EXT = 0.005, 0.08, 0.005
 
 
-LOAD_SHARE_BAND = 0.05  # plan/src/config.rs
+LOAD_SHARE_BAND = 0.05  # plan/src/config/label.rs
 
 
 def in_band(o, margin):

@@ -21,7 +21,7 @@ import json
 import math
 import sys
 
-EXT = 0.005  # the extraction threshold (m), LabelConfig::extraction_threshold_m
+EXT = 0.005  # the extraction threshold (m), LabelConfig::extraction.threshold_m
 BINS = 10    # equal-width bins of the calibration error, as trainer::metrics::ECE_BINS
 FRICTIONS = ("low", "medium", "high")
 

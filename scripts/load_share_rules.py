@@ -26,7 +26,7 @@ import re
 import sys
 
 EXT, RATIO = 0.005, 2.0
-LOAD_SHARE_BAND = 0.05  # plan/src/config.rs
+LOAD_SHARE_BAND = 0.05  # plan/src/config/label.rs
 
 
 def band(v):

@@ -528,11 +528,11 @@ fn the_load_share_rule_is_recorded_and_refused_where_it_does_not_apply() {
         ),
         (
             &["--load-share-margin", "0.2", "--extraction", "gripper"][..],
-            "got extraction = gripper",
+            "got extraction.model = gripper",
         ),
         (
             &["--load-share-margin", "0.2", "--friction-skew", "0.05"][..],
-            "cannot be combined with label.friction_skew",
+            "cannot be combined with label.extraction.friction_skew",
         ),
         // The rule is the default's, so the skew check alone is refused too, with the way out.
         (
@@ -545,7 +545,7 @@ fn the_load_share_rule_is_recorded_and_refused_where_it_does_not_apply() {
         assert_eq!(o.status.code(), Some(2), "{extra:?}: {}", stderr(&o));
         let e = stderr(&o);
         assert!(
-            e.contains("label.load_share_margin") && e.contains(needle),
+            e.contains("label.load_share.margin") && e.contains(needle),
             "{e}"
         );
         assert!(!out.exists(), "{extra:?} wrote {}", out.display());

@@ -142,7 +142,7 @@ fn compute_beyond_the_documented_ranges_is_refused_naming_the_field() {
         ("[generation.physics]\ndt_s = 1e-9\n", "physics.dt_s"),
         (
             "[generation.label]\nagnostic_duration_s = 1e9\n",
-            "label.agnostic_duration_s",
+            "label.deletion.duration_s",
         ),
         (
             "[generation.physics]\nsettle_max_s = 1e6\n",

@@ -29,7 +29,7 @@ fn main() -> Res<()> {
     spec.tower.scenes_per_param = 0;
     spec.jenga.scenes_per_param = jenga.parse()?;
     spec.clutter.scenes_per_param = clutter.parse()?;
-    spec.label.extraction = ExtractionModel::from_name(model).ok_or("unknown model")?;
+    spec.label.extraction.model = ExtractionModel::from_name(model).ok_or("unknown model")?;
     let base = spec.physics.clone();
     // (name, step s, solver iterations, contact stiffness factor, damping ratio): the default,
     // then finer in each and in both; then the contact model itself, which is a choice rather
@@ -79,7 +79,7 @@ fn main() -> Res<()> {
             .into_iter()
             .find(|f| f.as_str() == fr)
             .ok_or("bad friction")?;
-        let mu = spec.label.frictions[friction as usize];
+        let mu = spec.label.extraction.frictions[friction as usize];
         let Some(SceneSource::Generated(id, key)) = all.get(sid).cloned() else {
             return Err("no such scene".into());
         };

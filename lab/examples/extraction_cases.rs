@@ -112,7 +112,7 @@ fn main() {
         let mut sim = SimWorld::build(&s, &p);
         settle(&mut sim, &p);
         print!("{name:<64}");
-        for mu in l.frictions {
+        for mu in l.extraction.frictions {
             let m = extract_and_measure(&sim, target, dir, mu, &p, &l).expect("no blow-up");
             print!(" {:>8.4}", m.max_displacement_m);
         }

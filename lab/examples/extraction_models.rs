@@ -109,7 +109,7 @@ fn main() {
         for model in ExtractionModel::ALL {
             let l = LabelConfig::for_model(model);
             print!("  {:<10}", model.as_str());
-            for mu in l.frictions {
+            for mu in l.extraction.frictions {
                 let m = extract_and_measure(&sim, *target, *dir, mu, &p, &l);
                 let [b, r] = referees.each_mut().map(|r| {
                     r.as_mut()

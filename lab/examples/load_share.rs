@@ -41,7 +41,7 @@ fn main() -> Res<()> {
             .into_iter()
             .find(|f| f.as_str() == fr)
             .ok_or("bad friction")?;
-        let mu = spec.label.frictions[friction as usize];
+        let mu = spec.label.extraction.frictions[friction as usize];
         let Some(SceneSource::Generated(id, key)) = all.get(sid).cloned() else {
             return Err("no such scene".into());
         };

@@ -25,7 +25,7 @@ fn main() {
     spec.tower.scenes_per_param = 0;
     spec.clutter.scenes_per_param = 0;
     spec.jenga.scenes_per_param = per_param;
-    spec.label.skill_mode = farm_plan::config::SkillMode::Off;
+    spec.label.extraction.skill_mode = farm_plan::config::SkillMode::Off;
     let mut rows = Vec::new();
     for src in spec.scenes() {
         let SceneSource::Generated(id, key) = src else {

@@ -40,7 +40,10 @@ fn main() -> Res<()> {
     spec.jenga.scenes_per_param = args[2].parse()?;
     spec.clutter.scenes_per_param = args[3].parse()?;
     spec.label = farm_plan::LabelConfig {
-        skill_mode: spec.label.skill_mode,
+        extraction: farm_plan::config::ExtractionConfig {
+            skill_mode: spec.label.extraction.skill_mode,
+            ..farm_plan::LabelConfig::for_model(model).extraction
+        },
         ..farm_plan::LabelConfig::for_model(model)
     };
     let cfg = RenderConfig {
@@ -81,7 +84,7 @@ fn picture(
         .into_iter()
         .find(|f| f.as_str() == fr)
         .ok_or("bad friction")?;
-    let mu = spec.label.frictions[friction as usize];
+    let mu = spec.label.extraction.frictions[friction as usize];
     let Some(SceneSource::Generated(id, key)) = spec.scenes().get(scene_id).cloned() else {
         return Err("no such scene".into());
     };
@@ -105,7 +108,7 @@ fn picture(
             let mut w = sim.fork();
             let seconds = if mode == Mode::Delete {
                 w.remove(target);
-                spec.label.agnostic_duration_s
+                spec.label.deletion.duration_s
             } else {
                 w.set_friction(mu);
                 spec.label.extraction_duration_s()
@@ -173,7 +176,7 @@ fn picture(
                 let d: f64 = (0..3)
                     .map(|j| (after.blocks[k].position[j] - before.blocks[k].position[j]).powi(2))
                     .sum();
-                d.sqrt() > spec.label.extraction_threshold_m
+                d.sqrt() > spec.label.extraction.threshold_m
             })
             .map(|k| k as u32)
             .collect()
@@ -221,7 +224,7 @@ fn picture(
     }
     let name = format!(
         "{}_{scene_id}_{target}_{dir}_{fr}.png",
-        spec.label.extraction.as_str()
+        spec.label.extraction.model.as_str()
     );
     sheet::save_png(&out.join(&name), &px, w, h)?;
     println!(

@@ -141,9 +141,14 @@ fn main() -> Res<()> {
     let dx: f64 = dx.parse()?;
     let p = PhysicsConfig::default();
     let l = LabelConfig {
-        extraction: ExtractionModel::Kinematic,
-        skill_mode: SkillMode::AgnosticStable,
-        load_share_margin: margin.parse()?,
+        extraction: farm_plan::config::ExtractionConfig {
+            model: ExtractionModel::Kinematic,
+            skill_mode: SkillMode::AgnosticStable,
+            ..LabelConfig::default().extraction
+        },
+        load_share: farm_plan::config::LoadShareConfig {
+            margin: margin.parse()?,
+        },
         ..LabelConfig::default()
     };
     l.validate()?;

@@ -14,7 +14,7 @@ fn main() {
     let seed: u64 = args.get(1).and_then(|a| a.parse().ok()).unwrap_or(0);
     let mut spec = Preset::Thesis.spec();
     spec.seed = seed;
-    spec.label.skill_mode = farm_plan::SkillMode::Off;
+    spec.label.extraction.skill_mode = farm_plan::SkillMode::Off;
     for kind in [&mut spec.tower, &mut spec.clutter, &mut spec.jenga] {
         kind.scenes_per_param = n;
     }

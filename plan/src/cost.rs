@@ -24,7 +24,7 @@ pub const MAX_TASK_COST_FACTOR: f64 = 64.0;
 /// largest scenes (Jenga of 8 layers), every target with skill labels, four scenes per task.
 pub fn reference_task_cost() -> f64 {
     let mut g = Preset::Thesis.spec();
-    g.label.skill_mode = SkillMode::All;
+    g.label.extraction.skill_mode = SkillMode::All;
     4.0 * scene_cost(&g, max_blocks(&g))
 }
 
@@ -52,7 +52,7 @@ pub fn max_blocks(g: &GenSpec) -> u32 {
 pub struct SceneWork {
     /// Settling the generated scene, once.
     pub settle: f64,
-    /// Per target: the deletion window, at the deletion's own step (`label.deletion_step_s`).
+    /// Per target: the deletion window, at the deletion's own step (`label.deletion.step_s`).
     pub deletion: f64,
     /// Per target: the 15 pulls (each run three times under the friction-skew check), with
     /// the load-share hold before each friction's pulls.
@@ -78,10 +78,14 @@ impl SceneWork {
         let p = &g.physics;
         let l = &g.label;
         let steps = |s: f64, dt: f64| (s / dt).max(1.0);
-        let deletion = steps(l.agnostic_duration_s, l.deletion_physics(p).dt_s);
-        let skill = l.skill_mode != SkillMode::Off;
-        let runs = if l.friction_skew > 0.0 { 3.0 } else { 1.0 };
-        let hold = if l.load_share_margin > 0.0 {
+        let deletion = steps(l.deletion.duration_s, l.deletion_physics(p).dt_s);
+        let skill = l.extraction.skill_mode != SkillMode::Off;
+        let runs = if l.extraction.friction_skew > 0.0 {
+            3.0
+        } else {
+            1.0
+        };
+        let hold = if l.load_share.margin > 0.0 {
             steps(LOAD_SHARE_HOLD_S, p.dt_s)
         } else {
             0.0
@@ -96,7 +100,7 @@ impl SceneWork {
             (0.0, 0.0)
         };
         let rollouts = f64::from(l.ensemble.rollouts);
-        let referee = l.cross_check_scenes_per_param > 0;
+        let referee = l.referee.scenes_per_param > 0;
         let r = |s: f64| steps(s, REFEREE_TIMESTEP_S);
         let referee_pull = r(l.extraction_duration_s());
         SceneWork {
@@ -107,7 +111,7 @@ impl SceneWork {
             rollout_settles: rollouts * steps(p.settle_max_s, p.dt_s),
             referee_settle: if referee { r(REFEREE_SETTLE_S) } else { 0.0 },
             referee_per_target: if referee {
-                r(l.agnostic_duration_s)
+                r(l.deletion.duration_s)
                     + if skill {
                         FRICTIONS * (referee_pull + r(LOAD_SHARE_HOLD_S))
                             + PULLS_PER_TARGET * runs * referee_pull
@@ -157,26 +161,26 @@ const DRIVERS: [(&str, Reset); 11] = [
     ("generation.physics.settle_max_s", |s, d| {
         s.generation.physics.settle_max_s = d.physics.settle_max_s
     }),
-    ("generation.label.agnostic_duration_s", |s, d| {
-        s.generation.label.agnostic_duration_s = d.label.agnostic_duration_s
+    ("generation.label.deletion.duration_s", |s, d| {
+        s.generation.label.deletion.duration_s = d.label.deletion.duration_s
     }),
-    ("generation.label.deletion_step_s", |s, d| {
-        s.generation.label.deletion_step_s = d.label.deletion_step_s
+    ("generation.label.deletion.step_s", |s, d| {
+        s.generation.label.deletion.step_s = d.label.deletion.step_s
     }),
-    ("generation.label.extraction_accel_mps2", |s, d| {
-        s.generation.label.extraction_accel_mps2 = d.label.extraction_accel_mps2
+    ("generation.label.extraction.accel_mps2", |s, d| {
+        s.generation.label.extraction.accel_mps2 = d.label.extraction.accel_mps2
     }),
-    ("generation.label.extraction_distance_m", |s, d| {
-        s.generation.label.extraction_distance_m = d.label.extraction_distance_m
+    ("generation.label.extraction.distance_m", |s, d| {
+        s.generation.label.extraction.distance_m = d.label.extraction.distance_m
     }),
     ("labels.ensemble.rollouts", |s, _| {
         s.generation.label.ensemble.rollouts = 0
     }),
     ("labels.cross_check", |s, _| {
-        s.generation.label.cross_check_scenes_per_param = 0
+        s.generation.label.referee.scenes_per_param = 0
     }),
     ("labels.friction_skew", |s, _| {
-        s.generation.label.friction_skew = 0.0
+        s.generation.label.extraction.friction_skew = 0.0
     }),
 ];
 
@@ -303,14 +307,14 @@ mod tests {
         let g = Preset::Thesis.spec();
         assert!(scene_cost(&g, 20) > 3.0 * scene_cost(&g, 10));
         let mut skill = g.clone();
-        skill.label.skill_mode = SkillMode::All;
+        skill.label.extraction.skill_mode = SkillMode::All;
         assert!(
             scene_cost(&skill, 10)
                 > 10.0
                     * scene_cost(
                         &{
                             let mut off = g.clone();
-                            off.label.skill_mode = SkillMode::Off;
+                            off.label.extraction.skill_mode = SkillMode::Off;
                             off
                         },
                         10

@@ -238,17 +238,6 @@ impl JobSpec {
         table.insert(last.to_string(), value.into());
     }
 
-    /// Whether a `[generation]` key is set.
-    fn names_generation(&self, key: &[&str]) -> bool {
-        let mut v: Option<&toml::Value> = None;
-        let mut table = Some(&self.generation);
-        for name in key {
-            v = table.and_then(|t| t.get(*name));
-            table = v.and_then(|x| x.as_table());
-        }
-        v.is_some()
-    }
-
     /// The generation spec alone: the preset, `[generation]` overlaid key by key, the
     /// `[labels]` shorthands, the seed, then the defaults that depend on other fields (the
     /// load-share margin follows the extraction model unless named), then validation.
@@ -256,9 +245,31 @@ impl JobSpec {
         let preset = Preset::from_name(self.preset.as_deref().unwrap_or(DEFAULT_PRESET))
             .map_err(|e| PlanError::spec(path, "preset", e.to_string()))?;
         let mut base = json_value(path, "generation", &preset.spec())?;
-        merge(&mut base, json_value(path, "generation", &self.generation)?);
+        let mut over = json_value(path, "generation", &self.generation)?;
+        // A spec written in the flat label grammar of generator versions ≤ 8 reads as it did.
+        if let Some(serde_json::Value::Object(label)) = over.get_mut("label") {
+            crate::versions::group_label_keys(label).map_err(|e| match e {
+                PlanError::Config { field, message } => {
+                    PlanError::spec(path, &format!("generation.{field}"), message)
+                }
+                other => other,
+            })?;
+        }
+        let names_margin = over.pointer("/label/load_share/margin").is_some();
+        // An ensemble table that names no size asks for the default one, whatever the preset's.
+        let sized = |mut t: serde_json::Value| {
+            if let Some(t) = t.as_object_mut() {
+                t.entry("rollouts")
+                    .or_insert(serde_json::Value::from(crate::config::DEFAULT_ROLLOUTS));
+            }
+            t
+        };
+        if let Some(e) = over.pointer_mut("/label/ensemble") {
+            *e = sized(e.take());
+        }
+        merge(&mut base, over);
         if let Some(ensemble) = &self.labels.ensemble {
-            let over = serde_json::json!({ "label": { "ensemble": json_value(path, "labels.ensemble", ensemble)? } });
+            let over = serde_json::json!({ "label": { "ensemble": sized(json_value(path, "labels.ensemble", ensemble)?) } });
             merge(&mut base, over);
         }
         let mut generation: GenSpec = serde_path_to_error::deserialize(base).map_err(|e| {
@@ -271,7 +282,7 @@ impl JobSpec {
         })?;
         let label = &mut generation.label;
         if let Some(name) = &self.labels.extraction {
-            label.extraction = ExtractionModel::from_name(name).ok_or_else(|| {
+            label.extraction.model = ExtractionModel::from_name(name).ok_or_else(|| {
                 PlanError::spec(
                     path,
                     "labels.extraction",
@@ -279,18 +290,16 @@ impl JobSpec {
                 )
             })?;
         }
-        label.load_share_margin = match self.labels.load_share_margin {
+        label.load_share.margin = match self.labels.load_share_margin {
             Some(m) => m,
-            None if self.names_generation(&["label", "load_share_margin"]) => {
-                label.load_share_margin
-            }
-            None => default_load_share_margin(label.extraction),
+            None if names_margin => label.load_share.margin,
+            None => default_load_share_margin(label.extraction.model),
         };
         if let Some(n) = self.labels.cross_check {
-            label.cross_check_scenes_per_param = n;
+            label.referee.scenes_per_param = n;
         }
         if let Some(d) = self.labels.friction_skew {
-            label.friction_skew = d;
+            label.extraction.friction_skew = d;
         }
         if let Some(seed) = self.seed {
             generation.seed = seed;
@@ -475,8 +484,8 @@ impl ResolvedSpec {
             },
             None => StoredGeneration::unversioned(generation),
         };
-        // Read as it was written, with no preset underneath: a stored spec holds every key
-        // but those whose absence is their default (an ensemble that is off, a check at 0).
+        // Read as it was written, with no preset underneath: a stored spec of the current
+        // version holds every key, and an older one gets its missing keys from `upgrade`.
         let generation = stored.upgrade().map_err(|e| match e {
             PlanError::Config { field, message } => PlanError::spec(path, &field, message),
             other => other,

@@ -66,11 +66,11 @@ impl ShardMetadata {
             ("split".to_string(), self.split.as_str().to_string()),
             (
                 "extraction_model".to_string(),
-                label.extraction.as_str().to_string(),
+                label.extraction.model.as_str().to_string(),
             ),
             (
                 "load_share_margin".to_string(),
-                label.load_share_margin.to_string(),
+                label.load_share.margin.to_string(),
             ),
         ]))
     }
@@ -102,13 +102,13 @@ impl ShardMetadata {
             .find(|s| s.as_str() == get("split").unwrap_or(""))
             .ok_or_else(|| bad("split", "expected train, val or test"))?;
         let label = &generation.label;
-        if get("extraction_model")? != label.extraction.as_str() {
+        if get("extraction_model")? != label.extraction.model.as_str() {
             return Err(bad("extraction_model", "disagrees with job_spec"));
         }
         let margin: f64 = get("load_share_margin")?
             .parse()
             .map_err(|_| bad("load_share_margin", "expected a number"))?;
-        if margin != label.load_share_margin {
+        if margin != label.load_share.margin {
             return Err(bad("load_share_margin", "disagrees with job_spec"));
         }
         Ok(ShardMetadata {
@@ -138,7 +138,7 @@ pub fn manifest(
     Ok(Manifest {
         format_version: FORMAT_VERSION,
         generator_version: GeneratorVersion::CURRENT.as_str().into(),
-        extraction_model: generation.label.extraction.as_str().into(),
+        extraction_model: generation.label.extraction.model.as_str().into(),
         schema_version: farm_schemas::SCHEMA_VERSION,
         job_spec: serde_json::to_value(generation)
             .map_err(|e| PlanError::config("job_spec", e.to_string()))?,

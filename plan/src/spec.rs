@@ -114,7 +114,7 @@ impl Preset {
         if self == Preset::Thesis {
             // §4.1.2: directional labels on a 200-scene subset per type; §4.2.2 trains the
             // direction models on scenarios whose deletion is stable, so only those get them.
-            spec.label.skill_mode = crate::config::SkillMode::AgnosticStable;
+            spec.label.extraction.skill_mode = crate::config::SkillMode::AgnosticStable;
         }
         if self == Preset::Smoke {
             spec.tower.params = vec![2, 3];
@@ -158,8 +158,8 @@ impl GenSpec {
     /// `physics.dt_s`. Done once, when a spec is resolved or read back, so the labeller reads
     /// one value.
     pub fn resolve_steps(&mut self) {
-        if self.label.deletion_step_s == 0.0 {
-            self.label.deletion_step_s = self.physics.dt_s;
+        if self.label.deletion.step_s == 0.0 {
+            self.label.deletion.step_s = self.physics.dt_s;
         }
     }
 

@@ -212,7 +212,8 @@ impl Summary {
                             c.agnostic_agrees,
                             clear(
                                 ours,
-                                c.agnostic_max_displacement_m / label.displacement_threshold_m,
+                                c.agnostic_max_displacement_m
+                                    / label.deletion.displacement_threshold_m,
                                 1.0,
                             ),
                         );
@@ -229,8 +230,8 @@ impl Summary {
                                 // friction-skew check (when it ran).
                                 // The referee's deciding magnitude is its displacement
                                 // unless it judged by the rule too.
-                                let t = label.extraction_threshold_m;
-                                let theirs = r.load_share.filter(|_| label.cross_check_rule);
+                                let t = label.extraction.threshold_m;
+                                let theirs = r.load_share.filter(|_| label.referee.rule);
                                 k.cross_check_directions.add(
                                     r.agrees,
                                     !label.extraction_in_band(o)

@@ -7,6 +7,9 @@
 //!   distance (6), the referee's use of the rule (7), a deletion's own step and rest test (8) —
 //!   gets the value the versions before it labelled with
 //!   ([`GeneratorVersion::added_fields`]);
+//! - a label setting an older spec names flat (`label.deletion_step_s`) is moved into its
+//!   experiment's group (`label.deletion.step_s`, version 9; [`LABEL_GROUPS`]), which is also
+//!   how a job spec written in that grammar is read;
 //! - any other field was added without changing what an older spec labelled (a check that was
 //!   off, a setting at its then value) and gets its current default.
 //!
@@ -39,13 +42,17 @@ pub enum GeneratorVersion {
     /// `8`: a deletion steps at 5 ms (`label.deletion_step_s`) and its rest test allows 20 times
     /// the settle thresholds (`label.deletion_rest_scale`).
     V8,
+    /// `9`: the label settings grouped by experiment (`label.deletion`, `.extraction`,
+    /// `.load_share`, `.referee`), and every key written, the ensemble off and the friction
+    /// skew 0 included.
+    V9,
 }
 
 impl GeneratorVersion {
     /// The version this build writes.
-    pub const CURRENT: GeneratorVersion = GeneratorVersion::V8;
+    pub const CURRENT: GeneratorVersion = GeneratorVersion::V9;
     /// Every version, oldest first.
-    pub const ALL: [GeneratorVersion; 8] = [
+    pub const ALL: [GeneratorVersion; 9] = [
         GeneratorVersion::V0_1,
         GeneratorVersion::V2,
         GeneratorVersion::V3,
@@ -54,6 +61,7 @@ impl GeneratorVersion {
         GeneratorVersion::V6,
         GeneratorVersion::V7,
         GeneratorVersion::V8,
+        GeneratorVersion::V9,
     ];
 
     /// The name shards, manifests and stored specs write.
@@ -67,6 +75,7 @@ impl GeneratorVersion {
             GeneratorVersion::V6 => "6",
             GeneratorVersion::V7 => "7",
             GeneratorVersion::V8 => "8",
+            GeneratorVersion::V9 => "9",
         }
     }
 
@@ -87,11 +96,12 @@ impl GeneratorVersion {
     }
 
     /// The fields this version added to a generation spec, with the value every earlier
-    /// version labelled with (the field's absence meant it); none for the first version.
+    /// version labelled with (the field's absence meant it); none for the first version. A key
+    /// is a dotted path inside its section; before version 9 every label key was flat.
     pub fn added_fields(self) -> Vec<(&'static str, &'static str, Value)> {
         let one = |section, key, value| vec![(section, key, value)];
         match self {
-            GeneratorVersion::V0_1 => Vec::new(),
+            GeneratorVersion::V0_1 | GeneratorVersion::V9 => Vec::new(),
             // Before the models were named every extraction used the gripper: the one legacy
             // value, which a manifest without the field reads back too.
             GeneratorVersion::V2 => one(
@@ -145,7 +155,106 @@ pub struct StoredGeneration {
 }
 
 fn has(json: &Value, section: &str, key: &str) -> bool {
-    json.get(section).and_then(|s| s.get(key)).is_some()
+    key.split('.')
+        .try_fold(json.get(section), |v, k| v.map(|v| v.get(k)))
+        .flatten()
+        .is_some()
+}
+
+/// Where each flat label key of generator versions ≤ 8 lives from version 9 on: (flat key,
+/// group, key in the group).
+pub const LABEL_GROUPS: [(&str, &str, &str); 16] = [
+    ("agnostic_duration_s", "deletion", "duration_s"),
+    (
+        "displacement_threshold_m",
+        "deletion",
+        "displacement_threshold_m",
+    ),
+    (
+        "velocity_threshold_mps",
+        "deletion",
+        "velocity_threshold_mps",
+    ),
+    ("deletion_step_s", "deletion", "step_s"),
+    ("deletion_rest_scale", "deletion", "rest_scale"),
+    ("extraction", "extraction", "model"),
+    ("skill_mode", "extraction", "skill_mode"),
+    ("extraction_distance_m", "extraction", "distance_m"),
+    ("extraction_accel_mps2", "extraction", "accel_mps2"),
+    ("extraction_threshold_m", "extraction", "threshold_m"),
+    ("frictions", "extraction", "frictions"),
+    ("friction_skew", "extraction", "friction_skew"),
+    ("load_share_margin", "load_share", "margin"),
+    (
+        "cross_check_scenes_per_param",
+        "referee",
+        "scenes_per_param",
+    ),
+    ("cross_check_rule", "referee", "rule"),
+    ("cross_check_meshes", "referee", "meshes"),
+];
+
+/// Moves the flat label keys of a `label` table into their groups ([`LABEL_GROUPS`]); a key
+/// already grouped, or a table with none of them, is left as it is. A string `extraction` is
+/// the flat model name, an object the group. A setting named both ways is refused, naming
+/// both.
+pub fn group_label_keys(label: &mut Map<String, Value>) -> Result<()> {
+    for (flat, group, key) in LABEL_GROUPS {
+        if matches!(label.get(flat), Some(Value::Object(_)) | None) {
+            continue;
+        }
+        let Some(v) = label.remove(flat) else {
+            continue;
+        };
+        let slot = label
+            .entry(group)
+            .or_insert_with(|| Value::Object(Map::new()));
+        let Some(t) = slot.as_object_mut() else {
+            return Err(PlanError::config(
+                &format!("label.{group}"),
+                "expected a table",
+            ));
+        };
+        if t.contains_key(key) {
+            return Err(PlanError::config(
+                &format!("label.{flat}"),
+                format!("is label.{group}.{key}, which is also set; name it once"),
+            ));
+        }
+        t.insert(key.to_string(), v);
+    }
+    Ok(())
+}
+
+/// Fills every key of `defaults` that `into` lacks, table by table.
+fn fill_missing(into: &mut Map<String, Value>, defaults: Map<String, Value>) {
+    for (k, v) in defaults {
+        match (into.get_mut(&k), v) {
+            (Some(Value::Object(have)), Value::Object(sub)) => fill_missing(have, sub),
+            (Some(_), _) => {}
+            (None, v) => {
+                into.insert(k, v);
+            }
+        }
+    }
+}
+
+/// Sets `section.path` (a dotted path) unless it is set.
+fn fill_path(root: &mut Map<String, Value>, section: &str, path: &str, value: Value) {
+    let mut table = root
+        .entry(section)
+        .or_insert_with(|| Value::Object(Map::new()));
+    let mut keys = path.split('.').peekable();
+    while let Some(k) = keys.next() {
+        let Some(t) = table.as_object_mut() else {
+            return;
+        };
+        if keys.peek().is_none() {
+            t.entry(k).or_insert(value);
+            return;
+        }
+        table = t.entry(k).or_insert_with(|| Value::Object(Map::new()));
+    }
 }
 
 impl StoredGeneration {
@@ -153,8 +262,16 @@ impl StoredGeneration {
     /// the version is the newest whose added fields it has, since each version wrote all of
     /// its own.
     pub fn unversioned(json: Value) -> Self {
+        // Version 9's mark is the grouped label layout rather than a new key.
+        if has(&json, "label", "deletion") {
+            return StoredGeneration {
+                version: GeneratorVersion::V9,
+                json,
+            };
+        }
         let version = GeneratorVersion::ALL
             .into_iter()
+            .filter(|v| *v < GeneratorVersion::V9)
             .take_while(|v| {
                 v.added_fields()
                     .iter()
@@ -174,22 +291,17 @@ impl StoredGeneration {
         if self.version == GeneratorVersion::CURRENT {
             return Ok(json);
         }
-        let mut fill = |section: &str, defaults: Map<String, Value>| {
-            let slot = root
-                .entry(section)
-                .or_insert_with(|| Value::Object(Map::new()));
-            if let Some(t) = slot.as_object_mut() {
-                for (k, v) in defaults {
-                    t.entry(k).or_insert(v);
-                }
-            }
-        };
         for later in GeneratorVersion::ALL
             .into_iter()
             .filter(|v| *v > self.version)
         {
             for (section, key, value) in later.added_fields() {
-                fill(section, Map::from_iter([(key.to_string(), value)]));
+                fill_path(root, section, key, value);
+            }
+            if later == GeneratorVersion::V9 {
+                if let Some(Value::Object(label)) = root.get_mut("label") {
+                    group_label_keys(label)?;
+                }
             }
         }
         for (section, defaults) in [
@@ -198,7 +310,10 @@ impl StoredGeneration {
             ("noise", serde_json::to_value(NoiseConfig::default())),
         ] {
             if let Ok(Value::Object(defaults)) = defaults {
-                fill(section, defaults);
+                fill_missing(
+                    root,
+                    Map::from_iter([(section.to_string(), Value::Object(defaults))]),
+                );
             }
         }
         Ok(json)
@@ -226,9 +341,9 @@ mod tests {
         for v in GeneratorVersion::ALL {
             assert_eq!(GeneratorVersion::parse(v.as_str()).unwrap(), v);
         }
-        let e = GeneratorVersion::parse("9").unwrap_err().to_string();
+        let e = GeneratorVersion::parse("10").unwrap_err().to_string();
         assert!(
-            e.contains("generator_version") && e.contains("\"9\""),
+            e.contains("generator_version") && e.contains("\"10\""),
             "{e}"
         );
     }
@@ -242,10 +357,54 @@ mod tests {
         assert_eq!(stored.version, GeneratorVersion::CURRENT);
         assert_eq!(stored.clone().upgraded_json().unwrap(), json);
         assert_eq!(stored.upgrade().unwrap(), spec);
-        // With the ensemble off (not written) it reads as version 4, which labels alike.
+        // With the ensemble off it is written too, so the spec still reads as written.
         let off = crate::Preset::Smoke.spec();
-        let stored = StoredGeneration::unversioned(serde_json::to_value(&off).unwrap());
-        assert_eq!(stored.version, GeneratorVersion::V4);
+        let json = serde_json::to_value(&off).unwrap();
+        assert_eq!(json["label"]["ensemble"]["rollouts"], 0);
+        let stored = StoredGeneration::unversioned(json);
+        assert_eq!(stored.version, GeneratorVersion::CURRENT);
         assert_eq!(stored.upgrade().unwrap(), off);
+    }
+
+    #[test]
+    fn flat_label_keys_move_into_their_groups() {
+        let mut label = serde_json::json!({
+            "agnostic_duration_s": 0.5,
+            "extraction": "pull",
+            "load_share_margin": 0.1,
+            "cross_check_meshes": false,
+            "borderline_ratio": 3.0,
+            "deletion": { "rest_scale": 10.0 },
+        });
+        let Value::Object(t) = &mut label else {
+            unreachable!()
+        };
+        group_label_keys(t).unwrap();
+        assert_eq!(
+            label,
+            serde_json::json!({
+                "deletion": { "rest_scale": 10.0, "duration_s": 0.5 },
+                "extraction": { "model": "pull" },
+                "load_share": { "margin": 0.1 },
+                "referee": { "meshes": false },
+                "borderline_ratio": 3.0,
+            })
+        );
+        // Every flat key has a place, and no two share one.
+        let mut places: Vec<_> = LABEL_GROUPS.iter().map(|(_, g, k)| (*g, *k)).collect();
+        places.sort_unstable();
+        places.dedup();
+        assert_eq!(places.len(), LABEL_GROUPS.len());
+        // Named both ways, a setting is refused by both names.
+        let mut twice =
+            serde_json::json!({ "deletion_step_s": 0.004, "deletion": { "step_s": 0.003 } });
+        let Value::Object(t) = &mut twice else {
+            unreachable!()
+        };
+        let e = group_label_keys(t).unwrap_err().to_string();
+        assert!(
+            e.contains("label.deletion_step_s") && e.contains("label.deletion.step_s"),
+            "{e}"
+        );
     }
 }

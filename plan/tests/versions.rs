@@ -26,17 +26,17 @@ fn expected(version: GeneratorVersion) -> (ExtractionModel, bool, f64) {
         GeneratorVersion::V3 => (ExtractionModel::Kinematic, false, 0.0),
         GeneratorVersion::V4 => (ExtractionModel::Kinematic, false, 0.15),
         GeneratorVersion::V5 | GeneratorVersion::V6 => (ExtractionModel::Kinematic, false, 0.15),
-        GeneratorVersion::V7 => (ExtractionModel::Kinematic, false, 0.3),
-        GeneratorVersion::V8 => unreachable!("the current version has no fixture"),
+        GeneratorVersion::V7 | GeneratorVersion::V8 => (ExtractionModel::Kinematic, false, 0.3),
+        GeneratorVersion::V9 => unreachable!("the current version has no fixture"),
     }
 }
 
 fn check(version: GeneratorVersion, g: &GenSpec, what: &str) {
     let (model, recycling, margin) = expected(version);
     let l = &g.label;
-    assert_eq!(l.extraction, model, "{what}");
+    assert_eq!(l.extraction.model, model, "{what}");
     assert_eq!(g.physics.contact_recycling, recycling, "{what}");
-    assert_eq!(l.load_share_margin, margin, "{what}");
+    assert_eq!(l.load_share.margin, margin, "{what}");
     assert_eq!(
         l.load_share_cut().is_some(),
         margin > 0.0,
@@ -59,26 +59,34 @@ fn check(version: GeneratorVersion, g: &GenSpec, what: &str) {
     }
     if version < GeneratorVersion::V7 {
         assert!(
-            l.cross_check_rule && !l.cross_check_meshes,
+            l.referee.rule && !l.referee.meshes,
             "{what}: every referee before 7 judged by the rule where it was on, with box contacts"
         );
     } else {
-        assert!(!l.cross_check_rule && l.cross_check_meshes, "{what}");
+        assert!(!l.referee.rule && l.referee.meshes, "{what}");
     }
-    assert_eq!(
-        (l.deletion_step_s, l.deletion_rest_scale),
-        (g.physics.dt_s, 1.0),
-        "{what}: every earlier deletion stepped at the physics step (a 0 in the stored spec, resolved on reading) and rested at the settle thresholds"
-    );
-    let d = l.deletion_physics(&g.physics);
-    assert_eq!(
-        (d.dt_s, d.settle_speed_mps),
-        (g.physics.dt_s, g.physics.settle_speed_mps),
-        "{what}"
-    );
+    if version < GeneratorVersion::V8 {
+        assert_eq!(
+            (l.deletion.step_s, l.deletion.rest_scale),
+            (g.physics.dt_s, 1.0),
+            "{what}: every deletion before 8 stepped at the physics step (a 0 in the stored spec, resolved on reading) and rested at the settle thresholds"
+        );
+        let d = l.deletion_physics(&g.physics);
+        assert_eq!(
+            (d.dt_s, d.settle_speed_mps),
+            (g.physics.dt_s, g.physics.settle_speed_mps),
+            "{what}"
+        );
+    } else {
+        assert_eq!(
+            (l.deletion.step_s, l.deletion.rest_scale),
+            (0.005, 20.0),
+            "{what}"
+        );
+    }
     // A field the version did not have, and whose absence meant nothing, takes its default.
     assert_eq!(l.borderline_ratio, 2.0, "{what}");
-    assert_eq!(l.friction_skew, 0.0, "{what}");
+    assert_eq!(l.extraction.friction_skew, 0.0, "{what}");
     assert_eq!(
         (g.seed, g.tower.params.as_slice()),
         (7, &[2, 3][..]),
@@ -98,7 +106,7 @@ fn every_earlier_stored_spec_resumes_with_what_it_labelled_with() {
         check(version, &spec.generation, &name);
         // Stored again, it now names the current version and reads back unchanged.
         let again = spec.to_stored().unwrap();
-        assert!(again.starts_with("generator_version = \"8\""), "{again}");
+        assert!(again.starts_with("generator_version = \"9\""), "{again}");
         assert_eq!(ResolvedSpec::from_stored("again", &again).unwrap(), spec);
     }
 }
@@ -114,22 +122,26 @@ fn every_earlier_manifest_reads_as_the_current_version() {
         assert_eq!(m.generator_version, version.as_str());
         let g = manifest_generation(&m).unwrap_or_else(|e| panic!("{name}: {e}"));
         check(version, &g, &name);
-        assert_eq!(m.extraction_model, g.label.extraction.as_str(), "{name}");
+        assert_eq!(
+            m.extraction_model,
+            g.label.extraction.model.as_str(),
+            "{name}"
+        );
     }
 }
 
 #[test]
 fn a_manifest_of_an_unknown_version_is_refused_by_name() {
     let mut m: Manifest = serde_json::from_str(&fixture("manifest-v3.json")).unwrap();
-    m.generator_version = "9".into();
+    m.generator_version = "10".into();
     let e = manifest_generation(&m).unwrap_err().to_string();
     assert!(
-        e.contains("generator_version") && e.contains("\"9\""),
+        e.contains("generator_version") && e.contains("\"10\""),
         "{e}"
     );
     // A current-version manifest is read strictly: a missing field is an error, not a default.
     let mut m: Manifest = serde_json::from_str(&fixture("manifest-v3.json")).unwrap();
-    m.generator_version = "8".into();
+    m.generator_version = "9".into();
     let e = manifest_generation(&m).unwrap_err().to_string();
-    assert!(e.contains("load_share_margin"), "{e}");
+    assert!(e.contains("label"), "{e}");
 }

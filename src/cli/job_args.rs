@@ -51,7 +51,7 @@ pub struct SceneArgs {
     #[arg(long, value_name = "R")]
     clutter_size_jitter: Option<f64>,
     /// Also compute skill-specific labels, 5 directions × 3 frictions
-    /// (`generation.label.skill_mode = "all"`).
+    /// (`generation.label.extraction.skill_mode = "all"`).
     #[arg(long)]
     skill_specific: bool,
     /// With --skill-specific: only for scenarios whose deletion is stable, thesis §4.2.2
@@ -146,7 +146,7 @@ impl SceneArgs {
                 false => SkillMode::All,
                 true => SkillMode::AgnosticStable,
             };
-            spec.set_generation(&["label", "skill_mode"], mode.as_str());
+            spec.set_generation(&["label", "extraction", "skill_mode"], mode.as_str());
         }
         if let Some(n) = self.skill_scenes_per_param {
             spec.set_generation(&["skill_scenes_per_param"], i64::from(n));

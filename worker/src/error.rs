@@ -21,7 +21,7 @@ pub enum WorkerError {
     /// A generation or labelling setting is out of range (names the setting).
     #[error("invalid setting {field}: {message}")]
     Config {
-        /// The setting, e.g. `label.agnostic_duration_s`.
+        /// The setting, e.g. `label.deletion.duration_s`.
         field: String,
         /// What was expected.
         message: String,

@@ -13,7 +13,7 @@ use farm_plan::spec::{GenSpec, SceneSource};
 use farm_plan::SceneOutcome;
 
 /// Labels one scene of a job; a pure function of the spec and the source. Skill-specific labels
-/// follow `spec.label.skill_mode` and `spec.skill_scenes_per_param`.
+/// follow `spec.label.extraction.skill_mode` and `spec.skill_scenes_per_param`.
 pub fn label_source(spec: &GenSpec, source: &SceneSource) -> SceneOutcome {
     let scene = match source {
         SceneSource::Generated(id, key) => {
@@ -42,7 +42,7 @@ pub fn label_source(spec: &GenSpec, source: &SceneSource) -> SceneOutcome {
 }
 
 /// Settles `scene` and labels every scenario. `skill` turns on the directional labels (subject
-/// to `label.skill_mode`).
+/// to `label.extraction.skill_mode`).
 pub fn label_scene(
     scene: &Scene,
     physics: &PhysicsConfig,
@@ -69,7 +69,7 @@ pub fn label_scene(
         let Some(agnostic) = delete_and_measure(&sim, target, physics, label) else {
             return rejected(RejectReason::PhysicsBlowUp);
         };
-        let wanted = match label.skill_mode {
+        let wanted = match label.extraction.skill_mode {
             SkillMode::Off => false,
             SkillMode::All => skill,
             SkillMode::AgnosticStable => skill && agnostic.stable,
@@ -90,7 +90,7 @@ pub fn label_scene(
             num_blocks: scene.blocks.len() as u32,
             agnostic,
             skill: skill_labels,
-            extraction: label.extraction,
+            extraction: label.extraction.model,
             cross_check: None,
         });
     }

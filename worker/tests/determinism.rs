@@ -41,7 +41,7 @@ fn labels_do_not_depend_on_the_rest_of_the_run() {
     alone.clutter.scenes_per_param = 0;
     alone.jenga.params = vec![6];
     alone.jenga.scenes_per_param = 2;
-    alone.label.skill_mode = SkillMode::AgnosticStable;
+    alone.label.extraction.skill_mode = SkillMode::AgnosticStable;
     alone.skill_scenes_per_param = Some(1);
 
     let mut crowded = alone.clone();

@@ -13,7 +13,7 @@ use farm_worker::label::label_source;
 
 fn generation(rollouts: u32, skill: bool) -> GenSpec {
     let mut g = Preset::Smoke.spec();
-    g.label.skill_mode = if skill {
+    g.label.extraction.skill_mode = if skill {
         SkillMode::All
     } else {
         SkillMode::Off
@@ -163,11 +163,27 @@ fn bad_ensemble_settings_are_refused_naming_the_field() {
         default.generation.label.ensemble.rollouts,
         farm_plan::config::DEFAULT_ROLLOUTS
     );
-    // Off is not written: specs and manifests without an ensemble are unchanged.
+    // So does an empty `[generation.label.ensemble]`.
+    let grouped = JobSpec::parse_resolved(
+        "job.toml",
+        "out = \"/tmp/x\"\npreset = \"smoke\"\n[generation.label.ensemble]\n",
+    )
+    .unwrap();
+    assert_eq!(grouped, default);
+    // Off is written (since generator version 9): a stored spec says the ensemble was off.
     let off =
         JobSpec::parse_resolved("job.toml", "out = \"/tmp/x\"\npreset = \"smoke\"\n").unwrap();
-    assert!(!off.to_stored().unwrap().contains("ensemble"));
-    assert!(ok.to_stored().unwrap().contains("ensemble"));
+    assert_eq!(off.generation.label.ensemble.rollouts, 0);
+    let rollouts = |s: &farm_plan::ResolvedSpec| -> Option<String> {
+        let stored = s.to_stored().unwrap();
+        let table = stored.split("[generation.label.ensemble]\n").nth(1)?;
+        table
+            .lines()
+            .take_while(|l| !l.starts_with('['))
+            .find_map(|l| l.strip_prefix("rollouts = ").map(str::to_string))
+    };
+    assert_eq!(rollouts(&off).as_deref(), Some("0"));
+    assert_eq!(rollouts(&ok).as_deref(), Some("8"));
 }
 
 #[test]
@@ -197,7 +213,7 @@ fn a_block_whose_load_splits_evenly_gets_a_p_safe_strictly_between() {
     );
     let mut g = generation(16, true);
     // Judged by displacement alone: the load-share rule would call it dragged by construction.
-    g.label.load_share_margin = 0.0;
+    g.label.load_share.margin = 0.0;
     let target = &labels(&bridge, &g)[0];
     let mut seen = Vec::new();
     for d in [Direction::Lf, Direction::Rt, Direction::Bk] {

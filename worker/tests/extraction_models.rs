@@ -23,7 +23,8 @@ fn measure(s: &Scene, target: usize, d: Direction, model: ExtractionModel) -> Ve
         ..s.clone()
     };
     let mut referee = Referee::new(&settled, &p).expect("the referee reproduces the scene");
-    l.frictions
+    l.extraction
+        .frictions
         .iter()
         .map(|&mu| {
             let ours = extract_and_measure(&sim, target, d, mu, &p, &l).expect("no blow-up");
@@ -114,7 +115,7 @@ fn a_kinematic_target_drags_the_loaded_layers_above_in_both_engines_with_mesh_co
         ..tower(&patterns)
     };
     let mut boxes = Referee::with_collider(&settled, &p, Collider::Boxes).expect("settles");
-    for mu in l.frictions {
+    for mu in l.extraction.frictions {
         let m = boxes
             .extract(target, Direction::Fw, mu, &l, p.gravity_mps2)
             .expect("no blow-up");
@@ -245,6 +246,7 @@ fn the_referee_judges_extractions_only_at_frictions_where_the_untouched_scene_re
     let l = LabelConfig::default();
     let mut plank = Referee::new(&leaning_plank(), &p).expect("the plank settles at µ 0.5");
     let rest: Vec<f64> = l
+        .extraction
         .frictions
         .iter()
         .map(|&mu| plank.rest(mu, &l).expect("no blow-up"))
@@ -252,25 +254,32 @@ fn the_referee_judges_extractions_only_at_frictions_where_the_untouched_scene_re
     assert!(rest[0] >= 0.01, "the plank slides at µ 0.2: {rest:?}");
     assert!(rest[1] <= 0.002 && rest[2] <= 0.002, "{rest:?}");
     assert_eq!(
-        l.frictions.map(|mu| plank.quiet_at(mu, &l)),
+        l.extraction.frictions.map(|mu| plank.quiet_at(mu, &l)),
         [false, true, true]
     );
     let mut full = Referee::new(&tower(&[0b111; 8]), &p).expect("settles");
-    assert!(l.frictions.iter().all(|&mu| full.quiet_at(mu, &l)));
+    assert!(l
+        .extraction
+        .frictions
+        .iter()
+        .all(|&mu| full.quiet_at(mu, &l)));
 }
 
 #[test]
 fn the_friction_skew_check_reruns_every_extraction_and_marks_the_flips_borderline() {
     let p = PhysicsConfig::default();
     let l = LabelConfig {
-        extraction: ExtractionModel::Kinematic,
-        skill_mode: SkillMode::All,
-        friction_skew: 0.05,
+        extraction: farm_plan::config::ExtractionConfig {
+            model: ExtractionModel::Kinematic,
+            skill_mode: SkillMode::All,
+            friction_skew: 0.05,
+            ..LabelConfig::default().extraction
+        },
         // The skew check and the load-share rule judge the same split; this test is the check's.
-        load_share_margin: 0.0,
+        load_share: farm_plan::config::LoadShareConfig { margin: 0.0 },
         ..LabelConfig::default()
     };
-    let t = l.extraction_threshold_m;
+    let t = l.extraction.threshold_m;
     let SceneOutcome::Labelled { scenarios, .. } = label_scene(&stack(3), &p, &l, true) else {
         panic!("a 3-block stack is not rejected");
     };
@@ -301,7 +310,10 @@ fn the_friction_skew_check_reruns_every_extraction_and_marks_the_flips_borderlin
     assert_eq!(plain, same);
     // With the check off nothing extra is recorded.
     let off = LabelConfig {
-        friction_skew: 0.0,
+        extraction: farm_plan::config::ExtractionConfig {
+            friction_skew: 0.0,
+            ..l.extraction.clone()
+        },
         ..l.clone()
     };
     let SceneOutcome::Labelled { scenarios, .. } = label_scene(&stack(2), &p, &off, true) else {
@@ -331,9 +343,12 @@ fn the_load_share_rule_drags_what_a_held_target_carries_enough_of_and_changes_no
     let p = PhysicsConfig::default();
     let with = |margin: f64| {
         let l = LabelConfig {
-            extraction: ExtractionModel::Kinematic,
-            skill_mode: SkillMode::All,
-            load_share_margin: margin,
+            extraction: farm_plan::config::ExtractionConfig {
+                model: ExtractionModel::Kinematic,
+                skill_mode: SkillMode::All,
+                ..LabelConfig::default().extraction
+            },
+            load_share: farm_plan::config::LoadShareConfig { margin },
             ..LabelConfig::default()
         };
         let SceneOutcome::Labelled { scenarios, .. } = label_scene(&scene, &p, &l, true) else {
@@ -401,13 +416,16 @@ fn the_referee_judges_by_displacement_and_reports_its_own_shares_beside() {
     let scene = five_blocks();
     let p = PhysicsConfig::default();
     let l = LabelConfig {
-        extraction: ExtractionModel::Kinematic,
-        skill_mode: SkillMode::All,
-        load_share_margin: 0.2,
+        extraction: farm_plan::config::ExtractionConfig {
+            model: ExtractionModel::Kinematic,
+            skill_mode: SkillMode::All,
+            ..LabelConfig::default().extraction
+        },
+        load_share: farm_plan::config::LoadShareConfig { margin: 0.2 },
         ..LabelConfig::default()
     };
     assert!(
-        !l.cross_check_rule,
+        !l.referee.rule,
         "the default referee judges by displacement"
     );
     let cut = l.load_share_cut().expect("the rule is on");
@@ -428,7 +446,10 @@ fn the_referee_judges_by_displacement_and_reports_its_own_shares_beside() {
     let mut differ = 0;
     for rule in [false, true] {
         let l = LabelConfig {
-            cross_check_rule: rule,
+            referee: farm_plan::config::RefereeConfig {
+                rule,
+                ..l.referee.clone()
+            },
             ..l.clone()
         };
         for s in &scenarios {
@@ -451,7 +472,7 @@ fn the_referee_judges_by_displacement_and_reports_its_own_shares_beside() {
                 );
                 let share = r.load_share.unwrap_or(0.0);
                 assert!((0.0..=1.0).contains(&share), "{case}: {share}");
-                let by_displacement = r.max_displacement_m <= l.extraction_threshold_m;
+                let by_displacement = r.max_displacement_m <= l.extraction.threshold_m;
                 let want = by_displacement && (!rule || share < cut);
                 assert_eq!(r.safe, want, "{case}: {r:?}");
                 differ += usize::from(rule && by_displacement && share >= cut);

@@ -43,7 +43,7 @@ fn scenes_with_truth(
 
 fn smoke() -> GenSpec {
     let mut spec = Preset::Smoke.spec();
-    spec.label.skill_mode = farm_plan::SkillMode::All;
+    spec.label.extraction.skill_mode = farm_plan::SkillMode::All;
     spec
 }
 

@@ -32,7 +32,7 @@ fn settled_scenes_round_trip_through_a_scene_file_with_the_same_labels() {
     spec.clutter.scenes_per_param = 2;
     spec.jenga.params = vec![5, 8];
     spec.jenga.scenes_per_param = 2;
-    spec.label.skill_mode = SkillMode::All;
+    spec.label.extraction.skill_mode = SkillMode::All;
     spec.skill_scenes_per_param = Some(1);
     let first: Vec<(Scene, Vec<ScenarioLabel>)> = spec
         .scenes()

@@ -25,7 +25,10 @@ fn the_shortcuts_keep_every_verdict_outside_the_borderline_band() {
     let spec = Preset::Smoke.spec();
     let p = PhysicsConfig::default();
     let fast = LabelConfig {
-        skill_mode: SkillMode::All,
+        extraction: farm_plan::config::ExtractionConfig {
+            skill_mode: SkillMode::All,
+            ..spec.label.extraction.clone()
+        },
         ..spec.label.clone()
     };
     assert_eq!(fast.speed, SpeedConfig::default());
@@ -75,8 +78,8 @@ fn the_shortcuts_keep_every_verdict_outside_the_borderline_band() {
     let l = LabelConfig::default();
     for &(key, target, d, mu, m) in &differ {
         assert!(
-            m > l.extraction_threshold_m / l.borderline_ratio
-                && m < l.extraction_threshold_m * l.borderline_ratio,
+            m > l.extraction.threshold_m / l.borderline_ratio
+                && m < l.extraction.threshold_m * l.borderline_ratio,
             "{key:?} target {target} {d:?} µ {mu}: full run {m} m, outside the band"
         );
     }
@@ -132,8 +135,11 @@ fn a_deletion_at_its_own_step_keeps_every_verdict_outside_the_borderline_band() 
     let p = PhysicsConfig::default();
     let now = LabelConfig::default();
     let before = LabelConfig {
-        deletion_step_s: p.dt_s,
-        deletion_rest_scale: 1.0,
+        deletion: farm_plan::config::DeletionConfig {
+            step_s: p.dt_s,
+            rest_scale: 1.0,
+            ..now.deletion.clone()
+        },
         ..now.clone()
     };
     assert_ne!(now.deletion_physics(&p), before.deletion_physics(&p));
@@ -175,7 +181,7 @@ fn a_deletion_at_its_own_step_keeps_every_verdict_outside_the_borderline_band() 
         "{deletions} deletions, {unstable} unstable"
     );
     assert!(
-        moved < now.displacement_threshold_m / 2.0,
+        moved < now.deletion.displacement_threshold_m / 2.0,
         "a stable deletion's displacement moved by {moved} m"
     );
 }

@@ -110,8 +110,11 @@ pub fn generator_5(p: &PhysicsConfig, l: &LabelConfig) -> (PhysicsConfig, LabelC
         },
         LabelConfig {
             speed: farm_plan::config::SpeedConfig::OFF,
-            deletion_step_s: p.dt_s,
-            deletion_rest_scale: 1.0,
+            deletion: farm_plan::config::DeletionConfig {
+                step_s: p.dt_s,
+                rest_scale: 1.0,
+                ..l.deletion.clone()
+            },
             ..l.clone()
         },
     )
@@ -232,15 +235,20 @@ pub fn physics(scenes: u32, targets: u32) -> PhysicsBench {
         .into_iter()
         .map(|m| {
             let lm = LabelConfig {
-                extraction: m,
-                load_share_margin: farm_plan::config::default_load_share_margin(m),
+                extraction: farm_plan::config::ExtractionConfig {
+                    model: m,
+                    ..l.extraction.clone()
+                },
+                load_share: farm_plan::config::LoadShareConfig {
+                    margin: farm_plan::config::default_load_share_margin(m),
+                },
                 ..l.clone()
             };
             (m.as_str().to_string(), extraction15(&lm))
         })
         .collect();
     let extraction15_ms_rule_off = extraction15(&LabelConfig {
-        load_share_margin: 0.0,
+        load_share: farm_plan::config::LoadShareConfig { margin: 0.0 },
         ..l.clone()
     });
 
@@ -269,13 +277,13 @@ pub fn physics(scenes: u32, targets: u32) -> PhysicsBench {
                 spent.0 += t.elapsed().as_secs_f64();
                 let t = Instant::now();
                 for d in farm_schemas::Direction::ALL {
-                    for mu in l.frictions {
+                    for mu in l.extraction.frictions {
                         let _ = r.extract(target, d, mu, &l, p.gravity_mps2);
                     }
                 }
                 // The referee measures the labeller's load-share rule too: one hold per friction.
                 if l.load_share_cut().is_some() {
-                    for mu in l.frictions {
+                    for mu in l.extraction.frictions {
                         let _ = r.held_load_shares(target, mu, p.gravity_mps2);
                     }
                 }

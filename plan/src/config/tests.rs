@@ -1,6 +1,7 @@
 //! The settings' defaults, rules and checks.
 
 use super::*;
+use farm_schemas::{ExtractionModel, ExtractionOutcome, Friction};
 
 fn outcome(displacement_mm: f64, share: Option<f64>) -> ExtractionOutcome {
     ExtractionOutcome {
@@ -19,18 +20,18 @@ fn outcome(displacement_mm: f64, share: Option<f64>) -> ExtractionOutcome {
 #[test]
 fn the_band_judges_a_label_by_what_decided_it() {
     let off = LabelConfig {
-        load_share_margin: 0.0,
+        load_share: LoadShareConfig { margin: 0.0 },
         ..LabelConfig::default()
     };
     assert_eq!(
-        LabelConfig::default().extraction,
+        LabelConfig::default().extraction.model,
         ExtractionModel::Kinematic,
         "the default model"
     );
     assert_eq!(LabelConfig::default().load_share_cut(), Some(0.2));
     // The cases below sit around the cut of margin 0.15 (the default before generator 7).
     let on = LabelConfig {
-        load_share_margin: 0.15,
+        load_share: LoadShareConfig { margin: 0.15 },
         ..LabelConfig::default()
     };
     assert_eq!(on.load_share_cut(), Some(0.35));
@@ -65,31 +66,40 @@ fn the_band_judges_a_label_by_what_decided_it() {
 #[test]
 fn the_load_share_rule_is_validated_with_the_field_named() {
     let ok = LabelConfig {
-        extraction: ExtractionModel::Kinematic,
-        load_share_margin: 0.15,
+        extraction: ExtractionConfig {
+            model: ExtractionModel::Kinematic,
+            ..LabelConfig::default().extraction
+        },
+        load_share: LoadShareConfig { margin: 0.15 },
         ..LabelConfig::default()
     };
     assert!(ok.validate().is_ok());
     for bad in [
         LabelConfig {
-            load_share_margin: -0.1,
+            load_share: LoadShareConfig { margin: -0.1 },
             ..ok.clone()
         },
         LabelConfig {
-            load_share_margin: f64::NAN,
+            load_share: LoadShareConfig { margin: f64::NAN },
             ..ok.clone()
         },
         LabelConfig {
-            extraction: ExtractionModel::Pull,
+            extraction: ExtractionConfig {
+                model: ExtractionModel::Pull,
+                ..ok.extraction.clone()
+            },
             ..ok.clone()
         },
         LabelConfig {
-            friction_skew: 0.05,
+            extraction: ExtractionConfig {
+                friction_skew: 0.05,
+                ..ok.extraction.clone()
+            },
             ..ok.clone()
         },
     ] {
         let e = bad.validate().expect_err("refused").to_string();
-        assert!(e.contains("label.load_share_margin"), "{e}");
+        assert!(e.contains("label.load_share.margin"), "{e}");
     }
 }
 
@@ -99,14 +109,14 @@ fn a_deletion_runs_at_its_own_step_and_rest_test_and_a_bad_one_is_refused_by_nam
     let l = LabelConfig::default();
     let d = l.deletion_physics(&p);
     assert_eq!(d.dt_s, DELETION_STEP_S);
-    assert_eq!(d.steps_for(l.agnostic_duration_s), 50);
+    assert_eq!(d.steps_for(l.deletion.duration_s), 50);
     assert_eq!(d.steps_for(p.settle_window_s), 20);
     assert!(
         (d.settle_speed_mps - 0.02).abs() < 1e-12,
         "{}",
         d.settle_speed_mps
     );
-    assert!(d.settle_speed_mps < l.velocity_threshold_mps);
+    assert!(d.settle_speed_mps < l.deletion.velocity_threshold_mps);
     // Everything the deletion does not own is the physics' own.
     assert_eq!(
         PhysicsConfig {
@@ -119,54 +129,72 @@ fn a_deletion_runs_at_its_own_step_and_rest_test_and_a_bad_one_is_refused_by_nam
     );
     // The physics step and the settle thresholds, as before generator version 8.
     let old = LabelConfig {
-        deletion_step_s: p.dt_s,
-        deletion_rest_scale: 1.0,
+        deletion: DeletionConfig {
+            step_s: p.dt_s,
+            rest_scale: 1.0,
+            ..l.deletion.clone()
+        },
         ..l.clone()
     };
     assert!(old.validate().is_ok());
     assert_eq!(old.deletion_physics(&p), p);
     // A spec's 0 is resolved to the physics step before anything reads it.
     let mut spec = crate::Preset::Smoke.spec();
-    spec.label.deletion_step_s = 0.0;
+    spec.label.deletion.step_s = 0.0;
     assert!(spec.validate().is_err(), "an unresolved 0 is refused");
     spec.resolve_steps();
-    assert_eq!(spec.label.deletion_step_s, spec.physics.dt_s);
+    assert_eq!(spec.label.deletion.step_s, spec.physics.dt_s);
     assert!(spec.validate().is_ok());
     for (bad, field) in [
         (
             LabelConfig {
-                deletion_step_s: -0.005,
+                deletion: DeletionConfig {
+                    step_s: -0.005,
+                    ..l.deletion.clone()
+                },
                 ..l.clone()
             },
-            "label.deletion_step_s",
+            "label.deletion.step_s",
         ),
         (
             LabelConfig {
-                deletion_step_s: 0.5,
+                deletion: DeletionConfig {
+                    step_s: 0.5,
+                    ..l.deletion.clone()
+                },
                 ..l.clone()
             },
-            "label.deletion_step_s",
+            "label.deletion.step_s",
         ),
         (
             LabelConfig {
-                deletion_step_s: f64::NAN,
+                deletion: DeletionConfig {
+                    step_s: f64::NAN,
+                    ..l.deletion.clone()
+                },
                 ..l.clone()
             },
-            "label.deletion_step_s",
+            "label.deletion.step_s",
         ),
         (
             LabelConfig {
-                deletion_rest_scale: 0.5,
+                deletion: DeletionConfig {
+                    rest_scale: 0.5,
+                    ..l.deletion.clone()
+                },
                 ..l.clone()
             },
-            "label.deletion_rest_scale",
+            "label.deletion.rest_scale",
         ),
         (
             LabelConfig {
-                deletion_rest_scale: 80.0,
+                deletion: DeletionConfig {
+                    rest_scale: 80.0,
+                    ..l.deletion.clone()
+                },
                 ..l.clone()
             },
-            "label.deletion_rest_scale",
+            "label.deletion.rest_scale",
         ),
     ] {
         let e = bad.validate().expect_err("refused").to_string();

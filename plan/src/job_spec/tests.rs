@@ -54,7 +54,7 @@ fn presets_and_overrides_resolve_and_the_stored_form_round_trips() {
     assert_eq!(s.generation.tower, Preset::Smoke.spec().tower);
     let stored = s.to_stored().unwrap();
     assert!(
-        stored.starts_with("generator_version = \"8\"\n"),
+        stored.starts_with("generator_version = \"9\"\n"),
         "{stored}"
     );
     assert_eq!(ResolvedSpec::from_stored("again", &stored).unwrap(), s);
@@ -82,7 +82,7 @@ fn a_flag_and_a_key_are_one_setting() {
 
 #[test]
 fn the_margin_follows_the_model_unless_named_wherever_it_is_named() {
-    let margin = |text: &str| resolve(text).generation.label.load_share_margin;
+    let margin = |text: &str| resolve(text).generation.label.load_share.margin;
     let base = "out = \"/tmp/x\"\npreset = \"smoke\"\n";
     assert_eq!(margin(base), DEFAULT_LOAD_SHARE_MARGIN);
     assert_eq!(
@@ -99,9 +99,18 @@ fn the_margin_follows_the_model_unless_named_wherever_it_is_named() {
         margin(&format!("{base}[labels]\nload_share_margin = 0.2\n")),
         0.2
     );
-    // Named in [generation.label] and a model named in [labels]: the named margin holds,
-    // whichever section comes first in the file.
+    assert_eq!(
+        margin(&format!(
+            "{base}[generation.label.extraction]\nmodel = \"pull\"\n"
+        )),
+        0.0
+    );
+    // Named in [generation.label] (grouped, or in the flat grammar of generator versions
+    // <= 8) and a model named in [labels]: the named margin holds, whichever section comes
+    // first in the file.
     for text in [
+        format!("{base}[labels]\nextraction = \"kinematic\"\n[generation.label.load_share]\nmargin = 0.1\n"),
+        format!("{base}[generation.label.load_share]\nmargin = 0.1\n[labels]\nextraction = \"kinematic\"\n"),
         format!("{base}[labels]\nextraction = \"kinematic\"\n[generation.label]\nload_share_margin = 0.1\n"),
         format!("{base}[generation.label]\nload_share_margin = 0.1\n[labels]\nextraction = \"kinematic\"\n"),
     ] {
@@ -112,25 +121,54 @@ fn the_margin_follows_the_model_unless_named_wherever_it_is_named() {
     ))
     .generation
     .label;
-    assert_eq!(l.extraction, ExtractionModel::Pull);
-    assert_eq!(l.cross_check_scenes_per_param, 3);
-    assert_eq!(l.friction_skew, 0.05);
+    assert_eq!(l.extraction.model, ExtractionModel::Pull);
+    assert_eq!(l.referee.scenes_per_param, 3);
+    assert_eq!(l.extraction.friction_skew, 0.05);
+    // The two grammars are one spec.
+    let flat = resolve(&format!(
+        "{base}[generation.label]\nagnostic_duration_s = 0.3\nskill_mode = \"all\"\ncross_check_meshes = false\n"
+    ));
+    let grouped = resolve(&format!(
+        "{base}[generation.label.deletion]\nduration_s = 0.3\n[generation.label.extraction]\nskill_mode = \"all\"\n[generation.label.referee]\nmeshes = false\n"
+    ));
+    assert_eq!(flat, grouped);
+    assert_eq!(flat.generation.label.deletion.duration_s, 0.3);
+    // A setting named both ways is refused, naming both.
+    let e = JobSpec::parse_resolved(
+        "job.toml",
+        &format!("{base}[generation.label]\ndeletion_step_s = 0.004\n[generation.label.deletion]\nstep_s = 0.003\n"),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("generation.label.deletion_step_s") && e.contains("label.deletion.step_s"),
+        "{e}"
+    );
 }
 
 #[test]
 fn stored_specs_of_earlier_versions_resume_with_what_they_labelled_with() {
     let fresh = resolve("out = \"/tmp/x\"\npreset = \"smoke\"\n");
-    let stored = fresh.to_stored().unwrap();
-    // Unversioned rows (written before stored specs named their version) are read by the
-    // fields they have.
-    let unversioned: String = stored
-        .lines()
-        .filter(|l| !l.starts_with("generator_version"))
-        .map(|l| format!("{l}\n"))
-        .collect();
+    let without_version = |text: &str| -> String {
+        text.lines()
+            .filter(|l| !l.starts_with("generator_version"))
+            .map(|l| format!("{l}\n"))
+            .collect()
+    };
+    // A current spec without its version line is recognised by its grouped label keys.
+    let current = without_version(&fresh.to_stored().unwrap());
+    assert_eq!(ResolvedSpec::from_stored("row", &current).unwrap(), fresh);
+    // Unversioned rows (written before stored specs named their version, so in the flat
+    // label grammar) are read by the fields they have.
+    let v8 = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/fixtures/stored-spec-v8.toml"
+    ))
+    .unwrap();
+    let unversioned = without_version(&v8);
     assert_eq!(
         ResolvedSpec::from_stored("row", &unversioned).unwrap(),
-        fresh
+        ResolvedSpec::from_stored("v8", &v8).unwrap()
     );
     let drop = |text: &str, key: &str| -> String {
         let out: String = text
@@ -141,12 +179,24 @@ fn stored_specs_of_earlier_versions_resume_with_what_they_labelled_with() {
         assert_ne!(out, text, "no {key} line");
         out
     };
-    let v3 = drop(&unversioned, "load_share_margin");
+    let v7 = drop(
+        &drop(&unversioned, "deletion_step_s"),
+        "deletion_rest_scale",
+    );
+    let l = ResolvedSpec::from_stored("v7", &v7)
+        .unwrap()
+        .generation
+        .label;
+    assert_eq!(l.deletion.rest_scale, 1.0);
+    let v3 = drop(
+        &drop(&drop(&v7, "load_share_margin"), "cross_check_rule"),
+        "cross_check_meshes",
+    );
     let l = ResolvedSpec::from_stored("v3", &v3)
         .unwrap()
         .generation
         .label;
-    assert_eq!((l.load_share_margin, l.load_share_cut()), (0.0, None));
+    assert_eq!((l.load_share.margin, l.load_share_cut()), (0.0, None));
     let v2 = drop(&v3, "contact_recycling");
     assert!(
         ResolvedSpec::from_stored("v2", &v2)
@@ -161,14 +211,15 @@ fn stored_specs_of_earlier_versions_resume_with_what_they_labelled_with() {
             .unwrap()
             .generation
             .label
-            .extraction,
+            .extraction
+            .model,
         ExtractionModel::Gripper
     );
-    let e = ResolvedSpec::from_stored("row", &format!("generator_version = \"9\"\n{unversioned}"))
+    let e = ResolvedSpec::from_stored("row", &format!("generator_version = \"10\"\n{unversioned}"))
         .unwrap_err()
         .to_string();
     assert!(
-        e.contains("row: generator_version") && e.contains("\"9\""),
+        e.contains("row: generator_version") && e.contains("\"10\""),
         "{e}"
     );
 }
@@ -209,20 +260,20 @@ fn bad_specs_name_the_field() {
         ("out = \"x\"\n[labels]\nreferee = 1\n", "labels.referee"),
         (
             "out = \"x\"\n[labels]\ncross_check = 999999999\n",
-            "cross_check_scenes_per_param",
+            "label.referee.scenes_per_param",
         ),
-        ("out = \"x\"\n[labels]\nfriction_skew = 0.7\n", "label.friction_skew"),
+        ("out = \"x\"\n[labels]\nfriction_skew = 0.7\n", "label.extraction.friction_skew"),
         (
             "out = \"x\"\n[labels]\nload_share_margin = 0.5\n",
-            "label.load_share_margin",
+            "label.load_share.margin",
         ),
         (
             "out = \"x\"\n[labels]\nextraction = \"gripper\"\nload_share_margin = 0.2\n",
-            "label.load_share_margin",
+            "label.load_share.margin",
         ),
         (
             "out = \"x\"\n[labels]\nfriction_skew = 0.05\nload_share_margin = 0.2\n",
-            "label.load_share_margin",
+            "label.load_share.margin",
         ),
     ];
     for (text, field) in cases {
@@ -257,9 +308,29 @@ fn a_stored_spec_reads_back_as_written_with_no_preset_underneath() {
     let zero =
         resolve("out = \"/tmp/x\"\npreset = \"smoke\"\n[generation.label]\ndeletion_step_s = 0\n");
     assert_eq!(
-        zero.generation.label.deletion_step_s,
+        zero.generation.label.deletion.step_s,
         zero.generation.physics.dt_s
     );
     let back = ResolvedSpec::from_stored("row", &zero.to_stored().unwrap()).unwrap();
     assert_eq!(back, zero);
+}
+
+#[test]
+fn a_pre_registered_job_file_in_the_flat_grammar_reads_as_it_was_run() {
+    // docs/checks/issue-32/job.toml may not change after its check ran, so the grammar it was
+    // written in has to keep meaning what it meant.
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../docs/checks/issue-32/job.toml"
+    );
+    let text = std::fs::read_to_string(path).unwrap();
+    let l = JobSpec::parse_resolved(path, &text)
+        .unwrap()
+        .generation
+        .label;
+    assert_eq!(l.extraction.skill_mode, crate::SkillMode::AgnosticStable);
+    assert_eq!(l.extraction.model, ExtractionModel::Kinematic);
+    assert_eq!(l.load_share.margin, 0.3);
+    assert_eq!(l.referee.scenes_per_param, 3);
+    assert_eq!(l.ensemble.rollouts, crate::config::DEFAULT_ROLLOUTS);
 }

@@ -103,8 +103,8 @@ fn generation() -> GenSpec {
     let mut g = farm_plan::Preset::Thesis.spec();
     g.seed = u64::MAX;
     g.noise.jenga_position_jitter_m = 0.001;
-    g.label.cross_check_scenes_per_param = 2;
-    g.label.frictions = [0.1, 0.2 + 0.1, 0.7];
+    g.label.referee.scenes_per_param = 2;
+    g.label.extraction.frictions = [0.1, 0.2 + 0.1, 0.7];
     g.label.ensemble = farm_plan::config::EnsembleConfig {
         rollouts: 7,
         extent_tolerance_m: 0.000_35,
@@ -232,10 +232,13 @@ fn malformed_messages_are_refused_with_the_field_named() {
     });
     assert!(e.contains("generation.json") && e.contains("label"), "{e}");
     let e = with_json(&|v| {
-        v["label"]["frictions"].as_array_mut().unwrap().pop();
+        v["label"]["extraction"]["frictions"]
+            .as_array_mut()
+            .unwrap()
+            .pop();
     });
     assert!(
-        e.contains("generation.json") && e.contains("label.frictions"),
+        e.contains("generation.json") && e.contains("label.extraction.frictions"),
         "{e}"
     );
     let e = with_json(&|v| v["physics"]["dt_s"] = serde_json::Value::Null);
@@ -319,7 +322,7 @@ fn distinct_numbers(v: &mut serde_json::Value, next: &mut u64) {
 fn every_setting_keeps_its_own_value_on_the_wire() {
     let mut g = generation();
     g.skill_scenes_per_param = Some(5);
-    g.label.friction_skew = 0.05;
+    g.label.extraction.friction_skew = 0.05;
     let mut json = serde_json::to_value(&g).unwrap();
     let mut next = 0;
     distinct_numbers(&mut json, &mut next);

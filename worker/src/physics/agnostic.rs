@@ -10,8 +10,8 @@ use farm_plan::config::{LabelConfig, PhysicsConfig};
 /// Deletes `target` from a fork of the settled world and measures, for every other block, the
 /// largest corner displacement and the largest velocity change over the window. Peaks, not
 /// end-of-window values: a toppled block is often at rest again by 0.25 s. The deletion steps
-/// at `label.deletion_step_s` ([`LabelConfig::deletion_physics`]). With `label.speed` the
-/// window ends early once everything is at rest again (by `label.deletion_rest_scale` times
+/// at `label.deletion.step_s` ([`LabelConfig::deletion_physics`]). With `label.speed` the
+/// window ends early once everything is at rest again (by `label.deletion.rest_scale` times
 /// the settle thresholds), and the blocks the deletion cannot reach are frozen
 /// (`crate::physics::shortcut`).
 ///
@@ -66,7 +66,7 @@ fn run(
     let mut watch = RestWatch::new(physics, label.speed.rest_stop);
     let mut disp = vec![0.0f64; others.len()];
     let mut dv = vec![0.0f64; others.len()];
-    for _ in 0..physics.steps_for(label.agnostic_duration_s) {
+    for _ in 0..physics.steps_for(label.deletion.duration_s) {
         sim.step();
         let speeds = max_speeds(&sim)?;
         if speeds.0 > physics.blow_up_speed_mps {
@@ -76,8 +76,8 @@ fn run(
         for (k, &i) in others.iter().enumerate() {
             disp[k] = disp[k].max(max_corner_distance(&start[k], &sim.corners(i)));
             dv[k] = dv[k].max(f64::from((sim.linvel(i) - v0[k]).length()));
-            disturbed |=
-                disp[k] > label.displacement_threshold_m || dv[k] > label.velocity_threshold_mps;
+            disturbed |= disp[k] > label.deletion.displacement_threshold_m
+                || dv[k] > label.deletion.velocity_threshold_mps;
         }
         if !frozen.is_empty() && frozen.breached(&sim) {
             return Some(None);
@@ -90,7 +90,8 @@ fn run(
         .iter()
         .enumerate()
         .filter(|&(k, _)| {
-            disp[k] > label.displacement_threshold_m || dv[k] > label.velocity_threshold_mps
+            disp[k] > label.deletion.displacement_threshold_m
+                || dv[k] > label.deletion.velocity_threshold_mps
         })
         .map(|(_, &i)| i as u32)
         .collect();

@@ -166,7 +166,7 @@ pub fn held_load_shares(
 /// band. A centre, not a corner: a tall block a pull rocks swings its corners by more than
 /// that and comes back (the smoke preset's towers, `worker/tests/speed.rs`).
 pub fn decided_m(label: &LabelConfig) -> f64 {
-    label.extraction_threshold_m * label.borderline_ratio * label.borderline_ratio
+    label.extraction.threshold_m * label.borderline_ratio * label.borderline_ratio
 }
 
 /// The extraction itself, on a fork whose frictions are already set. It stops at rest
@@ -181,7 +181,7 @@ fn extract_in(
     until: Until,
 ) -> Option<(ExtractionMeasure, SimWorld)> {
     debug_assert!(target < sim.len());
-    let model = label.extraction;
+    let model = label.extraction.model;
     let others: Vec<usize> = (0..sim.len())
         .filter(|&i| i != target && sim.has(i))
         .collect();
@@ -224,7 +224,7 @@ fn extract_in(
     let mut floating = false;
     for k in 1..=steps {
         let t = k as f64 * dt;
-        let s = (0.5 * label.extraction_accel_mps2 * t * t).min(label.extraction_distance_m);
+        let s = (0.5 * label.extraction.accel_mps2 * t * t).min(label.extraction.distance_m);
         if let Some(b) = sim.world.bodies.get_mut(driven) {
             b.set_next_kinematic_translation(p0.translation + dir * s as f32);
         }
@@ -250,7 +250,7 @@ fn extract_in(
         let drive_over = || {
             model != ExtractionModel::Pull
                 && sim.touching(target).is_empty()
-                && sim.path_clear(target, dir, (label.extraction_distance_m - s) as f32)
+                && sim.path_clear(target, dir, (label.extraction.distance_m - s) as f32)
         };
         if watch.at_rest(max_speeds_except(&sim, Some(target))?, drive_over) {
             break;
@@ -275,7 +275,7 @@ fn extract_in(
     for (k, &i) in others.iter().enumerate() {
         let d = max_corner_distance(&start[k], &sim.corners(i));
         max_displacement_m = max_displacement_m.max(d);
-        if d > label.extraction_threshold_m {
+        if d > label.extraction.threshold_m {
             effect.push(i as u32);
         }
     }

@@ -111,7 +111,7 @@ pub fn skill_labels(
                 p_safe: None,
             };
             outcome.borderline = label.extraction_in_band(&outcome)
-                || !outcome.skew_robust(label.extraction_threshold_m);
+                || !outcome.skew_robust(label.extraction.threshold_m);
             outcomes.push(outcome);
         }
         let continuous = outcomes.iter().filter(|o| o.safe).count() as f64 / outcomes.len() as f64;

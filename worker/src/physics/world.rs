@@ -133,7 +133,7 @@ impl SimWorld {
         }
     }
 
-    /// Steps this world at `dt_s` from now on (a deletion's own step, `label.deletion_step_s`).
+    /// Steps this world at `dt_s` from now on (a deletion's own step, `label.deletion.step_s`).
     pub fn set_step(&mut self, dt_s: f64) {
         debug_assert!(dt_s > 0.0 && dt_s.is_finite());
         self.world.integration_parameters.dt = dt_s as f32;

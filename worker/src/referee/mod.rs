@@ -1,7 +1,7 @@
 //! The second engine: the same deletion and extraction experiments in MuJoCo physics, run on a
 //! sample of scenarios to check the Rapier labels (`farm label --cross-check N`, job spec
 //! `[labels] cross_check`). The referee judges by displacement, as the thesis defines the
-//! label (the load-share rule's verdict only under `label.cross_check_rule`); a disagreement
+//! label (the load-share rule's verdict only under `label.referee.rule`); a disagreement
 //! marks the label borderline.
 
 pub mod mj;
@@ -213,11 +213,11 @@ impl Referee {
     /// friction.
     pub fn quiet_at(&mut self, mu: f64, label: &LabelConfig) -> bool {
         self.rest(mu, label)
-            .is_some_and(|d| d < label.extraction_threshold_m / label.borderline_ratio)
+            .is_some_and(|d| d < label.extraction.threshold_m / label.borderline_ratio)
     }
 
     /// Deletes `target` (its collisions off, held far below the table) and measures the others
-    /// over `label.agnostic_duration_s`, as the Rapier labeller does.
+    /// over `label.deletion.duration_s`, as the Rapier labeller does.
     pub fn delete(&mut self, target: usize, label: &LabelConfig) -> Option<Measure> {
         let n = self.sim.blocks();
         self.sim.reset(&self.qpos, &self.qvel);
@@ -232,7 +232,7 @@ impl Referee {
         let mut disp = 0.0f64;
         let mut dv = 0.0f64;
         let mut ok = true;
-        for _ in 0..self.steps(label.agnostic_duration_s) {
+        for _ in 0..self.steps(label.deletion.duration_s) {
             self.park(target);
             self.sim.step();
             if !self.calm() {
@@ -374,9 +374,9 @@ impl Referee {
             [q[0], q[1], q[2], q[3]]
         };
         let dt = self.sim.timestep();
-        let a = label.extraction_accel_mps2;
-        let dist = label.extraction_distance_m;
-        let model = label.extraction;
+        let a = label.extraction.accel_mps2;
+        let dist = label.extraction.distance_m;
+        let model = label.extraction.model;
         let weight = self.sim.mass(target) * gravity;
         let mut floating = false;
         let mut ok = true;
@@ -475,7 +475,7 @@ pub fn cross_check_outcome(
     else {
         return outcome;
     };
-    let collider = if label.cross_check_meshes {
+    let collider = if label.referee.meshes {
         mjcf::Collider::Meshes
     } else {
         mjcf::Collider::Boxes
@@ -514,8 +514,8 @@ pub fn check_scenario(
 ) -> Option<CrossCheck> {
     let target = s.target as usize;
     let del = referee.delete(target, label)?;
-    let stable = del.max_displacement_m <= label.displacement_threshold_m
-        && del.peak_dv_mps <= label.velocity_threshold_mps;
+    let stable = del.max_displacement_m <= label.deletion.displacement_threshold_m
+        && del.peak_dv_mps <= label.deletion.velocity_threshold_mps;
     let mut directions = Vec::new();
     // The load-share rule's shares per friction, measured once (they do not depend on the
     // direction).
@@ -529,7 +529,7 @@ pub fn check_scenario(
                 }
                 let m = referee.extract(target, d.direction, o.mu, label, physics.gravity_mps2)?;
                 // As the thesis defines the label: by the other blocks' displacement.
-                let mut safe = m.max_displacement_m <= label.extraction_threshold_m;
+                let mut safe = m.max_displacement_m <= label.extraction.threshold_m;
                 // The labeller's rule on the referee's own shares (sideways only): measured and
                 // reported where the labeller judges by it, and part of the verdict only under
                 // `cross_check_rule` (before generator version 7), since otherwise agreement
@@ -547,7 +547,7 @@ pub fn check_scenario(
                                 top
                             }
                         };
-                        if label.cross_check_rule {
+                        if label.referee.rule {
                             safe &= top < cut;
                         }
                         Some(top)
@@ -590,7 +590,7 @@ pub fn apply(s: &mut ScenarioLabel, c: CrossCheck, label: &LabelConfig) {
     if let Some(skill) = &mut s.skill {
         for d in &mut skill.directions {
             for o in &mut d.outcomes {
-                let threshold = label.extraction_threshold_m;
+                let threshold = label.extraction.threshold_m;
                 if c.directions.iter().any(|r| {
                     r.direction == d.direction
                         && r.friction == o.friction

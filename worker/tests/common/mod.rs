@@ -47,7 +47,7 @@ pub fn block_index(patterns: &[u8], layer: usize, slot: u8) -> usize {
 pub fn labels(scene: &Scene, skill: bool) -> Vec<farm_schemas::ScenarioLabel> {
     let mut label = LabelConfig::for_model(farm_schemas::ExtractionModel::Gripper);
     if skill {
-        label.skill_mode = SkillMode::All;
+        label.extraction.skill_mode = SkillMode::All;
     }
     match label_scene(scene, &PhysicsConfig::default(), &label, skill) {
         SceneOutcome::Labelled { scenarios, .. } => scenarios,
