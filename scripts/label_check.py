@@ -5,11 +5,15 @@ set: directional agreement over every judged Jenga triple with a Wilson 95 % int
 and UP apart), the agreements both engines call unsafe while one saw nothing move (the
 load-share rule's verdicts), deletion agreement with the referee, the triples the referee could
 not judge per friction; for labels with `p_safe`, the Brier score and expected calibration error
-against each engine's outcome, and a reliability diagram. Behind docs/labels.md "Checked against
+against each engine's outcome, and a reliability diagram. With both engines, also the engines'
+agreement with each other and each candidate against their consensus (the triples both judge
+and agree on): agreement, which way the misses go, `p_safe`'s Brier score and calibration error
+with a split counted as 0.5, and how often `p_safe` is inside (0.1, 0.9) where they split and
+outside where they agree (`--rows` lists the misses). Behind docs/labels.md "Checked against
 displacement" and docs/checks/.
 
 Usage: scripts/label_check.py --referee REF.jsonl [--bullet B.jsonl ...] [--candidate NAME=LABELS.jsonl ...]
-                              [--json OUT.json] [--png OUT.png]
+                              [--json OUT.json] [--png OUT.png] [--rows]
 
 REF.jsonl is `farm label --cross-check N` output (its `cross_check` records are the MuJoCo
 outcomes; its own labels are the candidate "default"). A candidate file with its own
