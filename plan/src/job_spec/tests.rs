@@ -316,21 +316,31 @@ fn a_stored_spec_reads_back_as_written_with_no_preset_underneath() {
 }
 
 #[test]
-fn a_pre_registered_job_file_in_the_flat_grammar_reads_as_it_was_run() {
-    // docs/checks/issue-32/job.toml may not change after its check ran, so the grammar it was
-    // written in has to keep meaning what it meant.
-    let path = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../docs/checks/issue-32/job.toml"
-    );
-    let text = std::fs::read_to_string(path).unwrap();
-    let l = JobSpec::parse_resolved(path, &text)
-        .unwrap()
-        .generation
-        .label;
-    assert_eq!(l.extraction.skill_mode, crate::SkillMode::AgnosticStable);
-    assert_eq!(l.extraction.model, ExtractionModel::Kinematic);
-    assert_eq!(l.load_share.margin, 0.3);
-    assert_eq!(l.referee.scenes_per_param, 3);
-    assert_eq!(l.ensemble.rollouts, crate::config::DEFAULT_ROLLOUTS);
+fn the_pre_registered_job_files_read_as_they_were_written() {
+    // docs/checks/*/job.toml may not change once their check has run, so the grammar each was
+    // written in (issue 32's flat, issue 47's grouped) has to keep meaning what it meant.
+    for (name, cross_check) in [("issue-32", 3), ("issue-47", 4)] {
+        let path = format!(
+            "{}/../docs/checks/{name}/job.toml",
+            env!("CARGO_MANIFEST_DIR")
+        );
+        let text = std::fs::read_to_string(&path).unwrap();
+        let l = JobSpec::parse_resolved(&path, &text)
+            .unwrap()
+            .generation
+            .label;
+        assert_eq!(
+            l.extraction.skill_mode,
+            crate::SkillMode::AgnosticStable,
+            "{name}"
+        );
+        assert_eq!(l.extraction.model, ExtractionModel::Kinematic, "{name}");
+        assert_eq!(l.load_share.margin, 0.3, "{name}");
+        assert_eq!(l.referee.scenes_per_param, cross_check, "{name}");
+        assert_eq!(
+            l.ensemble.rollouts,
+            crate::config::DEFAULT_ROLLOUTS,
+            "{name}"
+        );
+    }
 }
