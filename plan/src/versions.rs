@@ -113,8 +113,9 @@ impl GeneratorVersion {
             GeneratorVersion::V3 => one("physics", "contact_recycling", Value::Bool(true)),
             // The rule did not exist: no label was judged by it.
             GeneratorVersion::V4 => one("label", "load_share_margin", Value::from(0.0)),
-            // No ensemble ran: every label was the nominal one alone. (Off is not written, so
-            // an unversioned spec without it reads as version 4 — which it labels like.)
+            // No ensemble ran: every label was the nominal one alone. (Versions 5–8 did not write
+            // an ensemble that was off, so an unversioned spec without it reads as version 4,
+            // which labels alike.)
             GeneratorVersion::V5 => one("label", "ensemble", serde_json::json!({ "rollouts": 0 })),
             // Every experiment ran its whole window with every block free, and Rapier made
             // speculative contacts 20 mm out (its default).
