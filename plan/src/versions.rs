@@ -156,10 +156,11 @@ pub struct StoredGeneration {
 }
 
 fn has(json: &Value, section: &str, key: &str) -> bool {
-    key.split('.')
-        .try_fold(json.get(section), |v, k| v.map(|v| v.get(k)))
-        .flatten()
-        .is_some()
+    let mut v = json.get(section);
+    for k in key.split('.') {
+        v = v.and_then(|t| t.get(k));
+    }
+    v.is_some()
 }
 
 /// Where each flat label key of generator versions ≤ 8 lives from version 9 on: (flat key,
