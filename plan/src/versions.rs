@@ -46,13 +46,16 @@ pub enum GeneratorVersion {
     /// `.load_share`, `.referee`), and every key written, the ensemble off and the friction
     /// skew 0 included.
     V9,
+    /// `10`: the label ensemble draws the load split (`label.ensemble.margin_spread`) and
+    /// judges rollouts in a second engine (`label.ensemble.mujoco_rollouts`).
+    V10,
 }
 
 impl GeneratorVersion {
     /// The version this build writes.
-    pub const CURRENT: GeneratorVersion = GeneratorVersion::V9;
+    pub const CURRENT: GeneratorVersion = GeneratorVersion::V10;
     /// Every version, oldest first.
-    pub const ALL: [GeneratorVersion; 9] = [
+    pub const ALL: [GeneratorVersion; 10] = [
         GeneratorVersion::V0_1,
         GeneratorVersion::V2,
         GeneratorVersion::V3,
@@ -62,6 +65,7 @@ impl GeneratorVersion {
         GeneratorVersion::V7,
         GeneratorVersion::V8,
         GeneratorVersion::V9,
+        GeneratorVersion::V10,
     ];
 
     /// The name shards, manifests and stored specs write.
@@ -76,6 +80,7 @@ impl GeneratorVersion {
             GeneratorVersion::V7 => "7",
             GeneratorVersion::V8 => "8",
             GeneratorVersion::V9 => "9",
+            GeneratorVersion::V10 => "10",
         }
     }
 
@@ -141,6 +146,11 @@ impl GeneratorVersion {
             GeneratorVersion::V8 => vec![
                 ("label", "deletion_step_s", Value::from(0.0)),
                 ("label", "deletion_rest_scale", Value::from(1.0)),
+            ],
+            // Every rollout judged the load-share rule at the nominal margin, in Rapier alone.
+            GeneratorVersion::V10 => vec![
+                ("label", "ensemble.margin_spread", Value::from(0.0)),
+                ("label", "ensemble.mujoco_rollouts", Value::from(0)),
             ],
         }
     }
@@ -266,10 +276,17 @@ impl StoredGeneration {
     pub fn unversioned(json: Value) -> Self {
         // Version 9's mark is the grouped label layout rather than a new key.
         if has(&json, "label", "deletion") {
-            return StoredGeneration {
-                version: GeneratorVersion::V9,
-                json,
-            };
+            let version = GeneratorVersion::ALL
+                .into_iter()
+                .filter(|v| *v > GeneratorVersion::V9)
+                .take_while(|v| {
+                    v.added_fields()
+                        .iter()
+                        .all(|(section, key, _)| has(&json, section, key))
+                })
+                .last()
+                .unwrap_or(GeneratorVersion::V9);
+            return StoredGeneration { version, json };
         }
         let version = GeneratorVersion::ALL
             .into_iter()
@@ -343,9 +360,9 @@ mod tests {
         for v in GeneratorVersion::ALL {
             assert_eq!(GeneratorVersion::parse(v.as_str()).unwrap(), v);
         }
-        let e = GeneratorVersion::parse("10").unwrap_err().to_string();
+        let e = GeneratorVersion::parse("99").unwrap_err().to_string();
         assert!(
-            e.contains("generator_version") && e.contains("\"10\""),
+            e.contains("generator_version") && e.contains("\"99\""),
             "{e}"
         );
     }

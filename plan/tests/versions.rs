@@ -26,8 +26,10 @@ fn expected(version: GeneratorVersion) -> (ExtractionModel, bool, f64) {
         GeneratorVersion::V3 => (ExtractionModel::Kinematic, false, 0.0),
         GeneratorVersion::V4 => (ExtractionModel::Kinematic, false, 0.15),
         GeneratorVersion::V5 | GeneratorVersion::V6 => (ExtractionModel::Kinematic, false, 0.15),
-        GeneratorVersion::V7 | GeneratorVersion::V8 => (ExtractionModel::Kinematic, false, 0.3),
-        GeneratorVersion::V9 => unreachable!("the current version has no fixture"),
+        GeneratorVersion::V7 | GeneratorVersion::V8 | GeneratorVersion::V9 => {
+            (ExtractionModel::Kinematic, false, 0.3)
+        }
+        GeneratorVersion::V10 => unreachable!("the current version has no fixture"),
     }
 }
 
@@ -84,6 +86,12 @@ fn check(version: GeneratorVersion, g: &GenSpec, what: &str) {
             "{what}"
         );
     }
+    if version < GeneratorVersion::V10 {
+        assert_eq!(
+            l.ensemble.margin_spread, 0.0,
+            "{what}: every rollout before 10 judged the rule at the nominal margin"
+        );
+    }
     // A field the version did not have, and whose absence meant nothing, takes its default.
     assert_eq!(l.borderline_ratio, 2.0, "{what}");
     assert_eq!(l.extraction.friction_skew, 0.0, "{what}");
@@ -106,7 +114,11 @@ fn every_earlier_stored_spec_resumes_with_what_it_labelled_with() {
         check(version, &spec.generation, &name);
         // Stored again, it now names the current version and reads back unchanged.
         let again = spec.to_stored().unwrap();
-        assert!(again.starts_with("generator_version = \"9\""), "{again}");
+        let current = format!(
+            "generator_version = {:?}",
+            GeneratorVersion::CURRENT.as_str()
+        );
+        assert!(again.starts_with(&current), "{again}");
         assert_eq!(ResolvedSpec::from_stored("again", &again).unwrap(), spec);
     }
 }
@@ -133,15 +145,15 @@ fn every_earlier_manifest_reads_as_the_current_version() {
 #[test]
 fn a_manifest_of_an_unknown_version_is_refused_by_name() {
     let mut m: Manifest = serde_json::from_str(&fixture("manifest-v3.json")).unwrap();
-    m.generator_version = "10".into();
+    m.generator_version = "99".into();
     let e = manifest_generation(&m).unwrap_err().to_string();
     assert!(
-        e.contains("generator_version") && e.contains("\"10\""),
+        e.contains("generator_version") && e.contains("\"99\""),
         "{e}"
     );
     // A current-version manifest is read strictly: a missing field is an error, not a default.
     let mut m: Manifest = serde_json::from_str(&fixture("manifest-v3.json")).unwrap();
-    m.generator_version = "9".into();
+    m.generator_version = GeneratorVersion::CURRENT.as_str().into();
     let e = manifest_generation(&m).unwrap_err().to_string();
     assert!(e.contains("label"), "{e}");
 }

@@ -5,7 +5,7 @@
 
 mod common;
 
-use common::{scene, stack};
+use common::{block_index, scene, stack, tower};
 use farm_plan::spec::{GenSpec, SceneSource};
 use farm_plan::{JobSpec, Preset, SceneOutcome, SkillMode};
 use farm_schemas::{Block, Direction, Friction, ScenarioLabel, SceneKind, JENGA_BLOCK_SIZE};
@@ -135,6 +135,14 @@ fn bad_ensemble_settings_are_refused_naming_the_field() {
             "rollouts = 4\nextent_tolerance_m = -1.0",
             "label.ensemble.extent_tolerance_m",
         ),
+        (
+            "rollouts = 4\nmargin_spread = 0.6",
+            "label.ensemble.margin_spread",
+        ),
+        (
+            "rollouts = 4\nmujoco_rollouts = 5",
+            "label.ensemble.mujoco_rollouts",
+        ),
         ("k = 4", "labels.ensemble"),
     ] {
         let text = format!("out = \"/tmp/x\"\npreset = \"smoke\"\n[labels.ensemble]\n{section}\n");
@@ -225,4 +233,111 @@ fn a_block_whose_load_splits_evenly_gets_a_p_safe_strictly_between() {
         seen.iter().any(|(_, _, p)| *p > 0.0 && *p < 1.0),
         "some pull of the evenly loaded support splits its rollouts: {seen:?}"
     );
+}
+
+#[test]
+fn the_load_split_draws_the_margin_the_rule_judges_at() {
+    // Each block of the upper layer rests on all three of the lower, and an outer one carries
+    // enough of it for the rule at the default cut (0.2) to call it dragged where the pull
+    // leaves it in place in Rapier.
+    let p = [0b111, 0b111];
+    let s = tower(&p);
+    let target = block_index(&p, 0, 0);
+    let mut g = generation(16, true);
+    assert!(g.label.load_share_cut().is_some());
+    // Nothing else drawn: with a tolerance cut a block on three supports rests on two, its
+    // share near 0 or ½ in each rollout, and the margin would not matter.
+    g.label.ensemble.extent_tolerance_m = 0.0;
+    g.label.ensemble.friction_spread = 0.0;
+    g.label.ensemble.pose_offset_m = 0.0;
+    g.label.ensemble.margin_spread = 0.0;
+    let fixed = labels(&s, &g).swap_remove(target);
+    g.label.ensemble.margin_spread = 0.49;
+    let drawn = labels(&s, &g).swap_remove(target);
+    let mut rule_alone = Vec::new();
+    for d in [Direction::Fw, Direction::Bk, Direction::Lf, Direction::Rt] {
+        for f in Friction::ALL {
+            let (a, b) = (pull(&fixed, d, f), pull(&drawn, d, f));
+            assert_eq!(
+                (a.safe, a.max_displacement_m),
+                (b.safe, b.max_displacement_m)
+            );
+            if a.safe || a.max_displacement_m >= 0.005 || a.load_share.is_none() {
+                continue;
+            }
+            // The rule's verdict alone: what the margin a rollout draws decides.
+            rule_alone.push((d, f, a.p_safe.unwrap(), b.p_safe.unwrap()));
+        }
+    }
+    assert!(
+        !rule_alone.is_empty(),
+        "no pull of {fixed:?} is the rule's alone"
+    );
+    for (d, f, a, b) in &rule_alone {
+        assert_eq!(
+            *a, 0.0,
+            "{d:?} {f:?}: every rollout at the nominal cut drags"
+        );
+        assert!(
+            *b > 0.0 && *b < 1.0,
+            "{d:?} {f:?}: rollouts drawing a margin that leaves the share undragged: {b}"
+        );
+    }
+    // Lifts are never judged by share, so the draw leaves them alone.
+    for f in Friction::ALL {
+        assert_eq!(
+            pull(&fixed, Direction::Up, f).p_safe,
+            pull(&drawn, Direction::Up, f).p_safe
+        );
+    }
+}
+
+#[test]
+fn rollouts_judged_in_mujoco_average_the_two_engines() {
+    let h = JENGA_BLOCK_SIZE[2];
+    let apart = scene(
+        SceneKind::Clutter,
+        vec![
+            Block::new(JENGA_BLOCK_SIZE, [0.0, 0.0, h / 2.0], [1.0, 0.0, 0.0, 0.0]),
+            Block::new(JENGA_BLOCK_SIZE, [0.2, 0.0, h / 2.0], [1.0, 0.0, 0.0, 0.0]),
+        ],
+    );
+    let mut g = generation(4, true);
+    g.label.ensemble.mujoco_rollouts = 2;
+    // Both engines agree on what is decided by a wide margin.
+    let free = &labels(&apart, &g)[0];
+    assert_eq!(free.agnostic.p_safe, Some(1.0));
+    assert_eq!(pull(free, Direction::Up, Friction::High).p_safe, Some(1.0));
+    let bottom = &labels(&stack(2), &g)[0];
+    assert_eq!(bottom.agnostic.p_safe, Some(0.0));
+    assert_eq!(
+        pull(bottom, Direction::Rt, Friction::High).p_safe,
+        Some(0.0)
+    );
+    // Where they differ, the value is the engines' fractions averaged: quarters from Rapier's
+    // four rollouts, halves from MuJoCo's two, so a multiple of an eighth, and the nominal
+    // labels are Rapier's as without the second engine.
+    let s = stack(3);
+    let alone = labels(&s, &generation(4, true));
+    let both = labels(&s, &g);
+    for (a, b) in alone.iter().zip(&both) {
+        assert_eq!(a.agnostic.stable, b.agnostic.stable);
+        let p = b.agnostic.p_safe.unwrap();
+        assert_eq!((p * 8.0).fract(), 0.0, "{p}");
+        for (da, db) in a
+            .skill
+            .iter()
+            .flat_map(|k| &k.directions)
+            .zip(b.skill.iter().flat_map(|k| &k.directions))
+        {
+            for (oa, ob) in da.outcomes.iter().zip(&db.outcomes) {
+                assert_eq!(
+                    (oa.safe, oa.max_displacement_m),
+                    (ob.safe, ob.max_displacement_m)
+                );
+                let p = ob.p_safe.unwrap();
+                assert_eq!((p * 8.0).fract(), 0.0, "{p}");
+            }
+        }
+    }
 }

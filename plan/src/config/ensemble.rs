@@ -28,7 +28,25 @@ pub struct EnsembleConfig {
     /// Each block is moved horizontally by up to this (m), within the room its cut extents
     /// leave: placement a camera cannot resolve.
     pub pose_offset_m: f64,
+    /// The load split (share): each rollout judges the load-share rule at its own margin,
+    /// drawn in [M − spread, M + spread] around the nominal margin M (kept inside
+    /// [`MARGIN_FLOOR`, [`MARGIN_CEILING`]]; no effect with the rule off). How a load resting
+    /// on three supports splits among them is statically indeterminate and engines settle it
+    /// apart, so the margin is what an engine other than Rapier could have asked for
+    /// (docs/labels.md "P(safe)").
+    pub margin_spread: f64,
+    /// A second engine: the first this many rollouts are judged in MuJoCo too (the referee,
+    /// by displacement alone), from the poses Rapier settled them to, and a label's `p_safe`
+    /// is the two engines' safe fractions averaged. What separates engines — contact
+    /// compliance, the friction cone, how a solver splits load — is then sampled by an engine
+    /// that has it, not imitated inside Rapier.
+    pub mujoco_rollouts: u32,
 }
+
+/// Smallest margin a rollout draws: a margin of 0 would turn the rule off.
+pub const MARGIN_FLOOR: f64 = 0.01;
+/// Largest margin a rollout draws: a margin of ½ would drag every block resting on the target.
+pub const MARGIN_CEILING: f64 = 0.49;
 
 impl Default for EnsembleConfig {
     fn default() -> Self {
@@ -37,9 +55,18 @@ impl Default for EnsembleConfig {
             extent_tolerance_m: 0.0003,
             friction_spread: 0.15,
             pose_offset_m: 0.0002,
+            margin_spread: DEFAULT_MARGIN_SPREAD,
+            mujoco_rollouts: DEFAULT_MUJOCO_ROLLOUTS,
         }
     }
 }
+
+/// The load split's default spread (docs/labels.md "P(safe)", sized on the dev cut of
+/// docs/checks/issue-47-dev).
+pub const DEFAULT_MARGIN_SPREAD: f64 = 0.15;
+
+/// Rollouts judged in MuJoCo too by default (docs/labels.md "P(safe)").
+pub const DEFAULT_MUJOCO_ROLLOUTS: u32 = 0;
 
 /// Most rollouts per scene a spec may ask for: each is a whole labelling of the scene.
 pub const MAX_ROLLOUTS: u32 = 64;
@@ -74,6 +101,15 @@ impl EnsembleConfig {
                 ),
             ));
         }
+        if self.mujoco_rollouts > self.rollouts && !self.is_off() {
+            return Err(PlanError::config(
+                "label.ensemble.mujoco_rollouts",
+                format!(
+                    "expected at most the {} rollouts, got {}",
+                    self.rollouts, self.mujoco_rollouts
+                ),
+            ));
+        }
         within(
             "label.ensemble.extent_tolerance_m",
             self.extent_tolerance_m,
@@ -95,11 +131,53 @@ impl EnsembleConfig {
             0.001,
             "m",
         )?;
+        within(
+            "label.ensemble.margin_spread",
+            self.margin_spread,
+            0.0,
+            0.49,
+            "(share)",
+        )?;
         Ok(())
+    }
+
+    /// Rollout `k`'s load-share margin for a nominal margin `nominal`, from a uniform draw
+    /// `u` in [0, 1): the nominal one with the rule off or no spread.
+    pub fn rollout_margin(&self, nominal: f64, u: f64) -> f64 {
+        if nominal <= 0.0 || self.margin_spread <= 0.0 {
+            return nominal;
+        }
+        let m = nominal + self.margin_spread * (2.0 * u - 1.0);
+        m.clamp(MARGIN_FLOOR, MARGIN_CEILING)
     }
 
     /// Whether a `p_safe` counts as borderline ([`P_SAFE_BORDERLINE`]).
     pub fn split(p_safe: f64) -> bool {
         p_safe > P_SAFE_BORDERLINE && p_safe < 1.0 - P_SAFE_BORDERLINE
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_rollout_margin_spans_the_spread_inside_the_bounds_and_is_nominal_when_off() {
+        let e = EnsembleConfig {
+            margin_spread: 0.15,
+            ..EnsembleConfig::default()
+        };
+        assert_eq!(e.rollout_margin(0.3, 0.0), 0.3 - 0.15);
+        assert!((e.rollout_margin(0.3, 0.5) - 0.3).abs() < 1e-12);
+        assert!((e.rollout_margin(0.3, 1.0) - 0.45).abs() < 1e-12);
+        assert_eq!(e.rollout_margin(0.45, 1.0), MARGIN_CEILING);
+        assert_eq!(e.rollout_margin(0.05, 0.0), MARGIN_FLOOR);
+        // The rule off stays off; no spread is the nominal margin.
+        assert_eq!(e.rollout_margin(0.0, 0.9), 0.0);
+        let none = EnsembleConfig {
+            margin_spread: 0.0,
+            ..e
+        };
+        assert_eq!(none.rollout_margin(0.3, 0.9), 0.3);
     }
 }

@@ -54,7 +54,10 @@ fn presets_and_overrides_resolve_and_the_stored_form_round_trips() {
     assert_eq!(s.generation.tower, Preset::Smoke.spec().tower);
     let stored = s.to_stored().unwrap();
     assert!(
-        stored.starts_with("generator_version = \"9\"\n"),
+        stored.starts_with(&format!(
+            "generator_version = {:?}\n",
+            crate::GENERATOR_VERSION
+        )),
         "{stored}"
     );
     assert_eq!(ResolvedSpec::from_stored("again", &stored).unwrap(), s);
@@ -215,11 +218,11 @@ fn stored_specs_of_earlier_versions_resume_with_what_they_labelled_with() {
             .model,
         ExtractionModel::Gripper
     );
-    let e = ResolvedSpec::from_stored("row", &format!("generator_version = \"10\"\n{unversioned}"))
+    let e = ResolvedSpec::from_stored("row", &format!("generator_version = \"99\"\n{unversioned}"))
         .unwrap_err()
         .to_string();
     assert!(
-        e.contains("row: generator_version") && e.contains("\"10\""),
+        e.contains("row: generator_version") && e.contains("\"99\""),
         "{e}"
     );
 }

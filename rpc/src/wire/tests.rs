@@ -110,6 +110,8 @@ fn generation() -> GenSpec {
         extent_tolerance_m: 0.000_35,
         friction_spread: 0.1 + 0.2,
         pose_offset_m: 0.000_15,
+        margin_spread: 0.05 + 0.1,
+        mujoco_rollouts: 3,
     };
     g
 }
