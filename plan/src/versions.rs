@@ -165,6 +165,25 @@ pub struct StoredGeneration {
     pub json: Value,
 }
 
+/// The newest of the versions `candidates` admits, in order, whose added fields `json` all
+/// has; `oldest` when even the first lacks one.
+fn newest_with_fields(
+    json: &Value,
+    candidates: impl Fn(GeneratorVersion) -> bool,
+    oldest: GeneratorVersion,
+) -> GeneratorVersion {
+    GeneratorVersion::ALL
+        .into_iter()
+        .filter(|v| candidates(*v))
+        .take_while(|v| {
+            v.added_fields()
+                .iter()
+                .all(|(section, key, _)| has(json, section, key))
+        })
+        .last()
+        .unwrap_or(oldest)
+}
+
 fn has(json: &Value, section: &str, key: &str) -> bool {
     let mut v = json.get(section);
     for k in key.split('.') {
@@ -275,29 +294,11 @@ impl StoredGeneration {
     /// its own.
     pub fn unversioned(json: Value) -> Self {
         // Version 9's mark is the grouped label layout rather than a new key.
-        if has(&json, "label", "deletion") {
-            let version = GeneratorVersion::ALL
-                .into_iter()
-                .filter(|v| *v > GeneratorVersion::V9)
-                .take_while(|v| {
-                    v.added_fields()
-                        .iter()
-                        .all(|(section, key, _)| has(&json, section, key))
-                })
-                .last()
-                .unwrap_or(GeneratorVersion::V9);
-            return StoredGeneration { version, json };
-        }
-        let version = GeneratorVersion::ALL
-            .into_iter()
-            .filter(|v| *v < GeneratorVersion::V9)
-            .take_while(|v| {
-                v.added_fields()
-                    .iter()
-                    .all(|(section, key, _)| has(&json, section, key))
-            })
-            .last()
-            .unwrap_or(GeneratorVersion::V0_1);
+        let version = if has(&json, "label", "deletion") {
+            newest_with_fields(&json, |v| v > GeneratorVersion::V9, GeneratorVersion::V9)
+        } else {
+            newest_with_fields(&json, |v| v < GeneratorVersion::V9, GeneratorVersion::V0_1)
+        };
         StoredGeneration { version, json }
     }
 

@@ -29,6 +29,18 @@ fn labels(s: &farm_schemas::Scene, g: &GenSpec) -> Vec<ScenarioLabel> {
     }
 }
 
+/// Two blocks on the table 0.2 m apart: nothing a pull of one can disturb.
+fn apart() -> farm_schemas::Scene {
+    let h = JENGA_BLOCK_SIZE[2];
+    scene(
+        SceneKind::Clutter,
+        vec![
+            Block::new(JENGA_BLOCK_SIZE, [0.0, 0.0, h / 2.0], [1.0, 0.0, 0.0, 0.0]),
+            Block::new(JENGA_BLOCK_SIZE, [0.2, 0.0, h / 2.0], [1.0, 0.0, 0.0, 0.0]),
+        ],
+    )
+}
+
 fn pull(l: &ScenarioLabel, d: Direction, f: Friction) -> &farm_schemas::ExtractionOutcome {
     l.skill
         .as_ref()
@@ -43,14 +55,7 @@ fn pull(l: &ScenarioLabel, d: Direction, f: Friction) -> &farm_schemas::Extracti
 
 #[test]
 fn a_free_block_lifted_is_safe_in_every_rollout_and_a_stacks_bottom_pulled_in_none() {
-    let h = JENGA_BLOCK_SIZE[2];
-    let apart = scene(
-        SceneKind::Clutter,
-        vec![
-            Block::new(JENGA_BLOCK_SIZE, [0.0, 0.0, h / 2.0], [1.0, 0.0, 0.0, 0.0]),
-            Block::new(JENGA_BLOCK_SIZE, [0.2, 0.0, h / 2.0], [1.0, 0.0, 0.0, 0.0]),
-        ],
-    );
+    let apart = apart();
     let g = generation(6, true);
     let free = &labels(&apart, &g)[0];
     assert_eq!(free.agnostic.p_safe, Some(1.0));
@@ -294,14 +299,7 @@ fn the_load_split_draws_the_margin_the_rule_judges_at() {
 
 #[test]
 fn rollouts_judged_in_mujoco_average_the_two_engines() {
-    let h = JENGA_BLOCK_SIZE[2];
-    let apart = scene(
-        SceneKind::Clutter,
-        vec![
-            Block::new(JENGA_BLOCK_SIZE, [0.0, 0.0, h / 2.0], [1.0, 0.0, 0.0, 0.0]),
-            Block::new(JENGA_BLOCK_SIZE, [0.2, 0.0, h / 2.0], [1.0, 0.0, 0.0, 0.0]),
-        ],
-    );
+    let apart = apart();
     let mut g = generation(4, true);
     g.label.ensemble.mujoco_rollouts = 2;
     // Both engines agree on what is decided by a wide margin.
