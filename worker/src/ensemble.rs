@@ -19,7 +19,6 @@ use farm_schemas::{Block, ScenarioLabel, Scene};
 
 use crate::physics::judge::skill_verdicts;
 use crate::physics::{deletion, settle, SettleOutcome, SimWorld, Until};
-use crate::referee::mjcf::Collider;
 use crate::referee::Referee;
 
 /// One rollout's draws: the scene, each block's friction factor, and the load split (the
@@ -132,20 +131,14 @@ fn mujoco_rollout(
         blocks: settled.blocks_at_current_pose(&r.scene.blocks),
         ..r.scene.clone()
     };
-    let collider = if label.referee.meshes {
-        Collider::Meshes
-    } else {
-        Collider::Boxes
-    };
-    let mut referee = Referee::with_collider(&scene, physics, collider).ok()?;
+    let mut referee = Referee::for_label(&scene, physics, label).ok()?;
     let threshold = label.extraction.threshold_m;
     let mut out = Vec::with_capacity(nominal.len());
     for s in nominal {
         let target = s.target as usize;
-        let deleted = referee.delete(target, label).map(|d| {
-            d.max_displacement_m <= label.deletion.displacement_threshold_m
-                && d.peak_dv_mps <= label.deletion.velocity_threshold_mps
-        });
+        let deleted = referee
+            .delete(target, label)
+            .map(|d| d.deletion_stable(label));
         let mut pulls = Vec::new();
         if let Some(skill) = &s.skill {
             for d in &skill.directions {

@@ -135,7 +135,7 @@ impl EnsembleConfig {
             "label.ensemble.margin_spread",
             self.margin_spread,
             0.0,
-            0.49,
+            MARGIN_CEILING,
             "(share)",
         )?;
         Ok(())

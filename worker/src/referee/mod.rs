@@ -45,6 +45,14 @@ pub struct Measure {
     pub peak_dv_mps: f64,
 }
 
+impl Measure {
+    /// A deletion's verdict: stable when neither peak passes its threshold.
+    pub fn deletion_stable(&self, label: &LabelConfig) -> bool {
+        self.max_displacement_m <= label.deletion.displacement_threshold_m
+            && self.peak_dv_mps <= label.deletion.velocity_threshold_mps
+    }
+}
+
 /// One scene in MuJoCo, settled, ready for experiments.
 pub struct Referee {
     sim: MjSim,
@@ -92,6 +100,21 @@ impl Referee {
     /// [`mjcf::Collider`]), and lets it rest for [`SETTLE_S`].
     pub fn new(scene: &Scene, physics: &PhysicsConfig) -> Result<Self, NotComparable> {
         Self::with_collider(scene, physics, mjcf::Collider::Meshes)
+    }
+
+    /// [`Referee::new`] with the blocks collided as the spec's referee settings say
+    /// (`label.referee.meshes`).
+    pub fn for_label(
+        scene: &Scene,
+        physics: &PhysicsConfig,
+        label: &LabelConfig,
+    ) -> Result<Self, NotComparable> {
+        let collider = if label.referee.meshes {
+            mjcf::Collider::Meshes
+        } else {
+            mjcf::Collider::Boxes
+        };
+        Self::with_collider(scene, physics, collider)
     }
 
     /// [`Referee::new`] with the blocks collided as `collider` says.
@@ -475,12 +498,7 @@ pub fn cross_check_outcome(
     else {
         return outcome;
     };
-    let collider = if label.referee.meshes {
-        mjcf::Collider::Meshes
-    } else {
-        mjcf::Collider::Boxes
-    };
-    match Referee::with_collider(&scene, physics, collider) {
+    match Referee::for_label(&scene, physics, label) {
         Ok(mut referee) => {
             let engine = engine();
             for s in &mut scenarios {
@@ -514,8 +532,7 @@ pub fn check_scenario(
 ) -> Option<CrossCheck> {
     let target = s.target as usize;
     let del = referee.delete(target, label)?;
-    let stable = del.max_displacement_m <= label.deletion.displacement_threshold_m
-        && del.peak_dv_mps <= label.deletion.velocity_threshold_mps;
+    let stable = del.deletion_stable(label);
     let mut directions = Vec::new();
     // The load-share rule's shares per friction, measured once (they do not depend on the
     // direction).
