@@ -49,13 +49,16 @@ pub enum GeneratorVersion {
     /// `10`: the label ensemble draws the load split (`label.ensemble.margin_spread`) and
     /// judges rollouts in a second engine (`label.ensemble.mujoco_rollouts`).
     V10,
+    /// `11`: the label ensemble screens (`label.ensemble.screen_rollouts`): a label its first
+    /// rollouts agree on is judged by those alone.
+    V11,
 }
 
 impl GeneratorVersion {
     /// The version this build writes.
-    pub const CURRENT: GeneratorVersion = GeneratorVersion::V10;
+    pub const CURRENT: GeneratorVersion = GeneratorVersion::V11;
     /// Every version, oldest first.
-    pub const ALL: [GeneratorVersion; 10] = [
+    pub const ALL: [GeneratorVersion; 11] = [
         GeneratorVersion::V0_1,
         GeneratorVersion::V2,
         GeneratorVersion::V3,
@@ -66,6 +69,7 @@ impl GeneratorVersion {
         GeneratorVersion::V8,
         GeneratorVersion::V9,
         GeneratorVersion::V10,
+        GeneratorVersion::V11,
     ];
 
     /// The name shards, manifests and stored specs write.
@@ -81,6 +85,7 @@ impl GeneratorVersion {
             GeneratorVersion::V8 => "8",
             GeneratorVersion::V9 => "9",
             GeneratorVersion::V10 => "10",
+            GeneratorVersion::V11 => "11",
         }
     }
 
@@ -152,6 +157,8 @@ impl GeneratorVersion {
                 ("label", "ensemble.margin_spread", Value::from(0.0)),
                 ("label", "ensemble.mujoco_rollouts", Value::from(0)),
             ],
+            // Every rollout judged every label.
+            GeneratorVersion::V11 => one("label", "ensemble.screen_rollouts", Value::from(0)),
         }
     }
 }

@@ -26,10 +26,11 @@ fn expected(version: GeneratorVersion) -> (ExtractionModel, bool, f64) {
         GeneratorVersion::V3 => (ExtractionModel::Kinematic, false, 0.0),
         GeneratorVersion::V4 => (ExtractionModel::Kinematic, false, 0.15),
         GeneratorVersion::V5 | GeneratorVersion::V6 => (ExtractionModel::Kinematic, false, 0.15),
-        GeneratorVersion::V7 | GeneratorVersion::V8 | GeneratorVersion::V9 => {
-            (ExtractionModel::Kinematic, false, 0.3)
-        }
-        GeneratorVersion::V10 => unreachable!("the current version has no fixture"),
+        GeneratorVersion::V7
+        | GeneratorVersion::V8
+        | GeneratorVersion::V9
+        | GeneratorVersion::V10 => (ExtractionModel::Kinematic, false, 0.3),
+        GeneratorVersion::V11 => unreachable!("the current version has no fixture"),
     }
 }
 
@@ -44,9 +45,19 @@ fn check(version: GeneratorVersion, g: &GenSpec, what: &str) {
         margin > 0.0,
         "{what}: the rule judges exactly when the version labelled with it"
     );
-    assert!(
-        l.ensemble.is_off(),
-        "{what}: no earlier version ran an ensemble"
+    // Version 10's fixture is a job with the ensemble on; no fixture before it ran one.
+    assert_eq!(
+        l.ensemble.rollouts,
+        if version == GeneratorVersion::V10 {
+            8
+        } else {
+            0
+        },
+        "{what}"
+    );
+    assert_eq!(
+        l.ensemble.screen_rollouts, 0,
+        "{what}: every rollout before 11 judged every label"
     );
     if version < GeneratorVersion::V6 {
         assert_eq!(

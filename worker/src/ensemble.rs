@@ -6,10 +6,11 @@
 //! (deletion, and the 5 × 3 pulls where the nominal scenario has them), each experiment run
 //! only until its verdict is decided (`physics::Until::Verdict`); the first
 //! `mujoco_rollouts` are judged in MuJoCo too (the referee, from the poses Rapier settled
-//! them to). A label's `p_safe` is the fraction of the settled rollouts in which it is safe,
-//! per engine, the engines' fractions averaged. The draws come from the scene's own
-//! random stream (job seed, scene key, rollout), so `p_safe` does not depend on threads or
-//! workers; the nominal labels are untouched, except that a label whose rollouts split is
+//! them to). After the first `screen_rollouts`, a label they all judged as its nominal verdict
+//! (and not borderline) is judged no more. A label's `p_safe` is the fraction of the settled
+//! rollouts that judged it in which it is safe, per engine, the engines' fractions averaged.
+//! The draws come from the scene's own random stream (job seed, scene key, rollout), so
+//! `p_safe` does not depend on threads or workers; the nominal labels are untouched, except that a label whose rollouts split is
 //! borderline.
 
 use farm_plan::config::{EnsembleConfig, LabelConfig, PhysicsConfig};
@@ -86,18 +87,32 @@ pub fn perturbed(
 }
 
 /// One rollout's verdicts per scenario: the deletion, and the pulls in direction-major,
-/// friction-minor order (empty where the nominal scenario has none); for a MuJoCo verdict,
-/// `None` where MuJoCo could not judge.
-type Verdicts<T> = Vec<(T, Vec<T>)>;
+/// friction-minor order (empty where the nominal scenario has none); `None` where the label
+/// was not judged (the screen settled it, or MuJoCo could not judge it).
+type Verdicts = Vec<(Option<bool>, Vec<Option<bool>>)>;
+
+/// The labels a rollout judges, per scenario: its deletion and each of its pulls.
+#[derive(Debug, Clone, PartialEq)]
+struct Wanted {
+    deletion: bool,
+    pulls: Vec<bool>,
+}
+
+impl Wanted {
+    fn any(&self) -> bool {
+        self.deletion || self.pulls.iter().any(|&w| w)
+    }
+}
 
 /// One rollout judged in Rapier, and the world it settled to (`None` when it did not settle
 /// or a simulation blew up).
 fn rollout(
     r: &Rollout,
     nominal: &[ScenarioLabel],
+    wanted: &[Wanted],
     physics: &PhysicsConfig,
     label: &LabelConfig,
-) -> Option<(Verdicts<bool>, SimWorld)> {
+) -> Option<(Verdicts, SimWorld)> {
     let mut sim = SimWorld::build(&r.scene, physics);
     sim.set_friction_scales(r.friction_scales.clone());
     match settle(&mut sim, physics) {
@@ -105,14 +120,19 @@ fn rollout(
         SettleOutcome::Rejected(_) => return None,
     }
     let mut out = Vec::with_capacity(nominal.len());
-    for s in nominal {
+    for (s, w) in nominal.iter().zip(wanted) {
         let target = s.target as usize;
-        let deleted = deletion(&sim, target, physics, label, Until::Verdict)?;
-        let pulls = match &s.skill {
-            Some(_) => skill_verdicts(&sim, target, physics, label)?,
-            None => Vec::new(),
+        let deleted = match w.deletion {
+            true => Some(deletion(&sim, target, physics, label, Until::Verdict)?.stable),
+            false => None,
         };
-        out.push((deleted.stable, pulls));
+        let pulls = match &s.skill {
+            Some(_) if w.pulls.iter().any(|&p| p) => {
+                skill_verdicts(&sim, target, physics, label, &w.pulls)?
+            }
+            _ => vec![None; w.pulls.len()],
+        };
+        out.push((deleted, pulls));
     }
     Some((out, sim))
 }
@@ -124,9 +144,10 @@ fn mujoco_rollout(
     r: &Rollout,
     settled: &SimWorld,
     nominal: &[ScenarioLabel],
+    wanted: &[Wanted],
     physics: &PhysicsConfig,
     label: &LabelConfig,
-) -> Option<Verdicts<Option<bool>>> {
+) -> Option<Verdicts> {
     let scene = Scene {
         blocks: settled.blocks_at_current_pose(&r.scene.blocks),
         ..r.scene.clone()
@@ -134,24 +155,29 @@ fn mujoco_rollout(
     let mut referee = Referee::for_label(&scene, physics, label).ok()?;
     let threshold = label.extraction.threshold_m;
     let mut out = Vec::with_capacity(nominal.len());
-    for s in nominal {
+    for (s, w) in nominal.iter().zip(wanted) {
         let target = s.target as usize;
-        let deleted = referee
-            .delete(target, label)
-            .map(|d| d.deletion_stable(label));
+        let deleted = match w.deletion {
+            true => referee
+                .delete(target, label)
+                .map(|d| d.deletion_stable(label)),
+            false => None,
+        };
         let mut pulls = Vec::new();
         if let Some(skill) = &s.skill {
-            for d in &skill.directions {
-                for o in &d.outcomes {
-                    let verdict = if referee.quiet_at(o.mu, label) {
-                        referee
-                            .extract(target, d.direction, o.mu, label, physics.gravity_mps2)
-                            .map(|m| m.max_displacement_m <= threshold)
-                    } else {
-                        None
-                    };
-                    pulls.push(verdict);
-                }
+            let outcomes = skill
+                .directions
+                .iter()
+                .flat_map(|d| d.outcomes.iter().map(move |o| (d.direction, o.mu)));
+            for ((direction, mu), &w) in outcomes.zip(&w.pulls) {
+                let verdict = if w && referee.quiet_at(mu, label) {
+                    referee
+                        .extract(target, direction, mu, label, physics.gravity_mps2)
+                        .map(|m| m.max_displacement_m <= threshold)
+                } else {
+                    None
+                };
+                pulls.push(verdict);
             }
         }
         out.push((deleted, pulls));
@@ -167,16 +193,20 @@ struct Tally {
 }
 
 impl Tally {
-    fn add_rapier(&mut self, safe: bool) {
-        self.rapier.0 += u32::from(safe);
-        self.rapier.1 += 1;
+    fn add(&mut self, rapier: Option<bool>, mujoco: Option<bool>) {
+        for (count, safe) in [(&mut self.rapier, rapier), (&mut self.mujoco, mujoco)] {
+            if let Some(safe) = safe {
+                count.0 += u32::from(safe);
+                count.1 += 1;
+            }
+        }
     }
 
-    fn add_mujoco(&mut self, safe: Option<bool>) {
-        if let Some(safe) = safe {
-            self.mujoco.0 += u32::from(safe);
-            self.mujoco.1 += 1;
-        }
+    /// Whether the rollouts so far judged the label, and every one as `nominal` (the screen:
+    /// `EnsembleConfig::screen_rollouts`).
+    fn settled_as(&self, nominal: bool) -> bool {
+        let agree = |(k, n): (u32, u32)| k == if nominal { n } else { 0 };
+        self.rapier.1 > 0 && agree(self.rapier) && agree(self.mujoco)
     }
 
     /// The engines' safe fractions averaged, each engine that judged the label weighted
@@ -189,6 +219,24 @@ impl Tally {
             .collect();
         (!fractions.is_empty()).then(|| fractions.iter().sum::<f64>() / fractions.len() as f64)
     }
+}
+
+/// A nominal scenario's pulls in direction-major, friction-minor order: each one's verdict and
+/// whether the screen must let it through (borderline, or a share the margin draw can flip).
+fn nominal_pulls<'a>(
+    s: &'a ScenarioLabel,
+    label: &'a LabelConfig,
+) -> impl Iterator<Item = (bool, bool)> + 'a {
+    let e = &label.ensemble;
+    s.skill
+        .iter()
+        .flat_map(|k| k.directions.iter().flat_map(|d| d.outcomes.iter()))
+        .map(|o| {
+            let flips = o
+                .load_share
+                .is_some_and(|share| e.margin_can_flip(label.load_share.margin, share));
+            (o.safe, o.borderline || flips)
+        })
 }
 
 /// The nominal `outcome` of `scene` (as generated) with `p_safe` on every label from
@@ -216,31 +264,49 @@ pub fn with_p_safe(
     let mut deletions = vec![Tally::default(); scenarios.len()];
     let mut pulls: Vec<Vec<Tally>> = scenarios
         .iter()
-        .map(|s| vec![Tally::default(); s.skill.as_ref().map_or(0, |k| k.directions.len() * 3)])
+        .map(|s| vec![Tally::default(); nominal_pulls(s, label).count()])
+        .collect();
+    let mut wanted: Vec<Wanted> = pulls
+        .iter()
+        .map(|p| Wanted {
+            deletion: true,
+            pulls: vec![true; p.len()],
+        })
         .collect();
     for k in 0..e.rollouts {
+        if e.screen_ends_at(k) {
+            for (i, s) in scenarios.iter().enumerate() {
+                let a = &s.agnostic;
+                wanted[i].deletion = a.borderline || !deletions[i].settled_as(a.stable);
+                for ((w, t), (safe, through)) in wanted[i]
+                    .pulls
+                    .iter_mut()
+                    .zip(&pulls[i])
+                    .zip(nominal_pulls(s, label))
+                {
+                    *w = through || !t.settled_as(safe);
+                }
+            }
+            if !wanted.iter().any(Wanted::any) {
+                break;
+            }
+        }
         let draws = perturbed(scene, seed, k, e, physics, label.load_share.margin);
         let mut rollout_label = label.clone();
         rollout_label.load_share.margin = draws.margin;
-        let Some((verdicts, sim)) = rollout(&draws, &scenarios, physics, &rollout_label) else {
+        let Some((verdicts, sim)) = rollout(&draws, &scenarios, &wanted, physics, &rollout_label)
+        else {
             continue;
         };
-        for (i, (deletion, safe)) in verdicts.into_iter().enumerate() {
-            deletions[i].add_rapier(deletion);
-            for (t, safe) in pulls[i].iter_mut().zip(safe) {
-                t.add_rapier(safe);
-            }
-        }
-        if k >= e.mujoco_rollouts {
-            continue;
-        }
-        let Some(verdicts) = mujoco_rollout(&draws, &sim, &scenarios, physics, label) else {
-            continue;
+        let mujoco = match k < e.mujoco_rollouts {
+            true => mujoco_rollout(&draws, &sim, &scenarios, &wanted, physics, label),
+            false => None,
         };
         for (i, (deletion, safe)) in verdicts.into_iter().enumerate() {
-            deletions[i].add_mujoco(deletion);
-            for (t, safe) in pulls[i].iter_mut().zip(safe) {
-                t.add_mujoco(safe);
+            let m = mujoco.as_ref().and_then(|m| m.get(i));
+            deletions[i].add(deletion, m.and_then(|m| m.0));
+            for (j, (t, safe)) in pulls[i].iter_mut().zip(safe).enumerate() {
+                t.add(safe, m.and_then(|m| m.1.get(j).copied().flatten()));
             }
         }
     }

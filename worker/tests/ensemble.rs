@@ -6,6 +6,7 @@
 mod common;
 
 use common::{block_index, scene, stack, tower};
+use farm_plan::config::EnsembleConfig;
 use farm_plan::spec::{GenSpec, SceneSource};
 use farm_plan::{JobSpec, Preset, SceneOutcome, SkillMode};
 use farm_schemas::{Block, Direction, Friction, ScenarioLabel, SceneKind, JENGA_BLOCK_SIZE};
@@ -256,6 +257,9 @@ fn the_load_split_draws_the_margin_the_rule_judges_at() {
     g.label.ensemble.friction_spread = 0.0;
     g.label.ensemble.pose_offset_m = 0.0;
     g.label.ensemble.margin_spread = 0.0;
+    // Every rollout judges every pull: the screen would stop a pull whose first rollouts
+    // happen to draw margins on one side of the share.
+    g.label.ensemble.screen_rollouts = 0;
     let fixed = labels(&s, &g).swap_remove(target);
     g.label.ensemble.margin_spread = 0.49;
     let drawn = labels(&s, &g).swap_remove(target);
@@ -338,4 +342,64 @@ fn rollouts_judged_in_mujoco_average_the_two_engines() {
             }
         }
     }
+}
+
+/// Every label's `p_safe` (`None` with the ensemble off), verdict and borderline flag,
+/// deletions first.
+fn p_safes(ls: &[ScenarioLabel]) -> Vec<(Option<f64>, bool, bool)> {
+    let mut out: Vec<_> = ls
+        .iter()
+        .map(|l| {
+            let a = &l.agnostic;
+            (a.p_safe, a.stable, a.borderline)
+        })
+        .collect();
+    for l in ls {
+        for d in l.skill.iter().flat_map(|k| &k.directions) {
+            out.extend(d.outcomes.iter().map(|o| (o.p_safe, o.safe, o.borderline)));
+        }
+    }
+    out
+}
+
+#[test]
+fn the_screen_stops_only_labels_its_rollouts_agree_on() {
+    // A tower whose upper blocks rest on three supports: pulls the rollouts split on, and
+    // pulls decided by a wide margin.
+    let p = [0b111, 0b111, 0b101];
+    let s = tower(&p);
+    let mut g = generation(0, true);
+    let nominal = p_safes(&labels(&s, &g));
+    g.label.ensemble.rollouts = 12;
+    g.label.ensemble.screen_rollouts = 0;
+    let full = p_safes(&labels(&s, &g));
+    g.label.ensemble.screen_rollouts = 3;
+    let screened = p_safes(&labels(&s, &g));
+    // Rollout k's draws and verdicts do not depend on the screen: a label is either judged by
+    // all twelve, and has the unscreened value, or was settled by the first three, each
+    // agreeing with its nominal verdict, and is not borderline.
+    assert_eq!(nominal.len(), screened.len());
+    let mut stopped = 0;
+    for ((n, f), s) in nominal.iter().zip(&full).zip(&screened) {
+        let (pf, ps) = (f.0.unwrap(), s.0.unwrap());
+        assert_eq!((n.1, f.1), (s.1, s.1), "the nominal verdict stays");
+        if ps != pf {
+            stopped += 1;
+            assert_eq!(ps, if n.1 { 1.0 } else { 0.0 }, "{pf} -> {ps}");
+            assert!(!n.2, "a borderline label is judged by every rollout");
+        }
+    }
+    assert!(
+        screened
+            .iter()
+            .any(|s| s.0.is_some_and(EnsembleConfig::split)),
+        "the tower has labels its rollouts split on: {screened:?}"
+    );
+    assert!(
+        stopped > 0,
+        "some label the first three rollouts agreed on splits later: {full:?}"
+    );
+    // A screen of every rollout screens nothing.
+    g.label.ensemble.screen_rollouts = 12;
+    assert_eq!(p_safes(&labels(&s, &g)), full);
 }

@@ -41,6 +41,12 @@ pub struct EnsembleConfig {
     /// compliance, the friction cone, how a solver splits load — is then sampled by an engine
     /// that has it, not imitated inside Rapier.
     pub mujoco_rollouts: u32,
+    /// Screening: a label whose first this many rollouts all agree with its nominal verdict,
+    /// and which is not borderline, is judged by those alone (`p_safe` 0 or 1); every other
+    /// label by all `rollouts` (0, or `rollouts` and more: every label by all). Most labels are far from any flip, and
+    /// the experiments a rollout no longer judges are the ensemble's cost (docs/labels.md
+    /// "P(safe)", docs/benchmarks.md "The label ensemble").
+    pub screen_rollouts: u32,
 }
 
 /// Smallest margin a rollout draws: a margin of 0 would turn the rule off.
@@ -57,6 +63,7 @@ impl Default for EnsembleConfig {
             pose_offset_m: 0.0002,
             margin_spread: DEFAULT_MARGIN_SPREAD,
             mujoco_rollouts: DEFAULT_MUJOCO_ROLLOUTS,
+            screen_rollouts: DEFAULT_SCREEN_ROLLOUTS,
         }
     }
 }
@@ -67,6 +74,10 @@ pub const DEFAULT_MARGIN_SPREAD: f64 = 0.15;
 
 /// Rollouts judged in MuJoCo too by default (docs/labels.md "P(safe)").
 pub const DEFAULT_MUJOCO_ROLLOUTS: u32 = 0;
+
+/// Screening rollouts by default (docs/labels.md "P(safe)", sized in docs/benchmarks.md "The
+/// label ensemble").
+pub const DEFAULT_SCREEN_ROLLOUTS: u32 = 2;
 
 /// Most rollouts per scene a spec may ask for: each is a whole labelling of the scene.
 pub const MAX_ROLLOUTS: u32 = 64;
@@ -151,6 +162,26 @@ impl EnsembleConfig {
         m.clamp(MARGIN_FLOOR, MARGIN_CEILING)
     }
 
+    /// Whether rollout `k` (from 0) is the first after the screening ones, where the labels
+    /// the screen settled stop being judged.
+    pub fn screen_ends_at(&self, k: u32) -> bool {
+        self.screen_rollouts > 0 && k == self.screen_rollouts
+    }
+
+    /// Whether a load share `share` (the largest a nominal pull's held target carries) lies
+    /// within the cuts the rollouts' margins span around the nominal margin `nominal`: the
+    /// margin draw alone can flip that pull's verdict, so the screen does not stop it.
+    pub fn margin_can_flip(&self, nominal: f64, share: f64) -> bool {
+        if nominal <= 0.0 || self.margin_spread <= 0.0 {
+            return false;
+        }
+        let (lo, hi) = (
+            self.rollout_margin(nominal, 0.0),
+            self.rollout_margin(nominal, 1.0),
+        );
+        (0.5 - hi..=0.5 - lo).contains(&share)
+    }
+
     /// Whether a `p_safe` counts as borderline ([`P_SAFE_BORDERLINE`]).
     pub fn split(p_safe: f64) -> bool {
         p_safe > P_SAFE_BORDERLINE && p_safe < 1.0 - P_SAFE_BORDERLINE
@@ -179,5 +210,10 @@ mod tests {
             ..e
         };
         assert_eq!(none.rollout_margin(0.3, 0.9), 0.3);
+        // The cuts drawn around margin 0.3 span [0.05, 0.35].
+        assert!(e.margin_can_flip(0.3, 0.34) && e.margin_can_flip(0.3, 0.06));
+        assert!(!e.margin_can_flip(0.3, 0.4) && !e.margin_can_flip(0.3, 0.01));
+        assert!(!none.margin_can_flip(0.3, 0.2), "no spread, no flip");
+        assert!(!e.margin_can_flip(0.0, 0.2), "the rule off");
     }
 }

@@ -112,6 +112,7 @@ fn generation() -> GenSpec {
         pose_offset_m: 0.000_15,
         margin_spread: 0.05 + 0.1,
         mujoco_rollouts: 3,
+        screen_rollouts: 2,
     };
     g
 }

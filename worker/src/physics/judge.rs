@@ -48,28 +48,44 @@ fn drag(
     Some((dragged, s.iter().map(|(_, v)| *v).fold(0.0, f64::max)))
 }
 
-/// Whether each of the 5 directions × 3 frictions (direction-major) is safe for `target`,
-/// each decided as cheaply as its verdict allows (an ensemble rollout): a sideways pull the
-/// load-share rule already calls unsafe is not simulated, and a pull stops once a block is
-/// clearly displaced (`extraction_verdict`). No friction-skew runs: they only mark labels
-/// borderline. `None` if a simulation blew up.
+/// Whether each of the 5 directions × 3 frictions (direction-major) that `wanted` asks for is
+/// safe for `target` (`None` where not asked), each decided as cheaply as its verdict allows
+/// (an ensemble rollout): a sideways pull the load-share rule already calls unsafe is not
+/// simulated, and a pull stops once a block is clearly displaced (`extraction_verdict`). No
+/// friction-skew runs: they only mark labels borderline. `None` if a simulation blew up.
 pub(crate) fn skill_verdicts(
     settled: &SimWorld,
     target: usize,
     physics: &PhysicsConfig,
     label: &LabelConfig,
-) -> Option<Vec<bool>> {
-    let shares = load_shares(settled, target, physics, label);
-    let mut out = Vec::with_capacity(Direction::ALL.len() * Friction::ALL.len());
-    for direction in Direction::ALL {
-        for friction in Friction::ALL {
-            let dragged = drag(label, &shares, direction, friction)
-                .is_some_and(|(blocks, _)| !blocks.is_empty());
-            let mu = label.mu(friction);
-            out.push(
-                !dragged && extraction_verdict(settled, target, direction, mu, physics, label)?,
-            );
+    wanted: &[bool],
+) -> Option<Vec<Option<bool>>> {
+    debug_assert_eq!(wanted.len(), Direction::ALL.len() * Friction::ALL.len());
+    let pulls = || {
+        Direction::ALL
+            .into_iter()
+            .flat_map(|d| Friction::ALL.map(|f| (d, f)))
+            .zip(wanted)
+    };
+    // The holds are only worth running for a sideways pull that is asked for.
+    let sideways = pulls().any(|((d, _), &w)| w && d != Direction::Up);
+    let shares = if sideways {
+        load_shares(settled, target, physics, label)
+    } else {
+        Vec::new()
+    };
+    let mut out = Vec::with_capacity(wanted.len());
+    for ((direction, friction), &w) in pulls() {
+        if !w {
+            out.push(None);
+            continue;
         }
+        let dragged =
+            drag(label, &shares, direction, friction).is_some_and(|(blocks, _)| !blocks.is_empty());
+        let mu = label.mu(friction);
+        out.push(Some(
+            !dragged && extraction_verdict(settled, target, direction, mu, physics, label)?,
+        ));
     }
     Some(out)
 }
