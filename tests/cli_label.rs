@@ -156,6 +156,35 @@ fn same_spec_and_seed_give_byte_identical_output() {
 }
 
 #[test]
+fn every_preset_labels_with_the_ensemble_and_rollouts_0_turns_it_off() {
+    let dir = tempfile::tempdir().unwrap();
+    let records = |bytes: Vec<u8>| -> Vec<serde_json::Value> {
+        let text = String::from_utf8(bytes).unwrap();
+        text.lines()
+            .map(|l| serde_json::from_str(l).unwrap())
+            .collect()
+    };
+    let on = records(label_to(dir.path(), "on.jsonl", &["--seed", "7"]));
+    let off = records(label_to(
+        dir.path(),
+        "off.jsonl",
+        &["--seed", "7", "--rollouts", "0"],
+    ));
+    assert_eq!(on.len(), off.len());
+    for (a, b) in on.iter().zip(&off) {
+        let p = a["agnostic"]["p_safe"].as_f64();
+        assert!(p.is_some_and(|p| (0.0..=1.0).contains(&p)), "{a}");
+        assert!(b["agnostic"].get("p_safe").is_none(), "{b}");
+        // The nominal verdicts are the same with the ensemble on or off.
+        assert_eq!(a["agnostic"]["stable"], b["agnostic"]["stable"]);
+        assert_eq!(
+            a["agnostic"]["max_corner_displacement_m"],
+            b["agnostic"]["max_corner_displacement_m"]
+        );
+    }
+}
+
+#[test]
 fn explicit_scene_file_is_labelled_and_summarised() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("scenes.json");

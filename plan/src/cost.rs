@@ -20,11 +20,14 @@ const FRICTIONS: f64 = 3.0;
 /// iterations together is 16×) but not ask for the effectively endless.
 pub const MAX_TASK_COST_FACTOR: f64 = 64.0;
 
-/// The costliest task of the built-in presets at default settings: the thesis preset's
-/// largest scenes (Jenga of 8 layers), every target with skill labels, four scenes per task.
+/// The costliest task of the built-in presets at default settings, without the ensemble: the
+/// thesis preset's largest scenes (Jenga of 8 layers), every target with skill labels, four
+/// scenes per task.
 pub fn reference_task_cost() -> f64 {
     let mut g = Preset::Thesis.spec();
     g.label.extraction.skill_mode = SkillMode::All;
+    // The nominal labelling: the bound must not grow with the presets' ensemble.
+    g.label.ensemble.rollouts = 0;
     4.0 * scene_cost(&g, max_blocks(&g))
 }
 
@@ -283,7 +286,15 @@ mod tests {
         // The default ensemble fits.
         check(&spec(&format!("{jenga8}[labels.ensemble]\n")), "job.toml").unwrap();
         // Each experiment raises the estimate by what it runs.
-        let cost = |extra: &str| task_cost(&spec(&format!("{jenga8}{extra}")));
+        // Each against the nominal labelling: every preset has the ensemble on.
+        let cost = |extra: &str| {
+            let off = if extra.contains("[labels.ensemble]") {
+                ""
+            } else {
+                "[labels.ensemble]\nrollouts = 0\n"
+            };
+            task_cost(&spec(&format!("{jenga8}{extra}{off}")))
+        };
         let nominal = cost("");
         let with = |extra: &str| cost(extra) / nominal;
         let r8 = with("[labels.ensemble]\nrollouts = 8\n");

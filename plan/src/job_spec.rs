@@ -119,6 +119,15 @@ pub struct LabelsSection {
     pub ensemble: Option<toml::Table>,
 }
 
+impl LabelsSection {
+    /// Sets `[labels.ensemble]`'s `key` (a command's flag), the table's other keys kept.
+    pub fn set_ensemble(&mut self, key: &str, value: impl Into<toml::Value>) {
+        self.ensemble
+            .get_or_insert_with(toml::Table::new)
+            .insert(key.to_string(), value.into());
+    }
+}
+
 /// A job as written, in a TOML file or by a command's flags: nothing here is defaulted or
 /// checked across fields yet; [`JobSpec::resolve`] does both, once.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]

@@ -385,7 +385,8 @@ mod tests {
         assert_eq!(stored.clone().upgraded_json().unwrap(), json);
         assert_eq!(stored.upgrade().unwrap(), spec);
         // With the ensemble off it is written too, so the spec still reads as written.
-        let off = crate::Preset::Smoke.spec();
+        let mut off = crate::Preset::Smoke.spec();
+        off.label.ensemble.rollouts = 0;
         let json = serde_json::to_value(&off).unwrap();
         assert_eq!(json["label"]["ensemble"]["rollouts"], 0);
         let stored = StoredGeneration::unversioned(json);

@@ -76,6 +76,10 @@ pub struct SceneArgs {
     /// docs/labels.md "The friction-skew check"); e.g. 0.05.
     #[arg(long, value_name = "D")]
     friction_skew: Option<f64>,
+    /// Perturbed rollouts per scene behind each label's p_safe (`labels.ensemble.rollouts`;
+    /// every preset has 8, 0 turns the ensemble off; docs/labels.md "P(safe)").
+    #[arg(long, value_name = "K")]
+    rollouts: Option<u32>,
     /// The load-share rule's margin (`labels.load_share_margin`; `kinematic` only, 0.3 unless
     /// set, 0 turns it off; docs/labels.md "The load-share rule").
     #[arg(long, value_name = "M")]
@@ -154,6 +158,7 @@ impl SceneArgs {
         if self.contact_recycling {
             spec.set_generation(&["physics", "contact_recycling"], true);
         }
+
         let labels = &mut spec.labels;
         if let Some(m) = self.extraction {
             labels.extraction = Some(farm_schemas::ExtractionModel::from(m).as_str().to_string());
@@ -166,6 +171,9 @@ impl SceneArgs {
         }
         if self.load_share_margin.is_some() {
             labels.load_share_margin = self.load_share_margin;
+        }
+        if let Some(k) = self.rollouts {
+            labels.set_ensemble("rollouts", i64::from(k));
         }
         Ok(spec)
     }

@@ -300,14 +300,14 @@ pub(crate) mod tests {
             None
         );
 
-        // Without an ensemble: an error naming the scenario and [labels.ensemble].
+        // Without an ensemble: an error naming the scenario and how to turn it on.
         let bare = label(false, None);
         for task in [Task::Agnostic, Task::Directions] {
             let err = target(task, TargetKind::PSafe, &bare).unwrap_err();
             let msg = err.to_string();
             assert!(matches!(err, TrainerError::NoPSafe { .. }), "{msg}");
             assert!(
-                msg.contains("scene-0, target 0") && msg.contains("[labels.ensemble]"),
+                msg.contains("scene-0, target 0") && msg.contains("rollouts > 0"),
                 "{msg}"
             );
         }

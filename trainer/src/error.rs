@@ -38,9 +38,9 @@ pub enum TrainerError {
     /// A scenario a `--target p_safe` run learns from has no `p_safe` (names the shard and
     /// the scenario).
     #[error(
-        "{at}: {what} has no p_safe; `--target p_safe` needs a dataset generated with \
-         [labels.ensemble] in its job spec (`farm generate --job`), and scenes at least one of \
-         whose rollouts settled"
+        "{at}: {what} has no p_safe; `--target p_safe` needs a dataset generated with the \
+         label ensemble on ([labels.ensemble] rollouts > 0: every preset since generator 11, not \
+         `--rollouts 0`), and scenes at least one of whose rollouts settled"
     )]
     NoPSafe {
         /// The scenario: shard, position and scene, e.g. `train/shard-00000.mcap #3 (scene-12,

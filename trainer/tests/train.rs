@@ -129,8 +129,9 @@ fn directional_tasks_on_a_dataset_without_directional_labels_say_so() {
 #[test]
 fn p_safe_targets_on_a_dataset_without_an_ensemble_name_the_shard_and_the_fix() {
     let runs = tempfile::tempdir().unwrap();
+    let (_keep, nominal) = common::smoke_dataset_with(3, 32, 8, |g| g.label.ensemble.rollouts = 0);
     let mut cfg = TrainConfig::new(
-        Location::Local(dataset().to_path_buf()),
+        Location::Local(nominal),
         runs.path().join("r"),
         Task::Agnostic,
     );
@@ -142,7 +143,7 @@ fn p_safe_targets_on_a_dataset_without_an_ensemble_name_the_shard_and_the_fix() 
                 msg.contains("train/") && msg.contains(".mcap #") && msg.contains("scene-"),
                 "names the shard and scenario: {msg}"
             );
-            assert!(msg.contains("[labels.ensemble]"), "{msg}");
+            assert!(msg.contains("--rollouts 0"), "{msg}");
         }
         other => panic!(
             "expected a missing-p_safe error, got {:?}",

@@ -184,9 +184,16 @@ fn bad_ensemble_settings_are_refused_naming_the_field() {
     )
     .unwrap();
     assert_eq!(grouped, default);
-    // Off is written (since generator version 9): a stored spec says the ensemble was off.
-    let off =
+    // Every preset labels with the ensemble; a spec that turns it off says so, and off is
+    // written (since generator version 9): a stored spec says the ensemble was off.
+    let preset =
         JobSpec::parse_resolved("job.toml", "out = \"/tmp/x\"\npreset = \"smoke\"\n").unwrap();
+    assert_eq!(preset, default);
+    let off = JobSpec::parse_resolved(
+        "job.toml",
+        "out = \"/tmp/x\"\npreset = \"smoke\"\n[labels.ensemble]\nrollouts = 0\n",
+    )
+    .unwrap();
     assert_eq!(off.generation.label.ensemble.rollouts, 0);
     let rollouts = |s: &farm_plan::ResolvedSpec| -> Option<String> {
         let stored = s.to_stored().unwrap();

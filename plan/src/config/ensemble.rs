@@ -13,8 +13,8 @@ use super::*;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct EnsembleConfig {
-    /// Rollouts per scene (0 = off). Without the table the ensemble is off; a table that does
-    /// not name it gets [`DEFAULT_ROLLOUTS`].
+    /// Rollouts per scene (0 = off). Every preset has [`DEFAULT_ROLLOUTS`], and so does a
+    /// `[labels.ensemble]` table that does not name it.
     #[serde(default = "default_rollouts")]
     pub rollouts: u32,
     /// Each block's extent along each axis is cut by up to this (m), never grown, so a
@@ -82,10 +82,11 @@ pub const DEFAULT_SCREEN_ROLLOUTS: u32 = 2;
 /// Most rollouts per scene a spec may ask for: each is a whole labelling of the scene.
 pub const MAX_ROLLOUTS: u32 = 64;
 
-/// Rollouts per scene when `[labels.ensemble]` names none: `p_safe` in eighths, at a cost
-/// within the ensemble's budget of 4× the nominal labelling (what it costs: docs/benchmarks.md
-/// "The label ensemble").
-pub const DEFAULT_ROLLOUTS: u32 = 8;
+/// Rollouts per scene in every preset, and when `[labels.ensemble]` names none: `p_safe` in
+/// twelfths; with the screen ([`DEFAULT_SCREEN_ROLLOUTS`]) as well calibrated as eight
+/// unscreened rollouts at under 3× the nominal labelling (docs/benchmarks.md "The label
+/// ensemble", docs/checks/issue-47-dev).
+pub const DEFAULT_ROLLOUTS: u32 = 12;
 
 fn default_rollouts() -> u32 {
     DEFAULT_ROLLOUTS

@@ -12,10 +12,21 @@ use farm_worker::generate::build;
 /// Builds the smoke preset (job seed `seed`) with `side`-px views and `per_shard` scenarios per
 /// shard into a temporary directory; returns the directory (keep it alive) and the dataset root.
 pub fn smoke_dataset(seed: u64, side: u32, per_shard: usize) -> (tempfile::TempDir, PathBuf) {
+    smoke_dataset_with(seed, side, per_shard, |_| {})
+}
+
+/// [`smoke_dataset`] with the spec changed by `edit` first.
+pub fn smoke_dataset_with(
+    seed: u64,
+    side: u32,
+    per_shard: usize,
+    edit: impl FnOnce(&mut farm_plan::GenSpec),
+) -> (tempfile::TempDir, PathBuf) {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("ds");
     let mut spec = Preset::Smoke.spec();
     spec.seed = seed;
+    edit(&mut spec);
     let cfg = DatasetConfig {
         render: RenderConfig {
             width: side,
