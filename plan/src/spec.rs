@@ -111,8 +111,8 @@ impl Preset {
             physics: PhysicsConfig::default(),
             label: LabelConfig::default(),
         };
-        // Every dataset carries `p_safe`: the screened ensemble costs under 3x the nominal
-        // labelling (docs/benchmarks.md "The label ensemble").
+        // Every dataset carries `p_safe`: screened, the ensemble is cheap enough to be on
+        // (docs/benchmarks.md "The label ensemble").
         spec.label.ensemble.rollouts = crate::config::DEFAULT_ROLLOUTS;
         if self == Preset::Thesis {
             // §4.1.2: directional labels on a 200-scene subset per type; §4.2.2 trains the

@@ -77,7 +77,7 @@ pub struct SceneArgs {
     #[arg(long, value_name = "D")]
     friction_skew: Option<f64>,
     /// Perturbed rollouts per scene behind each label's p_safe (`labels.ensemble.rollouts`;
-    /// every preset has 8, 0 turns the ensemble off; docs/labels.md "P(safe)").
+    /// every preset has 12, 0 turns the ensemble off; docs/labels.md "P(safe)").
     #[arg(long, value_name = "K")]
     rollouts: Option<u32>,
     /// The load-share rule's margin (`labels.load_share_margin`; `kinematic` only, 0.3 unless

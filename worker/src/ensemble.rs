@@ -7,11 +7,11 @@
 //! only until its verdict is decided (`physics::Until::Verdict`); the first
 //! `mujoco_rollouts` are judged in MuJoCo too (the referee, from the poses Rapier settled
 //! them to). After the first `screen_rollouts`, a label they all judged as its nominal verdict
-//! (and not borderline) is judged no more. A label's `p_safe` is the fraction of the settled
-//! rollouts that judged it in which it is safe, per engine, the engines' fractions averaged.
-//! The draws come from the scene's own random stream (job seed, scene key, rollout), so
-//! `p_safe` does not depend on threads or workers; the nominal labels are untouched, except that a label whose rollouts split is
-//! borderline.
+//! (and not borderline, nor a share the margin draw can flip) is judged no more. A label's
+//! `p_safe` is the fraction of the settled rollouts that judged it in which it is safe, per
+//! engine, the engines' fractions averaged. The draws come from the scene's own random stream
+//! (job seed, scene key, rollout), so `p_safe` does not depend on threads or workers; the
+//! nominal labels are untouched, except that a label whose rollouts split is borderline.
 
 use farm_plan::config::{EnsembleConfig, LabelConfig, PhysicsConfig};
 use farm_plan::SceneOutcome;
@@ -122,9 +122,10 @@ fn rollout(
     let mut out = Vec::with_capacity(nominal.len());
     for (s, w) in nominal.iter().zip(wanted) {
         let target = s.target as usize;
-        let deleted = match w.deletion {
-            true => Some(deletion(&sim, target, physics, label, Until::Verdict)?.stable),
-            false => None,
+        let deleted = if w.deletion {
+            Some(deletion(&sim, target, physics, label, Until::Verdict)?.stable)
+        } else {
+            None
         };
         let pulls = match &s.skill {
             Some(_) if w.pulls.iter().any(|&p| p) => {
@@ -157,12 +158,11 @@ fn mujoco_rollout(
     let mut out = Vec::with_capacity(nominal.len());
     for (s, w) in nominal.iter().zip(wanted) {
         let target = s.target as usize;
-        let deleted = match w.deletion {
-            true => referee
-                .delete(target, label)
-                .map(|d| d.deletion_stable(label)),
-            false => None,
-        };
+        let deleted = w
+            .deletion
+            .then(|| referee.delete(target, label))
+            .flatten()
+            .map(|d| d.deletion_stable(label));
         let mut pulls = Vec::new();
         if let Some(skill) = &s.skill {
             let outcomes = skill
@@ -298,10 +298,9 @@ pub fn with_p_safe(
         else {
             continue;
         };
-        let mujoco = match k < e.mujoco_rollouts {
-            true => mujoco_rollout(&draws, &sim, &scenarios, &wanted, physics, label),
-            false => None,
-        };
+        let mujoco = (k < e.mujoco_rollouts)
+            .then(|| mujoco_rollout(&draws, &sim, &scenarios, &wanted, physics, label))
+            .flatten();
         for (i, (deletion, safe)) in verdicts.into_iter().enumerate() {
             let m = mujoco.as_ref().and_then(|m| m.get(i));
             deletions[i].add(deletion, m.and_then(|m| m.0));

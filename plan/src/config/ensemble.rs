@@ -42,10 +42,11 @@ pub struct EnsembleConfig {
     /// that has it, not imitated inside Rapier.
     pub mujoco_rollouts: u32,
     /// Screening: a label whose first this many rollouts all agree with its nominal verdict,
-    /// and which is not borderline, is judged by those alone (`p_safe` 0 or 1); every other
-    /// label by all `rollouts` (0, or `rollouts` and more: every label by all). Most labels are far from any flip, and
-    /// the experiments a rollout no longer judges are the ensemble's cost (docs/labels.md
-    /// "P(safe)", docs/benchmarks.md "The label ensemble").
+    /// which is not borderline and whose share the margin draw cannot flip
+    /// ([`EnsembleConfig::margin_can_flip`]), is judged by those alone (`p_safe` 0 or 1); every
+    /// other label by all `rollouts` (0, or `rollouts` and more: every label by all). Most
+    /// labels are far from any flip, and the experiments a rollout no longer judges are the
+    /// ensemble's cost (docs/labels.md "P(safe)", docs/benchmarks.md "The label ensemble").
     pub screen_rollouts: u32,
 }
 
@@ -83,9 +84,8 @@ pub const DEFAULT_SCREEN_ROLLOUTS: u32 = 2;
 pub const MAX_ROLLOUTS: u32 = 64;
 
 /// Rollouts per scene in every preset, and when `[labels.ensemble]` names none: `p_safe` in
-/// twelfths; with the screen ([`DEFAULT_SCREEN_ROLLOUTS`]) as well calibrated as eight
-/// unscreened rollouts at under 3× the nominal labelling (docs/benchmarks.md "The label
-/// ensemble", docs/checks/issue-47-dev).
+/// twelfths, sized with the screen ([`DEFAULT_SCREEN_ROLLOUTS`]) for its calibration and
+/// cost (docs/checks/issue-47-dev "Generator 11", docs/benchmarks.md "The label ensemble").
 pub const DEFAULT_ROLLOUTS: u32 = 12;
 
 fn default_rollouts() -> u32 {
