@@ -1,8 +1,11 @@
 # The farm image: one `farm` binary (coordinator, worker, local, submit, ...) with OSMesa, the
 # Mesa EGL libraries and MuJoCo, each installed by scripts/setup.sh — the script CI runs.
 # Build from the repository root:  docker build -f deploy/Dockerfile -t farm:0.1.0 .
+# Without a registry, deploy/image.sh builds the same image (same runtime step, layout, user,
+# entry point) from a debootstrap root; tests/cluster.rs runs that one.
 
-FROM rust:1.89-bookworm AS build
+# The toolchain CI builds and tests with.
+FROM rust:1.95-bookworm AS build
 WORKDIR /src
 COPY . .
 # Full set-up (C toolchain, GL headers, MuJoCo from the PyPI wheel into .cache/mujoco/lib, venv),

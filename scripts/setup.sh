@@ -9,11 +9,16 @@
 # `setup.sh --runtime` installs only what a built `farm` needs to run (the container image's
 # runtime stage): the OSMesa and Mesa EGL libraries; no compiler, no Rust, no venv.
 # `setup.sh --no-browser` skips Chromium (an image's build stage runs no browser tests).
+# `setup.sh --cluster` installs only what building images and the multi-host test need on top:
+# debootstrap (deploy/image.sh) and the s3s-fs object store, built from crates.io into
+# .cache/s3s-fs (the store image; tests/cluster.rs).
 set -euo pipefail
 runtime=0
 browser=1
+cluster=0
 [ "${1:-}" = "--runtime" ] && runtime=1
 [ "${1:-}" = "--no-browser" ] && browser=0
+[ "${1:-}" = "--cluster" ] && cluster=1
 root="$(cd "$(dirname "$0")/.." && pwd)"
 MUJOCO_VERSION=3.17.0
 lib_dir="$root/.cache/mujoco/lib"
@@ -46,6 +51,20 @@ fi
 if ! command -v cargo >/dev/null 2>&1; then
   say "error: cargo not found; install the Rust toolchain (https://rustup.rs) and re-run"
   exit 1
+fi
+
+if [ "$cluster" = 1 ]; then
+  apt_install debootstrap
+  # 0.14.1: the newest s3s-fs that builds with this toolchain (Rust 1.95); its own lock file.
+  S3S_FS_VERSION=0.14.1
+  s3s="$root/.cache/s3s-fs"
+  if [ "$("$s3s/bin/s3s-fs" --version 2>/dev/null || true)" != "s3s-fs $S3S_FS_VERSION" ]; then
+    say "building s3s-fs $S3S_FS_VERSION from crates.io into $s3s"
+    cargo install --quiet --locked --force s3s-fs --version "=$S3S_FS_VERSION" --features binary --root "$s3s" \
+      || { say "error: cargo install s3s-fs failed"; exit 1; }
+  fi
+  say "ok: debootstrap and s3s-fs $S3S_FS_VERSION ($s3s/bin/s3s-fs)"
+  exit 0
 fi
 
 # Debian packages, installed only when one is missing.

@@ -177,7 +177,7 @@ impl LabelStats {
             })
             .collect();
         let png = plot_bars(
-            "STABLE FRACTION PER SCENE TYPE AND SIZE",
+            "stable fraction per scene type and size",
             &names,
             &groups,
             Some(1.0),
@@ -222,11 +222,11 @@ impl LabelStats {
             for (kind, counts) in &self.directions {
                 let frac = |(n, s): (u64, u64)| s as f64 / n.max(1) as f64;
                 let ours: Vec<f64> = counts.iter().map(|d| frac(d[known])).collect();
-                let mut groups = vec![Bars::new("FARM", [31, 119, 180], ours)];
+                let mut groups = vec![Bars::new("farm", [31, 119, 180], ours)];
                 let thesis = TABLE_4_2.iter().find(|(k, _, _)| k == kind);
                 if let Some((_, safe, total)) = thesis {
                     groups.push(Bars::new(
-                        "THESIS 4.2",
+                        "thesis, Table 4.2",
                         [150, 150, 150],
                         safe.iter().map(|s| *s as f64 / *total as f64).collect(),
                     ));
@@ -236,7 +236,7 @@ impl LabelStats {
                     kind.replace(|c: char| !c.is_ascii_alphanumeric(), "_")
                 );
                 let png = plot_bars(
-                    &format!("{} SAFE FRACTION PER DIRECTION", kind.to_uppercase()),
+                    &format!("{kind}: safe fraction per direction"),
                     &dirs,
                     &groups,
                     Some(1.0),
@@ -277,9 +277,9 @@ impl LabelStats {
         let bnames: Vec<String> = self.blocks.keys().map(u32::to_string).collect();
         let bvals: Vec<f64> = self.blocks.values().map(|&n| n as f64).collect();
         let png = plot_bars(
-            "SCENARIOS PER BLOCK COUNT",
+            "scenarios per block count",
             &bnames,
-            &[Bars::new("SCENARIOS", [44, 160, 44], bvals)],
+            &[Bars::new("scenarios", [44, 160, 44], bvals)],
             None,
         )
         .map_err(plot_err)?;
@@ -289,11 +289,11 @@ impl LabelStats {
 
         let bins: Vec<String> = (0..10).map(|i| format!("{:.1}", i as f64 / 10.0)).collect();
         for (hist, file, title, what) in [
-            (&self.p_safe, "p_safe.png", "DELETION P_SAFE", "deletion"),
+            (&self.p_safe, "p_safe.png", "deletion p_safe", "deletion"),
             (
                 &self.p_safe_directions,
                 "p_safe-directions.png",
-                "DIRECTIONAL P_SAFE",
+                "directional p_safe",
                 "directional",
             ),
         ] {
@@ -304,7 +304,7 @@ impl LabelStats {
             let png = plot_bars(
                 title,
                 &bins,
-                &[Bars::new("LABELS", [148, 103, 189], vals)],
+                &[Bars::new("labels", [148, 103, 189], vals)],
                 None,
             )
             .map_err(plot_err)?;

@@ -100,15 +100,15 @@ impl RunFiles {
             epochs.iter().copied().zip(rows.iter().map(f)).collect()
         };
         let losses = [
-            Series::new("TRAIN LOSS", [31, 119, 180], pick(&|r| r.train_loss)),
-            Series::new("VAL LOSS", [255, 127, 14], pick(&|r| r.val_loss)),
+            Series::new("train loss", [31, 119, 180], pick(&|r| r.train_loss)),
+            Series::new("val loss", [255, 127, 14], pick(&|r| r.val_loss)),
         ];
         let scores = [Series::new(
-            "VAL F1",
+            "val F1",
             [44, 160, 44],
             pick(&|r| r.val.mean_f1),
         )];
-        let png = plot_curves(&[("LOSS", &losses[..]), ("WEIGHTED F1", &scores[..])])
+        let png = plot_curves(&[("loss", &losses[..]), ("weighted F1", &scores[..])])
             .map_err(|e| TrainerError::io(&self.plot, e))?;
         farm_dataset::atomic::write(&self.plot, &png).map_err(|e| TrainerError::io(&self.plot, e))
     }

@@ -1,0 +1,454 @@
+//! The multi-host test: deploy/compose.yaml's cluster — the coordinator on its state volume,
+//! three workers and the s3s-fs object store, each its own container with its own address on
+//! the private network — run with the commands docs/operators.md gives, through a job during
+//! which one worker is killed, one paused past its lease, one cut off the network and rejoined,
+//! and the coordinator restarted on its volume. The dataset the store holds is byte-identical
+//! to `farm generate` of the same spec, with exactly the manifest's shards and nothing else;
+//! the same job with no faults is timed beside it.
+//!
+//! The images are built by deploy/image.sh from this build's `farm` (`--binary`) and from
+//! s3s-fs (`scripts/setup.sh --cluster`). Needs root and a Docker daemon, so it is `#[ignore]`d
+//! in the default run: `cargo test --test cluster -- --ignored --nocapture` (`.ci/run` runs it
+//! where Docker answers).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::net::TcpListener;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::time::{Duration, Instant};
+
+use farm_dataset::Manifest;
+
+mod common;
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn free_port() -> u16 {
+    TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+fn run(c: &mut Command) -> Output {
+    let o = c.output().unwrap_or_else(|e| panic!("{c:?}: {e}"));
+    assert!(
+        o.status.success(),
+        "{c:?}: {}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    o
+}
+
+fn docker(args: &[&str]) -> Output {
+    run(Command::new("docker").args(args))
+}
+
+/// One compose project: `docker-compose -p NAME -f deploy/compose.yaml` with its variables;
+/// on drop, every container, network and volume it made is removed, and the test's images.
+struct Cluster {
+    project: String,
+    env: Vec<(&'static str, String)>,
+    images: Vec<String>,
+    metrics: String,
+    started: Instant,
+    schedule: Vec<String>,
+}
+
+impl Drop for Cluster {
+    fn drop(&mut self) {
+        if std::thread::panicking() {
+            let o = self
+                .compose()
+                .args(["logs", "--no-color", "--tail=60"])
+                .output();
+            if let Ok(o) = o {
+                eprintln!("{}", String::from_utf8_lossy(&o.stdout));
+            }
+        }
+        let _ = self
+            .compose()
+            .args(["down", "-v", "--remove-orphans", "--timeout", "5"])
+            .output();
+        // `run --rm` containers a panic left behind.
+        if let Ok(o) = Command::new("docker")
+            .args(["ps", "-aq", "--filter"])
+            .arg(format!("label=com.docker.compose.project={}", self.project))
+            .output()
+        {
+            for id in String::from_utf8_lossy(&o.stdout).split_whitespace() {
+                let _ = Command::new("docker").args(["rm", "-f", id]).output();
+            }
+        }
+        for i in &self.images {
+            let _ = Command::new("docker").args(["rmi", "-f", i]).output();
+        }
+    }
+}
+
+impl Cluster {
+    /// The operator's command line: `docker-compose -p PROJECT -f deploy/compose.yaml`.
+    fn compose(&self) -> Command {
+        let mut c = Command::new("docker-compose");
+        c.args(["-p", &self.project, "-f"])
+            .arg(root().join("deploy/compose.yaml"));
+        for (k, v) in &self.env {
+            c.env(k, v);
+        }
+        c
+    }
+
+    fn container(&self, service: &str, n: u32) -> String {
+        format!("{}_{service}_{n}", self.project)
+    }
+
+    fn completions(&self) -> u64 {
+        common::try_scrape(&self.metrics)
+            .and_then(|t| common::metric(&t, "farm_completions_total"))
+            .unwrap_or(0)
+    }
+
+    fn expired(&self) -> u64 {
+        common::try_scrape(&self.metrics)
+            .and_then(|t| common::metric(&t, "farm_leases_expired_total"))
+            .unwrap_or(0)
+    }
+
+    fn log(&mut self, what: String) {
+        let line = format!("  t={:>5.1}s  {what}", self.started.elapsed().as_secs_f64());
+        eprintln!("cluster:{line}");
+        self.schedule.push(line);
+    }
+
+    /// `docker-compose run --rm farm ARGS`, retried while the coordinator is not up yet.
+    fn farm(&self, args: &[&str], retry_s: u64) -> String {
+        let t0 = Instant::now();
+        loop {
+            let o = self
+                .compose()
+                .args(["run", "--rm", "-T", "farm"])
+                .args(args)
+                .output()
+                .unwrap();
+            if o.status.success() {
+                return String::from_utf8_lossy(&o.stdout).into_owned();
+            }
+            assert!(
+                t0.elapsed() < Duration::from_secs(retry_s),
+                "farm {args:?}: {}{}",
+                String::from_utf8_lossy(&o.stdout),
+                String::from_utf8_lossy(&o.stderr)
+            );
+            std::thread::sleep(Duration::from_secs(1));
+        }
+    }
+}
+
+/// Waits until `cond` holds, failing after `secs`.
+fn wait_for(what: &str, secs: u64, mut cond: impl FnMut() -> bool) {
+    let t0 = Instant::now();
+    while !cond() {
+        assert!(
+            t0.elapsed() < Duration::from_secs(secs),
+            "timed out after {secs} s waiting for {what}"
+        );
+        std::thread::sleep(Duration::from_millis(250));
+    }
+}
+
+/// The dataset under `dir` (the store's folder for its prefix) is exactly the reference's:
+/// the same shards, byte for byte, the same manifest splits, and no other object.
+fn check_identical(dir: &Path, reference: &Path) {
+    let m = Manifest::read(dir).unwrap();
+    let r = Manifest::read(reference).unwrap();
+    assert_eq!(m.splits, r.splits, "the same shards, sizes and sha256");
+    let mut want: Vec<String> = common::shas(&m).into_iter().map(|(p, _)| p).collect();
+    let n = want.len();
+    want.sort();
+    want.dedup();
+    assert_eq!(want.len(), n, "no shard is listed twice");
+    assert!(n > 4, "the demo job has shards: {n}");
+    for p in &want {
+        let got = std::fs::read(dir.join(p)).unwrap_or_else(|e| panic!("{p}: {e}"));
+        assert_eq!(got, std::fs::read(reference.join(p)).unwrap(), "{p}");
+    }
+    want.push("manifest.json".into());
+    want.sort();
+    let mut held = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap().flatten() {
+            if e.file_type().unwrap().is_dir() {
+                stack.push(e.path());
+            } else {
+                let rel = e.path().strip_prefix(dir).unwrap().display().to_string();
+                held.push(rel);
+            }
+        }
+    }
+    held.sort();
+    assert_eq!(
+        held, want,
+        "the store holds the manifest and its shards only (no temporary, no duplicate)"
+    );
+}
+
+#[test]
+#[ignore = "needs root and docker: cargo test --test cluster -- --ignored --nocapture"]
+fn a_job_survives_node_loss_a_pause_a_partition_and_a_coordinator_restart() {
+    let dir = tempfile::tempdir().unwrap();
+    let tmp = dir.path();
+    let project = format!("farmtest{}", std::process::id());
+
+    // The images, as docs/operators.md builds them, from this build's binary.
+    let (image, store_image) = (format!("farm:{project}"), format!("farm-store:{project}"));
+    let t0 = Instant::now();
+    run(Command::new("bash")
+        .arg(root().join("scripts/setup.sh"))
+        .arg("--cluster"));
+    run(Command::new("bash")
+        .arg(root().join("deploy/image.sh"))
+        .args(["--binary", env!("CARGO_BIN_EXE_farm"), "--tag", &image]));
+    run(Command::new("bash")
+        .arg(root().join("deploy/image.sh"))
+        .args(["--store", "--tag", &store_image]));
+    eprintln!(
+        "cluster: images built in {:.0} s",
+        t0.elapsed().as_secs_f64()
+    );
+    // The image runs as its non-root user, finds MuJoCo through the binary's rpath, labels,
+    // and renders with OSMesa.
+    let whoami = docker(&["run", "--rm", "--entrypoint", "id", &image, "-u"]);
+    assert_eq!(String::from_utf8_lossy(&whoami.stdout).trim(), "10001");
+    let version = docker(&["run", "--rm", &image, "--version"]);
+    assert!(String::from_utf8_lossy(&version.stdout).starts_with("farm "));
+    let label = docker(&[
+        "run", "--rm", &image, "label", "--preset", "smoke", "--out", "/tmp/l",
+    ]);
+    assert!(
+        common::text(&label).contains("scenarios in"),
+        "{}",
+        common::text(&label)
+    );
+    let render = docker(&[
+        "run",
+        "--rm",
+        &image,
+        "render",
+        "--preset",
+        "smoke",
+        "--towers",
+        "1",
+        "--clutter",
+        "0",
+        "--jenga",
+        "0",
+        "--out",
+        "/tmp/r",
+    ]);
+    assert!(
+        common::text(&render).contains("RGB frames"),
+        "{}",
+        common::text(&render)
+    );
+
+    // The reference: `farm generate` of the job's spec on this host (its `out` moved to a
+    // folder), before the cluster runs, so its CPU does not slow the job being timed.
+    let job = std::fs::read_to_string(root().join("deploy/jobs/demo.toml")).unwrap();
+    let reference = tmp.join("reference");
+    run(common::farm_cmd()
+        .arg("generate")
+        .arg("--job")
+        .arg(root().join("deploy/jobs/demo.toml"))
+        .arg("--out")
+        .arg(&reference));
+    // The jobs folder: the operators' demo job as it is, and the same job to another prefix.
+    let jobs = tmp.join("jobs");
+    std::fs::create_dir_all(&jobs).unwrap();
+    std::fs::write(jobs.join("demo.toml"), &job).unwrap();
+    std::fs::write(
+        jobs.join("demo-nofault.toml"),
+        job.replace("s3://farm-datasets/demo", "s3://farm-datasets/demo-nofault"),
+    )
+    .unwrap();
+    // The store's folder, on the host so the test reads what the store wrote; the store runs
+    // as the image's user.
+    let s3 = tmp.join("s3");
+    std::fs::create_dir_all(s3.join("farm-datasets")).unwrap();
+    run(Command::new("chown").args(["-R", "10001:10001"]).arg(&s3));
+    let metrics_port = free_port();
+    let env = vec![
+        ("FARM_IMAGE", image.clone()),
+        ("FARM_STORE_IMAGE", store_image.clone()),
+        ("FARM_OPERATOR_TOKEN", "cluster-test-operator-token".into()),
+        ("FARM_WORKER_TOKEN", "cluster-test-worker-token".into()),
+        ("FARM_S3_KEY", "cluster-test-store-key".into()),
+        ("FARM_S3_DATA", s3.display().to_string()),
+        ("FARM_JOBS", jobs.display().to_string()),
+        ("FARM_GRPC_PORT", free_port().to_string()),
+        ("FARM_CONSOLE_PORT", free_port().to_string()),
+        ("FARM_METRICS_PORT", metrics_port.to_string()),
+        ("FARM_S3_PORT", free_port().to_string()),
+    ];
+    let mut c = Cluster {
+        project,
+        env,
+        images: vec![image, store_image],
+        metrics: format!("127.0.0.1:{metrics_port}"),
+        started: Instant::now(),
+        schedule: Vec::new(),
+    };
+    run(c.compose().args(["up", "-d", "--scale", "worker=3"]));
+    // Every service on its own address of the private network.
+    let net = format!("{}_farm", c.project);
+    let mut addrs = Vec::new();
+    for name in [
+        c.container("farm-coordinator", 1),
+        c.container("s3", 1),
+        c.container("worker", 1),
+        c.container("worker", 2),
+        c.container("worker", 3),
+    ] {
+        let o = docker(&[
+            "inspect",
+            "--format",
+            &format!("{{{{(index .NetworkSettings.Networks \"{net}\").IPAddress}}}}"),
+            &name,
+        ]);
+        let ip = String::from_utf8_lossy(&o.stdout).trim().to_string();
+        assert!(ip.parse::<std::net::Ipv4Addr>().is_ok(), "{name}: {ip:?}");
+        eprintln!("cluster: {name} at {ip}");
+        addrs.push(ip);
+    }
+    let mut unique = addrs.clone();
+    unique.sort();
+    unique.dedup();
+    assert_eq!(unique.len(), addrs.len(), "{addrs:?}");
+    wait_for("the coordinator's metrics", 60, || {
+        common::try_scrape(&c.metrics).is_some()
+    });
+
+    // The job with faults.
+    let done = s3.join("farm-datasets/demo/manifest.json");
+    c.started = Instant::now();
+    let out = c.farm(&["submit", "/jobs/demo.toml"], 60);
+    assert!(out.contains("submitted"), "{out}");
+    c.log(format!("submitted /jobs/demo.toml: {}", out.trim()));
+    let lease = Duration::from_secs(3);
+    assert!(job.contains("lease_s = 3.0"), "{job}");
+
+    wait_for("a completion", 300, || c.completions() >= 1);
+    let w1 = c.container("worker", 1);
+    docker(&["kill", &w1]);
+    let n = c.completions();
+    c.log(format!("docker kill {w1} (after {n} completions)"));
+
+    wait_for("2 more completions", 300, || c.completions() >= n + 2);
+    let w2 = c.container("worker", 2);
+    let expired = c.expired();
+    docker(&["pause", &w2]);
+    let n = c.completions();
+    c.log(format!("docker pause {w2} (after {n} completions)"));
+    std::thread::sleep(lease * 3);
+    docker(&["unpause", &w2]);
+    let e = c.expired() - expired;
+    c.log(format!(
+        "docker unpause {w2} after {} s ({e} leases expired meanwhile)",
+        (lease * 3).as_secs()
+    ));
+
+    let n = c.completions();
+    wait_for("2 more completions", 300, || c.completions() >= n + 2);
+    assert!(
+        !done.exists(),
+        "the job finished before the partition: make it longer"
+    );
+    let w3 = c.container("worker", 3);
+    docker(&["network", "disconnect", &net, &w3]);
+    let n = c.completions();
+    c.log(format!(
+        "docker network disconnect {net} {w3} (after {n} completions)"
+    ));
+    std::thread::sleep(lease * 3);
+    docker(&["network", "connect", &net, &w3]);
+    c.log(format!(
+        "docker network connect {net} {w3} after {} s",
+        (lease * 3).as_secs()
+    ));
+
+    let n = c.completions();
+    wait_for("2 more completions", 300, || c.completions() >= n + 2);
+    assert!(
+        !done.exists(),
+        "the job finished before the coordinator restart: make it longer"
+    );
+    let coord = c.container("farm-coordinator", 1);
+    let e = c.expired();
+    docker(&["restart", "--time", "30", &coord]);
+    c.log(format!(
+        "docker restart {coord} (after {n} completions, {e} leases expired so far)"
+    ));
+
+    wait_for("the manifest", 900, || done.exists());
+    let faulted = c.started.elapsed();
+    c.log("manifest published".into());
+    // The restart was real: a second coordinator process served the end of the job from the
+    // state on its volume.
+    let logs = docker(&["logs", &coord]);
+    let logs = common::text(&logs);
+    assert_eq!(
+        logs.matches("coordinator listening on").count(),
+        2,
+        "{logs}"
+    );
+    assert!(logs.contains("resumed job"), "{logs}");
+    let status = c.farm(&["status"], 30);
+    assert!(status.contains("finished"), "{status}");
+    check_identical(&s3.join("farm-datasets/demo"), &reference);
+    // Read back over the S3 protocol by the reader, every shard's digest verified.
+    let inspect = c.farm(&["inspect", "s3://farm-datasets/demo"], 30);
+    assert!(inspect.contains("verified"), "{inspect}");
+
+    // The same job with no faults, on the whole cluster again (the killed worker restarted).
+    run(c.compose().args(["up", "-d", "--scale", "worker=3"]));
+    let running = docker(&[
+        "ps",
+        "--filter",
+        &format!("label=com.docker.compose.project={}", c.project),
+        "--filter",
+        "label=com.docker.compose.service=worker",
+        "--format",
+        "{{.Names}}",
+    ]);
+    assert_eq!(
+        String::from_utf8_lossy(&running.stdout).lines().count(),
+        3,
+        "three workers again"
+    );
+    let clean = s3.join("farm-datasets/demo-nofault/manifest.json");
+    let t0 = Instant::now();
+    c.farm(&["submit", "/jobs/demo-nofault.toml"], 60);
+    wait_for("the no-fault manifest", 900, || clean.exists());
+    let plain = t0.elapsed();
+    check_identical(&s3.join("farm-datasets/demo-nofault"), &reference);
+
+    eprintln!("cluster: fault schedule (the job with faults):");
+    for l in &c.schedule {
+        eprintln!("cluster:{l}");
+    }
+    eprintln!(
+        "cluster: both byte-identical to `farm generate --job deploy/jobs/demo.toml`: \
+         {} files each, no temporary, no duplicate or missing shard",
+        common::shas(&Manifest::read(&reference).unwrap()).len() + 1
+    );
+    eprintln!(
+        "cluster: the job took {:.1} s with the faults, {:.1} s without ({:.2}x)",
+        faulted.as_secs_f64(),
+        plain.as_secs_f64(),
+        faulted.as_secs_f64() / plain.as_secs_f64()
+    );
+}
