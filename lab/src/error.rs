@@ -18,6 +18,9 @@ pub enum LabError {
     /// Reading a dataset failed.
     #[error(transparent)]
     Dataset(#[from] farm_dataset::DatasetError),
+    /// Planning failed.
+    #[error(transparent)]
+    Plan(#[from] farm_plan::PlanError),
     /// The model benchmark's tensors failed.
     #[error(transparent)]
     Model(#[from] candle_core::Error),

@@ -170,6 +170,104 @@ fn quotas(n: usize, fractions: [f64; 3]) -> [usize; 3] {
     q
 }
 
+/// The worst gap between a non-empty split's stable fraction and `overall`.
+fn gap_of(c: &[(i64, i64); 3], overall: f64) -> f64 {
+    c.iter()
+        .filter(|(_, n)| *n > 0)
+        .map(|(st, n)| (*st as f64 / *n as f64 - overall).abs())
+        .fold(0.0, f64::max)
+}
+
+/// Most swaps the local search makes.
+const MAX_SWAPS: usize = 500;
+
+/// The split search: while the worst gap is above `tol`, the swap of one scene of split `a`
+/// with one of split `b` (a < b) that shrinks it most, the first in scan order (a, b, then
+/// position in `a`, then in `b`) among equals; at most [`MAX_SWAPS`]. `members[s]` holds each
+/// scene's (stable, scenarios) in the split's order; returns the swaps (a, ia, b, ib) in
+/// order, and leaves `counts` at the result.
+///
+/// A swap's effect depends only on the two scenes' (stable, scenarios) classes, so each
+/// candidate class pair is tried once, at the first position of each class: O(classes²) per
+/// swap instead of O(scenes²), with exactly the choices a scan of every pair makes.
+fn local_search(
+    members: &[Vec<(u64, u64)>],
+    counts: &mut [(i64, i64); 3],
+    overall: f64,
+    tol: f64,
+) -> Vec<(usize, usize, usize, usize)> {
+    use std::collections::BTreeSet;
+    // Per split, per class, the positions holding it.
+    let mut at: Vec<BTreeMap<(u64, u64), BTreeSet<usize>>> = vec![BTreeMap::new(); 3];
+    let mut class: Vec<Vec<(u64, u64)>> = members.to_vec();
+    for (s, list) in members.iter().enumerate() {
+        for (i, c) in list.iter().enumerate() {
+            at[s].entry(*c).or_default().insert(i);
+        }
+    }
+    let mut swaps = Vec::new();
+    for _ in 0..MAX_SWAPS {
+        let current = gap_of(counts, overall);
+        if current <= tol {
+            break;
+        }
+        // (gap, a, ia, b, ib, class a, class b)
+        type Best = (f64, usize, usize, usize, usize, (u64, u64), (u64, u64));
+        let mut best: Option<Best> = None;
+        for a in 0..3 {
+            for b in a + 1..3 {
+                for (&(sa, na), pa) in &at[a] {
+                    let Some(&ia) = pa.first() else { continue };
+                    for (&(sb, nb), pb) in &at[b] {
+                        let Some(&ib) = pb.first() else { continue };
+                        if (sa, na) == (sb, nb) {
+                            continue;
+                        }
+                        let mut c = *counts;
+                        c[a].0 += sb as i64 - sa as i64;
+                        c[a].1 += nb as i64 - na as i64;
+                        c[b].0 += sa as i64 - sb as i64;
+                        c[b].1 += na as i64 - nb as i64;
+                        let g = gap_of(&c, overall);
+                        if g >= current - 1e-12 {
+                            continue;
+                        }
+                        let better = match best {
+                            None => true,
+                            Some((bg, ba, bia, bb, bib, ..)) => {
+                                g < bg || (g == bg && (a, b) == (ba, bb) && (ia, ib) < (bia, bib))
+                            }
+                        };
+                        if better {
+                            best = Some((g, a, ia, b, ib, (sa, na), (sb, nb)));
+                        }
+                    }
+                }
+            }
+        }
+        let Some((_, a, ia, b, ib, ca, cb)) = best else {
+            break;
+        };
+        debug_assert_eq!((class[a][ia], class[b][ib]), (ca, cb));
+        counts[a].0 += cb.0 as i64 - ca.0 as i64;
+        counts[a].1 += cb.1 as i64 - ca.1 as i64;
+        counts[b].0 += ca.0 as i64 - cb.0 as i64;
+        counts[b].1 += ca.1 as i64 - cb.1 as i64;
+        for (s, i, from, to) in [(a, ia, ca, cb), (b, ib, cb, ca)] {
+            if let Some(set) = at[s].get_mut(&from) {
+                set.remove(&i);
+                if set.is_empty() {
+                    at[s].remove(&from);
+                }
+            }
+            at[s].entry(to).or_default().insert(i);
+            class[s][i] = to;
+        }
+        swaps.push((a, ia, b, ib));
+    }
+    swaps
+}
+
 /// Plans the splits. Deterministic in `seed` and the input set (not its order).
 pub fn plan(seed: u64, scenarios: &[ScenarioClass], cfg: &SplitConfig) -> Result<SplitPlan> {
     cfg.validate()?;
@@ -215,51 +313,18 @@ pub fn plan(seed: u64, scenarios: &[ScenarioClass], cfg: &SplitConfig) -> Result
             counts[s].1 += n as i64;
         }
     }
-    let gap = |c: &[(i64, i64); 3]| -> f64 {
-        c.iter()
-            .filter(|(_, n)| *n > 0)
-            .map(|(st, n)| (*st as f64 / *n as f64 - overall).abs())
-            .fold(0.0, f64::max)
-    };
+    let classes: Vec<Vec<(u64, u64)>> = members
+        .iter()
+        .map(|m| m.iter().map(|id| per_scene[id]).collect())
+        .collect();
     let tol = cfg.tolerance_pp / 100.0;
-    for _ in 0..500 {
-        let current = gap(&counts);
-        if current <= tol {
-            break;
-        }
-        let mut best: Option<(f64, usize, usize, usize, usize)> = None;
-        for a in 0..3 {
-            for b in a + 1..3 {
-                for (ia, ida) in members[a].iter().enumerate() {
-                    let (sa, na) = per_scene[ida];
-                    for (ib, idb) in members[b].iter().enumerate() {
-                        let (sb, nb) = per_scene[idb];
-                        if sa * nb == sb * na && na == nb {
-                            continue;
-                        }
-                        let mut c = counts;
-                        c[a].0 += sb as i64 - sa as i64;
-                        c[a].1 += nb as i64 - na as i64;
-                        c[b].0 += sa as i64 - sb as i64;
-                        c[b].1 += na as i64 - nb as i64;
-                        let g = gap(&c);
-                        if g < current - 1e-12 && best.is_none_or(|(bg, ..)| g < bg) {
-                            best = Some((g, a, ia, b, ib));
-                        }
-                    }
-                }
-            }
-        }
-        let Some((_, a, ia, b, ib)) = best else { break };
+    let swaps = local_search(&classes, &mut counts, overall, tol);
+    for (a, ia, b, ib) in swaps {
         let (ida, idb) = (members[a][ia], members[b][ib]);
-        let ((sa, na), (sb, nb)) = (per_scene[&ida], per_scene[&idb]);
-        counts[a].0 += sb as i64 - sa as i64;
-        counts[a].1 += nb as i64 - na as i64;
-        counts[b].0 += sa as i64 - sb as i64;
-        counts[b].1 += na as i64 - nb as i64;
         members[a][ia] = idb;
         members[b][ib] = ida;
     }
+    let gap = |c: &[(i64, i64); 3]| gap_of(c, overall);
     let max_gap_pp = 100.0 * gap(&counts);
 
     let mut scenes = BTreeMap::new();
@@ -395,6 +460,98 @@ mod tests {
         assert_eq!(dropped as usize, plan.dropped.len());
         let kept: usize = plan.kept.values().map(Vec::len).sum();
         assert_eq!(kept + plan.dropped.len(), data.len());
+    }
+
+    /// The search as first written: every pair of scenes scanned for every swap.
+    fn scan_every_pair(
+        members: &[Vec<(u64, u64)>],
+        counts: &mut [(i64, i64); 3],
+        overall: f64,
+        tol: f64,
+    ) -> Vec<(usize, usize, usize, usize)> {
+        let mut m = members.to_vec();
+        let mut swaps = Vec::new();
+        for _ in 0..MAX_SWAPS {
+            let current = gap_of(counts, overall);
+            if current <= tol {
+                break;
+            }
+            let mut best: Option<(f64, usize, usize, usize, usize)> = None;
+            for a in 0..3 {
+                for b in a + 1..3 {
+                    for (ia, &(sa, na)) in m[a].iter().enumerate() {
+                        for (ib, &(sb, nb)) in m[b].iter().enumerate() {
+                            if sa * nb == sb * na && na == nb {
+                                continue;
+                            }
+                            let mut c = *counts;
+                            c[a].0 += sb as i64 - sa as i64;
+                            c[a].1 += nb as i64 - na as i64;
+                            c[b].0 += sa as i64 - sb as i64;
+                            c[b].1 += na as i64 - nb as i64;
+                            let g = gap_of(&c, overall);
+                            if g < current - 1e-12 && best.is_none_or(|(bg, ..)| g < bg) {
+                                best = Some((g, a, ia, b, ib));
+                            }
+                        }
+                    }
+                }
+            }
+            let Some((_, a, ia, b, ib)) = best else { break };
+            let ((sa, na), (sb, nb)) = (m[a][ia], m[b][ib]);
+            counts[a].0 += sb as i64 - sa as i64;
+            counts[a].1 += nb as i64 - na as i64;
+            counts[b].0 += sa as i64 - sb as i64;
+            counts[b].1 += na as i64 - nb as i64;
+            m[a][ia] = (sb, nb);
+            m[b][ib] = (sa, na);
+            swaps.push((a, ia, b, ib));
+        }
+        swaps
+    }
+
+    #[test]
+    fn the_class_grouped_search_makes_exactly_the_swaps_of_a_scan_of_every_pair() {
+        let mut r = Stream::from_words(&[47, 49]);
+        let mut searched = 0;
+        for case in 0..60 {
+            // Skewed splits (so there is something to fix), few or many classes.
+            let sizes = [
+                20 + r.below(60) as usize,
+                3 + r.below(25) as usize,
+                3 + r.below(25) as usize,
+            ];
+            let max_n = 1 + r.below(if case % 2 == 0 { 3 } else { 12 });
+            let p = [0.2 + 0.6 * r.uniform(), r.uniform(), r.uniform()];
+            let members: Vec<Vec<(u64, u64)>> = (0..3)
+                .map(|s| {
+                    (0..sizes[s])
+                        .map(|_| {
+                            let n = 1 + r.below(max_n);
+                            let st = (0..n).filter(|_| r.uniform() < p[s]).count() as u64;
+                            (st, n)
+                        })
+                        .collect()
+                })
+                .collect();
+            let mut counts = [(0i64, 0i64); 3];
+            for (s, m) in members.iter().enumerate() {
+                for (st, n) in m {
+                    counts[s].0 += *st as i64;
+                    counts[s].1 += *n as i64;
+                }
+            }
+            let total: (i64, i64) = counts.iter().fold((0, 0), |t, c| (t.0 + c.0, t.1 + c.1));
+            let overall = total.0 as f64 / total.1 as f64;
+            let tol = [0.0, 0.002, 0.01][case % 3];
+            let (mut c1, mut c2) = (counts, counts);
+            let fast = local_search(&members, &mut c1, overall, tol);
+            let slow = scan_every_pair(&members, &mut c2, overall, tol);
+            assert_eq!(fast, slow, "case {case}");
+            assert_eq!(c1, c2, "case {case}");
+            searched += fast.len();
+        }
+        assert!(searched > 100, "the cases made swaps: {searched}");
     }
 
     #[test]

@@ -13,7 +13,8 @@ pub struct BenchArgs {
     /// Which stage to measure.
     #[arg(value_enum)]
     stage: Stage,
-    /// Generated Jenga scenes to time deletion labelling over.
+    /// Generated Jenga scenes to time deletion labelling over (physics); synthetic scenes to
+    /// plan (split).
     #[arg(long, default_value_t = 40)]
     scenes: u32,
     /// Targets to time the 15 extractions on.
@@ -118,6 +119,8 @@ enum Stage {
     Coordinator,
     /// The MVCNN on synthetic batches: forward passes and training steps per second.
     Train,
+    /// The split planner on synthetic label classes of --scenes scenes: time and peak memory.
+    Split,
 }
 
 /// Runs the benchmark on one thread.
@@ -130,6 +133,10 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             } else {
                 print!("{}", r.table());
             }
+        }
+        Stage::Split => {
+            let r = farm_lab::bench::split::split(u64::from(args.scenes), 1)?;
+            println!("{}", serde_json::to_string_pretty(&r)?);
         }
         Stage::Encode => {
             let r = farm_lab::bench::encode::encode(Default::default(), 8)?;

@@ -6,5 +6,6 @@ pub mod encode;
 pub mod physics;
 pub mod read;
 pub mod render;
+pub mod split;
 pub mod train;
 pub mod write;
