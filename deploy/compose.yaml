@@ -2,17 +2,18 @@
 # the coordinator with its state volume, the workers (scale them), an S3-compatible object store
 # (s3s-fs, image farm-store) the datasets go to, and `farm`, the CLI for an operator's commands.
 # The images come from deploy/image.sh (no registry needed); docs/operators.md walks through it,
-# and tests/cluster.rs runs exactly these commands with faults injected:
+# and tests/cluster.rs runs these commands (with its own tokens, ports and folders) and injects
+# faults:
 #
 #   export FARM_OPERATOR_TOKEN=$(openssl rand -hex 16) FARM_WORKER_TOKEN=$(openssl rand -hex 16)
 #   export FARM_S3_KEY=$(openssl rand -hex 16)
 #   docker-compose -p farm -f deploy/compose.yaml up -d --scale worker=3
 #   docker-compose -p farm -f deploy/compose.yaml run --rm farm submit /jobs/demo.toml
-#   docker-compose -p farm -f deploy/compose.yaml run --rm farm status --watch
+#   docker-compose -p farm -f deploy/compose.yaml run --rm farm status 1 --watch
 #
 # Variables (all but the three secrets have defaults): FARM_IMAGE, FARM_STORE_IMAGE, FARM_JOBS
 # (a folder of job specs, mounted at /jobs), FARM_S3_DATA (the store's folder: a named volume
-# unless an absolute path), FARM_GRPC_PORT, FARM_CONSOLE_PORT, FARM_METRICS_PORT, FARM_S3_PORT
+# unless an absolute path, which must hold farm-datasets/ and belong to uid 10001), FARM_GRPC_PORT, FARM_CONSOLE_PORT, FARM_METRICS_PORT, FARM_S3_PORT
 # (published on the host's loopback only).
 version: "3.8"
 
@@ -31,6 +32,7 @@ services:
       - --host=0.0.0.0
       - --port=9000
       - --access-key=farm
+      # s3s-fs takes its key as an argument only (visible to `docker inspect` on this host).
       - --secret-key=${FARM_S3_KEY:?export FARM_S3_KEY (the store's secret key)}
       - /data
     volumes:

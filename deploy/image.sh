@@ -12,7 +12,9 @@
 #                                        # the same base root with s3s-fs (scripts/setup.sh --cluster)
 #   deploy/image.sh --base-only          # only the cached base root (for other images over it)
 #
-# Needs root (debootstrap, chroot), debootstrap (installed here when missing) and docker.
+# Needs root (debootstrap, chroot), debootstrap (installed here when missing) and docker. A
+# --binary (or the one built here) links against this host's glibc: build it on Debian 12 (or
+# older), as the base root is.
 # The base root is cached in .cache/image/ and rebuilt only when this script's package list
 # changes; the binary layer is made fresh every time. Idempotent.
 set -euo pipefail
@@ -53,9 +55,24 @@ cache="$root/.cache/image"
 base="$cache/base-$suite-$key"
 started=$(date +%s)
 
+# What debootstrap may leave mounted in a root it did not finish; never followed by rm -rf.
+unmount_in() {
+  for m in proc sys dev/pts dev; do
+    mountpoint -q "$1/$m" 2>/dev/null && umount -l "$1/$m" 2>/dev/null || true
+  done
+}
 if [ ! -f "$base/.farm-base-ok" ]; then
-  rm -rf "$cache"/base-* "$cache"/tmp-*
+  mkdir -p "$cache"
+  # Older base roots, and unfinished ones whose build (tmp-PID) is no longer running.
+  for old in "$cache"/base-* "$cache"/tmp-*; do
+    [ -e "$old" ] || continue
+    pid="${old##*/tmp-}"
+    if [ "$pid" != "$old" ] && [ -d "/proc/$pid" ]; then continue; fi
+    unmount_in "$old"
+    rm -rf --one-file-system "$old"
+  done
   tmp="$cache/tmp-$$"
+  trap 'unmount_in "$tmp"; rm -rf --one-file-system "$tmp"' EXIT
   mkdir -p "$tmp"
   say "debootstrap $suite (minbase) from $mirror into $tmp"
   debootstrap --variant=minbase "$suite" "$tmp" "$mirror" >"$cache/debootstrap.log" 2>&1 \
@@ -68,7 +85,9 @@ if [ ! -f "$base/.farm-base-ok" ]; then
   rm -rf "$tmp"/var/cache/apt/archives/*.deb "$tmp"/var/lib/apt/lists/* \
     "$tmp"/usr/share/doc/* "$tmp"/usr/share/man/* "$tmp"/debootstrap
   touch "$tmp/.farm-base-ok"
+  unmount_in "$tmp"
   mv "$tmp" "$base"
+  trap - EXIT
   say "base root ready in $(( $(date +%s) - started )) s: $base"
 fi
 if [ "$base_only" = 1 ]; then
@@ -77,7 +96,7 @@ if [ "$base_only" = 1 ]; then
 fi
 
 layer="$cache/layer-$$"
-trap 'rm -rf "$layer"' EXIT
+trap 'rm -rf --one-file-system "$layer"' EXIT
 if [ "$store" = 1 ]; then
   # The object store: s3s-fs serves the folder /data over the S3 protocol (SigV4 auth), one
   # bucket per sub-folder; farm-datasets exists from the start (a new named volume copies it).

@@ -59,6 +59,48 @@ struct Cluster {
     schedule: Vec<String>,
 }
 
+/// Removes what an earlier run of this test left when it was killed outright (its process is
+/// gone, so its Drop never ran): containers, networks and volumes of `farmtestPID` projects
+/// whose PID no longer exists, and their images.
+fn remove_stale_projects() {
+    let Ok(o) = Command::new("docker")
+        .args([
+            "ps",
+            "-a",
+            "--filter",
+            "label=com.docker.compose.project",
+            "--format",
+            "{{.Label \"com.docker.compose.project\"}}",
+        ])
+        .output()
+    else {
+        return;
+    };
+    let mut stale: Vec<String> = String::from_utf8_lossy(&o.stdout)
+        .lines()
+        .filter_map(|p| {
+            let pid = p.strip_prefix("farmtest")?.parse::<u32>().ok()?;
+            (!Path::new(&format!("/proc/{pid}")).exists()).then(|| p.to_string())
+        })
+        .collect();
+    stale.sort();
+    stale.dedup();
+    for p in stale {
+        eprintln!("cluster: removing {p}, left by a run that was killed");
+        let _ = Command::new("docker-compose")
+            .args(["-p", &p, "-f"])
+            .arg(root().join("deploy/compose.yaml"))
+            .args(["down", "-v", "--remove-orphans", "--timeout", "5"])
+            .env("FARM_OPERATOR_TOKEN", "x")
+            .env("FARM_WORKER_TOKEN", "y")
+            .env("FARM_S3_KEY", "z")
+            .output();
+        for i in [format!("farm:{p}"), format!("farm-store:{p}")] {
+            let _ = Command::new("docker").args(["rmi", "-f", &i]).output();
+        }
+    }
+}
+
 impl Drop for Cluster {
     fn drop(&mut self) {
         if std::thread::panicking() {
@@ -102,8 +144,27 @@ impl Cluster {
         c
     }
 
+    /// The name of container `n` of `service`, found by compose's labels (v1 names it
+    /// `PROJECT_SERVICE_N`, v2 `PROJECT-SERVICE-N`).
     fn container(&self, service: &str, n: u32) -> String {
-        format!("{}_{service}_{n}", self.project)
+        let o = docker(&[
+            "ps",
+            "-a",
+            "--filter",
+            &format!("label=com.docker.compose.project={}", self.project),
+            "--filter",
+            &format!("label=com.docker.compose.service={service}"),
+            "--filter",
+            &format!("label=com.docker.compose.container-number={n}"),
+            "--format",
+            "{{.Names}}",
+        ]);
+        let name = String::from_utf8_lossy(&o.stdout).trim().to_string();
+        assert!(
+            !name.is_empty() && !name.contains('\n'),
+            "{service} {n}: {name:?}"
+        );
+        name
     }
 
     fn completions(&self) -> u64 {
@@ -202,10 +263,50 @@ fn check_identical(dir: &Path, reference: &Path) {
 fn a_job_survives_node_loss_a_pause_a_partition_and_a_coordinator_restart() {
     let dir = tempfile::tempdir().unwrap();
     let tmp = dir.path();
+    remove_stale_projects();
     let project = format!("farmtest{}", std::process::id());
+    let (image, store_image) = (format!("farm:{project}"), format!("farm-store:{project}"));
+
+    // The jobs folder: the operators' demo job as it is, and the same job to another prefix.
+    let job = std::fs::read_to_string(root().join("deploy/jobs/demo.toml")).unwrap();
+    let jobs = tmp.join("jobs");
+    std::fs::create_dir_all(&jobs).unwrap();
+    std::fs::write(jobs.join("demo.toml"), &job).unwrap();
+    std::fs::write(
+        jobs.join("demo-nofault.toml"),
+        job.replace("s3://farm-datasets/demo", "s3://farm-datasets/demo-nofault"),
+    )
+    .unwrap();
+    // The store's folder, on the host so the test reads what the store wrote; the store runs
+    // as the image's user.
+    let s3 = tmp.join("s3");
+    std::fs::create_dir_all(s3.join("farm-datasets")).unwrap();
+    run(Command::new("chown").args(["-R", "10001:10001"]).arg(&s3));
+    let metrics_port = free_port();
+    let env = vec![
+        ("FARM_IMAGE", image.clone()),
+        ("FARM_STORE_IMAGE", store_image.clone()),
+        ("FARM_OPERATOR_TOKEN", "cluster-test-operator-token".into()),
+        ("FARM_WORKER_TOKEN", "cluster-test-worker-token".into()),
+        ("FARM_S3_KEY", "cluster-test-store-key".into()),
+        ("FARM_S3_DATA", s3.display().to_string()),
+        ("FARM_JOBS", jobs.display().to_string()),
+        ("FARM_GRPC_PORT", free_port().to_string()),
+        ("FARM_CONSOLE_PORT", free_port().to_string()),
+        ("FARM_METRICS_PORT", metrics_port.to_string()),
+        ("FARM_S3_PORT", free_port().to_string()),
+    ];
+    // From here on, whatever fails, the guard removes the images and anything started.
+    let mut c = Cluster {
+        project,
+        env,
+        images: vec![image.clone(), store_image.clone()],
+        metrics: format!("127.0.0.1:{metrics_port}"),
+        started: Instant::now(),
+        schedule: Vec::new(),
+    };
 
     // The images, as docs/operators.md builds them, from this build's binary.
-    let (image, store_image) = (format!("farm:{project}"), format!("farm-store:{project}"));
     let t0 = Instant::now();
     run(Command::new("bash")
         .arg(root().join("scripts/setup.sh"))
@@ -258,7 +359,6 @@ fn a_job_survives_node_loss_a_pause_a_partition_and_a_coordinator_restart() {
 
     // The reference: `farm generate` of the job's spec on this host (its `out` moved to a
     // folder), before the cluster runs, so its CPU does not slow the job being timed.
-    let job = std::fs::read_to_string(root().join("deploy/jobs/demo.toml")).unwrap();
     let reference = tmp.join("reference");
     run(common::farm_cmd()
         .arg("generate")
@@ -266,58 +366,23 @@ fn a_job_survives_node_loss_a_pause_a_partition_and_a_coordinator_restart() {
         .arg(root().join("deploy/jobs/demo.toml"))
         .arg("--out")
         .arg(&reference));
-    // The jobs folder: the operators' demo job as it is, and the same job to another prefix.
-    let jobs = tmp.join("jobs");
-    std::fs::create_dir_all(&jobs).unwrap();
-    std::fs::write(jobs.join("demo.toml"), &job).unwrap();
-    std::fs::write(
-        jobs.join("demo-nofault.toml"),
-        job.replace("s3://farm-datasets/demo", "s3://farm-datasets/demo-nofault"),
-    )
-    .unwrap();
-    // The store's folder, on the host so the test reads what the store wrote; the store runs
-    // as the image's user.
-    let s3 = tmp.join("s3");
-    std::fs::create_dir_all(s3.join("farm-datasets")).unwrap();
-    run(Command::new("chown").args(["-R", "10001:10001"]).arg(&s3));
-    let metrics_port = free_port();
-    let env = vec![
-        ("FARM_IMAGE", image.clone()),
-        ("FARM_STORE_IMAGE", store_image.clone()),
-        ("FARM_OPERATOR_TOKEN", "cluster-test-operator-token".into()),
-        ("FARM_WORKER_TOKEN", "cluster-test-worker-token".into()),
-        ("FARM_S3_KEY", "cluster-test-store-key".into()),
-        ("FARM_S3_DATA", s3.display().to_string()),
-        ("FARM_JOBS", jobs.display().to_string()),
-        ("FARM_GRPC_PORT", free_port().to_string()),
-        ("FARM_CONSOLE_PORT", free_port().to_string()),
-        ("FARM_METRICS_PORT", metrics_port.to_string()),
-        ("FARM_S3_PORT", free_port().to_string()),
-    ];
-    let mut c = Cluster {
-        project,
-        env,
-        images: vec![image, store_image],
-        metrics: format!("127.0.0.1:{metrics_port}"),
-        started: Instant::now(),
-        schedule: Vec::new(),
-    };
+
     run(c.compose().args(["up", "-d", "--scale", "worker=3"]));
     // Every service on its own address of the private network.
     let net = format!("{}_farm", c.project);
-    let mut addrs = Vec::new();
-    for name in [
+    let (coord, w1, w2, w3) = (
         c.container("farm-coordinator", 1),
-        c.container("s3", 1),
         c.container("worker", 1),
         c.container("worker", 2),
         c.container("worker", 3),
-    ] {
+    );
+    let mut addrs = Vec::new();
+    for name in [&coord, &c.container("s3", 1), &w1, &w2, &w3] {
         let o = docker(&[
             "inspect",
             "--format",
             &format!("{{{{(index .NetworkSettings.Networks \"{net}\").IPAddress}}}}"),
-            &name,
+            name,
         ]);
         let ip = String::from_utf8_lossy(&o.stdout).trim().to_string();
         assert!(ip.parse::<std::net::Ipv4Addr>().is_ok(), "{name}: {ip:?}");
@@ -332,7 +397,9 @@ fn a_job_survives_node_loss_a_pause_a_partition_and_a_coordinator_restart() {
         common::try_scrape(&c.metrics).is_some()
     });
 
-    // The job with faults.
+    // The job with faults. They overlap, so the job cannot outrun them on a fast machine:
+    // with one worker dead, one paused and one cut off, nothing runs for 9 s, and the
+    // coordinator restarts as soon as the other two are back, with most of the job to do.
     let done = s3.join("farm-datasets/demo/manifest.json");
     c.started = Instant::now();
     let out = c.farm(&["submit", "/jobs/demo.toml"], 60);
@@ -342,55 +409,54 @@ fn a_job_survives_node_loss_a_pause_a_partition_and_a_coordinator_restart() {
     assert!(job.contains("lease_s = 3.0"), "{job}");
 
     wait_for("a completion", 300, || c.completions() >= 1);
-    let w1 = c.container("worker", 1);
     docker(&["kill", &w1]);
     let n = c.completions();
     c.log(format!("docker kill {w1} (after {n} completions)"));
-
-    wait_for("2 more completions", 300, || c.completions() >= n + 2);
-    let w2 = c.container("worker", 2);
     let expired = c.expired();
     docker(&["pause", &w2]);
-    let n = c.completions();
-    c.log(format!("docker pause {w2} (after {n} completions)"));
-    std::thread::sleep(lease * 3);
-    docker(&["unpause", &w2]);
-    let e = c.expired() - expired;
-    c.log(format!(
-        "docker unpause {w2} after {} s ({e} leases expired meanwhile)",
-        (lease * 3).as_secs()
-    ));
-
-    let n = c.completions();
-    wait_for("2 more completions", 300, || c.completions() >= n + 2);
-    assert!(
-        !done.exists(),
-        "the job finished before the partition: make it longer"
-    );
-    let w3 = c.container("worker", 3);
+    c.log(format!("docker pause {w2}"));
     docker(&["network", "disconnect", &net, &w3]);
-    let n = c.completions();
-    c.log(format!(
-        "docker network disconnect {net} {w3} (after {n} completions)"
-    ));
+    c.log(format!("docker network disconnect {net} {w3}"));
     std::thread::sleep(lease * 3);
-    docker(&["network", "connect", &net, &w3]);
+    let stalled = c.completions();
+    docker(&["unpause", &w2]);
     c.log(format!(
-        "docker network connect {net} {w3} after {} s",
+        "docker unpause {w2} after {} s",
         (lease * 3).as_secs()
     ));
-
-    let n = c.completions();
-    wait_for("2 more completions", 300, || c.completions() >= n + 2);
+    docker(&["network", "connect", &net, &w3]);
+    let e = c.expired().saturating_sub(expired);
+    c.log(format!(
+        "docker network connect {net} {w3} ({e} leases expired meanwhile, {} completions)",
+        stalled.saturating_sub(n)
+    ));
     assert!(
         !done.exists(),
         "the job finished before the coordinator restart: make it longer"
     );
-    let coord = c.container("farm-coordinator", 1);
-    let e = c.expired();
-    docker(&["restart", "--time", "30", &coord]);
+    let n = c.completions();
+    docker(&["restart", &coord]);
+    c.log(format!("docker restart {coord} (after {n} completions)"));
+    // An operator drains a worker: SIGTERM, its lease handed back, a clean exit.
+    wait_for("2 completions after the restart", 300, || {
+        c.completions() >= 2
+    });
+    assert!(
+        !done.exists(),
+        "the job finished before the drain: make it longer"
+    );
+    docker(&["stop", &w2]);
+    let code = docker(&["inspect", "--format", "{{.State.ExitCode}}", &w2]);
+    assert_eq!(
+        String::from_utf8_lossy(&code.stdout).trim(),
+        "0",
+        "a drained worker exits 0"
+    );
+    let back = common::try_scrape(&c.metrics)
+        .and_then(|t| common::metric(&t, "farm_leases_handed_back_total"))
+        .unwrap_or(0);
     c.log(format!(
-        "docker restart {coord} (after {n} completions, {e} leases expired so far)"
+        "docker stop {w2}: drained, exit 0 ({back} leases handed back)"
     ));
 
     wait_for("the manifest", 900, || done.exists());
@@ -398,8 +464,7 @@ fn a_job_survives_node_loss_a_pause_a_partition_and_a_coordinator_restart() {
     c.log("manifest published".into());
     // The restart was real: a second coordinator process served the end of the job from the
     // state on its volume.
-    let logs = docker(&["logs", &coord]);
-    let logs = common::text(&logs);
+    let logs = common::text(&docker(&["logs", &coord]));
     assert_eq!(
         logs.matches("coordinator listening on").count(),
         2,
@@ -413,7 +478,8 @@ fn a_job_survives_node_loss_a_pause_a_partition_and_a_coordinator_restart() {
     let inspect = c.farm(&["inspect", "s3://farm-datasets/demo"], 30);
     assert!(inspect.contains("verified"), "{inspect}");
 
-    // The same job with no faults, on the whole cluster again (the killed worker restarted).
+    // The same job with no faults, on the whole cluster again (the killed and the drained
+    // worker started again).
     run(c.compose().args(["up", "-d", "--scale", "worker=3"]));
     let running = docker(&[
         "ps",

@@ -25,7 +25,7 @@ use crate::roots::AllowedRoots;
 use crate::service::{Executor, Role, Service};
 use crate::tokens::Access;
 
-use farm_rpc::client::MAX_MESSAGE_BYTES;
+use farm_rpc::client::{KEEPALIVE_INTERVAL, KEEPALIVE_TIMEOUT, MAX_MESSAGE_BYTES};
 
 /// Certificate and key files (PEM).
 #[derive(Debug, Clone)]
@@ -107,15 +107,25 @@ pub struct Running {
 }
 
 impl Running {
-    /// Stops serving and waits for the server to end.
+    /// Stops serving and waits for the server to end: in-flight calls get [`STOP_GRACE`] to
+    /// finish, then the rest are dropped (what they committed is in SQLite; their workers
+    /// retry against the next coordinator).
     pub async fn stop(mut self) -> Result<()> {
         if let Some(s) = self.shutdown.take() {
             let _ = s.send(());
         }
-        match self.handle.await {
-            Ok(Ok(())) => Ok(()),
+        match tokio::time::timeout(STOP_GRACE, &mut self.handle).await {
+            Ok(Ok(Ok(()))) => Ok(()),
+            Ok(Ok(Err(e))) => Err(CoordError::Server(e.to_string())),
             Ok(Err(e)) => Err(CoordError::Server(e.to_string())),
-            Err(e) => Err(CoordError::Server(e.to_string())),
+            Err(_) => {
+                warn!(
+                    grace_s = STOP_GRACE.as_secs(),
+                    "calls still open at shutdown; dropped"
+                );
+                self.handle.abort();
+                Ok(())
+            }
         }
     }
 }
@@ -216,7 +226,12 @@ pub async fn start_with_clock(cfg: ServerConfig, clock: Arc<dyn Clock>) -> Resul
     let (reporter, health) = tonic_health::server::health_reporter();
     reporter.set_serving::<CoordinatorServer<Service>>().await;
 
-    let mut builder = Server::builder();
+    // Connections whose client vanished (a partition, a lost node) are found by their
+    // unanswered pings and closed, rather than held open until shutdown.
+    let mut builder = Server::builder()
+        .http2_keepalive_interval(Some(KEEPALIVE_INTERVAL))
+        .http2_keepalive_timeout(Some(KEEPALIVE_TIMEOUT))
+        .tcp_keepalive(Some(KEEPALIVE_INTERVAL));
     if let Some(tls) = &cfg.tls {
         let read = |p: &PathBuf| {
             std::fs::read(p).map_err(|e| CoordError::Server(format!("{}: {e}", p.display())))
@@ -340,6 +355,9 @@ pub async fn start_with_clock(cfg: ServerConfig, clock: Arc<dyn Clock>) -> Resul
 
 /// The ticker's period.
 const TICK: Duration = Duration::from_millis(200);
+/// How long `stop` lets in-flight calls finish: under the 30 s a container runtime waits
+/// between SIGTERM and SIGKILL (deploy/compose.yaml's grace period).
+pub const STOP_GRACE: Duration = Duration::from_secs(5);
 /// A ticker silent this long (ms) means the state machine is stuck: health goes NOT_SERVING.
 const TICK_STALL_MS: u64 = 10_000;
 

@@ -15,6 +15,15 @@ use crate::error::{Result, RpcError};
 /// their settled scenes, and a label result every scene of a task.
 pub const MAX_MESSAGE_BYTES: usize = 16 << 20;
 
+/// How often a client pings the coordinator over an open connection, and how long it waits for
+/// the answer: a call on a connection whose peer vanished (a partition, a lost node, a
+/// coordinator killed mid-call) fails within about 15 s instead of waiting forever, and the
+/// channel connects again on the next call (found by tests/cluster.rs: a worker cut off the
+/// network mid-`Complete` hung for good without it).
+pub const KEEPALIVE_INTERVAL: std::time::Duration = std::time::Duration::from_secs(5);
+/// See [`KEEPALIVE_INTERVAL`].
+pub const KEEPALIVE_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(10);
+
 /// Adds `authorization: Bearer <token>`.
 #[derive(Debug, Clone)]
 pub struct Auth(Option<MetadataValue<tonic::metadata::Ascii>>);
@@ -54,6 +63,10 @@ pub async fn connect(cfg: &ClientConfig) -> Result<Client> {
     }
     let channel = ep
         .connect_timeout(std::time::Duration::from_secs(5))
+        .http2_keep_alive_interval(KEEPALIVE_INTERVAL)
+        .keep_alive_timeout(KEEPALIVE_TIMEOUT)
+        .keep_alive_while_idle(true)
+        .tcp_keepalive(Some(KEEPALIVE_INTERVAL))
         .connect()
         .await
         .map_err(|e| bad(format!("cannot connect: {e}")))?;
