@@ -35,17 +35,6 @@ pub struct ReadBench {
     pub peak_rss_mib: f64,
 }
 
-fn peak_rss_mib() -> f64 {
-    std::fs::read_to_string("/proc/self/status")
-        .ok()
-        .and_then(|s| {
-            s.lines()
-                .find(|l| l.starts_with("VmHWM:"))
-                .and_then(|l| l.split_whitespace().nth(1)?.parse::<f64>().ok())
-        })
-        .map_or(0.0, |kb| kb / 1024.0)
-}
-
 /// Measures split `split` of the dataset in `dir`, shuffling with a `buffer`-scenario window.
 pub fn read(dir: &Path, split: &str, buffer: u64) -> Result<ReadBench> {
     let m = Manifest::read(dir)?;
@@ -98,7 +87,7 @@ pub fn read(dir: &Path, split: &str, buffer: u64) -> Result<ReadBench> {
         loader_samples_per_s: ln as f64 / load_s,
         loader_tensor_mbps: tensor as f64 / 1e6 / load_s,
         loader_first_sample_s: first.unwrap_or(load_s),
-        peak_rss_mib: peak_rss_mib(),
+        peak_rss_mib: super::peak_rss_mib(),
     })
 }
 

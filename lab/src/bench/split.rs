@@ -30,17 +30,6 @@ pub struct SplitBench {
     pub peak_bytes_per_scene: f64,
 }
 
-fn peak_rss_mib() -> f64 {
-    std::fs::read_to_string("/proc/self/status")
-        .ok()
-        .and_then(|s| {
-            s.lines()
-                .find(|l| l.starts_with("VmHWM:"))
-                .and_then(|l| l.split_whitespace().nth(1)?.parse::<f64>().ok())
-        })
-        .map_or(0.0, |kb| kb / 1024.0)
-}
-
 /// Plans `scenes` synthetic scenes of 2–8 scenarios, each stable with a probability that
 /// depends on its scene's size (so the search has strata to balance), with the default split
 /// settings. Run it once per process: the peak is the process's.
@@ -63,7 +52,7 @@ pub fn split(scenes: u64, seed: u64) -> Result<SplitBench> {
     let t = Instant::now();
     let p = plan(seed, &classes, &SplitConfig::default())?;
     let plan_s = t.elapsed().as_secs_f64();
-    let peak = peak_rss_mib();
+    let peak = super::peak_rss_mib();
     Ok(SplitBench {
         scenes,
         scenarios: classes.len() as u64,
