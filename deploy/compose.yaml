@@ -13,8 +13,9 @@
 #
 # Variables (all but the three secrets have defaults): FARM_IMAGE, FARM_STORE_IMAGE, FARM_JOBS
 # (a folder of job specs, mounted at /jobs), FARM_S3_DATA (the store's folder: a named volume
-# unless an absolute path, which must hold farm-datasets/ and belong to uid 10001), FARM_GRPC_PORT, FARM_CONSOLE_PORT, FARM_METRICS_PORT, FARM_S3_PORT
-# (published on the host's loopback only).
+# unless an absolute path, which must hold farm-datasets/ and belong to uid 10001),
+# FARM_GRPC_PORT, FARM_CONSOLE_PORT, FARM_METRICS_PORT, FARM_S3_PORT (published on the host's
+# loopback only).
 version: "3.8"
 
 x-s3-env: &s3-env
