@@ -223,7 +223,11 @@ pub fn plot_bars(
             .margin(10)
             .x_label_area_size(label_area)
             .y_label_area_size(56)
-            .build_cartesian_2d(0.0..n as f64, 0.0..top * 1.08)
+            // Headroom above the tallest bar for the legend, a line per group.
+            .build_cartesian_2d(
+                0.0..n as f64,
+                0.0..top * (1.08 + 0.08 * groups.len() as f64),
+            )
             .map_err(err)?;
         chart
             .configure_mesh()
