@@ -218,9 +218,7 @@ fn a_job_survives_node_loss_a_pause_a_partition_and_a_coordinator_restart() {
         "0",
         "a drained worker exits 0"
     );
-    let back = common::try_scrape(&c.metrics)
-        .and_then(|t| common::metric(&t, "farm_leases_handed_back_total"))
-        .unwrap_or(0);
+    let back = c.counter("farm_leases_handed_back_total");
     c.log(format!(
         "docker stop {w2}: drained, exit 0 ({back} leases handed back)"
     ));

@@ -53,6 +53,9 @@ pub const MAX_CATEGORIES: usize = 40;
 
 const PANEL_W: u32 = 480;
 const H: u32 = 320;
+/// The light grid lines and the legend's frame.
+const GRID: RGBColor = RGBColor(240, 240, 240);
+const LEGEND_BORDER: RGBColor = RGBColor(180, 180, 180);
 /// The family every text of a plot is drawn in (registered once, from the embedded font).
 const FONT: &str = "sans-serif";
 
@@ -123,7 +126,7 @@ where
         .configure_series_labels()
         .label_font((FONT, 12))
         .background_style(WHITE.mix(0.85))
-        .border_style(RGBColor(180, 180, 180))
+        .border_style(LEGEND_BORDER)
         .position(SeriesLabelPosition::UpperRight)
         .draw()
         .map_err(err)
@@ -152,7 +155,7 @@ fn curves_panel(
         .y_label_formatter(&|v| label(*v))
         .label_style((FONT, 12))
         .max_light_lines(1)
-        .light_line_style(RGBColor(240, 240, 240))
+        .light_line_style(GRID)
         .draw()
         .map_err(err)?;
     for s in series {
@@ -237,7 +240,7 @@ pub fn plot_bars(
             .y_label_formatter(&|v| label(*v))
             .label_style((FONT, 12))
             .max_light_lines(1)
-            .light_line_style(RGBColor(240, 240, 240))
+            .light_line_style(GRID)
             .draw()
             .map_err(err)?;
         let k = groups.len().max(1) as f64;
@@ -300,8 +303,9 @@ struct BarLayout {
     label_area: u32,
 }
 
-/// About 7 px per character of the 12 px DejaVu Sans labels, at most (5 on average).
+/// Pixels per character of the 12 px DejaVu Sans labels: the widest, and on average.
 const CHAR_W: u32 = 7;
+const CHAR_W_MEAN: u32 = 5;
 /// Names up to this long widen their slot and are written across; longer ones are turned.
 const ACROSS_CHARS: u32 = 16;
 
@@ -321,7 +325,11 @@ impl BarLayout {
         } else {
             bars.max(CHAR_W * longest + 10)
         };
-        let label_area = if turned { 20 + 5 * longest.min(48) } else { 30 };
+        let label_area = if turned {
+            20 + CHAR_W_MEAN * longest.min(48)
+        } else {
+            30
+        };
         BarLayout {
             n,
             w: (80 + n as u32 * slot).max(PANEL_W),

@@ -18,8 +18,8 @@ pub const MAX_MESSAGE_BYTES: usize = 16 << 20;
 /// How often a client pings the coordinator over an open connection, and how long it waits for
 /// the answer: a call on a connection whose peer vanished (a partition, a lost node, a
 /// coordinator killed mid-call) fails within about 15 s instead of waiting forever, and the
-/// channel connects again on the next call (found by tests/cluster.rs: a worker cut off the
-/// network mid-`Complete` hung for good without it).
+/// channel connects again on the next call (without it a worker cut off mid-`Complete` waits
+/// for good; tests/cluster.rs cuts one off).
 pub const KEEPALIVE_INTERVAL: std::time::Duration = std::time::Duration::from_secs(5);
 /// See [`KEEPALIVE_INTERVAL`].
 pub const KEEPALIVE_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(10);

@@ -157,16 +157,20 @@ impl Cluster {
         name
     }
 
-    pub fn completions(&self) -> u64 {
+    /// An unlabelled counter of the coordinator's `/metrics` (0 while it does not answer:
+    /// counters restart with the coordinator).
+    pub fn counter(&self, name: &str) -> u64 {
         common::try_scrape(&self.metrics)
-            .and_then(|t| common::metric(&t, "farm_completions_total"))
+            .and_then(|t| common::metric(&t, name))
             .unwrap_or(0)
     }
 
+    pub fn completions(&self) -> u64 {
+        self.counter("farm_completions_total")
+    }
+
     pub fn expired(&self) -> u64 {
-        common::try_scrape(&self.metrics)
-            .and_then(|t| common::metric(&t, "farm_leases_expired_total"))
-            .unwrap_or(0)
+        self.counter("farm_leases_expired_total")
     }
 
     pub fn log(&mut self, what: String) {
