@@ -132,7 +132,12 @@ fn one_worker_and_three_workers_write_byte_identical_shards() {
         c.to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", text(&o));
-    assert_eq!(shas(&ma), shas(&Manifest::read(&c).unwrap()));
+    let mc = Manifest::read(&c).unwrap();
+    assert_eq!(shas(&ma), shas(&mc));
+    // The coordinator's summary is read back from its committed label rows, in task order:
+    // the same sums to the bit as the single process's.
+    assert_eq!(ma.labelling, mc.labelling);
+    assert_eq!(ma.splits, mc.splits);
 }
 
 #[test]

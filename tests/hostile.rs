@@ -47,8 +47,8 @@ fn under_an_address_space_limit_large_submissions_are_refused_by_the_budget_and_
     let c = Coord::start(&state, "127.0.0.1:0", &[], &[], ulimit);
     let (mut admitted, mut busy) = (0, 0);
     for k in 0..15 {
-        // 100 000 scenes each: about 400 MiB by the admission estimate.
-        let o = c.farm(&["submit", &job(dir.path(), &format!("j{k}"), 100_000)]);
+        // 3.5 million scenes each: about 460 MiB by the admission estimate.
+        let o = c.farm(&["submit", &job(dir.path(), &format!("j{k}"), 3_500_000)]);
         let text = common::text(&o);
         if o.status.success() {
             admitted += 1;
@@ -58,8 +58,8 @@ fn under_an_address_space_limit_large_submissions_are_refused_by_the_budget_and_
         }
     }
     assert_eq!((admitted, busy), (3, 12));
-    // A job over the whole budget is refused as bad input (exit 2), naming the field.
-    let o = c.farm(&["submit", &job(dir.path(), "huge", 1_000_000)]);
+    // A job over the coordinator's limits is refused as bad input (exit 2), naming the field.
+    let o = c.farm(&["submit", &job(dir.path(), "huge", 20_000_000)]);
     assert_eq!(o.status.code(), Some(2), "{}", common::text(&o));
     assert!(
         common::text(&o).contains("generation"),

@@ -31,7 +31,7 @@ use crate::metrics::{JobGauges, Metrics};
 use crate::output::check_output;
 use crate::roots::AllowedRoots;
 use crate::schedule;
-use crate::state_db::{JobRow, Store};
+use crate::state_db::{JobRow, JobRowsOf, Store};
 use crate::tasks::{FailKind, FailOutcome, Grant, LeaseId, Refusal, TaskId, WorkerId};
 use farm_plan::task_doc::{TaskDoc, TaskResult};
 use farm_plan::ResolvedSpec;
@@ -56,9 +56,10 @@ pub struct Limits {
 impl Default for Limits {
     fn default() -> Self {
         Limits {
-            // Far above the thesis preset's 6 000 scenes; an operator who needs more raises it
-            // (`--max-scenes-per-job`).
-            max_scenes_per_job: 1_000_000,
+            // Far above the thesis preset's 6 000 scenes, and what the default memory budget
+            // holds (docs/benchmarks.md, "Coordinator memory"); an operator who needs more
+            // raises it (`--max-scenes-per-job`).
+            max_scenes_per_job: DEFAULT_MAX_SCENES_PER_JOB,
             max_running_jobs: 32,
             max_workers: 10_000,
             memory_budget: DEFAULT_MEMORY_BUDGET_MIB << 20,
@@ -69,6 +70,9 @@ impl Default for Limits {
         }
     }
 }
+
+/// Default of `--max-scenes-per-job`.
+pub const DEFAULT_MAX_SCENES_PER_JOB: u64 = 10_000_000;
 
 /// Default of `--memory-budget-mib`: leaves a 2 GiB pod half a gigabyte for the process itself,
 /// its SQLite cache and the requests in flight.
@@ -192,7 +196,10 @@ impl Coordinator {
                     // Admitted under the limits and roots of an earlier start: checked again
                     // against today's, so narrowing them takes effect for old jobs too.
                     readmit(&spec, &limits, &roots, committed)?;
-                    let rows = store.tasks(row.id)?;
+                    let rows = JobRowsOf {
+                        store: &store,
+                        job: row.id,
+                    };
                     Job::build(spec, row.priority, &rows, now)
                 });
             match built {

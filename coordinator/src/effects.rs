@@ -4,7 +4,14 @@
 //! back to `Coordinator::apply` as an event — where the lease is checked again. A slow store
 //! thus stalls one task's publication, never a heartbeat.
 
-use farm_dataset::{DatasetError, Manifest, ShardEntry, Store, MANIFEST_NAME};
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+use farm_dataset::{DatasetError, Manifest, ShardEntry, SplitEntry, Store, MANIFEST_NAME};
+use farm_plan::task_doc::LabelResult;
+use farm_plan::{GenSpec, SceneOutcome, Summary};
+
+use crate::states::StoredTaskState;
 
 use crate::confined::Confined;
 use crate::error::{CoordError, Result};
@@ -52,12 +59,33 @@ pub struct Finalize {
     pub store: Store,
     /// The same output reached from its allowed root without following links (local outputs).
     pub confined: Option<Confined>,
-    /// `labels.jsonl` of a physics-only job.
-    pub labels: Option<Vec<u8>>,
     /// Folders whose `.*.tmp` files are removed.
     pub temp_dirs: Vec<String>,
-    /// Written last.
-    pub manifest: Box<Manifest>,
+    /// What the manifest is made of, written last.
+    pub plan: Box<ManifestPlan>,
+}
+
+/// A manifest but for its label summary, which is read from the committed label results here,
+/// outside the lock (at 1e7 scenes that read is gigabytes: docs/benchmarks.md, "Coordinator
+/// memory").
+#[derive(Debug, Clone)]
+pub struct ManifestPlan {
+    /// The job's generation spec.
+    pub generation: GenSpec,
+    /// Per split: counts and the published shards.
+    pub splits: BTreeMap<String, SplitEntry>,
+    /// The split plan's worst stable-fraction gap (pp).
+    pub max_gap_pp: f64,
+    /// The quarantined tasks, described.
+    pub quarantined: Vec<String>,
+    /// The state database (`coordinator.sqlite`) the label results are read from.
+    pub state: PathBuf,
+    /// The job's row there.
+    pub job_row: u64,
+    /// Its label tasks are `1..=label_tasks`.
+    pub label_tasks: u64,
+    /// A physics-only job: `labels.jsonl` is written too.
+    pub labels_only: bool,
 }
 
 /// What an effect did.
@@ -70,14 +98,12 @@ pub enum Done {
         /// Its outcome.
         outcome: Result<ShardEntry>,
     },
-    /// A job's final files.
+    /// A job's final files: the manifest written, or why not.
     Finalized {
         /// The job.
         job: JobId,
-        /// The manifest written.
-        manifest: Box<Manifest>,
         /// Its outcome.
-        outcome: Result<()>,
+        outcome: Result<Box<Manifest>>,
     },
 }
 
@@ -95,7 +121,6 @@ pub fn run(effect: Effect) -> Done {
             let outcome = finalize(&f);
             Done::Finalized {
                 job: f.job,
-                manifest: f.manifest,
                 outcome,
             }
         }
@@ -137,12 +162,50 @@ fn publish(p: &PublishShard) -> Result<ShardEntry> {
     Ok(p.expect.clone())
 }
 
-fn finalize(f: &Finalize) -> Result<()> {
+/// The summary of every committed scene, and for a physics-only job its labels as JSON lines,
+/// from the label results read one at a time in task order (the order `farm generate` adds
+/// them in, so the summary's sums match to the bit).
+fn summarize(p: &ManifestPlan) -> Result<(Summary, Option<Vec<u8>>)> {
+    let db = crate::state_db::Store::open_reader(&p.state)?;
+    let mut summary = Summary::default();
+    let mut labels = p.labels_only.then(Vec::new);
+    db.each_task(p.job_row, &mut |row| {
+        let label = (1..=p.label_tasks).contains(&row.task);
+        if !label || row.state != StoredTaskState::Done {
+            return Ok(());
+        }
+        let r: LabelResult = serde_json::from_slice(&row.result)
+            .map_err(|e| CoordError::request("result", format!("label task {}: {e}", row.task)))?;
+        for o in &r.outcomes {
+            summary.add_with(o, &p.generation.label);
+            if let (Some(out), SceneOutcome::Labelled { scenarios, .. }) = (&mut labels, o) {
+                for l in scenarios {
+                    serde_json::to_writer(&mut *out, l)
+                        .map_err(|e| CoordError::request("labels", e.to_string()))?;
+                    out.push(b'\n');
+                }
+            }
+        }
+        Ok(())
+    })?;
+    Ok((summary, labels))
+}
+
+fn finalize(f: &Finalize) -> Result<Box<Manifest>> {
+    let p = &f.plan;
+    let (summary, labels) = summarize(p)?;
+    let manifest = farm_plan::metadata::manifest(
+        &p.generation,
+        p.splits.clone(),
+        &summary,
+        p.max_gap_pp,
+        p.quarantined.clone(),
+    )?;
     let out = Output {
         store: &f.store,
         confined: f.confined.as_ref(),
     };
-    if let Some(labels) = &f.labels {
+    if let Some(labels) = &labels {
         out.write("labels.jsonl", labels)?;
     }
     // Temporary files of abandoned attempts (killed or partitioned workers) go before the
@@ -154,8 +217,9 @@ fn finalize(f: &Finalize) -> Result<()> {
             }
         }
     }
-    let bytes = f.manifest.to_bytes(&f.store.shown(MANIFEST_NAME))?;
-    out.write(MANIFEST_NAME, &bytes)
+    let bytes = manifest.to_bytes(&f.store.shown(MANIFEST_NAME))?;
+    out.write(MANIFEST_NAME, &bytes)?;
+    Ok(Box::new(manifest))
 }
 
 /// A job's output: confined when local, the store otherwise.

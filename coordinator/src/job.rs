@@ -3,17 +3,20 @@
 //! settled, `manifest.json`. Results are validated here; what needs the store (publishing a
 //! shard, the final files) leaves as an [`Effect`] and comes back as an event, so nothing here
 //! blocks on I/O. A job is rebuilt after a restart from its spec and its committed task rows
-//! alone: planning is deterministic.
+//! alone: planning is deterministic. Of its label results it keeps per-scene tallies only
+//! ([`tally`]); the results stay in the state database ([`JobRows`]), read back per shard task
+//! when it is leased and once, in task order, for the manifest.
 
 use crate::states::StoredTaskState;
 use farm_rpc::view::{JobStateName, PhaseView, SplitSummary};
 use std::collections::BTreeMap;
 
 use farm_dataset::{Manifest, ShardEntry, Store};
-use farm_plan::shard_plan::{self as ds, LabelledScenes, ShardTask};
-use farm_plan::split::{plan, Split, SplitPlan};
+use farm_plan::shard_plan::{self as ds, ShardOutline, ShardPlan};
+use farm_plan::split::slots::{Scenarios, SlotSplit};
+use farm_plan::split::Split;
 use farm_plan::task_doc::{LabelResult, ShardResult, TaskDoc, TaskResult};
-use farm_plan::{SceneOutcome, Summary};
+use farm_plan::SceneOutcome;
 
 use crate::confined::Confined;
 use crate::effects::{Effect, Finalize, PublishShard};
@@ -24,6 +27,11 @@ use crate::tasks::{LeaseId, TaskId, TaskState, TaskTable};
 use farm_plan::ResolvedSpec;
 
 mod phases;
+mod shards;
+mod tally;
+
+pub use crate::state_db::{JobRows, NoRows};
+use tally::Tally;
 
 /// Where a job stands.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -75,11 +83,11 @@ const MAX_FINALIZE_ATTEMPTS: u32 = 10;
 const FINALIZE_BACKOFF_MS: u64 = 2_000;
 
 /// What a task is: a label task's range follows from its id (ids are dense), so a million
-/// label tasks hold no per-task work in memory.
+/// label tasks hold no per-task work in memory; a shard task is its place in the shard plan.
 #[derive(Debug, Clone, Copy)]
-enum Work<'a> {
+enum Work {
     Label { first: u64, count: u64 },
-    Shard(&'a ShardTask),
+    Shard(usize, ShardOutline),
 }
 
 /// A job.
@@ -110,32 +118,52 @@ pub struct Job {
     pub state: JobState,
     /// Phase 1 has tasks `1..=label_tasks`, each of `scenes_per_task` scenes (the last fewer).
     label_tasks: u64,
-    shards: BTreeMap<TaskId, ShardTask>,
-    outcomes: BTreeMap<TaskId, Vec<SceneOutcome>>,
+    /// Every committed scene's kind and scenario stability.
+    tally: Tally,
+    /// The console's label counts, all "unsplit" (per split from the tallies once planned).
+    stats: farm_report::LabelStats,
+    /// Label tasks committed.
+    labels_committed: usize,
+    /// Phase 2's plan: the split of every scene, and the shards (tasks from
+    /// [`SHARD_TASK_BASE`], in plan order).
+    split: Option<SlotSplit>,
+    shards: Option<ShardPlan>,
     published: BTreeMap<TaskId, ShardEntry>,
-    split_plan: Option<SplitPlan>,
-    first_shard_task: u64,
     phase_ms: [(Option<u64>, Option<u64>); 2],
 }
 
 /// First task id of phase 2 is above every phase-1 id.
 const SHARD_TASK_BASE: u64 = 1 << 32;
 
-/// Coordinator memory one scene of a running job may hold: its label results are kept until
-/// phase 2 is planned and copied into the shard tasks (a demo scene's results, twice for the
-/// copy, rounded up; what they measure: docs/benchmarks.md, "Coordinator memory").
-pub const BYTES_PER_SCENE: u64 = 4096;
+/// Coordinator memory one scene of a running job may hold at most: its tally, and the split
+/// and shard planners' working set at their peak, rounded up (docs/benchmarks.md,
+/// "Coordinator memory"). Its labels stay in the state database.
+pub const BYTES_PER_SCENE: u64 = 128;
+/// A physics-only job writes `labels.jsonl` from memory: per scene, its labels as JSON,
+/// rounded up from the demo preset's (docs/benchmarks.md, "Coordinator memory").
+pub const LABELS_ONLY_BYTES_PER_SCENE: u64 = 4096;
 /// Per task: a slot in the lease table, rounded up (docs/benchmarks.md, "Coordinator memory").
 pub const BYTES_PER_TASK: u64 = 8;
 
 impl Job {
-    /// A new job, or one rebuilt from its committed task rows; the id is set by the caller.
-    /// Only memory: the spec's size was bounded at admission, and nothing here touches the
-    /// output.
-    pub fn build(spec: ResolvedSpec, priority: u32, rows: &[TaskRow], now_ms: u64) -> Result<Self> {
+    /// A new job (the id is set by the caller). Only memory: the spec's size was bounded at
+    /// admission, and nothing here touches the output.
+    pub fn new(spec: ResolvedSpec, priority: u32, now_ms: u64) -> Result<Self> {
+        Self::build(spec, priority, &NoRows, now_ms)
+    }
+
+    /// A job rebuilt from its committed task rows, read once in task order (none for a new
+    /// job); the id is set by the caller.
+    pub fn build(
+        spec: ResolvedSpec,
+        priority: u32,
+        rows: &dyn JobRows,
+        now_ms: u64,
+    ) -> Result<Self> {
         // Bounded at parse time (tasks.lease_s ≤ one day), so this cannot overflow.
         let lease_ms = (spec.tasks.lease_s * 1000.0) as u64;
         let store = Store::open(&spec.out)?;
+        let n = spec.generation.scene_count();
         let mut job = Job {
             store,
             confined: None,
@@ -149,29 +177,58 @@ impl Job {
             table: TaskTable::new(lease_ms, spec.tasks.max_failures),
             state: JobState::Labelling,
             label_tasks: 0,
-            shards: BTreeMap::new(),
-            outcomes: BTreeMap::new(),
+            tally: Tally::new(n)?,
+            stats: farm_report::LabelStats::new(),
+            labels_committed: 0,
+            split: None,
+            shards: None,
             published: BTreeMap::new(),
-            split_plan: None,
-            first_shard_task: SHARD_TASK_BASE,
             phase_ms: [(Some(now_ms), None), (None, None)],
             spec,
         };
-        let n = job.spec.generation.scene_count();
         let per = u64::from(job.spec.tasks.scenes_per_task).max(1);
         job.label_tasks = n.div_ceil(per);
-        let rows: BTreeMap<u64, &TaskRow> = rows.iter().map(|r| (r.task, r)).collect();
-        for t in 1..=job.label_tasks {
-            job.restore(TaskId(t), rows.get(&t).copied())?;
-        }
-        job.plan_if_labelled(now_ms)?;
-        if job.state == JobState::Rendering {
-            let ids: Vec<TaskId> = job.shards.keys().copied().collect();
-            for id in ids {
-                job.restore(id, rows.get(&id.0).copied())?;
+        // Rows come in task order: label tasks (pending where no row), then, once every
+        // label task is in and phase 2 is planned, shard tasks.
+        let mut next = 1u64;
+        let mut planned = false;
+        rows.each(&mut |row| {
+            if row.task == 0 {
+                return Ok(());
             }
+            if row.task <= job.label_tasks {
+                for t in next..row.task {
+                    job.table.insert(TaskId(t), TaskState::Pending, 0);
+                }
+                job.restore(TaskId(row.task), Some(&row))?;
+                next = row.task + 1;
+                return Ok(());
+            }
+            if row.task < SHARD_TASK_BASE {
+                return Ok(());
+            }
+            if !planned {
+                job.finish_label_restore(next, now_ms)?;
+                (next, planned) = (job.label_tasks + 1, true);
+            }
+            if job.state == JobState::Rendering && job.work(TaskId(row.task)).is_some() {
+                job.restore(TaskId(row.task), Some(&row))?;
+            }
+            Ok(())
+        })?;
+        if !planned {
+            job.finish_label_restore(next, now_ms)?;
         }
         Ok(job)
+    }
+
+    /// The label tasks without a row are pending; phase 2 is planned if phase 1 is settled
+    /// (every shard task pending, before any shard row is restored over it).
+    fn finish_label_restore(&mut self, next: u64, now_ms: u64) -> Result<()> {
+        for t in next..=self.label_tasks {
+            self.table.insert(TaskId(t), TaskState::Pending, 0);
+        }
+        self.plan_if_labelled(now_ms)
     }
 
     /// Puts a task in the table in its recorded state (pending when none).
@@ -197,7 +254,7 @@ impl Job {
         Ok(())
     }
 
-    fn work(&self, id: TaskId) -> Option<Work<'_>> {
+    fn work(&self, id: TaskId) -> Option<Work> {
         if (1..=self.label_tasks).contains(&id.0) {
             let per = u64::from(self.spec.tasks.scenes_per_task).max(1);
             let first = (id.0 - 1) * per;
@@ -207,7 +264,9 @@ impl Job {
                 count: per.min(n.saturating_sub(first)),
             });
         }
-        self.shards.get(&id).map(Work::Shard)
+        let i = usize::try_from(id.0.checked_sub(SHARD_TASK_BASE)?).ok()?;
+        let sh = self.shards.as_ref()?.shards.get(i)?;
+        Some(Work::Shard(i, *sh))
     }
 
     /// Confines the coordinator's writes to a local output to its allowed root.
@@ -216,40 +275,19 @@ impl Job {
     }
 
     /// What a job of this spec may cost the coordinator in memory at most, for admission: its
-    /// tasks' slots and the label results it keeps (see [`BYTES_PER_SCENE`]).
+    /// tasks' slots and what it keeps per scene (see [`BYTES_PER_SCENE`]).
     pub fn memory_estimate(spec: &ResolvedSpec) -> u64 {
         let scenes = spec.generation.scene_count();
         let per = u64::from(spec.tasks.scenes_per_task).max(1);
         let tasks = scenes.div_ceil(per) + scenes; // at most one shard task per scene
-        scenes
-            .saturating_mul(BYTES_PER_SCENE)
-            .saturating_add(tasks.saturating_mul(BYTES_PER_TASK))
-    }
-
-    /// The document of a task.
-    pub fn document(&self, id: TaskId, attempt: LeaseId) -> Result<(bool, TaskDoc)> {
-        let work = self
-            .work(id)
-            .ok_or_else(|| CoordError::request("task_id", format!("unknown task {}", id.0)))?;
-        let doc = match work {
-            Work::Label { first, count } => TaskDoc::Label {
-                generation: self.spec.generation.clone(),
-                first,
-                count,
-            },
-            Work::Shard(task) => TaskDoc::Shard {
-                generation: self.spec.generation.clone(),
-                render: self.spec.render.clone(),
-                tmp: self.spec.out.join(&self.temp_rel(task, attempt)),
-                task: task.clone(),
-            },
+        let per_scene = if spec.labels_only {
+            LABELS_ONLY_BYTES_PER_SCENE
+        } else {
+            BYTES_PER_SCENE
         };
-        Ok((matches!(work, Work::Label { .. }), doc))
-    }
-
-    /// Unique to (task, attempt): a retried or duplicated task never writes over another's file.
-    fn temp_rel(&self, task: &ShardTask, attempt: LeaseId) -> String {
-        ds::temp_rel(&task.path, &format!("a{:x}", attempt.0))
+        scenes
+            .saturating_mul(per_scene)
+            .saturating_add(tasks.saturating_mul(BYTES_PER_TASK))
     }
 
     /// Replays a committed result after a restart (nothing to publish).
@@ -259,15 +297,17 @@ impl Job {
             Some(Work::Label { .. }) => {
                 let r: LabelResult = serde_json::from_slice(result)
                     .map_err(|e| bad(format!("not a label result: {e}")))?;
-                self.take_label(id, r)
+                self.check_label(id, &r)?;
+                self.take_label(&r)
             }
-            Some(Work::Shard(task)) => {
+            Some(Work::Shard(_, sh)) => {
                 let e: ShardEntry = serde_json::from_slice(result)
                     .map_err(|e| bad(format!("not a shard entry: {e}")))?;
-                if e.path != task.path {
+                if e.path != sh.path() {
                     return Err(bad(format!(
                         "recorded shard {} is not {}",
-                        e.path, task.path
+                        e.path,
+                        sh.path()
                     )));
                 }
                 self.published.insert(id, e);
@@ -277,8 +317,8 @@ impl Job {
         }
     }
 
-    /// Validates a label result against its task's scene range and keeps it.
-    fn take_label(&mut self, id: TaskId, r: LabelResult) -> Result<()> {
+    /// Checks a label result against its task's scene range.
+    fn check_label(&self, id: TaskId, r: &LabelResult) -> Result<()> {
         let bad = |m: String| CoordError::request("result", m);
         let Some(Work::Label { first, count }) = self.work(id) else {
             return Err(bad(format!("task {} is not a label task", id.0)));
@@ -296,17 +336,34 @@ impl Job {
                 first + count
             )));
         }
-        self.outcomes.insert(id, r.outcomes);
+        // The tallies' checks (once each, targets in block order), before anything is counted.
+        for o in &r.outcomes {
+            self.tally.check(o)?;
+        }
+        Ok(())
+    }
+
+    /// Counts a checked label result's scenes.
+    fn take_label(&mut self, r: &LabelResult) -> Result<()> {
+        for o in &r.outcomes {
+            self.tally.add(o)?;
+            if let SceneOutcome::Labelled { scenarios, .. } = o {
+                for l in scenarios {
+                    self.stats.add("unsplit", l);
+                }
+            }
+        }
+        self.labels_committed += 1;
         Ok(())
     }
 
     /// True for a phase-2 task.
     pub fn is_shard_task(&self, id: TaskId) -> bool {
-        self.shards.contains_key(&id)
+        matches!(self.work(id), Some(Work::Shard(..)))
     }
 
-    /// A label task's result: validated and returned as the row to commit (the state store
-    /// keeps it as JSON).
+    /// A label task's result: checked, counted, and returned as the row to commit (the state
+    /// store keeps it as JSON; the job keeps its tallies).
     pub fn accept_label(&mut self, id: TaskId, result: TaskResult) -> Result<TaskRow> {
         let TaskResult::Label(r) = result else {
             return Err(CoordError::request(
@@ -314,9 +371,10 @@ impl Job {
                 "a shard result for a label task",
             ));
         };
+        self.check_label(id, &r)?;
         let bytes =
             serde_json::to_vec(&r).map_err(|e| CoordError::request("result", e.to_string()))?;
-        self.take_label(id, r)?;
+        self.take_label(&r)?;
         Ok(self.done_row(id, bytes))
     }
 
@@ -328,57 +386,6 @@ impl Job {
             result,
             error: String::new(),
         }
-    }
-
-    /// A shard task's result document: checked against the task, and the publication to
-    /// carry out (the file itself is checked there, outside the lock).
-    pub fn publish_effect(
-        &self,
-        id: TaskId,
-        lease: LeaseId,
-        worker: WorkerId,
-        r: &ShardResult,
-    ) -> Result<PublishShard> {
-        let bad = |m: String| CoordError::request("result", m);
-        let Some(task) = self.shards.get(&id) else {
-            return Err(bad(format!("task {} is not a shard task", id.0)));
-        };
-        if r.scenarios != task.scenarios() as u64 || r.positives > r.scenarios {
-            return Err(bad(format!(
-                "{} scenarios ({} stable), the task lists {}",
-                r.scenarios,
-                r.positives,
-                task.scenarios()
-            )));
-        }
-        let sha_ok = r.sha256.len() == 64 && r.sha256.bytes().all(|b| b.is_ascii_hexdigit());
-        if !sha_ok {
-            return Err(bad("sha256: expected 64 hex digits".into()));
-        }
-        Ok(PublishShard {
-            job: self.id,
-            task: id,
-            lease,
-            worker,
-            store: self.store.clone(),
-            confined: self.confined.clone(),
-            tmp: self.temp_rel(task, lease),
-            expect: ShardEntry {
-                path: task.path.clone(),
-                bytes: r.bytes,
-                sha256: r.sha256.to_ascii_lowercase(),
-                scenarios: r.scenarios,
-                positives: r.positives,
-            },
-        })
-    }
-
-    /// A shard was published: the row to commit.
-    pub fn shard_published(&mut self, id: TaskId, entry: ShardEntry) -> Result<TaskRow> {
-        let bytes =
-            serde_json::to_vec(&entry).map_err(|e| CoordError::request("result", e.to_string()))?;
-        self.published.insert(id, entry);
-        Ok(self.done_row(id, bytes))
     }
 
     /// Progress per phase.
@@ -408,34 +415,36 @@ impl Job {
     }
 
     /// The labels committed so far, counted per split once the split is planned (`unsplit`
-    /// before): what the console's job page draws while the job runs. O(scenarios), under
-    /// the caller's lock; the console caches it per committed label task.
+    /// before): what the console's job page draws while the job runs. Kept as counts at each
+    /// commit; once planned, the per-split balance is made from the tallies, O(scenes), under
+    /// the caller's lock (the console caches it per committed label task).
     pub fn label_stats(&self) -> farm_report::LabelStats {
-        let mut stats = farm_report::LabelStats::new();
-        for outcomes in self.outcomes.values() {
-            for o in outcomes {
-                let SceneOutcome::Labelled {
-                    scene, scenarios, ..
-                } = o
-                else {
-                    continue;
-                };
-                let split = self
-                    .split_plan
-                    .as_ref()
-                    .and_then(|p| p.scenes.get(&scene.id))
-                    .map_or("unsplit", |s| s.as_str());
-                for l in scenarios {
-                    stats.add(split, l);
-                }
-            }
+        let mut stats = self.stats.clone();
+        let Some(split) = &self.split else {
+            return stats;
+        };
+        stats.clear_balance();
+        let mut groups: BTreeMap<(Split, farm_schemas::SceneKind, u32), (u64, u64)> =
+            BTreeMap::new();
+        for slot in 0..self.tally.slots() {
+            let Some(s) = split.split(slot) else {
+                continue;
+            };
+            let (stable, n) = self.tally.counts(slot);
+            let (kind, param) = self.tally.key(slot);
+            let g = groups.entry((s, kind, param)).or_default();
+            g.0 += u64::from(n);
+            g.1 += u64::from(stable);
+        }
+        for ((s, kind, param), (n, stable)) in groups {
+            stats.add_balance(s.as_str(), kind.as_str(), param, n, stable);
         }
         stats
     }
 
     /// Label tasks committed (the console's cache key for [`Job::label_stats`]).
     pub fn labels_committed(&self) -> usize {
-        self.outcomes.len()
+        self.labels_committed
     }
 
     /// The job's spec, as resolved.
@@ -467,3 +476,6 @@ impl Job {
         })
     }
 }
+
+#[cfg(test)]
+mod tests;

@@ -141,7 +141,7 @@ pub async fn run_local(
             Admission::Resume(id) => Ok((id, true)),
             Admission::New(spec) => {
                 let now = lock(&core)?.now_ms();
-                let job = Job::build(*spec, 1, &[], now)?;
+                let job = Job::new(*spec, 1, now)?;
                 lock(&core)?.commit_submit(job, cfg.resume)
             }
         }

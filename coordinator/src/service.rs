@@ -385,7 +385,7 @@ impl coordinator_server::Coordinator for Service {
         let now = self.core()?.now_ms();
         let job = tokio::task::spawn_blocking(move || {
             check_output(&spec)?;
-            Job::build(*spec, priority, &[], now)
+            Job::new(*spec, priority, now)
         })
         .await
         .map_err(|e| Status::internal(format!("building the job: {e}")))?

@@ -2,7 +2,7 @@
 //! result, or quarantined with its error), failure counts, and the coordinator's generation.
 //! Leases are not stored: a restarted coordinator bumps its generation, which makes every lease
 //! issued before the crash stale, and re-leases whatever was not committed. Committed tasks are
-//! never redone.
+//! never redone. A job reads its rows back through [`JobRows`], one at a time.
 
 use crate::states::{StoredJobState, StoredTaskState};
 use farm_rpc::view::JobStateName;
@@ -106,6 +106,22 @@ impl Store {
                 .map_err(|e| s.err(e))?;
         }
         Ok(s)
+    }
+
+    /// Opens an existing state database to read from it beside the coordinator's own
+    /// connection (WAL lets readers run while it commits).
+    pub fn open_reader(path: &Path) -> Result<Self> {
+        let conn = Connection::open_with_flags(path, rusqlite::OpenFlags::SQLITE_OPEN_READ_ONLY)
+            .map_err(|e| store_err(path, e))?;
+        Ok(Store {
+            conn,
+            path: path.to_path_buf(),
+        })
+    }
+
+    /// The database file.
+    pub fn path(&self) -> &Path {
+        &self.path
     }
 
     fn err(&self, e: rusqlite::Error) -> CoordError {
@@ -214,27 +230,114 @@ impl Store {
         Ok(())
     }
 
-    /// A job's recorded tasks.
+    /// A job's recorded tasks (tests; a job reads them one at a time: [`JobRowsOf`]).
     pub fn tasks(&self, job: u64) -> Result<Vec<TaskRow>> {
+        let mut out = Vec::new();
+        self.each_task(job, &mut |r| {
+            out.push(r);
+            Ok(())
+        })?;
+        Ok(out)
+    }
+
+    /// A job's recorded tasks in task order, one at a time: a restart or a manifest of a job
+    /// of 1e7 scenes never holds its results at once.
+    pub fn each_task(&self, job: u64, f: &mut dyn FnMut(TaskRow) -> Result<()>) -> Result<()> {
         let mut st = self
             .conn
-            .prepare(
+            .prepare_cached(
                 "SELECT task, state, failures, result, error FROM tasks WHERE job = ?1 ORDER BY task",
             )
             .map_err(|e| self.err(e))?;
-        let rows = st
-            .query_map(params![job as i64], |r| {
-                Ok(TaskRow {
+        let mut rows = st.query(params![job as i64]).map_err(|e| self.err(e))?;
+        while let Some(r) = rows.next().map_err(|e| self.err(e))? {
+            let row = (|| {
+                Ok::<_, rusqlite::Error>(TaskRow {
                     task: r.get::<_, i64>(0)? as u64,
                     state: r.get(1)?,
                     failures: r.get(2)?,
                     result: r.get(3)?,
                     error: r.get(4)?,
                 })
-            })
+            })()
             .map_err(|e| self.err(e))?;
-        rows.collect::<rusqlite::Result<Vec<_>>>()
+            f(row)?;
+        }
+        Ok(())
+    }
+
+    /// One task's committed result, when it is done.
+    pub fn task_result(&self, job: u64, task: u64) -> Result<Option<Vec<u8>>> {
+        self.conn
+            .prepare_cached("SELECT state, result FROM tasks WHERE job = ?1 AND task = ?2")
+            .and_then(|mut st| {
+                st.query_row(params![job as i64, task as i64], |r| {
+                    Ok((r.get::<_, StoredTaskState>(0)?, r.get::<_, Vec<u8>>(1)?))
+                })
+                .optional()
+            })
+            .map(|r| r.and_then(|(state, b)| (state == StoredTaskState::Done).then_some(b)))
             .map_err(|e| self.err(e))
+    }
+}
+
+/// One job's rows in the state database, as the job reads them.
+#[derive(Debug, Clone, Copy)]
+pub struct JobRowsOf<'a> {
+    /// The database.
+    pub store: &'a Store,
+    /// The job.
+    pub job: u64,
+}
+
+impl JobRows for JobRowsOf<'_> {
+    fn each(&self, f: &mut dyn FnMut(TaskRow) -> Result<()>) -> Result<()> {
+        self.store.each_task(self.job, f)
+    }
+
+    fn result(&self, task: u64) -> Result<Option<Vec<u8>>> {
+        self.store.task_result(self.job, task)
+    }
+}
+
+/// A job's committed task rows.
+pub trait JobRows {
+    /// Every row, in task order, one at a time.
+    fn each(&self, f: &mut dyn FnMut(TaskRow) -> Result<()>) -> Result<()>;
+    /// One task's committed result (none when the task has no done row).
+    fn result(&self, task: u64) -> Result<Option<Vec<u8>>>;
+}
+
+/// No rows: a job that has committed nothing.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct NoRows;
+
+impl JobRows for NoRows {
+    fn each(&self, _: &mut dyn FnMut(TaskRow) -> Result<()>) -> Result<()> {
+        Ok(())
+    }
+
+    fn result(&self, _: u64) -> Result<Option<Vec<u8>>> {
+        Ok(None)
+    }
+}
+
+/// Rows held in memory (tests).
+impl JobRows for [TaskRow] {
+    fn each(&self, f: &mut dyn FnMut(TaskRow) -> Result<()>) -> Result<()> {
+        let mut sorted: Vec<&TaskRow> = self.iter().collect();
+        sorted.sort_by_key(|r| r.task);
+        for r in sorted {
+            f(r.clone())?;
+        }
+        Ok(())
+    }
+
+    fn result(&self, task: u64) -> Result<Option<Vec<u8>>> {
+        Ok(self
+            .iter()
+            .find(|r| r.task == task && r.state == StoredTaskState::Done)
+            .map(|r| r.result.clone()))
     }
 }
 

@@ -1,7 +1,8 @@
 //! Bytes a coordinator holds for a job, counted by a global allocator: per task of a submitted
-//! job (`Job::build` over a million-scene spec), and per labelled scene of the demo preset (the
-//! results it keeps until phase 2 is planned), beside the admission estimate
-//! `Job::memory_estimate` (docs/benchmarks.md, "Coordinator memory").
+//! job (`Job::new` over a million-scene spec: its task slots and per-scene tallies), and per
+//! labelled scene of the demo preset (what a physics-only job's labels cost in memory), beside
+//! the admission estimate `Job::memory_estimate` (docs/benchmarks.md, "Coordinator memory").
+//! The whole job's resident memory: `farm bench coordinator --job-scenes N`.
 //!
 //! `cargo run --release -p farm-lab --example job_memory -- SCENES SCENES_PER_TASK`
 
@@ -48,7 +49,7 @@ fn main() {
         }
     };
     let before = LIVE.load(Ordering::Relaxed);
-    let job = match farm_coordinator::job::Job::build(spec, 1, &[], 0) {
+    let job = match farm_coordinator::job::Job::new(spec, 1, 0) {
         Ok(j) => j,
         Err(e) => {
             eprintln!("job_memory: {e}");

@@ -1,6 +1,6 @@
 //! A dataset's plan as plain functions, shared by the single-process build (`farm generate`)
 //! and the coordinator (design §1): the scenario classes the split planner works on, the cut of
-//! the kept scenarios into shard tasks with fixed scenario lists ([`plan_shards`]), the names
+//! the kept scenarios into shard tasks with fixed scenario lists ([`outline`], [`plan_dataset`]), the names
 //! attempts write under, the manifest's split entries. Because a shard's content is fixed by
 //! the plan, the same spec gives byte-identical shards whoever writes them.
 
@@ -15,7 +15,11 @@ use farm_schemas::{ScenarioLabel, Scene, SceneId};
 
 use crate::render_config::RenderConfig;
 
-use crate::split::{ScenarioClass, Split, SplitConfig, SplitPlan};
+use crate::split::slots::{plan_slots, Scenarios, SlotSplit};
+use crate::split::{ScenarioClass, Split, SplitConfig, SplitStats};
+
+mod outline;
+pub use outline::{outline, Cut, ShardOutline, ShardPlan};
 
 /// Estimated bytes on disk per view of a scenario, for turning a byte target into a scenario
 /// count before anything is rendered (shard contents are fixed at planning time): what the
@@ -92,84 +96,78 @@ pub fn classes(scenes: &LabelledScenes) -> Vec<ScenarioClass> {
         .collect()
 }
 
-/// Cuts each split's kept scenarios into shard tasks. Scenes enter shards in a seeded random
-/// order (each scene's scenarios stay together, sharing one render set-up), so shards mix scene
-/// types and a reader's shuffle window of a few shards already sees the whole distribution.
-pub fn plan_shards(
+/// Labelled scenes as the planners read them (a slot per scene, in id order).
+#[derive(Debug, Clone)]
+pub struct LabelledSlots<'a> {
+    scenes: Vec<(&'a Scene, &'a [ScenarioLabel])>,
+}
+
+impl<'a> LabelledSlots<'a> {
+    /// Indexes `scenes`.
+    pub fn new(scenes: &'a LabelledScenes) -> Self {
+        LabelledSlots {
+            scenes: scenes.values().map(|(s, l)| (s, l.as_slice())).collect(),
+        }
+    }
+}
+
+impl Scenarios for LabelledSlots<'_> {
+    fn slots(&self) -> usize {
+        self.scenes.len()
+    }
+
+    fn id(&self, slot: usize) -> SceneId {
+        self.scenes[slot].0.id
+    }
+
+    fn counts(&self, slot: usize) -> (u32, u32) {
+        let l = self.scenes[slot].1;
+        (
+            l.iter().filter(|l| l.agnostic.stable).count() as u32,
+            l.len() as u32,
+        )
+    }
+
+    fn each(&self, slot: usize, f: &mut dyn FnMut(u32, bool)) {
+        let mut l: Vec<&ScenarioLabel> = self.scenes[slot].1.iter().collect();
+        l.sort_by_key(|l| l.target);
+        l.dedup_by_key(|l| l.target);
+        for l in l {
+            f(l.target, l.agnostic.stable);
+        }
+    }
+}
+
+/// Plans the splits and the shard tasks of labelled `scenes` (`farm generate`: every shard's
+/// scenes and labels in memory; the coordinator keeps the [`ShardPlan`] and reads them back
+/// per shard).
+pub fn plan_dataset(
     seed: u64,
     scenes: &LabelledScenes,
-    split_plan: &SplitPlan,
     cfg: &DatasetConfig,
-) -> Vec<ShardTask> {
-    let mut tasks = Vec::new();
-    for split in Split::ALL {
-        let kept = split_plan.kept.get(&split).cloned().unwrap_or_default();
-        let mut by_scene: BTreeMap<SceneId, Vec<u32>> = BTreeMap::new();
-        for (scene, target) in kept {
-            by_scene.entry(scene).or_default().push(target);
-        }
-        let mut order: Vec<(SceneId, Vec<u32>)> = by_scene.into_iter().collect();
-        order.sort_by_key(|(id, _)| {
-            (
-                farm_schemas::rng::Stream::from_words(&[seed, id.0, 0x5a4d]).next_u64(),
-                *id,
-            )
-        });
-        let mut index = 0u32;
-        let mut cur: Vec<ShardScene> = Vec::new();
-        let mut in_shard = 0usize;
-        let mut cap = usize::MAX;
-        let mut flush = |cur: &mut Vec<ShardScene>, index: &mut u32| {
-            if cur.is_empty() {
-                return;
-            }
-            tasks.push(ShardTask {
-                split,
-                index: *index,
-                path: format!("{}/shard-{:05}.mcap", split.as_str(), *index),
-                scenes: std::mem::take(cur),
-            });
-            *index += 1;
-        };
-        for (id, targets) in order {
-            let Some((scene, labels)) = scenes.get(&id) else {
-                continue;
-            };
-            let views = u64::from(cfg.render.views_for(scene.key.kind).max(1));
-            let by_bytes = cfg.shard_target_bytes / (views * EST_BYTES_PER_VIEW);
-            cap = cap
-                .min((by_bytes as usize).max(1))
-                .min(cfg.scenarios_per_shard.max(1));
-            let mut part = ShardScene {
-                scene: scene.clone(),
-                labels: Vec::new(),
-            };
-            for t in targets {
-                let Some(l) = labels.iter().find(|l| l.target == t) else {
-                    continue;
-                };
-                part.labels.push(l.clone());
-                in_shard += 1;
-                if in_shard >= cap {
-                    cur.push(std::mem::replace(
-                        &mut part,
-                        ShardScene {
-                            scene: scene.clone(),
-                            labels: Vec::new(),
-                        },
-                    ));
-                    flush(&mut cur, &mut index);
-                    in_shard = 0;
-                    cap = usize::MAX;
-                }
-            }
-            if !part.labels.is_empty() {
-                cur.push(part);
-            }
-        }
-        flush(&mut cur, &mut index);
+) -> crate::Result<(SlotSplit, Vec<ShardTask>)> {
+    let src = LabelledSlots::new(scenes);
+    let split = plan_slots(seed, &src, &cfg.split)?;
+    let views = |k| cfg.render.views_for(k);
+    let plan = outline(
+        seed,
+        &src,
+        &split,
+        &|slot| src.scenes[slot].0.key.kind,
+        Cut {
+            scenarios_per_shard: cfg.scenarios_per_shard,
+            shard_target_bytes: cfg.shard_target_bytes,
+            views: &views,
+        },
+    );
+    let mut tasks = Vec::with_capacity(plan.shards.len());
+    for i in 0..plan.shards.len() {
+        tasks.push(plan.task(&src, &split, i, &mut |slot| {
+            let (scene, labels) = src.scenes[slot];
+            Ok((scene.clone(), labels.to_vec()))
+        })?);
     }
-    tasks
+    Ok((split, tasks))
 }
 
 /// The temporary name a shard is written under before it is published.
@@ -186,9 +184,9 @@ pub fn temp_rel(task_path: &str, tag: &str) -> String {
     }
 }
 
-/// The split entries of the manifest from the shards that were published.
+/// The split entries of the manifest from the split counts and the shards that were published.
 pub fn split_entries(
-    split_plan: &SplitPlan,
+    stats: &[SplitStats; 3],
     shards: &[(Split, ShardEntry)],
 ) -> BTreeMap<String, SplitEntry> {
     let mut out = BTreeMap::new();
@@ -198,7 +196,7 @@ pub fn split_entries(
             .filter(|(s, _)| s == split)
             .map(|(_, e)| e.clone())
             .collect();
-        let st = split_plan.stats[i];
+        let st = stats[i];
         out.insert(
             split.as_str().to_string(),
             SplitEntry {
@@ -212,3 +210,6 @@ pub fn split_entries(
     }
     out
 }
+
+#[cfg(test)]
+mod tests;

@@ -10,7 +10,6 @@ use serde::{Deserialize, Serialize};
 use farm_schemas::SceneId;
 
 use crate::error::{PlanError, Result};
-use farm_schemas::rng::Stream;
 
 /// The three splits.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
@@ -181,6 +180,44 @@ fn gap_of(c: &[(i64, i64); 3], overall: f64) -> f64 {
 /// Most swaps the local search makes.
 const MAX_SWAPS: usize = 500;
 
+/// The positions of one class in one split: the search only ever takes a class's first
+/// position, so the initial positions stay a sorted list read from a cursor, and only the few
+/// a swap brings in sit in a set (4 bytes a scene instead of a tree node each).
+#[derive(Debug, Clone, Default)]
+struct Positions {
+    sorted: Vec<u32>,
+    next: usize,
+    added: std::collections::BTreeSet<u32>,
+}
+
+impl Positions {
+    fn first(&self) -> Option<u32> {
+        match (self.sorted.get(self.next), self.added.first()) {
+            (Some(&a), Some(&b)) => Some(a.min(b)),
+            (a, b) => a.or(b).copied(),
+        }
+    }
+
+    /// Removes the first position (the only one the search removes).
+    fn pop_first(&mut self) {
+        let from_sorted = self.sorted.get(self.next).copied();
+        match (from_sorted, self.added.first().copied()) {
+            (Some(a), Some(b)) if b < a => {
+                self.added.remove(&b);
+            }
+            (Some(_), _) => self.next += 1,
+            (None, Some(b)) => {
+                self.added.remove(&b);
+            }
+            (None, None) => {}
+        }
+    }
+
+    fn is_empty(&self) -> bool {
+        self.next >= self.sorted.len() && self.added.is_empty()
+    }
+}
+
 /// The split search: while the worst gap is above `tol`, the swap of one scene of split `a`
 /// with one of split `b` (a < b) that shrinks it most, the first in scan order (a, b, then
 /// position in `a`, then in `b`) among equals; at most [`MAX_SWAPS`]. `members[s]` holds each
@@ -190,18 +227,18 @@ const MAX_SWAPS: usize = 500;
 /// A swap's effect depends only on the two scenes' (stable, scenarios) classes, so each
 /// candidate class pair is tried once, at the first position of each class: O(classes²) per
 /// swap instead of O(scenes²), with exactly the choices a scan of every pair makes.
-fn local_search(
-    members: &[Vec<(u64, u64)>],
+pub(crate) fn local_search(
+    members: &[Vec<(u32, u32)>],
     counts: &mut [(i64, i64); 3],
     overall: f64,
     tol: f64,
 ) -> Vec<(usize, usize, usize, usize)> {
-    use std::collections::BTreeSet;
     // Per split, per class, the positions holding it.
-    let mut at: Vec<BTreeMap<(u64, u64), BTreeSet<usize>>> = vec![BTreeMap::new(); 3];
+    let mut at: Vec<BTreeMap<(u32, u32), Positions>> = vec![BTreeMap::new(); 3];
     for (s, list) in members.iter().enumerate() {
         for (i, c) in list.iter().enumerate() {
-            at[s].entry(*c).or_default().insert(i);
+            // Positions are below the scene count, which fits u32 (checked by the callers).
+            at[s].entry(*c).or_default().sorted.push(i as u32);
         }
     }
     let mut swaps = Vec::new();
@@ -211,22 +248,24 @@ fn local_search(
             break;
         }
         // (gap, a, ia, b, ib, class a, class b)
-        type Best = (f64, usize, usize, usize, usize, (u64, u64), (u64, u64));
+        type Best = (f64, usize, u32, usize, u32, (u32, u32), (u32, u32));
         let mut best: Option<Best> = None;
         for a in 0..3 {
             for b in a + 1..3 {
                 for (&(sa, na), pa) in &at[a] {
-                    let Some(&ia) = pa.first() else { continue };
+                    let Some(ia) = pa.first() else { continue };
                     for (&(sb, nb), pb) in &at[b] {
-                        let Some(&ib) = pb.first() else { continue };
+                        let Some(ib) = pb.first() else { continue };
                         if (sa, na) == (sb, nb) {
                             continue;
                         }
+                        let (ds, dn) =
+                            (i64::from(sb) - i64::from(sa), i64::from(nb) - i64::from(na));
                         let mut c = *counts;
-                        c[a].0 += sb as i64 - sa as i64;
-                        c[a].1 += nb as i64 - na as i64;
-                        c[b].0 += sa as i64 - sb as i64;
-                        c[b].1 += na as i64 - nb as i64;
+                        c[a].0 += ds;
+                        c[a].1 += dn;
+                        c[b].0 -= ds;
+                        c[b].1 -= dn;
                         let g = gap_of(&c, overall);
                         if g >= current - 1e-12 {
                             continue;
@@ -247,145 +286,38 @@ fn local_search(
         let Some((_, a, ia, b, ib, ca, cb)) = best else {
             break;
         };
-        debug_assert!(at[a].get(&ca).is_some_and(|p| p.contains(&ia)));
-        counts[a].0 += cb.0 as i64 - ca.0 as i64;
-        counts[a].1 += cb.1 as i64 - ca.1 as i64;
-        counts[b].0 += ca.0 as i64 - cb.0 as i64;
-        counts[b].1 += ca.1 as i64 - cb.1 as i64;
+        debug_assert_eq!(at[a].get(&ca).and_then(Positions::first), Some(ia));
+        let (ds, dn) = (
+            i64::from(cb.0) - i64::from(ca.0),
+            i64::from(cb.1) - i64::from(ca.1),
+        );
+        counts[a].0 += ds;
+        counts[a].1 += dn;
+        counts[b].0 -= ds;
+        counts[b].1 -= dn;
         for (s, i, from, to) in [(a, ia, ca, cb), (b, ib, cb, ca)] {
-            if let Some(set) = at[s].get_mut(&from) {
-                set.remove(&i);
-                if set.is_empty() {
+            if let Some(p) = at[s].get_mut(&from) {
+                p.pop_first();
+                if p.is_empty() {
                     at[s].remove(&from);
                 }
             }
-            at[s].entry(to).or_default().insert(i);
+            at[s].entry(to).or_default().added.insert(i);
         }
-        swaps.push((a, ia, b, ib));
+        swaps.push((a, ia as usize, b, ib as usize));
     }
     swaps
 }
 
-/// Plans the splits. Deterministic in `seed` and the input set (not its order).
+/// Plans the splits. Deterministic in `seed` and the input set (not its order; a scenario
+/// listed twice counts once). The planner itself is [`slots::plan_slots`]; this is its form
+/// over a list of scenarios, expanded to every scene's split and every kept scenario.
 pub fn plan(seed: u64, scenarios: &[ScenarioClass], cfg: &SplitConfig) -> Result<SplitPlan> {
-    cfg.validate()?;
-    // Per scene: (stable, total).
-    let mut per_scene: BTreeMap<SceneId, (u64, u64)> = BTreeMap::new();
-    for s in scenarios {
-        let e = per_scene.entry(s.scene).or_default();
-        e.0 += u64::from(s.stable);
-        e.1 += 1;
-    }
-    // Seeded order: a hash of (seed, scene), independent of the input order.
-    let mut order: Vec<(u64, SceneId)> = per_scene
-        .keys()
-        .map(|&id| (Stream::from_words(&[seed, id.0, 0x5e1]).next_u64(), id))
-        .collect();
-    order.sort();
-    let q = quotas(order.len(), cfg.fractions);
-    let mut members: [Vec<SceneId>; 3] = [Vec::new(), Vec::new(), Vec::new()];
-    for (i, (_, id)) in order.iter().enumerate() {
-        let s = if i < q[0] {
-            0
-        } else if i < q[0] + q[1] {
-            1
-        } else {
-            2
-        };
-        members[s].push(*id);
-    }
-    let total_stable: u64 = per_scene.values().map(|v| v.0).sum();
-    let total: u64 = per_scene.values().map(|v| v.1).sum();
-    let overall = if total == 0 {
-        0.0
-    } else {
-        total_stable as f64 / total as f64
-    };
-
-    // Local search: swap single scenes between splits while the worst gap shrinks.
-    let mut counts: [(i64, i64); 3] = [(0, 0); 3];
-    for s in 0..3 {
-        for id in &members[s] {
-            let (st, n) = per_scene[id];
-            counts[s].0 += st as i64;
-            counts[s].1 += n as i64;
-        }
-    }
-    let classes: Vec<Vec<(u64, u64)>> = members
-        .iter()
-        .map(|m| m.iter().map(|id| per_scene[id]).collect())
-        .collect();
-    let tol = cfg.tolerance_pp / 100.0;
-    let swaps = local_search(&classes, &mut counts, overall, tol);
-    for (a, ia, b, ib) in swaps {
-        let (ida, idb) = (members[a][ia], members[b][ib]);
-        members[a][ia] = idb;
-        members[b][ib] = ida;
-    }
-    let gap = |c: &[(i64, i64); 3]| gap_of(c, overall);
-    let max_gap_pp = 100.0 * gap(&counts);
-
-    let mut scenes = BTreeMap::new();
-    for (s, list) in members.iter().enumerate() {
-        for id in list {
-            scenes.insert(*id, Split::ALL[s]);
-        }
-    }
-    let mut by_split: BTreeMap<Split, Vec<ScenarioClass>> = BTreeMap::new();
-    let mut sorted: Vec<ScenarioClass> = scenarios.to_vec();
-    sorted.sort_by_key(|s| (s.scene, s.target));
-    sorted.dedup_by_key(|s| (s.scene, s.target));
-    for s in sorted {
-        by_split.entry(scenes[&s.scene]).or_default().push(s);
-    }
-    let mut kept = BTreeMap::new();
-    let mut dropped = Vec::new();
-    let mut stats = [SplitStats::default(); 3];
-    for (i, split) in Split::ALL.iter().enumerate() {
-        let list = by_split.remove(split).unwrap_or_default();
-        stats[i].scenes = members[i].len() as u64;
-        let mut keep: Vec<ScenarioClass> = list.clone();
-        if cfg.balance == Balance::Equal {
-            let n_stable = list.iter().filter(|s| s.stable).count();
-            let n = n_stable.min(list.len() - n_stable);
-            let mut pick = |want: bool| -> Vec<ScenarioClass> {
-                let mut class: Vec<(u64, ScenarioClass)> = list
-                    .iter()
-                    .filter(|s| s.stable == want)
-                    .map(|s| {
-                        (
-                            Stream::from_words(&[seed, s.scene.0, u64::from(s.target), 0xba1])
-                                .next_u64(),
-                            *s,
-                        )
-                    })
-                    .collect();
-                class.sort_by_key(|(h, s)| (*h, s.scene, s.target));
-                for (_, s) in &class[n..] {
-                    dropped.push((s.scene, s.target));
-                }
-                class[..n].iter().map(|(_, s)| *s).collect()
-            };
-            let mut k = pick(true);
-            k.extend(pick(false));
-            k.sort_by_key(|s| (s.scene, s.target));
-            keep = k;
-            stats[i].dropped = (list.len() - keep.len()) as u64;
-        }
-        stats[i].scenarios = keep.len() as u64;
-        stats[i].stable = keep.iter().filter(|s| s.stable).count() as u64;
-        kept.insert(*split, keep.iter().map(|s| (s.scene, s.target)).collect());
-    }
-    dropped.sort();
-    Ok(SplitPlan {
-        scenes,
-        kept,
-        dropped,
-        stats,
-        overall_stable_fraction: overall,
-        max_gap_pp,
-    })
+    let src = slots::SortedClasses::new(scenarios);
+    Ok(slots::plan_slots(seed, &src, cfg)?.expand(&src))
 }
+
+pub mod slots;
 
 #[cfg(test)]
 mod tests;

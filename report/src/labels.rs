@@ -74,6 +74,30 @@ impl LabelStats {
         self.scenarios
     }
 
+    /// Drops the per-split balance counts (to count them again by split: [`Self::add_balance`]).
+    pub fn clear_balance(&mut self) {
+        self.balance.clear();
+    }
+
+    /// Adds `scenarios` of a (split, kind, parameter) to the balance counts alone, `stable` of
+    /// them stable: a coordinator that has planned the split counts them from its per-scene
+    /// tallies, with no label at hand.
+    pub fn add_balance(
+        &mut self,
+        split: &str,
+        kind: &str,
+        param: u32,
+        scenarios: u64,
+        stable: u64,
+    ) {
+        let e = self
+            .balance
+            .entry((split.to_string(), kind.to_string(), param))
+            .or_default();
+        e.0 += scenarios;
+        e.1 += stable;
+    }
+
     /// Counts one scenario's labels under `split` (`train`, `val`, `test`, or a job's
     /// `unsplit` before its split is planned).
     pub fn add(&mut self, split: &str, l: &ScenarioLabel) {

@@ -47,6 +47,14 @@ pub struct BenchArgs {
     /// Scenarios per pass (write).
     #[arg(long, default_value_t = 48)]
     samples: usize,
+    /// One job of this many scenes through the coordinator in process, with synthetic label
+    /// results: time per stage and resident memory against its admission estimate, instead of
+    /// lease round trips (coordinator).
+    #[arg(long, value_name = "SCENES")]
+    job_scenes: Option<u64>,
+    /// Scenes per label task of that job (coordinator --job-scenes; the job spec's default).
+    #[arg(long, default_value_t = 4)]
+    job_scenes_per_task: u32,
     /// Simulated workers (coordinator).
     #[arg(long, default_value_t = 1000)]
     sim_workers: usize,
@@ -115,7 +123,8 @@ enum Stage {
     Write,
     /// Dataset reading: decode and the trainer's loader, with peak memory.
     Read,
-    /// The coordinator alone: lease round trips over loopback gRPC with simulated workers.
+    /// The coordinator alone: lease round trips over loopback gRPC with simulated workers; with
+    /// --job-scenes, one job's memory and stage times in process.
     Coordinator,
     /// The MVCNN on synthetic batches: forward passes and training steps per second.
     Train,
@@ -159,6 +168,16 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
                 data
             };
             let r = farm_lab::bench::read::read(&dir, &args.split, args.buffer)?;
+            println!("{}", serde_json::to_string_pretty(&r)?);
+        }
+        Stage::Coordinator if args.job_scenes.is_some() => {
+            let dir = tempfile::tempdir()?;
+            let scenes = args.job_scenes.unwrap_or(0);
+            let r = farm_lab::bench::job_memory::job_memory(
+                dir.path(),
+                scenes,
+                args.job_scenes_per_task,
+            )?;
             println!("{}", serde_json::to_string_pretty(&r)?);
         }
         Stage::Coordinator => {

@@ -8,7 +8,7 @@ use std::path::Path;
 use farm_dataset::{sha256_file, Manifest, ShardEntry, MANIFEST_NAME};
 use farm_plan::metadata::ShardMetadata;
 use farm_plan::shard_plan::{
-    classes, pb_split, plan_shards, split_entries, DatasetConfig, LabelledScenes, ShardTask,
+    pb_split, plan_dataset, split_entries, DatasetConfig, LabelledScenes, ShardTask,
 };
 
 use crate::error::{Result, WorkerError};
@@ -16,7 +16,7 @@ use crate::render::Renderer;
 use crate::run::run_scenes;
 use crate::shard::ShardWriter;
 use farm_plan::spec::GenSpec;
-use farm_plan::split::{plan, Split};
+use farm_plan::split::Split;
 use farm_plan::summary::Summary;
 use farm_plan::SceneOutcome;
 
@@ -89,8 +89,7 @@ pub fn build(spec: &GenSpec, cfg: &DatasetConfig, out: &Path) -> Result<Manifest
     }
     std::fs::create_dir_all(out).map_err(io(out))?;
     let (scenes, summary) = label_all(spec, cfg.threads)?;
-    let split_plan = plan(spec.seed, &classes(&scenes), &cfg.split)?;
-    let tasks = plan_shards(spec.seed, &scenes, &split_plan, cfg);
+    let (split_plan, tasks) = plan_dataset(spec.seed, &scenes, cfg)?;
     let renderer = Renderer::new(cfg.render.clone())?;
     for split in Split::ALL {
         let dir = out.join(split.as_str());
@@ -114,7 +113,7 @@ pub fn build(spec: &GenSpec, cfg: &DatasetConfig, out: &Path) -> Result<Manifest
             },
         ));
     }
-    let splits = split_entries(&split_plan, &published);
+    let splits = split_entries(&split_plan.stats, &published);
     let manifest =
         farm_plan::metadata::manifest(spec, splits, &summary, split_plan.max_gap_pp, Vec::new())?;
     manifest.write_atomically(out)?;

@@ -44,13 +44,17 @@ impl Coordinator {
         let spec = ResolvedSpec::from_stored(&format!("job {id}"), &row.spec_toml)
             .map_err(|e| refuse(e.into()))?;
         readmit(&spec, &self.limits, &self.roots, self.committed_memory())?;
-        let rows = self.store.tasks(id.0)?;
+        let rows = JobRowsOf {
+            store: &self.store,
+            job: id.0,
+        };
         let mut job = Job::build(spec, row.priority, &rows, self.now()).map_err(refuse)?;
+        let committed = job.labels_committed();
         install(&mut job, id, &self.limits, &self.roots, self.vtime);
         self.store
             .set_job_state(id.0, StoredJobState::Running, "")?;
         self.finished.remove(&id);
-        info!(job = id.0, committed = rows.len(), "failed job resumed");
+        info!(job = id.0, committed, "failed job resumed");
         self.jobs.insert(id, job);
         self.metrics.running_jobs.set(self.running_jobs() as i64);
         self.advance(id)
@@ -137,7 +141,7 @@ impl Coordinator {
             Admission::Resume(id) => Ok((id, true)),
             Admission::New(spec) => {
                 check_output(&spec)?;
-                let job = Job::build(*spec, priority, &[], self.now())?;
+                let job = Job::new(*spec, priority, self.now())?;
                 self.commit_submit(job, resume)
             }
         }

@@ -68,7 +68,7 @@ impl Coordinator {
         if job.state.is_terminal() {
             return Ok(());
         }
-        match job.advance(now) {
+        match job.advance(now, self.store.path()) {
             Ok(Some(e)) => self.effects.push(e),
             Ok(None) => {}
             Err(e) => {
@@ -119,7 +119,11 @@ impl Coordinator {
             return Ok(None);
         };
         (job.pass, self.vtime) = schedule::charge(job.pass, job.priority, vt);
-        let (is_label, doc) = job.document(grant.task, grant.lease)?;
+        let rows = JobRowsOf {
+            store: &self.store,
+            job: id.0,
+        };
+        let (is_label, doc) = job.document(grant.task, grant.lease, &rows)?;
         if let Some(w) = self.workers.get_mut(&worker) {
             w.last_lease = Some((id, grant.task, now));
         }
@@ -300,11 +304,7 @@ impl Coordinator {
                     }
                 }
             }
-            Done::Finalized {
-                job,
-                manifest,
-                outcome,
-            } => {
+            Done::Finalized { job, outcome } => {
                 let Some(j) = self.jobs.get_mut(&job) else {
                     return Ok(None);
                 };
@@ -312,7 +312,7 @@ impl Coordinator {
                     return Ok(None);
                 }
                 match outcome {
-                    Ok(()) => {
+                    Ok(manifest) => {
                         j.finalized(&manifest);
                         info!(job = job.0, state = j.state.name(), "job over");
                     }

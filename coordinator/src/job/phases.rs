@@ -2,6 +2,9 @@
 //! the final files once every shard is published or quarantined.
 
 use super::*;
+use crate::effects::ManifestPlan;
+use farm_plan::split::slots;
+use std::path::Path;
 
 impl Job {
     /// Plans phase 2 once phase 1 is settled (memory only: the split folders were made when
@@ -17,8 +20,9 @@ impl Job {
     }
 
     /// Moves to the next phase when the current one is settled; once both are, returns the
-    /// final files to write (again after a back-off when the last try failed).
-    pub fn advance(&mut self, now_ms: u64) -> Result<Option<Effect>> {
+    /// final files to write (again after a back-off when the last try failed), their summary
+    /// to be read from the committed label results in the state database `state`.
+    pub fn advance(&mut self, now_ms: u64, state: &Path) -> Result<Option<Effect>> {
         self.plan_if_labelled(now_ms)?;
         if self.state == JobState::Rendering && self.phase_settled(true) {
             self.phase_ms[1].1 = Some(now_ms);
@@ -30,7 +34,7 @@ impl Job {
         {
             return Ok(None);
         }
-        let Some(f) = self.finalize_effect()? else {
+        let Some(f) = self.finalize_effect(state)? else {
             return Ok(None);
         };
         self.finalize_in_flight = true;
@@ -70,54 +74,34 @@ impl Job {
         !self.table.any_open(range)
     }
 
-    pub(super) fn labelled(&self) -> (LabelledScenes, Summary) {
-        let mut scenes = LabelledScenes::new();
-        let mut summary = Summary::default();
-        for outcomes in self.outcomes.values() {
-            for o in outcomes {
-                summary.add_with(o, &self.spec.generation.label);
-                if let SceneOutcome::Labelled {
-                    scene, scenarios, ..
-                } = o
-                {
-                    scenes.insert(scene.id, (scene.clone(), scenarios.clone()));
+    pub(super) fn plan_shards(&mut self) -> Result<()> {
+        let seed = self.spec.generation.seed;
+        let split = slots::plan_slots(seed, &self.tally, &self.spec.split)?;
+        if !self.spec.labels_only {
+            let cfg = self.spec.dataset_config(1);
+            let views = |k| cfg.render.views_for(k);
+            let tally = &self.tally;
+            let plan = ds::outline(
+                seed,
+                tally,
+                &split,
+                &|slot| tally.key(slot).0,
+                ds::Cut {
+                    scenarios_per_shard: cfg.scenarios_per_shard,
+                    shard_target_bytes: cfg.shard_target_bytes,
+                    views: &views,
+                },
+            );
+            for i in 0..plan.shards.len() as u64 {
+                let id = TaskId(SHARD_TASK_BASE + i);
+                if self.table.get(id).is_none() {
+                    self.table.insert(id, TaskState::Pending, 0);
                 }
             }
+            self.shards = Some(plan);
         }
-        (scenes, summary)
-    }
-
-    pub(super) fn plan_shards(&mut self) -> Result<()> {
-        let (scenes, _) = self.labelled();
-        let seed = self.spec.generation.seed;
-        let split_plan = plan(seed, &ds::classes(&scenes), &self.spec.split)?;
-        if self.spec.labels_only {
-            self.split_plan = Some(split_plan);
-            return Ok(());
-        }
-        let tasks = ds::plan_shards(seed, &scenes, &split_plan, &self.spec.dataset_config(1));
-        for (i, t) in tasks.into_iter().enumerate() {
-            let id = TaskId(self.first_shard_task + i as u64);
-            self.shards.insert(id, t);
-            if self.table.get(id).is_none() {
-                self.table.insert(id, TaskState::Pending, 0);
-            }
-        }
-        self.split_plan = Some(split_plan);
+        self.split = Some(split);
         Ok(())
-    }
-
-    /// A physics-only job's output: one label record per line, in scene order.
-    pub(super) fn labels_jsonl(scenes: &LabelledScenes) -> Result<Vec<u8>> {
-        let mut out = Vec::new();
-        for (_, labels) in scenes.values() {
-            for l in labels {
-                serde_json::to_writer(&mut out, l)
-                    .map_err(|e| CoordError::request("labels", e.to_string()))?;
-                out.push(b'\n');
-            }
-        }
-        Ok(out)
     }
 
     pub(super) fn quarantined(&self) -> Vec<String> {
@@ -130,43 +114,37 @@ impl Job {
                     id.0,
                     first + count
                 ),
-                Some(Work::Shard(s)) => format!("shard task {} ({}): {error}", id.0, s.path),
+                Some(Work::Shard(_, s)) => format!("shard task {} ({}): {error}", id.0, s.path()),
                 None => format!("task {}: {error}", id.0),
             })
             .collect()
     }
 
-    pub(super) fn finalize_effect(&self) -> Result<Option<Finalize>> {
-        let Some(split_plan) = &self.split_plan else {
+    pub(super) fn finalize_effect(&self, state: &Path) -> Result<Option<Finalize>> {
+        let Some(split_plan) = &self.split else {
             return Ok(None);
         };
-        let (scenes, summary) = self.labelled();
         let mut shards: Vec<(Split, ShardEntry)> = Vec::new();
         for (id, e) in &self.published {
-            if let Some(t) = self.shards.get(id) {
+            if let Some(Work::Shard(_, t)) = self.work(*id) {
                 shards.push((t.split, e.clone()));
             }
         }
-        let splits = ds::split_entries(split_plan, &shards);
-        let manifest = farm_plan::metadata::manifest(
-            &self.spec.generation,
-            splits,
-            &summary,
-            split_plan.max_gap_pp,
-            self.quarantined(),
-        )?;
-        let labels = if self.spec.labels_only {
-            Some(Self::labels_jsonl(&scenes)?)
-        } else {
-            None
-        };
         Ok(Some(Finalize {
             job: self.id,
             store: self.store.clone(),
             confined: self.confined.clone(),
-            labels,
             temp_dirs: Split::ALL.iter().map(|s| s.as_str().to_string()).collect(),
-            manifest: Box::new(manifest),
+            plan: Box::new(ManifestPlan {
+                generation: self.spec.generation.clone(),
+                splits: ds::split_entries(&split_plan.stats, &shards),
+                max_gap_pp: split_plan.max_gap_pp,
+                quarantined: self.quarantined(),
+                state: state.to_path_buf(),
+                job_row: self.id.0,
+                label_tasks: self.label_tasks,
+                labels_only: self.spec.labels_only,
+            }),
         }))
     }
 }

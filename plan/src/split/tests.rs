@@ -2,6 +2,7 @@
 //! class-grouped search against a scan of every pair.
 
 use super::*;
+use farm_schemas::rng::Stream;
 
 /// Synthetic labels: `n` scenes of 2–20 scenarios, stable with probability `p`.
 fn synthetic(n: u64, p: f64, seed: u64) -> Vec<ScenarioClass> {
@@ -74,7 +75,7 @@ fn equal_balance_is_exactly_half_and_reports_drops() {
 
 /// The search as first written: every pair of scenes scanned for every swap.
 fn scan_every_pair(
-    members: &[Vec<(u64, u64)>],
+    members: &[Vec<(u32, u32)>],
     counts: &mut [(i64, i64); 3],
     overall: f64,
     tol: f64,
@@ -133,13 +134,13 @@ fn the_class_grouped_search_makes_exactly_the_swaps_of_a_scan_of_every_pair() {
         ];
         let max_n = 1 + r.below(if case % 2 == 0 { 3 } else { 12 });
         let p = [0.2 + 0.6 * r.uniform(), r.uniform(), r.uniform()];
-        let members: Vec<Vec<(u64, u64)>> = (0..3)
+        let members: Vec<Vec<(u32, u32)>> = (0..3)
             .map(|s| {
                 (0..sizes[s])
                     .map(|_| {
                         let n = 1 + r.below(max_n);
-                        let st = (0..n).filter(|_| r.uniform() < p[s]).count() as u64;
-                        (st, n)
+                        let st = (0..n).filter(|_| r.uniform() < p[s]).count() as u32;
+                        (st, n as u32)
                     })
                     .collect()
             })
@@ -195,4 +196,64 @@ fn tiny_inputs_are_sensible() {
         .unwrap_err()
         .to_string()
         .contains("split.fractions"));
+}
+
+/// Balancing as first written: each split's classes sorted by (hash, scene, target) and the
+/// first `n` of each kept.
+fn balance_by_sorting(seed: u64, p: &SplitPlan, data: &[ScenarioClass]) -> SplitPlan {
+    let mut out = p.clone();
+    out.dropped.clear();
+    for (i, split) in Split::ALL.iter().enumerate() {
+        let mut list: Vec<ScenarioClass> = data
+            .iter()
+            .filter(|s| p.scenes[&s.scene] == *split)
+            .copied()
+            .collect();
+        list.sort_by_key(|s| (s.scene, s.target));
+        let n_stable = list.iter().filter(|s| s.stable).count();
+        let n = n_stable.min(list.len() - n_stable);
+        let mut keep = Vec::new();
+        for want in [true, false] {
+            let mut class: Vec<(u64, ScenarioClass)> = list
+                .iter()
+                .filter(|s| s.stable == want)
+                .map(|s| {
+                    let h = Stream::from_words(&[seed, s.scene.0, u64::from(s.target), 0xba1])
+                        .next_u64();
+                    (h, *s)
+                })
+                .collect();
+            class.sort_by_key(|(h, s)| (*h, s.scene, s.target));
+            out.dropped
+                .extend(class[n..].iter().map(|(_, s)| (s.scene, s.target)));
+            keep.extend(class[..n].iter().map(|(_, s)| *s));
+        }
+        keep.sort_by_key(|s| (s.scene, s.target));
+        out.stats[i].dropped = (list.len() - keep.len()) as u64;
+        out.stats[i].scenarios = keep.len() as u64;
+        out.stats[i].stable = keep.iter().filter(|s| s.stable).count() as u64;
+        out.kept
+            .insert(*split, keep.iter().map(|s| (s.scene, s.target)).collect());
+    }
+    out.dropped.sort();
+    out
+}
+
+#[test]
+fn the_histogram_cut_keeps_exactly_what_sorting_every_scenario_keeps() {
+    let eq = SplitConfig {
+        balance: Balance::Equal,
+        ..Default::default()
+    };
+    for (case, (n, p)) in [(1, 0.5), (7, 0.9), (300, 0.3), (2000, 0.7), (5000, 0.55)]
+        .into_iter()
+        .enumerate()
+    {
+        let data = synthetic(n, p, 40 + case as u64);
+        let seed = 9 + case as u64;
+        let unbalanced = plan(seed, &data, &SplitConfig::default()).unwrap();
+        let want = balance_by_sorting(seed, &unbalanced, &data);
+        let got = plan(seed, &data, &eq).unwrap();
+        assert_eq!(got, want, "case {case}: {n} scenes, p = {p}");
+    }
 }

@@ -48,13 +48,13 @@ pub struct CoordinatorArgs {
     #[arg(long = "allow-out", value_name = "DIR|URL")]
     allow_out: Vec<String>,
     /// Most scenes one job may ask for.
-    #[arg(long, default_value_t = 1_000_000)]
+    #[arg(long, default_value_t = farm_coordinator::core::DEFAULT_MAX_SCENES_PER_JOB)]
     max_scenes_per_job: u64,
     /// Most jobs running at once.
     #[arg(long, default_value_t = 32)]
     max_running_jobs: usize,
     /// Memory the running jobs may hold together (MiB, by each job's admission estimate: about
-    /// 4 KiB per scene); the default fits a 2 GiB pod.
+    /// 140 B per scene, 4 KiB for a physics-only job); the default fits a 2 GiB pod.
     #[arg(long, value_name = "MIB", default_value_t = farm_coordinator::core::DEFAULT_MEMORY_BUDGET_MIB)]
     memory_budget_mib: u64,
     /// Most workers registered at once (silent ones are forgotten after a minute).
