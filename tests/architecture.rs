@@ -347,3 +347,44 @@ fn every_farm_command_the_docs_quote_exists() {
         "commands the docs quote that `farm` does not have: {missing:?}"
     );
 }
+
+/// The figures docs/labels.md opens with are the code's: the generator version and every
+/// default of a label's definition, so a change to one fails here until the page says it.
+#[test]
+fn the_label_definitions_docs_quote_are_the_codes_defaults() {
+    use farm_plan::config::{LabelConfig, LOAD_SHARE_BAND};
+    let page = std::fs::read_to_string(root().join("docs/labels.md")).unwrap();
+    // The definitions: everything before the first section.
+    let head = &page[..page.find("\n## ").unwrap()];
+    let c = LabelConfig::default();
+    let (d, x, margin) = (&c.deletion, &c.extraction, c.load_share.margin);
+    // Rounded as the page writes them, so 0.5 − 0.3 reads 0.2.
+    let r = |v: f64| (v * 1e6).round() / 1e6;
+    let mm = |m: f64| format!("**{} mm**", r(m * 1000.0));
+    let f = x.frictions;
+    for quoted in [
+        format!("(generator version {}:", farm_plan::GENERATOR_VERSION),
+        format!("corner more than {}", mm(d.displacement_threshold_m)),
+        format!("by more than **{} m/s**", d.velocity_threshold_mps),
+        format!("of the **{} s** after the deletion", d.duration_s),
+        format!("**{} m** along one of **five directions**", x.distance_m),
+        format!("at **{} m/s²** from rest", x.accel_mps2),
+        format!("(µ **{} / {} / {}**)", f[0], f[1], f[2]),
+        format!("within {} of where it was", mm(x.threshold_m)),
+        format!("at least **{}** of the support", r(0.5 - margin)),
+        format!("(the load-share rule, margin {margin};"),
+        format!(
+            "within a factor **{}** of its threshold",
+            c.borderline_ratio
+        ),
+        format!(
+            "within **{LOAD_SHARE_BAND}** of the cut, {}",
+            r(0.5 - margin)
+        ),
+    ] {
+        assert!(
+            head.contains(&quoted),
+            "docs/labels.md's definitions should say `{quoted}` (the code's default)"
+        );
+    }
+}

@@ -8,7 +8,7 @@ use common::{farm_cmd, text};
 
 use std::path::{Path, PathBuf};
 
-use farm_plan::results::{find_block, SuiteResults};
+use farm_plan::results::{find_block, CommitCheck, SuiteResults};
 use farm_plan::suite::SuiteSpec;
 
 fn root() -> PathBuf {
@@ -63,6 +63,8 @@ fn the_smoke_suite_runs_end_to_end_and_renders_its_table() {
         work.to_str().unwrap(),
         "--results",
         results.to_str().unwrap(),
+        // The smoke suite is the checkout's own file: a dirty working copy is recorded.
+        "--allow-dirty",
     ];
     let o = farm_in(&root(), &args);
     assert!(o.status.success(), "{}", text(&o));
@@ -117,7 +119,8 @@ fn the_smoke_suite_runs_end_to_end_and_renders_its_table() {
     );
     assert!(!r.cpu.is_empty() && r.wall_s.total_s > 0.0);
     let stdout = String::from_utf8_lossy(&o.stdout);
-    assert!(stdout.contains(&r.markdown()), "{stdout}");
+    assert!(stdout.contains(&r.markdown(CommitCheck::Found)), "{stdout}");
+    assert_eq!(r.commit.ends_with("-dirty"), r.diff_sha256.is_some());
 
     // Again: the data and both runs are reused, so the figures repeat exactly.
     let o = farm_in(&root(), &args);
@@ -162,7 +165,7 @@ fn the_smoke_suite_runs_end_to_end_and_renders_its_table() {
     let written = std::fs::read_to_string(&doc).unwrap();
     assert_eq!(
         find_block(&written, "smoke"),
-        Some(again.markdown().as_str())
+        Some(again.markdown(CommitCheck::Found).as_str())
     );
     assert!(written.starts_with("# Results\n\n") && written.ends_with("\nafter\n"));
     assert!(render(&["--check"]).status.success());
@@ -277,9 +280,20 @@ fn committed_suites_and_results_agree_with_the_docs() {
             .collect();
         assert_eq!(blocks.len(), 1, "{}: one doc holds its table", p.display());
         let (doc, t) = blocks[0];
+        let check = commit_check(&r.commit);
+        // A document from another generator, a dirty tree or a commit that history lacks is
+        // only allowed with its table marked stale, in the words generated from it.
+        let stale = r.stale_reasons(check);
+        let block = find_block(t, &r.suite).unwrap();
         assert_eq!(
-            find_block(t, &r.suite).unwrap(),
-            r.markdown(),
+            block.contains("**Stale**"),
+            !stale.is_empty(),
+            "{}: {stale:?}",
+            p.display()
+        );
+        assert_eq!(
+            block,
+            r.markdown(check),
             "{}'s table differs from {}: run `farm suite render {} --doc {}`",
             doc.display(),
             p.display(),
@@ -291,6 +305,128 @@ fn committed_suites_and_results_agree_with_the_docs() {
     assert!(
         checked >= 1,
         "at least the smoke suite's results are committed"
+    );
+    // The docs' index of every suite's state, as `farm suite render` writes it.
+    let mut all: Vec<String> = std::fs::read_dir(root().join("results"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|x| x == "json"))
+        .map(|p| p.strip_prefix(root()).unwrap().display().to_string())
+        .collect();
+    all.sort();
+    let mut args = vec!["suite", "render"];
+    args.extend(all.iter().map(String::as_str));
+    args.extend([
+        "--doc",
+        "docs/results.md",
+        "--doc",
+        "docs/evaluation.md",
+        "--check",
+    ]);
+    let o = farm_in(&root(), &args);
+    assert!(
+        o.status.success(),
+        "run `farm suite render {} --doc docs/results.md --doc docs/evaluation.md`: {}",
+        all.join(" "),
+        text(&o)
+    );
+    let results_md = std::fs::read_to_string(root().join("docs/results.md")).unwrap();
+    assert!(
+        results_md.contains(farm_plan::results::INDEX_BEGIN),
+        "docs/results.md holds the generated index"
+    );
+}
+
+/// What this checkout's history says of a commit; a shallow clone cannot tell (found).
+fn commit_check(commit: &str) -> CommitCheck {
+    let Some(obj) = farm_plan::results::commit_object(commit) else {
+        return CommitCheck::Found;
+    };
+    let git = |args: &[&str]| {
+        std::process::Command::new("git")
+            .current_dir(root())
+            .args(args)
+            .output()
+            .unwrap()
+    };
+    let shallow = git(&["rev-parse", "--is-shallow-repository"]);
+    if String::from_utf8_lossy(&shallow.stdout).starts_with("true")
+        || git(&["cat-file", "-e", &format!("{obj}^{{commit}}")])
+            .status
+            .success()
+    {
+        CommitCheck::Found
+    } else {
+        CommitCheck::Missing
+    }
+}
+
+/// A suite run from a checkout with uncommitted changes is refused before it makes anything,
+/// naming a changed path; with `--allow-dirty` its results record the changes' digest.
+#[test]
+fn a_suite_in_a_dirty_checkout_is_refused_unless_allowed_and_then_says_so() {
+    let dir = tempfile::tempdir().unwrap();
+    let repo = dir.path().join("repo");
+    std::fs::create_dir_all(repo.join("suites")).unwrap();
+    let mut s = SuiteSpec::read(&root().join("suites/smoke.toml")).unwrap();
+    s.train.epochs = 1;
+    s.train.seeds = vec![0];
+    s.train.batch = 4;
+    s.heldout = None;
+    s.eval.bootstrap_rounds = 100;
+    s.eval.simulation_sample = 0;
+    std::fs::write(repo.join("suites/smoke.toml"), s.to_toml().unwrap()).unwrap();
+    std::fs::write(repo.join("code.rs"), "fn main() {}\n").unwrap();
+    let git = |args: &[&str]| {
+        let o = std::process::Command::new("git")
+            .current_dir(&repo)
+            .args(["-c", "user.name=t", "-c", "user.email=t@t"])
+            .args(args)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "git {args:?}: {}", text(&o));
+    };
+    git(&["init", "-q"]);
+    git(&["add", "."]);
+    git(&["commit", "-q", "-m", "one"]);
+    // Prose and results documents are outputs, not inputs: they do not make a tree dirty.
+    std::fs::write(repo.join("notes.md"), "prose\n").unwrap();
+    std::fs::create_dir_all(repo.join("results")).unwrap();
+    std::fs::write(repo.join("results/other.json"), "{}").unwrap();
+    std::fs::write(repo.join("code.rs"), "fn main() { changed() }\n").unwrap();
+    let (work, results) = (dir.path().join("work"), dir.path().join("out"));
+    let run = |extra: &[&str]| {
+        let mut a = vec![
+            "suite",
+            "run",
+            "suites/smoke.toml",
+            "--work",
+            work.to_str().unwrap(),
+            "--results",
+            results.to_str().unwrap(),
+        ];
+        a.extend_from_slice(extra);
+        farm_in(&repo, &a)
+    };
+    let o = run(&[]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("uncommitted changes (1 path: code.rs)") && err.contains("--allow-dirty"),
+        "{err}"
+    );
+    assert!(!work.exists() && !results.exists(), "nothing made");
+
+    let o = run(&["--allow-dirty"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let r = read(&results.join("smoke.json"));
+    assert!(r.commit.ends_with("-dirty"), "{}", r.commit);
+    let digest = r.diff_sha256.clone().expect("the changes' digest");
+    assert_eq!(digest.len(), 64);
+    let md = r.markdown(CommitCheck::Found);
+    assert!(
+        md.contains("**Stale**: it was run from a dirty tree") && md.contains(&digest[..16]),
+        "{md}"
     );
 }
 

@@ -9,7 +9,11 @@ use crate::error::{PlanError, Result};
 use crate::suite::ThesisRow;
 
 mod markdown;
+mod provenance;
 pub use markdown::{begin_marker, end_marker, find_block, replace_block};
+pub use provenance::{
+    commit_object, index_markdown, replace_index, CommitCheck, INDEX_BEGIN, INDEX_END,
+};
 
 /// Largest results document read (bytes).
 const MAX_RESULTS_BYTES: usize = 4 << 20;
@@ -28,8 +32,12 @@ pub struct SuiteResults {
     pub suite_file: String,
     /// Generator version of the data.
     pub generator_version: String,
-    /// `git describe --always --dirty` of the farm that ran it (`unknown` outside a checkout).
+    /// `git describe --always --dirty` of the checkout that ran it (`unknown` outside one).
     pub commit: String,
+    /// With a `-dirty` commit: the sha256 of its uncommitted changes (`farm suite run
+    /// --allow-dirty`), so a table can say that it names no reproducible commit.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub diff_sha256: Option<String>,
     /// CPU model (`/proc/cpuinfo`) and the cores used.
     pub cpu: String,
     /// Cores available to the run.
@@ -322,6 +330,7 @@ mod tests {
             suite_file: "suites/t.toml".into(),
             generator_version: "7".into(),
             commit: "abc".into(),
+            diff_sha256: None,
             cpu: "Some CPU".into(),
             cores: 2,
             wall_s: Walls {
@@ -377,9 +386,12 @@ mod tests {
     fn a_block_is_replaced_in_place_and_found_again() {
         let r = sample();
         let doc = format!("intro\n{}\n{}\noutro\n", begin_marker("t"), end_marker("t"));
-        let new = replace_block(&doc, &r).unwrap();
+        let new = replace_block(&doc, &r, CommitCheck::Found).unwrap();
         assert!(new.starts_with("intro\n") && new.ends_with("outro\n"));
-        assert_eq!(find_block(&new, "t"), Some(r.markdown().as_str()));
+        assert_eq!(
+            find_block(&new, "t"),
+            Some(r.markdown(CommitCheck::Found).as_str())
+        );
         assert!(new.contains("0.910 ± 0.014 [0.880, 0.940]"), "{new}");
         assert!(new.contains("\\| &lt;b>"), "cells are escaped: {new}");
         assert!(
@@ -387,8 +399,8 @@ mod tests {
             "{new}"
         );
         // Idempotent, and another suite's block is not touched.
-        assert_eq!(replace_block(&new, &r).unwrap(), new);
-        assert!(replace_block("no markers", &r)
+        assert_eq!(replace_block(&new, &r, CommitCheck::Found).unwrap(), new);
+        assert!(replace_block("no markers", &r, CommitCheck::Found)
             .unwrap_err()
             .contains("<!-- suite t -->"));
     }

@@ -12,7 +12,7 @@ use anyhow::Context;
 use clap::{Args, Subcommand};
 
 use farm_dataset::{Location, Manifest};
-use farm_plan::results::{DataFacts, SuiteResults, Walls};
+use farm_plan::results::{CommitCheck, DataFacts, SuiteResults, Walls};
 use farm_plan::suite::SuiteSpec;
 use farm_plan::JobSpec;
 use farm_trainer::eval::{evaluate, load, Evaluation};
@@ -22,6 +22,7 @@ use farm_worker::generate;
 
 mod docs;
 mod effect;
+mod git;
 
 use super::choices::DeviceArg;
 use super::InputError;
@@ -63,6 +64,10 @@ struct RunArgs {
     /// a GPU suite tried on the CPU.
     #[arg(long)]
     device: Option<String>,
+    /// Run from a checkout with uncommitted changes: the results document records their
+    /// sha256 and its table says it names no reproducible commit.
+    #[arg(long)]
+    allow_dirty: bool,
 }
 
 #[derive(Debug, Args)]
@@ -222,21 +227,24 @@ fn cpu_model() -> String {
         .unwrap_or_else(|| "unknown".into())
 }
 
-fn commit() -> String {
-    std::process::Command::new("git")
-        .args(["describe", "--always", "--dirty", "--abbrev=12"])
-        .output()
-        .ok()
-        .filter(|o| o.status.success())
-        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
-        .filter(|s| !s.is_empty())
-        .unwrap_or_else(|| "unknown".into())
+/// The checkout a suite runs in: the suite file's, else the working directory's.
+fn checkout(suite: &Path) -> git::Tree {
+    let dir = suite
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let t = git::tree(dir);
+    if t.commit == "unknown" {
+        git::tree(Path::new("."))
+    } else {
+        t
+    }
 }
 
 /// What every suite run has before its training: the suite, its data and the device.
 pub(super) struct Setup {
     pub(super) started: Instant,
-    pub(super) commit: String,
+    pub(super) tree: git::Tree,
     pub(super) spec: SuiteSpec,
     pub(super) shown: String,
     pub(super) work: PathBuf,
@@ -266,7 +274,8 @@ impl Setup {
             thesis: spec.thesis.clone(),
             suite_file: self.shown.clone(),
             generator_version: self.manifest.generator_version.clone(),
-            commit: self.commit.clone(),
+            commit: self.tree.commit.clone(),
+            diff_sha256: self.tree.diff_sha256.clone(),
             cpu: cpu_model(),
             cores: self.threads,
             wall_s: Walls {
@@ -323,7 +332,8 @@ pub(super) fn publish(mut results: SuiteResults, dir: &Path) -> anyhow::Result<(
         .check()
         .map_err(|m| anyhow::anyhow!("the suite's own results are inconsistent: {m}"))?;
     write_atomic(&out, serde_json::to_string_pretty(&results)?.as_bytes())?;
-    print!("{}", results.markdown());
+    // A fresh run names the checkout's HEAD, which its history has.
+    print!("{}", results.markdown(CommitCheck::Found));
     println!("results: {}", out.display());
     Ok(())
 }
@@ -331,8 +341,21 @@ pub(super) fn publish(mut results: SuiteResults, dir: &Path) -> anyhow::Result<(
 fn setup(a: &RunArgs, spec: SuiteSpec) -> anyhow::Result<Setup> {
     let started = Instant::now();
     // The code that runs is the checkout's now, not whatever it is when the run ends.
-    let commit = commit();
+    let tree = checkout(&a.suite);
     let shown = a.suite.display().to_string();
+    if tree.diff_sha256.is_some() && !a.allow_dirty {
+        let n = tree.changed.len();
+        let some: Vec<&str> = tree.changed.iter().take(3).map(String::as_str).collect();
+        return Err(InputError(format!(
+            "{shown}: the checkout has uncommitted changes ({n} path{}: {}{}); a results document \
+             must name a commit that reproduces it: commit them, or pass --allow-dirty to record \
+             their sha256 (its table then says it is stale)",
+            if n == 1 { "" } else { "s" },
+            some.join(", "),
+            if n > 3 { ", …" } else { "" }
+        ))
+        .into());
+    }
     let work = a
         .work
         .clone()
@@ -362,7 +385,7 @@ fn setup(a: &RunArgs, spec: SuiteSpec) -> anyhow::Result<Setup> {
     super::tune_allocator();
     Ok(Setup {
         started,
-        commit,
+        tree,
         spec,
         shown,
         work,
