@@ -388,3 +388,72 @@ fn the_label_definitions_docs_quote_are_the_codes_defaults() {
         );
     }
 }
+
+/// Every settings table of docs/labels.md (`| \`key\` | unit | default | …`) gives the code's
+/// default for a key of `LabelConfig` (the ensemble as the presets turn it on).
+#[test]
+fn the_settings_tables_of_the_label_docs_give_the_codes_defaults() {
+    use farm_plan::config::{LabelConfig, DEFAULT_ROLLOUTS};
+    let mut c = LabelConfig::default();
+    c.ensemble.rollouts = DEFAULT_ROLLOUTS;
+    fn leaves(v: &serde_json::Value, out: &mut Vec<(String, serde_json::Value)>) {
+        if let serde_json::Value::Object(m) = v {
+            for (k, x) in m {
+                if x.is_object() {
+                    leaves(x, out);
+                } else {
+                    out.push((k.clone(), x.clone()));
+                }
+            }
+        }
+    }
+    let mut all = Vec::new();
+    leaves(&serde_json::to_value(&c).unwrap(), &mut all);
+    let page = std::fs::read_to_string(root().join("docs/labels.md")).unwrap();
+    let mut checked = 0;
+    // The column headed `default` of the table the line is in.
+    let mut column: Option<usize> = None;
+    for line in page.lines() {
+        if !line.starts_with('|') {
+            column = None;
+            continue;
+        }
+        let cells: Vec<&str> = line.split(" | ").collect();
+        if line.starts_with("| key") || line.starts_with("| setting") {
+            column = cells.iter().position(|c| c.trim() == "default");
+            continue;
+        }
+        let Some(key) = cells
+            .first()
+            .and_then(|k| k.strip_prefix("| `"))
+            .and_then(|k| k.strip_suffix('`'))
+        else {
+            continue;
+        };
+        let same: Vec<&serde_json::Value> = all
+            .iter()
+            .filter(|(k, _)| k == key)
+            .map(|(_, v)| v)
+            .collect();
+        let (Some(cell), [value]) = (column.and_then(|c| cells.get(c)), same.as_slice()) else {
+            continue;
+        };
+        let cell = cell.replace('`', "");
+        let ok = match value {
+            serde_json::Value::Number(n) => cell
+                .split([' ', ';', ','])
+                .next()
+                .and_then(|t| t.parse::<f64>().ok())
+                .is_some_and(|d| (d - n.as_f64().unwrap()).abs() < 1e-12),
+            serde_json::Value::String(s) => cell.starts_with(s.as_str()),
+            serde_json::Value::Array(_) => cell.starts_with(&value.to_string().replace(',', ", ")),
+            _ => continue,
+        };
+        assert!(
+            ok,
+            "docs/labels.md: `{key}`'s default reads `{cell}`; the code's is {value}"
+        );
+        checked += 1;
+    }
+    assert!(checked >= 12, "{checked} settings checked");
+}
