@@ -102,6 +102,28 @@ fn the_smoke_suite_runs_end_to_end_and_renders_its_table() {
             .any(|x| x.method == "multi-view (MVCNN)" && x.set == "held-out"),
         "the held-out seed's row"
     );
+    // The same predictions at the thesis' balance, beside the rule, with the verdict in words.
+    let at = "test, at the thesis' balance";
+    for method in [
+        "multi-view (MVCNN)",
+        "geometry-based (farm balance rule: each block above keeps its balance)",
+    ] {
+        let row = r.rows.iter().find(|x| x.method == method && x.set == at);
+        let row = row.unwrap_or_else(|| panic!("no {method} row at the thesis' balance"));
+        assert!((0.0..=1.0).contains(&row.figure.mean), "{row:?}");
+    }
+    assert!(
+        r.differences
+            .iter()
+            .any(|d| d.b == "geometry-based" && d.set == at),
+        "{:?}",
+        r.differences
+    );
+    assert!(
+        r.markdown(CommitCheck::Found)
+            .contains(&format!("On {at}, the network ")),
+        "the verdict in words"
+    );
     assert_eq!(r.data.heldout_seed, Some(3302));
     assert!(r.data.heldout_scored.unwrap() > 0);
     assert!(r.data.scored > 0 && r.data.scored_scenes > 0);
@@ -193,6 +215,14 @@ fn a_bad_suite_is_refused_naming_the_field_and_writes_nothing() {
             "train.task",
         ),
         (smoke.replace("epochs = 1", "epochs = 0"), "train.epochs"),
+        (
+            smoke.replace("thesis_balance = [0.419]", "thesis_balance = [0.4, 0.5]"),
+            "eval.thesis_balance",
+        ),
+        (
+            smoke.replace("thesis_balance = [0.419]", "thesis_balance = [1.0]"),
+            "eval.thesis_balance",
+        ),
         (smoke.replace("seed = 3302", "seed = 3301"), "heldout.seed"),
         (
             smoke.replace("preset = \"smoke\"", "preset = \"huge\""),

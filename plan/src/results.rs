@@ -406,6 +406,34 @@ mod tests {
     }
 
     #[test]
+    fn whether_the_network_beats_the_rule_is_said_in_words_per_set() {
+        let mut r = sample();
+        let diff = |set: &str, mean: f64, ci95: [f64; 2]| DiffRow {
+            a: "multi-view (MVCNN)".into(),
+            b: "geometry-based".into(),
+            set: set.into(),
+            mean,
+            ci95,
+        };
+        r.differences = vec![
+            diff("test", 0.03, [0.01, 0.05]),
+            diff("test, at the thesis' balance", 0.01, [-0.01, 0.03]),
+        ];
+        let md = r.markdown(CommitCheck::Found);
+        assert!(
+            md.contains("On test, the network beats the geometry-based rule (weighted F1 +0.030 [+0.010, +0.050]).")
+                && md.contains("On test, at the thesis' balance, the network does not beat the geometry-based rule"),
+            "{md}"
+        );
+        // For an error, lower is better: a negative difference is the network's gain.
+        r.metric = "mean squared error".into();
+        r.differences = vec![diff("test", -0.02, [-0.03, -0.01])];
+        assert!(r
+            .markdown(CommitCheck::Found)
+            .contains("On test, the network beats the geometry-based rule"));
+    }
+
+    #[test]
     fn a_results_document_round_trips_and_bad_ones_are_refused() {
         let r = sample();
         let text = serde_json::to_string_pretty(&r).unwrap();

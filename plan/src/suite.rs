@@ -123,6 +123,12 @@ pub struct EvalSettings {
     /// default noise), a stratified sample over every scene type and size; 0 leaves it out.
     #[serde(default)]
     pub simulation_sample: usize,
+    /// The safe (stable) class's share per output in the thesis' own test split (Table 4.1
+    /// for deletions, Table 4.2 per direction): the network and the geometry rule are also
+    /// scored with each class re-weighted to it, so a figure leaning on the farm's majority
+    /// class is read beside the one the thesis' balance gives. Empty: not scored so.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub thesis_balance: Vec<f64>,
 }
 
 fn default_split() -> String {
@@ -138,6 +144,7 @@ impl Default for EvalSettings {
             split: default_split(),
             bootstrap_rounds: default_rounds(),
             simulation_sample: 0,
+            thesis_balance: Vec::new(),
         }
     }
 }
@@ -264,6 +271,31 @@ impl SuiteSpec {
                     e.bootstrap_rounds
                 ),
             );
+        }
+        // An unknown task is refused by name where the task is read (`train.task`).
+        let outputs = match self.train.task.as_str() {
+            "agnostic" => Some(1),
+            "directions" => Some(5),
+            "directions-continuous" | "effect-mask" => Some(0),
+            _ => None,
+        };
+        if let (Some(outputs), false) = (outputs, e.thesis_balance.is_empty()) {
+            if e.thesis_balance.len() != outputs {
+                return bad(
+                    "eval.thesis_balance",
+                    format!(
+                        "expected one share per output of a weighted-F1 task (1 for agnostic, 5 for directions), got {} for task {:?}",
+                        e.thesis_balance.len(),
+                        self.train.task
+                    ),
+                );
+            }
+            if let Some(b) = e.thesis_balance.iter().find(|b| !(**b > 0.0 && **b < 1.0)) {
+                return bad(
+                    "eval.thesis_balance",
+                    format!("expected shares strictly between 0 and 1, got {b}"),
+                );
+            }
         }
         if let (Some(h), Some(s)) = (&self.heldout, self.data.seed) {
             if h.seed == s {

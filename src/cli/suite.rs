@@ -494,6 +494,15 @@ fn run_suite(a: RunArgs) -> anyhow::Result<()> {
             ));
         }
     }
+    // The same predictions at the thesis' class balance, beside the rule (issue 48).
+    let (balanced, balanced_diffs) = farm_trainer::suite::at_balance(
+        &evals,
+        &spec.eval.split,
+        &spec.eval.thesis_balance,
+        rounds,
+        0,
+    );
+    rows.extend(balanced);
     eval_s += t.elapsed().as_secs_f64();
     let first = evals
         .first()
@@ -523,5 +532,6 @@ fn run_suite(a: RunArgs) -> anyhow::Result<()> {
     results.calibration_ece = farm_trainer::suite::calibration_ece(&evals);
     results.differences =
         farm_trainer::suite::differences(&evals, &curve, &spec.eval.split, rounds, 0);
+    results.differences.extend(balanced_diffs);
     publish(results, &a.results)
 }

@@ -37,6 +37,37 @@ pub fn weighted_f1(truth: &[bool], pred: &[bool]) -> f64 {
     (pos / n) * f1_class(truth, pred, true) + ((n - pos) / n) * f1_class(truth, pred, false)
 }
 
+/// Weighted F1 of a binary problem as it would read on a set whose positive class has share
+/// `balance`, with each class's recall kept: every positive of `truth` weighs `balance / p`,
+/// every negative `(1 − balance) / (1 − p)` (p the positives' share here), and each class's
+/// F1 is weighted by its new share. NaN when `truth` lacks a class (no recall to keep).
+pub fn weighted_f1_at(truth: &[bool], pred: &[bool], balance: f64) -> f64 {
+    debug_assert_eq!(truth.len(), pred.len());
+    let n = truth.len() as f64;
+    let pos = truth.iter().filter(|&&t| t).count() as f64;
+    if pos == 0.0 || pos == n {
+        return f64::NAN;
+    }
+    let (w1, w0) = (balance * n / pos, (1.0 - balance) * n / (n - pos));
+    let (mut tp, mut fp, mut tn, mut fneg) = (0.0, 0.0, 0.0, 0.0);
+    for (&t, &p) in truth.iter().zip(pred) {
+        match (t, p) {
+            (true, true) => tp += w1,
+            (true, false) => fneg += w1,
+            (false, true) => fp += w0,
+            (false, false) => tn += w0,
+        }
+    }
+    let f1 = |hit: f64, miss: f64| {
+        if hit + miss == 0.0 {
+            0.0
+        } else {
+            2.0 * hit / (2.0 * hit + miss)
+        }
+    };
+    balance * f1(tp, fp + fneg) + (1.0 - balance) * f1(tn, fp + fneg)
+}
+
 /// Fraction of (sample, label) entries predicted wrongly; rows are samples.
 pub fn hamming_loss(truth: &[Vec<bool>], pred: &[Vec<bool>]) -> f64 {
     let (mut wrong, mut all) = (0u64, 0u64);
@@ -345,6 +376,24 @@ mod tests {
         let r = report(&truth, &pred);
         assert_eq!(r.mse_per_output, vec![0.125, 0.0]);
         assert!((r.mse - 0.0625).abs() < 1e-12);
+    }
+
+    #[test]
+    fn weighted_f1_at_a_balance_keeps_each_classs_recall() {
+        // 8 negatives, 2 positives; 7 of 8 negatives and 1 of 2 positives right.
+        let truth = [vec![false; 8], vec![true; 2]].concat();
+        let mut pred = vec![false; 10];
+        pred[0] = true;
+        pred[8] = true;
+        // At its own balance (0.2) it is the plain weighted F1.
+        let plain = weighted_f1(&truth, &pred);
+        assert!((weighted_f1_at(&truth, &pred, 0.2) - plain).abs() < 1e-12);
+        // At 0.5: positives weigh 2.5, negatives 0.625 → tp 2.5, fn 2.5, fp 0.625, tn 4.375.
+        //   F1+ = 5 / (5 + 3.125) = 0.6154; F1− = 8.75 / (8.75 + 3.125) = 0.7368.
+        let at = weighted_f1_at(&truth, &pred, 0.5);
+        let want = 0.5 * (5.0 / 8.125) + 0.5 * (8.75 / 11.875);
+        assert!((at - want).abs() < 1e-12, "{at} {want}");
+        assert!(weighted_f1_at(&[true, true], &[true, false], 0.5).is_nan());
     }
 
     #[test]

@@ -13,6 +13,9 @@ use crate::eval::{Evaluation, Scored};
 use crate::metrics::{report, Report};
 use crate::model::Task;
 
+mod balance;
+pub use balance::{at_balance, balanced_set};
+
 /// Direction names, in the order of the directional outputs.
 pub const DIRECTIONS: [&str; 5] = ["UP", "FW", "BK", "LF", "RT"];
 
@@ -261,11 +264,14 @@ pub fn curve_row(
     Some(row)
 }
 
+/// A figure of (truth, predictions), one row per scenario.
+type Metric<'a> = dyn Fn(&[Vec<f32>], &[Vec<f32>]) -> f64 + 'a;
+
 /// `a − b` on the same scenarios (`b` one prediction set for every seed, or one per seed):
 /// each bootstrap round draws the scenes once and scores both on them, so what the two share
 /// (hard towers, easy ones) cancels out of the interval.
 fn paired(
-    task: Task,
+    metric: &Metric<'_>,
     sc: &Scored,
     a: &[&[Vec<f32>]],
     b: &[&[Vec<f32>]],
@@ -296,8 +302,7 @@ fn paired(
         let half = |rows: &[Vec<f32>], lo: usize| -> Vec<Vec<f32>> {
             rows.iter().map(|r| r[lo..lo + k].to_vec()).collect()
         };
-        headline(task, &report(&half(t, 0), &half(p, 0)))
-            - headline(task, &report(&half(t, k), &half(p, k)))
+        metric(&half(t, 0), &half(p, 0)) - metric(&half(t, k), &half(p, k))
     };
     let refs: Vec<&[Vec<f32>]> = joined.iter().map(Vec::as_slice).collect();
     let point = refs.iter().map(|p| split(&truth, p)).sum::<f64>() / refs.len() as f64;
@@ -324,8 +329,9 @@ pub fn differences(
         .map(|e| e.scored.multi_view.as_slice())
         .collect();
     let mut out = Vec::new();
+    let metric = |t: &[Vec<f32>], p: &[Vec<f32>]| headline(task, &report(t, p));
     let mut push = |b: String, preds: Vec<&[Vec<f32>]>| {
-        if let Some((mean, ci95)) = paired(task, sc, &net, &preds, rounds, seed) {
+        if let Some((mean, ci95)) = paired(&metric, sc, &net, &preds, rounds, seed) {
             out.push(DiffRow {
                 a: "multi-view (MVCNN)".into(),
                 b,
@@ -481,15 +487,15 @@ mod tests {
     #[test]
     fn a_paired_difference_is_resolved_only_when_its_interval_excludes_zero() {
         let sc = scored(30, 4);
+        let f1 = |t: &[Vec<f32>], p: &[Vec<f32>]| headline(Task::Agnostic, &report(t, p));
         let right = sc.truth.clone();
         let wrong: Vec<Vec<f32>> = right.iter().map(|t| vec![1.0 - t[0]]).collect();
-        let (d, [lo, hi]) =
-            paired(Task::Agnostic, &sc, &[&right, &right], &[&wrong], 200, 0).unwrap();
+        let (d, [lo, hi]) = paired(&f1, &sc, &[&right, &right], &[&wrong], 200, 0).unwrap();
         assert!(
             (d - 1.0).abs() < 1e-9 && lo > 0.9 && hi <= 1.0 + 1e-9,
             "{d} [{lo}, {hi}]"
         );
-        let (d, [lo, hi]) = paired(Task::Agnostic, &sc, &[&right], &[&right], 200, 0).unwrap();
+        let (d, [lo, hi]) = paired(&f1, &sc, &[&right], &[&right], 200, 0).unwrap();
         assert_eq!((d, lo, hi), (0.0, 0.0, 0.0), "a method against itself");
         // Half the scenes right, half wrong against all right: a real, negative difference
         // whose paired interval is narrower than the two unpaired ones would suggest.
@@ -504,7 +510,7 @@ mod tests {
                 }
             })
             .collect();
-        let (d, [lo, hi]) = paired(Task::Agnostic, &sc, &[&mixed], &[&right], 500, 0).unwrap();
+        let (d, [lo, hi]) = paired(&f1, &sc, &[&mixed], &[&right], 500, 0).unwrap();
         assert!(
             d < 0.0 && hi < 0.0 && lo <= d && d <= hi,
             "{d} [{lo}, {hi}]"
@@ -518,7 +524,7 @@ mod tests {
         };
         assert!(row.resolved());
         assert!(paired(
-            Task::Agnostic,
+            &f1,
             &sc,
             &[&right, &right],
             &[&right, &right, &right],

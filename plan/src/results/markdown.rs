@@ -136,6 +136,30 @@ impl SuiteResults {
                 ));
             }
         }
+        // In words, per set: whether the network beats the rule.
+        let lower_is_better = self.metric.contains("squared error");
+        let mut said = false;
+        for d in self.differences.iter().filter(|d| d.b == "geometry-based") {
+            let gain = if lower_is_better { -d.mean } else { d.mean };
+            let verdict = match (d.resolved(), gain > 0.0) {
+                (true, true) => "beats",
+                (true, false) => "is beaten by",
+                (false, _) => "does not beat",
+            };
+            s.push_str(&format!(
+                "{}On {}, the network {verdict} the geometry-based rule ({} {:+.3} [{:+.3}, {:+.3}]).",
+                if said { " " } else { "\n" },
+                d.set,
+                self.metric,
+                d.mean,
+                d.ci95[0],
+                d.ci95[1]
+            ));
+            said = true;
+        }
+        if said {
+            s.push('\n');
+        }
         if let Some(e) = &self.calibration_ece {
             s.push_str(&format!(
                 "\nExpected calibration error of the multi-view network against the nominal label: {}.\n",
