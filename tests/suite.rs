@@ -406,6 +406,8 @@ fn a_suite_in_a_dirty_checkout_is_refused_unless_allowed_and_then_says_so() {
     s.eval.bootstrap_rounds = 100;
     s.eval.simulation_sample = 0;
     std::fs::write(repo.join("suites/smoke.toml"), s.to_toml().unwrap()).unwrap();
+    s.name = "smoke-b".into();
+    std::fs::write(repo.join("suites/smoke-b.toml"), s.to_toml().unwrap()).unwrap();
     std::fs::write(repo.join("code.rs"), "fn main() {}\n").unwrap();
     let git = |args: &[&str]| {
         let o = std::process::Command::new("git")
@@ -429,7 +431,6 @@ fn a_suite_in_a_dirty_checkout_is_refused_unless_allowed_and_then_says_so() {
         let mut a = vec![
             "suite",
             "run",
-            "suites/smoke.toml",
             "--work",
             work.to_str().unwrap(),
             "--results",
@@ -438,7 +439,7 @@ fn a_suite_in_a_dirty_checkout_is_refused_unless_allowed_and_then_says_so() {
         a.extend_from_slice(extra);
         farm_in(&repo, &a)
     };
-    let o = run(&[]);
+    let o = run(&["suites/smoke.toml"]);
     assert_eq!(o.status.code(), Some(2), "{}", text(&o));
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(
@@ -447,8 +448,19 @@ fn a_suite_in_a_dirty_checkout_is_refused_unless_allowed_and_then_says_so() {
     );
     assert!(!work.exists() && !results.exists(), "nothing made");
 
-    let o = run(&["--allow-dirty"]);
+    // Two files naming one suite would write one results document twice: refused, nothing run.
+    let o = run(&["suites/smoke.toml", "suites/smoke.toml", "--allow-dirty"]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert!(text(&o).contains("are both suite `smoke`"), "{}", text(&o));
+    assert!(!work.exists(), "nothing made");
+
+    // The whole set in one command, each suite in its own work directory, with the times.
+    let o = run(&["suites/smoke.toml", "suites/smoke-b.toml", "--allow-dirty"]);
     assert!(o.status.success(), "{}", text(&o));
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(out.contains("farm suite: 2 suites in "), "{out}");
+    assert!(work.join("smoke").is_dir() && work.join("smoke-b").is_dir());
+    assert_eq!(read(&results.join("smoke-b.json")).suite, "smoke-b");
     let r = read(&results.join("smoke.json"));
     assert!(r.commit.ends_with("-dirty"), "{}", r.commit);
     let digest = r.diff_sha256.clone().expect("the changes' digest");

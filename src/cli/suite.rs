@@ -37,7 +37,7 @@ pub struct SuiteArgs {
 #[derive(Debug, Subcommand)]
 enum SuiteCommand {
     /// Regenerate a suite's data, train every seed for its epochs, evaluate, write
-    /// results/<name>.json.
+    /// results/<name>.json; several suites (`suites/*.toml`) run one after another.
     Run(RunArgs),
     /// Regenerate the tables of a markdown file from results documents (between each suite's
     /// `<!-- suite NAME -->` markers).
@@ -46,12 +46,14 @@ enum SuiteCommand {
     Compare(CompareArgs),
 }
 
-#[derive(Debug, Args)]
+#[derive(Debug, Clone, Args)]
 struct RunArgs {
-    /// The suite file (suites/*.toml).
-    suite: PathBuf,
+    /// The suite files (suites/*.toml): every one is read and checked before any runs.
+    #[arg(required = true)]
+    suites: Vec<PathBuf>,
     /// Work directory: the data, the held-out data and one run per seed (default
-    /// out/suites/<name>). Data and runs already there are reused while their settings match.
+    /// out/suites/<name>; with several suites, DIR/<name>). Data and runs already there are
+    /// reused while their settings match.
     #[arg(long, value_name = "DIR")]
     work: Option<PathBuf>,
     /// Where results/<name>.json goes.
@@ -94,7 +96,7 @@ struct CompareArgs {
 /// Runs `farm suite`.
 pub fn run(args: SuiteArgs) -> anyhow::Result<()> {
     match args.command {
-        SuiteCommand::Run(a) => run_suite(a),
+        SuiteCommand::Run(a) => run_suites(a),
         SuiteCommand::Render(a) => docs::render(a),
         SuiteCommand::Compare(a) => docs::compare(a),
     }
@@ -338,11 +340,11 @@ pub(super) fn publish(mut results: SuiteResults, dir: &Path) -> anyhow::Result<(
     Ok(())
 }
 
-fn setup(a: &RunArgs, spec: SuiteSpec) -> anyhow::Result<Setup> {
+fn setup(a: &RunArgs, suite: &Path, spec: SuiteSpec) -> anyhow::Result<Setup> {
     let started = Instant::now();
     // The code that runs is the checkout's now, not whatever it is when the run ends.
-    let tree = checkout(&a.suite);
-    let shown = a.suite.display().to_string();
+    let tree = checkout(suite);
+    let shown = suite.display().to_string();
     if tree.diff_sha256.is_some() && !a.allow_dirty {
         let n = tree.changed.len();
         let some: Vec<&str> = tree.changed.iter().take(3).map(String::as_str).collect();
@@ -399,13 +401,59 @@ fn setup(a: &RunArgs, spec: SuiteSpec) -> anyhow::Result<Setup> {
     })
 }
 
-fn run_suite(a: RunArgs) -> anyhow::Result<()> {
-    let spec = SuiteSpec::read(&a.suite)?;
-    let shown = a.suite.display().to_string();
+/// Every suite given, in order, after all are read and checked; with several, the time each
+/// took and the total.
+fn run_suites(a: RunArgs) -> anyhow::Result<()> {
+    let specs = a
+        .suites
+        .iter()
+        .map(|p| SuiteSpec::read(p))
+        .collect::<Result<Vec<_>, _>>()?;
+    for (i, s) in specs.iter().enumerate() {
+        if let Some(j) = specs[..i].iter().position(|o| o.name == s.name) {
+            return Err(InputError(format!(
+                "{} and {} are both suite `{}`: each writes results/{}.json",
+                a.suites[j].display(),
+                a.suites[i].display(),
+                s.name,
+                s.name
+            ))
+            .into());
+        }
+    }
+    let many = specs.len() > 1;
+    let started = Instant::now();
+    let mut took = Vec::new();
+    for (path, spec) in a.suites.iter().zip(specs) {
+        let t = Instant::now();
+        let mut one = a.clone();
+        if many {
+            one.work = a.work.as_ref().map(|w| w.join(&spec.name));
+        }
+        let name = spec.name.clone();
+        run_suite(&one, path, spec)?;
+        took.push(format!(
+            "{name} {:.1} min",
+            t.elapsed().as_secs_f64() / 60.0
+        ));
+    }
+    if many {
+        println!(
+            "farm suite: {} suites in {:.1} min ({})",
+            took.len(),
+            started.elapsed().as_secs_f64() / 60.0,
+            took.join(", ")
+        );
+    }
+    Ok(())
+}
+
+fn run_suite(a: &RunArgs, suite: &Path, spec: SuiteSpec) -> anyhow::Result<()> {
+    let shown = suite.display().to_string();
     let field = |f: &str, e: farm_trainer::TrainerError| InputError(format!("{shown}: {f}: {e}"));
     // Every setting is checked before any data is made.
     if spec.train.task == effect::TASK {
-        return effect::run(setup(&a, spec)?, &a.results);
+        return effect::run(setup(a, suite, spec)?, &a.results);
     }
     let task = Task::from_name(&spec.train.task).map_err(|e| {
         InputError(format!(
@@ -418,7 +466,7 @@ fn run_suite(a: RunArgs) -> anyhow::Result<()> {
         "p_safe" => TargetKind::PSafe,
         _ => TargetKind::Nominal,
     };
-    let st = setup(&a, spec)?;
+    let st = setup(a, suite, spec)?;
     let (spec, data, dev) = (&st.spec, &st.data, &st.dev);
     let (mut train_s, mut eval_s) = (0.0, 0.0);
     let (mut evals, mut held): (Vec<Evaluation>, Vec<Evaluation>) = (Vec::new(), Vec::new());
