@@ -555,4 +555,26 @@ fn the_effect_mask_suite_scores_per_data_point_and_gates_the_above_rule() {
         "{r:?}"
     );
     assert!(r.rows.iter().any(|x| x.set == "held-out"));
+    // Both of the thesis' splits, each under both conventions, the unstable-only one leading:
+    // there an empty mask scores no more than over every scenario (a stable one scores 1).
+    let sets: std::collections::BTreeSet<&str> = r.rows.iter().map(|x| x.set.as_str()).collect();
+    for set in [
+        "val",
+        "val, unstable scenarios only",
+        "test",
+        "test, unstable scenarios only",
+        "held-out, unstable scenarios only",
+    ] {
+        assert!(sets.contains(set), "no {set} rows: {sets:?}");
+    }
+    assert_eq!(r.rows[0].set, "val, unstable scenarios only");
+    let empty_unstable = r
+        .rows
+        .iter()
+        .find(|x| x.method == "empty mask" && x.set == "val, unstable scenarios only")
+        .unwrap();
+    assert!(
+        empty_unstable.figure.mean <= get("empty mask").figure.mean + 1e-9,
+        "{empty_unstable:?}"
+    );
 }

@@ -156,6 +156,7 @@ pub fn eval_effect_cmd(
         gate_fn,
         data,
         split,
+        farm_trainer::effect_run::Scope::All,
         &dev,
     )?;
     if json {

@@ -423,12 +423,27 @@ pub struct PerPoint {
 /// A deletion model's call on a scenario: true when it predicts something moves.
 pub type Gate<'a> = &'a dyn Fn(&Sample) -> Result<bool>;
 
-/// Scores the head (if any) and both baselines on `split` in one pass.
+/// Which scenarios of a split are scored.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Scope {
+    /// Every scenario: a stable one, correctly left empty, scores 1 per data point.
+    All,
+    /// The unstable deletions only, the ones with something to find: the convention under
+    /// which an empty mask scores about 0, as the thesis' Table 5.6 figures require (its
+    /// Clutter head's 0.36 is below what an empty mask scores on every scenario of a 63 %
+    /// stable set, docs/evaluation.md "Table 5.6's conventions").
+    Unstable,
+}
+
+/// Scores the head (if any) and both baselines on `split` (its scenarios in `scope`) in one
+/// pass; under [`Scope::Unstable`] a split without an unstable deletion scores none
+/// (`scenarios` 0).
 pub fn evaluate_effect(
     net: Option<(&EffectNet, f32)>,
     gate: Option<Gate<'_>>,
     data: &Location,
     split: &str,
+    scope: Scope,
     device: &Device,
 ) -> Result<EffectEvaluation> {
     let (mut model_p, mut empty_p, mut above_p, mut gated_p) = (
@@ -450,9 +465,12 @@ pub fn evaluate_effect(
     let mut per_point = PerPoint::default();
     for s in loader.epoch(0)? {
         let s = s?;
+        let moves = !s.label.agnostic.stable;
+        if scope == Scope::Unstable && !moves {
+            continue;
+        }
         scenarios += 1;
         per_point.key.push((s.label.scene.0, s.label.target));
-        let moves = !s.label.agnostic.stable;
         unstable += u64::from(moves);
         if let Some((net, threshold)) = net {
             let p = predict(net, &s, device)?;
@@ -488,7 +506,8 @@ pub fn evaluate_effect(
             above_u.add(&a, &s.effect);
         }
     }
-    if scenarios == 0 {
+    // A split may hold no unstable deletion (`scenarios` says so); it must hold scenarios.
+    if scenarios == 0 && scope == Scope::All {
         return Err(TrainerError::config(
             "split",
             format!("the `{split}` split has no scenarios to score"),

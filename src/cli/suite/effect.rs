@@ -1,15 +1,17 @@
 //! `farm suite run` for Table 5.6 (`train.task = "effect-mask"`): one effect-mask head per
 //! seed, and per seed a deletion MVCNN whose stable/unstable call gates the "every block above
 //! the target" rule; every method scored per data point (the thesis' way) and pooled over
-//! pixels, on the split, its unstable scenarios and the held-out seed's test split.
+//! pixels, on validation and test (the thesis' text and caption) and the held-out seed's test
+//! split, each over its unstable scenarios alone and over every scenario.
 
+use std::collections::BTreeMap;
 use std::path::Path;
 use std::time::Instant;
 
 use farm_plan::results::{DataFacts, ResultRow, Stat};
 use farm_trainer::effect_run::{
     evaluate_effect, load_effect, run_threshold, train_effect, EffectEvaluation, EffectScores,
-    PerPoint,
+    PerPoint, Scope,
 };
 use farm_trainer::eval::{load, predicts_unstable};
 use farm_trainer::model::Task;
@@ -159,12 +161,35 @@ fn rows_of(evals: &[EffectEvaluation], set: &str, rounds: usize) -> Vec<ResultRo
     out
 }
 
+/// The (split, scope) pairs scored, in the table's order: the suite's split first, then the
+/// other of validation and test; the unstable scenarios alone before every scenario.
+fn sets(split: &str) -> Vec<(&str, Scope)> {
+    let other = if split == "test" { "val" } else { "test" };
+    let mut splits = vec![split];
+    if split != other && (split == "val" || split == "test") {
+        splits.push(other);
+    }
+    splits
+        .into_iter()
+        .flat_map(|s| [(s, Scope::Unstable), (s, Scope::All)])
+        .collect()
+}
+
+/// A set's name in the table: the split, and for the unstable scenarios alone, so.
+fn set_name(split: &str, scope: Scope) -> String {
+    match scope {
+        Scope::All => split.to_string(),
+        Scope::Unstable => format!("{split}, unstable scenarios only"),
+    }
+}
+
 /// Runs an effect-mask suite on its prepared data.
 pub(super) fn run(st: Setup, results_dir: &Path) -> anyhow::Result<()> {
     let spec = &st.spec;
     let (dev, data) = (&st.dev, &st.data);
     let (mut train_s, mut eval_s) = (0.0, 0.0);
-    let (mut evals, mut held) = (Vec::new(), Vec::new());
+    let mut evals: BTreeMap<usize, Vec<EffectEvaluation>> = BTreeMap::new();
+    let mut held: BTreeMap<bool, Vec<EffectEvaluation>> = BTreeMap::new();
     for &seed in &spec.train.seeds {
         let runs = st.work.join("runs");
         let mut cfg = TrainConfig::effect_mask(
@@ -193,29 +218,55 @@ pub(super) fn run(st: Setup, results_dir: &Path) -> anyhow::Result<()> {
         let threshold = run_threshold(&net, &info, data, dev)?;
         let (gate, _) = load(&gate_cfg.out, dev)?;
         let call = |s: &Sample| predicts_unstable(&gate, s, dev);
-        evals.push(evaluate_effect(
-            Some((&net, threshold)),
-            Some(&call),
-            data,
-            &spec.eval.split,
-            dev,
-        )?);
-        if st.heldout {
-            held.push(evaluate_effect(
+        // Both of the thesis' splits (its caption says test, its text validation), each under
+        // both conventions, the unstable-only one first (docs/evaluation.md "Table 5.6's
+        // conventions"); the suite's own split leads.
+        for (k, (split, scope)) in sets(&spec.eval.split).into_iter().enumerate() {
+            let e = evaluate_effect(
                 Some((&net, threshold)),
                 Some(&call),
-                &st.heldout_data,
-                "test",
+                data,
+                split,
+                scope,
                 dev,
-            )?);
+            )?;
+            // A split with no unstable deletion has no unstable-only rows.
+            if e.scenarios > 0 {
+                evals.entry(k).or_default().push(e);
+            }
+        }
+        if st.heldout {
+            for scope in [Scope::Unstable, Scope::All] {
+                let e = evaluate_effect(
+                    Some((&net, threshold)),
+                    Some(&call),
+                    &st.heldout_data,
+                    "test",
+                    scope,
+                    dev,
+                )?;
+                if e.scenarios > 0 {
+                    held.entry(scope == Scope::All).or_default().push(e);
+                }
+            }
         }
         eval_s += t.elapsed().as_secs_f64();
     }
     let rounds = spec.eval.bootstrap_rounds;
-    // Rows name the split they scored: the thesis scores Table 5.6 on validation.
-    let mut rows = rows_of(&evals, &spec.eval.split, rounds);
-    rows.extend(rows_of(&held, "held-out", rounds));
-    let scored = evals.first().map_or(0, |e| e.scenarios as usize);
+    let mut rows = Vec::new();
+    for (k, (split, scope)) in sets(&spec.eval.split).into_iter().enumerate() {
+        // Every seed scored the same scenarios, so a set is there for all seeds or none.
+        if let Some(at) = evals.get(&k) {
+            rows.extend(rows_of(at, &set_name(split, scope), rounds));
+        }
+    }
+    for (all, at) in &held {
+        let scope = if *all { Scope::All } else { Scope::Unstable };
+        rows.extend(rows_of(at, &set_name("held-out", scope), rounds));
+    }
+    // The facts describe the first set scored, every scenario of the suite's split.
+    let first = evals.get(&1).and_then(|e| e.first());
+    let scored = first.map_or(0, |e| e.scenarios as usize);
     let scenes = st
         .manifest
         .splits
@@ -228,7 +279,10 @@ pub(super) fn run(st: Setup, results_dir: &Path) -> anyhow::Result<()> {
         scored,
         scored_scenes: scenes,
         heldout_seed: spec.heldout.as_ref().map(|h| h.seed),
-        heldout_scored: held.first().map(|e| e.scenarios as usize),
+        heldout_scored: held
+            .get(&true)
+            .and_then(|e| e.first())
+            .map(|e| e.scenarios as usize),
     };
     let mut results = st.results(
         (train_s, eval_s),
