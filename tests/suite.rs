@@ -568,6 +568,20 @@ fn the_effect_mask_suite_scores_per_data_point_and_gates_the_above_rule() {
         assert!(sets.contains(set), "no {set} rows: {sets:?}");
     }
     assert_eq!(r.rows[0].set, "val, unstable scenarios only");
+    // The head's epoch and cut were chosen on that figure, on validation.
+    let info: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(
+            dir.path()
+                .join("work/runs/table-5-6-jenga-seed-0/config.json"),
+        )
+        .unwrap(),
+    )
+    .unwrap();
+    let chosen = &info["best_val"]["unstable_point_iou"];
+    assert!(
+        chosen.as_f64().is_some_and(|x| (0.0..=1.0).contains(&x)),
+        "{info}"
+    );
     let empty_unstable = r
         .rows
         .iter()

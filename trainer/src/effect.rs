@@ -21,7 +21,8 @@ use farm_schemas::Block;
 /// effect pixels does not swamp the rest. Chosen, not tuned.
 pub const MAX_POSITIVE_WEIGHT: f64 = 20.0;
 
-/// The thresholds a run's masks are cut at, the one with the best validation IoU kept. Why
+/// The thresholds a run's masks are cut at, the one best on validation kept (by IoU per data
+/// point over the unstable scenarios, `EffectScores::selection`). Why
 /// not 0.5: the weighting above moves the network's 0.5 to a true chance of about 1/21, so at
 /// 0.5 it over-marks, and the cut is chosen on the validation split, as the model is
 /// (docs/log/results-2026-12.md "Effect masks (§3.3)").

@@ -1,6 +1,6 @@
 //! Runs of the effect-mask head ([`crate::effect`]): `farm train --task effect-mask` (stream
 //! the train split, step Adam on every view, score the validation split after each epoch, keep
-//! the best by pixel IoU) and `farm eval` on such a run, beside the empty-mask and
+//! the epoch and cut best by IoU per data point over the unstable scenarios) and `farm eval` on such a run, beside the empty-mask and
 //! above-the-target baselines. The run directory is laid out as the MVCNN's
 //! ([`crate::run_dir::RunFiles`]); its `config.json` says `"kind": "effect-mask"`.
 
@@ -41,6 +41,12 @@ pub struct EffectScores {
     /// The threshold a predicted mask was cut at (0.5 for the baselines' 0/1 masks).
     #[serde(default = "half")]
     pub threshold: f32,
+    /// On a head's validation cuts: the IoU per data point over the unstable scenarios alone,
+    /// the figure Table 5.6 leads with (docs/evaluation.md "Table 5.6's conventions"), so the
+    /// epoch and the cut are chosen on what is reported; `None` elsewhere, or with no
+    /// unstable scenario to score.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub unstable_point_iou: Option<f64>,
 }
 
 fn half() -> f32 {
@@ -61,7 +67,14 @@ impl EffectScores {
             iou: c.iou(),
             pixels: c,
             threshold,
+            unstable_point_iou: None,
         }
+    }
+
+    /// What a head's epoch and cut are chosen on: the per-data-point IoU over the unstable
+    /// scenarios, or the pooled IoU where there is none.
+    pub fn selection(&self) -> f64 {
+        self.unstable_point_iou.unwrap_or(self.iou)
     }
 }
 
@@ -179,7 +192,7 @@ pub fn train_effect(
             val,
             elapsed_s: info.train_seconds,
         };
-        let best = chooser.offer(val.iou);
+        let best = chooser.offer(val.selection());
         files.keep(&vars, best)?;
         if best {
             info.best_epoch = epoch;
@@ -241,29 +254,42 @@ fn predict(net: &EffectNet, s: &Sample, device: &Device) -> Result<Vec<f32>> {
     Ok(p.flatten_all()?.to_vec1::<f32>()?)
 }
 
-/// The head's figures on every sample of a split at each of [`THRESHOLDS`], in one pass.
+/// The head's figures on every sample of a split at each of [`THRESHOLDS`], in one pass, each
+/// with its per-data-point IoU over the split's unstable scenarios.
 fn cuts(split: &Loader, net: &EffectNet, device: &Device) -> Result<Vec<EffectScores>> {
     let mut counts = [PixelCounts::default(); THRESHOLDS.len()];
+    let mut points = [PointSums::default(); THRESHOLDS.len()];
     for s in split.epoch(0)? {
         let s = s?;
         let p = predict(net, &s, device)?;
-        for (c, &t) in counts.iter_mut().zip(&THRESHOLDS) {
+        let moves = !s.label.agnostic.stable;
+        for ((c, u), &t) in counts.iter_mut().zip(points.iter_mut()).zip(&THRESHOLDS) {
             c.add_at(&p, &s.effect, t);
+            if moves {
+                u.add_at(&p, &s.effect, t);
+            }
         }
     }
     Ok(counts
         .iter()
+        .zip(&points)
         .zip(THRESHOLDS)
-        .map(|(&c, t)| EffectScores::at(c, t))
+        .map(|((&c, u), t)| {
+            let mut e = EffectScores::at(c, t);
+            let u = u.scores();
+            e.unstable_point_iou = (u.points > 0).then_some(u.iou);
+            e
+        })
         .collect())
 }
 
-/// The threshold with the best IoU on `split` (the validation split), and its figures.
+/// The threshold that scores best on `split` (the validation split) by
+/// [`EffectScores::selection`], and its figures.
 fn best_cut(split: &Loader, net: &EffectNet, device: &Device) -> Result<EffectScores> {
     let all = cuts(split, net, device)?;
     let mut best = all[0];
     for s in &all[1..] {
-        if s.iou > best.iou {
+        if s.selection() > best.selection() {
             best = *s;
         }
     }
