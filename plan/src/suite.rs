@@ -256,6 +256,23 @@ impl SuiteSpec {
                 ),
             );
         }
+        // Keys the effect-mask suite does not read are refused, not ignored: its head and gate
+        // are the small networks on nominal masks, trained on every training scene, and it has
+        // no simulation-based row.
+        if t.task == "effect-mask" {
+            let unread = [
+                ("train.model", t.model != default_model()),
+                ("train.target", t.target != default_target()),
+                ("train.fractions", t.fractions != default_fractions()),
+                ("eval.simulation_sample", self.eval.simulation_sample != 0),
+            ];
+            if let Some((key, _)) = unread.iter().find(|(_, set)| *set) {
+                return bad(
+                    key,
+                    "the effect-mask task does not read this key: remove it".into(),
+                );
+            }
+        }
         let e = &self.eval;
         if !["train", "val", "test"].contains(&e.split.as_str()) {
             return bad(
@@ -413,6 +430,28 @@ source = "Table 5.1"
                 "train.fractions",
             ),
         ];
+        let effect = SMALL.replace("task = \"agnostic\"", "task = \"effect-mask\"");
+        assert!(SuiteSpec::parse("t.toml", &effect).is_ok());
+        let cases = cases.into_iter().chain([
+            (
+                effect.replace(
+                    "task = \"effect-mask\"",
+                    "task = \"effect-mask\"\nmodel = \"alexnet\"",
+                ),
+                "train.model",
+            ),
+            (
+                effect.replace(
+                    "task = \"effect-mask\"",
+                    "task = \"effect-mask\"\ntarget = \"p_safe\"",
+                ),
+                "train.target",
+            ),
+            (
+                format!("{effect}\n[eval]\nsimulation_sample = 100\n"),
+                "eval.simulation_sample",
+            ),
+        ]);
         for (text, field) in cases {
             let e = SuiteSpec::parse("t.toml", &text).unwrap_err().to_string();
             assert!(
