@@ -592,3 +592,54 @@ fn the_effect_mask_suite_scores_per_data_point_and_gates_the_above_rule() {
         "{empty_unstable:?}"
     );
 }
+
+/// Table 5.7 as the thesis does it: runs trained and validated on some sizes only, scored on
+/// the test split's scenes of the size left out, beside the network trained on every size.
+#[test]
+fn the_size_generalisation_suite_trains_on_some_sizes_and_tests_on_the_one_left_out() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(root().join("suites/table-5-7-jenga.toml")).unwrap();
+    let small = text.replace(
+        "jenga = { params = [5, 6, 7], scenes_per_param = 250 }",
+        "jenga = { params = [5, 6], scenes_per_param = 5 }",
+    );
+    let s = SuiteSpec::parse("table-5-7-jenga.toml", &small).unwrap();
+    let generation = s.data.generation.clone();
+    let r = run_small(
+        dir.path(),
+        s,
+        |s| {
+            s.data.preset = Some("thesis".into());
+            s.data.generation = generation;
+            s.data.split.fractions = [0.34, 0.33, 0.33];
+            s.train.leave_one_size_out = vec![5, 6];
+            s.eval.bootstrap_rounds = 100;
+        },
+        &[],
+    );
+    let tested: Vec<(u32, Vec<u32>)> = r
+        .by_size
+        .iter()
+        .map(|x| (x.tested_on, x.trained_on.clone()))
+        .collect();
+    assert_eq!(tested, vec![(5, vec![6]), (6, vec![5])], "{:?}", r.by_size);
+    for x in &r.by_size {
+        assert_eq!(x.kind, "jenga");
+        let in_dist = r
+            .by_param
+            .iter()
+            .find(|p| p.param == x.tested_on)
+            .expect("the size's row of the every-size network");
+        // The same scenes as the every-size network's row for that size.
+        assert_eq!(x.samples, in_dist.samples);
+        assert_eq!(x.every_size, Some(in_dist.mvcnn));
+        assert!((0.0..=1.0).contains(&x.mvcnn.mean), "{x:?}");
+    }
+    let work = dir.path().join("work/runs");
+    let cfg: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(work.join("table-5-7-jenga-without-5-seed-0/config.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(cfg["train"]["only_sizes"], serde_json::json!([6]), "{cfg}");
+    assert!(r.markdown(CommitCheck::Found).contains("| jenga | 6 | 5 |"));
+}

@@ -62,8 +62,12 @@ pub struct SuiteResults {
     pub rows: Vec<ResultRow>,
     /// The thesis' own rows, quoted from the suite file.
     pub thesis_rows: Vec<ThesisRow>,
-    /// The multi-view network and the geometry-based rule per scene type and size (Table 5.7).
+    /// The multi-view network and the geometry-based rule per scene type and size (Table 5.7's
+    /// layout, trained on every size).
     pub by_param: Vec<ParamRow>,
+    /// Trained on some sizes, tested on another (`train.leave_one_size_out`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub by_size: Vec<SizeRow>,
     /// The multi-view network's confusion and per-class precision and recall, per output.
     pub classes: Vec<ClassRow>,
     /// The multi-view network's expected calibration error against the nominal label.
@@ -221,6 +225,26 @@ pub struct ParamRow {
     pub geometry: f64,
 }
 
+/// The network trained and validated on some sizes only, scored on the split's scenes of
+/// another (Table 5.7 as the thesis does it), beside the suite's own model, trained on every
+/// size, on the same scenes.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SizeRow {
+    /// Scene type.
+    pub kind: String,
+    /// The sizes trained and validated on.
+    pub trained_on: Vec<u32>,
+    /// The size tested on.
+    pub tested_on: u32,
+    /// Scored scenarios.
+    pub samples: usize,
+    /// The network trained on `trained_on`, over seeds.
+    pub mvcnn: Stat,
+    /// The suite's own network, trained on every size, on the same scenarios.
+    pub every_size: Option<Stat>,
+}
+
 /// One output's classes (1 = safe).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -303,6 +327,12 @@ impl SuiteResults {
         for (i, p) in self.by_param.iter().enumerate() {
             p.mvcnn.check(&format!("by_param[{i}]"))?;
         }
+        for (i, p) in self.by_size.iter().enumerate() {
+            p.mvcnn.check(&format!("by_size[{i}]"))?;
+            if let Some(e) = &p.every_size {
+                e.check(&format!("by_size[{i}].every_size"))?;
+            }
+        }
         for (i, c) in self.classes.iter().enumerate() {
             for s in [
                 &c.precision_safe,
@@ -363,6 +393,7 @@ mod tests {
             }],
             thesis_rows: vec![],
             by_param: vec![],
+            by_size: vec![],
             classes: vec![],
             calibration_ece: None,
             differences: vec![DiffRow {

@@ -87,6 +87,11 @@ pub struct TrainSettings {
     /// data-size curve on the same test split); `[1.0]` trains on all of it.
     #[serde(default = "default_fractions")]
     pub fractions: Vec<f64>,
+    /// Table 5.7 as the thesis does it: for each size listed (block count for Clutter, layer
+    /// count for Jenga), one more run per seed trained and validated on the other listed sizes
+    /// only, scored on the split's scenes of that size. Empty: none.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub leave_one_size_out: Vec<u32>,
 }
 
 fn default_device() -> String {
@@ -255,6 +260,20 @@ impl SuiteSpec {
                     t.fractions
                 ),
             );
+        }
+        let l = &t.leave_one_size_out;
+        if !l.is_empty() {
+            let distinct = l.iter().collect::<std::collections::BTreeSet<_>>().len() == l.len();
+            if !(["agnostic", "directions"].contains(&t.task.as_str()) && l.len() >= 2 && distinct)
+            {
+                return bad(
+                    "train.leave_one_size_out",
+                    format!(
+                        "expected 2 or more distinct sizes with task agnostic or directions, got {l:?} with task {:?}",
+                        t.task
+                    ),
+                );
+            }
         }
         // Keys the effect-mask suite does not read are refused, not ignored: its head and gate
         // are the small networks on nominal masks, trained on every training scene, and it has
@@ -430,6 +449,22 @@ source = "Table 5.1"
                 "train.fractions",
             ),
         ];
+        let cases = cases.into_iter().chain([
+            (
+                SMALL.replace(
+                    "task = \"agnostic\"",
+                    "task = \"agnostic\"\nleave_one_size_out = [5]",
+                ),
+                "train.leave_one_size_out",
+            ),
+            (
+                SMALL.replace(
+                    "task = \"agnostic\"",
+                    "task = \"agnostic\"\nleave_one_size_out = [5, 5]",
+                ),
+                "train.leave_one_size_out",
+            ),
+        ]);
         let effect = SMALL.replace("task = \"agnostic\"", "task = \"effect-mask\"");
         assert!(SuiteSpec::parse("t.toml", &effect).is_ok());
         let cases = cases.into_iter().chain([

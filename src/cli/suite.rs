@@ -23,6 +23,7 @@ use farm_worker::generate;
 mod docs;
 mod effect;
 mod git;
+mod sizes;
 
 use super::choices::DeviceArg;
 use super::InputError;
@@ -296,6 +297,7 @@ impl Setup {
             rows: Vec::new(),
             thesis_rows: spec.thesis_rows.clone(),
             by_param: Vec::new(),
+            by_size: Vec::new(),
             classes: Vec::new(),
             calibration_ece: None,
             differences: Vec::new(),
@@ -474,6 +476,20 @@ fn run_suite(a: &RunArgs, suite: &Path, spec: SuiteSpec) -> anyhow::Result<()> {
     let fractions = &spec.train.fractions;
     let full = fractions.last().copied().unwrap_or(1.0);
     let mut curve: Vec<(f64, Vec<Evaluation>)> = Vec::new();
+    // One run's settings: the suite's, for `seed`, in `<work>/runs/<name>`.
+    let config = |name: &str, seed: u64| {
+        let mut cfg = TrainConfig::new(data.clone(), st.work.join("runs").join(name), task);
+        cfg.variant = variant;
+        cfg.views = ViewMode::Multi;
+        cfg.epochs = spec.train.epochs;
+        cfg.minutes = None;
+        cfg.batch = spec.train.batch;
+        cfg.lr = spec.train.lr;
+        cfg.seed = seed;
+        cfg.decay = spec.train.decay;
+        cfg.target = target;
+        cfg
+    };
     for &fraction in fractions {
         let mut at_fraction = Vec::new();
         for &seed in &spec.train.seeds {
@@ -482,16 +498,7 @@ fn run_suite(a: &RunArgs, suite: &Path, spec: SuiteSpec) -> anyhow::Result<()> {
             } else {
                 format!("{}-f{:.0}-seed-{seed}", spec.name, fraction * 100.0)
             };
-            let mut cfg = TrainConfig::new(data.clone(), st.work.join("runs").join(run_name), task);
-            cfg.variant = variant;
-            cfg.views = ViewMode::Multi;
-            cfg.epochs = spec.train.epochs;
-            cfg.minutes = None;
-            cfg.batch = spec.train.batch;
-            cfg.lr = spec.train.lr;
-            cfg.seed = seed;
-            cfg.decay = spec.train.decay;
-            cfg.target = target;
+            let mut cfg = config(&run_name, seed);
             cfg.scene_fraction = fraction;
             train_s += trained(&cfg, seed, dev)?;
             let t = Instant::now();
@@ -508,6 +515,10 @@ fn run_suite(a: &RunArgs, suite: &Path, spec: SuiteSpec) -> anyhow::Result<()> {
             curve.push((fraction, at_fraction));
         }
     }
+    // Table 5.7: trained on the other sizes, tested on each (`train.leave_one_size_out`).
+    let by_size = sizes::runs(&st, &config, &evals)?;
+    train_s += by_size.train_s;
+    eval_s += by_size.eval_s;
     let t = Instant::now();
     let rounds = spec.eval.bootstrap_rounds;
     let mut rows = farm_trainer::suite::rows(&evals, &held, &spec.eval.split, rounds, 0);
@@ -576,6 +587,7 @@ fn run_suite(a: &RunArgs, suite: &Path, spec: SuiteSpec) -> anyhow::Result<()> {
     );
     results.rows = rows;
     results.by_param = farm_trainer::suite::by_param(&evals);
+    results.by_size = by_size.rows;
     results.classes = farm_trainer::suite::classes(&evals);
     results.calibration_ece = farm_trainer::suite::calibration_ece(&evals);
     results.differences =

@@ -91,6 +91,11 @@ pub struct TrainConfig {
     /// evaluation score everything. Left out of `config.json` at 1, as before the field.
     #[serde(default = "all_scenes", skip_serializing_if = "is_all_scenes")]
     pub scene_fraction: f64,
+    /// Train and validate on scenes of these sizes only (block count for Tower and Clutter,
+    /// layer count for Jenga; empty: every size): the thesis' Table 5.7 trains on some sizes
+    /// and tests on another. Left out of `config.json` when empty, as before the field.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub only_sizes: Vec<u32>,
     /// Decoded shards each of the training and validation splits keeps in memory across
     /// epochs, MiB (0: read every epoch from the shards; [`LoaderConfig::cache_mib`]). Left
     /// out of `config.json` at its default, as before the field.
@@ -126,6 +131,12 @@ fn is_all_scenes(f: &f64) -> bool {
 const SCENE_FRACTION_SALT: u64 = 0x5ce9_e5fa_c710_0001;
 
 impl TrainConfig {
+    /// Whether training and validation keep a scene of size `param` under
+    /// [`TrainConfig::only_sizes`].
+    pub fn keeps_size(&self, param: u32) -> bool {
+        self.only_sizes.is_empty() || self.only_sizes.contains(&param)
+    }
+
     /// Whether training keeps `scene` under [`TrainConfig::scene_fraction`].
     pub fn keeps_scene(&self, scene: farm_schemas::SceneId) -> bool {
         self.scene_fraction >= 1.0
@@ -154,6 +165,7 @@ impl TrainConfig {
             drop_borderline: false,
             target: TargetKind::Nominal,
             scene_fraction: 1.0,
+            only_sizes: Vec::new(),
             cache_mib: DEFAULT_CACHE_MIB,
         }
     }

@@ -108,7 +108,7 @@ pub fn train(cfg: &TrainConfig, device: &Device, progress: &mut dyn Progress) ->
             },
         )?;
         trained += t.seconds;
-        let (val, val_loss) = validate(&model, &val_split, cfg.views, cfg.target, device)?;
+        let (val, val_loss) = validate(&model, &val_split, cfg, device)?;
         let row = EpochRow {
             epoch,
             scenarios: t.scenarios,
@@ -160,6 +160,7 @@ impl fit::Batcher for ClassBatcher<'_> {
         let cfg = self.cfg;
         if (cfg.drop_borderline && borderline(cfg.task, &s.label))
             || !cfg.keeps_scene(s.label.scene)
+            || !cfg.keeps_size(s.label.key.param)
         {
             return Ok(None);
         }
@@ -194,10 +195,10 @@ fn step(model: &Mvcnn, opt: &mut AdamW, b: &Batch) -> Result<f64> {
 fn validate(
     model: &Mvcnn,
     split: &Loader,
-    views: ViewMode,
-    kind: TargetKind,
+    cfg: &TrainConfig,
     device: &Device,
 ) -> Result<(Report, f64)> {
+    let (views, kind) = (cfg.views, cfg.target);
     let task = model.config().task;
     let mut truth = Vec::new();
     let mut pred = Vec::new();
@@ -235,6 +236,10 @@ fn validate(
         };
     for s in split.epoch(0)? {
         let s = s?;
+        // A size the run leaves out is not validated on either: its epoch is chosen blind.
+        if !cfg.keeps_size(s.label.key.param) {
+            continue;
+        }
         let Some(t) = target(task, TargetKind::Nominal, &s.label)? else {
             continue;
         };

@@ -98,6 +98,28 @@ impl SuiteResults {
                 ));
             }
         }
+        if !self.by_size.is_empty() {
+            s.push_str(&format!(
+                "\nTrained on some sizes, tested on another (Table 5.7 as the thesis does it: each run \
+                 trained and validated on the sizes named only), {} on the {} split's scenes of the \
+                 tested size, beside the network trained on every size on the same scenes:\n\n\
+                 | scene | trained on | tested on | scenarios | MVCNN | MVCNN trained on every size |\n\
+                 |---|---|---|---|---|---|\n",
+                self.metric, self.data.split
+            ));
+            for p in &self.by_size {
+                let sizes: Vec<String> = p.trained_on.iter().map(u32::to_string).collect();
+                s.push_str(&format!(
+                    "| {} | {} | {} | {} | {} | {} |\n",
+                    p.kind,
+                    sizes.join(", "),
+                    p.tested_on,
+                    p.samples,
+                    stat(&p.mvcnn),
+                    p.every_size.as_ref().map_or_else(String::new, stat)
+                ));
+            }
+        }
         if !self.classes.is_empty() {
             s.push_str(
                 "\nThe multi-view network per class (1 = safe; counts summed over the seeds):\n\n\
