@@ -89,6 +89,8 @@ fn the_smoke_suite_runs_end_to_end_and_renders_its_table() {
         "geometry-based (farm balance rule: each block above keeps its balance)",
         "random assignment",
         "pick any",
+        "single-view network (trained on one view at a time; the best camera of each run)",
+        "mean-view network (the single-view network's outputs averaged over the views)",
     ] {
         assert!(
             r.rows.iter().any(|x| x.method == method && x.set == "test"),
@@ -102,6 +104,13 @@ fn the_smoke_suite_runs_end_to_end_and_renders_its_table() {
             .any(|x| x.method == "multi-view (MVCNN)" && x.set == "held-out"),
         "the held-out seed's row"
     );
+    // The single-view network is a network of its own, one run per seed.
+    let own = r
+        .rows
+        .iter()
+        .find(|x| x.method.starts_with("single-view network") && x.set == "test")
+        .unwrap();
+    assert_eq!(own.per_seed.len(), 2, "{own:?}");
     // The same predictions at the thesis' balance, beside the rule, with the verdict in words.
     let at = "test, at the thesis' balance";
     for method in [
@@ -144,12 +153,13 @@ fn the_smoke_suite_runs_end_to_end_and_renders_its_table() {
     assert!(stdout.contains(&r.markdown(CommitCheck::Found)), "{stdout}");
     assert_eq!(r.commit.ends_with("-dirty"), r.diff_sha256.is_some());
 
-    // Again: the data and both runs are reused, so the figures repeat exactly.
+    // Again: the data and every run (two MVCNNs, two single-view networks) are reused, so
+    // the figures repeat exactly.
     let o = farm_in(&root(), &args);
     assert!(o.status.success(), "{}", text(&o));
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("reusing the dataset"), "{err}");
-    assert_eq!(err.matches("reusing the run").count(), 2, "{err}");
+    assert_eq!(err.matches("reusing the run").count(), 4, "{err}");
     let again = read(&path);
     assert_eq!(again.rows, r.rows);
     let o = farm_in(

@@ -92,6 +92,10 @@ pub struct TrainSettings {
     /// only, scored on the split's scenes of that size. Empty: none.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub leave_one_size_out: Vec<u32>,
+    /// Also train, per seed, the thesis' single-view network (a network of its own, every view
+    /// a sample): its rows are Table 5.1's single-view and mean-view networks.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub single_view_network: bool,
 }
 
 fn default_device() -> String {
@@ -284,6 +288,7 @@ impl SuiteSpec {
                 ("train.target", t.target != default_target()),
                 ("train.fractions", t.fractions != default_fractions()),
                 ("eval.simulation_sample", self.eval.simulation_sample != 0),
+                ("train.single_view_network", t.single_view_network),
             ];
             if let Some((key, _)) = unread.iter().find(|(_, set)| *set) {
                 return bad(

@@ -515,6 +515,19 @@ fn run_suite(a: &RunArgs, suite: &Path, spec: SuiteSpec) -> anyhow::Result<()> {
             curve.push((fraction, at_fraction));
         }
     }
+    // The thesis' single-view network, a network of its own (`train.single_view_network`).
+    let mut own_views = Vec::new();
+    if spec.train.single_view_network {
+        for &seed in &spec.train.seeds {
+            let mut cfg = config(&format!("{}-single-view-seed-{seed}", spec.name), seed);
+            cfg.views = ViewMode::Single;
+            train_s += trained(&cfg, seed, dev)?;
+            let t = Instant::now();
+            let (model, info) = load(&cfg.out, dev)?;
+            own_views.push(evaluate(&model, &info, data, &spec.eval.split, dev)?);
+            eval_s += t.elapsed().as_secs_f64();
+        }
+    }
     // Table 5.7: trained on the other sizes, tested on each (`train.leave_one_size_out`).
     let by_size = sizes::runs(&st, &config, &evals)?;
     train_s += by_size.train_s;
@@ -522,6 +535,10 @@ fn run_suite(a: &RunArgs, suite: &Path, spec: SuiteSpec) -> anyhow::Result<()> {
     let t = Instant::now();
     let rounds = spec.eval.bootstrap_rounds;
     let mut rows = farm_trainer::suite::rows(&evals, &held, &spec.eval.split, rounds, 0);
+    rows.extend(farm_trainer::suite::own_view_rows(
+        &own_views,
+        &spec.eval.split,
+    ));
     for (fraction, at) in &curve {
         rows.extend(farm_trainer::suite::curve_row(
             at,

@@ -142,6 +142,57 @@ pub fn sampled_row(
     }
 }
 
+/// A trained method's row from one report per seed (`pick`), without an interval; `None`
+/// when a seed has none.
+fn seeded_row(
+    evals: &[Evaluation],
+    method: &str,
+    set: &str,
+    pick: &dyn Fn(&Evaluation) -> Option<&Report>,
+) -> Option<ResultRow> {
+    let task = evals.first()?.task;
+    let rs: Vec<&Report> = evals.iter().filter_map(pick).collect();
+    (rs.len() == evals.len()).then(|| {
+        let head: Vec<f64> = rs.iter().map(|r| headline(task, r)).collect();
+        let n = per_output(task, rs[0]).len();
+        ResultRow {
+            method: method.into(),
+            set: set.into(),
+            figure: Stat::of(&head),
+            per_output: (0..n)
+                .map(|k| {
+                    Stat::of(
+                        &rs.iter()
+                            .map(|r| per_output(task, r)[k])
+                            .collect::<Vec<_>>(),
+                    )
+                })
+                .collect(),
+            per_seed: head,
+        }
+    })
+}
+
+/// The thesis' single-view and mean-view networks (Table 5.1): a network of its own trained
+/// on one view at a time (`evals`, one per seed, of such runs), read on the best camera of
+/// each run and as the mean of its outputs over the views.
+pub fn own_view_rows(evals: &[Evaluation], set: &str) -> Vec<ResultRow> {
+    let mut rows = Vec::new();
+    rows.extend(seeded_row(
+        evals,
+        "single-view network (trained on one view at a time; the best camera of each run)",
+        set,
+        &|e| e.single_view.get(e.best_single_view),
+    ));
+    rows.extend(seeded_row(
+        evals,
+        "mean-view network (the single-view network's outputs averaged over the views)",
+        set,
+        &|e| Some(&e.mean_aggregation),
+    ));
+    rows
+}
+
 /// Every row of one test set (`set` names it: `test`, `held-out`).
 fn rows_of(evals: &[Evaluation], set: &str, rounds: usize, seed: u64) -> Vec<ResultRow> {
     let Some(first) = evals.first() else {
@@ -167,35 +218,19 @@ fn rows_of(evals: &[Evaluation], set: &str, rounds: usize, seed: u64) -> Vec<Res
             .map(|e| headline(task, &e.multi_view))
             .collect(),
     });
-    let seeded =
-        |method: &str, pick: &dyn Fn(&Evaluation) -> Option<&Report>| -> Option<ResultRow> {
-            let rs: Vec<&Report> = evals.iter().filter_map(pick).collect();
-            (rs.len() == evals.len()).then(|| {
-                let head: Vec<f64> = rs.iter().map(|r| headline(task, r)).collect();
-                let n = per_output(task, rs[0]).len();
-                ResultRow {
-                    method: method.into(),
-                    set: set.into(),
-                    figure: Stat::of(&head),
-                    per_output: (0..n)
-                        .map(|k| {
-                            Stat::of(
-                                &rs.iter()
-                                    .map(|r| per_output(task, r)[k])
-                                    .collect::<Vec<_>>(),
-                            )
-                        })
-                        .collect(),
-                    per_seed: head,
-                }
-            })
-        };
-    rows.extend(seeded("multi-view (mean of views)", &|e| {
-        Some(&e.mean_aggregation)
-    }));
-    rows.extend(seeded("single-view (the best camera of each run)", &|e| {
-        e.single_view.get(e.best_single_view)
-    }));
+    // The MVCNN read another way: its outputs on each view alone, averaged or the best camera.
+    rows.extend(seeded_row(
+        evals,
+        "MVCNN, mean of its outputs on each view alone",
+        set,
+        &|e| Some(&e.mean_aggregation),
+    ));
+    rows.extend(seeded_row(
+        evals,
+        "MVCNN fed one view (the best camera of each run)",
+        set,
+        &|e| e.single_view.get(e.best_single_view),
+    ));
     // The model-free rows are the same for every seed: scored once, with an interval.
     let once =
         |method: &str, p: &[Vec<f32>]| sampled_row(method, set, task, s.scored[0], p, rounds, seed);
