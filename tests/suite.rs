@@ -8,7 +8,7 @@ use common::{farm_cmd, text};
 
 use std::path::{Path, PathBuf};
 
-use farm_plan::results::{find_block, CommitCheck, SuiteResults};
+use farm_plan::results::{find_block, SuiteResults};
 use farm_plan::suite::SuiteSpec;
 
 fn root() -> PathBuf {
@@ -129,8 +129,7 @@ fn the_smoke_suite_runs_end_to_end_and_renders_its_table() {
         r.differences
     );
     assert!(
-        r.markdown(CommitCheck::Found)
-            .contains(&format!("On {at}, the network ")),
+        r.markdown().contains(&format!("On {at}, the network ")),
         "the verdict in words"
     );
     assert_eq!(r.data.heldout_seed, Some(3302));
@@ -150,7 +149,7 @@ fn the_smoke_suite_runs_end_to_end_and_renders_its_table() {
     );
     assert!(!r.cpu.is_empty() && r.wall_s.total_s > 0.0);
     let stdout = String::from_utf8_lossy(&o.stdout);
-    assert!(stdout.contains(&r.markdown(CommitCheck::Found)), "{stdout}");
+    assert!(stdout.contains(&r.markdown()), "{stdout}");
     assert_eq!(r.commit.ends_with("-dirty"), r.diff_sha256.is_some());
 
     // Again: the data and every run (two MVCNNs, two single-view networks) are reused, so
@@ -197,7 +196,7 @@ fn the_smoke_suite_runs_end_to_end_and_renders_its_table() {
     let written = std::fs::read_to_string(&doc).unwrap();
     assert_eq!(
         find_block(&written, "smoke"),
-        Some(again.markdown(CommitCheck::Found).as_str())
+        Some(again.markdown().as_str())
     );
     assert!(written.starts_with("# Results\n\n") && written.ends_with("\nafter\n"));
     assert!(render(&["--check"]).status.success());
@@ -320,10 +319,19 @@ fn committed_suites_and_results_agree_with_the_docs() {
             .collect();
         assert_eq!(blocks.len(), 1, "{}: one doc holds its table", p.display());
         let (doc, t) = blocks[0];
-        let check = commit_check(&r.commit);
-        // A document from another generator, a dirty tree or a commit that history lacks is
-        // only allowed with its table marked stale, in the words generated from it.
-        let stale = r.stale_reasons(check);
+        // A document from another generator or a dirty tree is only allowed with its table
+        // marked stale, in the words generated from it; one that claims to be current must
+        // name a commit in this checkout's history (where the clone can tell).
+        let stale = r.stale_reasons();
+        if stale.is_empty() {
+            assert_ne!(
+                in_history(&r.commit),
+                Some(false),
+                "{}: commit `{}` is not an ancestor of HEAD: re-run it from a commit on main",
+                p.display(),
+                r.commit
+            );
+        }
         let block = find_block(t, &r.suite).unwrap();
         assert_eq!(
             block.contains("**Stale**"),
@@ -333,7 +341,7 @@ fn committed_suites_and_results_agree_with_the_docs() {
         );
         assert_eq!(
             block,
-            r.markdown(check),
+            r.markdown(),
             "{}'s table differs from {}: run `farm suite render {} --doc {}`",
             doc.display(),
             p.display(),
@@ -377,28 +385,24 @@ fn committed_suites_and_results_agree_with_the_docs() {
     );
 }
 
-/// What this checkout's history says of a commit; a shallow clone cannot tell (found).
-fn commit_check(commit: &str) -> CommitCheck {
-    let Some(obj) = farm_plan::results::commit_object(commit) else {
-        return CommitCheck::Found;
-    };
+/// Whether `commit` is an ancestor of this checkout's HEAD; `None` where the checkout cannot
+/// tell (a shallow clone, no git, no checkout).
+fn in_history(commit: &str) -> Option<bool> {
+    let obj = farm_plan::results::commit_object(commit)?;
     let git = |args: &[&str]| {
         std::process::Command::new("git")
             .current_dir(root())
             .args(args)
             .output()
-            .unwrap()
+            .ok()
     };
-    let shallow = git(&["rev-parse", "--is-shallow-repository"]);
-    if String::from_utf8_lossy(&shallow.stdout).starts_with("true")
-        || git(&["cat-file", "-e", &format!("{obj}^{{commit}}")])
-            .status
-            .success()
-    {
-        CommitCheck::Found
-    } else {
-        CommitCheck::Missing
+    let shallow = git(&["rev-parse", "--is-shallow-repository"])?;
+    if !shallow.status.success() || String::from_utf8_lossy(&shallow.stdout).starts_with("true") {
+        return None;
     }
+    let o = git(&["merge-base", "--is-ancestor", obj, "HEAD"])?;
+    // 0: an ancestor; 1: not; anything else (an unknown object): not in this history either.
+    Some(o.status.success())
 }
 
 /// A suite run from a checkout with uncommitted changes is refused before it makes anything,
@@ -464,18 +468,22 @@ fn a_suite_in_a_dirty_checkout_is_refused_unless_allowed_and_then_says_so() {
     assert!(text(&o).contains("are both suite `smoke`"), "{}", text(&o));
     assert!(!work.exists(), "nothing made");
 
-    // The whole set in one command, each suite in its own work directory, with the times.
+    // The whole set in one command, with the times; two suites of the same data jobs share
+    // the first one's work directory, so the data is made once.
     let o = run(&["suites/smoke.toml", "suites/smoke-b.toml", "--allow-dirty"]);
     assert!(o.status.success(), "{}", text(&o));
     let out = String::from_utf8_lossy(&o.stdout);
     assert!(out.contains("farm suite: 2 suites in "), "{out}");
-    assert!(work.join("smoke").is_dir() && work.join("smoke-b").is_dir());
+    assert!(work.join("smoke/runs/smoke-b-seed-0").is_dir());
+    assert!(!work.join("smoke-b").exists());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(err.matches("reusing the dataset").count(), 1, "{err}");
     assert_eq!(read(&results.join("smoke-b.json")).suite, "smoke-b");
     let r = read(&results.join("smoke.json"));
     assert!(r.commit.ends_with("-dirty"), "{}", r.commit);
     let digest = r.diff_sha256.clone().expect("the changes' digest");
     assert_eq!(digest.len(), 64);
-    let md = r.markdown(CommitCheck::Found);
+    let md = r.markdown();
     assert!(
         md.contains("**Stale**: it was run from a dirty tree") && md.contains(&digest[..16]),
         "{md}"
@@ -651,5 +659,5 @@ fn the_size_generalisation_suite_trains_on_some_sizes_and_tests_on_the_one_left_
     )
     .unwrap();
     assert_eq!(cfg["train"]["only_sizes"], serde_json::json!([6]), "{cfg}");
-    assert!(r.markdown(CommitCheck::Found).contains("| jenga | 6 | 5 |"));
+    assert!(r.markdown().contains("| jenga | 6 | 5 |"));
 }

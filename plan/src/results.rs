@@ -11,9 +11,7 @@ use crate::suite::ThesisRow;
 mod markdown;
 mod provenance;
 pub use markdown::{begin_marker, end_marker, find_block, replace_block};
-pub use provenance::{
-    commit_object, index_markdown, replace_index, CommitCheck, INDEX_BEGIN, INDEX_END,
-};
+pub use provenance::{commit_object, index_markdown, replace_index, INDEX_BEGIN, INDEX_END};
 
 /// Largest results document read (bytes).
 const MAX_RESULTS_BYTES: usize = 4 << 20;
@@ -285,6 +283,14 @@ impl SuiteResults {
 
     /// Every figure finite, every interval ordered, every per-seed list one entry per seed.
     pub fn check(&self) -> std::result::Result<(), String> {
+        if let Some(d) = &self.diff_sha256 {
+            let hex = d.len() == 64 && d.bytes().all(|b| b.is_ascii_hexdigit());
+            if !(hex && self.commit.ends_with("-dirty")) {
+                return Err(
+                    "diff_sha256: expected 64 hex digits, and only beside a `-dirty` commit".into(),
+                );
+            }
+        }
         if self.seeds.is_empty() {
             return Err("seeds: expected at least one training seed".into());
         }
@@ -417,12 +423,9 @@ mod tests {
     fn a_block_is_replaced_in_place_and_found_again() {
         let r = sample();
         let doc = format!("intro\n{}\n{}\noutro\n", begin_marker("t"), end_marker("t"));
-        let new = replace_block(&doc, &r, CommitCheck::Found).unwrap();
+        let new = replace_block(&doc, &r).unwrap();
         assert!(new.starts_with("intro\n") && new.ends_with("outro\n"));
-        assert_eq!(
-            find_block(&new, "t"),
-            Some(r.markdown(CommitCheck::Found).as_str())
-        );
+        assert_eq!(find_block(&new, "t"), Some(r.markdown().as_str()));
         assert!(new.contains("0.910 ± 0.014 [0.880, 0.940]"), "{new}");
         assert!(new.contains("\\| &lt;b>"), "cells are escaped: {new}");
         assert!(
@@ -430,8 +433,8 @@ mod tests {
             "{new}"
         );
         // Idempotent, and another suite's block is not touched.
-        assert_eq!(replace_block(&new, &r, CommitCheck::Found).unwrap(), new);
-        assert!(replace_block("no markers", &r, CommitCheck::Found)
+        assert_eq!(replace_block(&new, &r).unwrap(), new);
+        assert!(replace_block("no markers", &r)
             .unwrap_err()
             .contains("<!-- suite t -->"));
     }
@@ -450,7 +453,7 @@ mod tests {
             diff("test", 0.03, [0.01, 0.05]),
             diff("test, at the thesis' balance", 0.01, [-0.01, 0.03]),
         ];
-        let md = r.markdown(CommitCheck::Found);
+        let md = r.markdown();
         assert!(
             md.contains("On test, the network beats the geometry-based rule (weighted F1 +0.030 [+0.010, +0.050]).")
                 && md.contains("On test, at the thesis' balance, the network does not beat the geometry-based rule"),
@@ -460,7 +463,7 @@ mod tests {
         r.metric = "mean squared error".into();
         r.differences = vec![diff("test", -0.02, [-0.03, -0.01])];
         assert!(r
-            .markdown(CommitCheck::Found)
+            .markdown()
             .contains("On test, the network beats the geometry-based rule"));
     }
 

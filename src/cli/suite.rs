@@ -12,7 +12,7 @@ use anyhow::Context;
 use clap::{Args, Subcommand};
 
 use farm_dataset::{Location, Manifest};
-use farm_plan::results::{CommitCheck, DataFacts, SuiteResults, Walls};
+use farm_plan::results::{DataFacts, SuiteResults, Walls};
 use farm_plan::suite::SuiteSpec;
 use farm_plan::JobSpec;
 use farm_trainer::eval::{evaluate, load, Evaluation};
@@ -23,6 +23,7 @@ use farm_worker::generate;
 mod docs;
 mod effect;
 mod git;
+mod set;
 mod sizes;
 
 use super::choices::DeviceArg;
@@ -48,13 +49,14 @@ enum SuiteCommand {
 }
 
 #[derive(Debug, Clone, Args)]
-struct RunArgs {
+pub(super) struct RunArgs {
     /// The suite files (suites/*.toml): every one is read and checked before any runs.
     #[arg(required = true)]
     suites: Vec<PathBuf>,
     /// Work directory: the data, the held-out data and one run per seed (default
-    /// out/suites/<name>; with several suites, DIR/<name>). Data and runs already there are
-    /// reused while their settings match.
+    /// out/suites/<name>; with several suites, DIR/<name>; suites with the same data and
+    /// held-out jobs share the first one's). Data and runs already there are reused while
+    /// their settings match.
     #[arg(long, value_name = "DIR")]
     work: Option<PathBuf>,
     /// Where results/<name>.json goes.
@@ -97,7 +99,7 @@ struct CompareArgs {
 /// Runs `farm suite`.
 pub fn run(args: SuiteArgs) -> anyhow::Result<()> {
     match args.command {
-        SuiteCommand::Run(a) => run_suites(a),
+        SuiteCommand::Run(a) => set::run(a),
         SuiteCommand::Render(a) => docs::render(a),
         SuiteCommand::Compare(a) => docs::compare(a),
     }
@@ -230,20 +232,6 @@ fn cpu_model() -> String {
         .unwrap_or_else(|| "unknown".into())
 }
 
-/// The checkout a suite runs in: the suite file's, else the working directory's.
-fn checkout(suite: &Path) -> git::Tree {
-    let dir = suite
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    let t = git::tree(dir);
-    if t.commit == "unknown" {
-        git::tree(Path::new("."))
-    } else {
-        t
-    }
-}
-
 /// What every suite run has before its training: the suite, its data and the device.
 pub(super) struct Setup {
     pub(super) started: Instant,
@@ -336,42 +324,21 @@ pub(super) fn publish(mut results: SuiteResults, dir: &Path) -> anyhow::Result<(
         .check()
         .map_err(|m| anyhow::anyhow!("the suite's own results are inconsistent: {m}"))?;
     write_atomic(&out, serde_json::to_string_pretty(&results)?.as_bytes())?;
-    // A fresh run names the checkout's HEAD, which its history has.
-    print!("{}", results.markdown(CommitCheck::Found));
+    print!("{}", results.markdown());
     println!("results: {}", out.display());
     Ok(())
 }
 
-fn setup(a: &RunArgs, suite: &Path, spec: SuiteSpec) -> anyhow::Result<Setup> {
+fn setup(a: &RunArgs, suite: &Path, spec: SuiteSpec, tree: &git::Tree) -> anyhow::Result<Setup> {
     let started = Instant::now();
-    // The code that runs is the checkout's now, not whatever it is when the run ends.
-    let tree = checkout(suite);
+    let tree = tree.clone();
     let shown = suite.display().to_string();
-    if tree.diff_sha256.is_some() && !a.allow_dirty {
-        let n = tree.changed.len();
-        let some: Vec<&str> = tree.changed.iter().take(3).map(String::as_str).collect();
-        return Err(InputError(format!(
-            "{shown}: the checkout has uncommitted changes ({n} path{}: {}{}); a results document \
-             must name a commit that reproduces it: commit them, or pass --allow-dirty to record \
-             their sha256 (its table then says it is stale)",
-            if n == 1 { "" } else { "s" },
-            some.join(", "),
-            if n > 3 { ", …" } else { "" }
-        ))
-        .into());
-    }
     let work = a
         .work
         .clone()
         .unwrap_or_else(|| PathBuf::from("out/suites").join(&spec.name));
     super::local_only("--work", &work, "a suite's work directory is local")?;
-    let device_name = a.device.as_deref().unwrap_or(&spec.train.device);
-    let dev = match device_name {
-        "cuda" => DeviceArg::Cuda,
-        "cpu" => DeviceArg::Cpu,
-        other => return Err(InputError(format!("--device {other}: expected cpu or cuda")).into()),
-    }
-    .open()?;
+    let dev = device(a, &spec)?;
     std::fs::create_dir_all(&work).with_context(|| format!("creating {}", work.display()))?;
     let threads = a
         .threads
@@ -403,59 +370,21 @@ fn setup(a: &RunArgs, suite: &Path, spec: SuiteSpec) -> anyhow::Result<Setup> {
     })
 }
 
-/// Every suite given, in order, after all are read and checked; with several, the time each
-/// took and the total.
-fn run_suites(a: RunArgs) -> anyhow::Result<()> {
-    let specs = a
-        .suites
-        .iter()
-        .map(|p| SuiteSpec::read(p))
-        .collect::<Result<Vec<_>, _>>()?;
-    for (i, s) in specs.iter().enumerate() {
-        if let Some(j) = specs[..i].iter().position(|o| o.name == s.name) {
-            return Err(InputError(format!(
-                "{} and {} are both suite `{}`: each writes results/{}.json",
-                a.suites[j].display(),
-                a.suites[i].display(),
-                s.name,
-                s.name
-            ))
-            .into());
-        }
+/// The device a suite trains on (`--device`, else its `train.device`), opened.
+pub(super) fn device(a: &RunArgs, spec: &SuiteSpec) -> anyhow::Result<candle_core::Device> {
+    match a.device.as_deref().unwrap_or(&spec.train.device) {
+        "cuda" => DeviceArg::Cuda,
+        "cpu" => DeviceArg::Cpu,
+        other => return Err(InputError(format!("--device {other}: expected cpu or cuda")).into()),
     }
-    let many = specs.len() > 1;
-    let started = Instant::now();
-    let mut took = Vec::new();
-    for (path, spec) in a.suites.iter().zip(specs) {
-        let t = Instant::now();
-        let mut one = a.clone();
-        if many {
-            one.work = a.work.as_ref().map(|w| w.join(&spec.name));
-        }
-        let name = spec.name.clone();
-        run_suite(&one, path, spec)?;
-        took.push(format!(
-            "{name} {:.1} min",
-            t.elapsed().as_secs_f64() / 60.0
-        ));
-    }
-    if many {
-        println!(
-            "farm suite: {} suites in {:.1} min ({})",
-            took.len(),
-            started.elapsed().as_secs_f64() / 60.0,
-            took.join(", ")
-        );
-    }
-    Ok(())
+    .open()
 }
 
-fn run_suite(a: &RunArgs, suite: &Path, spec: SuiteSpec) -> anyhow::Result<()> {
+/// A suite's trainer task and network, checked (`None` for the effect-mask task).
+pub(super) fn task_of(suite: &Path, spec: &SuiteSpec) -> anyhow::Result<Option<(Task, Variant)>> {
     let shown = suite.display().to_string();
-    let field = |f: &str, e: farm_trainer::TrainerError| InputError(format!("{shown}: {f}: {e}"));
-    // Every setting is checked before any data is made.
     if spec.train.task == effect::TASK {
-        return effect::run(setup(a, suite, spec)?, &a.results);
+        return Ok(None);
     }
     let task = Task::from_name(&spec.train.task).map_err(|e| {
         InputError(format!(
@@ -463,12 +392,26 @@ fn run_suite(a: &RunArgs, suite: &Path, spec: SuiteSpec) -> anyhow::Result<()> {
             effect::TASK
         ))
     })?;
-    let variant = Variant::from_name(&spec.train.model).map_err(|e| field("train.model", e))?;
+    let variant = Variant::from_name(&spec.train.model)
+        .map_err(|e| InputError(format!("{shown}: train.model: {e}")))?;
+    Ok(Some((task, variant)))
+}
+
+/// Runs one suite, its settings checked (`set::run`), in the checkout `tree`.
+pub(super) fn run_suite(
+    a: &RunArgs,
+    suite: &Path,
+    spec: SuiteSpec,
+    tree: &git::Tree,
+) -> anyhow::Result<()> {
+    let Some((task, variant)) = task_of(suite, &spec)? else {
+        return effect::run(setup(a, suite, spec, tree)?, &a.results);
+    };
     let target = match spec.train.target.as_str() {
         "p_safe" => TargetKind::PSafe,
         _ => TargetKind::Nominal,
     };
-    let st = setup(a, suite, spec)?;
+    let st = setup(a, suite, spec, tree)?;
     let (spec, data, dev) = (&st.spec, &st.data, &st.dev);
     let (mut train_s, mut eval_s) = (0.0, 0.0);
     let (mut evals, mut held): (Vec<Evaluation>, Vec<Evaluation>) = (Vec::new(), Vec::new());

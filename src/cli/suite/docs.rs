@@ -7,7 +7,7 @@ use anyhow::Context;
 
 use farm_plan::results::{begin_marker, end_marker, find_block, replace_block, replace_index};
 
-use super::{git, read_results, write_atomic, CompareArgs, RenderArgs};
+use super::{read_results, write_atomic, CompareArgs, RenderArgs};
 use crate::cli::InputError;
 
 pub(super) fn render(a: RenderArgs) -> anyhow::Result<()> {
@@ -18,17 +18,14 @@ pub(super) fn render(a: RenderArgs) -> anyhow::Result<()> {
         docs.push((shown, text.clone(), text));
     }
     // Each results document goes to every doc that holds its block; one that none holds is
-    // an error naming the markers to add. Whether git has its commit is asked of the checkout
-    // that holds the document.
+    // an error naming the markers to add.
     let mut all = Vec::new();
     for p in &a.results {
         let r = read_results(p)?;
-        let dir = p.parent().filter(|d| !d.as_os_str().is_empty());
-        let check = git::check(dir.unwrap_or(Path::new(".")), &r.commit);
         let mut placed = false;
         for (_, _, doc) in docs.iter_mut() {
             if find_block(doc, &r.suite).is_some() {
-                *doc = replace_block(doc, &r, check).map_err(InputError)?;
+                *doc = replace_block(doc, &r).map_err(InputError)?;
                 placed = true;
             }
         }
@@ -44,7 +41,7 @@ pub(super) fn render(a: RenderArgs) -> anyhow::Result<()> {
             ))
             .into());
         }
-        all.push((r, check));
+        all.push(r);
     }
     // The index of every document given, in their order, where a doc has its markers.
     for (_, _, doc) in docs.iter_mut() {

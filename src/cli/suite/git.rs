@@ -1,12 +1,10 @@
-//! What git says of the checkout a suite runs in: its commit, whether it has uncommitted
-//! changes (and their digest), and whether a results document's commit is in its history.
+//! What git says of the checkout a suite runs in: its commit and whether it has uncommitted
+//! changes, with their digest.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use sha2::{Digest, Sha256};
-
-use farm_plan::results::{commit_object, CommitCheck};
 
 /// Paths whose changes do not change what a suite measures: the results documents themselves
 /// and prose (`farm suite render` rewrites both between runs of a whole set).
@@ -109,22 +107,4 @@ pub(super) fn tree(dir: &Path) -> Tree {
 
 fn hex(bytes: &[u8]) -> String {
     bytes.iter().map(|b| format!("{b:02x}")).collect()
-}
-
-/// Whether the checkout holding `dir` has `commit`. A shallow clone, or no checkout at all,
-/// cannot tell, and counts as found: only a history that lacks it marks a table stale.
-pub(super) fn check(dir: &Path, commit: &str) -> CommitCheck {
-    let Some(obj) = commit_object(commit) else {
-        return CommitCheck::Found;
-    };
-    let Some(top) = top(dir) else {
-        return CommitCheck::Found;
-    };
-    let shallow = git(&top, &["rev-parse", "--is-shallow-repository"])
-        .is_some_and(|o| o.starts_with(b"true"));
-    if shallow || git(&top, &["cat-file", "-e", &format!("{obj}^{{commit}}")]).is_some() {
-        CommitCheck::Found
-    } else {
-        CommitCheck::Missing
-    }
 }

@@ -63,7 +63,7 @@ pub fn at_balance(
             rounds,
             seed,
         );
-        Stat::of(&xs).with_ci(i.lo, i.hi)
+        with_interval(Stat::of(&xs), i.lo, i.hi)
     };
     // Per output, each column alone at its own share.
     let per_output = |preds: &[&[Vec<f32>]]| -> Vec<Stat> {
@@ -73,7 +73,9 @@ pub fn at_balance(
         (0..outputs)
             .map(|j| {
                 let pick = |rows: &[Vec<f32>]| -> Vec<Vec<f32>> {
-                    rows.iter().map(|r| vec![r[j]]).collect()
+                    rows.iter()
+                        .map(|r| vec![r.get(j).copied().unwrap_or(0.0)])
+                        .collect()
                 };
                 let t = pick(&sc.truth);
                 let ps: Vec<Vec<Vec<f32>>> = preds.iter().map(|p| pick(p)).collect();
@@ -87,7 +89,7 @@ pub fn at_balance(
                     rounds,
                     seed,
                 );
-                Stat::of(&xs).with_ci(i.lo, i.hi)
+                with_interval(Stat::of(&xs), i.lo, i.hi)
             })
             .collect()
     };
@@ -117,6 +119,13 @@ pub fn at_balance(
             per_seed: Vec::new(),
         },
     ];
+    // A split lacking a class in some output has no recall to keep there: no rows at all.
+    let finite = |r: &ResultRow| {
+        r.figure.mean.is_finite() && r.per_output.iter().all(|s| s.mean.is_finite())
+    };
+    if !rows.iter().all(finite) {
+        return (Vec::new(), Vec::new());
+    }
     let metric = |t: &[Vec<f32>], p: &[Vec<f32>]| f1_at(balance, t, p);
     let diffs = paired(&metric, sc, &net, &geometry, rounds, seed)
         .map(|(mean, ci95)| DiffRow {
@@ -129,4 +138,14 @@ pub fn at_balance(
         .into_iter()
         .collect();
     (rows, diffs)
+}
+
+/// `s` with its interval when both ends are finite: a resample that lacks a class scores NaN,
+/// and an interval holding one is none.
+fn with_interval(s: Stat, lo: f64, hi: f64) -> Stat {
+    if lo.is_finite() && hi.is_finite() {
+        s.with_ci(lo, hi)
+    } else {
+        s
+    }
 }
