@@ -91,11 +91,14 @@ pub(super) fn tree(dir: &Path) -> Tree {
     let mut h = Sha256::new();
     let mut diff = vec!["diff", "--binary", "HEAD", "--"];
     diff.extend(OUTPUTS);
-    h.update(git(&top, &diff).unwrap_or_default());
+    // Should the diff fail, the status listing stands in: still a digest that moves with
+    // the changed set, never the empty digest of a clean tree.
+    h.update(git(&top, &diff).unwrap_or_else(|| listing.clone()));
     untracked.sort();
     for p in &untracked {
         h.update(p.as_bytes());
         h.update([0]);
+        // A path that cannot be read as a file (a nested repository) is hashed by name.
         h.update(std::fs::read(top.join(p)).unwrap_or_default());
     }
     Tree {
