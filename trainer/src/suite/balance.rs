@@ -52,7 +52,6 @@ pub fn at_balance(
         return (Vec::new(), Vec::new());
     }
     let set = balanced_set(split);
-    let one = |j: usize| -> Vec<f64> { vec![balance[j]] };
     let stats = |preds: &[&[Vec<f32>]], b: &[f64]| -> Stat {
         let xs: Vec<f64> = preds.iter().map(|p| f1_at(b, &sc.truth, p)).collect();
         let i = by_scene(
@@ -80,12 +79,12 @@ pub fn at_balance(
                 let t = pick(&sc.truth);
                 let ps: Vec<Vec<Vec<f32>>> = preds.iter().map(|p| pick(p)).collect();
                 let refs: Vec<&[Vec<f32>]> = ps.iter().map(Vec::as_slice).collect();
-                let xs: Vec<f64> = refs.iter().map(|p| f1_at(&one(j), &t, p)).collect();
+                let xs: Vec<f64> = refs.iter().map(|p| f1_at(&balance[j..=j], &t, p)).collect();
                 let i = by_scene(
                     &sc.scene,
                     &t,
                     &refs,
-                    |t, p| f1_at(&one(j), t, p),
+                    |t, p| f1_at(&balance[j..=j], t, p),
                     rounds,
                     seed,
                 );
