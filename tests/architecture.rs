@@ -374,6 +374,10 @@ fn the_label_definitions_docs_quote_are_the_codes_defaults() {
         format!("at least **{}** of the support", r(0.5 - margin)),
         format!("(the load-share rule, margin {margin};"),
         format!(
+            "reaches {} (the drag gate",
+            mm(c.load_share.min_drag_work_m)
+        ),
+        format!(
             "within a factor **{}** of its threshold",
             c.borderline_ratio
         ),

@@ -148,6 +148,7 @@ fn main() -> Res<()> {
         },
         load_share: farm_plan::config::LoadShareConfig {
             margin: margin.parse()?,
+            ..Default::default()
         },
         ..LabelConfig::default()
     };

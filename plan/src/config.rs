@@ -16,8 +16,8 @@ mod tests;
 pub use ensemble::{EnsembleConfig, DEFAULT_ROLLOUTS, MAX_ROLLOUTS, P_SAFE_BORDERLINE};
 pub use label::{
     default_load_share_margin, DeletionConfig, ExtractionConfig, LabelConfig, LoadShareConfig,
-    RefereeConfig, DEFAULT_LOAD_SHARE_MARGIN, DELETION_REST_SCALE, DELETION_STEP_S,
-    LOAD_SHARE_BAND, LOAD_SHARE_HOLD_S,
+    RefereeConfig, DEFAULT_LOAD_SHARE_MARGIN, DEFAULT_MIN_DRAG_WORK_M, DELETION_REST_SCALE,
+    DELETION_STEP_S, LOAD_SHARE_BAND, LOAD_SHARE_HOLD_S,
 };
 pub use physics::{PhysicsConfig, MAX_WINDOW_S, MIN_DT_S};
 pub use speed::SpeedConfig;

@@ -4,7 +4,8 @@
 //! [`StoredGeneration::upgrade`]. Two kinds of field can be missing from an older spec:
 //! - a field whose absence *meant* something — the extraction model (version 2), contact
 //!   recycling (3), the load-share margin (4), the speed techniques and the prediction
-//!   distance (6), the referee's use of the rule (7), a deletion's own step and rest test (8) —
+//!   distance (6), the referee's use of the rule (7), a deletion's own step and rest test (8),
+//!   the ensemble's margin draw, MuJoCo rollouts (10) and screen (11), the drag gate (12) —
 //!   gets the value the versions before it labelled with
 //!   ([`GeneratorVersion::added_fields`]);
 //! - a label setting an older spec names flat (`label.deletion_step_s`) is moved into its
@@ -52,13 +53,16 @@ pub enum GeneratorVersion {
     /// `11`: the label ensemble screens (`label.ensemble.screen_rollouts`): a label its first
     /// rollouts agree on is judged by those alone.
     V11,
+    /// `12`: the load-share rule's drag gate (`label.load_share.min_drag_work_m`): a share at
+    /// the cut drags a resting block only where the pull's friction work on it is enough.
+    V12,
 }
 
 impl GeneratorVersion {
     /// The version this build writes.
-    pub const CURRENT: GeneratorVersion = GeneratorVersion::V11;
+    pub const CURRENT: GeneratorVersion = GeneratorVersion::V12;
     /// Every version, oldest first.
-    pub const ALL: [GeneratorVersion; 11] = [
+    pub const ALL: [GeneratorVersion; 12] = [
         GeneratorVersion::V0_1,
         GeneratorVersion::V2,
         GeneratorVersion::V3,
@@ -70,6 +74,7 @@ impl GeneratorVersion {
         GeneratorVersion::V9,
         GeneratorVersion::V10,
         GeneratorVersion::V11,
+        GeneratorVersion::V12,
     ];
 
     /// The name shards, manifests and stored specs write.
@@ -86,6 +91,7 @@ impl GeneratorVersion {
             GeneratorVersion::V9 => "9",
             GeneratorVersion::V10 => "10",
             GeneratorVersion::V11 => "11",
+            GeneratorVersion::V12 => "12",
         }
     }
 
@@ -159,6 +165,8 @@ impl GeneratorVersion {
             ],
             // Every rollout judged every label.
             GeneratorVersion::V11 => one("label", "ensemble.screen_rollouts", Value::from(0)),
+            // The rule dragged every block at the cut, however short the pull's contact.
+            GeneratorVersion::V12 => one("label", "load_share.min_drag_work_m", Value::from(0.0)),
         }
     }
 }

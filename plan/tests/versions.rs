@@ -29,8 +29,9 @@ fn expected(version: GeneratorVersion) -> (ExtractionModel, bool, f64) {
         GeneratorVersion::V7
         | GeneratorVersion::V8
         | GeneratorVersion::V9
-        | GeneratorVersion::V10 => (ExtractionModel::Kinematic, false, 0.3),
-        GeneratorVersion::V11 => unreachable!("the current version has no fixture"),
+        | GeneratorVersion::V10
+        | GeneratorVersion::V11 => (ExtractionModel::Kinematic, false, 0.3),
+        GeneratorVersion::V12 => unreachable!("the current version has no fixture"),
     }
 }
 
@@ -45,19 +46,21 @@ fn check(version: GeneratorVersion, g: &GenSpec, what: &str) {
         margin > 0.0,
         "{what}: the rule judges exactly when the version labelled with it"
     );
-    // Version 10's fixture is a job with the ensemble on; no fixture before it ran one.
+    // Version 10's fixture is a job with the ensemble on, 11's the default ensemble; no
+    // fixture before them ran one.
+    let (rollouts, screen) = match version {
+        GeneratorVersion::V10 => (8, 0),
+        GeneratorVersion::V11 => (12, 2),
+        _ => (0, 0),
+    };
     assert_eq!(
-        l.ensemble.rollouts,
-        if version == GeneratorVersion::V10 {
-            8
-        } else {
-            0
-        },
-        "{what}"
+        (l.ensemble.rollouts, l.ensemble.screen_rollouts),
+        (rollouts, screen),
+        "{what}: every rollout before 11 judged every label"
     );
     assert_eq!(
-        l.ensemble.screen_rollouts, 0,
-        "{what}: every rollout before 11 judged every label"
+        l.load_share.min_drag_work_m, 0.0,
+        "{what}: before 12 the rule dragged every block at the cut"
     );
     if version < GeneratorVersion::V6 {
         assert_eq!(

@@ -276,7 +276,10 @@ fn the_friction_skew_check_reruns_every_extraction_and_marks_the_flips_borderlin
             ..LabelConfig::default().extraction
         },
         // The skew check and the load-share rule judge the same split; this test is the check's.
-        load_share: farm_plan::config::LoadShareConfig { margin: 0.0 },
+        load_share: farm_plan::config::LoadShareConfig {
+            margin: 0.0,
+            ..farm_plan::config::LoadShareConfig::default()
+        },
         ..LabelConfig::default()
     };
     let t = l.extraction.threshold_m;
@@ -348,7 +351,11 @@ fn the_load_share_rule_drags_what_a_held_target_carries_enough_of_and_changes_no
                 skill_mode: SkillMode::All,
                 ..LabelConfig::default().extraction
             },
-            load_share: farm_plan::config::LoadShareConfig { margin },
+            // The share alone decides here; the drag gate has its own test below.
+            load_share: farm_plan::config::LoadShareConfig {
+                margin,
+                min_drag_work_m: 0.0,
+            },
             ..LabelConfig::default()
         };
         let SceneOutcome::Labelled { scenarios, .. } = label_scene(&scene, &p, &l, true) else {
@@ -408,6 +415,81 @@ fn the_load_share_rule_drags_what_a_held_target_carries_enough_of_and_changes_no
 }
 
 #[test]
+fn the_drag_gate_spares_a_pull_that_clears_the_block_above_at_low_friction_only() {
+    // The five-block case's see-saw 3 sits at the +x edge under the top block, which rests on
+    // it and its two neighbours. Pulled RT (outward, along the top block) it leaves the block's
+    // footprint after one block's width, 25 mm; pulled FW (along itself) it stays under it for
+    // 50 mm. µ × share × travel: at µ 0.2 across ≈ 0.2 × 0.37 × 0.025 < 2 mm, every other
+    // pull above it.
+    let scene = five_blocks();
+    let p = PhysicsConfig::default();
+    let with = |gate: f64| {
+        let l = LabelConfig {
+            extraction: farm_plan::config::ExtractionConfig {
+                skill_mode: SkillMode::All,
+                ..LabelConfig::default().extraction
+            },
+            load_share: farm_plan::config::LoadShareConfig {
+                min_drag_work_m: gate,
+                ..farm_plan::config::LoadShareConfig::default()
+            },
+            ..LabelConfig::default()
+        };
+        let SceneOutcome::Labelled { scenarios, .. } = label_scene(&scene, &p, &l, true) else {
+            panic!("the five-block case is not rejected");
+        };
+        let s = scenarios
+            .into_iter()
+            .find(|s| s.target == 3)
+            .expect("a record for the see-saw");
+        (l, s.skill.expect("directional labels"))
+    };
+    let default_gate = farm_plan::config::DEFAULT_MIN_DRAG_WORK_M;
+    assert_eq!(
+        LabelConfig::default().load_share.min_drag_work_m,
+        default_gate
+    );
+    let (_, off) = with(0.0);
+    let (l, on) = with(default_gate);
+    let cut = l.load_share_cut().expect("the rule is on by default");
+    for d in [Direction::Fw, Direction::Rt] {
+        let (a, b) = (&off.get(d).unwrap().outcomes, &on.get(d).unwrap().outcomes);
+        for (o, r) in a.iter().zip(b) {
+            let case = format!("{d:?} {:?}", o.friction);
+            let share = o.load_share.expect("a sideways pull under the rule");
+            assert!(
+                (0.3..0.45).contains(&share),
+                "{case}: held see-saw's share {share}"
+            );
+            assert!(o.max_displacement_m < SAFE_MAX_M, "{case}: {o:?}");
+            // The gate judges; it does not simulate differently.
+            assert_eq!(o.max_displacement_m, r.max_displacement_m, "{case}");
+            assert!(
+                !o.safe && o.effect == vec![4],
+                "{case}: without the gate {o:?}"
+            );
+            let spared = d == Direction::Rt && o.friction == farm_schemas::Friction::Low;
+            assert_eq!(r.safe, spared, "{case}: with the gate {r:?}");
+            if spared {
+                assert_eq!(
+                    r.load_share,
+                    Some(0.0),
+                    "{case}: the gate lets no block through"
+                );
+                assert!(r.effect.is_empty(), "{case}");
+            } else {
+                assert_eq!(
+                    (r.load_share, &r.effect),
+                    (Some(share), &o.effect),
+                    "{case}"
+                );
+                assert!(share >= cut);
+            }
+        }
+    }
+}
+
+#[test]
 fn the_referee_judges_by_displacement_and_reports_its_own_shares_beside() {
     // The same five-block case, the rule on in the labeller: the referee holds the target as
     // the labeller does and measures its own shares, but judges every pull by displacement
@@ -421,7 +503,10 @@ fn the_referee_judges_by_displacement_and_reports_its_own_shares_beside() {
             skill_mode: SkillMode::All,
             ..LabelConfig::default().extraction
         },
-        load_share: farm_plan::config::LoadShareConfig { margin: 0.2 },
+        load_share: farm_plan::config::LoadShareConfig {
+            margin: 0.2,
+            ..farm_plan::config::LoadShareConfig::default()
+        },
         ..LabelConfig::default()
     };
     assert!(

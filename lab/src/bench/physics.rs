@@ -241,6 +241,7 @@ pub fn physics(scenes: u32, targets: u32) -> PhysicsBench {
                 },
                 load_share: farm_plan::config::LoadShareConfig {
                     margin: farm_plan::config::default_load_share_margin(m),
+                    ..l.load_share.clone()
                 },
                 ..l.clone()
             };
@@ -248,7 +249,10 @@ pub fn physics(scenes: u32, targets: u32) -> PhysicsBench {
         })
         .collect();
     let extraction15_ms_rule_off = extraction15(&LabelConfig {
-        load_share: farm_plan::config::LoadShareConfig { margin: 0.0 },
+        load_share: farm_plan::config::LoadShareConfig {
+            margin: 0.0,
+            ..farm_plan::config::LoadShareConfig::default()
+        },
         ..l.clone()
     });
 

@@ -107,6 +107,25 @@ pub struct LoadShareConfig {
     /// measurements behind the default: docs/physics.md "Rules on the load share"). Unset in a
     /// spec, the model's default ([`default_load_share_margin`]).
     pub margin: f64,
+    /// The drag gate (m; 0 = none, as before generator version 12): a block at or above the
+    /// cut counts as dragged only where μ × share × travel reaches this, the work the target's
+    /// friction does on it over the pull per unit of its weight, with travel how far the target
+    /// moves before its footprint leaves the block's. Why: the engines that judge by
+    /// displacement drag such a load by creeping, which grows with the friction force and the
+    /// time in contact, so a pull across the layer above, which clears the block after one
+    /// block's width, at low friction leaves it where an along pull drags it (docs/labels.md
+    /// "The load-share rule", sized in docs/checks/issue-47-dev "Generator 12").
+    pub min_drag_work_m: f64,
+}
+
+impl Default for LoadShareConfig {
+    /// The `kinematic` model's: the rule on, with the drag gate.
+    fn default() -> Self {
+        LoadShareConfig {
+            margin: DEFAULT_LOAD_SHARE_MARGIN,
+            min_drag_work_m: DEFAULT_MIN_DRAG_WORK_M,
+        }
+    }
 }
 
 /// The MuJoCo referee (`[generation.label.referee]`).
@@ -136,6 +155,11 @@ pub struct RefereeConfig {
 /// engines, MuJoCo and Bullet, over every triple judged (docs/physics.md "Choosing the default
 /// against displacement"); stored specs name theirs.
 pub const DEFAULT_LOAD_SHARE_MARGIN: f64 = 0.3;
+
+/// The drag gate's default (m): on the issue 47 dev cut the value between an across pull at
+/// μ 0.2 under a block on three supports (≈ 0.0017) and at μ 0.5 (≈ 0.004) that agrees best
+/// with the engines' consensus (docs/checks/issue-47-dev "Generator 12").
+pub const DEFAULT_MIN_DRAG_WORK_M: f64 = 0.002;
 
 /// How long the target is held still before its load shares are read (s): long past the time
 /// the shares take to settle (docs/physics.md, "Rules on the load share").
@@ -217,6 +241,7 @@ impl LabelConfig {
             },
             load_share: LoadShareConfig {
                 margin: default_load_share_margin(model),
+                ..LoadShareConfig::default()
             },
             ensemble: EnsembleConfig::default(),
             referee: RefereeConfig::default(),
@@ -395,6 +420,13 @@ impl LabelConfig {
             return Err(PlanError::config(
                 "label.load_share.margin",
                 format!("expected a share margin in [0, 0.5), got {m}"),
+            ));
+        }
+        let w = self.load_share.min_drag_work_m;
+        if !(w.is_finite() && (0.0..=1.0).contains(&w)) {
+            return Err(PlanError::config(
+                "label.load_share.min_drag_work_m",
+                format!("expected a length in [0, 1] m, got {w}"),
             ));
         }
         if m > 0.0 && x.model != ExtractionModel::Kinematic {

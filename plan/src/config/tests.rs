@@ -20,7 +20,10 @@ fn outcome(displacement_mm: f64, share: Option<f64>) -> ExtractionOutcome {
 #[test]
 fn the_band_judges_a_label_by_what_decided_it() {
     let off = LabelConfig {
-        load_share: LoadShareConfig { margin: 0.0 },
+        load_share: LoadShareConfig {
+            margin: 0.0,
+            ..LoadShareConfig::default()
+        },
         ..LabelConfig::default()
     };
     assert_eq!(
@@ -31,7 +34,10 @@ fn the_band_judges_a_label_by_what_decided_it() {
     assert_eq!(LabelConfig::default().load_share_cut(), Some(0.2));
     // The cases below sit around the cut of margin 0.15 (the default before generator 7).
     let on = LabelConfig {
-        load_share: LoadShareConfig { margin: 0.15 },
+        load_share: LoadShareConfig {
+            margin: 0.15,
+            ..LoadShareConfig::default()
+        },
         ..LabelConfig::default()
     };
     assert_eq!(on.load_share_cut(), Some(0.35));
@@ -70,17 +76,26 @@ fn the_load_share_rule_is_validated_with_the_field_named() {
             model: ExtractionModel::Kinematic,
             ..LabelConfig::default().extraction
         },
-        load_share: LoadShareConfig { margin: 0.15 },
+        load_share: LoadShareConfig {
+            margin: 0.15,
+            ..LoadShareConfig::default()
+        },
         ..LabelConfig::default()
     };
     assert!(ok.validate().is_ok());
     for bad in [
         LabelConfig {
-            load_share: LoadShareConfig { margin: -0.1 },
+            load_share: LoadShareConfig {
+                margin: -0.1,
+                ..LoadShareConfig::default()
+            },
             ..ok.clone()
         },
         LabelConfig {
-            load_share: LoadShareConfig { margin: f64::NAN },
+            load_share: LoadShareConfig {
+                margin: f64::NAN,
+                ..LoadShareConfig::default()
+            },
             ..ok.clone()
         },
         LabelConfig {
@@ -100,6 +115,34 @@ fn the_load_share_rule_is_validated_with_the_field_named() {
     ] {
         let e = bad.validate().expect_err("refused").to_string();
         assert!(e.contains("label.load_share.margin"), "{e}");
+    }
+}
+
+#[test]
+fn the_drag_gate_is_validated_with_the_field_named() {
+    for gate in [-0.001, f64::NAN, f64::INFINITY, 2.0] {
+        let bad = LabelConfig {
+            load_share: LoadShareConfig {
+                min_drag_work_m: gate,
+                ..LoadShareConfig::default()
+            },
+            ..LabelConfig::default()
+        };
+        let e = bad.validate().expect_err("refused").to_string();
+        assert!(
+            e.contains("label.load_share.min_drag_work_m"),
+            "{gate}: {e}"
+        );
+    }
+    for gate in [0.0, 0.002, 1.0] {
+        let ok = LabelConfig {
+            load_share: LoadShareConfig {
+                min_drag_work_m: gate,
+                ..LoadShareConfig::default()
+            },
+            ..LabelConfig::default()
+        };
+        assert!(ok.validate().is_ok(), "{gate}");
     }
 }
 

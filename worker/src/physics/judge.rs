@@ -26,10 +26,14 @@ fn load_shares(
 }
 
 /// The load-share rule on one pull: the blocks the held target carries at least the cut of
-/// (dragged, whatever they moved) and the largest share; `None` where the rule does not apply,
+/// and that the pull would drag far enough to count (the drag gate: μ × share × travel at
+/// least `min_drag_work_m`), dragged whatever they moved, and the largest share among the
+/// blocks the gate lets through (0 when it lets none); `None` where the rule does not apply,
 /// because it is off or the pull is a lift (lifting carries what rests on the target whatever
 /// its share).
 fn drag(
+    settled: &SimWorld,
+    target: usize,
     label: &LabelConfig,
     shares: &[Vec<(u32, f64)>],
     direction: Direction,
@@ -40,12 +44,27 @@ fn drag(
     if direction == Direction::Up {
         return None;
     }
-    let dragged = s
+    let [ux, uy, _] = direction.unit();
+    let mu = label.mu(friction);
+    let gate = label.load_share.min_drag_work_m;
+    let reached: Vec<(u32, f64)> = s
+        .iter()
+        .copied()
+        .filter(|&(j, v)| {
+            gate <= 0.0 || {
+                let travel = settled
+                    .travel_under(j as usize, target, [ux, uy])
+                    .min(label.extraction.distance_m);
+                mu * v * travel >= gate
+            }
+        })
+        .collect();
+    let dragged = reached
         .iter()
         .filter(|(_, v)| *v >= cut)
         .map(|(j, _)| *j)
         .collect();
-    Some((dragged, s.iter().map(|(_, v)| *v).fold(0.0, f64::max)))
+    Some((dragged, reached.iter().map(|(_, v)| *v).fold(0.0, f64::max)))
 }
 
 /// Whether each of the 5 directions × 3 frictions (direction-major) that `wanted` asks for is
@@ -80,8 +99,8 @@ pub(crate) fn skill_verdicts(
             out.push(None);
             continue;
         }
-        let dragged =
-            drag(label, &shares, direction, friction).is_some_and(|(blocks, _)| !blocks.is_empty());
+        let dragged = drag(settled, target, label, &shares, direction, friction)
+            .is_some_and(|(blocks, _)| !blocks.is_empty());
         let mu = label.mu(friction);
         out.push(Some(
             !dragged && extraction_verdict(settled, target, direction, mu, physics, label)?,
@@ -104,12 +123,13 @@ pub fn skill_labels(
         for friction in Friction::ALL {
             let mu = label.mu(friction);
             let mut m = extract_and_measure(settled, target, direction, mu, physics, label)?;
-            let load_share = drag(label, &shares, direction, friction).map(|(blocks, top)| {
-                m.effect.extend(blocks);
-                m.effect.sort_unstable();
-                m.effect.dedup();
-                top
-            });
+            let load_share =
+                drag(settled, target, label, &shares, direction, friction).map(|(blocks, top)| {
+                    m.effect.extend(blocks);
+                    m.effect.sort_unstable();
+                    m.effect.dedup();
+                    top
+                });
             let mut skewed = Vec::with_capacity(2);
             for pair in label.skewed_frictions(mu) {
                 let s = extract_skewed(settled, target, direction, pair, physics, label)?;

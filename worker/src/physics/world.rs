@@ -341,6 +341,17 @@ impl SimWorld {
         self.corners_local[i].map(|c| pose.transform_point(c))
     }
 
+    /// How far block `by` moves along the horizontal unit `u` before its footprint has left
+    /// block `j`'s (m; 0 when it already has): the gap between the far end of `j`'s corners and
+    /// the near end of `by`'s, projected on `u`. The stretch over which a pull of `by` can drag
+    /// `j` (`LoadShareConfig::min_drag_work_m`).
+    pub fn travel_under(&self, j: usize, by: usize, u: [f64; 2]) -> f64 {
+        let along = |c: &Vector| f64::from(c.x) * u[0] + f64::from(c.y) * u[1];
+        let far = self.corners(j).iter().map(along).fold(f64::MIN, f64::max);
+        let near = self.corners(by).iter().map(along).fold(f64::MAX, f64::min);
+        (far - near).max(0.0)
+    }
+
     /// World-frame corners of every present block (`None` for removed ones).
     pub fn all_corners(&self) -> Vec<Option<[Vector; 8]>> {
         (0..self.len())
