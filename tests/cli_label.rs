@@ -522,8 +522,10 @@ fn the_load_share_rule_is_recorded_and_refused_where_it_does_not_apply() {
     }
     // At 0.15 (the default before generator 7) the held see-saw's 0.36–0.37 passes the cut
     // (0.35) within the band: unsafe, borderline. The default model labels with the rule at
-    // 0.3 unless told otherwise: the share is far past the cut (0.2), unsafe, clear of the band.
-    for (extra, borderline) in [
+    // 0.3 unless told otherwise: the share is far past the cut (0.2), unsafe, clear of the
+    // band, so it is borderline only where the default ensemble splits on it (rollouts whose
+    // drawn cut is low and whose share the drag gate leaves under 2 mm of work call it safe).
+    for (extra, by_share) in [
         (&["--load-share-margin", "0.15"][..], true),
         (&[][..], false),
     ] {
@@ -531,11 +533,14 @@ fn the_load_share_rule_is_recorded_and_refused_where_it_does_not_apply() {
         assert!(o.status.success(), "{extra:?}: {}", stderr(&o));
         for o in fw_of(&out, 3)["outcomes"].as_array().unwrap() {
             assert!(o["load_share"].as_f64().is_some(), "{extra:?}: {o}");
+            let p = o["p_safe"].as_f64().expect("the default ensemble");
+            let split = p > 0.1 && p < 0.9;
             assert_eq!(
                 (&o["safe"], &o["borderline"]),
-                (&false.into(), &borderline.into()),
+                (&false.into(), &(by_share || split).into()),
                 "{extra:?}: {o}"
             );
+            assert!(p < 0.5, "{extra:?}: most rollouts drag it too: {o}");
         }
     }
     // Another model, or the margin set to 0, labels without it and records no share.
