@@ -338,30 +338,37 @@ fn five_blocks() -> Scene {
         .remove(0)
 }
 
+/// The five-block case labelled by `kinematic` with every direction, under `load_share`.
+fn five_blocks_labelled(
+    load_share: farm_plan::config::LoadShareConfig,
+) -> (LabelConfig, Vec<farm_schemas::ScenarioLabel>) {
+    let l = LabelConfig {
+        extraction: farm_plan::config::ExtractionConfig {
+            model: ExtractionModel::Kinematic,
+            skill_mode: SkillMode::All,
+            ..LabelConfig::default().extraction
+        },
+        load_share,
+        ..LabelConfig::default()
+    };
+    let SceneOutcome::Labelled { scenarios, .. } =
+        label_scene(&five_blocks(), &PhysicsConfig::default(), &l, true)
+    else {
+        panic!("the five-block case is not rejected");
+    };
+    (l, scenarios)
+}
+
 #[test]
 fn the_load_share_rule_drags_what_a_held_target_carries_enough_of_and_changes_no_physics() {
     // Class 2 in five blocks (docs/physics.md): pulling see-saw 3 along its axis moves the top
     // block 0.1 mm in Rapier, while it carries 0.37 of that block's support once held.
-    let scene = five_blocks();
-    let p = PhysicsConfig::default();
     let with = |margin: f64| {
-        let l = LabelConfig {
-            extraction: farm_plan::config::ExtractionConfig {
-                model: ExtractionModel::Kinematic,
-                skill_mode: SkillMode::All,
-                ..LabelConfig::default().extraction
-            },
-            // The share alone decides here; the drag gate has its own test below.
-            load_share: farm_plan::config::LoadShareConfig {
-                margin,
-                min_drag_work_m: 0.0,
-            },
-            ..LabelConfig::default()
-        };
-        let SceneOutcome::Labelled { scenarios, .. } = label_scene(&scene, &p, &l, true) else {
-            panic!("the five-block case is not rejected");
-        };
-        (l, scenarios)
+        // The share alone decides here; the drag gate has its own test below.
+        five_blocks_labelled(farm_plan::config::LoadShareConfig {
+            margin,
+            min_drag_work_m: 0.0,
+        })
     };
     let (_, off) = with(0.0);
     for margin in [0.2, 0.1] {
@@ -421,23 +428,11 @@ fn the_drag_gate_spares_a_pull_that_clears_the_block_above_at_low_friction_only(
     // footprint after one block's width, 25 mm; pulled FW (along itself) it stays under it for
     // 50 mm. µ × share × travel: at µ 0.2 across ≈ 0.2 × 0.37 × 0.025 < 2 mm, every other
     // pull above it.
-    let scene = five_blocks();
-    let p = PhysicsConfig::default();
     let with = |gate: f64| {
-        let l = LabelConfig {
-            extraction: farm_plan::config::ExtractionConfig {
-                skill_mode: SkillMode::All,
-                ..LabelConfig::default().extraction
-            },
-            load_share: farm_plan::config::LoadShareConfig {
-                min_drag_work_m: gate,
-                ..farm_plan::config::LoadShareConfig::default()
-            },
-            ..LabelConfig::default()
-        };
-        let SceneOutcome::Labelled { scenarios, .. } = label_scene(&scene, &p, &l, true) else {
-            panic!("the five-block case is not rejected");
-        };
+        let (l, scenarios) = five_blocks_labelled(farm_plan::config::LoadShareConfig {
+            min_drag_work_m: gate,
+            ..farm_plan::config::LoadShareConfig::default()
+        });
         let s = scenarios
             .into_iter()
             .find(|s| s.target == 3)

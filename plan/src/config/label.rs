@@ -156,9 +156,8 @@ pub struct RefereeConfig {
 /// against displacement"); stored specs name theirs.
 pub const DEFAULT_LOAD_SHARE_MARGIN: f64 = 0.3;
 
-/// The drag gate's default (m): on the issue 47 dev cut the value between an across pull at
-/// μ 0.2 under a block on three supports (≈ 0.0017) and at μ 0.5 (≈ 0.004) that agrees best
-/// with the engines' consensus (docs/checks/issue-47-dev "Generator 12").
+/// The drag gate's default (m): the best agreement with the engines' consensus on the issue
+/// 47 dev cut (docs/checks/issue-47-dev "Generator 12").
 pub const DEFAULT_MIN_DRAG_WORK_M: f64 = 0.002;
 
 /// How long the target is held still before its load shares are read (s): long past the time

@@ -46,25 +46,20 @@ fn drag(
     }
     let [ux, uy, _] = direction.unit();
     let mu = label.mu(friction);
-    let gate = label.load_share.min_drag_work_m;
-    let reached: Vec<(u32, f64)> = s
-        .iter()
-        .copied()
-        .filter(|&(j, v)| {
-            gate <= 0.0 || {
-                let travel = settled
-                    .travel_under(j as usize, target, [ux, uy])
-                    .min(label.extraction.distance_m);
-                mu * v * travel >= gate
-            }
-        })
-        .collect();
-    let dragged = reached
-        .iter()
-        .filter(|(_, v)| *v >= cut)
-        .map(|(j, _)| *j)
-        .collect();
-    Some((dragged, reached.iter().map(|(_, v)| *v).fold(0.0, f64::max)))
+    let (mut dragged, mut top) = (Vec::new(), 0.0_f64);
+    for &(j, v) in s {
+        let travel = settled
+            .travel_under(j as usize, target, [ux, uy])
+            .min(label.extraction.distance_m);
+        if mu * v * travel < label.load_share.min_drag_work_m {
+            continue;
+        }
+        top = top.max(v);
+        if v >= cut {
+            dragged.push(j);
+        }
+    }
+    Some((dragged, top))
 }
 
 /// Whether each of the 5 directions × 3 frictions (direction-major) that `wanted` asks for is
